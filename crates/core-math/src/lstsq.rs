@@ -250,7 +250,10 @@ mod tests {
 
     /// Naïve reference: normal equations by nalgebra's LU (fine for well-conditioned data).
     fn normal_equations(a: &DMatrix<f64>, b: &DVector<f64>) -> DVector<f64> {
-        (a.transpose() * a).lu().solve(&(a.transpose() * b)).unwrap()
+        (a.transpose() * a)
+            .lu()
+            .solve(&(a.transpose() * b))
+            .unwrap()
     }
 
     #[test]

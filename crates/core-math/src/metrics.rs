@@ -164,8 +164,8 @@ fn ssim_plane(x: &[f64], y: &[f64], w: usize, h: usize, data_range: f64) -> f64 
         let vx = sxx[i] - ux * ux;
         let vy = syy[i] - uy * uy;
         let cxy = sxy[i] - ux * uy;
-        total += ((2.0 * ux * uy + c1) * (2.0 * cxy + c2))
-            / ((ux * ux + uy * uy + c1) * (vx + vy + c2));
+        total +=
+            ((2.0 * ux * uy + c1) * (2.0 * cxy + c2)) / ((ux * ux + uy * uy + c1) * (vx + vy + c2));
     }
     total / n as f64
 }
@@ -190,8 +190,20 @@ where
     let c = usize::from(P::CHANNEL_COUNT);
     let mut acc = 0.0;
     for ch in 0..c {
-        let px: Vec<f64> = x.as_raw().iter().skip(ch).step_by(c).map(|v| v.to_f64()).collect();
-        let py: Vec<f64> = y.as_raw().iter().skip(ch).step_by(c).map(|v| v.to_f64()).collect();
+        let px: Vec<f64> = x
+            .as_raw()
+            .iter()
+            .skip(ch)
+            .step_by(c)
+            .map(|v| v.to_f64())
+            .collect();
+        let py: Vec<f64> = y
+            .as_raw()
+            .iter()
+            .skip(ch)
+            .step_by(c)
+            .map(|v| v.to_f64())
+            .collect();
         acc += ssim_plane(&px, &py, w, h, data_range);
     }
     Ok(acc / c as f64)

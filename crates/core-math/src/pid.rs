@@ -223,7 +223,11 @@ impl<T: Real> PidParams<T> {
             return bad("kp", self.kp, "must be finite");
         }
         if !(self.ti > T::ZERO) {
-            return bad("ti", self.ti, "must be > 0 (infinity disables the integral)");
+            return bad(
+                "ti",
+                self.ti,
+                "must be > 0 (infinity disables the integral)",
+            );
         }
         if !(self.td >= T::ZERO && self.td.is_finite_value()) {
             return bad("td", self.td, "must be finite and >= 0");
@@ -538,7 +542,11 @@ mod tests {
             wound.update(10.0, 0.0);
         }
         assert!(wound.integral() > 900.0);
-        assert_eq!(wound.update(-10.0, 0.0), 1.0, "wound-up integral keeps the output stuck");
+        assert_eq!(
+            wound.update(-10.0, 0.0),
+            1.0,
+            "wound-up integral keeps the output stuck"
+        );
     }
 
     #[test]

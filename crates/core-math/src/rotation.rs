@@ -25,7 +25,11 @@ pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
 
 /// The vector of a skew-symmetric matrix: the inverse of [`skew`] applied to `(m − mᵀ)/2`.
 pub fn vee(m: &Matrix3<f64>) -> Vector3<f64> {
-    Vector3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)]) * 0.5
+    Vector3::new(
+        m[(2, 1)] - m[(1, 2)],
+        m[(0, 2)] - m[(2, 0)],
+        m[(1, 0)] - m[(0, 1)],
+    ) * 0.5
 }
 
 /// The rotation of Cayley parameters `c`: `R = I + 2/(1 + |c|²)·(S + S²)`, `S = [c]×`, which

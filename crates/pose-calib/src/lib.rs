@@ -1,0 +1,40 @@
+//! # pose-calib
+//!
+//! Robot tool orientation from laser-tracker points. Three or more reflector targets on the
+//! tool are measured at a home pose (`before`) and at a commanded pose (`after`); this crate
+//! finds the motion that carries one set onto the other, turns it into the tool's
+//! orientation in the robot base (z-y-x Euler angles and matrix), compares it with the
+//! controller's nominal orientation, and says how far to trust it.
+//!
+//! ## The central design choice
+//!
+//! The paper solves a linear Cayley (Rodrigues) system, whose algebraic residual weights the
+//! noise by `sec²(θ/2)` and diverges at 180°. It is kept, faithful, as
+//! [`solve::Method::Rodrigues`]. The default, [`solve::Method::Refined`], starts from the same
+//! linear solve on a frame flipped by 180° when needed and finishes with Gauss-Newton on SO(3),
+//! so it reaches the maximum-likelihood (Kabsch) answer at every angle, 180° included, at the
+//! cost of a few 3×3 products. A first-order covariance ([`uncertainty`]) comes with every solve.
+//!
+//! ```
+//! use nalgebra::Vector3;
+//! use pose_calib::{solve::{solve, ValidSolveParams}, frames};
+//! use core_math::rotation::{matrix_from_euler_zyx, euler_zyx_from_matrix};
+//! let tool = [Vector3::new(0.0, 0.0, 0.0), Vector3::new(150.0, 0.0, 0.0), Vector3::new(0.0, 120.0, 0.0)];
+//! let motion = matrix_from_euler_zyx(0.5, -0.2, 0.1);
+//! let after: Vec<_> = tool.iter().map(|p| motion * p).collect();
+//! let s = solve(&tool, &after, None, &ValidSolveParams::default()).unwrap();
+//! let base = nalgebra::Matrix3::identity();
+//! let r = frames::tool_in_base_after(&s.rotation, &base, &nalgebra::Matrix3::identity());
+//! let e = euler_zyx_from_matrix(&r);
+//! assert!((e.yaw - 0.5).abs() < 1e-12);
+//! ```
+#![deny(missing_docs)]
+
+mod error;
+pub mod frames;
+pub mod io;
+pub mod sim;
+pub mod solve;
+pub mod uncertainty;
+
+pub use error::Error;

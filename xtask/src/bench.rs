@@ -1,0 +1,278 @@
+//! `cargo xtask bench [CRATE...]`: our criterion benchmarks and the peers, in one run.
+//!
+//! For each selected crate with a `benches/` folder: `cargo bench -p <crate>` (criterion writes
+//! `target/criterion/**/new/{benchmark,estimates}.json`, which are read back), then the peer
+//! script `xtask/peers/<crate>.py` in a virtual environment under `target/peer-venv` with the
+//! pinned `xtask/peers/requirements.txt`. A peer script prints a JSON array of
+//! `{"id", "ours", "mean_ns", "elements"}` where `ours` names the criterion benchmark it is
+//! compared with. Results go to `docs/results/bench/<crate>.json`; `docs/results/bench.md` is
+//! rebuilt from all of them, with the machine's description.
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::SystemTime;
+
+use serde_json::{Value, json};
+
+use crate::util::{cargo, read_json, root, run_cmd, write_json};
+
+fn venv_python(root: &Path) -> PathBuf {
+    root.join("target/peer-venv/bin/python")
+}
+
+/// Creates or updates the peer environment; returns its python.
+fn ensure_venv(root: &Path) -> Result<PathBuf, String> {
+    let req = root.join("xtask/peers/requirements.txt");
+    let want = std::fs::read_to_string(&req).map_err(|e| format!("{}: {e}", req.display()))?;
+    let venv = root.join("target/peer-venv");
+    let marker = venv.join(".installed");
+    if std::fs::read_to_string(&marker).ok().as_deref() == Some(want.as_str()) {
+        return Ok(venv_python(root));
+    }
+    println!(
+        "==> creating the peer environment in {} (pinned: {})",
+        venv.display(),
+        req.display()
+    );
+    run_cmd(Command::new("python3").args(["-m", "venv"]).arg(&venv))?;
+    run_cmd(
+        Command::new(venv_python(root))
+            .args(["-m", "pip", "install", "--quiet", "-r"])
+            .arg(&req),
+    )?;
+    std::fs::write(&marker, want).map_err(|e| e.to_string())?;
+    Ok(venv_python(root))
+}
+
+/// Criterion results written after `since`: `full_id → (mean ns, elements)`.
+fn criterion_results(dir: &Path, since: SystemTime) -> Vec<(String, f64, Option<f64>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let Ok(rd) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+                continue;
+            }
+            if p.file_name().is_some_and(|n| n == "benchmark.json")
+                && p.parent().is_some_and(|q| q.ends_with("new"))
+            {
+                let fresh = e
+                    .metadata()
+                    .and_then(|m| m.modified())
+                    .is_ok_and(|m| m >= since);
+                if !fresh {
+                    continue;
+                }
+                let (Ok(b), Ok(est)) = (
+                    read_json(&p),
+                    read_json(&p.with_file_name("estimates.json")),
+                ) else {
+                    continue;
+                };
+                let id = b["full_id"].as_str().unwrap_or_default().to_string();
+                let mean = est["mean"]["point_estimate"].as_f64().unwrap_or(f64::NAN);
+                let elements = b["throughput"]["Elements"].as_f64();
+                out.push((id, mean, elements));
+            }
+        }
+    }
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
+    let rustc = Command::new("rustc")
+        .arg("-V")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_default();
+    format!("{cpu}, {cores} cores; {rustc}")
+}
+
+fn fmt_rate(per_s: f64) -> String {
+    if per_s >= 1e9 {
+        format!("{:.2} G/s", per_s / 1e9)
+    } else if per_s >= 1e6 {
+        format!("{:.1} M/s", per_s / 1e6)
+    } else if per_s >= 1e3 {
+        format!("{:.1} k/s", per_s / 1e3)
+    } else {
+        format!("{per_s:.1} /s")
+    }
+}
+
+fn render(root: &Path) -> Result<(), String> {
+    let dir = root.join("docs/results/bench");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map(|rd| {
+            rd.flatten()
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|x| x == "json"))
+                .collect()
+        })
+        .unwrap_or_default();
+    files.sort();
+    let mut md = String::from(
+        "# Benchmarks\n\nWritten by `cargo xtask bench [CRATE...]`: our criterion benchmarks and the \
+         peers' scripts (pinned in `xtask/peers/requirements.txt`) in the same run. Throughput is \
+         elements per second (pixels for image kernels, solves for solvers); the ratio is ours / \
+         peer (> 1: we are faster). Each crate's section says on which machine it was measured.\n",
+    );
+    for f in files {
+        let v = read_json(&f)?;
+        md.push_str(&format!(
+            "\n## {}\n\nMachine: {}. Peers: {}. Measured {}.\n\n",
+            v["crate"].as_str().unwrap_or("?"),
+            v["machine"].as_str().unwrap_or("?"),
+            v["peers"].as_str().unwrap_or("none"),
+            v["date"].as_str().unwrap_or("?"),
+        ));
+        md.push_str("| benchmark | ours (mean) | ours (throughput) | peer | peer (mean) | peer (throughput) | ratio |\n|---|---|---|---|---|---|---|\n");
+        for r in v["rows"].as_array().into_iter().flatten() {
+            let ours_ns = r["mean_ns"].as_f64().unwrap_or(f64::NAN);
+            let el = r["elements"].as_f64();
+            let tp = |ns: f64| el.map_or("-".into(), |e| fmt_rate(e / ns * 1e9));
+            let peers = r["peers"].as_array().cloned().unwrap_or_default();
+            if peers.is_empty() {
+                md.push_str(&format!(
+                    "| {} | {} | {} | - | - | - | - |\n",
+                    r["id"].as_str().unwrap_or(""),
+                    fmt_ns(ours_ns),
+                    tp(ours_ns)
+                ));
+            }
+            for p in peers {
+                let pns = p["mean_ns"].as_f64().unwrap_or(f64::NAN);
+                md.push_str(&format!(
+                    "| {} | {} | {} | {} | {} | {} | {:.2} |\n",
+                    r["id"].as_str().unwrap_or(""),
+                    fmt_ns(ours_ns),
+                    tp(ours_ns),
+                    p["id"].as_str().unwrap_or(""),
+                    fmt_ns(pns),
+                    tp(pns),
+                    pns / ours_ns
+                ));
+            }
+        }
+    }
+    std::fs::write(root.join("docs/results/bench.md"), md).map_err(|e| e.to_string())
+}
+
+fn fmt_ns(ns: f64) -> String {
+    if ns >= 1e6 {
+        format!("{:.2} ms", ns / 1e6)
+    } else if ns >= 1e3 {
+        format!("{:.2} µs", ns / 1e3)
+    } else {
+        format!("{ns:.1} ns")
+    }
+}
+
+fn today() -> String {
+    Command::new("date")
+        .arg("+%Y-%m-%d")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_default()
+}
+
+/// Runs the selected crates' benchmarks and peers.
+pub fn run(args: &[String]) -> Result<(), String> {
+    let root = root();
+    let with_benches: Vec<String> = crate::util::crate_names(&root)
+        .into_iter()
+        .filter(|c| root.join("crates").join(c).join("benches").is_dir())
+        .collect();
+    for a in args {
+        if !with_benches.contains(a) {
+            return Err(format!(
+                "`{a}` has no benchmarks (crates with benches: {})",
+                with_benches.join(", ")
+            ));
+        }
+    }
+    let selected: Vec<&String> = with_benches
+        .iter()
+        .filter(|c| args.is_empty() || args.contains(c))
+        .collect();
+    let mut python = None;
+    for c in selected {
+        let since = SystemTime::now();
+        run_cmd(cargo().args(["bench", "-p", c]))?;
+        let ours = criterion_results(&root.join("target/criterion"), since);
+        let script = root.join("xtask/peers").join(format!("{c}.py"));
+        let mut peer_rows: Vec<Value> = Vec::new();
+        let mut peers_desc = "none".to_string();
+        if script.is_file() {
+            if python.is_none() {
+                python = Some(ensure_venv(&root)?);
+            }
+            let py = python.as_ref().unwrap();
+            println!("==> {} {}", py.display(), script.display());
+            let out = Command::new(py)
+                .arg(&script)
+                .current_dir(&root)
+                .output()
+                .map_err(|e| format!("cannot run {}: {e}", script.display()))?;
+            if !out.status.success() {
+                return Err(format!(
+                    "{} failed: {}",
+                    script.display(),
+                    String::from_utf8_lossy(&out.stderr)
+                ));
+            }
+            let v: Value = serde_json::from_slice(&out.stdout)
+                .map_err(|e| format!("{}: bad JSON: {e}", script.display()))?;
+            peers_desc = v["peers"].as_str().unwrap_or("").to_string();
+            peer_rows = v["results"].as_array().cloned().unwrap_or_default();
+        }
+        let rows: Vec<Value> = ours
+            .iter()
+            .map(|(id, ns, el)| {
+                let peers: Vec<Value> = peer_rows
+                    .iter()
+                    .filter(|p| p["ours"].as_str() == Some(id))
+                    .cloned()
+                    .collect();
+                json!({"id": id, "mean_ns": ns, "elements": el, "peers": peers})
+            })
+            .collect();
+        for r in &rows {
+            let ns = r["mean_ns"].as_f64().unwrap_or(f64::NAN);
+            print!("{:<40} {:>12}", r["id"].as_str().unwrap_or(""), fmt_ns(ns));
+            for p in r["peers"].as_array().into_iter().flatten() {
+                let pns = p["mean_ns"].as_f64().unwrap_or(f64::NAN);
+                print!(
+                    "   {} {} (ratio {:.2})",
+                    p["id"].as_str().unwrap_or(""),
+                    fmt_ns(pns),
+                    pns / ns
+                );
+            }
+            println!();
+        }
+        let dir = root.join("docs/results/bench");
+        std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+        write_json(
+            &dir.join(format!("{c}.json")),
+            &json!({"crate": c, "machine": machine(), "peers": peers_desc, "date": today(), "rows": rows}),
+        )?;
+    }
+    render(&root)?;
+    println!("wrote docs/results/bench.md");
+    Ok(())
+}

@@ -1,0 +1,93 @@
+//! The one place where crates register their regression case kinds.
+//!
+//! A kind turns a case's `input.json` into the JSON its `expected.json` records. Add a row to
+//! [`KINDS`] and a function in this crate's module for it.
+use serde_json::Value;
+
+mod core_math;
+mod pose_calib;
+
+/// A registered case kind.
+pub struct Kind {
+    /// The crate (folder under `testdata/`).
+    pub crate_name: &'static str,
+    /// The `kind` named in `case.json`.
+    pub kind: &'static str,
+    /// Computes the output from the input.
+    pub run: fn(&Value) -> Result<Value, String>,
+}
+
+/// Every case kind of every crate.
+pub const KINDS: &[Kind] = &[
+    Kind {
+        crate_name: "core-math",
+        kind: "euler_zyx",
+        run: core_math::euler_zyx,
+    },
+    Kind {
+        crate_name: "core-math",
+        kind: "lstsq",
+        run: core_math::lstsq,
+    },
+    Kind {
+        crate_name: "core-math",
+        kind: "pid_sequence",
+        run: core_math::pid_sequence,
+    },
+    Kind {
+        crate_name: "pose-calib",
+        kind: "align",
+        run: pose_calib::align,
+    },
+    Kind {
+        crate_name: "pose-calib",
+        kind: "table_one",
+        run: pose_calib::table_one,
+    },
+];
+
+/// Looks a kind up.
+pub fn find(crate_name: &str, kind: &str) -> Option<&'static Kind> {
+    KINDS
+        .iter()
+        .find(|k| k.crate_name == crate_name && k.kind == kind)
+}
+
+/// Reads `v[key]` as an array of numbers.
+pub fn f64s(v: &Value, key: &str) -> Result<Vec<f64>, String> {
+    v[key]
+        .as_array()
+        .ok_or_else(|| format!("input has no array `{key}`"))?
+        .iter()
+        .map(|x| {
+            x.as_f64()
+                .ok_or_else(|| format!("`{key}` holds a non-number"))
+        })
+        .collect()
+}
+
+/// Reads `v[key]` as an array of number arrays.
+pub fn rows(v: &Value, key: &str) -> Result<Vec<Vec<f64>>, String> {
+    v[key]
+        .as_array()
+        .ok_or_else(|| format!("input has no array `{key}`"))?
+        .iter()
+        .map(|r| {
+            r.as_array()
+                .ok_or_else(|| format!("`{key}` holds a non-array"))?
+                .iter()
+                .map(|x| {
+                    x.as_f64()
+                        .ok_or_else(|| format!("`{key}` holds a non-number"))
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Reads a number field.
+pub fn num(v: &Value, key: &str) -> Result<f64, String> {
+    v[key]
+        .as_f64()
+        .ok_or_else(|| format!("input has no number `{key}`"))
+}

@@ -1,0 +1,36 @@
+//! `cargo xtask ci`: everything CI checks, in one command (the README's test command).
+use std::time::Instant;
+
+use crate::util::{cargo, run_cmd};
+
+/// Runs every check in order, stopping at the first failure.
+pub fn run(args: &[String]) -> Result<(), String> {
+    if let Some(a) = args.first() {
+        return Err(format!("`ci` takes no arguments, got `{a}`"));
+    }
+    let t = Instant::now();
+    run_cmd(cargo().args(["fmt", "--all", "--", "--check"]))?;
+    run_cmd(cargo().args([
+        "clippy",
+        "--workspace",
+        "--all-targets",
+        "--",
+        "-D",
+        "warnings",
+    ]))?;
+    run_cmd(cargo().args(["test", "--workspace"]))?;
+    run_cmd(
+        cargo()
+            .args(["doc", "--workspace", "--no-deps"])
+            .env("RUSTDOCFLAGS", "-D warnings"),
+    )?;
+    // The controller must build for a microcontroller: core-math without `std`.
+    run_cmd(cargo().args(["check", "-p", "core-math", "--no-default-features"]))?;
+    println!("==> regress");
+    crate::regress::run(&[], false)?;
+    println!(
+        "ci: all checks passed in {:.0} s",
+        t.elapsed().as_secs_f64()
+    );
+    Ok(())
+}

@@ -1,0 +1,2 @@
+//! Each paper crate's reproduction report (registered in [`crate::reproduce::EXPERIMENTS`]).
+pub mod pose_calib;

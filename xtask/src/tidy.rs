@@ -1,0 +1,305 @@
+//! The repo's own rules, as an ordinary `#[test]` (after rust-analyzer's `tidy.rs`).
+//!
+//! Each check takes a workspace root and returns the violations it finds, so the tests below
+//! can show every check firing on a deliberately broken tree. The invariants are the ones
+//! written in `ARCHITECTURE.md`.
+use std::path::Path;
+
+/// The sections of a Cargo manifest, each with its `key = value` lines (very small parser:
+/// enough for the manifests this repo writes).
+fn sections(manifest: &str) -> Vec<(String, Vec<String>)> {
+    let mut out: Vec<(String, Vec<String>)> = vec![(String::new(), Vec::new())];
+    for line in manifest.lines() {
+        let t = line.trim();
+        if t.starts_with('[') && t.ends_with(']') {
+            out.push((
+                t.trim_matches(|c| c == '[' || c == ']').to_string(),
+                Vec::new(),
+            ));
+        } else if !t.is_empty() && !t.starts_with('#') {
+            out.last_mut().unwrap().1.push(t.to_string());
+        }
+    }
+    out
+}
+
+fn dep_sections(manifest: &str) -> Vec<(String, Vec<String>)> {
+    sections(manifest)
+        .into_iter()
+        .filter(|(name, _)| name.ends_with("dependencies") && !name.starts_with("workspace"))
+        .collect()
+}
+
+fn dep_name(line: &str) -> Option<&str> {
+    let name = line.split(['=', '.']).next()?.trim();
+    (!name.is_empty()).then_some(name)
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_default()
+}
+
+fn members(root: &Path) -> Vec<(String, std::path::PathBuf)> {
+    let mut v: Vec<(String, std::path::PathBuf)> = crate::util::crate_names(root)
+        .into_iter()
+        .map(|c| (c.clone(), root.join("crates").join(c)))
+        .collect();
+    if root.join("xtask/Cargo.toml").is_file() {
+        v.push(("xtask".into(), root.join("xtask")));
+    }
+    v
+}
+
+/// Every violation of every invariant under `root`.
+pub fn check(root: &Path) -> Vec<String> {
+    let mut errs = Vec::new();
+    let crates = crate::util::crate_names(root);
+    let ours: Vec<&str> = crates.iter().map(String::as_str).collect();
+
+    // The toolchain is the installed one.
+    if !read(&root.join("rust-toolchain.toml")).contains("channel = \"1.95.0\"") {
+        errs.push("rust-toolchain.toml must name channel = \"1.95.0\"".into());
+    }
+
+    for (name, dir) in members(root) {
+        let manifest = read(&dir.join("Cargo.toml"));
+        // Folder name equals package name.
+        let pkg = sections(&manifest)
+            .into_iter()
+            .find(|(s, _)| s == "package")
+            .and_then(|(_, lines)| {
+                lines
+                    .iter()
+                    .find(|l| l.starts_with("name"))
+                    .map(|l| l.split('"').nth(1).unwrap_or("").to_string())
+            });
+        if pkg.as_deref() != Some(name.as_str()) {
+            errs.push(format!(
+                "{name}: package name {pkg:?} differs from its folder"
+            ));
+        }
+        // Opts into the workspace lints.
+        let lints = sections(&manifest)
+            .into_iter()
+            .any(|(s, l)| s == "lints" && l.iter().any(|l| l.replace(' ', "") == "workspace=true"));
+        if !lints {
+            errs.push(format!(
+                "{name}: does not opt into the workspace lints ([lints] workspace = true)"
+            ));
+        }
+        // Every dependency version is declared once, in the workspace.
+        for (sec, lines) in dep_sections(&manifest) {
+            for l in &lines {
+                if !l.replace(' ', "").contains("workspace=true") {
+                    errs.push(format!(
+                        "{name}: [{sec}] `{l}` does not use `workspace = true` (declare the version once in the root)"
+                    ));
+                }
+            }
+        }
+        if name == "xtask" {
+            continue;
+        }
+        let deps: Vec<String> = dep_sections(&manifest)
+            .into_iter()
+            .filter(|(s, _)| s == "dependencies")
+            .flat_map(|(_, l)| l)
+            .filter_map(|l| dep_name(&l).map(str::to_string))
+            .collect();
+        if name == "core-math" {
+            for d in &deps {
+                if ours.contains(&d.as_str()) {
+                    errs.push(format!(
+                        "core-math depends on `{d}`: it must depend on no crate of ours"
+                    ));
+                }
+            }
+        } else if !deps.iter().any(|d| d == "core-math") {
+            errs.push(format!("{name}: does not depend on core-math"));
+        }
+        if !dir.join("README.md").is_file() {
+            errs.push(format!("{name}: has no README.md"));
+        }
+        if !root.join("docs").join(format!("{name}.md")).is_file() {
+            errs.push(format!("{name}: has no docs/{name}.md"));
+        }
+        let arch = read(&root.join("ARCHITECTURE.md"));
+        if !arch.contains(&format!("crates/{name}")) {
+            errs.push(format!(
+                "{name}: not in ARCHITECTURE.md's codemap (crates/{name})"
+            ));
+        }
+    }
+
+    // No stubs or debug leftovers in the crates.
+    let mut stack = vec![root.join("crates")];
+    let banned = [
+        concat!("todo", "!("),
+        concat!("unimplemented", "!("),
+        concat!("dbg", "!("),
+    ];
+    while let Some(d) = stack.pop() {
+        let Ok(rd) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.extension().is_some_and(|x| x == "rs") {
+                for (i, line) in read(&p).lines().enumerate() {
+                    for b in banned {
+                        if line.contains(b) {
+                            errs.push(format!("{}:{}: `{b}` left in", p.display(), i + 1));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    errs
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::fs;
+
+    #[test]
+    fn repo_is_tidy() {
+        let errs = check(&crate::util::root());
+        assert!(errs.is_empty(), "tidy violations:\n{}", errs.join("\n"));
+    }
+
+    /// A minimal tidy workspace in a temporary folder.
+    fn good_tree(tag: &str) -> std::path::PathBuf {
+        let root = std::env::temp_dir().join(format!("xtask-tidy-{tag}-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&root);
+        for c in ["core-math", "alpha"] {
+            fs::create_dir_all(root.join("crates").join(c).join("src")).unwrap();
+            fs::write(root.join("crates").join(c).join("README.md"), "x").unwrap();
+        }
+        fs::create_dir_all(root.join("docs")).unwrap();
+        fs::write(root.join("docs/core-math.md"), "x").unwrap();
+        fs::write(root.join("docs/alpha.md"), "x").unwrap();
+        fs::write(
+            root.join("rust-toolchain.toml"),
+            "[toolchain]\nchannel = \"1.95.0\"\n",
+        )
+        .unwrap();
+        fs::write(
+            root.join("ARCHITECTURE.md"),
+            "crates/core-math crates/alpha",
+        )
+        .unwrap();
+        fs::write(
+            root.join("crates/core-math/Cargo.toml"),
+            "[package]\nname = \"core-math\"\n[dependencies]\nnalgebra = { workspace = true }\n[lints]\nworkspace = true\n",
+        )
+        .unwrap();
+        fs::write(
+            root.join("crates/alpha/Cargo.toml"),
+            "[package]\nname = \"alpha\"\n[dependencies]\ncore-math.workspace = true\n[lints]\nworkspace = true\n",
+        )
+        .unwrap();
+        fs::write(root.join("crates/alpha/src/lib.rs"), "pub fn f() {}\n").unwrap();
+        root
+    }
+
+    #[test]
+    fn a_good_tree_passes() {
+        let root = good_tree("good");
+        assert_eq!(check(&root), Vec::<String>::new());
+        fs::remove_dir_all(root).unwrap();
+    }
+
+    #[test]
+    fn each_invariant_fires() {
+        type Break = fn(&Path);
+        let cases: [(&str, Break, &str); 9] = [
+            (
+                "nocore",
+                |r| {
+                    fs::write(
+                        r.join("crates/alpha/Cargo.toml"),
+                        "[package]\nname = \"alpha\"\n[lints]\nworkspace = true\n",
+                    )
+                    .unwrap()
+                },
+                "does not depend on core-math",
+            ),
+            (
+                "coredep",
+                |r| {
+                    fs::write(r.join("crates/core-math/Cargo.toml"), "[package]\nname = \"core-math\"\n[dependencies]\nalpha = { workspace = true }\n[lints]\nworkspace = true\n").unwrap()
+                },
+                "must depend on no crate of ours",
+            ),
+            (
+                "lints",
+                |r| {
+                    fs::write(
+                        r.join("crates/alpha/Cargo.toml"),
+                        "[package]\nname = \"alpha\"\n[dependencies]\ncore-math.workspace = true\n",
+                    )
+                    .unwrap()
+                },
+                "workspace lints",
+            ),
+            (
+                "version",
+                |r| {
+                    fs::write(r.join("crates/alpha/Cargo.toml"), "[package]\nname = \"alpha\"\n[dependencies]\ncore-math.workspace = true\nserde = \"1\"\n[lints]\nworkspace = true\n").unwrap()
+                },
+                "does not use `workspace = true`",
+            ),
+            (
+                "readme",
+                |r| fs::remove_file(r.join("crates/alpha/README.md")).unwrap(),
+                "has no README.md",
+            ),
+            (
+                "docs",
+                |r| fs::remove_file(r.join("docs/alpha.md")).unwrap(),
+                "has no docs/alpha.md",
+            ),
+            (
+                "stub",
+                |r| {
+                    fs::write(
+                        r.join("crates/alpha/src/lib.rs"),
+                        concat!("pub fn f() { ", "todo", "!() }\n"),
+                    )
+                    .unwrap()
+                },
+                "left in",
+            ),
+            (
+                "toolchain",
+                |r| {
+                    fs::write(
+                        r.join("rust-toolchain.toml"),
+                        "[toolchain]\nchannel = \"stable\"\n",
+                    )
+                    .unwrap()
+                },
+                "1.95.0",
+            ),
+            (
+                "codemap",
+                |r| fs::write(r.join("ARCHITECTURE.md"), "crates/core-math").unwrap(),
+                "codemap",
+            ),
+        ];
+        for (tag, breaker, needle) in cases {
+            let root = good_tree(tag);
+            breaker(&root);
+            let errs = check(&root);
+            assert!(
+                errs.iter().any(|e| e.contains(needle)),
+                "{tag}: expected a violation containing {needle:?}, got {errs:?}"
+            );
+            fs::remove_dir_all(root).unwrap();
+        }
+    }
+}
