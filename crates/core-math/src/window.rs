@@ -1,11 +1,15 @@
 //! Window kernels over square `(2r+1)²` neighbourhoods in O(1) per pixel, on row-major planes
 //! (`&[T]`, `width × height`, no padding between rows) or `image` gray buffers.
 //!
-//! - [`min_filter`] / [`max_filter`]: sliding min/max by van Herk / Gil-Werman, separable: a
-//!   horizontal pass on each row, then a vertical pass that combines whole rows (so it
-//!   vectorises). About three comparisons per pixel and pass, whatever `r`.
-//! - [`box_sum`], [`box_mean`], [`box_mean_var`]: running sums, separable, O(1) per pixel,
-//!   accumulated in `f64` (exact for 8- and 16-bit data at any image size used in practice).
+//! - [`min_filter`] / [`max_filter`]: separable and streaming (row buffers only; the output
+//!   is the one full-size allocation). Along x, by doubling: `⌈log₂(2r+1)⌉ + 1` element-wise
+//!   passes per row (vectorised). Along y, up to r = 3 the direct fold of the 2r+1 rows;
+//!   beyond, van Herk / Gil-Werman over blocks of 2r+1 rows: three element-wise operations
+//!   per pixel whatever `r`.
+//! - [`box_sum`], [`box_mean`], [`box_mean_var`]: running column sums (vertical, O(1) per
+//!   pixel), then the window sums along each row by binary decomposition of the window
+//!   (element-wise passes), accumulated in `f64`: exact for 8- and 16-bit data at any image
+//!   size used in practice.
 //!
 //! **Borders**: the window is clipped to the image. For min/max this equals replicating the
 //! edge pixels (OpenCV's `BORDER_REPLICATE`); for the box kernels the mean and variance are
@@ -92,97 +96,190 @@ fn check_plane<T>(src: &[T], width: usize, height: usize) -> Result<()> {
     Ok(())
 }
 
-/// Sliding `op` over a line: `out[x] = op(line[x−r ..= x+r])` with the window clipped to the
-/// line. `g`, `h` are scratch of at least `n + 2r` elements.
-#[inline]
-fn van_herk_line<T: MinMax>(
-    line: &[T],
-    out: &mut [T],
-    r: usize,
-    g: &mut Vec<T>,
-    h: &mut Vec<T>,
-    op: fn(T, T) -> T,
-) {
-    let n = line.len();
-    let k = 2 * r + 1;
-    let len = n + 2 * r;
-    g.clear();
-    h.clear();
-    let at = |p: usize| line[p.saturating_sub(r).min(n - 1)];
-    // forward (prefix within blocks of k)
-    for p in 0..len {
-        let v = at(p);
-        g.push(if p % k == 0 { v } else { op(g[p - 1], v) });
-    }
-    // backward (suffix within blocks of k)
-    h.resize(len, at(0));
-    for p in (0..len).rev() {
-        let v = at(p);
-        h[p] = if p == len - 1 || (p + 1) % k == 0 {
-            v
-        } else {
-            op(h[p + 1], v)
-        };
-    }
-    for (x, o) in out.iter_mut().enumerate() {
-        *o = op(h[x], g[x + k - 1]);
+/// The binary operation of a sliding filter, as a type so the kernels monomorphise (and
+/// vectorise) per operation.
+trait Op<T>: Copy {
+    fn apply(a: T, b: T) -> T;
+}
+
+#[derive(Clone, Copy)]
+struct MinOp;
+#[derive(Clone, Copy)]
+struct MaxOp;
+
+impl<T: MinMax> Op<T> for MinOp {
+    #[inline(always)]
+    fn apply(a: T, b: T) -> T {
+        a.min2(b)
     }
 }
 
-fn sliding<T: MinMax>(
+impl<T: MinMax> Op<T> for MaxOp {
+    #[inline(always)]
+    fn apply(a: T, b: T) -> T {
+        a.max2(b)
+    }
+}
+
+/// Up to this radius the direct form (2r+1 element-wise passes, which vectorise) beats van
+/// Herk / Gil-Werman (three operations per element, but sequential along a row).
+const DIRECT_MAX_RADIUS: usize = 3;
+
+#[inline(always)]
+fn fold_into<T: MinMax, O: Op<T>>(acc: &mut [T], other: &[T]) {
+    for (a, &b) in acc.iter_mut().zip(other) {
+        *a = O::apply(*a, b);
+    }
+}
+
+/// `out[i] = op(a[i], b[i])`.
+#[inline(always)]
+fn combine<T: MinMax, O: Op<T>>(out: &mut [T], a: &[T], b: &[T]) {
+    for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
+        *o = O::apply(x, y);
+    }
+}
+
+/// Horizontal pass on one row: `out[x] = op(row[x−r ..= x+r])`, window clipped to the row.
+/// `scratch` holds two buffers reused across rows by the doubling form.
+fn row_pass<T: MinMax, O: Op<T>>(row: &[T], out: &mut [T], r: usize, scratch: &mut [Vec<T>; 3]) {
+    let w = row.len();
+    let k = 2 * r + 1;
+    if r <= DIRECT_MAX_RADIUS {
+        // interior by shifted element-wise passes (vectorised), borders by the clipped window
+        if w > 2 * r {
+            let n = w - 2 * r;
+            let inner = &mut out[r..r + n];
+            combine::<T, O>(inner, &row[..n], &row[1..n + 1]);
+            for d in 2..k {
+                fold_into::<T, O>(inner, &row[d..d + n]);
+            }
+        }
+        for x in (0..r.min(w)).chain(w.saturating_sub(r).max(r.min(w))..w) {
+            let (lo, hi) = (x.saturating_sub(r), (x + r).min(w - 1));
+            out[x] = row[lo + 1..=hi]
+                .iter()
+                .fold(row[lo], |a, &b| O::apply(a, b));
+        }
+        return;
+    }
+    // Larger windows: doubling. After the pass with shift s, a[i] = op(row[i .. i + 2s)); with
+    // 2^m ≤ k < 2^(m+1), the window of k is op(a[x], a[x + k − 2^m]). ⌈log₂ k⌉ + 1 vectorised
+    // passes over a row padded with r replicated edge values on each side.
+    let [a, b, _] = scratch;
+    a.clear();
+    a.extend(std::iter::repeat_n(row[0], r));
+    a.extend_from_slice(row);
+    a.extend(std::iter::repeat_n(row[w - 1], r));
+    b.clear();
+    b.extend_from_slice(a);
+    let mut n = a.len();
+    let mut span = 1;
+    while 2 * span <= k {
+        combine::<T, O>(&mut b[..n - span], &a[..n - span], &a[span..n]);
+        n -= span;
+        std::mem::swap(a, b);
+        span *= 2;
+    }
+    let shift = k - span;
+    combine::<T, O>(out, &a[..w], &a[shift..shift + w]);
+}
+
+/// The separable filter, streaming: horizontal results live in a few row buffers, never in a
+/// whole intermediate image, and the output is the only full-size allocation.
+fn sliding<T: MinMax, O: Op<T>>(
     src: &[T],
     width: usize,
     height: usize,
     r: usize,
-    op: fn(T, T) -> T,
 ) -> Result<Vec<T>> {
     check_plane(src, width, height)?;
     if r == 0 {
         return Ok(src.to_vec());
     }
-    // Horizontal pass.
-    let mut tmp = src.to_vec();
-    let (mut g, mut h) = (Vec::new(), Vec::new());
-    for (row_in, row_out) in src.chunks_exact(width).zip(tmp.chunks_exact_mut(width)) {
-        van_herk_line(row_in, row_out, r, &mut g, &mut h, op);
-    }
-    // Vertical pass on whole rows: padded row p is source row clamp(p − r).
+    let w = width;
     let k = 2 * r + 1;
+    let z = src[0];
+    let mut scratch = [Vec::new(), Vec::new(), Vec::new()];
+    let mut out = vec![z; w * height];
+    let src_row = |y: usize| &src[y * w..(y + 1) * w];
+    if r <= DIRECT_MAX_RADIUS {
+        // Ring of k horizontally filtered rows; output row y folds source rows
+        // max(0, y−r) ..= min(H−1, y+r) (clamping repeats rows, which min/max ignore).
+        let mut ring = vec![z; k * w];
+        let mut done = 0usize;
+        for y in 0..height {
+            let (lo, hi) = (y.saturating_sub(r), (y + r).min(height - 1));
+            while done <= hi {
+                let slot = done % k;
+                row_pass::<T, O>(
+                    src_row(done),
+                    &mut ring[slot * w..(slot + 1) * w],
+                    r,
+                    &mut scratch,
+                );
+                done += 1;
+            }
+            let o = &mut out[y * w..(y + 1) * w];
+            let slot = |j: usize| &ring[(j % k) * w..(j % k + 1) * w];
+            if lo == hi {
+                o.copy_from_slice(slot(lo));
+            } else {
+                combine::<T, O>(o, slot(lo), slot(lo + 1));
+                for j in lo + 2..=hi {
+                    fold_into::<T, O>(o, slot(j));
+                }
+            }
+        }
+        return Ok(out);
+    }
+    // van Herk / Gil-Werman along y, block by block over the padded rows p = 0..H+2r (padded
+    // row p is source row clamp(p − r)). Output row y = op(h[y], g[y + k − 1]) with g/h the
+    // prefix/suffix within blocks of k rows: block s's suffixes and block s+1's prefixes.
     let len = height + 2 * r;
-    let row = |p: usize| {
-        let y = p.saturating_sub(r).min(height - 1);
-        &tmp[y * width..(y + 1) * width]
+    let mut cur = vec![z; k * w]; // block s, becomes its suffixes h
+    let mut next = vec![z; k * w]; // block s+1, raw (it becomes `cur` next round)
+    let mut g = vec![z; k * w]; // block s+1's prefixes
+    let fill = |blk: &mut [T], s: usize, scratch: &mut [Vec<T>; 3]| {
+        for i in 0..k {
+            let p = s * k + i;
+            if p >= len {
+                break;
+            }
+            let y = p.saturating_sub(r).min(height - 1);
+            row_pass::<T, O>(src_row(y), &mut blk[i * w..(i + 1) * w], r, scratch);
+        }
     };
-    let mut gr = vec![src[0]; len * width];
-    let mut hr = vec![src[0]; len * width];
-    for p in 0..len {
-        let (done, cur) = gr.split_at_mut(p * width);
-        let cur = &mut cur[..width];
-        cur.copy_from_slice(row(p));
-        if p % k != 0 {
-            let prev = &done[(p - 1) * width..];
-            for (c, &q) in cur.iter_mut().zip(prev) {
-                *c = op(q, *c);
+    fill(&mut cur, 0, &mut scratch);
+    let mut s = 0;
+    while s * k < height {
+        let rows_s = (len - s * k).min(k);
+        for i in (0..rows_s - 1).rev() {
+            let (a, b) = cur.split_at_mut((i + 1) * w);
+            fold_into::<T, O>(&mut a[i * w..], &b[..w]);
+        }
+        let has_next = (s + 1) * k < len;
+        if has_next {
+            fill(&mut next, s + 1, &mut scratch);
+            let rows_n = (len - (s + 1) * k).min(k);
+            g[..rows_n * w].copy_from_slice(&next[..rows_n * w]);
+            for i in 1..rows_n {
+                let (a, b) = g.split_at_mut(i * w);
+                fold_into::<T, O>(&mut b[..w], &a[(i - 1) * w..]);
             }
         }
-    }
-    for p in (0..len).rev() {
-        let (cur, after) = hr.split_at_mut((p + 1) * width);
-        let cur = &mut cur[p * width..];
-        cur.copy_from_slice(row(p));
-        if !(p == len - 1 || (p + 1) % k == 0) {
-            for (c, &q) in cur.iter_mut().zip(&after[..width]) {
-                *c = op(q, *c);
+        for y in s * k..((s + 1) * k).min(height) {
+            let i = y - s * k;
+            let o = &mut out[y * w..(y + 1) * w];
+            if i == 0 {
+                o.copy_from_slice(&cur[..w]);
+            } else {
+                let j = i - 1; // y + k − 1 − (s+1)k
+                combine::<T, O>(o, &cur[i * w..(i + 1) * w], &g[j * w..(j + 1) * w]);
             }
         }
-    }
-    let mut out = tmp;
-    for (y, o) in out.chunks_exact_mut(width).enumerate() {
-        let a = &hr[y * width..(y + 1) * width];
-        let b = &gr[(y + k - 1) * width..(y + k) * width];
-        for ((o, &a), &b) in o.iter_mut().zip(a).zip(b) {
-            *o = op(a, b);
-        }
+        std::mem::swap(&mut cur, &mut next);
+        s += 1;
     }
     Ok(out)
 }
@@ -191,14 +288,14 @@ fn sliding<T: MinMax>(
 ///
 /// Errors: empty image, `src.len() != width·height`.
 pub fn min_filter<T: MinMax>(src: &[T], width: usize, height: usize, r: usize) -> Result<Vec<T>> {
-    sliding(src, width, height, r, T::min2)
+    sliding::<T, MinOp>(src, width, height, r)
 }
 
 /// Maximum over the `(2r+1)²` window around each pixel (window clipped to the image).
 ///
 /// Errors: empty image, `src.len() != width·height`.
 pub fn max_filter<T: MinMax>(src: &[T], width: usize, height: usize, r: usize) -> Result<Vec<T>> {
-    sliding(src, width, height, r, T::max2)
+    sliding::<T, MaxOp>(src, width, height, r)
 }
 
 /// [`min_filter`] on an `image` gray buffer.
@@ -229,60 +326,93 @@ pub fn max_filter_image<T: Primitive + MinMax>(
     })
 }
 
-/// Separable running sums over the clipped window, with a per-pixel map applied first.
-fn box_sums_mapped<T: Sample>(
+/// Horizontal clipped-window sums of `v` into `out`, by binary decomposition of the window:
+/// with `p[i]` = sum of `v_pad[i .. i + 2^j)` built by doubling, the window of `k = Σ 2^j`
+/// is a sum of shifted `p`'s. Every pass is element-wise (vectorises); `v_pad` is `v` with
+/// `r` zeros on each side, so clipping comes for free. `scratch` holds two buffers.
+fn row_window_sums(v: &[f64], r: usize, out: &mut [f64], scratch: &mut [Vec<f64>; 2]) {
+    let w = v.len();
+    let k = 2 * r + 1;
+    let [p, q] = scratch;
+    p.clear();
+    p.resize(r, 0.0);
+    p.extend_from_slice(v);
+    p.resize(w + 2 * r, 0.0);
+    out.fill(0.0);
+    // offset = how much of the window is already summed into `out`
+    let mut offset = 0usize;
+    let mut span = 1usize;
+    let mut n = p.len();
+    loop {
+        if k & span != 0 {
+            for (o, x) in out.iter_mut().zip(&p[offset..offset + w]) {
+                *o += x;
+            }
+            offset += span;
+        }
+        if 2 * span > k {
+            break;
+        }
+        q.clear();
+        q.extend(p[..n - span].iter().zip(&p[span..n]).map(|(a, b)| a + b));
+        n -= span;
+        std::mem::swap(p, q);
+        span *= 2;
+    }
+}
+
+/// Separable clipped-window sums, vertical first: running column sums over the rows of the
+/// window (updated by the entering and leaving row, element-wise), then the horizontal sums of
+/// that row of column sums. `emit(y, Σx, Σx²)` receives output row `y` (`Σx²` is empty unless
+/// `SQ`). Memory: a few rows.
+fn box_sums<T: Sample, const SQ: bool>(
     src: &[T],
     width: usize,
     height: usize,
     r: usize,
-    f: impl Fn(f64) -> f64,
-) -> Vec<f64> {
-    // Horizontal: prefix sums per row.
-    let mut hsum = vec![0.0f64; width * height];
-    let mut prefix = vec![0.0f64; width + 1];
-    for (row_in, row_out) in src.chunks_exact(width).zip(hsum.chunks_exact_mut(width)) {
-        for (i, v) in row_in.iter().enumerate() {
-            prefix[i + 1] = prefix[i] + f(v.to_f64());
+    mut emit: impl FnMut(usize, &[f64], &[f64]),
+) {
+    let w = width;
+    let row = |y: usize| &src[y * w..(y + 1) * w];
+    let mut col = vec![0.0f64; w];
+    let mut col2 = vec![0.0f64; if SQ { w } else { 0 }];
+    let add = |col: &mut [f64], col2: &mut [f64], y: usize, sign: f64| {
+        for (c, v) in col.iter_mut().zip(row(y)) {
+            *c += sign * v.to_f64();
         }
-        for (x, o) in row_out.iter_mut().enumerate() {
-            let lo = x.saturating_sub(r);
-            let hi = (x + r).min(width - 1);
-            *o = prefix[hi + 1] - prefix[lo];
-        }
-    }
-    // Vertical: a running column sum, rows added and removed as the window slides.
-    let mut out = vec![0.0f64; width * height];
-    let mut acc = vec![0.0f64; width];
-    for y in 0..=r.min(height - 1) {
-        for (a, v) in acc.iter_mut().zip(&hsum[y * width..(y + 1) * width]) {
-            *a += v;
-        }
-    }
-    for y in 0..height {
-        out[y * width..(y + 1) * width].copy_from_slice(&acc);
-        let add = y + r + 1;
-        if add < height {
-            for (a, v) in acc.iter_mut().zip(&hsum[add * width..(add + 1) * width]) {
-                *a += v;
+        if SQ {
+            for (c, v) in col2.iter_mut().zip(row(y)) {
+                let x = v.to_f64();
+                *c += sign * x * x;
             }
+        }
+    };
+    for y in 0..=r.min(height - 1) {
+        add(&mut col, &mut col2, y, 1.0);
+    }
+    let mut s1 = vec![0.0; w];
+    let mut s2 = vec![0.0; if SQ { w } else { 0 }];
+    let mut scratch = [Vec::new(), Vec::new()];
+    for y in 0..height {
+        row_window_sums(&col, r, &mut s1, &mut scratch);
+        if SQ {
+            row_window_sums(&col2, r, &mut s2, &mut scratch);
+        }
+        emit(y, &s1, &s2);
+        if y + r + 1 < height {
+            add(&mut col, &mut col2, y + r + 1, 1.0);
         }
         if y >= r {
-            let sub = y - r;
-            for (a, v) in acc.iter_mut().zip(&hsum[sub * width..(sub + 1) * width]) {
-                *a -= v;
-            }
+            add(&mut col, &mut col2, y - r, -1.0);
         }
     }
-    out
 }
 
-fn counts(width: usize, height: usize, r: usize) -> (Vec<f64>, Vec<f64>) {
-    let c = |n: usize| -> Vec<f64> {
-        (0..n)
-            .map(|i| ((i + r).min(n - 1) - i.saturating_sub(r) + 1) as f64)
-            .collect()
-    };
-    (c(width), c(height))
+/// 1 / (number of window pixels inside the image) along one axis.
+fn inv_counts(n: usize, r: usize) -> Vec<f64> {
+    (0..n)
+        .map(|i| 1.0 / ((i + r).min(n - 1) - i.saturating_sub(r) + 1) as f64)
+        .collect()
 }
 
 /// Sum over the clipped `(2r+1)²` window.
@@ -290,21 +420,27 @@ fn counts(width: usize, height: usize, r: usize) -> (Vec<f64>, Vec<f64>) {
 /// Errors: empty image, `src.len() != width·height`.
 pub fn box_sum<T: Sample>(src: &[T], width: usize, height: usize, r: usize) -> Result<Vec<f64>> {
     check_plane(src, width, height)?;
-    Ok(box_sums_mapped(src, width, height, r, |v| v))
+    let mut out = vec![0.0; width * height];
+    box_sums::<T, false>(src, width, height, r, |y, s, _| {
+        out[y * width..(y + 1) * width].copy_from_slice(s);
+    });
+    Ok(out)
 }
 
 /// Mean over the pixels of the `(2r+1)²` window that lie inside the image.
 ///
 /// Errors: empty image, `src.len() != width·height`.
 pub fn box_mean<T: Sample>(src: &[T], width: usize, height: usize, r: usize) -> Result<Vec<f64>> {
-    let mut s = box_sum(src, width, height, r)?;
-    let (cx, cy) = counts(width, height, r);
-    for (y, row) in s.chunks_exact_mut(width).enumerate() {
-        for (v, c) in row.iter_mut().zip(&cx) {
-            *v /= c * cy[y];
+    check_plane(src, width, height)?;
+    let (ix, iy) = (inv_counts(width, r), inv_counts(height, r));
+    let mut out = vec![0.0; width * height];
+    box_sums::<T, false>(src, width, height, r, |y, s, _| {
+        let cy = iy[y];
+        for ((o, v), cx) in out[y * width..(y + 1) * width].iter_mut().zip(s).zip(&ix) {
+            *o = v * cx * cy;
         }
-    }
-    Ok(s)
+    });
+    Ok(out)
 }
 
 /// Windowed mean and population variance.
@@ -327,18 +463,24 @@ pub fn box_mean_var<T: Sample>(
     r: usize,
 ) -> Result<BoxStats> {
     check_plane(src, width, height)?;
-    let mut mean = box_sums_mapped(src, width, height, r, |v| v);
-    let mut variance = box_sums_mapped(src, width, height, r, |v| v * v);
-    let (cx, cy) = counts(width, height, r);
-    for y in 0..height {
-        for x in 0..width {
-            let i = y * width + x;
-            let n = cx[x] * cy[y];
-            let m = mean[i] / n;
-            mean[i] = m;
-            variance[i] = (variance[i] / n - m * m).max(0.0);
+    let (ix, iy) = (inv_counts(width, r), inv_counts(height, r));
+    let mut mean = vec![0.0; width * height];
+    let mut variance = vec![0.0; width * height];
+    box_sums::<T, true>(src, width, height, r, |y, sum, sum2| {
+        let cy = iy[y];
+        let row = y * width..(y + 1) * width;
+        for (((m, var), (s1, s2)), cx) in mean[row.clone()]
+            .iter_mut()
+            .zip(&mut variance[row])
+            .zip(sum.iter().zip(sum2))
+            .zip(&ix)
+        {
+            let inv = cx * cy;
+            let mu = s1 * inv;
+            *m = mu;
+            *var = (s2 * inv - mu * mu).max(0.0);
         }
-    }
+    });
     Ok(BoxStats { mean, variance })
 }
 
@@ -371,7 +513,7 @@ mod tests {
     }
 
     fn plane() -> impl Strategy<Value = (usize, usize, Vec<u8>, usize)> {
-        (1usize..20, 1usize..20, 0usize..6).prop_flat_map(|(w, h, r)| {
+        (1usize..20, 1usize..20, 0usize..14).prop_flat_map(|(w, h, r)| {
             (
                 Just(w),
                 Just(h),
