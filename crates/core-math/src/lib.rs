@@ -11,6 +11,7 @@
 //! | [`metrics`] | MSE, PSNR, NMSE, SSIM (Wang et al. 2004) on `image` buffers | median-denoise, underwater-enhance |
 //! | [`window`] | O(1)-per-pixel sliding min/max (van Herk / Gil-Werman) and box statistics | median-denoise, underwater-enhance |
 //! | [`pid`] | discrete PID/PI, positional and incremental, `no_std` | tof-ais, ld-thermal |
+//! | [`rng`] | seeded SplitMix64 and Box-Muller normals for reproducible simulations | pose-calib, ld-thermal, tof-ais, median-denoise |
 //! | [`validate`] | the parameter-guard pattern every crate follows | every crate |
 //!
 //! ## The central design choice
@@ -39,6 +40,8 @@ pub mod validate;
 pub mod lstsq;
 #[cfg(feature = "std")]
 pub mod metrics;
+#[cfg(feature = "std")]
+pub mod rng;
 #[cfg(feature = "std")]
 pub mod rotation;
 #[cfg(feature = "std")]

@@ -51,40 +51,18 @@ pub fn euler_deg(e: [f64; 3]) -> Matrix3<f64> {
     matrix_from_euler_zyx(e[0].to_radians(), e[1].to_radians(), e[2].to_radians())
 }
 
-/// A small deterministic normal generator (SplitMix64 + Box-Muller), so the experiment is
-/// reproducible without a random-number dependency.
+/// Seeded normal samples and Gaussian point perturbations (core-math's generator).
 #[derive(Debug, Clone)]
-pub struct Normal {
-    state: u64,
-    spare: Option<f64>,
-}
+pub struct Normal(core_math::rng::Normal);
 
 impl Normal {
     /// Seeded generator.
     pub fn new(seed: u64) -> Self {
-        Self {
-            state: seed,
-            spare: None,
-        }
-    }
-    fn uniform(&mut self) -> f64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        ((z >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        Self(core_math::rng::Normal::new(seed))
     }
     /// A standard normal sample.
     pub fn sample(&mut self) -> f64 {
-        if let Some(s) = self.spare.take() {
-            return s;
-        }
-        let (u, v) = (self.uniform(), self.uniform());
-        let r = (-2.0 * u.ln()).sqrt();
-        let (s, c) = (std::f64::consts::TAU * v).sin_cos();
-        self.spare = Some(r * s);
-        r * c
+        self.0.sample()
     }
     /// A point perturbed with covariance `cov` (by its Cholesky factor).
     pub fn perturb(&mut self, p: &P3, cov: &Matrix3<f64>) -> P3 {
@@ -316,11 +294,15 @@ mod tests {
     }
 
     #[test]
-    fn normal_generator_moments() {
+    fn perturbation_has_the_requested_covariance() {
         let mut g = Normal::new(3);
-        let xs: Vec<f64> = (0..20000).map(|_| g.sample()).collect();
-        let m = core_math::stats::mean(&xs).unwrap();
-        let s = core_math::stats::std_dev(&xs, core_math::stats::Ddof::Sample).unwrap();
-        assert!(m.abs() < 0.03 && (s - 1.0).abs() < 0.03);
+        let cov = Matrix3::new(4.0, 1.0, 0.0, 1.0, 2.0, 0.5, 0.0, 0.5, 1.0);
+        let n = 40_000;
+        let mut acc = Matrix3::zeros();
+        for _ in 0..n {
+            let d = g.perturb(&P3::zeros(), &cov);
+            acc += d * d.transpose();
+        }
+        assert!((acc / n as f64 - cov).abs().max() < 0.08);
     }
 }

@@ -257,21 +257,14 @@ mod tests {
     use crate::solve::{SolveParams, solve};
     use core_math::rotation::{matrix_from_euler_zyx, rotation_vector};
 
-    /// Deterministic standard normal (xorshift + Box-Muller).
-    struct Gauss(u64);
+    struct Gauss(core_math::rng::Normal);
     impl Gauss {
-        fn uniform(&mut self) -> f64 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            ((self.0 >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-        }
-        fn next(&mut self) -> f64 {
-            let (u, v) = (self.uniform(), self.uniform());
-            (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
-        }
         fn vec(&mut self, s: f64) -> P3 {
-            P3::new(self.next() * s, self.next() * s, self.next() * s)
+            P3::new(
+                self.0.sample() * s,
+                self.0.sample() * s,
+                self.0.sample() * s,
+            )
         }
     }
 
@@ -291,7 +284,7 @@ mod tests {
             .map(|p| r * p + P3::new(300.0, -50.0, 40.0))
             .collect();
         let params = SolveParams::default().check().unwrap();
-        let mut g = Gauss(0x1234_5678_9abc_def1);
+        let mut g = Gauss(core_math::rng::Normal::new(0x1234_5678_9abc_def1));
         let trials = 4000;
         let mut emp = Matrix3::zeros();
         let mut pred = Matrix3::zeros();
