@@ -43,7 +43,8 @@ pub fn compare(expected: &Value, got: &Value, tol: f64, path: &str, out: &mut Ve
                 b.as_f64().unwrap_or(f64::NAN),
             );
             let scale = 1f64.max(a.abs()).max(b.abs());
-            if !((a - b).abs() <= tol * scale) {
+            let diff = (a - b).abs();
+            if diff.is_nan() || diff > tol * scale {
                 push(
                     format!("{a:e}"),
                     format!("{b:e} (|Δ| = {:.3e})", (a - b).abs()),

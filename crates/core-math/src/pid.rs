@@ -86,6 +86,11 @@ impl Real for f64 {
     }
 }
 
+/// `a > b`, false when either is NaN.
+fn gt<T: Real>(a: T, b: T) -> bool {
+    matches!(a.partial_cmp(&b), Some(core::cmp::Ordering::Greater))
+}
+
 fn clamp<T: Real>(x: T, lo: T, hi: T) -> T {
     if x < lo {
         lo
@@ -222,20 +227,20 @@ impl<T: Real> PidParams<T> {
         if !self.kp.is_finite_value() {
             return bad("kp", self.kp, "must be finite");
         }
-        if !(self.ti > T::ZERO) {
+        if !gt(self.ti, T::ZERO) {
             return bad(
                 "ti",
                 self.ti,
                 "must be > 0 (infinity disables the integral)",
             );
         }
-        if !(self.td >= T::ZERO && self.td.is_finite_value()) {
+        if !self.td.is_finite_value() || gt(T::ZERO, self.td) {
             return bad("td", self.td, "must be finite and >= 0");
         }
-        if !(self.h > T::ZERO && self.h.is_finite_value()) {
+        if !(gt(self.h, T::ZERO) && self.h.is_finite_value()) {
             return bad("h", self.h, "must be finite and > 0");
         }
-        if !(self.n > T::ZERO) {
+        if !gt(self.n, T::ZERO) {
             return bad("n", self.n, "must be > 0 (infinity disables the filter)");
         }
         if !self.b.is_finite_value() {
@@ -244,14 +249,14 @@ impl<T: Real> PidParams<T> {
         if !self.c.is_finite_value() {
             return bad("c", self.c, "must be finite");
         }
-        if !(self.u_min < self.u_max) {
+        if !gt(self.u_max, self.u_min) {
             return bad("u_min", self.u_min, "must be < u_max");
         }
-        if !(self.rate > T::ZERO) {
+        if !gt(self.rate, T::ZERO) {
             return bad("rate", self.rate, "must be > 0 (infinity disables it)");
         }
         if let AntiWindup::BackCalculation { tracking_time } = self.anti_windup
-            && !(tracking_time > T::ZERO && tracking_time.is_finite_value())
+            && !(gt(tracking_time, T::ZERO) && tracking_time.is_finite_value())
         {
             return bad("tracking_time", tracking_time, "must be finite and > 0");
         }

@@ -101,7 +101,7 @@ impl SolveParams {
     /// Validates the parameters.
     pub fn check(self) -> Result<ValidSolveParams, Error> {
         let t = self.collinearity_tolerance;
-        if !(t.is_finite() && t >= 0.0 && t < 1.0) {
+        if !(0.0..1.0).contains(&t) {
             return Err(Error::InvalidParameter {
                 name: "collinearity_tolerance",
                 value: t,
@@ -119,20 +119,14 @@ impl SolveParams {
     }
 }
 
-/// Validated [`SolveParams`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Validated [`SolveParams`] (`Default` is the validated default).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ValidSolveParams(SolveParams);
 
 impl ValidSolveParams {
     /// The parameters.
     pub fn params(&self) -> &SolveParams {
         &self.0
-    }
-}
-
-impl Default for ValidSolveParams {
-    fn default() -> Self {
-        Self(SolveParams::default())
     }
 }
 
@@ -185,7 +179,7 @@ fn check_spread(
 ) -> Result<(), Error> {
     let l = symmetric_eigenvalues(s);
     let spread = (s.trace() / w).max(0.0).sqrt();
-    if !(spread > 1e-12 * scale.max(1.0)) {
+    if spread.is_nan() || spread <= 1e-12 * scale.max(1.0) {
         return Err(Error::Coincident { what, spread });
     }
     let ratio = ((l[1] + l[2]).max(0.0) / l[0]).sqrt();
@@ -254,7 +248,7 @@ impl Moments {
             ca += after[i] * w;
             scale = scale.max(before[i].amax()).max(after[i].amax());
         }
-        if !(wsum > 0.0) {
+        if wsum.is_nan() || wsum <= 0.0 {
             return Err(Error::InvalidWeight {
                 index: 0,
                 value: wsum,

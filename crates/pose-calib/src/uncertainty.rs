@@ -272,7 +272,7 @@ mod tests {
         noise: &PointNoise,
         sigma_of: &dyn Fn(&P3) -> Matrix3<f64>,
     ) -> (Matrix3<f64>, Matrix3<f64>) {
-        let before = vec![
+        let before = [
             P3::new(2000.0, 100.0, 300.0),
             P3::new(2150.0, 100.0, 300.0),
             P3::new(2000.0, 220.0, 300.0),
