@@ -24,8 +24,11 @@ pub fn run(args: &[String]) -> Result<(), String> {
             .args(["doc", "--workspace", "--no-deps"])
             .env("RUSTDOCFLAGS", "-D warnings"),
     )?;
-    // The controller must build for a microcontroller: core-math without `std`.
-    run_cmd(cargo().args(["check", "-p", "core-math", "--no-default-features"]))?;
+    // The controllers must build for a microcontroller: core-math and ld-thermal's firmware
+    // without `std`.
+    for krate in ["core-math", "ld-thermal"] {
+        run_cmd(cargo().args(["check", "-p", krate, "--no-default-features"]))?;
+    }
     println!("==> regress");
     crate::regress::run(&[], false)?;
     println!(

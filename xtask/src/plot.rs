@@ -86,7 +86,11 @@ pub fn line_chart(
                 for (i, s) in series.iter().enumerate() {
                     let c = colors[i % colors.len()];
                     // earlier series drawn wider, so identical later ones stay visible on top
-                    let width = 2 + 2 * (series.len() - 1 - i) as u32;
+                    let width = if s.points.len() > 100 {
+                        1
+                    } else {
+                        2 + 2 * (series.len() - 1 - i) as u32
+                    };
                     chart
                         .draw_series(LineSeries::new(
                             s.points.iter().copied(),
@@ -97,9 +101,11 @@ pub fn line_chart(
                         .legend(move |(x, y)| {
                             PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
                         });
-                    chart
-                        .draw_series(s.points.iter().map(|&p| Circle::new(p, 3, c.filled())))
-                        .map_err(|e| e.to_string())?;
+                    if s.points.len() <= 100 {
+                        chart
+                            .draw_series(s.points.iter().map(|&p| Circle::new(p, 3, c.filled())))
+                            .map_err(|e| e.to_string())?;
+                    }
                 }
                 chart
                     .configure_series_labels()

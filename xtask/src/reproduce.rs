@@ -17,10 +17,16 @@ pub struct Experiment {
 }
 
 /// Every crate's experiment (core-math has no paper of its own).
-pub const EXPERIMENTS: &[Experiment] = &[Experiment {
-    crate_name: "pose-calib",
-    run: crate::experiments::pose_calib::run,
-}];
+pub const EXPERIMENTS: &[Experiment] = &[
+    Experiment {
+        crate_name: "pose-calib",
+        run: crate::experiments::pose_calib::run,
+    },
+    Experiment {
+        crate_name: "ld-thermal",
+        run: crate::experiments::ld_thermal::run,
+    },
+];
 
 /// Runs the selected experiments (all when `args` is empty).
 pub fn run(args: &[String]) -> Result<(), String> {

@@ -449,6 +449,17 @@ impl<T: Real> IncrementalPid<T> {
     pub fn output(&self) -> T {
         self.u
     }
+    /// Sets the output to `u` (limited) and takes `setpoint`/`measurement` as the previous
+    /// sample, so the next step starts from `u` without a proportional or derivative kick
+    /// (bumpless start or manual → automatic transfer). Returns the limited `u`.
+    pub fn track(&mut self, u: T, setpoint: T, measurement: T) -> T {
+        let p = self.prm.p;
+        self.u = clamp(u, p.u_min, p.u_max);
+        self.prev_prop = Some(p.kp * (p.b * setpoint - measurement));
+        self.prev_dsig = Some(p.c * setpoint - measurement);
+        self.deriv = T::ZERO;
+        self.u
+    }
     /// One step: `u_k = sat(u_{k−1} + ΔP + (K h/T_i) e + ΔD)`.
     pub fn update(&mut self, setpoint: T, measurement: T) -> T {
         let p = self.prm.p;
@@ -613,6 +624,20 @@ mod tests {
         // First automatic step with the same inputs: P + I = 3 plus this step's increment.
         let u = pid.update(1.0, 0.5);
         assert!((u - (3.0 + 0.1 / 5.0 * 0.5)).abs() < 1e-12, "{u}");
+    }
+
+    #[test]
+    fn incremental_bumpless_start() {
+        let prm = PidParams::new(2.0_f64)
+            .integral_time(10.0)
+            .setpoint_weights(0.0, 0.0)
+            .check()
+            .unwrap();
+        let mut pid = IncrementalPid::new(prm, 0.0);
+        pid.track(0.5, 30.0, 25.0);
+        // no proportional jump from the absolute measurement: only this step's integral
+        let u = pid.update(30.0, 25.0);
+        assert!((u - (0.5 + 2.0 * 1.0 / 10.0 * 5.0)).abs() < 1e-12, "{u}");
     }
 
     #[test]

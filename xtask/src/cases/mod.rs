@@ -5,6 +5,7 @@
 use serde_json::Value;
 
 mod core_math;
+mod ld_thermal;
 mod pose_calib;
 
 /// A registered case kind.
@@ -43,6 +44,11 @@ pub const KINDS: &[Kind] = &[
         crate_name: "pose-calib",
         kind: "table_one",
         run: pose_calib::table_one,
+    },
+    Kind {
+        crate_name: "ld-thermal",
+        kind: "closed_loop",
+        run: ld_thermal::closed_loop,
     },
 ];
 

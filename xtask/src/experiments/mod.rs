@@ -1,2 +1,3 @@
 //! Each paper crate's reproduction report (registered in [`crate::reproduce::EXPERIMENTS`]).
+pub mod ld_thermal;
 pub mod pose_calib;

@@ -1,0 +1,369 @@
+//! What runs on the microcontroller: `no_std`, allocation-free, `f32`.
+//!
+//! One control step reads the ADC code of the error signal (the AD8276 difference
+//! `U_s − U_DAC` around mid-scale), converts it to a temperature estimate with the bridge
+//! sensitivity at the setpoint, runs a controller, and returns the PWM compare value and the
+//! H-bridge direction. Everything the step needs (`mid_code`, `volts_per_code`,
+//! `volts_per_kelvin`) is computed once per setpoint (on the host, or at start-up with a
+//! floating-point library): the step itself uses only `+ − × ÷` and comparisons.
+use core_math::pid::{IncrementalPid, Pid, ValidPidParams};
+
+/// Which way the TEC current flows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Direction {
+    /// No drive.
+    Off,
+    /// Cooling the mount: O1, O2 high, K1, K2 closed, current left → right.
+    Cool,
+    /// Heating the mount: O3, O4 high, K3, K4 closed, current right → left.
+    Heat,
+}
+
+/// Switch states of the H-bridge: `[K1, K2, K3, K4]`. K1 (left high side) with K2 (right low
+/// side) conduct left → right; K3 (right high) with K4 (left low) conduct right → left.
+/// K1 + K4 (left leg) or K3 + K2 (right leg) closed together would short the supply.
+pub type Switches = [bool; 4];
+
+/// True when a leg is shorted (shoot-through).
+pub fn shoot_through(s: &Switches) -> bool {
+    (s[0] && s[3]) || (s[2] && s[1])
+}
+
+/// H-bridge direction logic with dead time: a change of direction first opens every switch
+/// for `dead_ticks` timer ticks, so no shoot-through state is reachable.
+#[derive(Debug, Clone, Copy)]
+pub struct HBridge {
+    dead_ticks: u16,
+    current: Direction,
+    dead_left: u16,
+}
+
+impl HBridge {
+    /// A bridge at rest with the given dead time in timer ticks.
+    pub const fn new(dead_ticks: u16) -> Self {
+        Self {
+            dead_ticks,
+            current: Direction::Off,
+            dead_left: 0,
+        }
+    }
+    /// The direction now conducting.
+    pub fn direction(&self) -> Direction {
+        self.current
+    }
+    /// Advances one timer tick toward `wanted`; `pwm_on` is the PWM output for this tick.
+    /// Returns the switch states.
+    pub fn tick(&mut self, wanted: Direction, pwm_on: bool) -> Switches {
+        if wanted != self.current && self.dead_left == 0 && self.current != Direction::Off {
+            // leave the old direction through the dead band
+            self.dead_left = self.dead_ticks.max(1);
+            self.current = Direction::Off;
+        }
+        if self.dead_left > 0 {
+            self.dead_left -= 1;
+            return [false; 4];
+        }
+        self.current = wanted;
+        match (self.current, pwm_on) {
+            (Direction::Cool, true) => [true, true, false, false],
+            (Direction::Heat, true) => [false, false, true, true],
+            _ => [false; 4],
+        }
+    }
+}
+
+/// A PWM timer in up mode (MSP430 Timer_A style): counts `0..period`, output high while
+/// `count < compare`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PwmTimer {
+    /// Counts per PWM period (CCR0 + 1).
+    pub period: u16,
+}
+
+impl PwmTimer {
+    /// The compare value for a duty in [0, 1], rounded to the nearest count.
+    pub fn compare_for(&self, duty: f32) -> u16 {
+        let d = duty.clamp(0.0, 1.0);
+        (d * f32::from(self.period) + 0.5) as u16
+    }
+    /// The duty a compare value produces.
+    pub fn duty_of(&self, compare: u16) -> f32 {
+        f32::from(compare.min(self.period)) / f32::from(self.period)
+    }
+    /// The output at timer count `count`.
+    pub fn output(&self, count: u16, compare: u16) -> bool {
+        count < compare
+    }
+}
+
+/// The constants a control step needs for one setpoint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Calibration {
+    /// The setpoint, °C.
+    pub setpoint_c: f32,
+    /// ADC code of zero error (the AD8276 reference, mid-scale).
+    pub mid_code: f32,
+    /// Volts per ADC code (after oversampling: per averaged code).
+    pub volts_per_code: f32,
+    /// dU_s/dT at the setpoint, V/K (negative for an NTC bridge like the paper's).
+    pub volts_per_kelvin: f32,
+}
+
+impl Calibration {
+    /// The temperature estimate from an (averaged) ADC code of the error signal:
+    /// `T = T_set + (code − mid)·V/code / (dU/dT)`.
+    pub fn temperature(&self, code: f32) -> f32 {
+        self.setpoint_c + (code - self.mid_code) * self.volts_per_code / self.volts_per_kelvin
+    }
+}
+
+/// A temperature controller: setpoint and measurement in °C → drive in [−1, 1]
+/// (positive heats the mount, negative cools it).
+#[derive(Debug, Clone)]
+pub enum Controller {
+    /// Positional PID (the paper's eq. 6 with core-math's anti-windup, filter and limits).
+    Pid(Pid<f32>),
+    /// Incremental (velocity) PID.
+    Incremental(IncrementalPid<f32>),
+    /// On-off with hysteresis: full heat below `setpoint − h`, full cooling above `setpoint + h`.
+    OnOff {
+        /// Half-width of the hysteresis band, K.
+        hysteresis: f32,
+        /// The last output.
+        last: f32,
+    },
+    /// Proportional only: `u = clamp(kp·e)`.
+    P {
+        /// Gain per kelvin.
+        kp: f32,
+    },
+}
+
+impl Controller {
+    /// A positional PID.
+    pub fn pid(params: ValidPidParams<f32>) -> Self {
+        Self::Pid(Pid::new(params))
+    }
+    /// An incremental PID starting at zero drive.
+    pub fn incremental(params: ValidPidParams<f32>) -> Self {
+        Self::Incremental(IncrementalPid::new(params, 0.0))
+    }
+    /// One step.
+    pub fn update(&mut self, setpoint: f32, measured: f32) -> f32 {
+        match self {
+            Self::Pid(p) => p.update(setpoint, measured),
+            Self::Incremental(p) => p.update(setpoint, measured),
+            Self::OnOff { hysteresis, last } => {
+                let e = setpoint - measured;
+                if e > *hysteresis {
+                    *last = 1.0;
+                } else if e < -*hysteresis {
+                    *last = -1.0;
+                }
+                *last
+            }
+            Self::P { kp } => {
+                let u = *kp * (setpoint - measured);
+                u.clamp(-1.0, 1.0)
+            }
+        }
+    }
+}
+
+/// PWM with dithering across the PWM periods of one control step: of the `periods_per_step`
+/// periods, `extra` use `compare + 1`, so the mean duty has a resolution of
+/// `1 / (period · periods_per_step)` (80 000 levels at 400 counts and 200 periods), which a
+/// timer interrupt reloading CCR1 each period implements in a few instructions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DitheredPwm {
+    /// The timer.
+    pub timer: PwmTimer,
+    /// PWM periods per control step (≥ 1; 1 = no dithering).
+    pub periods_per_step: u16,
+}
+
+impl DitheredPwm {
+    /// `(compare, extra)` for a duty in [0, 1].
+    pub fn quantize(&self, duty: f32) -> (u16, u16) {
+        let n = u32::from(self.periods_per_step.max(1));
+        let levels = u32::from(self.timer.period) * n;
+        let total = (duty.clamp(0.0, 1.0) * levels as f32 + 0.5) as u32;
+        let total = total.min(levels);
+        ((total / n) as u16, (total % n) as u16)
+    }
+    /// The mean duty of `(compare, extra)` over the step.
+    pub fn mean_duty(&self, compare: u16, extra: u16) -> f32 {
+        let n = f32::from(self.periods_per_step.max(1));
+        (f32::from(compare) * n + f32::from(extra)) / (f32::from(self.timer.period) * n)
+    }
+}
+
+/// The PWM command of one control step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Command {
+    /// Compare register value.
+    pub compare: u16,
+    /// PWM periods of this step that use `compare + 1`.
+    pub extra: u16,
+    /// Bridge direction.
+    pub direction: Direction,
+}
+
+/// The firmware's control loop: calibration, controller, PWM timer.
+#[derive(Debug, Clone)]
+pub struct Firmware {
+    /// Conversion constants of the current setpoint.
+    pub calibration: Calibration,
+    /// The controller.
+    pub controller: Controller,
+    /// The PWM output.
+    pub pwm: DitheredPwm,
+    /// Whether the first step has run (it starts the PID bumplessly from zero drive).
+    pub started: bool,
+}
+
+impl Firmware {
+    /// One control step from an averaged ADC code. Also returns the drive in [−1, 1].
+    pub fn step(&mut self, adc_code: f32) -> (Command, f32) {
+        let t = self.calibration.temperature(adc_code);
+        let sp = self.calibration.setpoint_c;
+        if !self.started {
+            // bumpless start: a PID with setpoint weight b < 1 would otherwise jump by
+            // K·(b − 1)·T on its first step
+            self.started = true;
+            match &mut self.controller {
+                Controller::Pid(p) => {
+                    p.track(0.0, sp, t);
+                }
+                Controller::Incremental(p) => {
+                    p.track(0.0, sp, t);
+                }
+                _ => {}
+            }
+        }
+        let u = self.controller.update(sp, t);
+        let u = u.clamp(-1.0, 1.0);
+        let (compare, extra) = self.pwm.quantize(if u < 0.0 { -u } else { u });
+        let direction = if compare == 0 && extra == 0 {
+            Direction::Off
+        } else if u > 0.0 {
+            Direction::Heat
+        } else {
+            Direction::Cool
+        };
+        (
+            Command {
+                compare,
+                extra,
+                direction,
+            },
+            u,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core_math::pid::PidParams;
+
+    #[test]
+    fn no_shoot_through_is_reachable() {
+        // every sequence of wanted directions and PWM levels, exhaustively to depth 8
+        let dirs = [Direction::Off, Direction::Cool, Direction::Heat];
+        for dead in [1u16, 2, 3] {
+            let mut stack = vec![(HBridge::new(dead), 0usize)];
+            while let Some((b, depth)) = stack.pop() {
+                if depth == 8 {
+                    continue;
+                }
+                for d in dirs {
+                    for on in [false, true] {
+                        let mut nb = b;
+                        let s = nb.tick(d, on);
+                        assert!(!shoot_through(&s), "{s:?}");
+                        // both pairs never closed together
+                        assert!(!(s[0] && s[2] || s[1] && s[3]));
+                        stack.push((nb, depth + 1));
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn reversal_passes_through_dead_time() {
+        let mut b = HBridge::new(2);
+        assert_eq!(b.tick(Direction::Cool, true), [true, true, false, false]);
+        assert_eq!(b.tick(Direction::Heat, true), [false; 4]);
+        assert_eq!(b.tick(Direction::Heat, true), [false; 4]);
+        assert_eq!(b.tick(Direction::Heat, true), [false, false, true, true]);
+        assert_eq!(b.tick(Direction::Heat, false), [false; 4], "PWM off phase");
+    }
+
+    #[test]
+    fn pwm_quantisation() {
+        let t = PwmTimer { period: 400 };
+        assert_eq!(t.compare_for(0.5), 200);
+        assert_eq!(t.compare_for(0.00124), 0);
+        assert_eq!(t.compare_for(0.00126), 1);
+        assert_eq!(t.compare_for(2.0), 400);
+        assert_eq!(t.compare_for(-1.0), 0);
+        assert!(t.output(199, 200) && !t.output(200, 200));
+        assert!((t.duty_of(100) - 0.25).abs() < 1e-7);
+        let d = DitheredPwm {
+            timer: t,
+            periods_per_step: 200,
+        };
+        let (c, e) = d.quantize(0.123456);
+        assert!((d.mean_duty(c, e) - 0.123456).abs() <= 0.5 / 80_000.0 + 1e-7);
+        assert_eq!(d.quantize(1.0), (400, 0));
+        assert!(e < 200);
+    }
+
+    #[test]
+    fn firmware_step_signs() {
+        let cal = Calibration {
+            setpoint_c: 25.0,
+            mid_code: 2048.0,
+            volts_per_code: 3.3 / 4096.0,
+            volts_per_kelvin: -0.146,
+        };
+        // code above mid: U_s > U_set: colder than the setpoint for an NTC bridge
+        assert!(cal.temperature(2100.0) < 25.0);
+        let prm = PidParams::new(2.0f32)
+            .output_limits(-1.0, 1.0)
+            .check()
+            .unwrap();
+        let mut fw = Firmware {
+            calibration: cal,
+            controller: Controller::pid(prm),
+            pwm: DitheredPwm {
+                timer: PwmTimer { period: 400 },
+                periods_per_step: 1,
+            },
+            started: true,
+        };
+        let (cmd, u) = fw.step(2100.0);
+        assert!(u > 0.0);
+        assert_eq!(cmd.direction, Direction::Heat);
+        let (cmd, _) = fw.step(2000.0);
+        assert_eq!(cmd.direction, Direction::Cool);
+        let (cmd, _) = fw.step(2048.0);
+        assert_eq!((cmd.direction, cmd.compare), (Direction::Off, 0));
+    }
+
+    #[test]
+    fn on_off_hysteresis_and_p() {
+        let mut c = Controller::OnOff {
+            hysteresis: 0.1,
+            last: 0.0,
+        };
+        assert_eq!(c.update(25.0, 24.0), 1.0);
+        assert_eq!(c.update(25.0, 25.05), 1.0, "inside the band: keep");
+        assert_eq!(c.update(25.0, 25.2), -1.0);
+        let mut p = Controller::P { kp: 0.5 };
+        assert_eq!(p.update(25.0, 24.0), 0.5);
+        assert_eq!(p.update(25.0, 20.0), 1.0);
+    }
+}

@@ -1,0 +1,30 @@
+//! # ld-thermal
+//!
+//! Laser-diode temperature control with a TEC, after the paper's MSP430 design: an NTC
+//! thermistor in a Wheatstone bridge, an AD620 in-amp, an AD5541 DAC setpoint and an AD8276
+//! difference amplifier, a 12-bit ADC, a discrete PID, and a PWM H-bridge on a Peltier module.
+//!
+//! ## The central design choice
+//!
+//! The control step ([`firmware`]) is `no_std`, allocation-free and `f32`, ready for the MCU;
+//! everything else (component physics, the plant, the closed-loop simulation, tuning) wraps it
+//! on the host, so the code that is tuned and tested is the code that ships.
+#![cfg_attr(not(feature = "std"), no_std)]
+#![deny(missing_docs)]
+
+#[cfg(feature = "std")]
+pub mod components;
+#[cfg(feature = "std")]
+mod error;
+#[cfg(feature = "std")]
+pub mod experiments;
+pub mod firmware;
+#[cfg(feature = "std")]
+pub mod plant;
+#[cfg(feature = "std")]
+pub mod sim;
+#[cfg(feature = "std")]
+pub mod tune;
+
+#[cfg(feature = "std")]
+pub use error::Error;
