@@ -1,6 +1,6 @@
 //! The analogue and thermal components, each with its equation and units (SI unless named:
 //! temperatures in °C at the API, kelvin inside the physics).
-use core_math::rng::Normal;
+use core_math::rng::FastNormal;
 
 /// 0 °C in kelvin.
 pub const KELVIN: f64 = 273.15;
@@ -164,11 +164,11 @@ impl Adc {
         self.v_ref / f64::from(1u32 << self.bits)
     }
     /// The averaged code for input `u_err` (V), with noise and clipping.
-    pub fn read(&self, u_err: f64, rng: &mut Normal) -> f64 {
+    pub fn read(&self, u_err: f64, rng: &mut FastNormal) -> f64 {
         let ideal = (u_err + self.v_mid) / self.lsb();
         let mut acc = 0.0;
         for _ in 0..self.oversample {
-            let c = (ideal + self.noise_lsb * rng.sample()).round();
+            let c = (ideal + self.noise_lsb * f64::from(rng.sample())).round();
             acc += c.clamp(0.0, self.full_scale());
         }
         acc / f64::from(self.oversample)
@@ -312,7 +312,7 @@ mod tests {
             oversample: 1,
             ..Adc::default()
         };
-        let mut g = Normal::new(1);
+        let mut g = FastNormal::new(1);
         assert_eq!(adc.read(0.0, &mut g), 2048.0);
         assert_eq!(adc.read(10.0, &mut g), 4095.0, "clipped");
         assert_eq!(adc.read(-10.0, &mut g), 0.0);

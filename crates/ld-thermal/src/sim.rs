@@ -2,7 +2,7 @@
 //! RK4 substeps in between, the sensor chain (thermistor → bridge → in-amp → difference with
 //! the DAC setpoint → ADC with noise and oversampling) between them.
 use core_math::pid::{AntiWindup, PidParams};
-use core_math::rng::Normal;
+use core_math::rng::FastNormal;
 
 use crate::Error;
 use crate::components::{Adc, Bridge, Dac, Thermistor};
@@ -316,7 +316,7 @@ pub struct SimResult {
 pub fn simulate(cfg: &SimConfig) -> Result<SimResult, Error> {
     cfg.check()?;
     let (mut fw, u_dac) = cfg.firmware()?;
-    let mut rng = Normal::new(cfg.seed);
+    let mut rng = FastNormal::new(cfg.seed);
     let mut s = PlantState::uniform(cfg.initial_c);
     let h = cfg.control_period_s;
     let dt = h / cfg.substeps as f64;
