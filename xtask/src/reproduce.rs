@@ -26,6 +26,10 @@ pub const EXPERIMENTS: &[Experiment] = &[
         crate_name: "ld-thermal",
         run: crate::experiments::ld_thermal::run,
     },
+    Experiment {
+        crate_name: "tof-ais",
+        run: crate::experiments::tof_ais::run,
+    },
 ];
 
 /// Runs the selected experiments (all when `args` is empty).

@@ -129,21 +129,25 @@ pub fn normal_quantile(p: f64) -> f64 {
 }
 
 /// Fast approximate standard normals for noise-heavy simulations: each sample is one of
-/// 2¹⁶ equiprobable normal quantiles (the midpoints `Φ⁻¹((i + ½)/2¹⁶)`), picked by 16 bits
-/// of SplitMix64 output, four samples per 64-bit draw. The distribution is the normal
-/// discretised into 65 536 equal-probability cells (tails to ±4.3σ); mean 0, variance within
-/// 1e-4 of 1. About ten times cheaper than Box-Muller.
+/// 2¹² equiprobable normal quantiles (the midpoints `Φ⁻¹((i + ½)/2¹²)`), picked by 12 of 16
+/// bits of SplitMix64 output, four samples per 64-bit draw. The distribution is the normal
+/// discretised into 4096 equal-probability cells (tails to ±3.7σ; variance 0.998); the 16 KB
+/// table stays in the L1 cache, so a sample costs about a nanosecond, ten times less than
+/// Box-Muller.
 #[derive(Debug, Clone)]
 pub struct FastNormal {
     u: SplitMix64,
     buf: u64,
     left: u32,
+    table: &'static [f32],
 }
+
+const TABLE_BITS: u32 = 12;
 
 fn quantile_table() -> &'static [f32] {
     static TABLE: std::sync::OnceLock<Vec<f32>> = std::sync::OnceLock::new();
     TABLE.get_or_init(|| {
-        let n = 1usize << 16;
+        let n = 1usize << TABLE_BITS;
         (0..n)
             .map(|i| normal_quantile((i as f64 + 0.5) / n as f64) as f32)
             .collect()
@@ -157,6 +161,7 @@ impl FastNormal {
             u: SplitMix64::new(seed),
             buf: 0,
             left: 0,
+            table: quantile_table(),
         }
     }
     /// An approximately standard normal sample.
@@ -166,10 +171,22 @@ impl FastNormal {
             self.buf = self.u.next_u64();
             self.left = 4;
         }
-        let i = (self.buf & 0xFFFF) as usize;
+        let i = (self.buf & 0xFFF) as usize;
         self.buf >>= 16;
         self.left -= 1;
-        quantile_table()[i]
+        self.table[i]
+    }
+    /// Four samples from one 64-bit draw (the fast path for per-pixel noise).
+    #[inline]
+    pub fn sample4(&mut self) -> [f32; 4] {
+        let r = self.u.next_u64();
+        let t = self.table;
+        [
+            t[(r & 0xFFF) as usize],
+            t[((r >> 16) & 0xFFF) as usize],
+            t[((r >> 32) & 0xFFF) as usize],
+            t[((r >> 48) & 0xFFF) as usize],
+        ]
     }
 }
 
@@ -208,6 +225,16 @@ mod tests {
         assert!((w.variance(Ddof::Sample).unwrap() - 1.0).abs() < 0.01);
         let tail = xs.iter().filter(|z| z.abs() > 2.0).count() as f64 / xs.len() as f64;
         assert!((tail - 0.0455).abs() < 0.002, "{tail}");
+        let mut g = FastNormal::new(6);
+        let ys: Vec<f64> = (0..100_000)
+            .flat_map(|_| g.sample4())
+            .map(f64::from)
+            .collect();
+        let w: Welford = ys.iter().copied().collect();
+        assert!(
+            w.mean().unwrap().abs() < 0.01
+                && (w.variance(Ddof::Sample).unwrap() - 1.0).abs() < 0.01
+        );
     }
 
     #[test]

@@ -7,6 +7,7 @@ use serde_json::Value;
 mod core_math;
 mod ld_thermal;
 mod pose_calib;
+mod tof_ais;
 
 /// A registered case kind.
 pub struct Kind {
@@ -49,6 +50,11 @@ pub const KINDS: &[Kind] = &[
         crate_name: "ld-thermal",
         kind: "closed_loop",
         run: ld_thermal::closed_loop,
+    },
+    Kind {
+        crate_name: "tof-ais",
+        kind: "closed_loop",
+        run: tof_ais::closed_loop,
     },
 ];
 

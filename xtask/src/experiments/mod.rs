@@ -1,3 +1,4 @@
 //! Each paper crate's reproduction report (registered in [`crate::reproduce::EXPERIMENTS`]).
 pub mod ld_thermal;
 pub mod pose_calib;
+pub mod tof_ais;

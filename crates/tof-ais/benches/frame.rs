@@ -1,0 +1,47 @@
+//! One 320 × 240 frame: simulate + meter + control, and meter + control alone
+//! (`cargo xtask bench tof-ais`).
+use std::hint::black_box;
+
+use core_math::rng::FastNormal;
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use tof_ais::ais::{Ais, AisParams};
+use tof_ais::driver::{IlluminationDriver, SimulatedDriver};
+use tof_ais::experiments::mirror_scene;
+use tof_ais::meter::Meter;
+use tof_ais::scene::Camera;
+use tof_ais::sensor::{RenderCache, Sensor, render_cached};
+use tof_ais::sim::Prepared;
+
+fn frames(c: &mut Criterion) {
+    let p = Prepared::new(mirror_scene(), Camera::default()).unwrap();
+    let s = Sensor::default();
+    let cache = RenderCache::new(&s, &p.geometry, 320);
+    let mut g = c.benchmark_group("frame");
+    g.throughput(Throughput::Elements(1));
+    let mut rng = FastNormal::new(1);
+    let mut drv = SimulatedDriver::power_on_default();
+    let mut ais = Ais::new(
+        AisParams::default(),
+        Meter::SaturationAware,
+        drv.range(),
+        2000.0,
+    )
+    .unwrap();
+    g.bench_function("simulate_meter_control_320x240", |b| {
+        b.iter(|| {
+            let f = render_cached(&s, &cache, drv.power().unwrap(), 60.0, &mut rng);
+            black_box(ais.step(&f, &mut drv).unwrap())
+        })
+    });
+    let f = render_cached(&s, &cache, 0.7, 60.0, &mut rng);
+    for m in [Meter::SaturationAware, Meter::NearDwam, Meter::Average] {
+        let mut ais = Ais::new(AisParams::default(), m, drv.range(), 2000.0).unwrap();
+        g.bench_function(format!("meter_control_{m:?}"), |b| {
+            b.iter(|| black_box(ais.step(black_box(&f), &mut drv).unwrap()))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, frames);
+criterion_main!(benches);

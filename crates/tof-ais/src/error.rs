@@ -1,0 +1,27 @@
+/// Errors of `tof-ais`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A material name that is not known.
+    #[error("unknown material `{0}` (gypsum, plastic, metal, rough_brick, smooth_brick, mirror)")]
+    UnknownMaterial(String),
+    /// A scene that cannot be rendered.
+    #[error("invalid scene: {0}")]
+    InvalidScene(String),
+    /// A parameter is out of range.
+    #[error("parameter `{name}` = {value} is invalid: {reason}")]
+    InvalidParameter {
+        /// Name.
+        name: &'static str,
+        /// Value.
+        value: f64,
+        /// Why.
+        reason: &'static str,
+    },
+    /// An input image that cannot be used.
+    #[error("{0}")]
+    Image(String),
+    /// An error from core-math.
+    #[error(transparent)]
+    Math(#[from] core_math::Error),
+}

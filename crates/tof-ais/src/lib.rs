@@ -1,0 +1,34 @@
+//! # tof-ais
+//!
+//! Automatic illumination for continuous-wave time-of-flight cameras (TI OPT8241 class): a
+//! light meter turns each depth frame into one reading, and a PI loop sets the laser power
+//! over I2C so the scene that matters gets enough returned light, without saturating it.
+//!
+//! ## The central design choice
+//!
+//! The camera is simulated from physics, not from curves: ray-cast geometry, returned
+//! amplitude `∝ P·ρ·cos θ/d²`, four noisy correlation samples per pixel, saturation and
+//! 12-bit phase. The depth precision law (Lange & Seitz) is then an emergent, tested property,
+//! so every meter and loop is judged on the same depth noise a real sensor would produce.
+//!
+//! ```
+//! use tof_ais::scene::{Camera, Scene};
+//! use tof_ais::sim::{Prepared, RunConfig, run, summary};
+//! let cam = Camera { width: 80, height: 60, ..Camera::default() };
+//! let scene = Prepared::new(Scene::flat("gypsum", 2.0), cam).unwrap();
+//! let frames = run(&[scene], &[0], &RunConfig::default()).unwrap();
+//! let std = summary(&frames).depth_std_m.unwrap();
+//! assert!(std > 0.005 && std < 0.03, "{std}"); // ≈ 16 mm: Lange-Seitz at 2 m
+//! ```
+#![deny(missing_docs)]
+
+pub mod ais;
+pub mod driver;
+mod error;
+pub mod experiments;
+pub mod meter;
+pub mod scene;
+pub mod sensor;
+pub mod sim;
+
+pub use error::Error;

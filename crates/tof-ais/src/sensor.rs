@@ -1,0 +1,392 @@
+//! The continuous-wave ToF sensor: four-phase correlation samples with shot and read noise,
+//! saturation, 12-bit phase, low-amplitude invalidation, and the depth they give.
+//!
+//! Per pixel, with power fraction `p` and the pixel's effective reflectance ρ and distance d:
+//!
+//! ```text
+//! A = κ·p·ρ/d²                           (returned amplitude, LSB; κ folds in the fixed
+//!                                          integration time, optics and LD power)
+//! B = B_amb + B_dark + A                  (offset: ambient, dark level, signal DC)
+//! C_k = B + A·cos(φ + kπ/2) + n_k,  k = 0..3,  φ = 4π f d / c
+//! n_k ~ N(0, B/g + σ_r²)                  (shot noise at the offset, g e⁻/LSB; read noise σ_r)
+//! φ̂ = atan2(C3 − C1, C0 − C2),  Â = ½√((C0 − C2)² + (C1 − C3)²),  d̂ = c φ̂ / (4π f)
+//! ```
+//!
+//! A pixel is saturated if any `C_k` exceeds the 12-bit full scale (4095), invalid if `Â` is
+//! below `min_amplitude`. The phase is quantised to 12 bits; ranges beyond `c/(2f)` wrap. The
+//! depth noise that emerges is Lange & Seitz's `σ_d = c/(4πf)·√(B/g + σ_r²)/(√2·A)` (in LSB),
+//! checked by `sensor::tests::precision_model_emerges`.
+use core_math::rng::FastNormal;
+
+use crate::scene::PixelGeometry;
+
+/// Speed of light, m/s.
+pub const C: f64 = 299_792_458.0;
+
+/// Sensor parameters (defaults in [`Sensor::default`]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Sensor {
+    /// Modulation frequency, Hz.
+    pub f_mod: f64,
+    /// κ: amplitude (LSB) of a unit-reflectance target at 1 m at full power.
+    pub kappa: f64,
+    /// Dark offset per sample, LSB.
+    pub dark_lsb: f64,
+    /// Conversion gain, electrons per LSB.
+    pub gain_e_per_lsb: f64,
+    /// Read noise, LSB RMS.
+    pub read_noise_lsb: f64,
+    /// Full scale of a correlation sample, LSB.
+    pub full_scale: f64,
+    /// Amplitudes below this are invalid, LSB.
+    pub min_amplitude: f64,
+    /// Phase resolution, bits.
+    pub phase_bits: u32,
+}
+
+impl Default for Sensor {
+    /// 30 MHz (5 m unambiguous range: a plane 3 m away still does not alias in the corners of
+    /// the 74° × 59° view, where the radial distance is 1.38× the depth), κ = 1800
+    /// LSB·m², dark 40 LSB, 4 e⁻/LSB, 2 LSB read
+    /// noise, 12-bit samples and phase, invalid below 20 LSB (the noise floor Â of a dark pixel is
+    /// Rayleigh with scale ≈ 4 LSB: 20 LSB leaves ~1e-6 false valids). κ puts white gypsum at 1 m and full
+    /// power at ≈ 1500 LSB, near the saturation of a 12-bit sample, as on the OPT8241 CDK at its
+    /// default integration time.
+    fn default() -> Self {
+        Self {
+            f_mod: 30e6,
+            kappa: 1800.0,
+            dark_lsb: 40.0,
+            gain_e_per_lsb: 4.0,
+            read_noise_lsb: 2.0,
+            full_scale: 4095.0,
+            min_amplitude: 20.0,
+            phase_bits: 12,
+        }
+    }
+}
+
+impl Sensor {
+    /// Unambiguous range `c/(2f)`, m.
+    pub fn unambiguous_range(&self) -> f64 {
+        C / (2.0 * self.f_mod)
+    }
+    /// Metres per radian of phase, `c/(4πf)`.
+    pub fn metres_per_radian(&self) -> f64 {
+        C / (4.0 * std::f64::consts::PI * self.f_mod)
+    }
+    /// The Lange-Seitz depth precision for amplitude `a` and offset `b` (LSB), m.
+    pub fn predicted_sigma(&self, a: f64, b: f64) -> f64 {
+        self.metres_per_radian() * (b / self.gain_e_per_lsb + self.read_noise_lsb.powi(2)).sqrt()
+            / (std::f64::consts::SQRT_2 * a)
+    }
+}
+
+/// One depth frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    /// Columns.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+    /// Depth along the optical axis, m (NaN where invalid or saturated).
+    pub depth: Vec<f32>,
+    /// Amplitude Â, LSB.
+    pub amplitude: Vec<f32>,
+    /// Pixel status.
+    pub status: Vec<PixelStatus>,
+}
+
+/// Per-pixel status.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PixelStatus {
+    /// Good depth.
+    Valid,
+    /// A correlation sample clipped.
+    Saturated,
+    /// Amplitude too low (or nothing hit).
+    Invalid,
+}
+
+/// `atan2(y, x)` in [−π, π] by octant reduction and Abramowitz & Stegun 4.4.49 (a degree-17
+/// odd polynomial for `atan` on [0, 1], |ε| ≤ 2e-8): in `f32` within 2e-6 rad of the library,
+/// far below the 12-bit phase step (1.5e-3 rad), and faster in the per-pixel loop.
+#[inline]
+pub fn fast_atan2(y: f32, x: f32) -> f32 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let (num, den, swap) = if ay > ax {
+        (ax, ay, true)
+    } else {
+        (ay, ax, false)
+    };
+    if den == 0.0 {
+        return 0.0;
+    }
+    let t = num / den;
+    let t2 = t * t;
+    let p = 0.002_866_225_7f32;
+    let p = p * t2 - 0.016_165_737;
+    let p = p * t2 + 0.042_909_614;
+    let p = p * t2 - 0.075_289_64;
+    let p = p * t2 + 0.106_562_64;
+    let p = p * t2 - 0.142_089;
+    let p = p * t2 + 0.199_935_51;
+    let p = p * t2 - 0.333_331_45;
+    let mut r = t + t * t2 * p;
+    if swap {
+        r = std::f32::consts::FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = std::f32::consts::PI - r;
+    }
+    if y < 0.0 { -r } else { r }
+}
+
+/// Per-pixel constants of a scene for a sensor: everything `render` needs that does not depend
+/// on the power or the noise (computed once per scene).
+#[derive(Debug, Clone)]
+pub struct RenderCache {
+    /// Columns.
+    pub width: usize,
+    /// `κ·ρ/d²` (amplitude at full power), LSB.
+    pub gain: Vec<f32>,
+    /// `(cos φ, sin φ)` of the true phase.
+    pub trig: Vec<(f32, f32)>,
+    /// `z/d` of the pixel's ray.
+    pub z_over_d: Vec<f32>,
+    /// Whether the ray hits anything.
+    pub hit: Vec<bool>,
+}
+
+impl RenderCache {
+    /// Precomputes a scene's pixel constants for `sensor`.
+    pub fn new(sensor: &Sensor, geom: &[PixelGeometry], width: usize) -> Self {
+        let k_phase = 4.0 * std::f64::consts::PI * sensor.f_mod / C;
+        let mut c = Self {
+            width,
+            gain: Vec::with_capacity(geom.len()),
+            trig: Vec::with_capacity(geom.len()),
+            z_over_d: Vec::with_capacity(geom.len()),
+            hit: Vec::with_capacity(geom.len()),
+        };
+        for g in geom {
+            let hit = g.distance.is_finite();
+            let d = f64::from(g.distance);
+            c.hit.push(hit);
+            c.gain.push(if hit {
+                (sensor.kappa * f64::from(g.reflectance) / (d * d)) as f32
+            } else {
+                0.0
+            });
+            let (s, co) = if hit {
+                (k_phase * d).sin_cos()
+            } else {
+                (0.0, 1.0)
+            };
+            c.trig.push((co as f32, s as f32));
+            c.z_over_d.push(if hit { g.z / g.distance } else { 1.0 });
+        }
+        c
+    }
+}
+
+/// Renders one frame at power fraction `power` with ambient `ambient_lsb`.
+pub fn render(
+    sensor: &Sensor,
+    geom: &[PixelGeometry],
+    width: usize,
+    power: f64,
+    ambient_lsb: f64,
+    rng: &mut FastNormal,
+) -> Frame {
+    render_cached(
+        sensor,
+        &RenderCache::new(sensor, geom, width),
+        power,
+        ambient_lsb,
+        rng,
+    )
+}
+
+/// [`render`] from precomputed pixel constants (the fast path for many frames of one scene).
+pub fn render_cached(
+    sensor: &Sensor,
+    cache: &RenderCache,
+    power: f64,
+    ambient_lsb: f64,
+    rng: &mut FastNormal,
+) -> Frame {
+    let n = cache.gain.len();
+    let mut depth = vec![f32::NAN; n];
+    let mut amplitude = vec![0.0f32; n];
+    let mut status = vec![PixelStatus::Invalid; n];
+    let p = power as f32;
+    let m_per_rad = sensor.metres_per_radian() as f32;
+    let inv_g = 1.0 / sensor.gain_e_per_lsb as f32;
+    let rn2 = (sensor.read_noise_lsb * sensor.read_noise_lsb) as f32;
+    let fs = sensor.full_scale as f32;
+    let b0 = (ambient_lsb + sensor.dark_lsb) as f32;
+    let levels = (1u32 << sensor.phase_bits) as f32;
+    let tau = std::f32::consts::TAU;
+    let min_a = sensor.min_amplitude as f32;
+    let to_levels = levels / tau;
+    let from_levels = tau / levels * m_per_rad;
+    let pixels = cache
+        .gain
+        .iter()
+        .zip(&cache.trig)
+        .zip(cache.z_over_d.iter().zip(&cache.hit));
+    let outs = depth
+        .iter_mut()
+        .zip(amplitude.iter_mut())
+        .zip(status.iter_mut());
+    for (((gain, &(c, s)), (zd, hit)), ((d_out, a_out), s_out)) in pixels.zip(outs) {
+        let a = p * gain;
+        let b = b0 + a;
+        // shot noise at the offset B (the mean of the four samples) plus read noise
+        let sigma = (b * inv_g + rn2).sqrt();
+        let z = rng.sample4();
+        // C_k = B + A cos(φ + kπ/2): cos, −sin, −cos, sin
+        let v = [
+            b + a * c + sigma * z[0],
+            b - a * s + sigma * z[1],
+            b - a * c + sigma * z[2],
+            b + a * s + sigma * z[3],
+        ];
+        let sat = v[0] > fs || v[1] > fs || v[2] > fs || v[3] > fs;
+        // round half up; v ≥ 0 after the clamp (a plain cast avoids a libm call)
+        let q = v.map(|x| (x.clamp(0.0, fs) + 0.5) as u32 as f32);
+        let (re, im) = (q[0] - q[2], q[3] - q[1]);
+        let amp = 0.5 * (re * re + im * im).sqrt();
+        *a_out = amp;
+        if sat {
+            *s_out = PixelStatus::Saturated;
+        } else if amp >= min_a && *hit {
+            let mut ph = fast_atan2(im, re);
+            if ph < 0.0 {
+                ph += tau;
+            }
+            *s_out = PixelStatus::Valid;
+            // 12-bit phase → radial distance → depth along the optical axis
+            *d_out = ((ph * to_levels + 0.5) as u32 as f32) * from_levels * zd;
+        }
+    }
+    Frame {
+        width: cache.width,
+        height: n / cache.width.max(1),
+        depth,
+        amplitude,
+        status,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{Camera, Scene, cast};
+
+    fn centre_stats(power: f64, material: &str, dist: f64, ambient: f64) -> (f64, f64, f64, f64) {
+        let cam = Camera {
+            width: 64,
+            height: 48,
+            ..Camera::default()
+        };
+        let g = cast(&Scene::flat(material, dist), &cam).unwrap();
+        let s = Sensor::default();
+        let mut rng = FastNormal::new(3);
+        // temporal statistics of the central pixel over many frames
+        let idx = 24 * 64 + 32;
+        let mut w = core_math::stats::Welford::new();
+        let mut amp = core_math::stats::Welford::new();
+        for _ in 0..4000 {
+            let f = render(&s, &g[idx..idx + 1], 1, power, ambient, &mut rng);
+            w.push(f64::from(f.depth[0]));
+            amp.push(f64::from(f.amplitude[0]));
+        }
+        let a = amp.mean().unwrap();
+        let b = ambient + s.dark_lsb + a;
+        (
+            w.mean().unwrap(),
+            w.sample_std().unwrap(),
+            a,
+            s.predicted_sigma(a, b),
+        )
+    }
+
+    #[test]
+    fn precision_model_emerges() {
+        // σ_d from the four noisy samples matches c/(4πf)·√(B/g + σ_r²)/(√2 A) within 10 %
+        for (p, mat, d) in [
+            (1.0, "gypsum", 1.0),
+            (0.5, "gypsum", 2.0),
+            (0.6, "rough_brick", 2.5),
+            (1.0, "rough_brick", 1.5),
+        ] {
+            let (mean, sd, _a, pred) = centre_stats(p, mat, d, 60.0);
+            assert!(
+                (mean - d).abs() < 3.0 * sd / 60.0 + 1e-3,
+                "{mat} {d}: mean {mean}"
+            );
+            assert!(
+                (sd - pred).abs() < 0.10 * pred,
+                "{mat} {d} m at {p}: σ {sd} vs {pred}"
+            );
+        }
+    }
+
+    #[test]
+    fn sigma_falls_as_one_over_amplitude() {
+        // ambient-dominated offset: σ ∝ 1/A, slope −1 on log-log
+        let (_, s1, a1, _) = centre_stats(0.3, "gypsum", 2.0, 2000.0);
+        let (_, s2, a2, _) = centre_stats(0.9, "gypsum", 2.0, 2000.0);
+        let slope = (s2 / s1).ln() / (a2 / a1).ln();
+        assert!((slope + 1.0).abs() < 0.15, "slope {slope}");
+    }
+
+    #[test]
+    fn fast_atan2_matches_the_library() {
+        let mut worst = 0.0f32;
+        for i in 0..20_000 {
+            let a = i as f32 * 0.000_314_159 * 10.0 - 31.4159;
+            let (y, x) = (
+                a.sin() * (1.0 + (i % 7) as f32),
+                a.cos() * (1.0 + (i % 5) as f32),
+            );
+            worst = worst.max((fast_atan2(y, x) - y.atan2(x)).abs());
+        }
+        assert!(worst < 2e-6, "{worst}");
+        assert_eq!(fast_atan2(0.0, 0.0), 0.0);
+        assert!((fast_atan2(1.0, 0.0) - std::f32::consts::FRAC_PI_2).abs() < 1e-6);
+        assert!((fast_atan2(0.0, -1.0) - std::f32::consts::PI).abs() < 1e-6);
+    }
+
+    #[test]
+    fn saturation_invalid_and_wrapping() {
+        let s = Sensor::default();
+        let cam = Camera {
+            width: 8,
+            height: 6,
+            ..Camera::default()
+        };
+        let mut rng = FastNormal::new(1);
+        let near = cast(&Scene::flat("mirror", 0.5), &cam).unwrap();
+        let f = render(&s, &near, 8, 1.0, 60.0, &mut rng);
+        assert_eq!(
+            f.status[3 * 8 + 4],
+            PixelStatus::Saturated,
+            "the mirror glints on axis"
+        );
+        let far = cast(&Scene::flat("rough_brick", 2.9), &cam).unwrap();
+        let f = render(&s, &far, 8, 0.01, 60.0, &mut rng);
+        assert!(f.status.iter().all(|st| *st == PixelStatus::Invalid));
+        // 5.5 m wraps to ≈ 0.5 m at 30 MHz (4.997 m unambiguous range)
+        let r = s.unambiguous_range();
+        assert!((r - 4.99654097).abs() < 1e-6);
+        let wrap = cast(&Scene::flat("gypsum", 5.5), &cam).unwrap();
+        let f = render(&s, &wrap, 8, 1.0, 60.0, &mut rng);
+        let (c, g) = (f.depth[3 * 8 + 4], wrap[3 * 8 + 4]);
+        let want = (g.distance - r as f32) * g.z / g.distance;
+        // σ_d ≈ 4 cm at this amplitude: allow 4σ
+        assert!((c - want).abs() < 0.16, "{c} vs {want}");
+    }
+}

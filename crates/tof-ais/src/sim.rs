@@ -1,0 +1,347 @@
+//! Closed-loop runs of the simulated camera, and the accuracy measures.
+use core_math::rng::FastNormal;
+use core_math::stats::{Ddof, Welford};
+
+use crate::Error;
+use crate::ais::{Ais, AisParams};
+use crate::driver::{IlluminationDriver, SimulatedDriver};
+use crate::meter::Meter;
+use crate::scene::{Camera, PixelGeometry, Scene, cast};
+use crate::sensor::{Frame, PixelStatus, RenderCache, Sensor, render_cached};
+
+/// A prepared scene: its geometry cast once.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    /// The scene.
+    pub scene: Scene,
+    /// The camera.
+    pub camera: Camera,
+    /// Per-pixel geometry.
+    pub geometry: Vec<PixelGeometry>,
+}
+
+impl Prepared {
+    /// Casts `scene` with `camera`.
+    pub fn new(scene: Scene, camera: Camera) -> Result<Self, Error> {
+        let geometry = cast(&scene, &camera)?;
+        Ok(Self {
+            scene,
+            camera,
+            geometry,
+        })
+    }
+    /// Pixels of the object of interest.
+    pub fn roi(&self) -> impl Iterator<Item = usize> + '_ {
+        let t = self.scene.target as u16;
+        self.geometry
+            .iter()
+            .enumerate()
+            .filter(move |(_, g)| g.object == t)
+            .map(|(i, _)| i)
+    }
+}
+
+/// Accuracy of one frame on the object of interest.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Accuracy {
+    /// Sample STD of (measured − true) depth over its valid pixels, m (eqs. 1-2 for a flat
+    /// target parallel to the sensor); `None` with fewer than two valid pixels.
+    pub depth_std_m: Option<f64>,
+    /// Valid fraction of its pixels.
+    pub valid_fraction: f64,
+    /// Saturated fraction of its pixels.
+    pub saturated_fraction: f64,
+}
+
+/// The paper's STD over the object of interest, and valid/saturated fractions.
+pub fn accuracy(p: &Prepared, f: &Frame) -> Accuracy {
+    let mut w = Welford::new();
+    let (mut n, mut valid, mut sat) = (0usize, 0usize, 0usize);
+    for i in p.roi() {
+        n += 1;
+        match f.status[i] {
+            PixelStatus::Valid => {
+                valid += 1;
+                w.push(f64::from(f.depth[i]) - f64::from(p.geometry[i].z));
+            }
+            PixelStatus::Saturated => sat += 1,
+            PixelStatus::Invalid => {}
+        }
+    }
+    let nn = n.max(1) as f64;
+    Accuracy {
+        depth_std_m: w.sample_std(),
+        valid_fraction: valid as f64 / nn,
+        saturated_fraction: sat as f64 / nn,
+    }
+}
+
+/// Mean over the object of interest of each pixel's temporal STD over `frames` frames at
+/// fixed power (pixels valid in every frame).
+pub fn temporal_std(
+    p: &Prepared,
+    sensor: &Sensor,
+    power: f64,
+    frames: usize,
+    seed: u64,
+) -> Option<f64> {
+    let mut rng = FastNormal::new(seed);
+    let cache = RenderCache::new(sensor, &p.geometry, p.camera.width);
+    let roi: Vec<usize> = p.roi().collect();
+    let mut acc = vec![Welford::new(); roi.len()];
+    let mut ok = vec![true; roi.len()];
+    for _ in 0..frames {
+        let f = render_cached(sensor, &cache, power, p.scene.ambient_lsb, &mut rng);
+        for (k, &i) in roi.iter().enumerate() {
+            if f.status[i] == PixelStatus::Valid {
+                acc[k].push(f64::from(f.depth[i]));
+            } else {
+                ok[k] = false;
+            }
+        }
+    }
+    let stds: Vec<f64> = acc
+        .iter()
+        .zip(&ok)
+        .filter(|(_, o)| **o)
+        .filter_map(|(w, _)| w.variance(Ddof::Sample))
+        .map(f64::sqrt)
+        .collect();
+    core_math::stats::mean(&stds)
+}
+
+/// A run's configuration.
+#[derive(Debug, Clone)]
+pub struct RunConfig {
+    /// Frames to simulate.
+    pub frames: usize,
+    /// Closed loop (`true`) or fixed power.
+    pub ais: bool,
+    /// The meter.
+    pub meter: Meter,
+    /// Fixed power (AIS off) or start power (AIS on), fraction.
+    pub power: f64,
+    /// Loop parameters.
+    pub params: AisParams,
+    /// The sensor.
+    pub sensor: Sensor,
+    /// Noise seed.
+    pub seed: u64,
+}
+
+impl Default for RunConfig {
+    /// 60 frames, AIS on, saturation-aware meter, power-on default 51 %, default loop and
+    /// sensor, seed 1.
+    fn default() -> Self {
+        Self {
+            frames: 60,
+            ais: true,
+            meter: Meter::SaturationAware,
+            power: 0.51,
+            params: AisParams::default(),
+            sensor: Sensor::default(),
+            seed: 1,
+        }
+    }
+}
+
+/// One frame of a run.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct FrameReport {
+    /// Frame number.
+    pub frame: usize,
+    /// Power fraction that lit this frame.
+    pub power: f64,
+    /// The meter's reading of this frame, LSB.
+    pub meter_reading: f64,
+    /// Accuracy on the object of interest.
+    #[serde(flatten)]
+    pub accuracy: Accuracy,
+}
+
+/// Runs the camera (and the loop) over `scenes`: scene `k` is shown from frame
+/// `switch[k]` on (`switch[0] = 0`), for step responses.
+pub fn run(
+    scenes: &[Prepared],
+    switch: &[usize],
+    cfg: &RunConfig,
+) -> Result<Vec<FrameReport>, Error> {
+    if scenes.is_empty() || switch.len() != scenes.len() || switch[0] != 0 {
+        return Err(Error::InvalidParameter {
+            name: "scenes",
+            value: scenes.len() as f64,
+            reason: "one switch frame per scene, the first at 0",
+        });
+    }
+    if !(cfg.power.is_finite() && cfg.power > 0.0 && cfg.power <= 1.0) {
+        return Err(Error::InvalidParameter {
+            name: "power",
+            value: cfg.power,
+            reason: "must be in (0, 1]",
+        });
+    }
+    if cfg.frames == 0 {
+        return Err(Error::InvalidParameter {
+            name: "frames",
+            value: 0.0,
+            reason: "must be at least 1",
+        });
+    }
+    let mut driver = SimulatedDriver::new(cfg.power);
+    let sat_amp = (cfg.sensor.full_scale - cfg.sensor.dark_lsb - scenes[0].scene.ambient_lsb) / 2.0;
+    let mut ais = Ais::new(cfg.params, cfg.meter, driver.range(), sat_amp)?;
+    let mut rng = FastNormal::new(cfg.seed);
+    let caches: Vec<RenderCache> = scenes
+        .iter()
+        .map(|p| RenderCache::new(&cfg.sensor, &p.geometry, p.camera.width))
+        .collect();
+    let mut out = Vec::with_capacity(cfg.frames);
+    let mut power = match driver.power() {
+        Ok(p) => p,
+        Err(never) => match never {},
+    };
+    for k in 0..cfg.frames {
+        let s = switch.iter().rposition(|&f| f <= k).unwrap_or(0);
+        let p = &scenes[s];
+        let frame = render_cached(
+            &cfg.sensor,
+            &caches[s],
+            power,
+            p.scene.ambient_lsb,
+            &mut rng,
+        );
+        let acc = accuracy(p, &frame);
+        let (reading, next) = if cfg.ais {
+            match ais.step(&frame, &mut driver) {
+                Ok(v) => v,
+                Err(never) => match never {},
+            }
+        } else {
+            let ctx = crate::meter::MeterContext {
+                target: cfg.params.target,
+                saturation_amplitude: sat_amp,
+            };
+            (cfg.meter.read(&frame, &ctx), power)
+        };
+        out.push(FrameReport {
+            frame: k,
+            power,
+            meter_reading: reading,
+            accuracy: acc,
+        });
+        power = next;
+    }
+    Ok(out)
+}
+
+/// Means over the last half of a run.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Summary {
+    /// Mean power.
+    pub power: f64,
+    /// Mean reading.
+    pub meter_reading: f64,
+    /// Mean depth STD on the object of interest (frames where defined).
+    pub depth_std_m: Option<f64>,
+    /// Mean valid fraction.
+    pub valid_fraction: f64,
+    /// Mean saturated fraction.
+    pub saturated_fraction: f64,
+}
+
+/// Summarises the last half of the frames.
+pub fn summary(frames: &[FrameReport]) -> Summary {
+    let tail = &frames[frames.len() / 2..];
+    let m = |f: &dyn Fn(&FrameReport) -> f64| {
+        core_math::stats::mean(&tail.iter().map(f).collect::<Vec<_>>()).unwrap_or(f64::NAN)
+    };
+    let stds: Vec<f64> = tail.iter().filter_map(|f| f.accuracy.depth_std_m).collect();
+    Summary {
+        power: m(&|f| f.power),
+        meter_reading: m(&|f| f.meter_reading),
+        depth_std_m: core_math::stats::mean(&stds),
+        valid_fraction: m(&|f| f.accuracy.valid_fraction),
+        saturated_fraction: m(&|f| f.accuracy.saturated_fraction),
+    }
+}
+
+/// Frames after `from` until the power stays within ±`band` (relative) of the power it ends
+/// the segment `frames[from..]` with; `None` if it is still moving at the end.
+pub fn frames_to_settle(frames: &[FrameReport], from: usize, band: f64) -> Option<usize> {
+    let seg = &frames[from..];
+    let last = seg.last()?.power;
+    let out = seg
+        .iter()
+        .rposition(|f| (f.power / last - 1.0).abs() > band);
+    match out {
+        None => Some(0),
+        Some(k) if k + 2 < seg.len() => Some(k + 1),
+        Some(_) => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small() -> Camera {
+        Camera {
+            width: 80,
+            height: 60,
+            ..Camera::default()
+        }
+    }
+
+    #[test]
+    fn loop_settles_on_a_step_without_oscillation() {
+        // within the power range: 1.3 m needs ≈ 63 %, 1.5 m ≈ 84 % for the 400 LSB target
+        let near = Prepared::new(Scene::flat("gypsum", 1.3), small()).unwrap();
+        let far = Prepared::new(Scene::flat("gypsum", 1.5), small()).unwrap();
+        let cfg = RunConfig {
+            frames: 80,
+            meter: Meter::Average,
+            ..RunConfig::default()
+        };
+        let r = run(&[near, far], &[0, 40], &cfg).unwrap();
+        let target = cfg.params.target;
+        let s1 = frames_to_settle(&r[..40], 0, 0.02).unwrap();
+        let s2 = frames_to_settle(&r, 40, 0.02).unwrap();
+        // the reading ends on the target
+        assert!((r[79].meter_reading / target - 1.0).abs() < 0.05);
+        assert!(s1 <= 12 && s2 <= 12, "{s1} {s2}");
+        // no oscillation: after the step the power rises monotonically to its final value
+        let powers: Vec<f64> = r[41..].iter().map(|f| f.power).collect();
+        let end = *powers.last().unwrap();
+        let overshoot = powers.iter().fold(0.0f64, |a, p| a.max(p / end - 1.0));
+        assert!(overshoot < 0.03, "overshoot {overshoot}");
+    }
+
+    #[test]
+    fn ais_improves_far_precision() {
+        let far = Prepared::new(Scene::flat("rough_brick", 2.6), small()).unwrap();
+        let off = run(
+            std::slice::from_ref(&far),
+            &[0],
+            &RunConfig {
+                ais: false,
+                frames: 20,
+                ..RunConfig::default()
+            },
+        )
+        .unwrap();
+        let on = run(
+            &[far],
+            &[0],
+            &RunConfig {
+                frames: 40,
+                ..RunConfig::default()
+            },
+        )
+        .unwrap();
+        let (a, b) = (
+            summary(&off).depth_std_m.unwrap(),
+            summary(&on).depth_std_m.unwrap(),
+        );
+        assert!(b < 0.8 * a, "AIS {b} vs fixed {a}");
+    }
+}
