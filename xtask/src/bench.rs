@@ -46,39 +46,28 @@ fn ensure_venv(root: &Path) -> Result<PathBuf, String> {
 /// Criterion results written after `since`: `full_id → (mean ns, elements)`.
 fn criterion_results(dir: &Path, since: SystemTime) -> Vec<(String, f64, Option<f64>)> {
     let mut out = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        let Ok(rd) = std::fs::read_dir(&d) else {
+    for p in crate::util::files_below(dir) {
+        if !(p.file_name().is_some_and(|n| n == "benchmark.json")
+            && p.parent().is_some_and(|q| q.ends_with("new")))
+        {
+            continue;
+        }
+        let fresh = std::fs::metadata(&p)
+            .and_then(|m| m.modified())
+            .is_ok_and(|m| m >= since);
+        if !fresh {
+            continue;
+        }
+        let (Ok(b), Ok(est)) = (
+            read_json(&p),
+            read_json(&p.with_file_name("estimates.json")),
+        ) else {
             continue;
         };
-        for e in rd.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-                continue;
-            }
-            if p.file_name().is_some_and(|n| n == "benchmark.json")
-                && p.parent().is_some_and(|q| q.ends_with("new"))
-            {
-                let fresh = e
-                    .metadata()
-                    .and_then(|m| m.modified())
-                    .is_ok_and(|m| m >= since);
-                if !fresh {
-                    continue;
-                }
-                let (Ok(b), Ok(est)) = (
-                    read_json(&p),
-                    read_json(&p.with_file_name("estimates.json")),
-                ) else {
-                    continue;
-                };
-                let id = b["full_id"].as_str().unwrap_or_default().to_string();
-                let mean = est["mean"]["point_estimate"].as_f64().unwrap_or(f64::NAN);
-                let elements = b["throughput"]["Elements"].as_f64();
-                out.push((id, mean, elements));
-            }
-        }
+        let id = b["full_id"].as_str().unwrap_or_default().to_string();
+        let mean = est["mean"]["point_estimate"].as_f64().unwrap_or(f64::NAN);
+        let elements = b["throughput"]["Elements"].as_f64();
+        out.push((id, mean, elements));
     }
     out.sort_by(|a, b| a.0.cmp(&b.0));
     out

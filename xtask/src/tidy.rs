@@ -132,26 +132,17 @@ pub fn check(root: &Path) -> Vec<String> {
     }
 
     // No stubs or debug leftovers in the crates.
-    let mut stack = vec![root.join("crates")];
     let banned = [
         concat!("todo", "!("),
         concat!("unimplemented", "!("),
         concat!("dbg", "!("),
     ];
-    while let Some(d) = stack.pop() {
-        let Ok(rd) = std::fs::read_dir(&d) else {
-            continue;
-        };
-        for e in rd.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if p.extension().is_some_and(|x| x == "rs") {
-                for (i, line) in read(&p).lines().enumerate() {
-                    for b in banned {
-                        if line.contains(b) {
-                            errs.push(format!("{}:{}: `{b}` left in", p.display(), i + 1));
-                        }
+    for p in crate::util::files_below(&root.join("crates")) {
+        if p.extension().is_some_and(|x| x == "rs") {
+            for (i, line) in read(&p).lines().enumerate() {
+                for b in banned {
+                    if line.contains(b) {
+                        errs.push(format!("{}:{}: `{b}` left in", p.display(), i + 1));
                     }
                 }
             }

@@ -60,3 +60,23 @@ pub fn write_json(path: &Path, v: &serde_json::Value) -> Result<(), String> {
     s.push('\n');
     std::fs::write(path, s).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
+
+/// Every file below `dir` (recursively; unreadable folders are skipped), unsorted.
+pub fn files_below(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let Ok(rd) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p);
+            }
+        }
+    }
+    out
+}
