@@ -16,7 +16,8 @@
 //! saturating it, whatever the rest of the frame does. Saturated and invalid pixels carry no
 //! trustworthy amplitude (a 4-phase pixel whose samples clip even reads a *low* amplitude), so
 //! they never enter the reading. The near scene is the valid pixels within 30 % of the closest
-//! (1st-percentile) depth; the reading is its 95th-percentile amplitude scaled so that it
+//! (1st-percentile, 1 cm histogram) depth; the reading is its 95th-percentile amplitude
+//! (1 LSB histogram) scaled so that it
 //! equals the loop's target when that percentile sits at 80 % of the amplitude that saturates
 //! a sample, `A_sat = (full scale − offset)/2`: the loop then uses the sensor's whole range on
 //! what matters. Saturated pixels touching the near scene count as near; if more than 1 % of
@@ -137,27 +138,56 @@ impl Meter {
                     add((-(x * x + y * y) / s2).exp(), frame.amplitude[i]);
                 }
             }
-            Meter::SaturationAware => return saturation_aware(frame, ctx, &mut valid_depths),
+            Meter::SaturationAware => return saturation_aware(frame, ctx),
         }
         if sw > 0.0 { swa / sw } else { 0.0 }
     }
 }
 
-fn saturation_aware(frame: &Frame, ctx: &MeterContext, depths: &mut [f32]) -> f64 {
-    if depths.is_empty() {
+/// The `p`-quantile (0-1) of a histogram with unit-width bins, as the bin's lower edge.
+fn histogram_quantile(h: &[u32], total: u32, p: f64) -> usize {
+    let want = ((f64::from(total) * p).floor() as u32).min(total.saturating_sub(1));
+    let mut acc = 0u32;
+    for (i, c) in h.iter().enumerate() {
+        acc += c;
+        if acc > want {
+            return i;
+        }
+    }
+    h.len() - 1
+}
+
+fn saturation_aware(frame: &Frame, ctx: &MeterContext) -> f64 {
+    // one pass: a 1 cm histogram of valid depths (to 20 m)
+    const DEPTH_BINS: usize = 2000;
+    let mut dh = vec![0u32; DEPTH_BINS];
+    let mut valid = 0u32;
+    let mut any_sat = false;
+    for (d, st) in frame.depth.iter().zip(&frame.status) {
+        match st {
+            PixelStatus::Valid => {
+                dh[((d * 100.0) as usize).min(DEPTH_BINS - 1)] += 1;
+                valid += 1;
+            }
+            PixelStatus::Saturated => any_sat = true,
+            PixelStatus::Invalid => {}
+        }
+    }
+    if valid == 0 {
         // nothing valid: saturated somewhere → power down; dark everywhere → power up
-        let sat = frame.status.contains(&PixelStatus::Saturated);
-        return if sat { 2.0 * ctx.target } else { 0.0 };
+        return if any_sat { 2.0 * ctx.target } else { 0.0 };
     }
     // the near scene: valid pixels within 30 % of the closest (1st-percentile) depth
-    let k = depths.len() / 100;
-    let near_limit = 1.3 * *depths.select_nth_unstable_by(k, f32::total_cmp).1;
+    let near_limit = 1.3 * (histogram_quantile(&dh, valid, 0.01) + 1) as f32 / 100.0;
     let n = frame.depth.len();
     let is_near = |i: usize| frame.status[i] == PixelStatus::Valid && frame.depth[i] <= near_limit;
-    let mut near_amp: Vec<f32> = (0..n)
-        .filter(|&i| is_near(i))
-        .map(|i| frame.amplitude[i])
-        .collect();
+    // a 1 LSB histogram of the near scene's amplitudes
+    let mut ah = vec![0u32; 1 << 13];
+    let mut near = 0u32;
+    for i in (0..n).filter(|&i| is_near(i)) {
+        ah[(frame.amplitude[i] as usize).min((1 << 13) - 1)] += 1;
+        near += 1;
+    }
     // saturated pixels touching the near scene belong to it (they have no depth of their own)
     let w = frame.width;
     let near_sat = (0..n)
@@ -169,15 +199,14 @@ fn saturation_aware(frame: &Frame, ctx: &MeterContext, depths: &mut [f32]) -> f6
                 || (y > 0 && is_near(i - w))
                 || (i + w < n && is_near(i + w))
         })
-        .count();
-    if near_sat * 100 > near_amp.len() + near_sat {
+        .count() as u32;
+    if near_sat * 100 > near + near_sat {
         return 2.0 * ctx.target;
     }
-    let q = if near_amp.is_empty() {
+    let q = if near == 0 {
         0.0
     } else {
-        let k = (near_amp.len() * 95 / 100).min(near_amp.len() - 1);
-        f64::from(*near_amp.select_nth_unstable_by(k, f32::total_cmp).1)
+        histogram_quantile(&ah, near, 0.95) as f64
     };
     // reading = target when the near scene's 95th percentile sits at 80 % of saturation
     q * ctx.target / (0.8 * ctx.saturation_amplitude)
