@@ -13,6 +13,7 @@
 //! | [`pid`] | discrete PID/PI, positional and incremental, `no_std` | tof-ais, ld-thermal |
 //! | [`rng`] | seeded SplitMix64 and Box-Muller normals for reproducible simulations | pose-calib, ld-thermal, tof-ais, median-denoise |
 //! | [`validate`] | the parameter-guard pattern every crate follows | every crate |
+//! | [`cli`] | the flag parsing and `main` the command-line tools share | every tool |
 //!
 //! ## The central design choice
 //!
@@ -32,6 +33,8 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 #![deny(missing_docs)]
 
+#[cfg(feature = "std")]
+pub mod cli;
 mod error;
 pub mod pid;
 pub mod validate;

@@ -9,6 +9,7 @@
 //! Bad input: a one-line reason on stderr, exit 1 (2 for usage).
 use std::process::ExitCode;
 
+use core_math::cli::{self, Args};
 use ld_thermal::plant::PlantParams;
 use ld_thermal::sim::{ControllerKind, Gains, SimConfig, simulate};
 use ld_thermal::tune::{self, Method};
@@ -20,47 +21,6 @@ const USAGE: &str =
          [--seed N] [--csv TRACE.csv] [--json]
        ld-thermal tune [--method simc|relay] [--ambient C] [--setpoint C] [--json]
 KP in drive per kelvin (drive 1 = full PWM), TI and TD in seconds (TI = inf: no integral).";
-
-struct Args(Vec<String>);
-
-impl Args {
-    fn take(&mut self, flag: &str) -> Result<Option<String>, String> {
-        match self.0.iter().position(|a| a == flag) {
-            Some(i) => {
-                if i + 1 >= self.0.len() {
-                    return Err(format!("{flag} needs a value"));
-                }
-                let v = self.0.remove(i + 1);
-                self.0.remove(i);
-                Ok(Some(v))
-            }
-            None => Ok(None),
-        }
-    }
-    fn flag(&mut self, flag: &str) -> bool {
-        match self.0.iter().position(|a| a == flag) {
-            Some(i) => {
-                self.0.remove(i);
-                true
-            }
-            None => false,
-        }
-    }
-    fn num(&mut self, flag: &str) -> Result<Option<f64>, String> {
-        self.take(flag)?
-            .map(|v| {
-                v.parse::<f64>()
-                    .map_err(|_| format!("{flag}: `{v}` is not a number"))
-            })
-            .transpose()
-    }
-    fn done(&self) -> Result<(), String> {
-        match self.0.first() {
-            Some(a) => Err(format!("unexpected argument `{a}`")),
-            None => Ok(()),
-        }
-    }
-}
 
 fn parse_gains(s: &str) -> Result<Gains, String> {
     let parts: Vec<&str> = s.split(',').collect();
@@ -193,32 +153,9 @@ fn tune_cmd(mut a: Args) -> Result<String, String> {
 }
 
 fn main() -> ExitCode {
-    let mut args: Vec<String> = std::env::args().skip(1).collect();
-    if args.is_empty() {
-        eprintln!("{USAGE}");
-        return ExitCode::from(2);
-    }
-    let verb = args.remove(0);
-    let r = match verb.as_str() {
-        "simulate" => simulate_cmd(Args(args)),
-        "tune" => tune_cmd(Args(args)),
-        "-h" | "--help" => {
-            println!("{USAGE}");
-            return ExitCode::SUCCESS;
-        }
-        _ => {
-            eprintln!("{USAGE}");
-            return ExitCode::from(2);
-        }
-    };
-    match r {
-        Ok(s) => {
-            println!("{s}");
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("ld-thermal: {}", e.replace('\n', " "));
-            ExitCode::FAILURE
-        }
-    }
+    cli::run(
+        "ld-thermal",
+        USAGE,
+        &[("simulate", simulate_cmd), ("tune", tune_cmd)],
+    )
 }

@@ -9,6 +9,7 @@
 use std::io::Read;
 use std::process::ExitCode;
 
+use core_math::cli;
 use pose_calib::io::{CalibrateRequest, SolveRequest, run_calibrate, run_solve};
 use pose_calib::solve::Method;
 
@@ -72,27 +73,12 @@ fn calibrate_cmd(args: &[String]) -> Result<String, String> {
 }
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let result = match args.first().map(String::as_str) {
-        Some("solve") => solve_cmd(&args[1..]),
-        Some("calibrate-base") => calibrate_cmd(&args[1..]),
-        Some("-h" | "--help") => {
-            println!("{USAGE}");
-            return ExitCode::SUCCESS;
-        }
-        _ => {
-            eprintln!("{USAGE}");
-            return ExitCode::from(2);
-        }
-    };
-    match result {
-        Ok(s) => {
-            println!("{s}");
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("pose-calib: {}", e.replace('\n', " "));
-            ExitCode::FAILURE
-        }
-    }
+    cli::run(
+        "pose-calib",
+        USAGE,
+        &[
+            ("solve", |a| solve_cmd(&a.into_inner())),
+            ("calibrate-base", |a| calibrate_cmd(&a.into_inner())),
+        ],
+    )
 }

@@ -11,6 +11,7 @@
 //! in sensor LSB (65535 = saturated). Bad input: one line on stderr, exit 1 (2 for usage).
 use std::process::ExitCode;
 
+use core_math::cli::{self, Args};
 use serde_json::json;
 use tof_ais::meter::{Meter, MeterContext};
 use tof_ais::scene::{Camera, Scene};
@@ -21,37 +22,6 @@ const USAGE: &str = "usage: tof-ais simulate (SCENE.json | --target MATERIAL --d
            [--meter paper|near|average|center|saturation-aware] [--power P] [--seed N] [--json]
        tof-ais meter --depth DEPTH.png --amplitude AMP.png [--meter ...] [--json]
 materials: gypsum, plastic, metal, rough_brick, smooth_brick, mirror";
-
-struct Args(Vec<String>);
-
-impl Args {
-    fn take(&mut self, flag: &str) -> Result<Option<String>, String> {
-        match self.0.iter().position(|a| a == flag) {
-            Some(i) if i + 1 < self.0.len() => {
-                let v = self.0.remove(i + 1);
-                self.0.remove(i);
-                Ok(Some(v))
-            }
-            Some(_) => Err(format!("{flag} needs a value")),
-            None => Ok(None),
-        }
-    }
-    fn flag(&mut self, flag: &str) -> bool {
-        let found = self.0.iter().position(|a| a == flag);
-        if let Some(i) = found {
-            self.0.remove(i);
-        }
-        found.is_some()
-    }
-    fn num(&mut self, flag: &str) -> Result<Option<f64>, String> {
-        self.take(flag)?
-            .map(|v| {
-                v.parse::<f64>()
-                    .map_err(|_| format!("{flag}: `{v}` is not a number"))
-            })
-            .transpose()
-    }
-}
 
 fn simulate_cmd(mut a: Args) -> Result<String, String> {
     let target = a.take("--target")?;
@@ -71,9 +41,9 @@ fn simulate_cmd(mut a: Args) -> Result<String, String> {
         .unwrap_or(0.51);
     let seed = a.num("--seed")?.unwrap_or(1.0);
     let as_json = a.flag("--json");
-    let scene = match (a.0.first().cloned(), target, distance) {
+    let scene = match (a.first().map(str::to_string), target, distance) {
         (Some(f), None, None) if !f.starts_with('-') => {
-            a.0.remove(0);
+            a.remove_first();
             let text = std::fs::read_to_string(&f).map_err(|e| format!("cannot read {f}: {e}"))?;
             serde_json::from_str::<Scene>(&text).map_err(|e| format!("{f}: {e}"))?
         }
@@ -85,9 +55,7 @@ fn simulate_cmd(mut a: Args) -> Result<String, String> {
         }
         _ => return Err("give a SCENE.json or both --target MATERIAL and --distance M".into()),
     };
-    if let Some(x) = a.0.first() {
-        return Err(format!("unexpected argument `{x}`"));
-    }
+    a.done()?;
     if !(frames >= 1.0 && frames.fract() == 0.0 && frames <= 100_000.0) {
         return Err(format!(
             "--frames {frames} must be a whole number in 1..=100000"
@@ -147,9 +115,7 @@ fn meter_cmd(mut a: Args) -> Result<String, String> {
         .map_or(Ok(Meter::SaturationAware), |m| m.parse())?;
     let target = a.num("--target")?.unwrap_or(400.0);
     let as_json = a.flag("--json");
-    if let Some(x) = a.0.first() {
-        return Err(format!("unexpected argument `{x}`"));
-    }
+    a.done()?;
     let (d, am) = (load16(&depth)?, load16(&amp)?);
     if d.dimensions() != am.dimensions() {
         return Err(format!(
@@ -208,32 +174,9 @@ fn meter_cmd(mut a: Args) -> Result<String, String> {
 }
 
 fn main() -> ExitCode {
-    let mut args: Vec<String> = std::env::args().skip(1).collect();
-    if args.is_empty() {
-        eprintln!("{USAGE}");
-        return ExitCode::from(2);
-    }
-    let verb = args.remove(0);
-    let r = match verb.as_str() {
-        "simulate" => simulate_cmd(Args(args)),
-        "meter" => meter_cmd(Args(args)),
-        "-h" | "--help" => {
-            println!("{USAGE}");
-            return ExitCode::SUCCESS;
-        }
-        _ => {
-            eprintln!("{USAGE}");
-            return ExitCode::from(2);
-        }
-    };
-    match r {
-        Ok(s) => {
-            println!("{s}");
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("tof-ais: {}", e.replace('\n', " "));
-            ExitCode::FAILURE
-        }
-    }
+    cli::run(
+        "tof-ais",
+        USAGE,
+        &[("simulate", simulate_cmd), ("meter", meter_cmd)],
+    )
 }
