@@ -189,21 +189,16 @@ where
     }
     let c = usize::from(P::CHANNEL_COUNT);
     let mut acc = 0.0;
+    let plane = |img: &Img<P>, ch: usize| -> Vec<f64> {
+        img.as_raw()
+            .iter()
+            .skip(ch)
+            .step_by(c)
+            .map(|v| v.to_f64())
+            .collect()
+    };
     for ch in 0..c {
-        let px: Vec<f64> = x
-            .as_raw()
-            .iter()
-            .skip(ch)
-            .step_by(c)
-            .map(|v| v.to_f64())
-            .collect();
-        let py: Vec<f64> = y
-            .as_raw()
-            .iter()
-            .skip(ch)
-            .step_by(c)
-            .map(|v| v.to_f64())
-            .collect();
+        let (px, py) = (plane(x, ch), plane(y, ch));
         acc += ssim_plane(&px, &py, w, h, data_range);
     }
     Ok(acc / c as f64)

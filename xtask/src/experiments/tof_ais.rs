@@ -174,6 +174,7 @@ pub fn run(out: &Path) -> Result<String, String> {
     md.push_str("\n![Step response](tof-ais-step.png)\n\n");
 
     // the two traps
+    let mut traps = Vec::new();
     for (name, scene, what) in [
         (
             "mirror",
@@ -203,13 +204,13 @@ pub fn run(out: &Path) -> Result<String, String> {
             ));
         }
         md.push('\n');
+        traps.push(r);
     }
-    let m = ex::per_meter(ex::mirror_scene(), &METERS).map_err(e)?;
-    let b = ex::per_meter(ex::bright_near_scene(), &METERS).map_err(e)?;
+    let (m, b) = (&traps[0], &traps[1]);
     let std = |r: &[(Meter, tof_ais::sim::Summary, f64)], k: usize| {
         r[k].1.depth_std_m.unwrap_or(f64::NAN)
     };
-    let worst = (0..METERS.len()).map(|k| std(&m, k)).fold(0.0f64, f64::max);
+    let worst = (0..METERS.len()).map(|k| std(m, k)).fold(0.0f64, f64::max);
     let sat = (0..METERS.len())
         .map(|k| b[k].1.saturated_fraction)
         .fold(0.0f64, f64::max);
@@ -218,9 +219,9 @@ pub fn run(out: &Path) -> Result<String, String> {
          meter leaves it at {:.2} mm ({:.2}×). In `bright-near` the meters that average the dark wall raise the power and \
          saturate up to {:.0} % of the sphere; ours keeps it unsaturated ({:.1} %). Only the saturation-aware meter is \
          right in both.\n",
-        std(&m, 4) * 1e3,
+        std(m, 4) * 1e3,
         worst * 1e3,
-        worst / std(&m, 4),
+        worst / std(m, 4),
         sat * 100.0,
         b[4].1.saturated_fraction * 100.0
     ));
