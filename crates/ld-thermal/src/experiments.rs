@@ -11,7 +11,7 @@ use nalgebra::{DMatrix, DVector};
 use crate::Error;
 use crate::plant::PlantParams;
 use crate::sim::{ControllerKind, Gains, Metrics, SimConfig, TracePoint, simulate};
-use crate::tune::{Method, auto_gains};
+use crate::tune::simc_auto;
 
 /// Table 1's setpoints, °C.
 pub const TABLE1_SETPOINTS: [f64; 6] = [22.0, 25.0, 28.0, 30.3, 33.7, 38.5];
@@ -41,9 +41,9 @@ pub const CONTROLLERS: [ControllerKind; 5] = [
     ControllerKind::OnOff,
 ];
 
-/// The auto gains for the default plant at `ambient`.
+/// The auto gains (SIMC) for the default plant at `ambient`.
 pub fn gains(ambient: f64) -> Result<Gains, Error> {
-    auto_gains(&PlantParams::default(), ambient, ambient, Method::Simc)
+    Ok(simc_auto(&PlantParams::default(), ambient)?.1)
 }
 
 /// One Table 1 cell: the run's metrics and the temperature at 300 s.
@@ -59,9 +59,8 @@ pub struct Table1Row {
     pub metrics: Metrics,
 }
 
-/// Table 1 for every controller (300 s runs, ambient 25 °C).
-pub fn table1() -> Result<Vec<Table1Row>, Error> {
-    let g = gains(25.0)?;
+/// Table 1 for every controller with gains `g` (300 s runs, ambient 25 °C).
+pub fn table1(g: Gains) -> Result<Vec<Table1Row>, Error> {
     let mut rows = Vec::new();
     for c in CONTROLLERS {
         for sp in TABLE1_SETPOINTS {
@@ -80,9 +79,9 @@ pub fn table1() -> Result<Vec<Table1Row>, Error> {
     Ok(rows)
 }
 
-/// Table 2: setpoint 20 °C from 25 °C; readings every 10 s to 180 s, per controller.
-pub fn table2() -> Result<Vec<(ControllerKind, Vec<f64>, Metrics)>, Error> {
-    let g = gains(25.0)?;
+/// Table 2 with gains `g`: setpoint 20 °C from 25 °C; readings every 10 s to 180 s, per
+/// controller.
+pub fn table2(g: Gains) -> Result<Vec<(ControllerKind, Vec<f64>, Metrics)>, Error> {
     let mut out = Vec::new();
     for c in CONTROLLERS {
         let mut cfg = SimConfig::new(20.0, g);

@@ -161,7 +161,7 @@ pub fn identify(plant: &PlantParams, ambient: f64) -> Result<Model, Error> {
 /// with `K_c = τ₁/(k(τ_c + θ))`, `τ_I = min(τ₁, 4(τ_c + θ))`, `τ_D = τ₂`, returned in the
 /// ideal form the controller uses (`K = K_c(1 + τ_D/τ_I)`, `T_i = τ_I + τ_D`,
 /// `T_d = τ_I τ_D/(τ_I + τ_D)`). `τ_c` defaults to θ (Skogestad's "tight control"), floored at
-/// `tau_c_min` (0.5 s by default in [`auto_gains`]) so a near-zero dead time does not demand
+/// `tau_c_min` ([`TAU_C_MIN_S`] in [`simc_auto`]) so a near-zero dead time does not demand
 /// unbounded gain from a noisy, quantised loop.
 pub fn simc(model: &Model, tau_c: Option<f64>, tau_c_min: f64) -> Gains {
     let tc = tau_c.unwrap_or(model.dead_time_s).max(tau_c_min);
@@ -272,6 +272,15 @@ pub enum Method {
     Relay,
 }
 
+/// The floor on SIMC's closed-loop time constant `τ_c` used by `--gains auto`, s.
+pub const TAU_C_MIN_S: f64 = 0.5;
+
+/// Step identification then SIMC with `τ_c = max(θ, 0.5 s)`: the model and its gains.
+pub fn simc_auto(plant: &PlantParams, ambient: f64) -> Result<(Model, Gains), Error> {
+    let model = identify(plant, ambient)?;
+    Ok((model, simc(&model, None, TAU_C_MIN_S)))
+}
+
 /// Gains for the plant by a method; the relay runs at `setpoint`.
 pub fn auto_gains(
     plant: &PlantParams,
@@ -280,7 +289,7 @@ pub fn auto_gains(
     method: Method,
 ) -> Result<Gains, Error> {
     match method {
-        Method::Simc => Ok(simc(&identify(plant, ambient)?, None, 0.5)),
+        Method::Simc => Ok(simc_auto(plant, ambient)?.1),
         Method::Relay => Ok(relay_gains(&relay(plant, ambient, setpoint, 0.1, 0.005)?)),
     }
 }

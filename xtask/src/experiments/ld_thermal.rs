@@ -21,9 +21,7 @@ fn name(c: ControllerKind) -> &'static str {
 /// Runs the experiments and returns the Markdown report.
 pub fn run(out: &Path) -> Result<String, String> {
     let e = |x: ld_thermal::Error| x.to_string();
-    let plant = PlantParams::default();
-    let model = tune::identify(&plant, 25.0).map_err(e)?;
-    let g = ex::gains(25.0).map_err(e)?;
+    let (model, g) = tune::simc_auto(&PlantParams::default(), 25.0).map_err(e)?;
     let mut md = String::from("# ld-thermal: reproduction\n\n");
     md.push_str(&format!(
         "Written by `cargo xtask reproduce ld-thermal`. Simulated plant (`PlantParams::default()`: \
@@ -38,7 +36,7 @@ pub fn run(out: &Path) -> Result<String, String> {
     ));
 
     // Table 1
-    let t1 = ex::table1().map_err(e)?;
+    let t1 = ex::table1(g).map_err(e)?;
     md.push_str("## Table 1: temperature 5 minutes after start\n\n| setpoint (°C) | paper: measured (°C) | paper: error (°C) |");
     for c in CONTROLLERS {
         md.push_str(&format!(" {} (°C) | error (°C) |", name(c)));
@@ -85,7 +83,7 @@ pub fn run(out: &Path) -> Result<String, String> {
     }
 
     // Table 2
-    let t2 = ex::table2().map_err(e)?;
+    let t2 = ex::table2(g).map_err(e)?;
     md.push_str(
         "\n## Table 2: setpoint 20 °C from 25 °C, readings every 10 s\n\n| t (s) | paper (°C) |",
     );

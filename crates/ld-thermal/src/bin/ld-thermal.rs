@@ -135,8 +135,7 @@ fn tune_cmd(mut a: Args) -> Result<String, String> {
     let plant = PlantParams::default();
     let v = match m {
         Method::Simc => {
-            let model = tune::identify(&plant, ambient).map_err(|e| e.to_string())?;
-            let g = tune::simc(&model, None, 0.5);
+            let (model, g) = tune::simc_auto(&plant, ambient).map_err(|e| e.to_string())?;
             json!({"method": "simc", "model": model, "gains": g})
         }
         Method::Relay => {
