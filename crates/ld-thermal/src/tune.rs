@@ -266,7 +266,7 @@ pub fn relay_gains(r: &RelayResult) -> Gains {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
-    /// Step identification + SIMC PI (the default of `--gains auto`).
+    /// Step identification + SIMC PID (the default of `--gains auto`).
     Simc,
     /// Relay feedback + Tyreus-Luyben PID.
     Relay,

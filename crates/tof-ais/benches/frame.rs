@@ -24,7 +24,7 @@ fn frames(c: &mut Criterion) {
         AisParams::default(),
         Meter::SaturationAware,
         drv.range(),
-        2000.0,
+        s.saturation_amplitude(60.0),
     )
     .unwrap();
     g.bench_function("simulate_meter_control_320x240", |b| {
@@ -35,7 +35,13 @@ fn frames(c: &mut Criterion) {
     });
     let f = render_cached(&s, &cache, 0.7, 60.0, &mut rng);
     for m in [Meter::SaturationAware, Meter::NearDwam, Meter::Average] {
-        let mut ais = Ais::new(AisParams::default(), m, drv.range(), 2000.0).unwrap();
+        let mut ais = Ais::new(
+            AisParams::default(),
+            m,
+            drv.range(),
+            s.saturation_amplitude(60.0),
+        )
+        .unwrap();
         g.bench_function(format!("meter_control_{m:?}"), |b| {
             b.iter(|| black_box(ais.step(black_box(&f), &mut drv).unwrap()))
         });

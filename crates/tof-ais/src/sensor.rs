@@ -75,6 +75,11 @@ impl Sensor {
     pub fn metres_per_radian(&self) -> f64 {
         C / (4.0 * std::f64::consts::PI * self.f_mod)
     }
+    /// The amplitude at which a correlation sample clips with ambient `ambient_lsb`: the
+    /// largest sample `B + A = ambient + dark + 2A` reaches full scale.
+    pub fn saturation_amplitude(&self, ambient_lsb: f64) -> f64 {
+        (self.full_scale - self.dark_lsb - ambient_lsb) / 2.0
+    }
     /// The Lange-Seitz depth precision for amplitude `a` and offset `b` (LSB), m.
     pub fn predicted_sigma(&self, a: f64, b: f64) -> f64 {
         self.metres_per_radian() * (b / self.gain_e_per_lsb + self.read_noise_lsb.powi(2)).sqrt()

@@ -188,7 +188,7 @@ pub fn run(
         });
     }
     let mut driver = SimulatedDriver::new(cfg.power);
-    let sat_amp = (cfg.sensor.full_scale - cfg.sensor.dark_lsb - scenes[0].scene.ambient_lsb) / 2.0;
+    let sat_amp = cfg.sensor.saturation_amplitude(scenes[0].scene.ambient_lsb);
     let mut ais = Ais::new(cfg.params, cfg.meter, driver.range(), sat_amp)?;
     let mut rng = FastNormal::new(cfg.seed);
     let caches: Vec<RenderCache> = scenes

@@ -149,7 +149,7 @@ fn meter_cmd(mut a: Args) -> Result<String, String> {
     }
     let ctx = MeterContext {
         target,
-        saturation_amplitude: (sensor.full_scale - sensor.dark_lsb - 60.0) / 2.0,
+        saturation_amplitude: sensor.saturation_amplitude(60.0),
     };
     let reading = meter.read(&f, &ctx);
     let n = f.status.len() as f64;
