@@ -298,32 +298,31 @@ pub fn max_filter<T: MinMax>(src: &[T], width: usize, height: usize, r: usize) -
     sliding::<T, MaxOp>(src, width, height, r)
 }
 
-/// [`min_filter`] on an `image` gray buffer.
-pub fn min_filter_image<T: Primitive + MinMax>(
-    img: &ImageBuffer<Luma<T>, Vec<T>>,
-    r: usize,
-) -> Result<ImageBuffer<Luma<T>, Vec<T>>> {
+type Gray<T> = ImageBuffer<Luma<T>, Vec<T>>;
+
+/// Runs a plane kernel on an `image` gray buffer.
+fn on_image<T: Primitive>(
+    img: &Gray<T>,
+    kernel: impl FnOnce(&[T], usize, usize) -> Result<Vec<T>>,
+) -> Result<Gray<T>> {
     let (w, h) = img.dimensions();
-    let v = min_filter(img.as_raw(), w as usize, h as usize, r)?;
+    let v = kernel(img.as_raw(), w as usize, h as usize)?;
+    let got = v.len();
     ImageBuffer::from_raw(w, h, v).ok_or(Error::SizeMismatch {
         what: "image buffer",
         expected: (w * h) as usize,
-        got: 0,
+        got,
     })
 }
 
+/// [`min_filter`] on an `image` gray buffer.
+pub fn min_filter_image<T: Primitive + MinMax>(img: &Gray<T>, r: usize) -> Result<Gray<T>> {
+    on_image(img, |p, w, h| min_filter(p, w, h, r))
+}
+
 /// [`max_filter`] on an `image` gray buffer.
-pub fn max_filter_image<T: Primitive + MinMax>(
-    img: &ImageBuffer<Luma<T>, Vec<T>>,
-    r: usize,
-) -> Result<ImageBuffer<Luma<T>, Vec<T>>> {
-    let (w, h) = img.dimensions();
-    let v = max_filter(img.as_raw(), w as usize, h as usize, r)?;
-    ImageBuffer::from_raw(w, h, v).ok_or(Error::SizeMismatch {
-        what: "image buffer",
-        expected: (w * h) as usize,
-        got: 0,
-    })
+pub fn max_filter_image<T: Primitive + MinMax>(img: &Gray<T>, r: usize) -> Result<Gray<T>> {
+    on_image(img, |p, w, h| max_filter(p, w, h, r))
 }
 
 /// Horizontal clipped-window sums of `v` into `out`, by binary decomposition of the window:
