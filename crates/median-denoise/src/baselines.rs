@@ -1,0 +1,187 @@
+//! The field's baselines: the standard median filter, the adaptive median filter (Hwang &
+//! Haddad 1995), the decision-based algorithm (DBA, Srinivasan & Ebenezer 2007) and the
+//! modified decision-based unsymmetric trimmed median filter (MDBUTMF, Esakkirajan et al.
+//! 2011). Borders: replicated (coordinates clamped into the image), as OpenCV's `medianBlur`.
+use crate::error::Result;
+use crate::plane::{Plane, par_bands};
+use crate::sample::{Sample, is_extreme};
+use crate::sort::{lanes_median, med9, median_small};
+
+/// Pixels per lane in the vectorised median.
+const LANE: usize = 256;
+
+/// Standard `(2r+1)²` median of every pixel (replicated border). Rows in parallel; each row
+/// in chunks of [`LANE`] pixels whose `(2r+1)²` shifted copies go through the forgetful
+/// selection network element-wise.
+pub(crate) fn median<T: Sample>(p: Plane<T>, r: usize) -> Result<Vec<T>> {
+    let (w, h) = (p.w, p.h);
+    let mut out = vec![T::ZERO; w * h];
+    if r == 0 {
+        out.copy_from_slice(p.d);
+        return Ok(out);
+    }
+    let k = 2 * r + 1;
+    let n = k * k;
+    par_bands(&mut out, w, |y0, chunk| {
+        let rows = chunk.len() / w;
+        let pw = w + 2 * r;
+        let mut pad = vec![T::ZERO; (rows + 2 * r) * pw];
+        for (i, dst) in pad.chunks_exact_mut(pw).enumerate() {
+            let sy = (y0 as isize + i as isize - r as isize).clamp(0, h as isize - 1) as usize;
+            let src = &p.d[sy * w..sy * w + w];
+            dst[..r].fill(src[0]);
+            dst[r..r + w].copy_from_slice(src);
+            dst[r + w..].fill(src[w - 1]);
+        }
+        let mut buf = vec![T::ZERO; n * LANE];
+        for ly in 0..rows {
+            for c0 in (0..w).step_by(LANE) {
+                let cw = LANE.min(w - c0);
+                for dy in 0..k {
+                    let row = &pad[(ly + dy) * pw..(ly + dy + 1) * pw];
+                    for dx in 0..k {
+                        let lane = dy * k + dx;
+                        buf[lane * LANE..lane * LANE + cw]
+                            .copy_from_slice(&row[c0 + dx..c0 + dx + cw]);
+                    }
+                }
+                let m = lanes_median(&mut buf, n, LANE);
+                chunk[ly * w + c0..ly * w + c0 + cw].copy_from_slice(&buf[m * LANE..m * LANE + cw]);
+            }
+        }
+        Ok(())
+    })?;
+    Ok(out)
+}
+
+/// The 3 × 3 neighbourhood of `(x, y)` with replicated border, row by row.
+#[inline(always)]
+fn neighbourhood9<T: Sample>(p: &Plane<T>, x: usize, y: usize) -> [T; 9] {
+    let (x, y) = (x as isize, y as isize);
+    let mut a = [T::ZERO; 9];
+    for (i, v) in a.iter_mut().enumerate() {
+        *v = p.clamped(x + (i % 3) as isize - 1, y + (i / 3) as isize - 1);
+    }
+    a
+}
+
+fn min_max<T: Sample>(v: &[T]) -> (T, T) {
+    v.iter()
+        .fold((T::MAX, T::ZERO), |(a, b), &x| (a.min(x), b.max(x)))
+}
+
+/// Adaptive median filter (Hwang & Haddad 1995, in Gonzalez & Woods' statement): windows
+/// 3, 5, …, `s_max`; level A: if `z_min < z_med < z_max` go to level B, else grow the window
+/// (at `s_max` output `z_med`); level B: keep `z_xy` if `z_min < z_xy < z_max`, else output
+/// `z_med`. Returns the image and the mask of the pixels it replaced.
+pub(crate) fn amf<T: Sample>(p: Plane<T>, s_max: usize) -> Result<(Vec<T>, Vec<u8>)> {
+    let (w, h) = (p.w, p.h);
+    let mut out = vec![T::ZERO; w * h];
+    let mut mask = vec![0u8; w * h];
+    let smax_r = (s_max - 1) / 2;
+    par_bands(&mut out, w, |y0, chunk| {
+        let mut buf: Vec<T> = Vec::with_capacity(s_max * s_max);
+        for (i, o) in chunk.iter_mut().enumerate() {
+            let (x, y) = (i % w, y0 + i / w);
+            let z = p.d[y * w + x];
+            let mut res = z;
+            for r in 1..=smax_r {
+                let (zmin, zmed, zmax) = if r == 1 {
+                    let a = neighbourhood9(&p, x, y);
+                    let (mn, mx) = min_max(&a);
+                    (mn, med9(a), mx)
+                } else {
+                    buf.clear();
+                    for dy in -(r as isize)..=r as isize {
+                        for dx in -(r as isize)..=r as isize {
+                            buf.push(p.clamped(x as isize + dx, y as isize + dy));
+                        }
+                    }
+                    let (mn, mx) = min_max(&buf);
+                    (mn, median_small(&mut buf).unwrap_or(z), mx)
+                };
+                if zmin < zmed && zmed < zmax {
+                    if !(zmin < z && z < zmax) {
+                        res = zmed;
+                    }
+                    break;
+                }
+                if r == smax_r {
+                    res = zmed;
+                }
+            }
+            *o = res;
+        }
+        Ok(())
+    })?;
+    for ((m, &o), &z) in mask.iter_mut().zip(&out).zip(p.d) {
+        *m = (o != z) as u8;
+    }
+    Ok((out, mask))
+}
+
+/// DBA (Srinivasan & Ebenezer 2007): a pixel at 0 or MAX is replaced by the median of its
+/// 3 × 3 window in the image being processed (raster order, in place: already processed
+/// pixels enter later windows, as in the paper); if that median is itself 0 or MAX, by the
+/// previously processed pixel (left, or above at the start of a row; the median at (0, 0)).
+/// Sequential by construction.
+pub(crate) fn dba<T: Sample>(p: Plane<T>) -> (Vec<T>, Vec<u8>) {
+    let (w, h) = (p.w, p.h);
+    let mut out = p.d.to_vec();
+    let mask: Vec<u8> = p.d.iter().map(|&v| is_extreme(v) as u8).collect();
+    for y in 0..h {
+        for x in 0..w {
+            if mask[y * w + x] == 0 {
+                continue;
+            }
+            let cur = Plane::new(&out, w, h);
+            let med = med9(neighbourhood9(&cur, x, y));
+            out[y * w + x] = if !is_extreme(med) {
+                med
+            } else if x > 0 {
+                out[y * w + x - 1]
+            } else if y > 0 {
+                out[(y - 1) * w + x]
+            } else {
+                med
+            };
+        }
+    }
+    (out, mask)
+}
+
+/// MDBUTMF (Esakkirajan et al. 2011): a pixel at 0 or MAX is replaced by the median of the
+/// non-extreme samples of its 3 × 3 window of the noisy image (lower median when their
+/// number is even); when the window holds only 0s and MAXes, by the window's mean. Other
+/// pixels are kept.
+pub(crate) fn mdbutmf<T: Sample>(p: Plane<T>) -> Result<(Vec<T>, Vec<u8>)> {
+    let w = p.w;
+    let mut out = p.d.to_vec();
+    par_bands(&mut out, w, |y0, chunk| {
+        for (i, o) in chunk.iter_mut().enumerate() {
+            if !is_extreme(*o) {
+                continue;
+            }
+            let (x, y) = (i % w, y0 + i / w);
+            let a = neighbourhood9(&p, x, y);
+            let mut clean = [T::ZERO; 9];
+            let mut n = 0;
+            for &v in &a {
+                if !is_extreme(v) {
+                    clean[n] = v;
+                    n += 1;
+                }
+            }
+            *o = match median_small(&mut clean[..n]) {
+                Some(m) => m,
+                None => {
+                    let s: u32 = a.iter().map(|v| v.raw()).sum();
+                    T::from_f64(s as f64 / 9.0)
+                }
+            };
+        }
+        Ok(())
+    })?;
+    let mask = p.d.iter().map(|&v| is_extreme(v) as u8).collect();
+    Ok((out, mask))
+}

@@ -1,0 +1,265 @@
+//! # median-denoise
+//!
+//! Salt-and-pepper (impulse) noise removal for structured-light and camera images, on `image`
+//! crate buffers: 8- and 16-bit gray, and colour channel by channel.
+//!
+//! - [`Method::Improved`] (the default): our filter, at least as good in PSNR and SSIM as every
+//!   baseline and as the paper's method at 10-90 % noise on the shipped test images, and it
+//!   keeps real saturated regions such as laser-stripe cores;
+//! - [`Method::Paper`]: the paper's improved adaptive median filter (two-stage detection,
+//!   density-chosen 3/5/7 window, weighted directional medians, errata fixed);
+//! - baselines: [`Method::Median`] (standard k × k), [`Method::Amf`] (Hwang & Haddad 1995),
+//!   [`Method::Dba`] (Srinivasan & Ebenezer 2007), [`Method::Mdbutmf`] (Esakkirajan et al.
+//!   2011).
+//!
+//! Every method returns the filtered image and its detector's mask ([`Denoised`]); the seeded
+//! noise generator ([`noise::SaltPepper`]) returns the true mask, and [`eval`] scores a result
+//! against the clean image. Borders are replicated (coordinates clamped into the image); the
+//! paper's statistics windows are clipped to the image.
+//!
+//! ```
+//! use image::{GrayImage, Luma};
+//! use median_denoise::{denoise, noise::salt_and_pepper, Method};
+//!
+//! let clean = GrayImage::from_fn(64, 64, |x, y| Luma([(40 + x + 2 * y) as u8]));
+//! let (noisy, truth) = salt_and_pepper(&clean, 0.3, 7).unwrap();
+//! let out = denoise(&noisy, &Method::default()).unwrap();
+//! let err = |a: &GrayImage| core_math::metrics::psnr(a, &clean, 255.0).unwrap();
+//! assert!(err(&out.image) > err(&noisy) + 20.0);
+//! assert_eq!(out.mask.dimensions(), truth.dimensions());
+//! ```
+#![deny(missing_docs)]
+
+mod baselines;
+mod error;
+pub mod eval;
+pub mod improved;
+pub mod noise;
+pub mod paper;
+mod plane;
+mod sample;
+pub mod sort;
+pub mod synth;
+
+use std::str::FromStr;
+
+use image::{DynamicImage, GrayImage, ImageBuffer, Luma, Pixel};
+use serde::{Deserialize, Serialize};
+
+pub use error::{Error, Result};
+pub use improved::ImprovedParams;
+pub use paper::PaperParams;
+pub use sample::Sample;
+
+use plane::Plane;
+
+/// A gray image of samples `T` (`u8` or `u16`).
+pub type Gray<T> = ImageBuffer<Luma<T>, Vec<T>>;
+
+/// A denoising method.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Our filter (the default).
+    Improved(ImprovedParams),
+    /// The paper's improved adaptive median filter.
+    Paper(PaperParams),
+    /// Standard median over a `size × size` window (odd, 1 to 15), every pixel.
+    Median {
+        /// Window side.
+        size: usize,
+    },
+    /// Adaptive median filter, windows 3 to `s_max` (odd, 3 to 15; default 7).
+    Amf {
+        /// Largest window side.
+        s_max: usize,
+    },
+    /// Decision-based algorithm (sequential).
+    Dba,
+    /// Modified decision-based unsymmetric trimmed median filter.
+    Mdbutmf,
+}
+
+impl Default for Method {
+    fn default() -> Self {
+        Method::Improved(ImprovedParams::default())
+    }
+}
+
+impl Method {
+    /// The methods the evaluation compares, with their default parameters, in report order.
+    pub fn all() -> Vec<Method> {
+        [
+            "median3", "median5", "median7", "amf", "dba", "mdbutmf", "paper", "improved",
+        ]
+        .iter()
+        .map(|s| s.parse().expect("known names"))
+        .collect()
+    }
+
+    /// The method's short name (what [`FromStr`] takes).
+    pub fn name(&self) -> String {
+        match self {
+            Method::Improved(_) => "improved".into(),
+            Method::Paper(_) => "paper".into(),
+            Method::Median { size } => format!("median{size}"),
+            Method::Amf { .. } => "amf".into(),
+            Method::Dba => "dba".into(),
+            Method::Mdbutmf => "mdbutmf".into(),
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        let odd = |name, v: usize, lo: usize| {
+            if v < lo || v > 15 || v % 2 == 0 {
+                Err(Error::InvalidParameter {
+                    name,
+                    value: v as f64,
+                    reason: "must be odd and within the allowed range (≤ 15)",
+                })
+            } else {
+                Ok(())
+            }
+        };
+        match self {
+            Method::Improved(p) => p.validate(),
+            Method::Paper(p) => p.validate(),
+            Method::Median { size } => odd("size", *size, 1),
+            Method::Amf { s_max } => odd("s_max", *s_max, 3),
+            Method::Dba | Method::Mdbutmf => Ok(()),
+        }
+    }
+}
+
+impl FromStr for Method {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Ok(match s {
+            "improved" => Method::default(),
+            "paper" => Method::Paper(PaperParams::default()),
+            "median3" => Method::Median { size: 3 },
+            "median5" => Method::Median { size: 5 },
+            "median7" => Method::Median { size: 7 },
+            "amf" => Method::Amf { s_max: 7 },
+            "dba" => Method::Dba,
+            "mdbutmf" => Method::Mdbutmf,
+            o => return Err(Error::UnknownMethod(o.to_string())),
+        })
+    }
+}
+
+/// A filtered image and the mask of the pixels its method treated as noise (255), all pixels
+/// for the standard median.
+#[derive(Clone, Debug)]
+pub struct Denoised<I> {
+    /// The filtered image.
+    pub image: I,
+    /// 255 where the method replaced (or, for the standard median, filtered) the pixel.
+    pub mask: GrayImage,
+}
+
+/// Filters one plane; returns the plane and its 0/1 mask.
+fn run_plane<T: Sample>(p: Plane<T>, method: &Method) -> Result<(Vec<T>, Vec<u8>)> {
+    Ok(match method {
+        Method::Improved(q) => improved::filter(p, q)?,
+        Method::Paper(q) => paper::filter(p, q)?,
+        Method::Median { size } => (baselines::median(p, size / 2)?, vec![1; p.w * p.h]),
+        Method::Amf { s_max } => baselines::amf(p, *s_max)?,
+        Method::Dba => baselines::dba(p),
+        Method::Mdbutmf => baselines::mdbutmf(p)?,
+    })
+}
+
+fn mask_image(w: u32, h: u32, m: Vec<u8>) -> Result<GrayImage> {
+    let got = m.len();
+    GrayImage::from_raw(w, h, m.into_iter().map(|b| b * 255).collect()).ok_or(Error::SizeMismatch {
+        expected: (w, h),
+        got: (got as u32, 1),
+    })
+}
+
+/// Denoises a gray image (`u8` or `u16`).
+///
+/// Errors: empty image, invalid parameters.
+pub fn denoise<T: Sample>(img: &Gray<T>, method: &Method) -> Result<Denoised<Gray<T>>> {
+    denoise_image(img, method)
+}
+
+/// Denoises an image of any `image` pixel type with `u8` or `u16` channels, each channel on
+/// its own (colour noise hits channels independently). The mask is 255 where any channel was
+/// treated as noise. An alpha channel is filtered like the others.
+///
+/// Errors: empty image, invalid parameters.
+pub fn denoise_image<P>(
+    img: &ImageBuffer<P, Vec<P::Subpixel>>,
+    method: &Method,
+) -> Result<Denoised<ImageBuffer<P, Vec<P::Subpixel>>>>
+where
+    P: Pixel,
+    P::Subpixel: Sample,
+{
+    method.validate()?;
+    let (w, h) = img.dimensions();
+    error::non_empty(w, h)?;
+    let (wu, hu) = (w as usize, h as usize);
+    let c = P::CHANNEL_COUNT as usize;
+    let raw = img.as_raw();
+    let mut out = raw.clone();
+    let mut mask = vec![0u8; wu * hu];
+    if c == 1 {
+        let (o, m) = run_plane(Plane::new(raw, wu, hu), method)?;
+        out = o;
+        mask = m;
+    } else {
+        for ch in 0..c {
+            let plane: Vec<P::Subpixel> = raw.iter().skip(ch).step_by(c).copied().collect();
+            let (o, m) = run_plane(Plane::new(&plane, wu, hu), method)?;
+            for (i, v) in o.into_iter().enumerate() {
+                out[i * c + ch] = v;
+            }
+            for (a, b) in mask.iter_mut().zip(m) {
+                *a |= b;
+            }
+        }
+    }
+    let got = out.len();
+    let image = ImageBuffer::from_raw(w, h, out).ok_or(Error::SizeMismatch {
+        expected: (w, h),
+        got: (got as u32, 1),
+    })?;
+    Ok(Denoised {
+        image,
+        mask: mask_image(w, h, mask)?,
+    })
+}
+
+/// Denoises a [`DynamicImage`] of 8- or 16-bit samples (gray, gray + alpha, RGB, RGBA),
+/// keeping its layout.
+///
+/// Errors: floating-point images, empty image, invalid parameters.
+pub fn denoise_dynamic(img: &DynamicImage, method: &Method) -> Result<Denoised<DynamicImage>> {
+    fn wrap<I>(d: Denoised<I>, f: fn(I) -> DynamicImage) -> Denoised<DynamicImage> {
+        Denoised {
+            image: f(d.image),
+            mask: d.mask,
+        }
+    }
+    Ok(match img {
+        DynamicImage::ImageLuma8(i) => wrap(denoise_image(i, method)?, Into::into),
+        DynamicImage::ImageLumaA8(i) => wrap(denoise_image(i, method)?, DynamicImage::ImageLumaA8),
+        DynamicImage::ImageRgb8(i) => wrap(denoise_image(i, method)?, DynamicImage::ImageRgb8),
+        DynamicImage::ImageRgba8(i) => wrap(denoise_image(i, method)?, DynamicImage::ImageRgba8),
+        DynamicImage::ImageLuma16(i) => wrap(denoise_image(i, method)?, DynamicImage::ImageLuma16),
+        DynamicImage::ImageLumaA16(i) => {
+            wrap(denoise_image(i, method)?, DynamicImage::ImageLumaA16)
+        }
+        DynamicImage::ImageRgb16(i) => wrap(denoise_image(i, method)?, DynamicImage::ImageRgb16),
+        DynamicImage::ImageRgba16(i) => wrap(denoise_image(i, method)?, DynamicImage::ImageRgba16),
+        other => {
+            return Err(Error::Unsupported(format!(
+                "{:?} (8- or 16-bit integer samples only)",
+                other.color()
+            )));
+        }
+    })
+}

@@ -1,0 +1,250 @@
+//! The paper's improved adaptive median filter, with every open decision made (see
+//! [`PaperParams`] and `docs/median-denoise.md`).
+use core_math::window::{max_filter, min_filter};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::plane::{Plane, par_bands};
+use crate::sample::Sample;
+use crate::sort::{med3, med5, med7, median_small};
+
+/// Parameters of [`crate::Method::Paper`].
+///
+/// Defaults: `r1 = 0.12`, `r2 = 0.36` (the best pair of the sweep that `cargo xtask reproduce
+/// median-denoise` reruns), `density_window = 5`, `exclude_flagged = false`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PaperParams {
+    /// Eq. (8): local noise density up to which the 3 × 3 window is used.
+    pub r1: f64,
+    /// Eq. (8): local noise density from which the 7 × 7 window is used (5 × 5 between).
+    pub r2: f64,
+    /// Eq. (7): side of the (odd, ≥ 3) window over which the local density R is counted.
+    pub density_window: usize,
+    /// Whether the directional medians skip pixels the detector flagged (the paper does not
+    /// say; `false` reads it literally: every pixel on the line).
+    pub exclude_flagged: bool,
+}
+
+impl Default for PaperParams {
+    fn default() -> Self {
+        PaperParams {
+            r1: 0.12,
+            r2: 0.36,
+            density_window: 5,
+            exclude_flagged: false,
+        }
+    }
+}
+
+impl PaperParams {
+    pub(crate) fn validate(&self) -> Result<()> {
+        if !(self.r1.is_finite() && (0.0..=1.0).contains(&self.r1)) {
+            return Err(Error::InvalidParameter {
+                name: "r1",
+                value: self.r1,
+                reason: "must lie in [0, 1]",
+            });
+        }
+        if !(self.r2.is_finite() && self.r1 <= self.r2 && self.r2 <= 1.0) {
+            return Err(Error::InvalidParameter {
+                name: "r2",
+                value: self.r2,
+                reason: "must lie in [r1, 1]",
+            });
+        }
+        if self.density_window < 3 || self.density_window % 2 == 0 || self.density_window > 15 {
+            return Err(Error::InvalidParameter {
+                name: "density_window",
+                value: self.density_window as f64,
+                reason: "must be odd, 3 to 15",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The paper's two-stage detector (eqs. 1-6), 1 = noise:
+/// 1. candidate if the pixel equals the minimum or the maximum of its 5 × 5 window (clipped
+///    at the border);
+/// 2. with D the window's samples other than that minimum and maximum, M and T their mean and
+///    (population) standard deviation: noise if `|y − M| > T`.
+///
+/// Decisions: a flat window (min = max) is not noise; an empty D (the window holds only its
+/// two extreme values) is noise. The comparison is done in integers, exactly:
+/// `(k·y − Σ)² > k·Σy² − Σ²`.
+pub(crate) fn detect<T: Sample>(p: Plane<T>) -> Result<Vec<u8>> {
+    let (w, h) = (p.w, p.h);
+    let mut mask = vec![0u8; w * h];
+    par_bands(&mut mask, w, |y0, chunk| {
+        let rows = chunk.len() / w;
+        let ya = y0.saturating_sub(2);
+        let yb = (y0 + rows + 2).min(h);
+        let sub = &p.d[ya * w..yb * w];
+        let mn = min_filter(sub, w, yb - ya, 2)?;
+        let mx = max_filter(sub, w, yb - ya, 2)?;
+        for ly in 0..rows {
+            let y = y0 + ly;
+            let row = &p.d[y * w..y * w + w];
+            let off = (y - ya) * w;
+            for x in 0..w {
+                let (v, lo, hi) = (row[x], mn[off + x], mx[off + x]);
+                if (v != lo && v != hi) || lo == hi {
+                    continue;
+                }
+                chunk[ly * w + x] = second_stage(&p, x, y, v, lo, hi) as u8;
+            }
+        }
+        Ok(())
+    })?;
+    Ok(mask)
+}
+
+#[inline]
+fn second_stage<T: Sample>(p: &Plane<T>, x: usize, y: usize, v: T, lo: T, hi: T) -> bool {
+    let (x0, x1, y0, y1) = p.window(x, y, 2);
+    let (mut k, mut s, mut s2) = (0i64, 0i64, 0i64);
+    for yy in y0..=y1 {
+        for &q in &p.d[yy * p.w + x0..=yy * p.w + x1] {
+            if q != lo && q != hi {
+                let q = q.raw() as i64;
+                k += 1;
+                s += q;
+                s2 += q * q;
+            }
+        }
+    }
+    if k == 0 {
+        return true;
+    }
+    let a = k * v.raw() as i64 - s;
+    a * a > k * s2 - s * s
+}
+
+/// The four lines of eq. (9) through `(x, y)`, half-length `l`: 0° `(x+i, y)`, 45° `(x+i,
+/// y−i)` (up and to the right, `f(m−l, n+l)`), 90° `(x, y+i)`, 135° `(x+i, y+i)`; coordinates
+/// clamped into the image.
+pub(crate) const DIRECTIONS: [(isize, isize); 4] = [(1, 0), (1, -1), (0, 1), (1, 1)];
+
+/// The directional median of one line (eq. 10). With `mask`, flagged samples are skipped
+/// (`None` when all are flagged).
+#[inline]
+fn line_median<T: Sample>(
+    p: &Plane<T>,
+    mask: Option<&[u8]>,
+    x: usize,
+    y: usize,
+    (dx, dy): (isize, isize),
+    l: usize,
+) -> Option<T> {
+    let (x, y, l) = (x as isize, y as isize, l as isize);
+    let at = |i: isize| {
+        let xx = (x + i * dx).clamp(0, p.w as isize - 1) as usize;
+        let yy = (y + i * dy).clamp(0, p.h as isize - 1) as usize;
+        xx + yy * p.w
+    };
+    match mask {
+        None => Some(match l {
+            1 => med3(p.d[at(-1)], p.d[at(0)], p.d[at(1)]),
+            2 => med5([p.d[at(-2)], p.d[at(-1)], p.d[at(0)], p.d[at(1)], p.d[at(2)]]),
+            _ => med7([
+                p.d[at(-3)],
+                p.d[at(-2)],
+                p.d[at(-1)],
+                p.d[at(0)],
+                p.d[at(1)],
+                p.d[at(2)],
+                p.d[at(3)],
+            ]),
+        }),
+        Some(m) => {
+            let mut buf = [T::ZERO; 7];
+            let mut n = 0;
+            for i in -l..=l {
+                let j = at(i);
+                if m[j] == 0 {
+                    buf[n] = p.d[j];
+                    n += 1;
+                }
+            }
+            median_small(&mut buf[..n])
+        }
+    }
+}
+
+/// Eqs. (11)-(12): `g = Σ c_k·M_k` with `c_k = M_k / Σ M_j`, i.e. `Σ M_k² / Σ M_k`, rounded to
+/// nearest. Decision for 0/0 (every median is 0): g = 0, the limit of the expression (it lies
+/// between the smallest and largest median).
+#[inline]
+pub(crate) fn weighted_median<T: Sample>(m: &[T]) -> T {
+    let s: u64 = m.iter().map(|v| v.raw() as u64).sum();
+    if s == 0 {
+        return T::ZERO;
+    }
+    let s2: u64 = m.iter().map(|v| (v.raw() as u64).pow(2)).sum();
+    T::from_raw(((s2 + s / 2) / s) as u32)
+}
+
+/// Eq. (8): the window half-length for a local density `r`: 3 × 3 when `r ≤ r1`, 5 × 5 when
+/// `r1 < r ≤ r2`, 7 × 7 above (the printed cases overlap at `r1` and `r2`; the first one
+/// that holds wins).
+#[inline]
+pub(crate) fn half_length(r: f64, params: &PaperParams) -> usize {
+    if r <= params.r1 {
+        1
+    } else if r <= params.r2 {
+        2
+    } else {
+        3
+    }
+}
+
+/// The paper's filter on a plane: detect, count the local density R over `density_window`
+/// (clipped window; R = flagged / pixels in it), pick 3/5/7 by eq. (8), replace each flagged
+/// pixel by eq. (11) over the four lines of the noisy input (non-recursive). Returns the image
+/// and the detector's mask.
+pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &PaperParams) -> Result<(Vec<T>, Vec<u8>)> {
+    params.validate()?;
+    let mask = detect(p)?;
+    let mut out = p.d.to_vec();
+    let dr = params.density_window / 2;
+    let w = p.w;
+    let m = &mask;
+    par_bands(&mut out, w, |y0, chunk| {
+        for (i, o) in chunk.iter_mut().enumerate() {
+            let (x, y) = (i % w, y0 + i / w);
+            if m[y * w + x] == 0 {
+                continue;
+            }
+            let (x0, x1, wy0, wy1) = p.window(x, y, dr);
+            let mut count = 0u32;
+            for yy in wy0..=wy1 {
+                count += m[yy * w + x0..=yy * w + x1]
+                    .iter()
+                    .map(|&b| b as u32)
+                    .sum::<u32>();
+            }
+            let r = count as f64 / ((x1 - x0 + 1) * (wy1 - wy0 + 1)) as f64;
+            let l = half_length(r, params);
+            let skip = params.exclude_flagged.then_some(m.as_slice());
+            let mut meds = [T::ZERO; 4];
+            let mut n = 0;
+            for d in DIRECTIONS {
+                if let Some(v) = line_median(&p, skip, x, y, d, l) {
+                    meds[n] = v;
+                    n += 1;
+                }
+            }
+            if n == 0 {
+                // every sample on every line is flagged: fall back to the literal reading
+                for (k, d) in DIRECTIONS.into_iter().enumerate() {
+                    meds[k] = line_median(&p, None, x, y, d, l).unwrap_or(*o);
+                }
+                n = 4;
+            }
+            *o = weighted_median(&meds[..n]);
+        }
+        Ok(())
+    })?;
+    Ok((out, mask))
+}

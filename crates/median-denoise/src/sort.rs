@@ -1,0 +1,209 @@
+//! Small medians: branch-free min/max networks for 3, 5, 7 and 9 samples (scalar, per flagged
+//! pixel) and a vectorised forgetful-selection median over many pixels at once (standard
+//! median filters).
+use core_math::window::MinMax;
+
+#[inline(always)]
+fn cs<T: MinMax>(v: &mut [T], a: usize, b: usize) {
+    let (x, y) = (v[a], v[b]);
+    v[a] = x.min2(y);
+    v[b] = x.max2(y);
+}
+
+/// Median of three.
+#[inline(always)]
+pub fn med3<T: MinMax>(a: T, b: T, c: T) -> T {
+    a.min2(b).max2(a.max2(b).min2(c))
+}
+
+/// Median of five (7 exchanges; Devillard's `opt_med5`).
+#[inline(always)]
+pub fn med5<T: MinMax>(mut p: [T; 5]) -> T {
+    cs(&mut p, 0, 1);
+    cs(&mut p, 3, 4);
+    cs(&mut p, 0, 3);
+    cs(&mut p, 1, 4);
+    cs(&mut p, 1, 2);
+    cs(&mut p, 2, 3);
+    cs(&mut p, 1, 2);
+    p[2]
+}
+
+/// Median of seven (13 exchanges; Devillard's `opt_med7`).
+#[inline(always)]
+pub fn med7<T: MinMax>(mut p: [T; 7]) -> T {
+    for (a, b) in [
+        (0, 5),
+        (0, 3),
+        (1, 6),
+        (2, 4),
+        (0, 1),
+        (3, 5),
+        (2, 6),
+        (2, 3),
+        (3, 6),
+        (4, 5),
+        (1, 4),
+        (1, 3),
+        (3, 4),
+    ] {
+        cs(&mut p, a, b);
+    }
+    p[3]
+}
+
+/// Median of nine (19 exchanges; Paeth's / Devillard's `opt_med9`).
+#[inline(always)]
+pub fn med9<T: MinMax>(mut p: [T; 9]) -> T {
+    for (a, b) in [
+        (1, 2),
+        (4, 5),
+        (7, 8),
+        (0, 1),
+        (3, 4),
+        (6, 7),
+        (1, 2),
+        (4, 5),
+        (7, 8),
+        (0, 3),
+        (5, 8),
+        (4, 7),
+        (3, 6),
+        (1, 4),
+        (2, 5),
+        (4, 7),
+        (4, 2),
+        (6, 4),
+        (4, 2),
+    ] {
+        cs(&mut p, a, b);
+    }
+    p[4]
+}
+
+/// Lower median (element of rank `(n − 1) / 2`) of a small slice, reordering it; `None` when
+/// empty. Insertion sort: the slices here hold at most 49 samples.
+pub fn median_small<T: MinMax + Ord>(v: &mut [T]) -> Option<T> {
+    if v.is_empty() {
+        return None;
+    }
+    match v.len() {
+        1 => return Some(v[0]),
+        3 => return Some(med3(v[0], v[1], v[2])),
+        5 => return Some(med5([v[0], v[1], v[2], v[3], v[4]])),
+        7 => return Some(med7([v[0], v[1], v[2], v[3], v[4], v[5], v[6]])),
+        _ => {}
+    }
+    for i in 1..v.len() {
+        let x = v[i];
+        let mut j = i;
+        while j > 0 && v[j - 1] > x {
+            v[j] = v[j - 1];
+            j -= 1;
+        }
+        v[j] = x;
+    }
+    Some(v[(v.len() - 1) / 2])
+}
+
+/// Exchange of lanes `a < b` of a `[n][c]` block: element-wise min into `a`, max into `b`.
+#[inline(always)]
+fn lanes_cs<T: MinMax>(buf: &mut [T], c: usize, a: usize, b: usize) {
+    let (lo, hi) = buf.split_at_mut(b * c);
+    let x = &mut lo[a * c..a * c + c];
+    let y = &mut hi[..c];
+    for (p, q) in x.iter_mut().zip(y.iter_mut()) {
+        let m = p.min2(*q);
+        *q = p.max2(*q);
+        *p = m;
+    }
+}
+
+/// Median of `n` (odd) lanes of `c` samples each, element-wise, by Paeth's forgetful selection:
+/// keep `(n + 3) / 2` candidates, drop their minimum and maximum, bring in the next sample,
+/// until one is left. Only min/max over whole lanes: the compiler vectorises every step.
+/// Returns the lane index that holds the medians; `buf` is clobbered.
+pub fn lanes_median<T: MinMax>(buf: &mut [T], n: usize, c: usize) -> usize {
+    debug_assert!(n % 2 == 1 && buf.len() >= n * c);
+    if n == 1 {
+        return 0;
+    }
+    let mut lo = 0;
+    let mut hi = (n + 3) / 2 - 1;
+    let mut next = hi + 1;
+    loop {
+        for i in lo + 1..=hi {
+            lanes_cs(buf, c, lo, i);
+        }
+        for i in lo + 1..hi {
+            lanes_cs(buf, c, i, hi);
+        }
+        lo += 1;
+        if next < n {
+            buf.copy_within(next * c..next * c + c, hi * c);
+            next += 1;
+        } else {
+            hi -= 1;
+        }
+        if lo >= hi {
+            return lo;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sorted_median(v: &[u8]) -> u8 {
+        let mut s = v.to_vec();
+        s.sort_unstable();
+        s[(s.len() - 1) / 2]
+    }
+
+    /// 0-1 principle: a comparator network selects the median of every input iff it does so
+    /// on every 0/1 input.
+    #[test]
+    fn networks_are_correct_on_all_binary_inputs() {
+        for bits in 0u32..(1 << 9) {
+            let v: Vec<u8> = (0..9).map(|i| ((bits >> i) & 1) as u8).collect();
+            if bits < 8 {
+                assert_eq!(med3(v[0], v[1], v[2]), sorted_median(&v[..3]));
+            }
+            if bits < 32 {
+                assert_eq!(med5([v[0], v[1], v[2], v[3], v[4]]), sorted_median(&v[..5]));
+            }
+            if bits < 128 {
+                let a = [v[0], v[1], v[2], v[3], v[4], v[5], v[6]];
+                assert_eq!(med7(a), sorted_median(&v[..7]), "{v:?}");
+            }
+            let a = [v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8]];
+            assert_eq!(med9(a), sorted_median(&v), "{v:?}");
+        }
+    }
+
+    #[test]
+    fn forgetful_selection_matches_sorting() {
+        let mut s = core_math::rng::SplitMix64::new(7);
+        for n in [1usize, 3, 5, 9, 25, 49] {
+            for c in [1usize, 3, 17] {
+                let data: Vec<u16> = (0..n * c).map(|_| (s.below(20)) as u16).collect();
+                let mut buf = data.clone();
+                let lane = lanes_median(&mut buf, n, c);
+                for j in 0..c {
+                    let mut col: Vec<u16> = (0..n).map(|i| data[i * c + j]).collect();
+                    col.sort_unstable();
+                    assert_eq!(buf[lane * c + j], col[(n - 1) / 2], "n {n} c {c} j {j}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn median_small_lower_median() {
+        assert_eq!(median_small::<u8>(&mut []), None);
+        assert_eq!(median_small(&mut [4u8, 1]), Some(1));
+        assert_eq!(median_small(&mut [4u8, 1, 9, 3]), Some(3));
+        assert_eq!(median_small(&mut [5u8, 2, 8, 1, 9, 7, 3]), Some(5));
+    }
+}
