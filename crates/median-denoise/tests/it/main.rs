@@ -1,0 +1,438 @@
+//! Integration tests: every optimised kernel against a naïve reference, hand-computed cases
+//! for each method, properties, bad input, the command-line tool.
+use image::{GrayImage, ImageBuffer, Luma};
+use median_denoise::noise::{SaltPepper, salt_and_pepper};
+use median_denoise::{
+    Error, Gray, ImprovedParams, Method, PaperParams, denoise, denoise_dynamic, eval, synth,
+};
+use proptest::prelude::*;
+
+fn img_from<T: median_denoise::Sample>(w: u32, h: u32, v: Vec<T>) -> Gray<T> {
+    ImageBuffer::from_raw(w, h, v).unwrap()
+}
+
+fn at<T: Copy>(v: &[T], w: usize, h: usize, x: isize, y: isize) -> T {
+    let xx = x.clamp(0, w as isize - 1) as usize;
+    let yy = y.clamp(0, h as isize - 1) as usize;
+    v[yy * w + xx]
+}
+
+fn naive_median<T: Copy + Ord>(v: &[T], w: usize, h: usize, r: isize) -> Vec<T> {
+    let mut out = Vec::with_capacity(w * h);
+    for y in 0..h as isize {
+        for x in 0..w as isize {
+            let mut s: Vec<T> = (-r..=r)
+                .flat_map(|dy| (-r..=r).map(move |dx| (dx, dy)))
+                .map(|(dx, dy)| at(v, w, h, x + dx, y + dy))
+                .collect();
+            s.sort();
+            out.push(s[s.len() / 2]);
+        }
+    }
+    out
+}
+
+/// The paper's detector written out with floating-point mean and standard deviation.
+fn naive_detect(v: &[u8], w: usize, h: usize) -> Vec<u8> {
+    let mut m = vec![0u8; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let win: Vec<u8> = (y.saturating_sub(2)..=(y + 2).min(h - 1))
+                .flat_map(|yy| (x.saturating_sub(2)..=(x + 2).min(w - 1)).map(move |xx| (xx, yy)))
+                .map(|(xx, yy)| v[yy * w + xx])
+                .collect();
+            let (lo, hi) = (*win.iter().min().unwrap(), *win.iter().max().unwrap());
+            let c = v[y * w + x];
+            if (c != lo && c != hi) || lo == hi {
+                continue;
+            }
+            let d: Vec<f64> = win
+                .iter()
+                .filter(|&&q| q != lo && q != hi)
+                .map(|&q| q as f64)
+                .collect();
+            let noise = if d.is_empty() {
+                true
+            } else {
+                let mean = d.iter().sum::<f64>() / d.len() as f64;
+                let t = (d.iter().map(|q| (q - mean).powi(2)).sum::<f64>() / d.len() as f64).sqrt();
+                (c as f64 - mean).abs() > t + 1e-9
+            };
+            m[y * w + x] = noise as u8;
+        }
+    }
+    m
+}
+
+/// The paper's filter written out (eqs. 7-12, default decisions), from `naive_detect`.
+fn naive_paper(v: &[u8], w: usize, h: usize, p: &PaperParams) -> Vec<u8> {
+    let mask = naive_detect(v, w, h);
+    let mut out = v.to_vec();
+    for y in 0..h {
+        for x in 0..w {
+            if mask[y * w + x] == 0 {
+                continue;
+            }
+            let (mut cnt, mut area) = (0.0, 0.0);
+            for yy in y.saturating_sub(2)..=(y + 2).min(h - 1) {
+                for xx in x.saturating_sub(2)..=(x + 2).min(w - 1) {
+                    cnt += mask[yy * w + xx] as f64;
+                    area += 1.0;
+                }
+            }
+            let r = cnt / area;
+            let l: isize = if r <= p.r1 {
+                1
+            } else if r <= p.r2 {
+                2
+            } else {
+                3
+            };
+            let meds: Vec<f64> = [(1, 0), (1, -1), (0, 1), (1, 1)]
+                .iter()
+                .map(|&(dx, dy)| {
+                    let mut s: Vec<u8> = (-l..=l)
+                        .map(|i| at(v, w, h, x as isize + i * dx, y as isize + i * dy))
+                        .collect();
+                    s.sort();
+                    s[s.len() / 2] as f64
+                })
+                .collect();
+            let sum: f64 = meds.iter().sum();
+            let g = if sum == 0.0 {
+                0.0
+            } else {
+                meds.iter().map(|m| m * m).sum::<f64>() / sum
+            };
+            out[y * w + x] = g.round() as u8;
+        }
+    }
+    out
+}
+
+fn arb_image() -> impl Strategy<Value = (u32, u32, Vec<u8>)> {
+    (1u32..70, 1u32..70).prop_flat_map(|(w, h)| {
+        // few levels so that ties, flat windows and extremes all occur
+        let px = prop_oneof![Just(0u8), Just(255u8), 100u8..104, any::<u8>()];
+        (Just(w), Just(h), proptest::collection::vec(px, (w * h) as usize))
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn median_matches_naive((w, h, v) in arb_image(), r in 0usize..4) {
+        let img = img_from(w, h, v.clone());
+        let out = denoise(&img, &Method::Median { size: 2 * r + 1 }).unwrap();
+        prop_assert_eq!(out.image.into_raw(), naive_median(&v, w as usize, h as usize, r as isize));
+    }
+
+    #[test]
+    fn median_u16_matches_naive((w, h, v) in arb_image(), r in 1usize..3) {
+        let v16: Vec<u16> = v.iter().map(|&b| b as u16 * 257 + (b % 3) as u16).collect();
+        let img = img_from(w, h, v16.clone());
+        let out = denoise(&img, &Method::Median { size: 2 * r + 1 }).unwrap();
+        prop_assert_eq!(out.image.into_raw(), naive_median(&v16, w as usize, h as usize, r as isize));
+    }
+
+    #[test]
+    fn paper_detector_and_filter_match_naive((w, h, v) in arb_image()) {
+        let img = img_from(w, h, v.clone());
+        let p = PaperParams::default();
+        let out = denoise(&img, &Method::Paper(p)).unwrap();
+        let mask: Vec<u8> = out.mask.as_raw().iter().map(|&b| (b != 0) as u8).collect();
+        prop_assert_eq!(mask, naive_detect(&v, w as usize, h as usize));
+        prop_assert_eq!(out.image.into_raw(), naive_paper(&v, w as usize, h as usize, &p));
+    }
+
+    #[test]
+    fn improved_keeps_unflagged_pixels_and_flags_only_impulses((w, h, v) in arb_image()) {
+        let img = img_from(w, h, v.clone());
+        let out = denoise(&img, &Method::default()).unwrap();
+        for ((&o, &i), &m) in out.image.as_raw().iter().zip(&v).zip(out.mask.as_raw()) {
+            if m == 0 {
+                prop_assert_eq!(o, i);
+            } else {
+                prop_assert!(i == 0 || i == 255);
+            }
+        }
+    }
+
+    #[test]
+    fn every_method_survives_any_input((w, h, v) in arb_image()) {
+        let img = img_from(w, h, v);
+        for m in Method::all() {
+            let out = denoise(&img, &m).unwrap();
+            prop_assert_eq!(out.image.dimensions(), (w, h));
+        }
+    }
+}
+
+#[test]
+fn paper_weighted_median_by_hand() {
+    // a salt pixel at (3, 3) in the ramp v(x, y) = 10 + x + 5y: it is its window's maximum
+    // and far from the mean of D, so it is noise; the density around it is low (≤ r1), so
+    // the lines are 3 samples long, each with the impulse in the middle
+    let w = 7;
+    let mut v: Vec<u8> = (0..49).map(|i| 10 + (i % 7) as u8 + 5 * (i / 7) as u8).collect();
+    v[3 * w + 3] = 255;
+    let img = img_from(7, 7, v);
+    let out = denoise(&img, &Method::Paper(PaperParams::default())).unwrap();
+    assert_eq!(out.mask.get_pixel(3, 3)[0], 255);
+    let val = |x: f64, y: f64| 10.0 + x + 5.0 * y;
+    let m0 = val(4.0, 3.0); // median(27, 255, 29)
+    let m45 = val(2.0, 4.0); // (x+i, y−i): median(32, 255, 24)
+    let m90 = val(3.0, 4.0); // median(23, 255, 33)
+    let m135 = val(4.0, 4.0); // median(22, 255, 34)
+    let g = (m0 * m0 + m45 * m45 + m90 * m90 + m135 * m135) / (m0 + m45 + m90 + m135);
+    assert_eq!(out.image.get_pixel(3, 3)[0], g.round() as u8);
+}
+
+#[test]
+fn paper_edge_decisions() {
+    // flat image: D empty and min = max: nothing is noise
+    let flat = img_from(9, 9, vec![77u8; 81]);
+    let out = denoise(&flat, &Method::Paper(PaperParams::default())).unwrap();
+    assert!(out.mask.as_raw().iter().all(|&b| b == 0));
+    // a window of only 0 and 255: D empty, the pixel is noise; all medians 0 -> g = 0 (0/0)
+    let v: Vec<u8> = (0..25).map(|i| if i == 12 { 255 } else { 0 }).collect();
+    let out = denoise(&img_from(5, 5, v), &Method::Paper(PaperParams::default())).unwrap();
+    assert_eq!(out.mask.get_pixel(2, 2)[0], 255);
+    assert_eq!(out.image.get_pixel(2, 2)[0], 0);
+}
+
+#[test]
+fn baselines_by_hand() {
+    // MDBUTMF: centre 255 with neighbours {0, 255, 10, 20, 30, 255, 0, 40}: the median of the
+    // non-extreme {10, 20, 30, 40} is the lower median 20
+    let v = vec![0u8, 255, 10, 20, 255, 30, 255, 0, 40];
+    let out = denoise(&img_from(3, 3, v.clone()), &Method::Mdbutmf).unwrap();
+    assert_eq!(out.image.get_pixel(1, 1)[0], 20);
+    // all-extreme window: the mean, (4·255 + 5·0)/9 = 113.3 -> 113
+    let v = vec![0u8, 255, 0, 255, 255, 0, 255, 0, 0];
+    let out = denoise(&img_from(3, 3, v), &Method::Mdbutmf).unwrap();
+    assert_eq!(out.image.get_pixel(1, 1)[0], 113);
+    // DBA: 3x1 row [50, 255, 60]: median of the clamped 3x3 window around the middle is
+    // median(50,50,50,255,255,255,60,60,60) = 60
+    let out = denoise(&img_from(3, 1, vec![50u8, 255, 60]), &Method::Dba).unwrap();
+    assert_eq!(out.image.as_raw(), &vec![50, 60, 60]);
+    // DBA fallback: the median is an impulse -> the previously processed (left) pixel
+    let out = denoise(&img_from(3, 1, vec![50u8, 255, 255]), &Method::Dba).unwrap();
+    assert_eq!(out.image.as_raw(), &vec![50, 50, 50]);
+    // AMF keeps a pixel strictly between the window's min and max
+    let v = vec![10u8, 20, 30, 40, 25, 60, 70, 80, 90];
+    let out = denoise(&img_from(3, 3, v), &Method::Amf { s_max: 7 }).unwrap();
+    assert_eq!(out.image.get_pixel(1, 1)[0], 25);
+    // and replaces the impulse by the median (level B)
+    let v = vec![10u8, 20, 30, 40, 255, 60, 70, 80, 90];
+    let out = denoise(&img_from(3, 3, v), &Method::Amf { s_max: 7 }).unwrap();
+    assert_eq!(out.image.get_pixel(1, 1)[0], 60);
+}
+
+#[test]
+fn improved_estimates_by_hand() {
+    // a lone impulse in a constant field is restored exactly; nothing else moves
+    let mut v = vec![90u8; 64];
+    v[27] = 0;
+    v[36] = 255;
+    let out = denoise(&img_from(8, 8, v), &Method::default()).unwrap();
+    assert!(out.image.as_raw().iter().all(|&p| p == 90));
+    assert_eq!(out.mask.as_raw().iter().filter(|&&b| b != 0).count(), 2);
+}
+
+#[test]
+fn improved_keeps_saturated_regions() {
+    // a 12-pixel-wide saturated band and a black block survive 30 % noise
+    let clean = GrayImage::from_fn(96, 96, |x, y| {
+        Luma([if (40..52).contains(&y) {
+            255
+        } else if x < 20 && y < 20 {
+            0
+        } else {
+            100 + (x % 7) as u8
+        }])
+    });
+    let (noisy, _) = salt_and_pepper(&clean, 0.3, 3).unwrap();
+    let out = denoise(&noisy, &Method::default()).unwrap();
+    let band_ok = (0..96)
+        .flat_map(|x| (40..52).map(move |y| (x, y)))
+        .filter(|&(x, y)| out.image.get_pixel(x, y)[0] == 255)
+        .count();
+    assert!(band_ok as f64 >= 0.99 * 96.0 * 12.0, "{band_ok}");
+    let black_ok = (0..20)
+        .flat_map(|x| (0..20).map(move |y| (x, y)))
+        .filter(|&(x, y)| out.image.get_pixel(x, y)[0] == 0)
+        .count();
+    assert!(black_ok >= 396, "{black_ok}");
+    // without the plateau test the band is eroded
+    let p = ImprovedParams {
+        keep_saturated: false,
+        ..ImprovedParams::default()
+    };
+    let eroded = denoise(&noisy, &Method::Improved(p)).unwrap();
+    let psnr = |a: &GrayImage| core_math::metrics::psnr(a, &clean, 255.0).unwrap();
+    assert!(psnr(&out.image) > psnr(&eroded.image) + 3.0);
+}
+
+#[test]
+fn improved_beats_baselines_on_camera() {
+    let clean = image::open(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../testdata/images/camera.png"
+    ))
+    .unwrap()
+    .to_luma8();
+    for d in [0.2, 0.6] {
+        let (noisy, truth) = salt_and_pepper(&clean, d, 11).unwrap();
+        let score = |m: &Method| {
+            let (o, ms) = eval::timed(&noisy, m).unwrap();
+            eval::score(&clean, &o, &truth, ms).unwrap()
+        };
+        let ours = score(&Method::default());
+        for m in Method::all().iter().filter(|m| m.name() != "improved") {
+            let s = score(m);
+            assert!(ours.psnr > s.psnr && ours.ssim > s.ssim, "{} at {d}", m.name());
+        }
+        assert!(ours.recall > 0.99 && ours.precision > 0.99);
+    }
+}
+
+#[test]
+fn sixteen_bit_and_colour() {
+    let clean8 = synth::fringes(96, 80, 5).unwrap();
+    let clean16: Gray<u16> = ImageBuffer::from_fn(96, 80, |x, y| {
+        Luma([clean8.get_pixel(x, y)[0] as u16 * 257])
+    });
+    let (n8, _) = salt_and_pepper(&clean8, 0.4, 2).unwrap();
+    let (n16, _) = salt_and_pepper(&clean16, 0.4, 2).unwrap();
+    let o8 = denoise(&n8, &Method::default()).unwrap();
+    let o16 = denoise(&n16, &Method::default()).unwrap();
+    let p8 = core_math::metrics::psnr(&o8.image, &clean8, 255.0).unwrap();
+    let p16 = core_math::metrics::psnr(&o16.image, &clean16, 65535.0).unwrap();
+    assert!((p8 - p16).abs() < 0.5, "{p8} vs {p16}");
+    // colour: noise per channel, filter per channel, layout kept
+    let rgb = image::RgbImage::from_fn(64, 48, |x, y| image::Rgb([x as u8 * 3, y as u8 * 4, 128]));
+    let (noisy, _) = SaltPepper::new(0.2, 9).apply(&rgb).unwrap();
+    let out = denoise_dynamic(&noisy.clone().into(), &Method::default()).unwrap();
+    let out = out.image.into_rgb8();
+    let p_in = core_math::metrics::psnr(&noisy, &rgb, 255.0).unwrap();
+    let p_out = core_math::metrics::psnr(&out, &rgb, 255.0).unwrap();
+    assert!(p_out > p_in + 25.0, "{p_in} -> {p_out}");
+    let f32img = image::DynamicImage::new_rgb32f(4, 4);
+    assert!(matches!(
+        denoise_dynamic(&f32img, &Method::default()),
+        Err(Error::Unsupported(_))
+    ));
+}
+
+#[test]
+fn noise_generator_properties() {
+    let clean = GrayImage::from_pixel(200, 200, Luma([128]));
+    let (a, ma) = salt_and_pepper(&clean, 0.25, 5).unwrap();
+    let (b, _) = salt_and_pepper(&clean, 0.25, 5).unwrap();
+    assert_eq!(a, b, "seeded");
+    let hits = ma.as_raw().iter().filter(|&&m| m != 0).count() as f64;
+    let n = 40_000.0;
+    let sd = (n * 0.25 * 0.75f64).sqrt();
+    assert!((hits - 0.25 * n).abs() < 4.0 * sd, "{hits}");
+    let salt = a.as_raw().iter().filter(|&&p| p == 255).count() as f64;
+    assert!((salt - hits / 2.0).abs() < 4.0 * (hits * 0.25).sqrt());
+    for ((&p, &m), &c) in a.as_raw().iter().zip(ma.as_raw()).zip(clean.as_raw()) {
+        assert!(if m == 0 { p == c } else { p == 0 || p == 255 });
+    }
+    let sp = SaltPepper {
+        density: 0.5,
+        salt_ratio: 1.0,
+        seed: 1,
+    };
+    let (c, _) = sp.apply(&clean).unwrap();
+    assert!(c.as_raw().iter().all(|&p| p == 128 || p == 255));
+}
+
+#[test]
+fn bad_input_is_a_typed_error() {
+    let empty = GrayImage::new(0, 5);
+    assert!(matches!(
+        denoise(&empty, &Method::default()),
+        Err(Error::EmptyImage { .. })
+    ));
+    let img = GrayImage::new(4, 4);
+    assert!(matches!(
+        salt_and_pepper(&img, 1.5, 1),
+        Err(Error::InvalidParameter { name: "density", .. })
+    ));
+    assert!(matches!(
+        salt_and_pepper(&img, f64::NAN, 1),
+        Err(Error::InvalidParameter { .. })
+    ));
+    assert!(matches!(
+        denoise(&img, &Method::Median { size: 4 }),
+        Err(Error::InvalidParameter { name: "size", .. })
+    ));
+    let p = PaperParams {
+        r1: 0.5,
+        r2: 0.2,
+        ..PaperParams::default()
+    };
+    assert!(matches!(
+        denoise(&img, &Method::Paper(p)),
+        Err(Error::InvalidParameter { name: "r2", .. })
+    ));
+    assert!(matches!("nope".parse::<Method>(), Err(Error::UnknownMethod(_))));
+}
+
+#[test]
+fn stripe_centres_survive_the_improved_filter() {
+    let s = synth::stripes(&synth::StripeParams::default()).unwrap();
+    let (clean_err, _, missed) = synth::centre_error(&s.image, &s);
+    assert!(clean_err < 0.1 && missed == 0, "{clean_err} {missed}");
+    let (noisy, _) = salt_and_pepper(&s.image, 0.3, 4).unwrap();
+    let out = denoise(&noisy, &Method::default()).unwrap();
+    let (e, _, missed) = synth::centre_error(&out.image, &s);
+    assert!(e < clean_err + 0.05 && missed == 0, "{e} {missed}");
+    let (en, _, _) = synth::centre_error(&noisy, &s);
+    assert!(en > 4.0 * e, "{en} vs {e}");
+}
+
+#[test]
+fn command_line_tool() {
+    let exe = env!("CARGO_BIN_EXE_median-denoise");
+    let dir = std::env::temp_dir().join(format!("md-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let clean = dir.join("clean.png");
+    synth::fringes(40, 30, 1).unwrap().save(&clean).unwrap();
+    let noisy = dir.join("noisy.png");
+    let out = dir.join("out.png");
+    let run = |args: &[&str]| std::process::Command::new(exe).args(args).output().unwrap();
+    let s = |p: &std::path::Path| p.to_str().unwrap().to_string();
+    let r = run(&["noise", &s(&clean), &s(&noisy), "--density", "0.2", "--seed", "3"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let r = run(&["denoise", &s(&noisy), &s(&out), "--method", "paper"]);
+    assert!(r.status.success());
+    assert_eq!(image::open(&out).unwrap().dimensions_tuple(), (40, 30));
+    let r = run(&["eval", "--clean", &s(&clean), "--density", "0.3", "--json"]);
+    assert!(r.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(v.as_array().unwrap().len(), 1 + Method::all().len());
+    for bad in [
+        vec!["denoise", "/nonexistent.png", "/tmp/x.png"],
+        vec!["noise", &s(&clean), "/tmp/x.png", "--density", "2"],
+        vec!["denoise", &s(&noisy), &s(&out), "--method", "mean"],
+        vec!["eval", "--clean", &s(&clean)],
+    ] {
+        let r = run(&bad);
+        assert_eq!(r.status.code(), Some(1), "{bad:?}");
+        assert_eq!(String::from_utf8_lossy(&r.stderr).lines().count(), 1);
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+trait Dims {
+    fn dimensions_tuple(&self) -> (u32, u32);
+}
+impl Dims for image::DynamicImage {
+    fn dimensions_tuple(&self) -> (u32, u32) {
+        (self.width(), self.height())
+    }
+}
