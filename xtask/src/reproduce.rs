@@ -27,6 +27,10 @@ pub const EXPERIMENTS: &[Experiment] = &[
         run: crate::experiments::ld_thermal::run,
     },
     Experiment {
+        crate_name: "median-denoise",
+        run: crate::experiments::median_denoise::run,
+    },
+    Experiment {
         crate_name: "tof-ais",
         run: crate::experiments::tof_ais::run,
     },

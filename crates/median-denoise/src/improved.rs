@@ -5,9 +5,9 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::plane::{BAND, Plane};
+use crate::plane::{BAND, Plane, par_bands};
 use crate::sample::{Sample, is_extreme};
-use crate::sort::median_small;
+use crate::sort::{lanes_sort8, median_small};
 
 /// How flagged pixels are estimated: a first estimate from the noise-free samples of the
 /// smallest window holding `min_clean` of them, then `sweeps` refinement sweeps in which each
@@ -105,68 +105,109 @@ pub fn plateau_side(d: f64, n: usize) -> usize {
         .unwrap_or(15)
 }
 
-/// Binary erosion then dilation (opening) of a 0/1 plane by an `sx × sy` rectangle (odd
-/// sides), by run lengths: O(1) per pixel whatever the size. Borders: the plane is padded with
-/// zeros (a region touching the border is not completed beyond it).
-fn open_rect(e: &[u8], w: usize, h: usize, sx: usize, sy: usize) -> Vec<u8> {
-    // erosion along x: pixel stays if the run of ones through it covers [x - rx, x + rx]
-    let (rx, ry) = (sx / 2, sy / 2);
-    let mut a = vec![0u8; w * h];
-    for y in 0..h {
-        let row = &e[y * w..y * w + w];
-        let out = &mut a[y * w..y * w + w];
-        let mut run = 0usize; // ones ending at x
-        for x in 0..w {
-            run = if row[x] != 0 { run + 1 } else { 0 };
-            if run >= sx {
-                out[x - rx] = 1;
+/// Along x on every row: `out[c] = op(src[c − r ..= c + r])` with outside = 0 (`s = 2r + 1`;
+/// AND when `and`, else OR), by doubling over a zero-padded row: `⌈log₂ s⌉` element-wise
+/// passes over shifted slices (vectorised).
+fn run_x(src: &[u8], w: usize, s: usize, and: bool) -> Vec<u8> {
+    let r = s / 2;
+    let mut out = vec![0u8; src.len()];
+    let n = w + 2 * r;
+    let (mut a, mut b) = (vec![0u8; n], vec![0u8; n]);
+    for (row, o) in src.chunks_exact(w).zip(out.chunks_exact_mut(w)) {
+        a.fill(0);
+        a[r..r + w].copy_from_slice(row);
+        // a[x] = op(pad[x .. x + len))
+        let mut len = 1;
+        while 2 * len <= s {
+            let m = n - len;
+            if and {
+                for ((q, &x), &y) in b[..m].iter_mut().zip(&a[..m]).zip(&a[len..]) {
+                    *q = x & y;
+                }
+            } else {
+                for ((q, &x), &y) in b[..m].iter_mut().zip(&a[..m]).zip(&a[len..]) {
+                    *q = x | y;
+                }
+            }
+            std::mem::swap(&mut a, &mut b);
+            len *= 2;
+        }
+        let sh = s - len;
+        if and {
+            for ((q, &x), &y) in o.iter_mut().zip(&a[..w]).zip(&a[sh..sh + w]) {
+                *q = x & y;
+            }
+        } else {
+            for ((q, &x), &y) in o.iter_mut().zip(&a[..w]).zip(&a[sh..sh + w]) {
+                *q = x | y;
             }
         }
     }
-    // erosion along y
-    let mut b = vec![0u8; w * h];
-    let mut run = vec![0usize; w];
-    for y in 0..h {
-        for x in 0..w {
-            run[x] = if a[y * w + x] != 0 { run[x] + 1 } else { 0 };
-            if run[x] >= sy {
-                b[(y - ry) * w + x] = 1;
-            }
-        }
-    }
-    // dilation along y then x: spread each eroded pixel over its rectangle
-    let mut c = vec![0u8; w * h];
-    let mut last = vec![usize::MAX; w]; // most recent eroded row per column
-    for y in 0..h + ry {
-        for x in 0..w {
-            if y < h && b[y * w + x] != 0 {
-                last[x] = y;
-            }
-            if y >= ry && last[x] != usize::MAX && last[x] + 2 * ry >= y {
-                c[(y - ry) * w + x] = 1;
-            }
-        }
-    }
-    let mut d = vec![0u8; w * h];
-    for y in 0..h {
-        let row = &c[y * w..y * w + w];
-        let out = &mut d[y * w..y * w + w];
-        let mut lastx = usize::MAX;
-        for x in 0..w + rx {
-            if x < w && row[x] != 0 {
-                lastx = x;
-            }
-            if x >= rx && lastx != usize::MAX && lastx + 2 * rx >= x {
-                out[x - rx] = 1;
-            }
-        }
-    }
-    d
+    out
 }
 
-/// Labels the 4-connected components of a 0/1 plane (union-find); returns the label of each
-/// pixel (`u32::MAX` outside) and the number of labels.
-fn components(m: &[u8], w: usize, h: usize) -> (Vec<u32>, usize) {
+/// Erosion along y (row-wise counters: element-wise over each row, vectorised).
+fn erode_y(src: &[u8], w: usize, s: usize) -> Vec<u8> {
+    let r = s / 2;
+    let mut out = vec![0u8; src.len()];
+    let mut run = vec![0u16; w];
+    for (y, row) in src.chunks_exact(w).enumerate() {
+        for (c, &e) in run.iter_mut().zip(row) {
+            *c = (*c + 1) * e as u16;
+        }
+        if y >= 2 * r {
+            let o = &mut out[(y - r) * w..(y - r + 1) * w];
+            for (o, &c) in o.iter_mut().zip(&run) {
+                *o = (c as usize >= s) as u8;
+            }
+        }
+    }
+    out
+}
+
+/// Dilation along y (clipped).
+fn dilate_y(src: &[u8], w: usize, h: usize, s: usize) -> Vec<u8> {
+    let r = s / 2;
+    let mut out = vec![0u8; src.len()];
+    let mut dist = vec![u16::MAX / 2; w];
+    for y in 0..h + r {
+        if y < h {
+            for (d, &e) in dist.iter_mut().zip(&src[y * w..y * w + w]) {
+                *d = if e != 0 {
+                    0
+                } else {
+                    (*d + 1).min(u16::MAX / 2)
+                };
+            }
+        } else {
+            for d in dist.iter_mut() {
+                *d = (*d + 1).min(u16::MAX / 2);
+            }
+        }
+        if y >= r {
+            let o = &mut out[(y - r) * w..(y - r + 1) * w];
+            for (o, &d) in o.iter_mut().zip(&dist) {
+                *o = (d as usize <= 2 * r) as u8;
+            }
+        }
+    }
+    out
+}
+
+/// Binary opening (erosion then dilation) of a 0/1 plane by an `sx × sy` rectangle (odd
+/// sides), separable, O(1) per pixel. Outside the plane counts as 0, so the result is the
+/// union of the rectangles lying wholly inside the plane and the set. `None` when empty.
+fn open_rect(e: &[u8], w: usize, h: usize, sx: usize, sy: usize) -> Option<Vec<u8>> {
+    let a = erode_y(&run_x(e, w, sx, true), w, sy);
+    if !a.contains(&1) {
+        return None;
+    }
+    Some(run_x(&dilate_y(&a, w, h, sy), w, sx, false))
+}
+
+/// Labels the 4-connected components of a 0/1 plane (union-find over the rows that hold
+/// ones); returns `(pixel index, label)` of every one, and the number of labels.
+fn components(m: &[u8], w: usize, h: usize) -> (Vec<(u32, u32)>, usize) {
     fn find(p: &mut [u32], mut i: u32) -> u32 {
         while p[i as usize] != i {
             p[i as usize] = p[p[i as usize] as usize];
@@ -174,17 +215,24 @@ fn components(m: &[u8], w: usize, h: usize) -> (Vec<u32>, usize) {
         }
         i
     }
-    let mut lab = vec![u32::MAX; w * h];
     let mut parent: Vec<u32> = Vec::new();
+    let mut out: Vec<(u32, u32)> = Vec::new();
+    let mut prev = vec![u32::MAX; w]; // labels of the previous row
+    let mut cur = vec![u32::MAX; w];
     for y in 0..h {
+        let row = &m[y * w..y * w + w];
+        if !row.contains(&1) {
+            prev.fill(u32::MAX);
+            continue;
+        }
         for x in 0..w {
-            let i = y * w + x;
-            if m[i] == 0 {
+            if row[x] == 0 {
+                cur[x] = u32::MAX;
                 continue;
             }
-            let left = if x > 0 { lab[i - 1] } else { u32::MAX };
-            let up = if y > 0 { lab[i - w] } else { u32::MAX };
-            lab[i] = match (left != u32::MAX, up != u32::MAX) {
+            let left = if x > 0 { cur[x - 1] } else { u32::MAX };
+            let up = prev[x];
+            cur[x] = match (left != u32::MAX, up != u32::MAX) {
                 (false, false) => {
                     parent.push(parent.len() as u32);
                     parent.len() as u32 - 1
@@ -198,9 +246,10 @@ fn components(m: &[u8], w: usize, h: usize) -> (Vec<u32>, usize) {
                     lo
                 }
             };
+            out.push(((y * w + x) as u32, cur[x]));
         }
+        std::mem::swap(&mut prev, &mut cur);
     }
-    // compact the roots
     let mut id = vec![u32::MAX; parent.len()];
     let mut n = 0u32;
     for i in 0..parent.len() as u32 {
@@ -211,10 +260,10 @@ fn components(m: &[u8], w: usize, h: usize) -> (Vec<u32>, usize) {
         }
         id[i as usize] = id[r as usize];
     }
-    for l in lab.iter_mut().filter(|l| **l != u32::MAX) {
-        *l = id[*l as usize];
+    for e in out.iter_mut() {
+        e.1 = id[e.1 as usize];
     }
-    (lab, n as usize)
+    (out, n as usize)
 }
 
 /// The detector, 1 = noise: every 0/MAX sample, except (with `keep_saturated`) those of a
@@ -236,64 +285,69 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, keep_saturated: bool) -> Result<Vec
     }
     let k = plateau_side(n_ext as f64 / (w * h) as f64, w * h);
     let bar = ((k * k).div_ceil(3)) | 1;
-    let shapes = [(k, k), (bar, 3), (3, bar)];
-    let opened: Vec<Vec<u8>> = shapes
-        .par_iter()
-        .map(|&(sx, sy)| open_rect(&mask, w, h, sx, sy))
-        .collect();
-    let plateau: Vec<u8> = (0..w * h)
-        .map(|i| opened.iter().any(|o| o[i] != 0) as u8)
-        .collect();
+    let mut shapes = vec![(k, k), (bar, 3), (3, bar)];
+    shapes.dedup();
+    let halo = shapes.iter().map(|s| 2 * (s.1 / 2)).max().unwrap_or(0);
+    let mut plateau = vec![0u8; w * h];
+    let e = &mask;
+    par_bands(&mut plateau, w, |y0, chunk| {
+        let rows = chunk.len() / w;
+        let ya = y0.saturating_sub(halo);
+        let yb = (y0 + rows + halo).min(h);
+        let sub = &e[ya * w..yb * w];
+        for &(sx, sy) in &shapes {
+            if let Some(o) = open_rect(sub, w, yb - ya, sx, sy) {
+                let o = &o[(y0 - ya) * w..(y0 - ya + rows) * w];
+                chunk.iter_mut().zip(o).for_each(|(c, &v)| *c |= v);
+            }
+        }
+        Ok(())
+    })?;
     if !plateau.contains(&1) {
         return Ok(mask);
     }
     let (lab, n) = components(&plateau, w, h);
     let mut votes = vec![0i64; n];
-    for (l, &v) in lab.iter().zip(p.d) {
-        if *l != u32::MAX {
-            votes[*l as usize] += if v == T::MAX { 1 } else { -1 };
-        }
+    for &(i, l) in &lab {
+        votes[l as usize] += if p.d[i as usize] == T::MAX { 1 } else { -1 };
     }
-    for ((m, l), &v) in mask.iter_mut().zip(&lab).zip(p.d) {
-        if *l != u32::MAX {
-            let value = if votes[*l as usize] > 0 {
-                T::MAX
-            } else {
-                T::ZERO
-            };
-            if v == value {
-                *m = 0;
-            }
+    for &(i, l) in &lab {
+        let value = if votes[l as usize] > 0 {
+            T::MAX
+        } else {
+            T::ZERO
+        };
+        if p.d[i as usize] == value {
+            mask[i as usize] = 0;
         }
     }
     Ok(mask)
 }
 
-/// First estimate of a flagged pixel: the smallest window (half-size 1, 2, …, `max_radius`)
-/// holding at least `min_clean` unflagged samples; `None` if none does.
+/// First estimate of a flagged pixel: from the smallest window (half-size 1, 2, …,
+/// `max_radius`) holding at least `min_clean` unflagged samples; `None` if none does.
 #[inline]
 fn estimate<T: Sample>(
     p: &Plane<T>,
     mask: &[u8],
-    x: usize,
-    y: usize,
+    (x, y): (usize, usize),
     params: &ImprovedParams,
     smooth: bool,
     buf: &mut Vec<T>,
-) -> Option<f64> {
+) -> Option<T> {
     let w = p.w;
     for r in 1..=params.max_radius {
         let (x0, x1, y0, y1) = p.window(x, y, r);
         buf.clear();
         let (mut sw, mut swv) = (0.0f64, 0.0f64);
         for yy in y0..=y1 {
-            for xx in x0..=x1 {
-                let j = yy * w + xx;
-                if mask[j] == 0 {
-                    let v = p.d[j];
+            let mrow = &mask[yy * w + x0..=yy * w + x1];
+            let vrow = &p.d[yy * w + x0..=yy * w + x1];
+            for (j, (&m, &v)) in mrow.iter().zip(vrow).enumerate() {
+                if m == 0 {
                     buf.push(v);
                     if smooth {
-                        let (dx, dy) = (xx as f64 - x as f64, yy as f64 - y as f64);
+                        let (dx, dy) = ((x0 + j) as f64 - x as f64, yy as f64 - y as f64);
                         let wt = 1.0 / (dx * dx + dy * dy);
                         sw += wt;
                         swv += wt * v.raw() as f64;
@@ -302,133 +356,373 @@ fn estimate<T: Sample>(
             }
         }
         if buf.len() >= params.min_clean {
-            return Some(if smooth {
-                swv / sw
+            return if smooth {
+                Some(T::from_f64(swv / sw))
             } else {
-                median_small(buf).map_or(0.0, |m| m.raw() as f64)
-            });
+                median_small(buf)
+            };
         }
     }
     None
 }
+
+/// The first estimate of the median rule for interior pixels whose 3 × 3 window holds at
+/// least `min_clean` clean samples, vectorised over batches of [`LANES`] pixels: the clean
+/// neighbours, padded to eight with ⌊(8−n)/2⌋ zeros and ⌈(8−n)/2⌉ MAXes (which keeps their
+/// lower median at rank 3), go through the 8-sample sorting network lane-wise. The other
+/// pixels go to `slow`.
+fn median3_batched<T: Sample>(
+    p: &Plane<T>,
+    mask: &[u8],
+    pending: &[u32],
+    min_clean: usize,
+    est: &mut Vec<(u32, T)>,
+    slow: &mut Vec<u32>,
+) {
+    let (w, h) = (p.w, p.h);
+    let offs = [
+        -(w as isize) - 1,
+        -(w as isize),
+        -(w as isize) + 1,
+        -1,
+        1,
+        w as isize - 1,
+        w as isize,
+        w as isize + 1,
+    ];
+    let mut lanes = [T::ZERO; 8 * LANES];
+    let mut batch: Vec<u32> = Vec::with_capacity(LANES);
+    let mut flush = |batch: &mut Vec<u32>, lanes: &mut [T]| {
+        lanes_sort8(lanes, LANES);
+        for (j, &i) in batch.iter().enumerate() {
+            est.push((i, lanes[3 * LANES + j]));
+        }
+        batch.clear();
+    };
+    for &i in pending {
+        let (x, y) = (i as usize % w, i as usize / w);
+        if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
+            slow.push(i);
+            continue;
+        }
+        let mut n = 0;
+        for o in offs {
+            n += (mask[(i as isize + o) as usize] == 0) as usize;
+        }
+        if n < min_clean {
+            slow.push(i);
+            continue;
+        }
+        let j = batch.len();
+        let mut k = 0;
+        for o in offs {
+            let q = (i as isize + o) as usize;
+            if mask[q] == 0 {
+                lanes[k * LANES + j] = p.d[q];
+                k += 1;
+            }
+        }
+        let zeros = (8 - n) / 2;
+        for (m, slot) in (n..8).enumerate() {
+            lanes[slot * LANES + j] = if m < zeros { T::ZERO } else { T::MAX };
+        }
+        batch.push(i);
+        if batch.len() == LANES {
+            flush(&mut batch, &mut lanes);
+        }
+    }
+    if !batch.is_empty() {
+        flush(&mut batch, &mut lanes);
+    }
+}
+
+/// The 8 neighbours of pixel `i` (clamped border).
+#[inline(always)]
+fn neighbours8<T: Sample>(v: &[T], w: usize, h: usize, i: usize) -> [T; 8] {
+    let (x, y) = (i % w, i / w);
+    if x > 0 && y > 0 && x + 1 < w && y + 1 < h {
+        return [
+            v[i - w - 1],
+            v[i - w],
+            v[i - w + 1],
+            v[i - 1],
+            v[i + 1],
+            v[i + w - 1],
+            v[i + w],
+            v[i + w + 1],
+        ];
+    }
+    let p = Plane::new(v, w, h);
+    let (x, y) = (x as isize, y as isize);
+    [
+        p.clamped(x - 1, y - 1),
+        p.clamped(x, y - 1),
+        p.clamped(x + 1, y - 1),
+        p.clamped(x - 1, y),
+        p.clamped(x + 1, y),
+        p.clamped(x - 1, y + 1),
+        p.clamped(x, y + 1),
+        p.clamped(x + 1, y + 1),
+    ]
+}
+
+/// Pixels per vectorised refinement batch, and per parallel task.
+const LANES: usize = 64;
+const SWEEP_CHUNK: usize = 16 * 1024;
 
 /// Improved filter on a plane: returns the image and the detector's mask.
 pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &ImprovedParams) -> Result<(Vec<T>, Vec<u8>)> {
     params.validate()?;
     let (w, h) = (p.w, p.h);
     let mask = detect(p, params.keep_saturated)?;
-    let flagged_share = mask.par_iter().map(|&b| b as usize).sum::<usize>() as f64 / (w * h) as f64;
+    let n_flagged: usize = mask.par_iter().map(|&b| b as usize).sum();
     let smooth = match params.rule {
         Rule::Median => false,
         Rule::Smooth => true,
-        Rule::Auto => flagged_share > params.switch_density,
+        Rule::Auto => n_flagged as f64 / (w * h) as f64 > params.switch_density,
     };
-    // First estimates, per band: (index, value or NaN when no window had a clean sample).
-    let bands: Vec<Vec<(u32, f32)>> = (0..h.div_ceil(BAND))
+    // First estimates, per band: (index, value); pixels with no clean sample within
+    // max_radius are listed apart.
+    let bands: Vec<(Vec<(u32, T)>, Vec<u32>)> = (0..h.div_ceil(BAND))
         .into_par_iter()
         .map(|b| {
             let mut buf = Vec::new();
-            let mut v = Vec::new();
+            let (mut est, mut none) = (Vec::new(), Vec::new());
+            let mut pending: Vec<u32> = Vec::new();
             for y in b * BAND..((b + 1) * BAND).min(h) {
-                for x in 0..w {
-                    if mask[y * w + x] != 0 {
-                        let e = estimate(&p, &mask, x, y, params, smooth, &mut buf);
-                        v.push(((y * w + x) as u32, e.map_or(f32::NAN, |e| e as f32)));
-                    }
+                let row = &mask[y * w..y * w + w];
+                if row.contains(&1) {
+                    pending.extend(
+                        row.iter()
+                            .enumerate()
+                            .filter(|(_, m)| **m != 0)
+                            .map(|(x, _)| (y * w + x) as u32),
+                    );
                 }
             }
-            v
+            let mut slow: Vec<u32> = Vec::new();
+            if !smooth && params.min_clean <= 8 {
+                median3_batched(&p, &mask, &pending, params.min_clean, &mut est, &mut slow);
+            } else {
+                slow = pending;
+            }
+            for i in slow {
+                let (x, y) = (i as usize % w, i as usize / w);
+                match estimate(&p, &mask, (x, y), params, smooth, &mut buf) {
+                    Some(v) => est.push((i, v)),
+                    None => none.push(i),
+                }
+            }
+            (est, none)
         })
         .collect();
-    let mut flagged: Vec<(u32, f32)> = bands.concat();
-    let mut cur: Vec<f32> = p.d.par_iter().map(|v| v.raw() as f32).collect();
-    for &(i, v) in &flagged {
-        cur[i as usize] = v;
+    let mut out = p.d.to_vec();
+    let mut flagged: Vec<(u32, T)> = Vec::with_capacity(n_flagged);
+    let mut unresolved: Vec<u32> = Vec::new();
+    for (e, n) in bands {
+        flagged.extend_from_slice(&e);
+        unresolved.extend_from_slice(&n);
     }
-    // Pixels with no clean sample within max_radius: grow inwards from estimated neighbours.
-    let mut unresolved: Vec<usize> = flagged
-        .iter()
-        .filter(|f| f.1.is_nan())
-        .map(|f| f.0 as usize)
-        .collect();
-    while !unresolved.is_empty() {
-        let before = unresolved.len();
-        let upd: Vec<(usize, f32)> = unresolved
-            .iter()
-            .filter_map(|&i| neighbour_mean(&cur, w, h, i).map(|m| (i, m)))
-            .collect();
-        for &(i, m) in &upd {
-            cur[i] = m;
-        }
-        unresolved.retain(|&i| cur[i].is_nan());
-        if unresolved.len() == before {
-            // the whole image is flagged: nothing to grow from
-            for &i in &unresolved {
-                cur[i] = p.d[i].raw() as f32;
-            }
-            break;
-        }
+    for &(i, v) in &flagged {
+        out[i as usize] = v;
+    }
+    if !unresolved.is_empty() {
+        grow(&mut out, w, h, &unresolved);
+        flagged.extend(unresolved.iter().map(|&i| (i, out[i as usize])));
     }
     for _ in 0..params.sweeps {
-        let cur_ref = &cur;
-        flagged.par_iter_mut().for_each(|f| {
-            let i = f.0 as usize;
-            f.1 = if smooth {
-                neighbour_sorted(cur_ref, w, h, i, 2, 5)
-            } else {
-                neighbour_sorted(cur_ref, w, h, i, 3, 4)
-            };
+        let cur = &out;
+        flagged.par_chunks_mut(SWEEP_CHUNK).for_each(|chunk| {
+            let mut lanes = [T::ZERO; 8 * LANES];
+            for batch in chunk.chunks_mut(LANES) {
+                for (j, f) in batch.iter().enumerate() {
+                    let nb = neighbours8(cur, w, h, f.0 as usize);
+                    for (k, v) in nb.into_iter().enumerate() {
+                        lanes[k * LANES + j] = v;
+                    }
+                }
+                lanes_sort8(&mut lanes, LANES);
+                for (j, f) in batch.iter_mut().enumerate() {
+                    let r = |k: usize| lanes[k * LANES + j].raw();
+                    f.1 = if smooth {
+                        T::from_raw((r(2) + r(3) + r(4) + r(5) + 2) / 4)
+                    } else {
+                        T::from_raw((r(3) + r(4) + 1) / 2)
+                    };
+                }
+            }
         });
         for &(i, v) in &flagged {
-            cur[i as usize] = v;
+            out[i as usize] = v;
         }
-    }
-    let mut out = p.d.to_vec();
-    for &(i, _) in &flagged {
-        out[i as usize] = T::from_f64(cur[i as usize] as f64);
     }
     Ok((out, mask))
 }
 
-/// Mean of the 8 neighbours (clamped border) that are not NaN (`None` if all are).
-#[inline]
-fn neighbour_mean(cur: &[f32], w: usize, h: usize, i: usize) -> Option<f32> {
-    let (x, y) = ((i % w) as isize, (i / w) as isize);
-    let (mut s, mut n) = (0.0f32, 0u32);
-    for dy in -1..=1isize {
-        for dx in -1..=1isize {
-            if dx == 0 && dy == 0 {
-                continue;
-            }
-            let xx = (x + dx).clamp(0, w as isize - 1) as usize;
-            let yy = (y + dy).clamp(0, h as isize - 1) as usize;
-            let v = cur[yy * w + xx];
-            if !v.is_nan() {
-                s += v;
-                n += 1;
-            }
-        }
+/// Fills pixels that have no noise-free sample within `max_radius` from the outside in: each
+/// round, every pending pixel with an already known 8-neighbour takes the mean of the known
+/// ones. If nothing is known at all (every pixel flagged), the pixels keep their values.
+fn grow<T: Sample>(out: &mut [T], w: usize, h: usize, pending: &[u32]) {
+    let mut known = vec![1u8; w * h];
+    for &i in pending {
+        known[i as usize] = 0;
     }
-    (n > 0).then(|| s / n as f32)
+    let mut left: Vec<u32> = pending.to_vec();
+    while !left.is_empty() {
+        let upd: Vec<(u32, T)> = left
+            .iter()
+            .filter_map(|&i| {
+                let i = i as usize;
+                let (x, y) = ((i % w) as isize, (i / w) as isize);
+                let (mut s, mut n) = (0u32, 0u32);
+                for dy in -1..=1isize {
+                    for dx in -1..=1isize {
+                        let (xx, yy) = (x + dx, y + dy);
+                        if (dx, dy) == (0, 0)
+                            || xx < 0
+                            || yy < 0
+                            || xx >= w as isize
+                            || yy >= h as isize
+                        {
+                            continue;
+                        }
+                        let j = yy as usize * w + xx as usize;
+                        if known[j] != 0 {
+                            s += out[j].raw();
+                            n += 1;
+                        }
+                    }
+                }
+                (n > 0).then(|| (i as u32, T::from_raw((s + n / 2) / n)))
+            })
+            .collect();
+        if upd.is_empty() {
+            return;
+        }
+        for &(i, v) in &upd {
+            out[i as usize] = v;
+            known[i as usize] = 1;
+        }
+        left.retain(|&i| known[i as usize] == 0);
+    }
 }
 
-/// Mean of the sorted 8 neighbours' values of rank `lo..=hi` (clamped border).
-#[inline]
-fn neighbour_sorted(cur: &[f32], w: usize, h: usize, i: usize, lo: usize, hi: usize) -> f32 {
-    let (x, y) = ((i % w) as isize, (i / w) as isize);
-    let mut a = [0.0f32; 8];
-    let mut n = 0;
-    for dy in -1..=1isize {
-        for dx in -1..=1isize {
-            if dx == 0 && dy == 0 {
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core_math::rng::SplitMix64;
+
+    /// Opening by definition: the union of every `sx × sy` rectangle lying wholly inside the
+    /// image and inside the set.
+    fn naive_open(e: &[u8], w: usize, h: usize, sx: usize, sy: usize) -> Vec<u8> {
+        let mut out = vec![0u8; w * h];
+        if sx > w || sy > h {
+            return out;
+        }
+        for y0 in 0..=h - sy {
+            for x0 in 0..=w - sx {
+                let full = (y0..y0 + sy).all(|y| (x0..x0 + sx).all(|x| e[y * w + x] != 0));
+                if full {
+                    for y in y0..y0 + sy {
+                        for x in x0..x0 + sx {
+                            out[y * w + x] = 1;
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    fn naive_components(m: &[u8], w: usize, h: usize) -> Vec<u32> {
+        let mut lab = vec![u32::MAX; w * h];
+        let mut n = 0;
+        for s in 0..w * h {
+            if m[s] == 0 || lab[s] != u32::MAX {
                 continue;
             }
-            let xx = (x + dx).clamp(0, w as isize - 1) as usize;
-            let yy = (y + dy).clamp(0, h as isize - 1) as usize;
-            a[n] = cur[yy * w + xx];
+            let mut stack = vec![s];
+            lab[s] = n;
+            while let Some(i) = stack.pop() {
+                let (x, y) = (i % w, i / w);
+                let mut nb = Vec::new();
+                if x > 0 {
+                    nb.push(i - 1);
+                }
+                if x + 1 < w {
+                    nb.push(i + 1);
+                }
+                if y > 0 {
+                    nb.push(i - w);
+                }
+                if y + 1 < h {
+                    nb.push(i + w);
+                }
+                for j in nb {
+                    if m[j] != 0 && lab[j] == u32::MAX {
+                        lab[j] = n;
+                        stack.push(j);
+                    }
+                }
+            }
             n += 1;
         }
+        lab
     }
-    a.sort_unstable_by(f32::total_cmp);
-    a[lo..=hi].iter().sum::<f32>() / (hi - lo + 1) as f32
+
+    #[test]
+    fn opening_matches_its_definition() {
+        let mut rng = SplitMix64::new(3);
+        for _ in 0..200 {
+            let w = 1 + rng.below(30) as usize;
+            let h = 1 + rng.below(30) as usize;
+            let p = 0.5 + 0.45 * rng.uniform();
+            let e: Vec<u8> = (0..w * h).map(|_| (rng.uniform() < p) as u8).collect();
+            for (sx, sy) in [(1, 1), (3, 3), (5, 3), (3, 7), (5, 5)] {
+                assert_eq!(
+                    open_rect(&e, w, h, sx, sy).unwrap_or_else(|| vec![0; w * h]),
+                    naive_open(&e, w, h, sx, sy),
+                    "{w}x{h} {sx}x{sy}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn components_match_flood_fill() {
+        let mut rng = SplitMix64::new(4);
+        for _ in 0..200 {
+            let w = 1 + rng.below(25) as usize;
+            let h = 1 + rng.below(25) as usize;
+            let m: Vec<u8> = (0..w * h).map(|_| (rng.uniform() < 0.55) as u8).collect();
+            let (list, n) = components(&m, w, h);
+            let mut a = vec![u32::MAX; w * h];
+            for (i, l) in list {
+                a[i as usize] = l;
+            }
+            let b = naive_components(&m, w, h);
+            // same partition: labels correspond one to one
+            let mut map = std::collections::HashMap::new();
+            for (x, y) in a.iter().zip(&b) {
+                assert_eq!(*x == u32::MAX, *y == u32::MAX);
+                if *x != u32::MAX {
+                    assert_eq!(*map.entry(*x).or_insert(*y), *y);
+                }
+            }
+            assert_eq!(map.len(), n);
+        }
+    }
+
+    #[test]
+    fn plateau_side_bounds_false_blocks() {
+        let n = 512 * 512;
+        for d in [0.05, 0.1, 0.3, 0.5, 0.7, 0.9] {
+            let k = plateau_side(d, n);
+            assert!(n as f64 * d.powi((k * k) as i32) < 0.5 || k == 15);
+            if k > 3 {
+                let s = k - 2;
+                assert!(n as f64 * d.powi((s * s) as i32) >= 0.5);
+            }
+        }
+    }
 }

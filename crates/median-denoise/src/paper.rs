@@ -10,8 +10,9 @@ use crate::sort::{med3, med5, med7, median_small};
 
 /// Parameters of [`crate::Method::Paper`].
 ///
-/// Defaults: `r1 = 0.12`, `r2 = 0.36` (the best pair of the sweep that `cargo xtask reproduce
-/// median-denoise` reruns), `density_window = 5`, `exclude_flagged = false`.
+/// Defaults: `r1 = 0.5`, `r2 = 0.8`, `exclude_flagged = true` (the best of the sweep over both
+/// readings that `cargo xtask reproduce median-denoise` reruns: mean PSNR over camera, coins
+/// and brick at 5-90 % noise), `density_window = 5`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct PaperParams {
@@ -22,17 +23,19 @@ pub struct PaperParams {
     /// Eq. (7): side of the (odd, ≥ 3) window over which the local density R is counted.
     pub density_window: usize,
     /// Whether the directional medians skip pixels the detector flagged (the paper does not
-    /// say; `false` reads it literally: every pixel on the line).
+    /// say; `false` is the literal reading, every pixel on the line; `true`, the default,
+    /// measured 8 dB better on average). A line whose samples are all flagged is left out;
+    /// when all four are, the literal medians are used.
     pub exclude_flagged: bool,
 }
 
 impl Default for PaperParams {
     fn default() -> Self {
         PaperParams {
-            r1: 0.12,
-            r2: 0.36,
+            r1: 0.5,
+            r2: 0.8,
             density_window: 5,
-            exclude_flagged: false,
+            exclude_flagged: true,
         }
     }
 }

@@ -81,6 +81,15 @@ pub fn med9<T: MinMax>(mut p: [T; 9]) -> T {
     p[4]
 }
 
+/// Sorts eight samples ascending (the optimal 19-exchange network, Knuth TAOCP 5.3.4).
+#[inline(always)]
+pub fn sort8<T: MinMax>(mut p: [T; 8]) -> [T; 8] {
+    for (a, b) in SORT8 {
+        cs(&mut p, a, b);
+    }
+    p
+}
+
 /// Lower median (element of rank `(n − 1) / 2`) of a small slice, reordering it; `None` when
 /// empty. Insertion sort: the slices here hold at most 49 samples.
 pub fn median_small<T: MinMax + Ord>(v: &mut [T]) -> Option<T> {
@@ -118,6 +127,36 @@ fn lanes_cs<T: MinMax>(buf: &mut [T], c: usize, a: usize, b: usize) {
         *p = m;
     }
 }
+
+/// The 19-exchange sorting network of [`sort8`] over 8 lanes of `c` samples, element-wise
+/// (vectorised): afterwards lane `k` holds the rank-`k` sample of every column.
+pub fn lanes_sort8<T: MinMax>(buf: &mut [T], c: usize) {
+    for (a, b) in SORT8 {
+        lanes_cs(buf, c, a, b);
+    }
+}
+
+const SORT8: [(usize, usize); 19] = [
+    (0, 2),
+    (1, 3),
+    (4, 6),
+    (5, 7),
+    (0, 4),
+    (1, 5),
+    (2, 6),
+    (3, 7),
+    (0, 1),
+    (2, 3),
+    (4, 5),
+    (6, 7),
+    (2, 4),
+    (3, 5),
+    (1, 4),
+    (3, 6),
+    (1, 2),
+    (3, 4),
+    (5, 6),
+];
 
 /// Median of `n` (odd) lanes of `c` samples each, element-wise, by Paeth's forgetful selection:
 /// keep `(n + 3) / 2` candidates, drop their minimum and maximum, bring in the next sample,
@@ -179,6 +218,15 @@ mod tests {
             }
             let a = [v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8]];
             assert_eq!(med9(a), sorted_median(&v), "{v:?}");
+            if bits < 256 {
+                let mut s = v[..8].to_vec();
+                s.sort_unstable();
+                let a = [v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7]];
+                assert_eq!(sort8(a).to_vec(), s, "{v:?}");
+                let mut lanes = a.to_vec();
+                lanes_sort8(&mut lanes, 1);
+                assert_eq!(lanes, s);
+            }
         }
     }
 

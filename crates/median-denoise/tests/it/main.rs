@@ -64,7 +64,7 @@ fn naive_detect(v: &[u8], w: usize, h: usize) -> Vec<u8> {
     m
 }
 
-/// The paper's filter written out (eqs. 7-12, default decisions), from `naive_detect`.
+/// The paper's filter written out (eqs. 7-12), from `naive_detect`.
 fn naive_paper(v: &[u8], w: usize, h: usize, p: &PaperParams) -> Vec<u8> {
     let mask = naive_detect(v, w, h);
     let mut out = v.to_vec();
@@ -88,16 +88,24 @@ fn naive_paper(v: &[u8], w: usize, h: usize, p: &PaperParams) -> Vec<u8> {
             } else {
                 3
             };
-            let meds: Vec<f64> = [(1, 0), (1, -1), (0, 1), (1, 1)]
-                .iter()
-                .map(|&(dx, dy)| {
-                    let mut s: Vec<u8> = (-l..=l)
-                        .map(|i| at(v, w, h, x as isize + i * dx, y as isize + i * dy))
-                        .collect();
-                    s.sort();
-                    s[s.len() / 2] as f64
-                })
-                .collect();
+            let line_meds = |skip: bool| -> Vec<f64> {
+                [(1, 0), (1, -1), (0, 1), (1, 1)]
+                    .iter()
+                    .filter_map(|&(dx, dy)| {
+                        let mut s: Vec<u8> = (-l..=l)
+                            .map(|i| (x as isize + i * dx, y as isize + i * dy))
+                            .filter(|&(xx, yy)| !skip || at(&mask, w, h, xx, yy) == 0)
+                            .map(|(xx, yy)| at(v, w, h, xx, yy))
+                            .collect();
+                        s.sort();
+                        (!s.is_empty()).then(|| s[(s.len() - 1) / 2] as f64)
+                    })
+                    .collect()
+            };
+            let mut meds = line_meds(p.exclude_flagged);
+            if meds.is_empty() {
+                meds = line_meds(false);
+            }
             let sum: f64 = meds.iter().sum();
             let g = if sum == 0.0 {
                 0.0
@@ -114,7 +122,11 @@ fn arb_image() -> impl Strategy<Value = (u32, u32, Vec<u8>)> {
     (1u32..70, 1u32..70).prop_flat_map(|(w, h)| {
         // few levels so that ties, flat windows and extremes all occur
         let px = prop_oneof![Just(0u8), Just(255u8), 100u8..104, any::<u8>()];
-        (Just(w), Just(h), proptest::collection::vec(px, (w * h) as usize))
+        (
+            Just(w),
+            Just(h),
+            proptest::collection::vec(px, (w * h) as usize),
+        )
     })
 }
 
@@ -137,9 +149,9 @@ proptest! {
     }
 
     #[test]
-    fn paper_detector_and_filter_match_naive((w, h, v) in arb_image()) {
+    fn paper_detector_and_filter_match_naive((w, h, v) in arb_image(), excl in any::<bool>(), r1 in 0.0f64..0.6) {
         let img = img_from(w, h, v.clone());
-        let p = PaperParams::default();
+        let p = PaperParams { r1, r2: r1 + 0.2, exclude_flagged: excl, ..PaperParams::default() };
         let out = denoise(&img, &Method::Paper(p)).unwrap();
         let mask: Vec<u8> = out.mask.as_raw().iter().map(|&b| (b != 0) as u8).collect();
         prop_assert_eq!(mask, naive_detect(&v, w as usize, h as usize));
@@ -175,10 +187,16 @@ fn paper_weighted_median_by_hand() {
     // and far from the mean of D, so it is noise; the density around it is low (≤ r1), so
     // the lines are 3 samples long, each with the impulse in the middle
     let w = 7;
-    let mut v: Vec<u8> = (0..49).map(|i| 10 + (i % 7) as u8 + 5 * (i / 7) as u8).collect();
+    let mut v: Vec<u8> = (0..49)
+        .map(|i| 10 + (i % 7) as u8 + 5 * (i / 7) as u8)
+        .collect();
     v[3 * w + 3] = 255;
     let img = img_from(7, 7, v);
-    let out = denoise(&img, &Method::Paper(PaperParams::default())).unwrap();
+    let literal = PaperParams {
+        exclude_flagged: false,
+        ..PaperParams::default()
+    };
+    let out = denoise(&img, &Method::Paper(literal)).unwrap();
     assert_eq!(out.mask.get_pixel(3, 3)[0], 255);
     let val = |x: f64, y: f64| 10.0 + x + 5.0 * y;
     let m0 = val(4.0, 3.0); // median(27, 255, 29)
@@ -197,7 +215,11 @@ fn paper_edge_decisions() {
     assert!(out.mask.as_raw().iter().all(|&b| b == 0));
     // a window of only 0 and 255: D empty, the pixel is noise; all medians 0 -> g = 0 (0/0)
     let v: Vec<u8> = (0..25).map(|i| if i == 12 { 255 } else { 0 }).collect();
-    let out = denoise(&img_from(5, 5, v), &Method::Paper(PaperParams::default())).unwrap();
+    let literal = PaperParams {
+        exclude_flagged: false,
+        ..PaperParams::default()
+    };
+    let out = denoise(&img_from(5, 5, v), &Method::Paper(literal)).unwrap();
     assert_eq!(out.mask.get_pixel(2, 2)[0], 255);
     assert_eq!(out.image.get_pixel(2, 2)[0], 0);
 }
@@ -292,7 +314,11 @@ fn improved_beats_baselines_on_camera() {
         let ours = score(&Method::default());
         for m in Method::all().iter().filter(|m| m.name() != "improved") {
             let s = score(m);
-            assert!(ours.psnr > s.psnr && ours.ssim > s.ssim, "{} at {d}", m.name());
+            assert!(
+                ours.psnr > s.psnr && ours.ssim > s.ssim,
+                "{} at {d}",
+                m.name()
+            );
         }
         assert!(ours.recall > 0.99 && ours.precision > 0.99);
     }
@@ -360,7 +386,10 @@ fn bad_input_is_a_typed_error() {
     let img = GrayImage::new(4, 4);
     assert!(matches!(
         salt_and_pepper(&img, 1.5, 1),
-        Err(Error::InvalidParameter { name: "density", .. })
+        Err(Error::InvalidParameter {
+            name: "density",
+            ..
+        })
     ));
     assert!(matches!(
         salt_and_pepper(&img, f64::NAN, 1),
@@ -379,7 +408,10 @@ fn bad_input_is_a_typed_error() {
         denoise(&img, &Method::Paper(p)),
         Err(Error::InvalidParameter { name: "r2", .. })
     ));
-    assert!(matches!("nope".parse::<Method>(), Err(Error::UnknownMethod(_))));
+    assert!(matches!(
+        "nope".parse::<Method>(),
+        Err(Error::UnknownMethod(_))
+    ));
 }
 
 #[test]
@@ -406,7 +438,15 @@ fn command_line_tool() {
     let out = dir.join("out.png");
     let run = |args: &[&str]| std::process::Command::new(exe).args(args).output().unwrap();
     let s = |p: &std::path::Path| p.to_str().unwrap().to_string();
-    let r = run(&["noise", &s(&clean), &s(&noisy), "--density", "0.2", "--seed", "3"]);
+    let r = run(&[
+        "noise",
+        &s(&clean),
+        &s(&noisy),
+        "--density",
+        "0.2",
+        "--seed",
+        "3",
+    ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let r = run(&["denoise", &s(&noisy), &s(&out), "--method", "paper"]);
     assert!(r.status.success());
