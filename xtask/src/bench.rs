@@ -5,7 +5,8 @@
 //! script `xtask/peers/<crate>.py` in a virtual environment under `target/peer-venv` with the
 //! pinned `xtask/peers/requirements.txt`. A peer script prints a JSON array of
 //! `{"id", "ours", "mean_ns", "elements"}` where `ours` names the criterion benchmark it is
-//! compared with. Results go to `docs/results/bench/<crate>.json`; `docs/results/bench.md` is
+//! compared with. A crate's Rust peers are criterion benchmarks behind its `peers` feature,
+//! with ids `peer/<name>@<our id>`. Results go to `docs/results/bench/<crate>.json`; `docs/results/bench.md` is
 //! rebuilt from all of them, with the machine's description.
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -201,8 +202,30 @@ pub fn run(args: &[String]) -> Result<(), String> {
     let mut python = None;
     for c in selected {
         let since = SystemTime::now();
-        run_cmd(cargo().args(["bench", "-p", c]))?;
-        let ours = criterion_results(&root.join("target/criterion"), since);
+        // A crate's Rust peers (e.g. imageproc) sit behind its `peers` feature, out of the
+        // default build; their criterion ids are `peer/<name>@<our id>`.
+        let manifest = std::fs::read_to_string(root.join("crates").join(c).join("Cargo.toml"))
+            .unwrap_or_default();
+        let mut cmd = cargo();
+        cmd.args(["bench", "-p", c]);
+        if manifest
+            .lines()
+            .any(|l| l.trim_start().starts_with("peers ="))
+        {
+            cmd.args(["--features", "peers"]);
+        }
+        run_cmd(&mut cmd)?;
+        let (rust_peers, ours): (Vec<_>, Vec<_>) =
+            criterion_results(&root.join("target/criterion"), since)
+                .into_iter()
+                .partition(|r| r.0.starts_with("peer/"));
+        let rust_peer_rows: Vec<Value> = rust_peers
+            .iter()
+            .filter_map(|(id, ns, el)| {
+                let (name, target) = id.strip_prefix("peer/")?.split_once('@')?;
+                Some(json!({"id": name, "ours": target, "mean_ns": ns, "elements": el}))
+            })
+            .collect();
         let script = root.join("xtask/peers").join(format!("{c}.py"));
         let mut peer_rows: Vec<Value> = Vec::new();
         let mut peers_desc = "none".to_string();
@@ -228,6 +251,10 @@ pub fn run(args: &[String]) -> Result<(), String> {
                 .map_err(|e| format!("{}: bad JSON: {e}", script.display()))?;
             peers_desc = v["peers"].as_str().unwrap_or("").to_string();
             peer_rows = v["results"].as_array().cloned().unwrap_or_default();
+        }
+        if !rust_peer_rows.is_empty() {
+            peers_desc.push_str("; Rust peers in the same criterion run (feature `peers`)");
+            peer_rows.extend(rust_peer_rows);
         }
         let rows: Vec<Value> = ours
             .iter()

@@ -1,6 +1,6 @@
 //! 2048 × 2048 u8 (the camera image tiled 4 × 4) at 10 % and 50 % salt-and-pepper noise, every
 //! method, 1 and 2 threads (`cargo xtask bench median-denoise`; peers: OpenCV `medianBlur`,
-//! and imageproc `median_filter` with `--features peer-imageproc`).
+//! and imageproc `median_filter` with `--features peers`).
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
@@ -46,19 +46,35 @@ fn methods(c: &mut Criterion) {
                     b.iter(|| pool.install(|| black_box(denoise(&noisy, &m).expect("denoise"))))
                 });
             }
-            #[cfg(feature = "peer-imageproc")]
-            if threads == 1 && only.is_none() {
-                for r in [1u32, 2] {
-                    g.bench_function(
-                        format!("imageproc_median_filter_{}x{}", 2 * r + 1, 2 * r + 1),
-                        |b| b.iter(|| black_box(imageproc::filter::median_filter(&noisy, r, r))),
-                    );
-                }
-            }
             g.finish();
         }
     }
 }
 
-criterion_group!(benches, methods);
+/// imageproc's `median_filter` (radii 1 and 2 = 3 × 3 and 5 × 5, 8-bit, single-threaded) on
+/// the same images, ids `peer/<name>@<our id>` for `cargo xtask bench`.
+#[cfg(feature = "peers")]
+fn peers(c: &mut Criterion) {
+    let clean = tiled_camera();
+    let n = (clean.width() * clean.height()) as u64;
+    let mut g = c.benchmark_group("peer");
+    g.throughput(Throughput::Elements(n));
+    g.sample_size(10);
+    for d in [10u32, 50] {
+        let (noisy, _) = salt_and_pepper(&clean, d as f64 / 100.0, 1).expect("noise");
+        for r in [1u32, 2] {
+            let k = 2 * r + 1;
+            g.bench_function(
+                format!("imageproc 0.25 median_filter {k}x{k}@denoise_2048_{d}pct_1t/median{k}"),
+                |b| b.iter(|| black_box(imageproc::filter::median_filter(&noisy, r, r))),
+            );
+        }
+    }
+    g.finish();
+}
+
+#[cfg(not(feature = "peers"))]
+fn peers(_: &mut Criterion) {}
+
+criterion_group!(benches, methods, peers);
 criterion_main!(benches);

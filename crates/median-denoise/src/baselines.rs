@@ -158,27 +158,29 @@ pub(crate) fn mdbutmf<T: Sample>(p: Plane<T>) -> Result<(Vec<T>, Vec<u8>)> {
     let w = p.w;
     let mut out = p.d.to_vec();
     par_bands(&mut out, w, |y0, chunk| {
-        for (i, o) in chunk.iter_mut().enumerate() {
-            if !is_extreme(*o) {
-                continue;
-            }
-            let (x, y) = (i % w, y0 + i / w);
-            let a = neighbourhood9(&p, x, y);
-            let mut clean = [T::ZERO; 9];
-            let mut n = 0;
-            for &v in &a {
-                if !is_extreme(v) {
-                    clean[n] = v;
-                    n += 1;
+        for (ly, row) in chunk.chunks_exact_mut(w).enumerate() {
+            let y = y0 + ly;
+            for (x, o) in row.iter_mut().enumerate() {
+                if !is_extreme(*o) {
+                    continue;
                 }
-            }
-            *o = match median_small(&mut clean[..n]) {
-                Some(m) => m,
-                None => {
-                    let s: u32 = a.iter().map(|v| v.raw()).sum();
-                    T::from_f64(s as f64 / 9.0)
+                let a = neighbourhood9(&p, x, y);
+                let mut clean = [T::ZERO; 9];
+                let mut n = 0;
+                for &v in &a {
+                    if !is_extreme(v) {
+                        clean[n] = v;
+                        n += 1;
+                    }
                 }
-            };
+                *o = match median_small(&mut clean[..n]) {
+                    Some(m) => m,
+                    None => {
+                        let s: u32 = a.iter().map(|v| v.raw()).sum();
+                        T::from_f64(s as f64 / 9.0)
+                    }
+                };
+            }
         }
         Ok(())
     })?;

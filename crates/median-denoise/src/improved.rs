@@ -483,7 +483,8 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &ImprovedParams) -> Result<
     };
     // First estimates, per band: (index, value); pixels with no clean sample within
     // max_radius are listed apart.
-    let bands: Vec<(Vec<(u32, T)>, Vec<u32>)> = (0..h.div_ceil(BAND))
+    type Band<T> = (Vec<(u32, T)>, Vec<u32>);
+    let bands: Vec<Band<T>> = (0..h.div_ceil(BAND))
         .into_par_iter()
         .map(|b| {
             let mut buf = Vec::new();
@@ -547,7 +548,7 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &ImprovedParams) -> Result<
                     f.1 = if smooth {
                         T::from_raw((r(2) + r(3) + r(4) + r(5) + 2) / 4)
                     } else {
-                        T::from_raw((r(3) + r(4) + 1) / 2)
+                        T::from_raw((r(3) + r(4)).div_ceil(2))
                     };
                 }
             }

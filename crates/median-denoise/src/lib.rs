@@ -111,7 +111,7 @@ impl Method {
 
     fn validate(&self) -> Result<()> {
         let odd = |name, v: usize, lo: usize| {
-            if v < lo || v > 15 || v % 2 == 0 {
+            if v < lo || v > 15 || v.is_multiple_of(2) {
                 Err(Error::InvalidParameter {
                     name,
                     value: v as f64,

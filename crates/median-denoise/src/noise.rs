@@ -5,6 +5,9 @@ use image::{GrayImage, ImageBuffer, Luma, Pixel};
 use crate::error::{Error, Result, non_empty};
 use crate::sample::Sample;
 
+/// An image buffer of pixel type `P`.
+type Img<P> = ImageBuffer<P, Vec<<P as Pixel>::Subpixel>>;
+
 /// Salt-and-pepper noise: each sample is, independently with probability `density`, replaced
 /// by salt ([`Sample::MAX`]) with probability `salt_ratio`, else by pepper (0).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -63,10 +66,7 @@ impl SaltPepper {
     /// mask (255 where any channel of the pixel was hit).
     ///
     /// Errors: density or salt ratio outside `[0, 1]`, empty image.
-    pub fn apply<P>(
-        &self,
-        img: &ImageBuffer<P, Vec<P::Subpixel>>,
-    ) -> Result<(ImageBuffer<P, Vec<P::Subpixel>>, GrayImage)>
+    pub fn apply<P>(&self, img: &Img<P>) -> Result<(Img<P>, GrayImage)>
     where
         P: Pixel,
         P::Subpixel: Sample,
@@ -89,10 +89,10 @@ impl SaltPepper {
 
 /// [`SaltPepper::apply`] on a gray image: returns the noisy image and the true mask.
 pub fn salt_and_pepper<T: Sample>(
-    img: &ImageBuffer<Luma<T>, Vec<T>>,
+    img: &Img<Luma<T>>,
     density: f64,
     seed: u64,
-) -> Result<(ImageBuffer<Luma<T>, Vec<T>>, GrayImage)> {
+) -> Result<(Img<Luma<T>>, GrayImage)> {
     SaltPepper::new(density, seed).apply(img)
 }
 

@@ -56,7 +56,10 @@ impl PaperParams {
                 reason: "must lie in [r1, 1]",
             });
         }
-        if self.density_window < 3 || self.density_window % 2 == 0 || self.density_window > 15 {
+        if self.density_window < 3
+            || self.density_window.is_multiple_of(2)
+            || self.density_window > 15
+        {
             return Err(Error::InvalidParameter {
                 name: "density_window",
                 value: self.density_window as f64,
@@ -106,17 +109,23 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>) -> Result<Vec<u8>> {
 #[inline]
 fn second_stage<T: Sample>(p: &Plane<T>, x: usize, y: usize, v: T, lo: T, hi: T) -> bool {
     let (x0, x1, y0, y1) = p.window(x, y, 2);
-    let (mut k, mut s, mut s2) = (0i64, 0i64, 0i64);
+    // All sums without conditions, then the minimum's and maximum's share taken out: no
+    // data-dependent branch (impulses make them unpredictable).
+    let (mut n, mut n_lo, mut n_hi, mut s_all, mut s2_all) = (0i64, 0i64, 0i64, 0i64, 0i64);
     for yy in y0..=y1 {
         for &q in &p.d[yy * p.w + x0..=yy * p.w + x1] {
-            if q != lo && q != hi {
-                let q = q.raw() as i64;
-                k += 1;
-                s += q;
-                s2 += q * q;
-            }
+            let v = q.raw() as i64;
+            n += 1;
+            n_lo += (q == lo) as i64;
+            n_hi += (q == hi) as i64;
+            s_all += v;
+            s2_all += v * v;
         }
     }
+    let (l, h) = (lo.raw() as i64, hi.raw() as i64);
+    let k = n - n_lo - n_hi;
+    let s = s_all - n_lo * l - n_hi * h;
+    let s2 = s2_all - n_lo * l * l - n_hi * h * h;
     if k == 0 {
         return true;
     }
@@ -141,10 +150,17 @@ fn line_median<T: Sample>(
     l: usize,
 ) -> Option<T> {
     let (x, y, l) = (x as isize, y as isize, l as isize);
+    let (w, h) = (p.w as isize, p.h as isize);
+    let inside = x >= l && y >= l && x + l < w && y + l < h;
+    let (c, stride) = (x + y * w, dx + dy * w);
     let at = |i: isize| {
-        let xx = (x + i * dx).clamp(0, p.w as isize - 1) as usize;
-        let yy = (y + i * dy).clamp(0, p.h as isize - 1) as usize;
-        xx + yy * p.w
+        if inside {
+            (c + i * stride) as usize
+        } else {
+            let xx = (x + i * dx).clamp(0, w - 1);
+            let yy = (y + i * dy).clamp(0, h - 1);
+            (xx + yy * w) as usize
+        }
     };
     match mask {
         None => Some(match l {
@@ -161,14 +177,13 @@ fn line_median<T: Sample>(
             ]),
         }),
         Some(m) => {
-            let mut buf = [T::ZERO; 7];
+            let mut buf = [T::ZERO; 8];
             let mut n = 0;
             for i in -l..=l {
+                // branch-free compaction: always write, advance only past unflagged samples
                 let j = at(i);
-                if m[j] == 0 {
-                    buf[n] = p.d[j];
-                    n += 1;
-                }
+                buf[n] = p.d[j];
+                n += (m[j] == 0) as usize;
             }
             median_small(&mut buf[..n])
         }
@@ -214,38 +229,44 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &PaperParams) -> Result<(Ve
     let w = p.w;
     let m = &mask;
     par_bands(&mut out, w, |y0, chunk| {
-        for (i, o) in chunk.iter_mut().enumerate() {
-            let (x, y) = (i % w, y0 + i / w);
-            if m[y * w + x] == 0 {
+        for (ly, orow) in chunk.chunks_exact_mut(w).enumerate() {
+            let y = y0 + ly;
+            let mrow = &m[y * w..y * w + w];
+            if !mrow.contains(&1) {
                 continue;
             }
-            let (x0, x1, wy0, wy1) = p.window(x, y, dr);
-            let mut count = 0u32;
-            for yy in wy0..=wy1 {
-                count += m[yy * w + x0..=yy * w + x1]
-                    .iter()
-                    .map(|&b| b as u32)
-                    .sum::<u32>();
-            }
-            let r = count as f64 / ((x1 - x0 + 1) * (wy1 - wy0 + 1)) as f64;
-            let l = half_length(r, params);
-            let skip = params.exclude_flagged.then_some(m.as_slice());
-            let mut meds = [T::ZERO; 4];
-            let mut n = 0;
-            for d in DIRECTIONS {
-                if let Some(v) = line_median(&p, skip, x, y, d, l) {
-                    meds[n] = v;
-                    n += 1;
+            for (x, o) in orow.iter_mut().enumerate() {
+                if mrow[x] == 0 {
+                    continue;
                 }
-            }
-            if n == 0 {
-                // every sample on every line is flagged: fall back to the literal reading
-                for (k, d) in DIRECTIONS.into_iter().enumerate() {
-                    meds[k] = line_median(&p, None, x, y, d, l).unwrap_or(*o);
+                let (x0, x1, wy0, wy1) = p.window(x, y, dr);
+                let mut count = 0u32;
+                for yy in wy0..=wy1 {
+                    count += m[yy * w + x0..=yy * w + x1]
+                        .iter()
+                        .map(|&b| b as u32)
+                        .sum::<u32>();
                 }
-                n = 4;
+                let r = count as f64 / ((x1 - x0 + 1) * (wy1 - wy0 + 1)) as f64;
+                let l = half_length(r, params);
+                let skip = params.exclude_flagged.then_some(m.as_slice());
+                let mut meds = [T::ZERO; 4];
+                let mut n = 0;
+                for d in DIRECTIONS {
+                    if let Some(v) = line_median(&p, skip, x, y, d, l) {
+                        meds[n] = v;
+                        n += 1;
+                    }
+                }
+                if n == 0 {
+                    // every sample on every line is flagged: fall back to the literal reading
+                    for (k, d) in DIRECTIONS.into_iter().enumerate() {
+                        meds[k] = line_median(&p, None, x, y, d, l).unwrap_or(*o);
+                    }
+                    n = 4;
+                }
+                *o = weighted_median(&meds[..n]);
             }
-            *o = weighted_median(&meds[..n]);
         }
         Ok(())
     })?;

@@ -10,6 +10,14 @@ fn cs<T: MinMax>(v: &mut [T], a: usize, b: usize) {
     v[b] = x.max2(y);
 }
 
+/// A comparator network written out exchange by exchange (fully unrolled, so the samples stay
+/// in registers).
+macro_rules! network {
+    ($p:ident; $(($a:literal, $b:literal)),* $(,)?) => {
+        $( cs(&mut $p, $a, $b); )*
+    };
+}
+
 /// Median of three.
 #[inline(always)]
 pub fn med3<T: MinMax>(a: T, b: T, c: T) -> T {
@@ -32,78 +40,55 @@ pub fn med5<T: MinMax>(mut p: [T; 5]) -> T {
 /// Median of seven (13 exchanges; Devillard's `opt_med7`).
 #[inline(always)]
 pub fn med7<T: MinMax>(mut p: [T; 7]) -> T {
-    for (a, b) in [
-        (0, 5),
-        (0, 3),
-        (1, 6),
-        (2, 4),
-        (0, 1),
-        (3, 5),
-        (2, 6),
-        (2, 3),
-        (3, 6),
-        (4, 5),
-        (1, 4),
-        (1, 3),
-        (3, 4),
-    ] {
-        cs(&mut p, a, b);
-    }
+    network!(p; (0, 5), (0, 3), (1, 6), (2, 4), (0, 1), (3, 5), (2, 6), (2, 3), (3, 6), (4, 5),
+        (1, 4), (1, 3), (3, 4));
     p[3]
 }
 
 /// Median of nine (19 exchanges; Paeth's / Devillard's `opt_med9`).
 #[inline(always)]
 pub fn med9<T: MinMax>(mut p: [T; 9]) -> T {
-    for (a, b) in [
-        (1, 2),
-        (4, 5),
-        (7, 8),
-        (0, 1),
-        (3, 4),
-        (6, 7),
-        (1, 2),
-        (4, 5),
-        (7, 8),
-        (0, 3),
-        (5, 8),
-        (4, 7),
-        (3, 6),
-        (1, 4),
-        (2, 5),
-        (4, 7),
-        (4, 2),
-        (6, 4),
-        (4, 2),
-    ] {
-        cs(&mut p, a, b);
-    }
+    network!(p; (1, 2), (4, 5), (7, 8), (0, 1), (3, 4), (6, 7), (1, 2), (4, 5), (7, 8), (0, 3),
+        (5, 8), (4, 7), (3, 6), (1, 4), (2, 5), (4, 7), (4, 2), (6, 4), (4, 2));
     p[4]
 }
 
 /// Sorts eight samples ascending (the optimal 19-exchange network, Knuth TAOCP 5.3.4).
 #[inline(always)]
 pub fn sort8<T: MinMax>(mut p: [T; 8]) -> [T; 8] {
-    for (a, b) in SORT8 {
-        cs(&mut p, a, b);
-    }
+    network!(p; (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7), (0, 1), (2, 3),
+        (4, 5), (6, 7), (2, 4), (3, 5), (1, 4), (3, 6), (1, 2), (3, 4), (5, 6));
     p
 }
 
 /// Lower median (element of rank `(n − 1) / 2`) of a small slice, reordering it; `None` when
-/// empty. Insertion sort: the slices here hold at most 49 samples.
+/// empty. Up to nine samples by the branch-free networks: fewer than eight are padded to
+/// eight with ⌊(8−n)/2⌋ zeros-equivalents (the slice's minimum) and ⌈(8−n)/2⌉ maxima, which
+/// puts their lower median at rank 3 of the eight. Longer slices: insertion sort (at most 49
+/// samples here).
 pub fn median_small<T: MinMax + Ord>(v: &mut [T]) -> Option<T> {
-    if v.is_empty() {
-        return None;
-    }
-    match v.len() {
+    let n = v.len();
+    match n {
+        0 => return None,
         1 => return Some(v[0]),
         3 => return Some(med3(v[0], v[1], v[2])),
-        5 => return Some(med5([v[0], v[1], v[2], v[3], v[4]])),
-        7 => return Some(med7([v[0], v[1], v[2], v[3], v[4], v[5], v[6]])),
+        9 => return Some(med9([v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8]])),
+        2..=8 => {
+            let (mut lo, mut hi) = (v[0], v[0]);
+            for &x in v.iter() {
+                lo = lo.min2(x);
+                hi = hi.max2(x);
+            }
+            let mut a = [hi; 8];
+            a[..n].copy_from_slice(v);
+            for x in a.iter_mut().skip(n).take((8 - n) / 2) {
+                *x = lo;
+            }
+            return Some(sort8(a)[3]);
+        }
         _ => {}
     }
-    for i in 1..v.len() {
+    for i in 1..n {
         let x = v[i];
         let mut j = i;
         while j > 0 && v[j - 1] > x {
@@ -112,7 +97,7 @@ pub fn median_small<T: MinMax + Ord>(v: &mut [T]) -> Option<T> {
         }
         v[j] = x;
     }
-    Some(v[(v.len() - 1) / 2])
+    Some(v[(n - 1) / 2])
 }
 
 /// Exchange of lanes `a < b` of a `[n][c]` block: element-wise min into `a`, max into `b`.
@@ -243,6 +228,23 @@ mod tests {
                     col.sort_unstable();
                     assert_eq!(buf[lane * c + j], col[(n - 1) / 2], "n {n} c {c} j {j}");
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn median_small_matches_sorting() {
+        let mut s = core_math::rng::SplitMix64::new(9);
+        for n in 1..=30usize {
+            for _ in 0..200 {
+                let mut v: Vec<u8> = (0..n).map(|_| s.below(6) as u8 * 40).collect();
+                let mut sorted = v.clone();
+                sorted.sort_unstable();
+                assert_eq!(
+                    median_small(&mut v),
+                    Some(sorted[(n - 1) / 2]),
+                    "{sorted:?}"
+                );
             }
         }
     }

@@ -90,7 +90,7 @@ fn texture(rng: &mut SplitMix64) -> impl Fn(f64, f64) -> f64 + use<> {
 /// Errors: a zero size, no lines, non-positive σ.
 pub fn stripes(p: &StripeParams) -> Result<Stripes> {
     crate::error::non_empty(p.width, p.height)?;
-    if p.lines == 0 || !(p.sigma > 0.0) || !p.peak.is_finite() {
+    if p.lines == 0 || p.sigma.is_nan() || p.sigma <= 0.0 || !p.peak.is_finite() {
         return Err(Error::InvalidParameter {
             name: "lines / sigma / peak",
             value: p.sigma,

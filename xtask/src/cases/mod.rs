@@ -6,6 +6,7 @@ use serde_json::Value;
 
 mod core_math;
 mod ld_thermal;
+mod median_denoise;
 mod pose_calib;
 mod tof_ais;
 
@@ -50,6 +51,16 @@ pub const KINDS: &[Kind] = &[
         crate_name: "ld-thermal",
         kind: "closed_loop",
         run: ld_thermal::closed_loop,
+    },
+    Kind {
+        crate_name: "median-denoise",
+        kind: "median_peer",
+        run: median_denoise::median_peer,
+    },
+    Kind {
+        crate_name: "median-denoise",
+        kind: "psnr_table",
+        run: median_denoise::psnr_table,
     },
     Kind {
         crate_name: "tof-ais",

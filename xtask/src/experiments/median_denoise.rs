@@ -475,8 +475,12 @@ pub fn run(out: &Path) -> Result<String, String> {
     }
 
     // ---- stripe centres
-    if let Some(t) = imgs.iter().find(|t| t.name == "stripes") {
-        if let Some(s) = &t.stripes {
+    if let Some((t, s)) = imgs
+        .iter()
+        .find(|t| t.name == "stripes")
+        .and_then(|t| t.stripes.as_ref().map(|s| (t, s)))
+    {
+        {
             let (ce, cmax, _) = synth::centre_error(&t.img, s);
             let _ = write!(
                 md,

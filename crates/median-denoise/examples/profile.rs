@@ -1,0 +1,35 @@
+//! A profiling harness: ten runs of one method on the benchmark image (camera tiled to
+//! 2048 × 2048) at one noise density, mean wall time printed. For `perf record`:
+//!
+//! ```text
+//! cargo build --release -p median-denoise --example profile
+//! RAYON_NUM_THREADS=1 perf record target/release/examples/profile improved 0.1
+//! ```
+use median_denoise::{Method, denoise, noise};
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let method: Method = args
+        .next()
+        .unwrap_or_else(|| "improved".into())
+        .parse()
+        .expect("a method name");
+    let density: f64 = args
+        .next()
+        .unwrap_or_else(|| "0.1".into())
+        .parse()
+        .expect("a density");
+    let cam = image::open(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../testdata/images/camera.png"
+    ))
+    .expect("testdata/images/camera.png")
+    .to_luma8();
+    let clean = image::GrayImage::from_fn(2048, 2048, |x, y| *cam.get_pixel(x % 512, y % 512));
+    let (noisy, _) = noise::salt_and_pepper(&clean, density, 1).expect("noise");
+    let t = std::time::Instant::now();
+    for _ in 0..10 {
+        std::hint::black_box(denoise(&noisy, &method).expect("denoise"));
+    }
+    println!("{:.1} ms", t.elapsed().as_secs_f64() * 100.0);
+}
