@@ -5,7 +5,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::plane::{BAND, Plane, par_bands};
+use crate::plane::{BAND, Plane, par_bands, set_positions};
 use crate::sample::{Sample, is_extreme};
 use crate::sort::{lanes_sort8, median_small};
 
@@ -366,74 +366,94 @@ fn estimate<T: Sample>(
     None
 }
 
-/// The first estimate of the median rule for interior pixels whose 3 × 3 window holds at
-/// least `min_clean` clean samples, vectorised over batches of [`LANES`] pixels: the clean
-/// neighbours, padded to eight with ⌊(8−n)/2⌋ zeros and ⌈(8−n)/2⌉ MAXes (which keeps their
-/// lower median at rank 3), go through the 8-sample sorting network lane-wise. The other
-/// pixels go to `slow`.
-fn median3_batched<T: Sample>(
+/// First estimates of the flagged pixels of rows `y0..y1`: `(index, value)`, and the pixels
+/// with no clean sample within `max_radius` apart.
+///
+/// Fast path (interior pixels whose 3 × 3 window holds at least `min_clean` clean samples,
+/// gathered branch-free): the median rule goes through the 8-sample sorting network lane-wise
+/// over batches of [`LANES`] pixels, its clean samples padded to eight with ⌊(8−n)/2⌋ zeros
+/// and ⌈(8−n)/2⌉ MAXes (which keeps their lower median at rank 3); the smooth rule is the
+/// inverse-squared-distance mean in integers (weights 2 for the 4-neighbours, 1 for the
+/// diagonals), rounded to nearest. Every other pixel takes [`estimate`].
+fn first_estimates<T: Sample>(
     p: &Plane<T>,
     mask: &[u8],
-    pending: &[u32],
-    min_clean: usize,
-    est: &mut Vec<(u32, T)>,
-    slow: &mut Vec<u32>,
-) {
+    (y0, y1): (usize, usize),
+    params: &ImprovedParams,
+    smooth: bool,
+) -> (Vec<(u32, T)>, Vec<u32>) {
     let (w, h) = (p.w, p.h);
-    let offs = [
-        -(w as isize) - 1,
-        -(w as isize),
-        -(w as isize) + 1,
-        -1,
-        1,
-        w as isize - 1,
-        w as isize,
-        w as isize + 1,
-    ];
-    let mut lanes = [T::ZERO; 8 * LANES];
+    let (mut est, mut none) = (Vec::new(), Vec::new());
+    let mut buf = Vec::new();
+    let wi = w as isize;
+    let offs = [-wi - 1, -wi, -wi + 1, -1, 1, wi - 1, wi, wi + 1];
+    const WT: [u32; 8] = [1, 2, 1, 2, 2, 1, 2, 1];
+    let mut lanes = [T::ZERO; 9 * LANES];
     let mut batch: Vec<u32> = Vec::with_capacity(LANES);
-    let mut flush = |batch: &mut Vec<u32>, lanes: &mut [T]| {
-        lanes_sort8(lanes, LANES);
+    let mut xs = Vec::with_capacity(w);
+    let flush = |batch: &mut Vec<u32>, lanes: &mut [T], est: &mut Vec<(u32, T)>| {
+        lanes_sort8(&mut lanes[..8 * LANES], LANES);
         for (j, &i) in batch.iter().enumerate() {
             est.push((i, lanes[3 * LANES + j]));
         }
         batch.clear();
     };
-    for &i in pending {
-        let (x, y) = (i as usize % w, i as usize / w);
-        if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
-            slow.push(i);
+    for y in y0..y1 {
+        let mrow = &mask[y * w..y * w + w];
+        if !mrow.contains(&1) {
             continue;
         }
-        let mut n = 0;
-        for o in offs {
-            n += (mask[(i as isize + o) as usize] == 0) as usize;
-        }
-        if n < min_clean {
-            slow.push(i);
-            continue;
-        }
-        let j = batch.len();
-        let mut k = 0;
-        for o in offs {
-            let q = (i as isize + o) as usize;
-            if mask[q] == 0 {
-                lanes[k * LANES + j] = p.d[q];
-                k += 1;
+        let inner_row = y > 0 && y + 1 < h;
+        set_positions(mrow, &mut xs);
+        for &x in &xs {
+            let i = y * w + x;
+            if inner_row && x > 0 && x + 1 < w {
+                let mut v = [T::ZERO; 8];
+                let mut c = [0u32; 8];
+                for k in 0..8 {
+                    let q = (i as isize + offs[k]) as usize;
+                    v[k] = p.d[q];
+                    c[k] = (mask[q] == 0) as u32;
+                }
+                let n = c.iter().sum::<u32>() as usize;
+                if n >= params.min_clean {
+                    if smooth {
+                        let (mut num, mut den) = (0u32, 0u32);
+                        for k in 0..8 {
+                            num += WT[k] * c[k] * v[k].raw();
+                            den += WT[k] * c[k];
+                        }
+                        est.push((i as u32, T::from_raw((num + den / 2) / den)));
+                    } else {
+                        let j = batch.len();
+                        let mut kk = 0;
+                        for k in 0..8 {
+                            // branch-free compaction into the lanes (row 8 is scratch)
+                            lanes[kk * LANES + j] = v[k];
+                            kk += c[k] as usize;
+                        }
+                        let zeros = (8 - n) / 2;
+                        for (m, slot) in (n..8).enumerate() {
+                            lanes[slot * LANES + j] = if m < zeros { T::ZERO } else { T::MAX };
+                        }
+                        batch.push(i as u32);
+                        if batch.len() == LANES {
+                            flush(&mut batch, &mut lanes, &mut est);
+                        }
+                    }
+                    continue;
+                }
             }
-        }
-        let zeros = (8 - n) / 2;
-        for (m, slot) in (n..8).enumerate() {
-            lanes[slot * LANES + j] = if m < zeros { T::ZERO } else { T::MAX };
-        }
-        batch.push(i);
-        if batch.len() == LANES {
-            flush(&mut batch, &mut lanes);
+            match estimate(p, mask, (x, y), params, smooth, &mut buf) {
+                Some(v) => est.push((i as u32, v)),
+                None => none.push(i as u32),
+            }
         }
     }
     if !batch.is_empty() {
-        flush(&mut batch, &mut lanes);
+        flush(&mut batch, &mut lanes, &mut est);
     }
+    (est, none)
 }
 
 /// The 8 neighbours of pixel `i` (clamped border).
@@ -487,34 +507,13 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &ImprovedParams) -> Result<
     let bands: Vec<Band<T>> = (0..h.div_ceil(BAND))
         .into_par_iter()
         .map(|b| {
-            let mut buf = Vec::new();
-            let (mut est, mut none) = (Vec::new(), Vec::new());
-            let mut pending: Vec<u32> = Vec::new();
-            for y in b * BAND..((b + 1) * BAND).min(h) {
-                let row = &mask[y * w..y * w + w];
-                if row.contains(&1) {
-                    pending.extend(
-                        row.iter()
-                            .enumerate()
-                            .filter(|(_, m)| **m != 0)
-                            .map(|(x, _)| (y * w + x) as u32),
-                    );
-                }
-            }
-            let mut slow: Vec<u32> = Vec::new();
-            if !smooth && params.min_clean <= 8 {
-                median3_batched(&p, &mask, &pending, params.min_clean, &mut est, &mut slow);
-            } else {
-                slow = pending;
-            }
-            for i in slow {
-                let (x, y) = (i as usize % w, i as usize / w);
-                match estimate(&p, &mask, (x, y), params, smooth, &mut buf) {
-                    Some(v) => est.push((i, v)),
-                    None => none.push(i),
-                }
-            }
-            (est, none)
+            first_estimates(
+                &p,
+                &mask,
+                (b * BAND, ((b + 1) * BAND).min(h)),
+                params,
+                smooth,
+            )
         })
         .collect();
     let mut out = p.d.to_vec();

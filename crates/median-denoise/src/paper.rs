@@ -4,7 +4,7 @@ use core_math::window::{max_filter, min_filter};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::plane::{Plane, par_bands};
+use crate::plane::{Plane, par_bands, set_positions};
 use crate::sample::Sample;
 use crate::sort::{med3, med5, med7, median_small};
 
@@ -229,16 +229,12 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &PaperParams) -> Result<(Ve
     let w = p.w;
     let m = &mask;
     par_bands(&mut out, w, |y0, chunk| {
+        let mut xs = Vec::with_capacity(w);
         for (ly, orow) in chunk.chunks_exact_mut(w).enumerate() {
             let y = y0 + ly;
-            let mrow = &m[y * w..y * w + w];
-            if !mrow.contains(&1) {
-                continue;
-            }
-            for (x, o) in orow.iter_mut().enumerate() {
-                if mrow[x] == 0 {
-                    continue;
-                }
+            set_positions(&m[y * w..y * w + w], &mut xs);
+            for &x in &xs {
+                let o = &mut orow[x];
                 let (x0, x1, wy0, wy1) = p.window(x, y, dr);
                 let mut count = 0u32;
                 for yy in wy0..=wy1 {

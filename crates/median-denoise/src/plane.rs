@@ -53,3 +53,38 @@ pub(crate) fn par_bands<T: Send>(
         .enumerate()
         .try_for_each(|(i, chunk)| f(i * BAND, chunk))
 }
+
+/// Appends to `out` the positions of the ones in a 0/1 `row`, eight bytes at a time (a zero
+/// word costs one test; a set byte one `trailing_zeros`).
+pub(crate) fn set_positions(row: &[u8], out: &mut Vec<usize>) {
+    out.clear();
+    let mut chunks = row.chunks_exact(8);
+    for (ci, c) in chunks.by_ref().enumerate() {
+        let mut word = u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]);
+        while word != 0 {
+            out.push(ci * 8 + (word.trailing_zeros() / 8) as usize);
+            word &= word - 1;
+        }
+    }
+    let base = row.len() - chunks.remainder().len();
+    for (k, &b) in chunks.remainder().iter().enumerate() {
+        if b != 0 {
+            out.push(base + k);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn set_positions_finds_every_one() {
+        let mut s = core_math::rng::SplitMix64::new(2);
+        let mut got = Vec::new();
+        for n in [0usize, 1, 7, 8, 9, 63, 100] {
+            let row: Vec<u8> = (0..n).map(|_| (s.uniform() < 0.3) as u8).collect();
+            super::set_positions(&row, &mut got);
+            let want: Vec<usize> = (0..n).filter(|&i| row[i] != 0).collect();
+            assert_eq!(got, want);
+        }
+    }
+}
