@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::plane::{BAND, Plane, par_bands, set_positions};
 use crate::sample::{Sample, is_extreme};
-use crate::sort::{lanes_sort8, median_small};
+use crate::sort::{lanes_sort8, median_small, sort8};
 
 /// How flagged pixels are estimated: a first estimate from the noise-free samples of the
 /// smallest window holding `min_clean` of them, then `sweeps` refinement sweeps in which each
@@ -366,8 +366,7 @@ fn estimate<T: Sample>(
     None
 }
 
-/// First estimates of the flagged pixels of rows `y0..y1`: `(index, value)`, and the pixels
-/// with no clean sample within `max_radius` apart.
+/// First estimates of the flagged pixels of rows `y0..y1` (see [`Band`]).
 ///
 /// Fast path (interior pixels whose 3 × 3 window holds at least `min_clean` clean samples,
 /// gathered branch-free): the median rule goes through the 8-sample sorting network lane-wise
@@ -381,9 +380,9 @@ fn first_estimates<T: Sample>(
     (y0, y1): (usize, usize),
     params: &ImprovedParams,
     smooth: bool,
-) -> (Vec<(u32, T)>, Vec<u32>) {
+) -> Band<T> {
     let (w, h) = (p.w, p.h);
-    let (mut est, mut none) = (Vec::new(), Vec::new());
+    let (mut est, mut border, mut none) = (Vec::new(), Vec::new(), Vec::new());
     let mut buf = Vec::new();
     let wi = w as isize;
     let offs = [-wi - 1, -wi, -wi + 1, -1, 1, wi - 1, wi, wi + 1];
@@ -444,8 +443,10 @@ fn first_estimates<T: Sample>(
                     continue;
                 }
             }
+            let inner = inner_row && x > 0 && x + 1 < w;
             match estimate(p, mask, (x, y), params, smooth, &mut buf) {
-                Some(v) => est.push((i as u32, v)),
+                Some(v) if inner => est.push((i as u32, v)),
+                Some(v) => border.push((i as u32, v)),
                 None => none.push(i as u32),
             }
         }
@@ -453,27 +454,17 @@ fn first_estimates<T: Sample>(
     if !batch.is_empty() {
         flush(&mut batch, &mut lanes, &mut est);
     }
-    (est, none)
+    (est, border, none)
 }
 
+/// First estimates of one band: interior pixels `(index, value)`, border pixels (rows or
+/// columns 0 and last), and pixels with no clean sample within `max_radius`.
+type Band<T> = (Vec<(u32, T)>, Vec<(u32, T)>, Vec<u32>);
+
 /// The 8 neighbours of pixel `i` (clamped border).
-#[inline(always)]
 fn neighbours8<T: Sample>(v: &[T], w: usize, h: usize, i: usize) -> [T; 8] {
-    let (x, y) = (i % w, i / w);
-    if x > 0 && y > 0 && x + 1 < w && y + 1 < h {
-        return [
-            v[i - w - 1],
-            v[i - w],
-            v[i - w + 1],
-            v[i - 1],
-            v[i + 1],
-            v[i + w - 1],
-            v[i + w],
-            v[i + w + 1],
-        ];
-    }
     let p = Plane::new(v, w, h);
-    let (x, y) = (x as isize, y as isize);
+    let (x, y) = ((i % w) as isize, (i / w) as isize);
     [
         p.clamped(x - 1, y - 1),
         p.clamped(x, y - 1),
@@ -503,7 +494,6 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &ImprovedParams) -> Result<
     };
     // First estimates, per band: (index, value); pixels with no clean sample within
     // max_radius are listed apart.
-    type Band<T> = (Vec<(u32, T)>, Vec<u32>);
     let bands: Vec<Band<T>> = (0..h.div_ceil(BAND))
         .into_par_iter()
         .map(|b| {
@@ -517,42 +507,52 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &ImprovedParams) -> Result<
         })
         .collect();
     let mut out = p.d.to_vec();
-    let mut flagged: Vec<(u32, T)> = Vec::with_capacity(n_flagged);
+    let mut inner: Vec<(u32, T)> = Vec::with_capacity(n_flagged);
+    let mut border: Vec<(u32, T)> = Vec::new();
     let mut unresolved: Vec<u32> = Vec::new();
-    for (e, n) in bands {
-        flagged.extend_from_slice(&e);
+    for (e, b, n) in bands {
+        inner.extend_from_slice(&e);
+        border.extend_from_slice(&b);
         unresolved.extend_from_slice(&n);
     }
-    for &(i, v) in &flagged {
+    for &(i, v) in inner.iter().chain(&border) {
         out[i as usize] = v;
     }
     if !unresolved.is_empty() {
         grow(&mut out, w, h, &unresolved);
-        flagged.extend(unresolved.iter().map(|&i| (i, out[i as usize])));
+        // refined on the clamped path, wherever they are
+        border.extend(unresolved.iter().map(|&i| (i, out[i as usize])));
     }
+    let wi = w as isize;
+    let offs = [-wi - 1, -wi, -wi + 1, -1, 1, wi - 1, wi, wi + 1];
     for _ in 0..params.sweeps {
         let cur = &out;
-        flagged.par_chunks_mut(SWEEP_CHUNK).for_each(|chunk| {
+        let stat = |s: &dyn Fn(usize) -> u32| {
+            if smooth {
+                T::from_raw((s(2) + s(3) + s(4) + s(5) + 2) / 4)
+            } else {
+                T::from_raw((s(3) + s(4)).div_ceil(2))
+            }
+        };
+        inner.par_chunks_mut(SWEEP_CHUNK).for_each(|chunk| {
             let mut lanes = [T::ZERO; 8 * LANES];
             for batch in chunk.chunks_mut(LANES) {
                 for (j, f) in batch.iter().enumerate() {
-                    let nb = neighbours8(cur, w, h, f.0 as usize);
-                    for (k, v) in nb.into_iter().enumerate() {
-                        lanes[k * LANES + j] = v;
+                    for (k, o) in offs.iter().enumerate() {
+                        lanes[k * LANES + j] = cur[(f.0 as isize + o) as usize];
                     }
                 }
                 lanes_sort8(&mut lanes, LANES);
                 for (j, f) in batch.iter_mut().enumerate() {
-                    let r = |k: usize| lanes[k * LANES + j].raw();
-                    f.1 = if smooth {
-                        T::from_raw((r(2) + r(3) + r(4) + r(5) + 2) / 4)
-                    } else {
-                        T::from_raw((r(3) + r(4)).div_ceil(2))
-                    };
+                    f.1 = stat(&|k| lanes[k * LANES + j].raw());
                 }
             }
         });
-        for &(i, v) in &flagged {
+        for f in border.iter_mut() {
+            let s = sort8(neighbours8(cur, w, h, f.0 as usize));
+            f.1 = stat(&|k| s[k].raw());
+        }
+        for &(i, v) in inner.iter().chain(&border) {
             out[i as usize] = v;
         }
     }

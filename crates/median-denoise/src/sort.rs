@@ -71,9 +71,18 @@ pub fn median_small<T: MinMax + Ord>(v: &mut [T]) -> Option<T> {
     match n {
         0 => return None,
         1 => return Some(v[0]),
+        2 => return Some(v[0].min2(v[1])),
         3 => return Some(med3(v[0], v[1], v[2])),
+        4 => {
+            // second smallest of four
+            let (p, q) = (v[0].min2(v[1]), v[0].max2(v[1]));
+            let (r, t) = (v[2].min2(v[3]), v[2].max2(v[3]));
+            return Some(p.max2(r).min2(q.min2(t)));
+        }
+        5 => return Some(med5([v[0], v[1], v[2], v[3], v[4]])),
+        7 => return Some(med7([v[0], v[1], v[2], v[3], v[4], v[5], v[6]])),
         9 => return Some(med9([v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8]])),
-        2..=8 => {
+        6 | 8 => {
             let (mut lo, mut hi) = (v[0], v[0]);
             for &x in v.iter() {
                 lo = lo.min2(x);
