@@ -24,31 +24,23 @@ pub trait Sample:
     }
 }
 
-impl Sample for u8 {
-    const MAX: Self = u8::MAX;
-    const ZERO: Self = 0;
-    #[inline(always)]
-    fn raw(self) -> u32 {
-        self as u32
-    }
-    #[inline(always)]
-    fn from_raw(v: u32) -> Self {
-        v as u8
-    }
+macro_rules! sample {
+    ($($t:ty),*) => {$(
+        impl Sample for $t {
+            const MAX: Self = <$t>::MAX;
+            const ZERO: Self = 0;
+            #[inline(always)]
+            fn raw(self) -> u32 {
+                self as u32
+            }
+            #[inline(always)]
+            fn from_raw(v: u32) -> Self {
+                v as $t
+            }
+        }
+    )*};
 }
-
-impl Sample for u16 {
-    const MAX: Self = u16::MAX;
-    const ZERO: Self = 0;
-    #[inline(always)]
-    fn raw(self) -> u32 {
-        self as u32
-    }
-    #[inline(always)]
-    fn from_raw(v: u32) -> Self {
-        v as u16
-    }
-}
+sample!(u8, u16);
 
 /// `v` is an impulse value (0 or MAX).
 #[inline(always)]

@@ -77,6 +77,19 @@ struct Row {
     out: GrayImage,
 }
 
+/// Ends a Markdown table header whose first `lead` cells are written: the `cols` cells, then
+/// the separator row.
+fn table_head(md: &mut String, lead: usize, cols: &[String]) {
+    for c in cols {
+        let _ = write!(md, " {c} |");
+    }
+    md.push_str("\n|");
+    for _ in 0..lead + cols.len() {
+        md.push_str("---|");
+    }
+    md.push('\n');
+}
+
 fn fmt_pct(d: f64) -> String {
     format!("{:.0} %", d * 100.0)
 }
@@ -86,6 +99,7 @@ pub fn run(out: &Path) -> Result<String, String> {
     let e = |x: median_denoise::Error| x.to_string();
     let imgs = images()?;
     let methods = Method::all();
+    let names: Vec<String> = methods.iter().map(Method::name).collect();
     let mut md = String::from(
         "# median-denoise: reproduction\n\nWritten by `cargo xtask reproduce median-denoise` (dev profile: the \
          times below are indicative; `cargo xtask bench median-denoise` measures speed). Images: camera, coins, \
@@ -260,14 +274,11 @@ pub fn run(out: &Path) -> Result<String, String> {
                 "Literal reading, every sample of each line enters its median (`exclude_flagged: false`):"
             }
         );
-        for r2 in r2s {
-            let _ = write!(md, " {r2} |");
-        }
-        md.push_str("\n|---|");
-        for _ in r2s {
-            md.push_str("---|");
-        }
-        md.push('\n');
+        table_head(
+            &mut md,
+            1,
+            &r2s.iter().map(|r2| r2.to_string()).collect::<Vec<_>>(),
+        );
         for r1 in r1s {
             let _ = write!(md, "| {r1} |");
             for r2 in r2s {
@@ -316,14 +327,7 @@ pub fn run(out: &Path) -> Result<String, String> {
     );
     for t in &imgs {
         let _ = write!(md, "### {}\n\n| density | noisy |", t.name);
-        for m in &methods {
-            let _ = write!(md, " {} |", m.name());
-        }
-        md.push_str("\n|---|---|");
-        for _ in &methods {
-            md.push_str("---|");
-        }
-        md.push('\n');
+        table_head(&mut md, 2, &names);
         for &d in &DENSITIES {
             let best = methods
                 .iter()
@@ -359,14 +363,11 @@ pub fn run(out: &Path) -> Result<String, String> {
          SSIM. A negative margin would be a failure of the issue's requirement.\n\n| image |",
     );
     let high: Vec<f64> = DENSITIES.iter().copied().filter(|&d| d >= 0.1).collect();
-    for &d in &high {
-        let _ = write!(md, " {} |", fmt_pct(d));
-    }
-    md.push_str("\n|---|");
-    for _ in &high {
-        md.push_str("---|");
-    }
-    md.push('\n');
+    table_head(
+        &mut md,
+        1,
+        &high.iter().map(|&d| fmt_pct(d)).collect::<Vec<_>>(),
+    );
     let mut losses = Vec::new();
     for t in &imgs {
         let _ = write!(md, "| {} |", t.name);
@@ -407,14 +408,7 @@ pub fn run(out: &Path) -> Result<String, String> {
         "## Detection precision / recall and time (camera)\n\nAgainst the true noise mask. The standard median filters \
          every pixel (precision = density, recall = 1). Time: wall clock of this run (dev profile, all cores).\n\n| density |",
     );
-    for m in &methods {
-        let _ = write!(md, " {} |", m.name());
-    }
-    md.push_str("\n|---|");
-    for _ in &methods {
-        md.push_str("---|");
-    }
-    md.push('\n');
+    table_head(&mut md, 1, &names);
     for &d in &DENSITIES {
         let _ = write!(md, "| {} |", fmt_pct(d));
         for m in &methods {
@@ -445,14 +439,7 @@ pub fn run(out: &Path) -> Result<String, String> {
             md,
             "### {name} ({n255} pixels at 255, {n0} at 0)\n\n| density |"
         );
-        for m in &methods {
-            let _ = write!(md, " {} |", m.name());
-        }
-        md.push_str("\n|---|");
-        for _ in &methods {
-            md.push_str("---|");
-        }
-        md.push('\n');
+        table_head(&mut md, 1, &names);
         for &d in DENSITIES.iter().filter(|&&d| d >= 0.1) {
             let _ = write!(md, "| {} |", fmt_pct(d));
             for m in &methods {
@@ -491,14 +478,7 @@ pub fn run(out: &Path) -> Result<String, String> {
                 s.band,
                 s.centres.len() * s.centres[0].len()
             );
-            for m in &methods {
-                let _ = write!(md, " {} |", m.name());
-            }
-            md.push_str("\n|---|---|");
-            for _ in &methods {
-                md.push_str("---|");
-            }
-            md.push('\n');
+            table_head(&mut md, 2, &names);
             for &d in &DENSITIES {
                 let noisy = inputs
                     .iter()
