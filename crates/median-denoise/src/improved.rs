@@ -5,9 +5,9 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::plane::{BAND, Plane, par_bands, set_positions};
+use crate::plane::{BAND, Plane, set_positions};
 use crate::sample::{Sample, is_extreme};
-use crate::sort::{lanes_sort8, median_small, sort8};
+use crate::sort::{lanes_sort8, median_small};
 
 /// How flagged pixels are estimated: a first estimate from the noise-free samples of the
 /// smallest window holding `min_clean` of them, then `sweeps` refinement sweeps in which each
@@ -93,6 +93,24 @@ impl ImprovedParams {
         }
         Ok(())
     }
+}
+
+/// Number of ones in a 0/1 plane, eight bytes per popcount.
+fn count_ones(m: &[u8]) -> usize {
+    m.par_chunks(1 << 16)
+        .map(|c| {
+            let mut it = c.chunks_exact(8);
+            let mut n: usize = it
+                .by_ref()
+                .map(|b| {
+                    u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])
+                        .count_ones() as usize
+                })
+                .sum();
+            n += it.remainder().iter().filter(|&&b| b != 0).count();
+            n
+        })
+        .sum()
 }
 
 /// Area `k²` of the structuring elements that a solid 0/MAX region must contain to be kept:
@@ -279,7 +297,7 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, keep_saturated: bool) -> Result<Vec
     if !keep_saturated {
         return Ok(mask);
     }
-    let n_ext: usize = mask.par_iter().map(|&b| b as usize).sum();
+    let n_ext = count_ones(&mask);
     if n_ext == 0 {
         return Ok(mask);
     }
@@ -288,23 +306,42 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, keep_saturated: bool) -> Result<Vec
     let mut shapes = vec![(k, k), (bar, 3), (3, bar)];
     shapes.dedup();
     let halo = shapes.iter().map(|s| 2 * (s.1 / 2)).max().unwrap_or(0);
-    let mut plateau = vec![0u8; w * h];
+    // Per band, the plateau pixels of its own rows (usually none: the plane is only built
+    // when some exist).
     let e = &mask;
-    par_bands(&mut plateau, w, |y0, chunk| {
-        let rows = chunk.len() / w;
-        let ya = y0.saturating_sub(halo);
-        let yb = (y0 + rows + halo).min(h);
-        let sub = &e[ya * w..yb * w];
-        for &(sx, sy) in &shapes {
-            if let Some(o) = open_rect(sub, w, yb - ya, sx, sy) {
-                let o = &o[(y0 - ya) * w..(y0 - ya + rows) * w];
-                chunk.iter_mut().zip(o).for_each(|(c, &v)| *c |= v);
+    let found: Vec<Vec<u32>> = (0..h.div_ceil(BAND))
+        .into_par_iter()
+        .map(|b| {
+            let (y0, y1) = (b * BAND, ((b + 1) * BAND).min(h));
+            let ya = y0.saturating_sub(halo);
+            let yb = (y1 + halo).min(h);
+            let sub = &e[ya * w..yb * w];
+            let mut acc: Option<Vec<u8>> = None;
+            for &(sx, sy) in &shapes {
+                if let Some(o) = open_rect(sub, w, yb - ya, sx, sy) {
+                    match acc.as_mut() {
+                        Some(a) => a.iter_mut().zip(&o).for_each(|(c, &v)| *c |= v),
+                        None => acc = Some(o),
+                    }
+                }
             }
-        }
-        Ok(())
-    })?;
-    if !plateau.contains(&1) {
+            let Some(a) = acc else { return Vec::new() };
+            let rows = &a[(y0 - ya) * w..(y1 - ya) * w];
+            let mut xs = Vec::new();
+            let mut out = Vec::new();
+            for (ly, row) in rows.chunks_exact(w).enumerate() {
+                set_positions(row, &mut xs);
+                out.extend(xs.iter().map(|&x| ((y0 + ly) * w + x) as u32));
+            }
+            out
+        })
+        .collect();
+    if found.iter().all(Vec::is_empty) {
         return Ok(mask);
+    }
+    let mut plateau = vec![0u8; w * h];
+    for &i in found.iter().flatten() {
+        plateau[i as usize] = 1;
     }
     let (lab, n) = components(&plateau, w, h);
     let mut votes = vec![0i64; n];
@@ -366,7 +403,10 @@ fn estimate<T: Sample>(
     None
 }
 
-/// First estimates of the flagged pixels of rows `y0..y1` (see [`Band`]).
+/// First estimates of the flagged pixels of the band of rows starting at `y0`, written into
+/// `chunk` (those rows of the output, a copy of the input); returns the positions of the
+/// band's flagged pixels in `chunk` (scan order), and the pixels with no clean sample within
+/// `max_radius`.
 ///
 /// Fast path (interior pixels whose 3 × 3 window holds at least `min_clean` clean samples,
 /// gathered branch-free): the median rule goes through the 8-sample sorting network lane-wise
@@ -377,35 +417,36 @@ fn estimate<T: Sample>(
 fn first_estimates<T: Sample>(
     p: &Plane<T>,
     mask: &[u8],
-    (y0, y1): (usize, usize),
+    y0: usize,
+    chunk: &mut [T],
     params: &ImprovedParams,
     smooth: bool,
-) -> Band<T> {
+) -> (Vec<u32>, Vec<u32>) {
     let (w, h) = (p.w, p.h);
-    let (mut est, mut border, mut none) = (Vec::new(), Vec::new(), Vec::new());
+    let mut none = Vec::new();
+    let mut flagged = Vec::new();
     let mut buf = Vec::new();
     let wi = w as isize;
     let offs = [-wi - 1, -wi, -wi + 1, -1, 1, wi - 1, wi, wi + 1];
     const WT: [u32; 8] = [1, 2, 1, 2, 2, 1, 2, 1];
     let mut lanes = [T::ZERO; 9 * LANES];
-    let mut batch: Vec<u32> = Vec::with_capacity(LANES);
+    let mut batch: Vec<usize> = Vec::with_capacity(LANES); // positions in `chunk`
     let mut xs = Vec::with_capacity(w);
-    let flush = |batch: &mut Vec<u32>, lanes: &mut [T], est: &mut Vec<(u32, T)>| {
+    let flush = |batch: &mut Vec<usize>, lanes: &mut [T], chunk: &mut [T]| {
         lanes_sort8(&mut lanes[..8 * LANES], LANES);
-        for (j, &i) in batch.iter().enumerate() {
-            est.push((i, lanes[3 * LANES + j]));
+        for (j, &li) in batch.iter().enumerate() {
+            chunk[li] = lanes[3 * LANES + j];
         }
         batch.clear();
     };
-    for y in y0..y1 {
-        let mrow = &mask[y * w..y * w + w];
-        if !mrow.contains(&1) {
-            continue;
-        }
+    for ly in 0..chunk.len() / w {
+        let y = y0 + ly;
+        set_positions(&mask[y * w..y * w + w], &mut xs);
+        flagged.extend(xs.iter().map(|&x| (ly * w + x) as u32));
         let inner_row = y > 0 && y + 1 < h;
-        set_positions(mrow, &mut xs);
         for &x in &xs {
             let i = y * w + x;
+            let li = ly * w + x;
             if inner_row && x > 0 && x + 1 < w {
                 let mut v = [T::ZERO; 8];
                 let mut c = [0u32; 8];
@@ -422,7 +463,7 @@ fn first_estimates<T: Sample>(
                             num += WT[k] * c[k] * v[k].raw();
                             den += WT[k] * c[k];
                         }
-                        est.push((i as u32, T::from_raw((num + den / 2) / den)));
+                        chunk[li] = T::from_raw((num + den / 2) / den);
                     } else {
                         let j = batch.len();
                         let mut kk = 0;
@@ -435,31 +476,28 @@ fn first_estimates<T: Sample>(
                         for (m, slot) in (n..8).enumerate() {
                             lanes[slot * LANES + j] = if m < zeros { T::ZERO } else { T::MAX };
                         }
-                        batch.push(i as u32);
+                        batch.push(li);
                         if batch.len() == LANES {
-                            flush(&mut batch, &mut lanes, &mut est);
+                            flush(&mut batch, &mut lanes, chunk);
                         }
                     }
                     continue;
                 }
             }
-            let inner = inner_row && x > 0 && x + 1 < w;
             match estimate(p, mask, (x, y), params, smooth, &mut buf) {
-                Some(v) if inner => est.push((i as u32, v)),
-                Some(v) => border.push((i as u32, v)),
+                Some(v) => chunk[li] = v,
                 None => none.push(i as u32),
             }
         }
     }
     if !batch.is_empty() {
-        flush(&mut batch, &mut lanes, &mut est);
+        flush(&mut batch, &mut lanes, chunk);
     }
-    (est, border, none)
+    (flagged, none)
 }
 
-/// First estimates of one band: interior pixels `(index, value)`, border pixels (rows or
-/// columns 0 and last), and pixels with no clean sample within `max_radius`.
-type Band<T> = (Vec<(u32, T)>, Vec<(u32, T)>, Vec<u32>);
+/// Pixels per vectorised batch.
+const LANES: usize = 64;
 
 /// The 8 neighbours of pixel `i` (clamped border).
 fn neighbours8<T: Sample>(v: &[T], w: usize, h: usize, i: usize) -> [T; 8] {
@@ -477,84 +515,87 @@ fn neighbours8<T: Sample>(v: &[T], w: usize, h: usize, i: usize) -> [T; 8] {
     ]
 }
 
-/// Pixels per vectorised refinement batch, and per parallel task.
-const LANES: usize = 64;
-const SWEEP_CHUNK: usize = 16 * 1024;
+/// One refinement sweep's new values for the flagged pixels of the band starting at row
+/// `y0` (`pos`: their positions within the band, scan order): the statistic of each pixel's 8
+/// neighbours in `cur` (offsets inside the image, clamped on its border), through the sorting
+/// network lane-wise.
+fn sweep_band<T: Sample>(
+    cur: &[T],
+    (w, h): (usize, usize),
+    y0: usize,
+    pos: &[u32],
+    smooth: bool,
+) -> Vec<T> {
+    let wi = w as isize;
+    let offs = [-wi - 1, -wi, -wi + 1, -1, 1, wi - 1, wi, wi + 1];
+    let base = y0 * w;
+    let mut vals = Vec::with_capacity(pos.len());
+    let mut lanes = [T::ZERO; 8 * LANES];
+    for group in pos.chunks(LANES) {
+        for (j, &li) in group.iter().enumerate() {
+            let i = base + li as usize;
+            let (x, y) = (li as usize % w, y0 + li as usize / w);
+            if y > 0 && y + 1 < h && x > 0 && x + 1 < w {
+                for (k, o) in offs.iter().enumerate() {
+                    lanes[k * LANES + j] = cur[(i as isize + o) as usize];
+                }
+            } else {
+                for (k, v) in neighbours8(cur, w, h, i).into_iter().enumerate() {
+                    lanes[k * LANES + j] = v;
+                }
+            }
+        }
+        lanes_sort8(&mut lanes, LANES);
+        for j in 0..group.len() {
+            let r = |k: usize| lanes[k * LANES + j].raw();
+            vals.push(if smooth {
+                T::from_raw((r(2) + r(3) + r(4) + r(5) + 2) / 4)
+            } else {
+                T::from_raw((r(3) + r(4)).div_ceil(2))
+            });
+        }
+    }
+    vals
+}
 
 /// Improved filter on a plane: returns the image and the detector's mask.
 pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &ImprovedParams) -> Result<(Vec<T>, Vec<u8>)> {
     params.validate()?;
     let (w, h) = (p.w, p.h);
     let mask = detect(p, params.keep_saturated)?;
-    let n_flagged: usize = mask.par_iter().map(|&b| b as usize).sum();
+    let n_flagged = count_ones(&mask);
     let smooth = match params.rule {
         Rule::Median => false,
         Rule::Smooth => true,
         Rule::Auto => n_flagged as f64 / (w * h) as f64 > params.switch_density,
     };
-    // First estimates, per band: (index, value); pixels with no clean sample within
-    // max_radius are listed apart.
-    let bands: Vec<Band<T>> = (0..h.div_ceil(BAND))
-        .into_par_iter()
-        .map(|b| {
-            first_estimates(
-                &p,
-                &mask,
-                (b * BAND, ((b + 1) * BAND).min(h)),
-                params,
-                smooth,
-            )
-        })
-        .collect();
     let mut out = p.d.to_vec();
-    let mut inner: Vec<(u32, T)> = Vec::with_capacity(n_flagged);
-    let mut border: Vec<(u32, T)> = Vec::new();
-    let mut unresolved: Vec<u32> = Vec::new();
-    for (e, b, n) in bands {
-        inner.extend_from_slice(&e);
-        border.extend_from_slice(&b);
-        unresolved.extend_from_slice(&n);
-    }
-    for &(i, v) in inner.iter().chain(&border) {
-        out[i as usize] = v;
-    }
+    // First estimates, written band by band into the output (they read the input only).
+    let bands: Vec<(Vec<u32>, Vec<u32>)> = out
+        .par_chunks_mut(BAND * w)
+        .enumerate()
+        .map(|(b, chunk)| first_estimates(&p, &mask, b * BAND, chunk, params, smooth))
+        .collect();
+    let unresolved: Vec<u32> = bands.iter().flat_map(|b| b.1.iter().copied()).collect();
     if !unresolved.is_empty() {
         grow(&mut out, w, h, &unresolved);
-        // refined on the clamped path, wherever they are
-        border.extend(unresolved.iter().map(|&i| (i, out[i as usize])));
     }
-    let wi = w as isize;
-    let offs = [-wi - 1, -wi, -wi + 1, -1, 1, wi - 1, wi, wi + 1];
+    // Jacobi sweeps: every band's new values from the current image, then written back.
     for _ in 0..params.sweeps {
         let cur = &out;
-        let stat = |s: &dyn Fn(usize) -> u32| {
-            if smooth {
-                T::from_raw((s(2) + s(3) + s(4) + s(5) + 2) / 4)
-            } else {
-                T::from_raw((s(3) + s(4)).div_ceil(2))
-            }
-        };
-        inner.par_chunks_mut(SWEEP_CHUNK).for_each(|chunk| {
-            let mut lanes = [T::ZERO; 8 * LANES];
-            for batch in chunk.chunks_mut(LANES) {
-                for (j, f) in batch.iter().enumerate() {
-                    for (k, o) in offs.iter().enumerate() {
-                        lanes[k * LANES + j] = cur[(f.0 as isize + o) as usize];
-                    }
+        let vals: Vec<Vec<T>> = bands
+            .par_iter()
+            .enumerate()
+            .map(|(b, (pos, _))| sweep_band(cur, (w, h), b * BAND, pos, smooth))
+            .collect();
+        out.par_chunks_mut(BAND * w)
+            .zip(vals)
+            .zip(&bands)
+            .for_each(|((chunk, vals), (pos, _))| {
+                for (&li, v) in pos.iter().zip(vals) {
+                    chunk[li as usize] = v;
                 }
-                lanes_sort8(&mut lanes, LANES);
-                for (j, f) in batch.iter_mut().enumerate() {
-                    f.1 = stat(&|k| lanes[k * LANES + j].raw());
-                }
-            }
-        });
-        for f in border.iter_mut() {
-            let s = sort8(neighbours8(cur, w, h, f.0 as usize));
-            f.1 = stat(&|k| s[k].raw());
-        }
-        for &(i, v) in inner.iter().chain(&border) {
-            out[i as usize] = v;
-        }
+            });
     }
     Ok((out, mask))
 }

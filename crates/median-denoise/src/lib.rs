@@ -204,13 +204,11 @@ where
     let (wu, hu) = (w as usize, h as usize);
     let c = P::CHANNEL_COUNT as usize;
     let raw = img.as_raw();
-    let mut out = raw.clone();
-    let mut mask = vec![0u8; wu * hu];
-    if c == 1 {
-        let (o, m) = run_plane(Plane::new(raw, wu, hu), method)?;
-        out = o;
-        mask = m;
+    let (out, mask) = if c == 1 {
+        run_plane(Plane::new(raw, wu, hu), method)?
     } else {
+        let mut out = raw.clone();
+        let mut mask = vec![0u8; wu * hu];
         for ch in 0..c {
             let plane: Vec<P::Subpixel> = raw.iter().skip(ch).step_by(c).copied().collect();
             let (o, m) = run_plane(Plane::new(&plane, wu, hu), method)?;
@@ -221,7 +219,8 @@ where
                 *a |= b;
             }
         }
-    }
+        (out, mask)
+    };
     let got = out.len();
     let image = ImageBuffer::from_raw(w, h, out).ok_or(Error::SizeMismatch {
         expected: (w, h),
