@@ -293,7 +293,14 @@ fn components(m: &[u8], w: usize, h: usize) -> (Vec<(u32, u32)>, usize) {
 /// kept, the others flagged.
 pub(crate) fn detect<T: Sample>(p: Plane<T>, keep_saturated: bool) -> Result<Vec<u8>> {
     let (w, h) = (p.w, p.h);
-    let mut mask: Vec<u8> = p.d.par_iter().map(|&v| is_extreme(v) as u8).collect();
+    let mut mask = vec![0u8; w * h];
+    mask.par_chunks_mut(1 << 16)
+        .zip(p.d.par_chunks(1 << 16))
+        .for_each(|(m, d)| {
+            for (a, &v) in m.iter_mut().zip(d) {
+                *a = is_extreme(v) as u8;
+            }
+        });
     if !keep_saturated {
         return Ok(mask);
     }
@@ -409,9 +416,9 @@ fn estimate<T: Sample>(
 /// `max_radius`.
 ///
 /// Fast path (interior pixels whose 3 × 3 window holds at least `min_clean` clean samples,
-/// gathered branch-free): the median rule goes through the 8-sample sorting network lane-wise
-/// over batches of [`LANES`] pixels, its clean samples padded to eight with ⌊(8−n)/2⌋ zeros
-/// and ⌈(8−n)/2⌉ MAXes (which keeps their lower median at rank 3); the smooth rule is the
+/// gathered branch-free): the median rule sorts the eight neighbours through the sorting
+/// network lane-wise over batches of [`LANES`] pixels and reads each pixel's clean median at
+/// its rank (the flagged neighbours are 0s and MAXes at the ends); the smooth rule is the
 /// inverse-squared-distance mean in integers (weights 2 for the 4-neighbours, 1 for the
 /// diagonals), rounded to nearest. Every other pixel takes [`estimate`].
 fn first_estimates<T: Sample>(
@@ -429,13 +436,14 @@ fn first_estimates<T: Sample>(
     let wi = w as isize;
     let offs = [-wi - 1, -wi, -wi + 1, -1, 1, wi - 1, wi, wi + 1];
     const WT: [u32; 8] = [1, 2, 1, 2, 2, 1, 2, 1];
-    let mut lanes = [T::ZERO; 9 * LANES];
-    let mut batch: Vec<usize> = Vec::with_capacity(LANES); // positions in `chunk`
+    let mut lanes = [T::ZERO; 8 * LANES];
+    // per batched pixel: its position in `chunk` and the rank of its clean median among the 8
+    let mut batch: Vec<(usize, usize)> = Vec::with_capacity(LANES);
     let mut xs = Vec::with_capacity(w);
-    let flush = |batch: &mut Vec<usize>, lanes: &mut [T], chunk: &mut [T]| {
-        lanes_sort8(&mut lanes[..8 * LANES], LANES);
-        for (j, &li) in batch.iter().enumerate() {
-            chunk[li] = lanes[3 * LANES + j];
+    let flush = |batch: &mut Vec<(usize, usize)>, lanes: &mut [T], chunk: &mut [T]| {
+        lanes_sort8(lanes, LANES);
+        for (j, &(li, rank)) in batch.iter().enumerate() {
+            chunk[li] = lanes[rank * LANES + j];
         }
         batch.clear();
     };
@@ -465,18 +473,16 @@ fn first_estimates<T: Sample>(
                         }
                         chunk[li] = T::from_raw((num + den / 2) / den);
                     } else {
+                        // The flagged neighbours are impulses (exactly 0 or MAX), so among the
+                        // eight sorted values the clean samples' lower median sits at rank
+                        // z + (n − 1) / 2, z = the flagged zeros.
                         let j = batch.len();
-                        let mut kk = 0;
+                        let mut z = 0usize;
                         for k in 0..8 {
-                            // branch-free compaction into the lanes (row 8 is scratch)
-                            lanes[kk * LANES + j] = v[k];
-                            kk += c[k] as usize;
+                            lanes[k * LANES + j] = v[k];
+                            z += ((1 - c[k]) as usize) & ((v[k] == T::ZERO) as usize);
                         }
-                        let zeros = (8 - n) / 2;
-                        for (m, slot) in (n..8).enumerate() {
-                            lanes[slot * LANES + j] = if m < zeros { T::ZERO } else { T::MAX };
-                        }
-                        batch.push(li);
+                        batch.push((li, z + (n - 1) / 2));
                         if batch.len() == LANES {
                             flush(&mut batch, &mut lanes, chunk);
                         }
