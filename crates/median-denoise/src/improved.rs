@@ -74,7 +74,7 @@ impl ImprovedParams {
         if !(1..=15).contains(&self.max_radius) {
             return bad("max_radius", self.max_radius, "must lie in 1..=15");
         }
-        if self.min_clean == 0 || self.min_clean > 2 * self.max_radius * (self.max_radius + 1) {
+        if self.min_clean == 0 || self.min_clean > 4 * self.max_radius * (self.max_radius + 1) {
             return bad(
                 "min_clean",
                 self.min_clean,
