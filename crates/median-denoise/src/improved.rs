@@ -412,8 +412,8 @@ fn estimate<T: Sample>(
 
 /// First estimates of the flagged pixels of the band of rows starting at `y0`, written into
 /// `chunk` (those rows of the output, a copy of the input); returns the positions of the
-/// band's flagged pixels in `chunk` (scan order), and the pixels with no clean sample within
-/// `max_radius`.
+/// band's flagged pixels in `chunk` (scan order, [`EDGE`] on the image border), and the
+/// pixels with no clean sample within `max_radius`.
 ///
 /// Fast path (interior pixels whose 3 × 3 window holds at least `min_clean` clean samples,
 /// gathered branch-free): the median rule sorts the eight neighbours through the sorting
@@ -450,7 +450,11 @@ fn first_estimates<T: Sample>(
     for ly in 0..chunk.len() / w {
         let y = y0 + ly;
         set_positions(&mask[y * w..y * w + w], &mut xs);
-        flagged.extend(xs.iter().map(|&x| (ly * w + x) as u32));
+        let edge_row = y == 0 || y + 1 == h;
+        flagged.extend(xs.iter().map(|&x| {
+            let edge = edge_row || x == 0 || x + 1 == w;
+            (ly * w + x) as u32 | if edge { EDGE } else { 0 }
+        }));
         let inner_row = y > 0 && y + 1 < h;
         for &x in &xs {
             let i = y * w + x;
@@ -505,6 +509,10 @@ fn first_estimates<T: Sample>(
 /// Pixels per vectorised batch.
 const LANES: usize = 64;
 
+/// Marks a flagged pixel on the image border in its band position (positions are < 2³¹: the
+/// filter refuses wider images).
+const EDGE: u32 = 1 << 31;
+
 /// The 8 neighbours of pixel `i` (clamped border).
 fn neighbours8<T: Sample>(v: &[T], w: usize, h: usize, i: usize) -> [T; 8] {
     let p = Plane::new(v, w, h);
@@ -522,7 +530,8 @@ fn neighbours8<T: Sample>(v: &[T], w: usize, h: usize, i: usize) -> [T; 8] {
 }
 
 /// One refinement sweep's new values for the flagged pixels of the band starting at row
-/// `y0` (`pos`: their positions within the band, scan order): the statistic of each pixel's 8
+/// `y0` (`pos`: their positions within the band, scan order, [`EDGE`] on the image border):
+/// the statistic of each pixel's 8
 /// neighbours in `cur` (offsets inside the image, clamped on its border), through the sorting
 /// network lane-wise.
 fn sweep_band<T: Sample>(
@@ -539,9 +548,8 @@ fn sweep_band<T: Sample>(
     let mut lanes = [T::ZERO; 8 * LANES];
     for group in pos.chunks(LANES) {
         for (j, &li) in group.iter().enumerate() {
-            let i = base + li as usize;
-            let (x, y) = (li as usize % w, y0 + li as usize / w);
-            if y > 0 && y + 1 < h && x > 0 && x + 1 < w {
+            let i = base + (li & !EDGE) as usize;
+            if li & EDGE == 0 {
                 for (k, o) in offs.iter().enumerate() {
                     lanes[k * LANES + j] = cur[(i as isize + o) as usize];
                 }
@@ -568,6 +576,12 @@ fn sweep_band<T: Sample>(
 pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &ImprovedParams) -> Result<(Vec<T>, Vec<u8>)> {
     params.validate()?;
     let (w, h) = (p.w, p.h);
+    if (BAND * w) as u64 >= EDGE as u64 {
+        return Err(Error::Unsupported(format!(
+            "an image {w} pixels wide (the improved filter takes up to {})",
+            EDGE as usize / BAND - 1
+        )));
+    }
     let mask = detect(p, params.keep_saturated)?;
     let n_flagged = count_ones(&mask);
     let smooth = match params.rule {
@@ -599,7 +613,7 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &ImprovedParams) -> Result<
             .zip(&bands)
             .for_each(|((chunk, vals), (pos, _))| {
                 for (&li, v) in pos.iter().zip(vals) {
-                    chunk[li as usize] = v;
+                    chunk[(li & !EDGE) as usize] = v;
                 }
             });
     }
