@@ -109,9 +109,19 @@ fn noise_cmd(mut a: Args) -> Result<String, String> {
     save(&noisy, &o)?;
     save_mask(&m, mask)?;
     let hit = m.as_raw().iter().filter(|&&b| b != 0).count();
+    let lossy = std::path::Path::new(&o)
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "jpg" | "jpeg"));
     Ok(format!(
-        "{o}: density {}, seed {}, {hit} pixels hit",
-        p.density, p.seed
+        "{o}: density {}, seed {}, {hit} pixels hit{}",
+        p.density,
+        p.seed,
+        if lossy {
+            " (warning: JPEG is lossy, the impulses will not stay exactly 0 and MAX; use PNG or TIFF)"
+        } else {
+            ""
+        }
     ))
 }
 
