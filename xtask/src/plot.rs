@@ -71,7 +71,18 @@ pub fn line_chart(
             .margin(12)
             .x_label_area_size(45)
             .y_label_area_size(70);
-        let colors = [RED, BLUE, GREEN, MAGENTA, CYAN, BLACK];
+        let colors = [
+            RED,
+            BLUE,
+            GREEN,
+            MAGENTA,
+            CYAN,
+            BLACK,
+            RGBColor(255, 140, 0),
+            RGBColor(140, 86, 75),
+            RGBColor(128, 128, 128),
+            RGBColor(128, 128, 0),
+        ];
         macro_rules! draw {
             ($chart:expr) => {{
                 let mut chart = $chart;
@@ -86,8 +97,11 @@ pub fn line_chart(
                 for (i, s) in series.iter().enumerate() {
                     let c = colors[i % colors.len()];
                     // earlier series drawn wider, so identical later ones stay visible on top
+                    // (up to six series; beyond, every line is thin and has its own colour)
                     let width = if s.points.len() > 100 {
                         1
+                    } else if series.len() > 6 {
+                        2
                     } else {
                         2 + 2 * (series.len() - 1 - i) as u32
                     };

@@ -529,33 +529,29 @@ pub fn run(out: &Path) -> Result<String, String> {
             .ok_or("input")?
             .3;
         let mut tiles: Vec<(&str, &GrayImage)> = vec![("clean", &t.img), ("noisy", noisy)];
-        for m in ["median3", "amf", "dba", "mdbutmf", "paper", "improved"] {
-            tiles.push((m, &find(name, d, m).ok_or("row")?.out));
+        for m in &names {
+            tiles.push((m.as_str(), &find(name, d, m).ok_or("row")?.out));
         }
-        let (cw, gap) = (128u32, 4u32);
-        let mosaic = GrayImage::from_fn(4 * cw + 3 * gap, 2 * cw + gap, |x, y| {
+        // clean, noisy and the eight methods: two rows of five
+        let (cw, gap, cols) = (128u32, 4u32, 5u32);
+        let mosaic = GrayImage::from_fn(cols * cw + (cols - 1) * gap, 2 * cw + gap, |x, y| {
             let (tx, ty) = (x / (cw + gap), y / (cw + gap));
             let (ix, iy) = (x % (cw + gap), y % (cw + gap));
             if ix >= cw || iy >= cw {
                 return Luma([255]);
             }
-            let k = (ty * 4 + tx) as usize;
+            let k = (ty * cols + tx) as usize;
             Luma([tiles[k].1.get_pixel(x0 + ix, y0 + iy)[0]])
         });
         let file = format!("median-denoise-crop-{name}.png");
         mosaic.save(out.join(&file)).map_err(|x| x.to_string())?;
+        let label = |r: &[(&str, &GrayImage)]| r.iter().map(|t| t.0).collect::<Vec<_>>().join(", ");
         let _ = writeln!(
             md,
-            "![crop]({file})\n\n{name} at {}: 128 × 128 crop at ({x0}, {y0}); top row: {}, {}, {}, {}; bottom row: {}, {}, {}, {}.\n",
+            "![crop]({file})\n\n{name} at {}: 128 × 128 crop at ({x0}, {y0}); top row: {}; bottom row: {}.\n",
             fmt_pct(d),
-            tiles[0].0,
-            tiles[1].0,
-            tiles[2].0,
-            tiles[3].0,
-            tiles[4].0,
-            tiles[5].0,
-            tiles[6].0,
-            tiles[7].0
+            label(&tiles[..5]),
+            label(&tiles[5..]),
         );
     }
 
