@@ -436,14 +436,14 @@ fn first_estimates<T: Sample>(
     let wi = w as isize;
     let offs = [-wi - 1, -wi, -wi + 1, -1, 1, wi - 1, wi, wi + 1];
     const WT: [u32; 8] = [1, 2, 1, 2, 2, 1, 2, 1];
-    let mut lanes = [T::ZERO; 8 * LANES];
+    let mut lanes = [[T::ZERO; LANES]; 8];
     // per batched pixel: its position in `chunk` and the rank of its clean median among the 8
     let mut batch: Vec<(usize, usize)> = Vec::with_capacity(LANES);
     let mut xs = Vec::with_capacity(w);
-    let flush = |batch: &mut Vec<(usize, usize)>, lanes: &mut [T], chunk: &mut [T]| {
-        lanes_sort8(lanes, LANES);
+    let flush = |batch: &mut Vec<(usize, usize)>, lanes: &mut [[T; LANES]; 8], chunk: &mut [T]| {
+        lanes_sort8(lanes);
         for (j, &(li, rank)) in batch.iter().enumerate() {
-            chunk[li] = lanes[rank * LANES + j];
+            chunk[li] = lanes[rank][j];
         }
         batch.clear();
     };
@@ -483,7 +483,7 @@ fn first_estimates<T: Sample>(
                         let j = batch.len();
                         let mut z = 0usize;
                         for k in 0..8 {
-                            lanes[k * LANES + j] = v[k];
+                            lanes[k][j] = v[k];
                             z += ((1 - c[k]) as usize) & ((v[k] == T::ZERO) as usize);
                         }
                         batch.push((li, z + (n - 1) / 2));
@@ -545,23 +545,23 @@ fn sweep_band<T: Sample>(
     let offs = [-wi - 1, -wi, -wi + 1, -1, 1, wi - 1, wi, wi + 1];
     let base = y0 * w;
     let mut vals = Vec::with_capacity(pos.len());
-    let mut lanes = [T::ZERO; 8 * LANES];
+    let mut lanes = [[T::ZERO; LANES]; 8];
     for group in pos.chunks(LANES) {
         for (j, &li) in group.iter().enumerate() {
             let i = base + (li & !EDGE) as usize;
             if li & EDGE == 0 {
                 for (k, o) in offs.iter().enumerate() {
-                    lanes[k * LANES + j] = cur[(i as isize + o) as usize];
+                    lanes[k][j] = cur[(i as isize + o) as usize];
                 }
             } else {
                 for (k, v) in neighbours8(cur, w, h, i).into_iter().enumerate() {
-                    lanes[k * LANES + j] = v;
+                    lanes[k][j] = v;
                 }
             }
         }
-        lanes_sort8(&mut lanes, LANES);
+        lanes_sort8(&mut lanes);
         for j in 0..group.len() {
-            let r = |k: usize| lanes[k * LANES + j].raw();
+            let r = |k: usize| lanes[k][j].raw();
             vals.push(if smooth {
                 T::from_raw((r(2) + r(3) + r(4) + r(5) + 2) / 4)
             } else {

@@ -122,11 +122,17 @@ fn lanes_cs<T: MinMax>(buf: &mut [T], c: usize, a: usize, b: usize) {
     }
 }
 
-/// The 19-exchange sorting network of [`sort8`] over 8 lanes of `c` samples, element-wise
-/// (vectorised): afterwards lane `k` holds the rank-`k` sample of every column.
-pub fn lanes_sort8<T: MinMax>(buf: &mut [T], c: usize) {
+/// The 19-exchange sorting network of [`sort8`] over 8 lanes of `C` samples, element-wise
+/// (fixed-size lanes: unrolled and vectorised): afterwards lane `k` holds the rank-`k` sample
+/// of every column.
+pub fn lanes_sort8<T: MinMax, const C: usize>(lanes: &mut [[T; C]; 8]) {
     for (a, b) in SORT8 {
-        lanes_cs(buf, c, a, b);
+        let (lo, hi) = lanes.split_at_mut(b);
+        for (p, q) in lo[a].iter_mut().zip(hi[0].iter_mut()) {
+            let m = p.min2(*q);
+            *q = p.max2(*q);
+            *p = m;
+        }
     }
 }
 
@@ -217,9 +223,9 @@ mod tests {
                 s.sort_unstable();
                 let a = [v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7]];
                 assert_eq!(sort8(a).to_vec(), s, "{v:?}");
-                let mut lanes = a.to_vec();
-                lanes_sort8(&mut lanes, 1);
-                assert_eq!(lanes, s);
+                let mut lanes = a.map(|v| [v]);
+                lanes_sort8(&mut lanes);
+                assert_eq!(lanes.map(|l| l[0]).to_vec(), s);
             }
         }
     }
