@@ -560,14 +560,14 @@ fn sweep_band<T: Sample>(
             }
         }
         lanes_sort8(&mut lanes);
-        for j in 0..group.len() {
+        vals.extend((0..group.len()).map(|j| {
             let r = |k: usize| lanes[k][j].raw();
-            vals.push(if smooth {
+            if smooth {
                 T::from_raw((r(2) + r(3) + r(4) + r(5) + 2) / 4)
             } else {
                 T::from_raw((r(3) + r(4)).div_ceil(2))
-            });
-        }
+            }
+        }));
     }
     vals
 }
