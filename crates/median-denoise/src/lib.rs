@@ -89,12 +89,16 @@ impl Default for Method {
 impl Method {
     /// The methods the evaluation compares, with their default parameters, in report order.
     pub fn all() -> Vec<Method> {
-        [
-            "median3", "median5", "median7", "amf", "dba", "mdbutmf", "paper", "improved",
+        vec![
+            Method::Median { size: 3 },
+            Method::Median { size: 5 },
+            Method::Median { size: 7 },
+            Method::Amf { s_max: 7 },
+            Method::Dba,
+            Method::Mdbutmf,
+            Method::Paper(PaperParams::default()),
+            Method::Improved(ImprovedParams::default()),
         ]
-        .iter()
-        .map(|s| s.parse().expect("known names"))
-        .collect()
     }
 
     /// The method's short name (what [`FromStr`] takes).

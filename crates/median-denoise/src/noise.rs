@@ -82,7 +82,10 @@ impl SaltPepper {
             .map(|px| if px.iter().any(|&h| h != 0) { 255 } else { 0 })
             .collect();
         let mask =
-            GrayImage::from_raw(img.width(), img.height(), mask).expect("one mask byte per pixel");
+            GrayImage::from_raw(img.width(), img.height(), mask).ok_or(Error::SizeMismatch {
+                expected: img.dimensions(),
+                got: (hit.len() as u32, 1),
+            })?;
         Ok((out, mask))
     }
 }

@@ -353,6 +353,14 @@ fn sixteen_bit_and_colour() {
 }
 
 #[test]
+fn method_names_round_trip() {
+    for m in Method::all() {
+        assert_eq!(m.name().parse::<Method>().unwrap(), m);
+    }
+    assert_eq!(Method::default().name(), "improved");
+}
+
+#[test]
 fn noise_generator_properties() {
     let clean = GrayImage::from_pixel(200, 200, Luma([128]));
     let (a, ma) = salt_and_pepper(&clean, 0.25, 5).unwrap();
