@@ -54,17 +54,6 @@ pub(crate) fn median<T: Sample>(p: Plane<T>, r: usize) -> Result<Vec<T>> {
     Ok(out)
 }
 
-/// The 3 × 3 neighbourhood of `(x, y)` with replicated border, row by row.
-#[inline(always)]
-fn neighbourhood9<T: Sample>(p: &Plane<T>, x: usize, y: usize) -> [T; 9] {
-    let (x, y) = (x as isize, y as isize);
-    let mut a = [T::ZERO; 9];
-    for (i, v) in a.iter_mut().enumerate() {
-        *v = p.clamped(x + (i % 3) as isize - 1, y + (i / 3) as isize - 1);
-    }
-    a
-}
-
 fn min_max<T: Sample>(v: &[T]) -> (T, T) {
     v.iter()
         .fold((T::MAX, T::ZERO), |(a, b), &x| (a.min(x), b.max(x)))
@@ -87,7 +76,7 @@ pub(crate) fn amf<T: Sample>(p: Plane<T>, s_max: usize) -> Result<(Vec<T>, Vec<u
             let mut res = z;
             for r in 1..=smax_r {
                 let (zmin, zmed, zmax) = if r == 1 {
-                    let a = neighbourhood9(&p, x, y);
+                    let a = p.neighbourhood9(x, y);
                     let (mn, mx) = min_max(&a);
                     (mn, med9(a), mx)
                 } else {
@@ -135,7 +124,7 @@ pub(crate) fn dba<T: Sample>(p: Plane<T>) -> (Vec<T>, Vec<u8>) {
                 continue;
             }
             let cur = Plane::new(&out, w, h);
-            let med = med9(neighbourhood9(&cur, x, y));
+            let med = med9(cur.neighbourhood9(x, y));
             out[y * w + x] = if !is_extreme(med) {
                 med
             } else if x > 0 {
@@ -164,7 +153,7 @@ pub(crate) fn mdbutmf<T: Sample>(p: Plane<T>) -> Result<(Vec<T>, Vec<u8>)> {
                 if !is_extreme(*o) {
                     continue;
                 }
-                let a = neighbourhood9(&p, x, y);
+                let a = p.neighbourhood9(x, y);
                 let mut clean = [T::ZERO; 9];
                 let mut n = 0;
                 for &v in &a {

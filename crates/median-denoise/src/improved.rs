@@ -513,22 +513,6 @@ const LANES: usize = 64;
 /// filter refuses wider images).
 const EDGE: u32 = 1 << 31;
 
-/// The 8 neighbours of pixel `i` (clamped border).
-fn neighbours8<T: Sample>(v: &[T], w: usize, h: usize, i: usize) -> [T; 8] {
-    let p = Plane::new(v, w, h);
-    let (x, y) = ((i % w) as isize, (i / w) as isize);
-    [
-        p.clamped(x - 1, y - 1),
-        p.clamped(x, y - 1),
-        p.clamped(x + 1, y - 1),
-        p.clamped(x - 1, y),
-        p.clamped(x + 1, y),
-        p.clamped(x - 1, y + 1),
-        p.clamped(x, y + 1),
-        p.clamped(x + 1, y + 1),
-    ]
-}
-
 /// One refinement sweep's new values for the flagged pixels of the band starting at row
 /// `y0` (`pos`: their positions within the band, scan order, [`EDGE`] on the image border):
 /// the statistic of each pixel's 8
@@ -554,7 +538,11 @@ fn sweep_band<T: Sample>(
                     lanes[k][j] = cur[(i as isize + o) as usize];
                 }
             } else {
-                for (k, v) in neighbours8(cur, w, h, i).into_iter().enumerate() {
+                for (k, v) in Plane::new(cur, w, h)
+                    .neighbours8(i % w, i / w)
+                    .into_iter()
+                    .enumerate()
+                {
                     lanes[k][j] = v;
                 }
             }
@@ -573,8 +561,9 @@ fn sweep_band<T: Sample>(
 }
 
 /// Improved filter on a plane: returns the image and the detector's mask.
+///
+/// `params` are validated by the caller ([`crate::Method`]'s check in `denoise_image`).
 pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &ImprovedParams) -> Result<(Vec<T>, Vec<u8>)> {
-    params.validate()?;
     let (w, h) = (p.w, p.h);
     if (BAND * w) as u64 >= EDGE as u64 {
         return Err(Error::Unsupported(format!(

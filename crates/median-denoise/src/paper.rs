@@ -221,8 +221,8 @@ pub(crate) fn half_length(r: f64, params: &PaperParams) -> usize {
 /// (clipped window; R = flagged / pixels in it), pick 3/5/7 by eq. (8), replace each flagged
 /// pixel by eq. (11) over the four lines of the noisy input (non-recursive). Returns the image
 /// and the detector's mask.
+/// `params` are validated by the caller ([`crate::Method`]'s check in `denoise_image`).
 pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &PaperParams) -> Result<(Vec<T>, Vec<u8>)> {
-    params.validate()?;
     let mask = detect(p)?;
     let mut out = p.d.to_vec();
     let dr = params.density_window / 2;

@@ -29,6 +29,20 @@ impl<'a, T: Copy> Plane<'a, T> {
         self.d[yy * self.w + xx]
     }
 
+    /// The 3 × 3 neighbourhood of `(x, y)`, row by row, border replicated.
+    #[inline(always)]
+    pub fn neighbourhood9(&self, x: usize, y: usize) -> [T; 9] {
+        let (x, y) = (x as isize, y as isize);
+        std::array::from_fn(|i| self.clamped(x + (i % 3) as isize - 1, y + (i / 3) as isize - 1))
+    }
+
+    /// The 8 neighbours of `(x, y)` (the 3 × 3 neighbourhood without its centre).
+    #[inline(always)]
+    pub fn neighbours8(&self, x: usize, y: usize) -> [T; 8] {
+        let n = self.neighbourhood9(x, y);
+        [n[0], n[1], n[2], n[3], n[5], n[6], n[7], n[8]]
+    }
+
     /// The window `[x−r, x+r] × [y−r, y+r]` clipped to the image: `(x0, x1, y0, y1)`, ends
     /// inclusive.
     #[inline(always)]
