@@ -30,6 +30,8 @@
 //! ```
 #![deny(missing_docs)]
 
+#[macro_use]
+mod dynamic;
 mod baselines;
 mod error;
 pub mod eval;
@@ -241,28 +243,6 @@ where
 ///
 /// Errors: floating-point images, empty image, invalid parameters.
 pub fn denoise_dynamic(img: &DynamicImage, method: &Method) -> Result<Denoised<DynamicImage>> {
-    fn wrap<I>(d: Denoised<I>, f: fn(I) -> DynamicImage) -> Denoised<DynamicImage> {
-        Denoised {
-            image: f(d.image),
-            mask: d.mask,
-        }
-    }
-    Ok(match img {
-        DynamicImage::ImageLuma8(i) => wrap(denoise_image(i, method)?, Into::into),
-        DynamicImage::ImageLumaA8(i) => wrap(denoise_image(i, method)?, DynamicImage::ImageLumaA8),
-        DynamicImage::ImageRgb8(i) => wrap(denoise_image(i, method)?, DynamicImage::ImageRgb8),
-        DynamicImage::ImageRgba8(i) => wrap(denoise_image(i, method)?, DynamicImage::ImageRgba8),
-        DynamicImage::ImageLuma16(i) => wrap(denoise_image(i, method)?, DynamicImage::ImageLuma16),
-        DynamicImage::ImageLumaA16(i) => {
-            wrap(denoise_image(i, method)?, DynamicImage::ImageLumaA16)
-        }
-        DynamicImage::ImageRgb16(i) => wrap(denoise_image(i, method)?, DynamicImage::ImageRgb16),
-        DynamicImage::ImageRgba16(i) => wrap(denoise_image(i, method)?, DynamicImage::ImageRgba16),
-        other => {
-            return Err(Error::Unsupported(format!(
-                "{:?} (8- or 16-bit integer samples only)",
-                other.color()
-            )));
-        }
-    })
+    let (image, mask) = map_dynamic!(img, |i| denoise_image(i, method).map(|d| (d.image, d.mask)));
+    Ok(Denoised { image, mask })
 }

@@ -107,21 +107,5 @@ pub fn apply_dynamic(
     img: &image::DynamicImage,
     noise: &SaltPepper,
 ) -> Result<(image::DynamicImage, GrayImage)> {
-    use image::DynamicImage as D;
-    Ok(match img {
-        D::ImageLuma8(i) => noise.apply(i).map(|(a, m)| (D::ImageLuma8(a), m))?,
-        D::ImageLumaA8(i) => noise.apply(i).map(|(a, m)| (D::ImageLumaA8(a), m))?,
-        D::ImageRgb8(i) => noise.apply(i).map(|(a, m)| (D::ImageRgb8(a), m))?,
-        D::ImageRgba8(i) => noise.apply(i).map(|(a, m)| (D::ImageRgba8(a), m))?,
-        D::ImageLuma16(i) => noise.apply(i).map(|(a, m)| (D::ImageLuma16(a), m))?,
-        D::ImageLumaA16(i) => noise.apply(i).map(|(a, m)| (D::ImageLumaA16(a), m))?,
-        D::ImageRgb16(i) => noise.apply(i).map(|(a, m)| (D::ImageRgb16(a), m))?,
-        D::ImageRgba16(i) => noise.apply(i).map(|(a, m)| (D::ImageRgba16(a), m))?,
-        other => {
-            return Err(Error::Unsupported(format!(
-                "{:?} (8- or 16-bit integer samples only)",
-                other.color()
-            )));
-        }
-    })
+    Ok(map_dynamic!(img, |i| noise.apply(i)))
 }
