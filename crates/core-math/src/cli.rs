@@ -104,6 +104,19 @@ pub fn run(tool: &str, usage: &str, verbs: &[(&str, Verb)]) -> ExitCode {
     }
 }
 
+/// Runs a tool (e.g. `env!("CARGO_BIN_EXE_<name>")` in an integration test) with `args`;
+/// returns its exit code (−1 if killed by a signal), stdout and stderr.
+///
+/// Errors: the executable cannot be started.
+pub fn run_captured(exe: &str, args: &[&str]) -> std::io::Result<(i32, String, String)> {
+    let out = std::process::Command::new(exe).args(args).output()?;
+    Ok((
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    ))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

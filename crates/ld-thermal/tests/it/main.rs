@@ -1,5 +1,4 @@
 //! The targets as tests on the simulation (not timed), and the command-line tool end to end.
-use std::process::Command;
 
 use ld_thermal::experiments::{TABLE1_SETPOINTS, gains};
 use ld_thermal::plant::PlantParams;
@@ -76,15 +75,7 @@ fn baselines_are_worse() {
 }
 
 fn cli(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ld-thermal"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    core_math::cli::run_captured(env!("CARGO_BIN_EXE_ld-thermal"), args).unwrap()
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! Integration tests: every optimised kernel against a naïve reference, hand-computed cases
 //! for each method, properties, bad input, the command-line tool.
-use image::{GrayImage, ImageBuffer, Luma};
+use image::{GenericImageView, GrayImage, ImageBuffer, Luma};
 use median_denoise::noise::{SaltPepper, salt_and_pepper};
 use median_denoise::{
     Error, Gray, ImprovedParams, Method, PaperParams, denoise, denoise_dynamic, eval, synth,
@@ -458,7 +458,7 @@ fn command_line_tool() {
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let r = run(&["denoise", &s(&noisy), &s(&out), "--method", "paper"]);
     assert!(r.status.success());
-    assert_eq!(image::open(&out).unwrap().dimensions_tuple(), (40, 30));
+    assert_eq!(image::open(&out).unwrap().dimensions(), (40, 30));
     let r = run(&["eval", "--clean", &s(&clean), "--density", "0.3", "--json"]);
     assert!(r.status.success());
     let v: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
@@ -474,13 +474,4 @@ fn command_line_tool() {
         assert_eq!(String::from_utf8_lossy(&r.stderr).lines().count(), 1);
     }
     std::fs::remove_dir_all(&dir).ok();
-}
-
-trait Dims {
-    fn dimensions_tuple(&self) -> (u32, u32);
-}
-impl Dims for image::DynamicImage {
-    fn dimensions_tuple(&self) -> (u32, u32) {
-        (self.width(), self.height())
-    }
 }

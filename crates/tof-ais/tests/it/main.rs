@@ -1,19 +1,10 @@
 //! End to end: the shipped scenes, the mirror case per meter, and the command-line tool.
-use std::process::Command;
 
 use serde_json::Value;
 use tof_ais::meter::Meter;
 
 fn cli(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_tof-ais"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    core_math::cli::run_captured(env!("CARGO_BIN_EXE_tof-ais"), args).unwrap()
 }
 
 fn testdata(name: &str) -> String {
