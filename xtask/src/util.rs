@@ -3,6 +3,15 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
+/// A shipped test image (`testdata/images/<name>.png`) as 8-bit gray (Rec. 709 luma for
+/// colour ones).
+pub fn gray_test_image(name: &str) -> Result<image::GrayImage, String> {
+    let p = root().join(format!("testdata/images/{name}.png"));
+    image::open(&p)
+        .map(|i| i.to_luma8())
+        .map_err(|e| format!("{}: {e}", p.display()))
+}
+
 /// The workspace root (the parent of `xtask/`).
 pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -4,7 +4,7 @@ use median_denoise::noise::salt_and_pepper;
 use median_denoise::{Method, denoise, synth};
 use serde_json::{Value, json};
 
-use crate::util::root;
+use crate::util::gray_test_image;
 
 /// Our standard median (3 × 3, 5 × 5) on recorded inputs: compared with OpenCV's
 /// `medianBlur` (8- and 16-bit, replicated border).
@@ -57,14 +57,14 @@ pub fn psnr_table(input: &Value) -> Result<Value, String> {
             .image
         }
         n => {
-            let p = root().join(format!("testdata/images/{n}.png"));
-            let full = image::open(&p)
-                .map_err(|e| format!("{}: {e}", p.display()))?
-                .to_luma8();
+            let full = gray_test_image(n)?;
             match input["crop"].as_array() {
                 Some(c) => {
                     let v: Vec<u32> = c.iter().map(|x| x.as_u64().unwrap_or(0) as u32).collect();
-                    image::imageops::crop_imm(&full, v[0], v[1], v[2], v[3]).to_image()
+                    let [x, y, w, h] = v[..] else {
+                        return Err(format!("`crop` must be [x, y, w, h], got {c:?}"));
+                    };
+                    image::imageops::crop_imm(&full, x, y, w, h).to_image()
                 }
                 None => full,
             }

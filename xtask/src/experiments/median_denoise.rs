@@ -10,7 +10,7 @@ use median_denoise::synth::{self, Stripes};
 use median_denoise::{Method, PaperParams};
 
 use crate::plot::{Series, line_chart};
-use crate::util::root;
+use crate::util::gray_test_image;
 
 /// The densities of the evaluation.
 const DENSITIES: [f64; 9] = [0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9];
@@ -23,12 +23,7 @@ struct TestImage {
 }
 
 fn images() -> Result<Vec<TestImage>, String> {
-    let dir = root().join("testdata/images");
-    let load = |n: &str| {
-        image::open(dir.join(format!("{n}.png")))
-            .map(|i| i.to_luma8())
-            .map_err(|e| format!("testdata/images/{n}.png: {e}"))
-    };
+    let load = gray_test_image;
     let s = synth::stripes(&synth::StripeParams::default()).map_err(|e| e.to_string())?;
     Ok(vec![
         TestImage {
