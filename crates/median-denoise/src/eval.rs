@@ -65,13 +65,28 @@ where
     P: Pixel,
     P::Subpixel: Sample,
 {
-    let peak = <P::Subpixel as Sample>::MAX.raw() as f64;
     let (precision, recall) = mask_scores(&result.mask, truth)?;
+    image_scores(clean, &result.image, precision, recall, millis)
+}
+
+/// The image metrics of `image` against `clean`, with the given detection scores and time.
+fn image_scores<P>(
+    clean: &Img<P>,
+    image: &Img<P>,
+    precision: f64,
+    recall: f64,
+    millis: f64,
+) -> Result<Scores>
+where
+    P: Pixel,
+    P::Subpixel: Sample,
+{
+    let peak = <P::Subpixel as Sample>::MAX.raw() as f64;
     Ok(Scores {
-        psnr: metrics::psnr(&result.image, clean, peak)?,
-        psnr_paper: metrics::psnr_reference_peak(&result.image, clean)?,
-        nmse: metrics::nmse(&result.image, clean)?,
-        ssim: metrics::ssim(&result.image, clean, peak)?,
+        psnr: metrics::psnr(image, clean, peak)?,
+        psnr_paper: metrics::psnr_reference_peak(image, clean)?,
+        nmse: metrics::nmse(image, clean)?,
+        ssim: metrics::ssim(image, clean, peak)?,
         precision,
         recall,
         millis,
@@ -99,17 +114,11 @@ where
     P: Pixel,
     P::Subpixel: Sample,
 {
-    let none = GrayImage::new(noisy.width(), noisy.height());
-    let mut s = score(
-        clean,
-        &Denoised {
-            image: noisy.clone(),
-            mask: none,
-        },
-        truth,
-        0.0,
-    )?;
-    s.precision = f64::NAN;
-    s.recall = 0.0;
-    Ok(s)
+    if truth.dimensions() != noisy.dimensions() {
+        return Err(Error::SizeMismatch {
+            expected: noisy.dimensions(),
+            got: truth.dimensions(),
+        });
+    }
+    image_scores(clean, noisy, f64::NAN, 0.0, 0.0)
 }
