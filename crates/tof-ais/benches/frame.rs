@@ -9,7 +9,7 @@ use tof_ais::driver::{IlluminationDriver, SimulatedDriver};
 use tof_ais::experiments::mirror_scene;
 use tof_ais::meter::Meter;
 use tof_ais::scene::Camera;
-use tof_ais::sensor::{RenderCache, Sensor, render_cached};
+use tof_ais::sensor::{Frame, RenderCache, Sensor, render_cached, render_into};
 use tof_ais::sim::Prepared;
 
 fn frames(c: &mut Criterion) {
@@ -27,11 +27,16 @@ fn frames(c: &mut Criterion) {
         s.saturation_amplitude(60.0),
     )
     .unwrap();
+    // a camera loop reuses its frame buffer (`render_into`), as `sim::run` does
+    let mut frame = Frame::empty();
     g.bench_function("simulate_meter_control_320x240", |b| {
         b.iter(|| {
-            let f = render_cached(&s, &cache, drv.power().unwrap(), 60.0, &mut rng);
-            black_box(ais.step(&f, &mut drv).unwrap())
+            render_into(&s, &cache, drv.power().unwrap(), 60.0, &mut rng, &mut frame);
+            black_box(ais.step(&frame, &mut drv).unwrap())
         })
+    });
+    g.bench_function("render_320x240", |b| {
+        b.iter(|| render_into(&s, &cache, 0.7, 60.0, &mut rng, &mut frame))
     });
     let f = render_cached(&s, &cache, 0.7, 60.0, &mut rng);
     for m in [Meter::SaturationAware, Meter::NearDwam, Meter::Average] {

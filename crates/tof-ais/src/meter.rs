@@ -89,17 +89,12 @@ impl Meter {
     /// The reading of a frame, LSB (0 when no pixel qualifies).
     pub fn read(&self, frame: &Frame, ctx: &MeterContext) -> f64 {
         let n = frame.depth.len();
-        let mut valid_depths: Vec<f32> = frame
-            .depth
-            .iter()
-            .copied()
-            .filter(|d| d.is_finite() && *d > 0.0)
-            .collect();
-        let median = if valid_depths.is_empty() {
-            1.0
+        // the fallback depth of saturated pixels, needed only when one is lit
+        let weighted = matches!(self, Meter::PaperDwam | Meter::NearDwam);
+        let median = if weighted && frame.status.contains(&PixelStatus::Saturated) {
+            median_valid_depth(frame)
         } else {
-            let k = valid_depths.len() / 2;
-            *valid_depths.select_nth_unstable_by(k, f32::total_cmp).1
+            1.0
         };
         let lit = |i: usize| frame.status[i] != PixelStatus::Invalid;
         let (mut sw, mut swa) = (0.0f64, 0.0f64);
@@ -144,6 +139,41 @@ impl Meter {
     }
 }
 
+/// The median of the frame's valid depths (1 m when there is none).
+fn median_valid_depth(frame: &Frame) -> f32 {
+    let mut valid: Vec<f32> = frame
+        .depth
+        .iter()
+        .copied()
+        .filter(|d| d.is_finite() && *d > 0.0)
+        .collect();
+    if valid.is_empty() {
+        return 1.0;
+    }
+    let k = valid.len() / 2;
+    *valid.select_nth_unstable_by(k, f32::total_cmp).1
+}
+
+/// A histogram of bin indices (each `< bins`) and their count. Four interleaved banks, summed
+/// at the end: consecutive pixels of a flat scene hit the same bin, and one bank would
+/// serialise on that counter.
+fn histogram(bins: usize, idx: impl Iterator<Item = usize>) -> (Vec<u32>, u32) {
+    let mut banks = vec![0u32; 4 * bins];
+    let mut count = 0u32;
+    for i in idx {
+        banks[(count as usize & 3) * bins + i] += 1;
+        count += 1;
+    }
+    let (h, rest) = banks.split_at_mut(bins);
+    for bank in rest.chunks_exact(bins) {
+        for (a, b) in h.iter_mut().zip(bank) {
+            *a += b;
+        }
+    }
+    banks.truncate(bins);
+    (banks, count)
+}
+
 /// The `p`-quantile (0-1) of a histogram with unit-width bins, as the bin's lower edge.
 fn histogram_quantile(h: &[u32], total: u32, p: f64) -> usize {
     let want = ((f64::from(total) * p).floor() as u32).min(total.saturating_sub(1));
@@ -160,19 +190,14 @@ fn histogram_quantile(h: &[u32], total: u32, p: f64) -> usize {
 fn saturation_aware(frame: &Frame, ctx: &MeterContext) -> f64 {
     // one pass: a 1 cm histogram of valid depths (to 20 m)
     const DEPTH_BINS: usize = 2000;
-    let mut dh = vec![0u32; DEPTH_BINS];
-    let mut valid = 0u32;
-    let mut any_sat = false;
-    for (d, st) in frame.depth.iter().zip(&frame.status) {
-        match st {
-            PixelStatus::Valid => {
-                dh[((d * 100.0) as usize).min(DEPTH_BINS - 1)] += 1;
-                valid += 1;
-            }
-            PixelStatus::Saturated => any_sat = true,
-            PixelStatus::Invalid => {}
-        }
-    }
+    let any_sat = frame.status.contains(&PixelStatus::Saturated);
+    let valid_bins = frame
+        .depth
+        .iter()
+        .zip(&frame.status)
+        .filter(|(_, st)| **st == PixelStatus::Valid)
+        .map(|(d, _)| ((d * 100.0) as usize).min(DEPTH_BINS - 1));
+    let (dh, valid) = histogram(DEPTH_BINS, valid_bins);
     if valid == 0 {
         // nothing valid: saturated somewhere → power down; dark everywhere → power up
         return if any_sat { 2.0 * ctx.target } else { 0.0 };
@@ -182,15 +207,18 @@ fn saturation_aware(frame: &Frame, ctx: &MeterContext) -> f64 {
     let n = frame.depth.len();
     let is_near = |i: usize| frame.status[i] == PixelStatus::Valid && frame.depth[i] <= near_limit;
     // a 1 LSB histogram of the near scene's amplitudes
-    let mut ah = vec![0u32; 1 << 13];
-    let mut near = 0u32;
-    for i in (0..n).filter(|&i| is_near(i)) {
-        ah[(frame.amplitude[i] as usize).min((1 << 13) - 1)] += 1;
-        near += 1;
-    }
+    const AMP_BINS: usize = 1 << 13;
+    let near_bins = frame
+        .depth
+        .iter()
+        .zip(&frame.status)
+        .zip(&frame.amplitude)
+        .filter(|((d, st), _)| **st == PixelStatus::Valid && **d <= near_limit)
+        .map(|(_, a)| (*a as usize).min(AMP_BINS - 1));
+    let (ah, near) = histogram(AMP_BINS, near_bins);
     // saturated pixels touching the near scene belong to it (they have no depth of their own)
     let w = frame.width;
-    let near_sat = (0..n)
+    let near_sat = (0..if any_sat { n } else { 0 })
         .filter(|&i| frame.status[i] == PixelStatus::Saturated)
         .filter(|&i| {
             let (x, y) = (i % w, i / w);

@@ -102,6 +102,19 @@ pub struct Frame {
     pub status: Vec<PixelStatus>,
 }
 
+impl Frame {
+    /// A frame with no pixels (a buffer for [`render_into`] to fill).
+    pub fn empty() -> Self {
+        Self {
+            width: 0,
+            height: 0,
+            depth: Vec::new(),
+            amplitude: Vec::new(),
+            status: Vec::new(),
+        }
+    }
+}
+
 /// Per-pixel status.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PixelStatus {
@@ -127,7 +140,19 @@ pub fn fast_atan2(y: f32, x: f32) -> f32 {
     if den == 0.0 {
         return 0.0;
     }
-    let t = num / den;
+    let mut r = atan_poly(num / den);
+    if swap {
+        r = std::f32::consts::FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = std::f32::consts::PI - r;
+    }
+    if y < 0.0 { -r } else { r }
+}
+
+/// `atan t` on [0, 1]: Abramowitz & Stegun 4.4.49.
+#[inline(always)]
+fn atan_poly(t: f32) -> f32 {
     let t2 = t * t;
     let p = 0.002_866_225_7f32;
     let p = p * t2 - 0.016_165_737;
@@ -137,14 +162,7 @@ pub fn fast_atan2(y: f32, x: f32) -> f32 {
     let p = p * t2 - 0.142_089;
     let p = p * t2 + 0.199_935_51;
     let p = p * t2 - 0.333_331_45;
-    let mut r = t + t * t2 * p;
-    if swap {
-        r = std::f32::consts::FRAC_PI_2 - r;
-    }
-    if x < 0.0 {
-        r = std::f32::consts::PI - r;
-    }
-    if y < 0.0 { -r } else { r }
+    t + t * t2 * p
 }
 
 /// Per-pixel constants of a scene for a sensor: everything `render` needs that does not depend
@@ -155,8 +173,10 @@ pub struct RenderCache {
     pub width: usize,
     /// `κ·ρ/d²` (amplitude at full power), LSB.
     pub gain: Vec<f32>,
-    /// `(cos φ, sin φ)` of the true phase.
-    pub trig: Vec<(f32, f32)>,
+    /// `cos φ` of the true phase.
+    pub cos: Vec<f32>,
+    /// `sin φ` of the true phase.
+    pub sin: Vec<f32>,
     /// `z/d` of the pixel's ray.
     pub z_over_d: Vec<f32>,
     /// Whether the ray hits anything.
@@ -170,7 +190,8 @@ impl RenderCache {
         let mut c = Self {
             width,
             gain: Vec::with_capacity(geom.len()),
-            trig: Vec::with_capacity(geom.len()),
+            cos: Vec::with_capacity(geom.len()),
+            sin: Vec::with_capacity(geom.len()),
             z_over_d: Vec::with_capacity(geom.len()),
             hit: Vec::with_capacity(geom.len()),
         };
@@ -188,7 +209,8 @@ impl RenderCache {
             } else {
                 (0.0, 1.0)
             };
-            c.trig.push((co as f32, s as f32));
+            c.cos.push(co as f32);
+            c.sin.push(s as f32);
             c.z_over_d.push(if hit { g.z / g.distance } else { 1.0 });
         }
         c
@@ -221,68 +243,191 @@ pub fn render_cached(
     ambient_lsb: f64,
     rng: &mut FastNormal,
 ) -> Frame {
+    let mut frame = Frame::empty();
+    render_into(sensor, cache, power, ambient_lsb, rng, &mut frame);
+    frame
+}
+
+/// Pixels per block of [`render_into`]: the noise is drawn for a block first (table lookups,
+/// scalar), then the block's arithmetic runs branch-free over arrays, which the compiler
+/// vectorises (four pixels per SSE instruction).
+const BLOCK: usize = 64;
+
+/// [`render_cached`] into an existing frame, reusing its buffers (no allocation once the
+/// frame has the scene's size). Results are bit-identical to the per-pixel definition in
+/// the module docs: the same `f32` operations in the same order, lane by lane.
+pub fn render_into(
+    sensor: &Sensor,
+    cache: &RenderCache,
+    power: f64,
+    ambient_lsb: f64,
+    rng: &mut FastNormal,
+    frame: &mut Frame,
+) {
     let n = cache.gain.len();
-    let mut depth = vec![f32::NAN; n];
-    let mut amplitude = vec![0.0f32; n];
-    let mut status = vec![PixelStatus::Invalid; n];
-    let p = power as f32;
-    let m_per_rad = sensor.metres_per_radian() as f32;
-    let inv_g = 1.0 / sensor.gain_e_per_lsb as f32;
-    let rn2 = (sensor.read_noise_lsb * sensor.read_noise_lsb) as f32;
-    let fs = sensor.full_scale as f32;
-    let b0 = (ambient_lsb + sensor.dark_lsb) as f32;
-    let levels = (1u32 << sensor.phase_bits) as f32;
-    let tau = std::f32::consts::TAU;
-    let min_a = sensor.min_amplitude as f32;
-    let to_levels = levels / tau;
-    let from_levels = tau / levels * m_per_rad;
-    let pixels = cache
-        .gain
-        .iter()
-        .zip(&cache.trig)
-        .zip(cache.z_over_d.iter().zip(&cache.hit));
-    let outs = depth
-        .iter_mut()
-        .zip(amplitude.iter_mut())
-        .zip(status.iter_mut());
-    for (((gain, &(c, s)), (zd, hit)), ((d_out, a_out), s_out)) in pixels.zip(outs) {
-        let a = p * gain;
-        let b = b0 + a;
-        // shot noise at the offset B (the mean of the four samples) plus read noise
-        let sigma = (b * inv_g + rn2).sqrt();
-        let z = rng.sample4();
-        // C_k = B + A cos(φ + kπ/2): cos, −sin, −cos, sin
-        let v = [
-            b + a * c + sigma * z[0],
-            b - a * s + sigma * z[1],
-            b - a * c + sigma * z[2],
-            b + a * s + sigma * z[3],
-        ];
-        let sat = v[0] > fs || v[1] > fs || v[2] > fs || v[3] > fs;
-        // round half up; v ≥ 0 after the clamp (a plain cast avoids a libm call)
-        let q = v.map(|x| (x.clamp(0.0, fs) + 0.5) as u32 as f32);
-        let (re, im) = (q[0] - q[2], q[3] - q[1]);
-        let amp = 0.5 * (re * re + im * im).sqrt();
-        *a_out = amp;
-        if sat {
-            *s_out = PixelStatus::Saturated;
-        } else if amp >= min_a && *hit {
-            let mut ph = fast_atan2(im, re);
-            if ph < 0.0 {
-                ph += tau;
-            }
-            *s_out = PixelStatus::Valid;
-            // 12-bit phase → radial distance → depth along the optical axis
-            *d_out = ((ph * to_levels + 0.5) as u32 as f32) * from_levels * zd;
+    frame.width = cache.width;
+    frame.height = n / cache.width.max(1);
+    frame.depth.resize(n, 0.0);
+    frame.amplitude.resize(n, 0.0);
+    frame.status.resize(n, PixelStatus::Invalid);
+    let k = Constants::new(sensor, power, ambient_lsb);
+    let mut lanes = Lanes::default();
+    for start in (0..n).step_by(BLOCK) {
+        let m = BLOCK.min(n - start);
+        let r = start..start + m;
+        lanes.load(cache, r.clone(), rng);
+        lanes.run(&k);
+        let outs = frame.depth[r.clone()]
+            .iter_mut()
+            .zip(&mut frame.amplitude[r.clone()])
+            .zip(&mut frame.status[r]);
+        for (i, ((d, a), st)) in outs.enumerate() {
+            *a = lanes.amp[i];
+            (*d, *st) = match lanes.code[i] {
+                0 => (lanes.depth[i], PixelStatus::Valid),
+                1 => (f32::NAN, PixelStatus::Saturated),
+                _ => (f32::NAN, PixelStatus::Invalid),
+            };
         }
     }
-    Frame {
-        width: cache.width,
-        height: n / cache.width.max(1),
-        depth,
-        amplitude,
-        status,
+}
+
+/// The per-frame constants of the pixel model, in `f32`.
+struct Constants {
+    p: f32,
+    inv_g: f32,
+    rn2: f32,
+    fs: f32,
+    b0: f32,
+    min_a: f32,
+    to_levels: f32,
+    from_levels: f32,
+}
+
+impl Constants {
+    fn new(sensor: &Sensor, power: f64, ambient_lsb: f64) -> Self {
+        let levels = (1u32 << sensor.phase_bits) as f32;
+        let tau = std::f32::consts::TAU;
+        Self {
+            p: power as f32,
+            inv_g: 1.0 / sensor.gain_e_per_lsb as f32,
+            rn2: (sensor.read_noise_lsb * sensor.read_noise_lsb) as f32,
+            fs: sensor.full_scale as f32,
+            b0: (ambient_lsb + sensor.dark_lsb) as f32,
+            min_a: sensor.min_amplitude as f32,
+            to_levels: levels / tau,
+            from_levels: tau / levels * sensor.metres_per_radian() as f32,
+        }
     }
+}
+
+/// One block of pixels as structure-of-arrays: inputs (a short tail block is padded with
+/// dark, missed pixels) and outputs (`code` 0 valid, 1 saturated, 2 invalid).
+struct Lanes {
+    gain: [f32; BLOCK],
+    cos: [f32; BLOCK],
+    sin: [f32; BLOCK],
+    z_over_d: [f32; BLOCK],
+    hit: [u32; BLOCK],
+    z: [[f32; BLOCK]; 4],
+    depth: [f32; BLOCK],
+    amp: [f32; BLOCK],
+    code: [u32; BLOCK],
+}
+
+impl Default for Lanes {
+    fn default() -> Self {
+        Self {
+            gain: [0.0; BLOCK],
+            cos: [1.0; BLOCK],
+            sin: [0.0; BLOCK],
+            z_over_d: [1.0; BLOCK],
+            hit: [0; BLOCK],
+            z: [[0.0; BLOCK]; 4],
+            depth: [0.0; BLOCK],
+            amp: [0.0; BLOCK],
+            code: [2; BLOCK],
+        }
+    }
+}
+
+impl Lanes {
+    /// Copies pixels `r` of the cache in and draws their noise (four normals a pixel, in
+    /// pixel order).
+    fn load(&mut self, cache: &RenderCache, r: std::ops::Range<usize>, rng: &mut FastNormal) {
+        let m = r.len();
+        self.gain[..m].copy_from_slice(&cache.gain[r.clone()]);
+        self.cos[..m].copy_from_slice(&cache.cos[r.clone()]);
+        self.sin[..m].copy_from_slice(&cache.sin[r.clone()]);
+        self.z_over_d[..m].copy_from_slice(&cache.z_over_d[r.clone()]);
+        for (h, &c) in self.hit[..m].iter_mut().zip(&cache.hit[r]) {
+            *h = u32::from(c);
+        }
+        if m < BLOCK {
+            self.gain[m..].fill(0.0);
+            self.hit[m..].fill(0);
+        }
+        for i in 0..m {
+            let z = rng.sample4();
+            for (lane, zk) in self.z.iter_mut().zip(z) {
+                lane[i] = zk;
+            }
+        }
+    }
+
+    /// The pixel model over the block, branch-free so that it vectorises.
+    #[inline(never)]
+    fn run(&mut self, k: &Constants) {
+        let tau = std::f32::consts::TAU;
+        for i in 0..BLOCK {
+            let a = k.p * self.gain[i];
+            let b = k.b0 + a;
+            // shot noise at the offset B (the mean of the four samples) plus read noise
+            let sigma = (b * k.inv_g + k.rn2).sqrt();
+            let (c, s) = (self.cos[i], self.sin[i]);
+            // C_k = B + A cos(φ + kπ/2): cos, −sin, −cos, sin
+            let v = [
+                b + a * c + sigma * self.z[0][i],
+                b - a * s + sigma * self.z[1][i],
+                b - a * c + sigma * self.z[2][i],
+                b + a * s + sigma * self.z[3][i],
+            ];
+            let sat = (v[0] > k.fs) | (v[1] > k.fs) | (v[2] > k.fs) | (v[3] > k.fs);
+            // round half up; 0 ≤ v + 0.5 < 2³¹ after the clamp, so the i32 cast is exact
+            let q = v.map(|x| (x.max(0.0).min(k.fs) + 0.5) as i32 as f32);
+            let (re, im) = (q[0] - q[2], q[3] - q[1]);
+            let amp = 0.5 * (re * re + im * im).sqrt();
+            let mut ph = atan2_branchless(im, re);
+            ph += if ph < 0.0 { tau } else { 0.0 };
+            // 12-bit phase → radial distance → depth along the optical axis
+            self.depth[i] =
+                ((ph * k.to_levels + 0.5) as i32 as f32) * k.from_levels * self.z_over_d[i];
+            self.amp[i] = amp;
+            let valid = u32::from(amp >= k.min_a) & self.hit[i];
+            let sat = u32::from(sat);
+            self.code[i] = sat + 2 * (1 - sat) * (1 - valid);
+        }
+    }
+}
+
+/// [`fast_atan2`] without branches (selects instead), so that a loop of it vectorises; the
+/// same operations in the same order, so the same results.
+#[inline(always)]
+fn atan2_branchless(y: f32, x: f32) -> f32 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let swap = ay > ax;
+    let num = if swap { ax } else { ay };
+    let den = if swap { ay } else { ax };
+    let t = num / den;
+    let r = atan_poly(t);
+    let r = if swap {
+        std::f32::consts::FRAC_PI_2 - r
+    } else {
+        r
+    };
+    let r = if x < 0.0 { std::f32::consts::PI - r } else { r };
+    let r = if y < 0.0 { -r } else { r };
+    if den == 0.0 { 0.0 } else { r }
 }
 
 #[cfg(test)]
@@ -346,6 +491,97 @@ mod tests {
         let (_, s2, a2, _) = centre_stats(0.9, "gypsum", 2.0, 2000.0);
         let slope = (s2 / s1).ln() / (a2 / a1).ln();
         assert!((slope + 1.0).abs() < 0.15, "slope {slope}");
+    }
+
+    /// The per-pixel definition of the module docs, written straight (branches, the
+    /// library-free `fast_atan2`): the reference the blocked, vectorised render must equal
+    /// bit for bit.
+    fn render_reference(
+        sensor: &Sensor,
+        cache: &RenderCache,
+        power: f64,
+        ambient_lsb: f64,
+        rng: &mut FastNormal,
+    ) -> Frame {
+        let n = cache.gain.len();
+        let mut f = Frame {
+            width: cache.width,
+            height: n / cache.width,
+            depth: vec![f32::NAN; n],
+            amplitude: vec![0.0; n],
+            status: vec![PixelStatus::Invalid; n],
+        };
+        let p = power as f32;
+        let fs = sensor.full_scale as f32;
+        let b0 = (ambient_lsb + sensor.dark_lsb) as f32;
+        let levels = (1u32 << sensor.phase_bits) as f32;
+        let tau = std::f32::consts::TAU;
+        for i in 0..n {
+            let a = p * cache.gain[i];
+            let b = b0 + a;
+            let sigma = (b * (1.0 / sensor.gain_e_per_lsb as f32)
+                + (sensor.read_noise_lsb * sensor.read_noise_lsb) as f32)
+                .sqrt();
+            let z = rng.sample4();
+            let (c, s) = (cache.cos[i], cache.sin[i]);
+            let v = [
+                b + a * c + sigma * z[0],
+                b - a * s + sigma * z[1],
+                b - a * c + sigma * z[2],
+                b + a * s + sigma * z[3],
+            ];
+            let q = v.map(|x| (x.clamp(0.0, fs) + 0.5).floor());
+            let (re, im) = (q[0] - q[2], q[3] - q[1]);
+            f.amplitude[i] = 0.5 * (re * re + im * im).sqrt();
+            if v.iter().any(|&x| x > fs) {
+                f.status[i] = PixelStatus::Saturated;
+            } else if f.amplitude[i] >= sensor.min_amplitude as f32 && cache.hit[i] {
+                let mut ph = fast_atan2(im, re);
+                if ph < 0.0 {
+                    ph += tau;
+                }
+                f.status[i] = PixelStatus::Valid;
+                f.depth[i] = (ph * (levels / tau) + 0.5).floor()
+                    * (tau / levels * sensor.metres_per_radian() as f32)
+                    * cache.z_over_d[i];
+            }
+        }
+        f
+    }
+
+    #[test]
+    fn blocked_render_equals_the_per_pixel_definition() {
+        // an odd size (tail block), a mirror that saturates, misses, near and far pixels
+        let cam = Camera {
+            width: 37,
+            height: 29,
+            ..Camera::default()
+        };
+        let g = cast(&crate::experiments::mirror_scene(), &cam).unwrap();
+        let s = Sensor::default();
+        let cache = RenderCache::new(&s, &g, 37);
+        let mut reused = render_cached(&s, &cache, 0.1, 60.0, &mut FastNormal::new(1));
+        let mut seen = std::collections::HashSet::new();
+        for (seed, power, ambient) in [(1, 1.0, 60.0), (2, 0.3, 500.0), (3, 0.05, 0.0)] {
+            let want = render_reference(&s, &cache, power, ambient, &mut FastNormal::new(seed));
+            render_into(
+                &s,
+                &cache,
+                power,
+                ambient,
+                &mut FastNormal::new(seed),
+                &mut reused,
+            );
+            assert_eq!(want.status, reused.status);
+            seen.extend(want.status.iter().map(|st| format!("{st:?}")));
+            for (a, b) in want.depth.iter().zip(&reused.depth) {
+                assert_eq!(a.to_bits(), b.to_bits(), "{a} vs {b}");
+            }
+            for (a, b) in want.amplitude.iter().zip(&reused.amplitude) {
+                assert_eq!(a.to_bits(), b.to_bits(), "{a} vs {b}");
+            }
+        }
+        assert_eq!(seen.len(), 3, "every status exercised: {seen:?}");
     }
 
     #[test]

@@ -7,7 +7,7 @@ use crate::ais::{Ais, AisParams};
 use crate::driver::{IlluminationDriver, SimulatedDriver};
 use crate::meter::Meter;
 use crate::scene::{Camera, PixelGeometry, Scene, cast};
-use crate::sensor::{Frame, PixelStatus, RenderCache, Sensor, render_cached};
+use crate::sensor::{Frame, PixelStatus, RenderCache, Sensor, render_cached, render_into};
 
 /// A prepared scene: its geometry cast once.
 #[derive(Debug, Clone)]
@@ -90,8 +90,11 @@ pub fn temporal_std(
     let roi: Vec<usize> = p.roi().collect();
     let mut acc = vec![Welford::new(); roi.len()];
     let mut ok = vec![true; roi.len()];
-    for _ in 0..frames {
-        let f = render_cached(sensor, &cache, power, p.scene.ambient_lsb, &mut rng);
+    let mut f = render_cached(sensor, &cache, power, p.scene.ambient_lsb, &mut rng);
+    for k in 0..frames {
+        if k > 0 {
+            render_into(sensor, &cache, power, p.scene.ambient_lsb, &mut rng, &mut f);
+        }
         for (k, &i) in roi.iter().enumerate() {
             if f.status[i] == PixelStatus::Valid {
                 acc[k].push(f64::from(f.depth[i]));
@@ -200,15 +203,17 @@ pub fn run(
         Ok(p) => p,
         Err(never) => match never {},
     };
+    let mut frame = Frame::empty();
     for k in 0..cfg.frames {
         let s = switch.iter().rposition(|&f| f <= k).unwrap_or(0);
         let p = &scenes[s];
-        let frame = render_cached(
+        render_into(
             &cfg.sensor,
             &caches[s],
             power,
             p.scene.ambient_lsb,
             &mut rng,
+            &mut frame,
         );
         let acc = accuracy(p, &frame);
         let (reading, next) = if cfg.ais {
