@@ -19,6 +19,18 @@ pub fn run(args: &[String]) -> Result<(), String> {
         "warnings",
     ]))?;
     run_cmd(cargo().args(["test", "--workspace"]))?;
+    // ev-aggregator's day MILP through HiGHS: feature `highs` builds HiGHS from source (cmake
+    // and libclang, which `.ci/run` installs); its tests check the MILP against an exact
+    // dynamic programme and SLR's bracket
+    run_cmd(cargo().args([
+        "test",
+        "-p",
+        "ev-aggregator",
+        "--features",
+        "highs",
+        "--test",
+        "it",
+    ]))?;
     run_cmd(
         cargo()
             .args(["doc", "--workspace", "--no-deps"])

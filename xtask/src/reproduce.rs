@@ -34,6 +34,10 @@ pub const EXPERIMENTS: &[Experiment] = &[
         crate_name: "tof-ais",
         run: crate::experiments::tof_ais::run,
     },
+    Experiment {
+        crate_name: "ev-aggregator",
+        run: crate::experiments::ev_aggregator::run,
+    },
 ];
 
 /// Runs the selected experiments (all when `args` is empty).

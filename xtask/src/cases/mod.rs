@@ -5,6 +5,7 @@
 use serde_json::Value;
 
 mod core_math;
+mod ev_aggregator;
 mod ld_thermal;
 mod median_denoise;
 mod pose_calib;
@@ -61,6 +62,16 @@ pub const KINDS: &[Kind] = &[
         crate_name: "median-denoise",
         kind: "psnr_table",
         run: median_denoise::psnr_table,
+    },
+    Kind {
+        crate_name: "ev-aggregator",
+        kind: "hour_solve",
+        run: ev_aggregator::hour_solve,
+    },
+    Kind {
+        crate_name: "ev-aggregator",
+        kind: "day_slr",
+        run: ev_aggregator::day_slr,
     },
     Kind {
         crate_name: "tof-ais",

@@ -1,4 +1,5 @@
 //! Each paper crate's reproduction report (registered in [`crate::reproduce::EXPERIMENTS`]).
+pub mod ev_aggregator;
 pub mod ld_thermal;
 pub mod median_denoise;
 pub mod pose_calib;

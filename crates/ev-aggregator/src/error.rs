@@ -1,0 +1,93 @@
+//! The crate's error type.
+
+/// Everything that can go wrong, with the offending field, hour or value.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A scenario value outside its domain.
+    #[error("{field}: {value} {why}")]
+    InvalidValue {
+        /// Where in the scenario (e.g. `taxis.list[3].soc`).
+        field: String,
+        /// The value found.
+        value: f64,
+        /// What it must be.
+        why: &'static str,
+    },
+    /// A scenario that is structurally wrong (missing, mis-sized or unknown fields).
+    #[error("scenario: {0}")]
+    Scenario(String),
+    /// More load than the generators can serve, or less than their minimum output.
+    #[error("hour {hour}: load {load_mw} MW outside the generators' range [{min_mw}, {max_mw}] MW")]
+    Infeasible {
+        /// Hour of the day.
+        hour: usize,
+        /// Total load, MW.
+        load_mw: f64,
+        /// Sum of minimum outputs, MW.
+        min_mw: f64,
+        /// Sum of capacities, MW.
+        max_mw: f64,
+    },
+    /// An hour outside the scenario's horizon.
+    #[error("hour {hour} outside 0..{hours}")]
+    Hour {
+        /// Requested.
+        hour: usize,
+        /// Horizon.
+        hours: usize,
+    },
+    /// The optimisation backend failed (infeasible model, time limit, numerical trouble).
+    #[error("solver: {0}")]
+    Solver(String),
+    /// Reading or writing a file.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+}
+
+/// Checks `lo <= v <= hi` (and finiteness).
+pub(crate) fn in_range(field: impl Into<String>, v: f64, lo: f64, hi: f64) -> Result<(), Error> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(Error::InvalidValue {
+            field: field.into(),
+            value: v,
+            why: if v.is_finite() {
+                "is outside its range"
+            } else {
+                "is not finite"
+            },
+        })
+    }
+}
+
+/// Checks `v >= 0` (and finiteness).
+pub(crate) fn non_negative(field: impl Into<String>, v: f64) -> Result<(), Error> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::InvalidValue {
+            field: field.into(),
+            value: v,
+            why: "must be finite and non-negative",
+        })
+    }
+}
+
+/// Checks `v > 0` (and finiteness).
+pub(crate) fn positive(field: impl Into<String>, v: f64) -> Result<(), Error> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::InvalidValue {
+            field: field.into(),
+            value: v,
+            why: "must be finite and positive",
+        })
+    }
+}

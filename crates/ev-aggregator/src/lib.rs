@@ -1,0 +1,33 @@
+//! # ev-aggregator
+//!
+//! An EV aggregator's incentive-based demand response in the real-time market (the paper in
+//! `../shared/papers/ev-aggregator.md`): the users report what they want for giving up
+//! charging, the aggregator picks the incentive and the purchase that maximise its profit,
+//! knowing the market price follows from the merit order (a bilevel problem).
+//!
+//! The central design choice: the lower level is a one-bus merit order, so the price is a step
+//! function of load and the upper level's choice is one of the report curve's steps; the
+//! default solver enumerates them (exact, microseconds), and the paper's KKT big-M MILP, with
+//! big-Ms derived from the bids, must agree with it. A whole day couples the hours through
+//! the taxis' batteries; it is solved as one MILP and by surrogate Lagrangian relaxation.
+//!
+//! ```
+//! use ev_aggregator::{bilevel::{HourProblem, Method}, report::hour_demand, scenario::Scenario};
+//! let s = Scenario::from_toml(include_str!("../../../testdata/ev-aggregator/case3.toml"))?;
+//! let (taxis, evs) = (s.taxis(), s.private_evs());
+//! let p = HourProblem::new(&s, &hour_demand(&s, &taxis, &evs, s.hour))?;
+//! let r = p.solve(Method::Enumerate)?;
+//! assert!(r.profit_dr >= r.profit_no_dr);
+//! # Ok::<(), ev_aggregator::Error>(())
+//! ```
+#![deny(missing_docs)]
+
+pub mod bilevel;
+pub mod day;
+pub mod error;
+pub mod market;
+pub mod model;
+pub mod report;
+pub mod scenario;
+
+pub use error::Error;

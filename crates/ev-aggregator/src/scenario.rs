@@ -1,0 +1,518 @@
+//! Scenarios: generators, other load, retail price, the taxi fleet and the private EVs, read
+//! from TOML or JSON (unknown fields are errors), with a seeded sampler for the paper's fleet
+//! distributions (Table 1).
+//!
+//! Units: power kW (EVs) and MW (market), energy kWh, prices USD/MWh, SOC a fraction of the
+//! battery, one period = one hour. The horizon is [`HOURS`] hours; a per-hour quantity is given
+//! either once (the same every hour) or as 24 values.
+use core_math::rng::{Normal, SplitMix64};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, in_range, non_negative, positive};
+
+/// Hours in the horizon.
+pub const HOURS: usize = 24;
+
+/// A per-hour quantity: one value for every hour, or one per hour.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Hourly {
+    /// The same every hour.
+    Constant(f64),
+    /// One value per hour (exactly [`HOURS`]).
+    PerHour(Vec<f64>),
+}
+
+impl Hourly {
+    /// The value at `hour` (validated to exist by [`Scenario::validate`]).
+    pub fn at(&self, hour: usize) -> f64 {
+        match self {
+            Hourly::Constant(v) => *v,
+            Hourly::PerHour(v) => v[hour % v.len()],
+        }
+    }
+    fn check(&self, field: &str, nonneg: bool) -> Result<(), Error> {
+        let vals: Vec<f64> = match self {
+            Hourly::Constant(v) => vec![*v],
+            Hourly::PerHour(v) => {
+                if v.len() != HOURS {
+                    return Err(Error::Scenario(format!(
+                        "{field}: {} values, need 1 or {HOURS}",
+                        v.len()
+                    )));
+                }
+                v.clone()
+            }
+        };
+        for (h, v) in vals.iter().enumerate() {
+            let f = format!("{field}[{h}]");
+            if nonneg {
+                non_negative(f, *v)?;
+            } else {
+                in_range(f, *v, f64::MIN, f64::MAX)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A generator's offer in the real-time market.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Generator {
+    /// Name for reports.
+    pub name: String,
+    /// Bid `c_i`, USD/MWh.
+    pub bid: Hourly,
+    /// Minimum output, MW (default 0).
+    #[serde(default)]
+    pub q_min_mw: f64,
+    /// Capacity, MW.
+    pub q_max_mw: f64,
+}
+
+/// One electric taxi.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Taxi {
+    /// State of charge at the start, fraction of the battery.
+    pub soc: f64,
+    /// Scale on the fleet's revenue profile (a driver's productivity; default 1).
+    #[serde(default = "one")]
+    pub productivity: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// The taxi sampler: `count` taxis, SOC uniform on `[soc_min, soc_max]`, productivity uniform
+/// on `[productivity_min, productivity_max]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaxiSample {
+    /// Number of taxis.
+    pub count: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Lowest SOC (default 0.2).
+    #[serde(default = "soc_lo")]
+    pub soc_min: f64,
+    /// Highest SOC (default 0.8).
+    #[serde(default = "soc_hi")]
+    pub soc_max: f64,
+    /// Lowest productivity (default 1).
+    #[serde(default = "one")]
+    pub productivity_min: f64,
+    /// Highest productivity (default 1).
+    #[serde(default = "one")]
+    pub productivity_max: f64,
+}
+
+fn soc_lo() -> f64 {
+    0.2
+}
+fn soc_hi() -> f64 {
+    0.8
+}
+
+/// The taxi fleet: shared vehicle parameters, the revenue profile, and the taxis (sampled,
+/// listed, or both).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaxiFleet {
+    /// Battery, kWh.
+    pub battery_kwh: f64,
+    /// Charging power, kW.
+    pub charge_kw: f64,
+    /// Energy used driving one period, kWh.
+    pub drive_kwh: f64,
+    /// Lowest SOC allowed (a taxi at it must charge).
+    pub soc_floor: f64,
+    /// Revenue of one taxi in service for each hour, USD (scaled by each taxi's productivity).
+    pub revenue_usd: Hourly,
+    /// Sampled taxis.
+    #[serde(default)]
+    pub sample: Option<TaxiSample>,
+    /// Listed taxis.
+    #[serde(default)]
+    pub list: Vec<Taxi>,
+}
+
+/// One private EV.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PrivateEv {
+    /// Battery, kWh.
+    pub battery_kwh: f64,
+    /// State of charge on arrival, fraction.
+    pub soc: f64,
+    /// Charging power, kW.
+    pub charge_kw: f64,
+    /// Class 1 (must charge now, never responds) or 2 (responds to incentives).
+    pub class: u8,
+    /// Class 2: the bill reduction `B` it asks for (fraction); ignored for class 1.
+    #[serde(default)]
+    pub bill_reduction: f64,
+}
+
+/// A share of class-2 EVs and the bill reduction they ask for.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Class2Share {
+    /// Share of the class-2 EVs.
+    pub share: f64,
+    /// Expected bill reduction `B`.
+    pub bill_reduction: f64,
+}
+
+/// The private-EV sampler: `count` EVs from Table 1's distributions (battery uniform 6-30 kWh;
+/// SOC truncated normal 75 ± 25 % on 25-95 %; power truncated normal 3.54 ± 1.48 kW on
+/// 2-10 kW), classes in exact proportions (rounded), assigned in a seeded random order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PrivateSample {
+    /// Number of EVs.
+    pub count: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Share of class 1.
+    pub class1_share: f64,
+    /// Class-2 shares (summing to 1) and their bill reductions.
+    pub class2: Vec<Class2Share>,
+}
+
+/// The private EVs: sampled, listed, or both.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PrivateFleet {
+    /// Sampled EVs.
+    #[serde(default)]
+    pub sample: Option<PrivateSample>,
+    /// Listed EVs.
+    #[serde(default)]
+    pub list: Vec<PrivateEv>,
+}
+
+/// A whole scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name for reports.
+    pub name: String,
+    /// Retail price `p` the aggregator charges, USD/MWh.
+    pub retail_price: f64,
+    /// The hour a one-hour solve uses when none is asked for (default 0).
+    #[serde(default)]
+    pub hour: usize,
+    /// Generators.
+    pub generators: Vec<Generator>,
+    /// Other real-time load `D_t`, MW.
+    pub other_load_mw: Hourly,
+    /// Taxis.
+    pub taxis: TaxiFleet,
+    /// Private EVs.
+    #[serde(default)]
+    pub private_evs: PrivateFleet,
+}
+
+impl Scenario {
+    /// Parses TOML.
+    pub fn from_toml(text: &str) -> Result<Self, Error> {
+        let s: Scenario = toml::from_str(text).map_err(|e| {
+            Error::Scenario(
+                e.to_string()
+                    .lines()
+                    .collect::<Vec<_>>()
+                    .join(" ")
+                    .trim()
+                    .to_string(),
+            )
+        })?;
+        s.validate()?;
+        Ok(s)
+    }
+    /// Parses JSON.
+    pub fn from_json(text: &str) -> Result<Self, Error> {
+        let s: Scenario = serde_json::from_str(text).map_err(|e| Error::Scenario(e.to_string()))?;
+        s.validate()?;
+        Ok(s)
+    }
+    /// Reads a `.toml` or `.json` file (by extension; anything else is tried as TOML).
+    pub fn from_path(path: &std::path::Path) -> Result<Self, Error> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
+            path: path.display().to_string(),
+            source: e,
+        })?;
+        if path.extension().is_some_and(|e| e == "json") {
+            Self::from_json(&text)
+        } else {
+            Self::from_toml(&text)
+        }
+    }
+
+    /// Checks every value's domain; called by the parsers.
+    pub fn validate(&self) -> Result<(), Error> {
+        positive("retail_price", self.retail_price)?;
+        if self.hour >= HOURS {
+            return Err(Error::Hour {
+                hour: self.hour,
+                hours: HOURS,
+            });
+        }
+        if self.generators.is_empty() {
+            return Err(Error::Scenario("generators: none given".into()));
+        }
+        for (i, g) in self.generators.iter().enumerate() {
+            let f = |x: &str| format!("generators[{i}].{x}");
+            g.bid.check(&f("bid"), false)?;
+            non_negative(f("q_min_mw"), g.q_min_mw)?;
+            non_negative(f("q_max_mw"), g.q_max_mw)?;
+            if g.q_min_mw > g.q_max_mw {
+                return Err(Error::InvalidValue {
+                    field: f("q_min_mw"),
+                    value: g.q_min_mw,
+                    why: "exceeds q_max_mw",
+                });
+            }
+        }
+        self.other_load_mw.check("other_load_mw", true)?;
+        let t = &self.taxis;
+        positive("taxis.battery_kwh", t.battery_kwh)?;
+        positive("taxis.charge_kw", t.charge_kw)?;
+        positive("taxis.drive_kwh", t.drive_kwh)?;
+        in_range("taxis.soc_floor", t.soc_floor, 0.0, 1.0)?;
+        t.revenue_usd.check("taxis.revenue_usd", true)?;
+        if let Some(s) = &t.sample {
+            in_range("taxis.sample.soc_min", s.soc_min, 0.0, 1.0)?;
+            in_range("taxis.sample.soc_max", s.soc_max, s.soc_min, 1.0)?;
+            non_negative("taxis.sample.productivity_min", s.productivity_min)?;
+            in_range(
+                "taxis.sample.productivity_max",
+                s.productivity_max,
+                s.productivity_min,
+                f64::MAX,
+            )?;
+        }
+        for (i, x) in t.list.iter().enumerate() {
+            in_range(format!("taxis.list[{i}].soc"), x.soc, 0.0, 1.0)?;
+            non_negative(format!("taxis.list[{i}].productivity"), x.productivity)?;
+        }
+        if let Some(s) = &self.private_evs.sample {
+            in_range("private_evs.sample.class1_share", s.class1_share, 0.0, 1.0)?;
+            let mut sum = 0.0;
+            for (i, c) in s.class2.iter().enumerate() {
+                in_range(
+                    format!("private_evs.sample.class2[{i}].share"),
+                    c.share,
+                    0.0,
+                    1.0,
+                )?;
+                in_range(
+                    format!("private_evs.sample.class2[{i}].bill_reduction"),
+                    c.bill_reduction,
+                    0.0,
+                    1.0,
+                )?;
+                sum += c.share;
+            }
+            if (sum - 1.0).abs() > 1e-9 && !s.class2.is_empty() {
+                return Err(Error::InvalidValue {
+                    field: "private_evs.sample.class2 (sum of shares)".into(),
+                    value: sum,
+                    why: "must be 1",
+                });
+            }
+        }
+        for (i, e) in self.private_evs.list.iter().enumerate() {
+            let f = |x: &str| format!("private_evs.list[{i}].{x}");
+            positive(f("battery_kwh"), e.battery_kwh)?;
+            in_range(f("soc"), e.soc, 0.0, 1.0)?;
+            positive(f("charge_kw"), e.charge_kw)?;
+            in_range(f("bill_reduction"), e.bill_reduction, 0.0, 1.0)?;
+            if !(1..=2).contains(&e.class) {
+                return Err(Error::InvalidValue {
+                    field: f("class"),
+                    value: f64::from(e.class),
+                    why: "must be 1 or 2",
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The taxis: the listed ones, then the sampled ones.
+    pub fn taxis(&self) -> Vec<Taxi> {
+        let mut out = self.taxis.list.clone();
+        if let Some(s) = &self.taxis.sample {
+            let mut u = SplitMix64::new(s.seed);
+            for _ in 0..s.count {
+                let soc = s.soc_min + (s.soc_max - s.soc_min) * u.uniform();
+                let productivity =
+                    s.productivity_min + (s.productivity_max - s.productivity_min) * u.uniform();
+                out.push(Taxi { soc, productivity });
+            }
+        }
+        out
+    }
+
+    /// The private EVs: the listed ones, then the sampled ones.
+    pub fn private_evs(&self) -> Vec<PrivateEv> {
+        let mut out = self.private_evs.list.clone();
+        if let Some(s) = &self.private_evs.sample {
+            out.extend(sample_private(s));
+        }
+        out
+    }
+}
+
+/// Truncated normal by rejection (acceptance ≥ 75 % for Table 1's parameters).
+fn truncated_normal(g: &mut Normal, mean: f64, sd: f64, lo: f64, hi: f64) -> f64 {
+    loop {
+        let x = mean + sd * g.sample();
+        if (lo..=hi).contains(&x) {
+            return x;
+        }
+    }
+}
+
+fn sample_private(s: &PrivateSample) -> Vec<PrivateEv> {
+    let mut g = Normal::new(s.seed);
+    // classes in exact proportions, then shuffled (Fisher-Yates)
+    let n1 = (s.class1_share * s.count as f64).round() as usize;
+    let mut labels: Vec<(u8, f64)> = vec![(1, 0.0); n1.min(s.count)];
+    let n2 = s.count - labels.len();
+    let mut given = 0;
+    for (k, c) in s.class2.iter().enumerate() {
+        let m = if k + 1 == s.class2.len() {
+            n2 - given
+        } else {
+            ((c.share * n2 as f64).round() as usize).min(n2 - given)
+        };
+        labels.extend(std::iter::repeat_n((2, c.bill_reduction), m));
+        given += m;
+    }
+    labels.resize(s.count, (2, 0.0));
+    for i in (1..labels.len()).rev() {
+        let j = g.uniform_source().below(i as u64 + 1) as usize;
+        labels.swap(i, j);
+    }
+    labels
+        .into_iter()
+        .map(|(class, b)| {
+            let battery_kwh = 6.0 + 24.0 * g.uniform_source().uniform();
+            let soc = truncated_normal(&mut g, 0.75, 0.25, 0.25, 0.95);
+            let charge_kw = truncated_normal(&mut g, 3.54, 1.48, 2.0, 10.0);
+            PrivateEv {
+                battery_kwh,
+                soc,
+                charge_kw,
+                class,
+                bill_reduction: b,
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// The paper's taxi (60 kWh, 30 kW, 10 kWh a period, floor 20 %) with `revenue_usd`.
+    pub(crate) fn paper_fleet(revenue_usd: Hourly) -> TaxiFleet {
+        TaxiFleet {
+            battery_kwh: 60.0,
+            charge_kw: 30.0,
+            drive_kwh: 10.0,
+            soc_floor: 0.2,
+            revenue_usd,
+            sample: None,
+            list: vec![],
+        }
+    }
+
+    pub(crate) const MINI: &str = r#"
+name = "mini"
+retail_price = 50.0
+generators = [
+  { name = "G1", bid = 35.0, q_max_mw = 50.0 },
+  { name = "W", bid = 50.57, q_max_mw = 50.0 },
+]
+other_load_mw = 40.0
+[taxis]
+battery_kwh = 60.0
+charge_kw = 30.0
+drive_kwh = 10.0
+soc_floor = 0.2
+revenue_usd = 1.0
+list = [{ soc = 0.5 }]
+"#;
+
+    #[test]
+    fn parses_and_rejects_bad_values_by_name() {
+        let s = Scenario::from_toml(MINI).unwrap();
+        assert_eq!(s.generators[1].bid.at(7), 50.57);
+        assert_eq!(s.taxis().len(), 1);
+        let e = Scenario::from_toml(&MINI.replace("soc = 0.5", "soc = 1.5"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("taxis.list[0].soc") && e.contains("1.5"), "{e}");
+        let e =
+            Scenario::from_toml(&MINI.replace("q_max_mw = 50.0 },\n]", "q_max_mw = -5.0 },\n]"))
+                .unwrap_err()
+                .to_string();
+        assert!(e.contains("generators[1].q_max_mw"), "{e}");
+        let e = Scenario::from_toml(&MINI.replace("retail_price", "colour = 1\nretail_price"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("colour"), "{e}");
+        let e = Scenario::from_toml(
+            &MINI.replace("other_load_mw = 40.0", "other_load_mw = [1.0, 2.0]"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("other_load_mw") && e.contains("need 1 or 24"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn private_sampler_follows_table_1() {
+        let s = PrivateSample {
+            count: 20_000,
+            seed: 4,
+            class1_share: 0.2,
+            class2: vec![
+                Class2Share {
+                    share: 0.6,
+                    bill_reduction: 0.1,
+                },
+                Class2Share {
+                    share: 0.4,
+                    bill_reduction: 0.2,
+                },
+            ],
+        };
+        let evs = sample_private(&s);
+        let n = evs.len() as f64;
+        let mean = |f: &dyn Fn(&PrivateEv) -> f64| evs.iter().map(f).sum::<f64>() / n;
+        // uniform 6-30: mean 18, sd 24/√12 = 6.93 (Table 1)
+        assert!((mean(&|e| e.battery_kwh) - 18.0).abs() < 0.2);
+        let sd = (mean(&|e| (e.battery_kwh - 18.0).powi(2))).sqrt();
+        assert!((sd - 6.93).abs() < 0.1, "{sd}");
+        assert!(evs.iter().all(|e| (0.25..=0.95).contains(&e.soc)));
+        assert!(evs.iter().all(|e| (2.0..=10.0).contains(&e.charge_kw)));
+        // truncated normal N(75, 25) on [25, 95]: mean μ + σ(φ(α) − φ(β))/(Φ(β) − Φ(α)) with
+        // α = −2, β = 0.8: 75 + 25·(0.053991 − 0.289692)/(0.788145 − 0.022750) = 67.30 %
+        let soc = mean(&|e| e.soc);
+        assert!((soc - 0.6730).abs() < 0.004, "{soc}");
+        let class1 = evs.iter().filter(|e| e.class == 1).count();
+        assert_eq!(class1, 4000);
+        let b10 = evs
+            .iter()
+            .filter(|e| e.class == 2 && e.bill_reduction == 0.1)
+            .count();
+        assert_eq!(b10, 9600);
+    }
+}

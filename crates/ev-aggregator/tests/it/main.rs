@@ -1,0 +1,367 @@
+//! Integration tests: the solvers agree (enumeration certifies the MILP), SLR's bounds
+//! bracket the day's optimum, the paper's qualitative claims, the tool.
+use ev_aggregator::bilevel::{HourProblem, Method};
+use ev_aggregator::day::{DayProblem, Formulation, SlrParams};
+#[cfg(feature = "highs")]
+use ev_aggregator::model::Backend;
+use ev_aggregator::report::hour_demand;
+use ev_aggregator::scenario::Scenario;
+use proptest::prelude::*;
+
+fn case(name: &str) -> Scenario {
+    let p = format!(
+        "{}/../../testdata/ev-aggregator/{name}.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    Scenario::from_path(std::path::Path::new(&p)).unwrap()
+}
+
+fn problem(s: &Scenario, hour: usize) -> HourProblem {
+    let (t, e) = (s.taxis(), s.private_evs());
+    HourProblem::new(s, &hour_demand(s, &t, &e, hour)).unwrap()
+}
+
+#[test]
+fn kkt_milp_equals_enumeration_on_every_shipped_case() {
+    for name in ["case1", "case2", "case3", "case4", "day"] {
+        let s = case(name);
+        for hour in [s.hour, 3, 9, 17] {
+            let p = problem(&s, hour);
+            let a = p.solve(Method::Enumerate).unwrap();
+            let b = p.solve(Method::KktMilp).unwrap();
+            assert!(
+                (a.profit_dr - b.profit_dr).abs() < 1e-6 * a.profit_dr.abs().max(1.0),
+                "{name} hour {hour}: enumerate {} vs milp {}",
+                a.profit_dr,
+                b.profit_dr
+            );
+            assert!(a.profit_dr >= a.profit_no_dr - 1e-9);
+        }
+    }
+}
+
+#[test]
+fn enumeration_is_the_best_step_by_brute_force() {
+    let s = case("case3");
+    let p = problem(&s, s.hour);
+    let r = p.solve(Method::Enumerate).unwrap();
+    let best = p
+        .outcomes()
+        .iter()
+        .map(|o| o.profit)
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert_eq!(r.profit_dr, best);
+    // and each outcome equals eq. 6 recomputed from the step by hand
+    for (i, st) in p.steps.iter().enumerate() {
+        let o = p.outcome(i).unwrap();
+        let x = st.load_kw() / 1000.0;
+        let forgone = (p.steps[0].load_kw() - st.load_kw()) / 1000.0;
+        let want = 50.0 * x - o.price * x - st.incentive.unwrap_or(0.0) * forgone;
+        assert!((o.profit - want).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn the_papers_qualitative_claims_hold() {
+    // case 1 (low wholesale price): no incentive; cases 3-4 (high): an incentive that lowers
+    // the price and raises the profit
+    let r1 = problem(&case("case1"), 18)
+        .solve(Method::Enumerate)
+        .unwrap();
+    assert_eq!(r1.incentive_usd_per_mwh, 0.0);
+    assert_eq!(r1.profit_dr, r1.profit_no_dr);
+    for name in ["case3", "case4"] {
+        let r = problem(&case(name), 18).solve(Method::Enumerate).unwrap();
+        assert!(r.incentive_usd_per_mwh > 0.0, "{name}");
+        assert!(r.price_dr < r.price_no_dr, "{name}");
+        assert!(r.profit_dr > r.profit_no_dr + 1.0, "{name}");
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, .. ProptestConfig::default() })]
+    /// Random markets (bids, minimum outputs), fleets and other loads: the MILP equals the
+    /// enumeration.
+    #[test]
+    fn kkt_milp_equals_enumeration_on_random_cases(
+        seed in 0u64..1_000_000,
+        bids in proptest::collection::vec(10.0f64..120.0, 2..5),
+        load in 20.0f64..120.0,
+        q_min in 0.0f64..6.0,
+        taxis in 1usize..40,
+        evs in 0usize..60,
+    ) {
+        let mut s = case("case3");
+        s.generators.truncate(bids.len().min(4));
+        for (g, b) in s.generators.iter_mut().zip(&bids) {
+            g.bid = ev_aggregator::scenario::Hourly::Constant(b.round());
+        }
+        s.generators[0].q_min_mw = q_min;
+        let cap: f64 = s.generators.iter().map(|g| g.q_max_mw).sum();
+        s.other_load_mw = ev_aggregator::scenario::Hourly::Constant(load.min(cap - 10.0).max(q_min));
+        if let Some(t) = s.taxis.sample.as_mut() {
+            t.count = taxis;
+            t.seed = seed;
+        }
+        if let Some(p) = s.private_evs.sample.as_mut() {
+            p.count = evs;
+            p.seed = seed + 1;
+        }
+        let p = problem(&s, s.hour);
+        let a = p.solve(Method::Enumerate).unwrap();
+        let b = p.solve(Method::KktMilp).unwrap();
+        prop_assert!((a.profit_dr - b.profit_dr).abs() < 1e-6 * a.profit_dr.abs().max(1.0),
+            "enumerate {} vs milp {}", a.profit_dr, b.profit_dr);
+    }
+}
+
+/// A day small enough for microlp to prove: `taxis` taxis, `evs` private EVs.
+fn small_day(taxis: usize, evs: usize) -> Scenario {
+    let mut s = case("day");
+    if let Some(t) = s.taxis.sample.as_mut() {
+        t.count = taxis;
+    }
+    if let Some(p) = s.private_evs.sample.as_mut() {
+        p.count = evs;
+    }
+    // scale the other load so that these few vehicles still meet the 90 MW step at the peak
+    let scale = (taxis as f64 * 30.0 + evs as f64 * 3.0) / 5585.0;
+    if let ev_aggregator::scenario::Hourly::PerHour(v) = &mut s.other_load_mw {
+        for d in v.iter_mut() {
+            *d = 90.0 - (92.0 - *d) * scale.max(0.05);
+        }
+    }
+    s
+}
+
+/// The exact day optimum of a tiny fleet by dynamic programming over the joint state (every
+/// taxi's number of charges so far): an independent reference for the MILP and SLR.
+fn joint_dp(p: &DayProblem, f: &ev_aggregator::scenario::TaxiFleet) -> f64 {
+    use std::collections::HashMap;
+    let k = p.taxis();
+    let taxis: Vec<_> = (0..k).map(|j| p.taxi(j)).collect();
+    let mut states: HashMap<Vec<usize>, f64> = HashMap::from([(vec![0; k], 0.0)]);
+    for h in 0..24 {
+        let mut next: HashMap<Vec<usize>, f64> = HashMap::new();
+        for (c, v) in &states {
+            for mask in 0..(1u32 << k) {
+                let mut c2 = c.clone();
+                let mut val = *v;
+                let mut ok = true;
+                for j in 0..k {
+                    let charge = mask >> j & 1 == 1;
+                    if charge {
+                        c2[j] += 1;
+                        val -= taxis[j].1[h];
+                    }
+                    let e = taxis[j].0 + c2[j] as f64 * (f.charge_kw + f.drive_kwh)
+                        - (h + 1) as f64 * f.drive_kwh;
+                    ok &= e >= f.soc_floor * f.battery_kwh - 1e-9 && e <= f.battery_kwh + 1e-9;
+                }
+                if !ok {
+                    continue;
+                }
+                val += p.hour_value(h, mask.count_ones() as usize);
+                let slot = next.entry(c2).or_insert(f64::NEG_INFINITY);
+                *slot = slot.max(val);
+            }
+        }
+        states = next;
+    }
+    states.values().copied().fold(f64::NEG_INFINITY, f64::max) + p.own_forgone_usd()
+}
+
+#[test]
+fn slr_profit_le_exact_optimum_le_slr_bound() {
+    let s = small_day(3, 12);
+    let p = DayProblem::new(&s).unwrap();
+    let opt = joint_dp(&p, &s.taxis);
+    let slr = p.solve_slr(&SlrParams {
+        tolerance: 1e-4,
+        ..SlrParams::default()
+    });
+    assert!(
+        slr.profit_dr <= opt + 1e-6,
+        "SLR feasible {} > optimum {opt}",
+        slr.profit_dr
+    );
+    assert!(
+        opt <= slr.bound + 1e-6,
+        "optimum {opt} > SLR bound {}",
+        slr.bound
+    );
+    assert!(opt >= slr.profit_no_dr - 1e-9);
+    // both day MILPs: the incumbent (the day without demand response) is feasible and earns
+    // its stated profit
+    for form in [Formulation::Kkt, Formulation::Segments] {
+        let (m, _, start) = p.milp_model(form);
+        assert!(
+            m.violation(&start) < 1e-6,
+            "{form:?}: {}",
+            m.violation(&start)
+        );
+        assert!(
+            (m.objective_at(&start) - slr.profit_no_dr).abs() < 1e-6,
+            "{form:?}"
+        );
+    }
+    // both MILPs reach the exact optimum through HiGHS (microlp does not finish: see the docs)
+    #[cfg(feature = "highs")]
+    for form in [Formulation::Kkt, Formulation::Segments] {
+        let milp = p.solve_milp(form, Backend::Highs, Some(120.0)).unwrap();
+        assert!(
+            (milp.bound - opt).abs() < 1e-6 * opt.abs().max(1.0),
+            "{form:?}: MILP {} vs exact {opt}",
+            milp.bound
+        );
+        assert!((milp.profit_dr - opt).abs() < 1e-6 * opt.abs().max(1.0));
+    }
+}
+
+/// The full day: HiGHS proves both MILPs' optimum, equal, and SLR's bracket holds it.
+#[cfg(feature = "highs")]
+#[test]
+fn day_milp_optimum_inside_the_slr_bracket() {
+    let p = DayProblem::new(&case("day")).unwrap();
+    let slr = p.solve_slr(&SlrParams::default());
+    let kkt = p
+        .solve_milp(Formulation::Kkt, Backend::Highs, Some(300.0))
+        .unwrap();
+    let seg = p
+        .solve_milp(Formulation::Segments, Backend::Highs, Some(300.0))
+        .unwrap();
+    assert!(
+        (kkt.bound - seg.bound).abs() < 1e-5 * kkt.bound.abs(),
+        "{} vs {}",
+        kkt.bound,
+        seg.bound
+    );
+    assert!(slr.profit_dr <= kkt.bound + 1e-6 && kkt.bound <= slr.bound + 1e-6);
+}
+
+#[test]
+fn day_with_demand_response_earns_more_and_slr_closes_the_gap() {
+    let p = DayProblem::new(&case("day")).unwrap();
+    let r = p.solve_slr(&SlrParams::default());
+    assert!(r.gap < 0.01, "gap {}", r.gap);
+    assert!(
+        r.profit_dr > r.profit_no_dr * 1.05,
+        "{} vs {}",
+        r.profit_dr,
+        r.profit_no_dr
+    );
+    assert!(r.taxi_compensation_usd >= -1e-9);
+}
+
+#[test]
+fn bad_scenarios_name_the_field_or_hour() {
+    let base = std::fs::read_to_string(format!(
+        "{}/../../testdata/ev-aggregator/case3.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    let err = |text: String| Scenario::from_toml(&text).unwrap_err().to_string();
+    assert!(err(base.replace("soc_max = 0.8", "soc_max = 1.2")).contains("taxis.sample.soc_max"));
+    assert!(
+        err(base.replace("q_max_mw = 20.0 },", "q_max_mw = -20.0 },"))
+            .contains("generators[1].q_max_mw")
+    );
+    assert!(err(base.replace("[taxis]", "[taxis]\nwheels = 4")).contains("wheels"));
+    // demand above total generation (140 MW): an error naming the hour
+    let s = Scenario::from_toml(&base.replace("85.0, 85.0, 81.6", "185.0, 185.0, 81.6")).unwrap();
+    let (t, e) = (s.taxis(), s.private_evs());
+    let msg = HourProblem::new(&s, &hour_demand(&s, &t, &e, 18))
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("hour 18") && msg.contains("140"), "{msg}");
+}
+
+mod tool {
+    use core_math::cli::run_captured;
+
+    const EXE: &str = env!("CARGO_BIN_EXE_ev-aggregator");
+
+    fn path(name: &str) -> String {
+        format!(
+            "{}/../../testdata/ev-aggregator/{name}",
+            env!("CARGO_MANIFEST_DIR")
+        )
+    }
+
+    #[test]
+    fn solve_curve_export() {
+        let (code, out, err) = run_captured(
+            EXE,
+            &["solve", &path("case3.toml"), "--hour", "18", "--json"],
+        )
+        .unwrap();
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        for k in [
+            "incentive_usd_per_mwh",
+            "price_no_dr",
+            "price_dr",
+            "taxi_load_kw_no_dr",
+            "taxi_load_kw_dr",
+            "private_load_kw_no_dr",
+            "private_load_kw_dr",
+            "profit_no_dr",
+            "profit_dr",
+            "taxis_responding",
+            "private_responding",
+        ] {
+            assert!(v[k].is_number(), "{k} in {out}");
+        }
+        let (code, out, _) =
+            run_captured(EXE, &["solve", &path("day.toml"), "--day", "--json"]).unwrap();
+        assert_eq!(code, 0);
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert!(v["gap"].as_f64().unwrap() < 0.01 && v["hours"].as_array().unwrap().len() == 24);
+        let (code, out, _) = run_captured(
+            EXE,
+            &["curve", &path("case3.toml"), "--hour", "18", "--json"],
+        )
+        .unwrap();
+        assert_eq!(code, 0);
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert!(v["steps"].as_array().unwrap().len() > 5);
+        let dir = std::env::temp_dir().join(format!("ev-agg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mps = dir.join("h.mps");
+        let (code, out, _) = run_captured(
+            EXE,
+            &[
+                "export",
+                &path("case3.toml"),
+                "--hour",
+                "18",
+                "--mps",
+                mps.to_str().unwrap(),
+            ],
+        )
+        .unwrap();
+        assert_eq!(code, 0, "{out}");
+        assert!(std::fs::read_to_string(&mps).unwrap().contains("ENDATA"));
+    }
+
+    #[test]
+    fn bad_input_is_one_line_and_nonzero() {
+        let bad = std::env::temp_dir().join(format!("ev-agg-bad-{}.toml", std::process::id()));
+        let text = std::fs::read_to_string(path("case3.toml"))
+            .unwrap()
+            .replace("soc_floor = 0.2", "soc_floor = 2.0");
+        std::fs::write(&bad, text).unwrap();
+        let (bad, case3) = (bad.to_str().unwrap().to_string(), path("case3.toml"));
+        for args in [
+            vec!["solve", bad.as_str()],
+            vec!["solve", "/nonexistent.toml"],
+            vec!["solve", case3.as_str(), "--hour", "24"],
+            vec!["solve", case3.as_str(), "--method", "simplex"],
+            vec!["export", case3.as_str(), "--hour", "18", "/tmp/x.mps"],
+        ] {
+            let (code, _, err) = run_captured(EXE, &args).unwrap();
+            assert_ne!(code, 0, "{args:?}");
+            assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        }
+    }
+}

@@ -1,0 +1,291 @@
+//! ev-aggregator: Tables 3, 4 and 5 beside the paper's, the solvers' agreement, the figure.
+use std::path::Path;
+use std::time::Instant;
+
+use ev_aggregator::bilevel::{HourProblem, HourResult, Method};
+use ev_aggregator::day::{DayProblem, SlrParams};
+use ev_aggregator::report::hour_demand;
+use ev_aggregator::scenario::Scenario;
+
+use crate::plot::{Series, line_chart};
+use crate::util::root;
+
+/// A shipped scenario.
+pub fn scenario(name: &str) -> Result<Scenario, String> {
+    let p = root().join(format!("testdata/ev-aggregator/{name}.toml"));
+    Scenario::from_path(&p).map_err(|e| format!("{}: {e}", p.display()))
+}
+
+/// The scenario's problem at its own hour.
+pub fn hour_problem(s: &Scenario) -> Result<HourProblem, String> {
+    let (t, e) = (s.taxis(), s.private_evs());
+    HourProblem::new(s, &hour_demand(s, &t, &e, s.hour)).map_err(|e| e.to_string())
+}
+
+/// Table 3 of the paper: (incentive USD/MWh, charging load kW).
+const TABLE3: [(f64, f64); 8] = [
+    (0.0, 5548.2),
+    (2.23, 5200.3),
+    (4.15, 5099.1),
+    (6.06, 4862.3),
+    (7.78, 4273.5),
+    (9.29, 3733.9),
+    (11.11, 3564.1),
+    (13.59, 3200.5),
+];
+
+/// Table 4 of the paper per case: price no/with, incentive, taxi kW no/with, private kW
+/// no/with, profit no/with.
+const TABLE4: [[f64; 9]; 4] = [
+    [30.0, 30.0, 0.0, 3840.0, 3840.0, 748.2, 748.2, 91.8, 91.8],
+    [35.14, 31.75, 5.81, 4800.0, 4200.0, 748.2, 748.2, 82.5, 87.1],
+    [50.57, 42.63, 9.25, 4800.0, 3120.0, 748.2, 621.4, -3.2, 10.9],
+    [
+        64.79, 54.52, 11.40, 5760.0, 3840.0, 748.2, 518.9, -85.2, -43.7,
+    ],
+];
+
+/// Runs the experiments and returns the Markdown report.
+pub fn run(out: &Path) -> Result<String, String> {
+    let e = |x: ev_aggregator::Error| x.to_string();
+    let mut md = String::from(
+        "# ev-aggregator: reproduction\n\nWritten by `cargo xtask reproduce ev-aggregator` from the scenarios in \
+         `testdata/ev-aggregator/` (case1-4: Table 4's cases at 18:00; day: Table 5). Every value the paper does not \
+         give is an assumption stated in the scenario files and in `docs/ev-aggregator.md`.\n\n",
+    );
+
+    // Table 3
+    let s3 = scenario("case3")?;
+    let p3 = hour_problem(&s3)?;
+    md.push_str(
+        "## Table 3: incentive → charging load (case 3, 160 taxis, 250 private EVs)\n\n\
+         Our curve has one step per distinct report; the load at the paper's incentives is read off it.\n\n\
+         | incentive (USD/MWh) | paper load (kW) | our load (kW) | our taxis responding | our private EVs responding |\n|---|---|---|---|---|\n",
+    );
+    for (a, paper) in TABLE3 {
+        let st = p3
+            .steps
+            .iter()
+            .rev()
+            .find(|st| st.incentive.is_none_or(|x| x <= a))
+            .unwrap_or(&p3.steps[0]);
+        md.push_str(&format!(
+            "| {a:.2} | {paper:.1} | {:.1} | {} | {} |\n",
+            st.load_kw(),
+            st.taxis_responding,
+            st.private_responding
+        ));
+    }
+    md.push_str(&format!(
+        "\nOur curve has {} steps from {:.1} kW (no incentive) down to {:.1} kW (every responder out; {} of {} taxis \
+         must charge now and never respond, as do the class-1 EVs).\n\n",
+        p3.steps.len(),
+        p3.steps[0].load_kw(),
+        p3.steps.last().map_or(0.0, |s| s.load_kw()),
+        s3.taxis()
+            .iter()
+            .filter(|t| ev_aggregator::report::taxi_threshold(&s3.taxis, t, s3.hour).is_none())
+            .count(),
+        s3.taxis().len()
+    ));
+    // the assumption behind the taxi reports: the revenue profile's amplitude, fitted to Table 3
+    md.push_str(
+        "Fit of the taxi revenue profile's amplitude (R_t = 20 USD + a × shape_t, shape from the scenario) to Table 3: \
+         root of the summed squared load differences at the paper's eight incentives.\n\n| a (USD) | misfit (kW) |\n|---|---|\n",
+    );
+    let shape: Vec<f64> = (0..24)
+        .map(|h| (s3.taxis.revenue_usd.at(h) - 20.0) / 1.5)
+        .collect();
+    for a in [0.4, 0.8, 1.0, 1.2, 1.5, 2.0] {
+        let mut s = s3.clone();
+        s.taxis.revenue_usd =
+            ev_aggregator::scenario::Hourly::PerHour(shape.iter().map(|x| 20.0 + a * x).collect());
+        let p = hour_problem(&s)?;
+        let misfit = TABLE3
+            .iter()
+            .map(|&(inc, paper)| {
+                let st = p
+                    .steps
+                    .iter()
+                    .rev()
+                    .find(|st| st.incentive.is_none_or(|x| x <= inc))
+                    .unwrap_or(&p.steps[0]);
+                (st.load_kw() - paper).powi(2)
+            })
+            .sum::<f64>()
+            .sqrt();
+        md.push_str(&format!(
+            "| {a:.1}{} | {misfit:.0} |\n",
+            if a == 1.5 { " (shipped)" } else { "" }
+        ));
+    }
+    md.push('\n');
+    let outcomes = p3.outcomes();
+    let curve: Vec<(f64, f64)> = outcomes
+        .iter()
+        .map(|o| {
+            let st = &p3.steps[o.step];
+            (st.incentive.unwrap_or(0.0), st.load_kw() / 1000.0)
+        })
+        .take_while(|p| p.0 <= 20.0)
+        .collect();
+    let profit: Vec<(f64, f64)> = outcomes
+        .iter()
+        .map(|o| (p3.steps[o.step].incentive.unwrap_or(0.0), o.profit / 20.0))
+        .take_while(|p| p.0 <= 20.0)
+        .collect();
+    line_chart(
+        &out.join("ev-aggregator-curve.png"),
+        "Case 3: incentive -> charging load and profit",
+        "incentive (USD/MWh)",
+        "load (MW) / profit (USD / 20)",
+        &[
+            Series {
+                name: "our charging load (MW)".into(),
+                points: curve,
+            },
+            Series {
+                name: "paper Table 3 load (MW)".into(),
+                points: TABLE3.iter().map(|&(a, l)| (a, l / 1000.0)).collect(),
+            },
+            Series {
+                name: "our profit (USD / 20)".into(),
+                points: profit,
+            },
+        ],
+        false,
+    )?;
+    md.push_str("![incentive curve](ev-aggregator-curve.png)\n\n");
+
+    // Table 4
+    md.push_str(
+        "## Table 4: the four cases, without / with demand response (ours | paper)\n\n\
+         | case | price (USD/MWh) | incentive (USD/MWh) | taxi load (kW) | private load (kW) | profit (USD) | enumerate = MILP | time enumerate / MILP |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut results: Vec<HourResult> = Vec::new();
+    for (k, paper) in TABLE4.iter().enumerate() {
+        let s = scenario(&format!("case{}", k + 1))?;
+        let p = hour_problem(&s)?;
+        let t0 = Instant::now();
+        let a = p.solve(Method::Enumerate).map_err(e)?;
+        let ta = t0.elapsed().as_secs_f64();
+        let t0 = Instant::now();
+        let b = p.solve(Method::KktMilp).map_err(e)?;
+        let tb = t0.elapsed().as_secs_f64();
+        let same = (a.profit_dr - b.profit_dr).abs() < 1e-6 * a.profit_dr.abs().max(1.0);
+        md.push_str(&format!(
+            "| {} | {:.2} / {:.2} \\| {:.2} / {:.2} | {:.2} \\| {:.2} | {:.0} / {:.0} \\| {:.0} / {:.0} | {:.1} / {:.1} \\| {:.1} / {:.1} | {:.2} / {:.2} \\| {:.1} / {:.1} | {} ({} binaries) | {:.1} µs / {:.1} ms |\n",
+            k + 1,
+            a.price_no_dr,
+            a.price_dr,
+            paper[0],
+            paper[1],
+            a.incentive_usd_per_mwh,
+            paper[2],
+            a.taxi_load_kw_no_dr,
+            a.taxi_load_kw_dr,
+            paper[3],
+            paper[4],
+            a.private_load_kw_no_dr,
+            a.private_load_kw_dr,
+            paper[5],
+            paper[6],
+            a.profit_no_dr,
+            a.profit_dr,
+            paper[7],
+            paper[8],
+            if same { "yes" } else { "**NO**" },
+            b.binaries,
+            ta * 1e6,
+            tb * 1e3
+        ));
+        results.push(a);
+    }
+    md.push_str(
+        "\nWhat matches and why the rest cannot:\n\n\
+         - **Without demand response** the price is a bid, and with D = 85 MW at 18:00 (our assumption: the paper's \
+         reference [14] is not given) each case's wind bid sets it: 30 / 35.14 / 50.57 / 64.79 USD/MWh, the paper's \
+         no-DR prices. Our no-DR profits follow from eq. 6 with our fleet's loads; the paper's own row obeys \
+         `(p − λ)·x` for cases 1-3 (e.g. case 3: (50 − 50.57) × 5.5482 MWh = −3.16 ≈ −3.2) but not case 4: \
+         (50 − 64.79) × 6.5082 MWh = −96.26, printed −85.2.\n\
+         - **With demand response** the paper's prices 31.75, 42.63, 54.52 are no generator's bid: with constant bids on \
+         one bus the uniform price is always some bid (the merit order and the LP dual agree: `market` tests), so \
+         these rows cannot come from Table 2's market; our prices with demand response are bids (35: the load drops \
+         below G1's 90 MW step, so wind no longer sets the price).\n\
+         - **Loads**: the paper's taxi loads are multiples of 30 kW (128, 160, 192 taxis charging): our cases use those \
+         fleet sizes. Its private load 748.2 kW is one draw of Table 1's distributions; ours is another (seeded).\n\
+         - **Incentives**: ours sit at the first step of our curve that takes the load below G1's 90 MW step (the \
+         price falls from the wind bid to 35 USD/MWh and nothing further down the curve pays for itself); the \
+         paper's larger incentives buy reductions (1680-1920 kW of taxis) that its prices, not being bids, cannot \
+         be checked against. The direction of every claim holds (next section).\n\n",
+    );
+    md.push_str("## The paper's qualitative claims\n\n");
+    let r1 = &results[0];
+    md.push_str(&format!(
+        "- No incentive when the wholesale price is low (case 1): incentive {:.2} USD/MWh, profit {:.2} = {:.2} USD: **{}**.\n",
+        r1.incentive_usd_per_mwh,
+        r1.profit_no_dr,
+        r1.profit_dr,
+        if r1.incentive_usd_per_mwh == 0.0 { "holds" } else { "fails" }
+    ));
+    for (k, r) in results.iter().enumerate().skip(1) {
+        md.push_str(&format!(
+            "- Case {}: {}: price {:.2} → {:.2} USD/MWh, profit {:.2} → {:.2} USD.\n",
+            k + 1,
+            if r.incentive_usd_per_mwh > 0.0 && r.profit_dr > r.profit_no_dr {
+                "an incentive raises the profit (holds)"
+            } else if r.incentive_usd_per_mwh == 0.0 {
+                "no incentive pays: the load cannot be moved below a step for less than it saves"
+            } else {
+                "**fails**"
+            },
+            r.price_no_dr,
+            r.price_dr,
+            r.profit_no_dr,
+            r.profit_dr
+        ));
+    }
+
+    // Table 5
+    let day = DayProblem::new(&scenario("day")?).map_err(e)?;
+    let r = day.solve_slr(&SlrParams::default());
+    md.push_str(&format!(
+        "\n## Table 5: the day (160 taxis from 0:00, case 3's market, D = 92 MW × IEEE RTS-79)\n\n\
+         | | paper | ours |\n|---|---|---|\n\
+         | profit without demand response (USD) | 351.5 | {:.2} |\n\
+         | profit with incentive demand response (USD) | 426.8 | {:.2} |\n\
+         | gain | +21.4 % | {:+.1} % |\n\n\
+         Ours by surrogate Lagrangian relaxation: dual bound {:.2} USD, gap {:.3} % (stop below 1 %), {} iterations, \
+         {:.0} ms; paid {:.2} USD to taxis for shifting their charging and {:.2} USD to private EVs. The day's MILP \
+         (big-M KKT, {} binaries), solved by HiGHS in `cargo xtask bench ev-aggregator`, gives the proven optimum \
+         (see `docs/ev-aggregator.md`; `cargo test -p ev-aggregator --features highs` checks it lies in SLR's \
+         bracket). The paper's absolute values depend on its unpublished other load and revenue data.\n\n\
+         | hour | D (MW) | taxis charging no DR / DR | price no DR / DR | incentive | profit no DR / DR (USD) |\n|---|---|---|---|---|---|\n",
+        r.profit_no_dr,
+        r.profit_dr,
+        100.0 * (r.profit_dr / r.profit_no_dr - 1.0),
+        r.bound,
+        100.0 * r.gap,
+        r.iterations,
+        r.seconds * 1e3,
+        r.taxi_compensation_usd,
+        r.private_incentive_usd,
+        day.milp_model(ev_aggregator::day::Formulation::Kkt).0.integers()
+    ));
+    let d = scenario("day")?;
+    for h in &r.hours {
+        md.push_str(&format!(
+            "| {} | {:.2} | {} / {} | {:.2} / {:.2} | {:.2} | {:.2} / {:.2} |\n",
+            h.hour,
+            d.other_load_mw.at(h.hour),
+            h.taxis_charging_no_dr,
+            h.taxis_charging_dr,
+            h.price_no_dr,
+            h.price_dr,
+            h.incentive_usd_per_mwh,
+            h.profit_no_dr,
+            h.profit_dr
+        ));
+    }
+    Ok(md)
+}
