@@ -22,7 +22,8 @@
 //! multipliers `μ_t` (USD/MWh). Subproblems, each solved exactly: per hour, the best taxi count
 //! and private step by enumeration; per taxi, the best schedule by dynamic programming.
 //! Step: `c_k = α_k c_{k−1} ‖g̃_{k−1}‖/‖g̃_k‖`, `α_k = 1 − 1/(M k^{1 − 1/k^r})`, `M = 20`,
-//! `r = 0.1`, `c_0 = (L(x_0, μ_0) − q̂)/‖g_0‖²` with `q̂` the profit without demand response;
+//! `r = 0.1`, `c_0 = (L(x_0, μ_0) − q̂)/‖g_0‖²` with `q̂` the best feasible profit at the
+//! start (the day without demand response or the first relaxed schedules);
 //! each iteration re-solves all hours and one block of [`SLR_BLOCKS`] of the taxis (the
 //! surrogate condition holds: an exact block solve cannot lower the surrogate Lagrangian).
 //! The dual bound is `min_k L(μ_k)`, each `L(μ_k)` with every subproblem solved exactly (all
