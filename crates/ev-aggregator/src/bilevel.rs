@@ -425,9 +425,9 @@ pub(crate) fn add_market(
 /// Where one hour's market sits in a [`Model`], by formulation.
 #[derive(Debug, Clone)]
 pub enum MarketBlock {
-    /// KKT conditions with big-Ms ([`add_market`]).
+    /// KKT conditions with big-Ms (`add_market`).
     Kkt(MarketVars),
-    /// One binary per merit-order segment, load disaggregated ([`add_market_segments`]):
+    /// One binary per merit-order segment, load disaggregated (`add_market_segments`):
     /// `(binary w_k, load L_k, unit)` per segment kept.
     Segments(Vec<(usize, usize, usize)>),
 }

@@ -1,0 +1,197 @@
+//! `underwater-enhance`: synthesise underwater images with ground truth, enhance, score.
+//!
+//! ```text
+//! underwater-enhance enhance IN OUT [--method dcp|udcp] [--maps DIR]
+//! underwater-enhance synth CLEAN DEPTH OUT --water TYPE [--depth-scale M] [--background-depth M]
+//! underwater-enhance metrics IMG --reference REF [--json]
+//! ```
+//! DEPTH: a 16-bit PNG in millimetres (0 = unknown: taken as the farthest known depth) or a
+//! 32-bit float TIFF in metres; `--depth-scale` multiplies it (default 1). Images are 8-bit
+//! RGB. Bad input: one line on stderr, exit 1.
+use std::process::ExitCode;
+
+use core_math::cli::{self, Args};
+use image::{DynamicImage, GenericImageView};
+use serde_json::json;
+use underwater_enhance::planes::Rgb;
+use underwater_enhance::{color, dcp, formation};
+
+const USAGE: &str = "usage: underwater-enhance enhance IN OUT [--method dcp|udcp] [--maps DIR]
+       underwater-enhance synth CLEAN DEPTH OUT --water TYPE [--depth-scale M] [--background-depth M]
+       underwater-enhance metrics IMG --reference REF [--json]
+water types: I, IA, IB, II, III, 1C, 3C, 5C, 7C, 9C";
+
+fn open(path: &str) -> Result<DynamicImage, String> {
+    image::open(path).map_err(|e| format!("cannot read {path}: {e}"))
+}
+
+fn colour(path: &str) -> Result<Rgb, String> {
+    let img = open(path)?;
+    if !img.color().has_color() {
+        return Err(format!(
+            "{path}: a colour (RGB) image is needed, got {:?}",
+            img.color()
+        ));
+    }
+    Ok(Rgb::from_image(&img.to_rgb8()))
+}
+
+fn save(img: &Rgb, path: &str) -> Result<(), String> {
+    img.to_image()
+        .save(path)
+        .map_err(|e| format!("cannot write {path}: {e}"))
+}
+
+fn save_map(v: &[f32], w: usize, h: usize, path: &std::path::Path) -> Result<(), String> {
+    let buf: Vec<u8> = v
+        .iter()
+        .map(|x| (x.clamp(0.0, 1.0) * 255.0).round() as u8)
+        .collect();
+    image::GrayImage::from_raw(w as u32, h as u32, buf)
+        .ok_or("map size")?
+        .save(path)
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+fn positional(a: &mut Args, what: &str) -> Result<String, String> {
+    a.remove_first()
+        .filter(|s| !s.starts_with('-'))
+        .ok_or_else(|| format!("give {what}"))
+}
+
+fn enhance_cmd(mut a: Args) -> Result<String, String> {
+    let method = a.take("--method")?.unwrap_or_else(|| "udcp".into());
+    let maps = a.take("--maps")?;
+    let input = positional(&mut a, "IN")?;
+    let output = positional(&mut a, "OUT")?;
+    a.done()?;
+    let img = colour(&input)?;
+    let p = dcp::DcpParams::default();
+    let r = match method.as_str() {
+        "dcp" => dcp::dcp(&img, &p),
+        "udcp" => dcp::udcp(&img, &p),
+        o => return Err(format!("--method {o}: expected dcp or udcp")),
+    }
+    .map_err(|e| format!("{input}: {e}"))?;
+    save(&r.image, &output)?;
+    if let Some(dir) = maps {
+        let dir = std::path::Path::new(&dir);
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        save_map(
+            &r.raw_transmission,
+            img.width,
+            img.height,
+            &dir.join("transmission_raw.png"),
+        )?;
+        save_map(
+            &r.transmission,
+            img.width,
+            img.height,
+            &dir.join("transmission.png"),
+        )?;
+    }
+    Ok(format!(
+        "wrote {output} ({method}; background light {:.3} {:.3} {:.3})",
+        r.background[0], r.background[1], r.background[2]
+    ))
+}
+
+/// Depth in metres from a 16-bit PNG (mm; 0 = unknown → farthest) or a float TIFF (m).
+fn depth(path: &str, w: usize, h: usize, scale: f32) -> Result<Vec<f32>, String> {
+    let img = open(path)?;
+    let (dw, dh) = img.dimensions();
+    if (dw as usize, dh as usize) != (w, h) {
+        return Err(format!("{path}: depth is {dw}×{dh}, the image {w}×{h}"));
+    }
+    let mut d: Vec<f32> = match &img {
+        DynamicImage::ImageLuma16(g) => g.as_raw().iter().map(|&v| f32::from(v) / 1000.0).collect(),
+        DynamicImage::ImageRgb32F(_) | DynamicImage::ImageRgba32F(_) => img.to_luma32f().into_raw(),
+        o => {
+            return Err(format!(
+                "{path}: depth must be 16-bit gray (mm) or float (m), got {:?}",
+                o.color()
+            ));
+        }
+    };
+    let far = d
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .fold(0.0f32, f32::max);
+    if far == 0.0 {
+        return Err(format!("{path}: no valid depth"));
+    }
+    for v in &mut d {
+        if !(v.is_finite() && *v > 0.0) {
+            *v = far;
+        }
+        *v *= scale;
+    }
+    Ok(d)
+}
+
+fn synth_cmd(mut a: Args) -> Result<String, String> {
+    let water = a.take("--water")?.ok_or("give --water TYPE")?;
+    let scale = a.num("--depth-scale")?.unwrap_or(1.0);
+    let bdepth = a.num("--background-depth")?.unwrap_or(2.0);
+    let clean_path = positional(&mut a, "CLEAN")?;
+    let depth_path = positional(&mut a, "DEPTH")?;
+    let out = positional(&mut a, "OUT")?;
+    a.done()?;
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(format!("--depth-scale {scale} must be > 0"));
+    }
+    let water = formation::water(&water).map_err(|e| e.to_string())?;
+    let clean = colour(&clean_path)?;
+    let d = depth(&depth_path, clean.width, clean.height, scale as f32)?;
+    let (img, m) =
+        formation::render(&clean, &d, &water, bdepth as f32).map_err(|e| e.to_string())?;
+    save(&img, &out)?;
+    Ok(format!(
+        "wrote {out} (water {}, depth {:.2}-{:.2} m, background light {:.3} {:.3} {:.3})",
+        water.name,
+        d.iter().copied().fold(f32::INFINITY, f32::min),
+        d.iter().copied().fold(0.0f32, f32::max),
+        m.background[0],
+        m.background[1],
+        m.background[2]
+    ))
+}
+
+fn metrics_cmd(mut a: Args) -> Result<String, String> {
+    let reference = a.take("--reference")?.ok_or("give --reference REF")?;
+    let as_json = a.flag("--json");
+    let path = positional(&mut a, "IMG")?;
+    a.done()?;
+    let (x, y) = (colour(&path)?, colour(&reference)?);
+    if (x.width, x.height) != (y.width, y.height) {
+        return Err(format!(
+            "{path} is {}×{}, {reference} {}×{}",
+            x.width, x.height, y.width, y.height
+        ));
+    }
+    let (xi, yi) = (x.to_image(), y.to_image());
+    let psnr = core_math::metrics::psnr(&xi, &yi, 255.0).map_err(|e| e.to_string())?;
+    let ssim = core_math::metrics::ssim(&xi, &yi, 255.0).map_err(|e| e.to_string())?;
+    let de = color::mean_ciede2000(&x, &y);
+    let v = json!({"psnr_db": psnr, "ssim": ssim, "ciede2000": de});
+    if as_json {
+        serde_json::to_string_pretty(&v).map_err(|e| e.to_string())
+    } else {
+        Ok(format!(
+            "PSNR {psnr:.2} dB, SSIM {ssim:.4}, CIEDE2000 {de:.2}"
+        ))
+    }
+}
+
+fn main() -> ExitCode {
+    cli::run(
+        "underwater-enhance",
+        USAGE,
+        &[
+            ("enhance", enhance_cmd),
+            ("synth", synth_cmd),
+            ("metrics", metrics_cmd),
+        ],
+    )
+}

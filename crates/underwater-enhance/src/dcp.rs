@@ -1,0 +1,186 @@
+//! Dark-channel stages and the two dark-channel baselines.
+//!
+//! - [`dark_channel`]: `min_{y∈Ω(x)} min_{c∈C} I_c(y)` over a `(2r+1)²` patch (the O(1)-per-pixel
+//!   min filter of `core_math::window`), `C` all channels (DCP, He et al. 2009) or green and
+//!   blue (UDCP, Drews et al. 2013: red is absorbed within metres, so its dark channel says
+//!   little about haze).
+//! - [`estimate_background`]: He's rule: among the brightest 0.1 % of the dark channel, the
+//!   pixel of the largest `R + G + B`; its colour is `B`.
+//! - [`transmission`]: `t = 1 − ω·dark(I_c / B_c)`.
+//! - [`recover`]: `J_c = (I_c − B_c)/max(t_c, t0) + B_c`, per channel (one map or three).
+//!
+//! [`dcp`] and [`udcp`] chain them with guided-filter refinement; [`DcpParams`] holds the
+//! defaults (He et al. 2013's guided-filter dehazing: 15 × 15 patch, ω = 0.95, t0 = 0.1,
+//! r = 60, ε = 1e-4, here with the fast filter at s = 4).
+use core_math::window::min_filter;
+use serde::Serialize;
+
+use crate::error::{Error, in_range};
+use crate::guided::fast_guided_filter;
+use crate::planes::Rgb;
+
+/// Parameters of the dark-channel methods (defaults in [`DcpParams::default`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DcpParams {
+    /// Patch radius (7: a 15 × 15 patch).
+    pub patch_radius: usize,
+    /// ω, the haze kept for depth perception (0.95).
+    pub omega: f32,
+    /// Lower bound of the transmission in the recovery (0.1).
+    pub t0: f32,
+    /// Guided-filter radius (60).
+    pub guided_radius: usize,
+    /// Guided-filter ε (1e-4).
+    pub guided_eps: f32,
+    /// Fast guided filter subsampling (4; 1 = exact).
+    pub guided_scale: usize,
+}
+
+impl Default for DcpParams {
+    fn default() -> Self {
+        Self {
+            patch_radius: 7,
+            omega: 0.95,
+            t0: 0.1,
+            guided_radius: 60,
+            guided_eps: 1e-4,
+            guided_scale: 4,
+        }
+    }
+}
+
+impl DcpParams {
+    /// Checks every parameter against `img`.
+    pub fn validate(&self, img: &Rgb) -> Result<(), Error> {
+        in_range("omega", f64::from(self.omega), 0.0, 1.0)?;
+        in_range("t0", f64::from(self.t0), 1e-3, 1.0)?;
+        if !(self.guided_eps.is_finite() && self.guided_eps > 0.0) {
+            return Err(Error::Param {
+                name: "guided_eps",
+                value: f64::from(self.guided_eps),
+                why: "must be > 0",
+            });
+        }
+        let patch = 2 * self.patch_radius + 1;
+        if img.width < patch || img.height < patch {
+            return Err(Error::TooSmall {
+                width: img.width as u32,
+                height: img.height as u32,
+                patch,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The dark channel over `channels` with patch radius `r`.
+pub fn dark_channel(img: &Rgb, channels: &[usize], r: usize) -> Vec<f32> {
+    let per_pixel: Vec<f32> = (0..img.len())
+        .map(|i| {
+            channels
+                .iter()
+                .map(|&k| img.c[k][i])
+                .fold(f32::INFINITY, f32::min)
+        })
+        .collect();
+    // sizes come from a valid image: the kernel cannot fail
+    min_filter(&per_pixel, img.width, img.height, r).unwrap_or(per_pixel)
+}
+
+/// He's background light: the brightest `R+G+B` among the top 0.1 % of `dark`.
+pub fn estimate_background(img: &Rgb, dark: &[f32]) -> [f32; 3] {
+    let n = img.len();
+    let k = (n / 1000).max(1);
+    let mut idx: Vec<usize> = (0..n).collect();
+    idx.select_nth_unstable_by(k - 1, |&a, &b| dark[b].total_cmp(&dark[a]));
+    let best = idx[..k]
+        .iter()
+        .copied()
+        .max_by(|&a, &b| {
+            let s = |i: usize| img.c[0][i] + img.c[1][i] + img.c[2][i];
+            s(a).total_cmp(&s(b))
+        })
+        .unwrap_or(0);
+    [img.c[0][best], img.c[1][best], img.c[2][best]]
+}
+
+/// `t = 1 − ω·dark(I_c / B_c)` over `channels`.
+pub fn transmission(
+    img: &Rgb,
+    background: [f32; 3],
+    channels: &[usize],
+    r: usize,
+    omega: f32,
+) -> Vec<f32> {
+    let mut norm = img.clone();
+    for (plane, b) in norm.c.iter_mut().zip(background) {
+        let b = b.max(1e-3);
+        plane.iter_mut().for_each(|v| *v /= b);
+    }
+    dark_channel(&norm, channels, r)
+        .into_iter()
+        .map(|d| 1.0 - omega * d)
+        .collect()
+}
+
+/// `J_c = (I_c − B_c)/max(t_c, t0) + B_c` with one transmission per channel.
+pub fn recover(img: &Rgb, t: &[&[f32]; 3], background: [f32; 3], t0: f32) -> Rgb {
+    let mut out = img.clone();
+    for k in 0..3 {
+        for (o, &tk) in out.c[k].iter_mut().zip(t[k]) {
+            *o = (*o - background[k]) / tk.max(t0) + background[k];
+        }
+    }
+    out
+}
+
+/// An enhanced image and the maps behind it.
+#[derive(Debug, Clone)]
+pub struct Enhanced {
+    /// The result (clamped to [0, 1]).
+    pub image: Rgb,
+    /// Background light.
+    pub background: [f32; 3],
+    /// Transmission before refinement.
+    pub raw_transmission: Vec<f32>,
+    /// After guided-filter refinement.
+    pub transmission: Vec<f32>,
+}
+
+fn dark_channel_method(img: &Rgb, p: &DcpParams, channels: &[usize]) -> Result<Enhanced, Error> {
+    p.validate(img)?;
+    let dark = dark_channel(img, channels, p.patch_radius);
+    let background = estimate_background(img, &dark);
+    let raw = transmission(img, background, channels, p.patch_radius, p.omega);
+    let t = fast_guided_filter(
+        &img.gray(),
+        &raw,
+        img.width,
+        img.height,
+        p.guided_radius,
+        p.guided_eps,
+        p.guided_scale,
+    )?;
+    let mut image = recover(img, &[&t, &t, &t], background, p.t0);
+    image
+        .c
+        .iter_mut()
+        .flatten()
+        .for_each(|v| *v = v.clamp(0.0, 1.0));
+    Ok(Enhanced {
+        image,
+        background,
+        raw_transmission: raw,
+        transmission: t,
+    })
+}
+
+/// Dark channel prior dehazing (He et al. 2009) with guided-filter refinement.
+pub fn dcp(img: &Rgb, p: &DcpParams) -> Result<Enhanced, Error> {
+    dark_channel_method(img, p, &[0, 1, 2])
+}
+
+/// The underwater dark channel prior (Drews et al. 2013): green and blue only.
+pub fn udcp(img: &Rgb, p: &DcpParams) -> Result<Enhanced, Error> {
+    dark_channel_method(img, p, &[1, 2])
+}

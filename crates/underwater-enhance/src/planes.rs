@@ -1,0 +1,80 @@
+//! Planar RGB images in `f32`, values in [0, 1] (the sRGB-encoded pixel values divided by 255,
+//! as the dehazing literature works on them).
+use image::RgbImage;
+
+use crate::error::Error;
+
+/// A planar RGB image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rgb {
+    /// Columns.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+    /// R, G, B planes, row-major, values nominally in [0, 1].
+    pub c: [Vec<f32>; 3],
+}
+
+impl Rgb {
+    /// A constant image.
+    pub fn filled(width: usize, height: usize, v: [f32; 3]) -> Self {
+        let n = width * height;
+        Self {
+            width,
+            height,
+            c: [vec![v[0]; n], vec![v[1]; n], vec![v[2]; n]],
+        }
+    }
+    /// Pixels.
+    pub fn len(&self) -> usize {
+        self.width * self.height
+    }
+    /// No pixels.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// From an 8-bit image.
+    pub fn from_image(img: &RgbImage) -> Self {
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        let mut c = [vec![0.0; w * h], vec![0.0; w * h], vec![0.0; w * h]];
+        for (i, p) in img.pixels().enumerate() {
+            for k in 0..3 {
+                c[k][i] = f32::from(p[k]) / 255.0;
+            }
+        }
+        Self {
+            width: w,
+            height: h,
+            c,
+        }
+    }
+    /// To an 8-bit image (clamped to [0, 1], rounded).
+    pub fn to_image(&self) -> RgbImage {
+        let mut out = RgbImage::new(self.width as u32, self.height as u32);
+        for (i, p) in out.pixels_mut().enumerate() {
+            for k in 0..3 {
+                p[k] = (self.c[k][i].clamp(0.0, 1.0) * 255.0).round() as u8;
+            }
+        }
+        out
+    }
+    /// The mean of the three channels, per pixel (the guide image of the filters).
+    pub fn gray(&self) -> Vec<f32> {
+        (0..self.len())
+            .map(|i| (self.c[0][i] + self.c[1][i] + self.c[2][i]) / 3.0)
+            .collect()
+    }
+    /// Errors unless `other` has the same size.
+    pub fn same_size(&self, w: usize, h: usize) -> Result<(), Error> {
+        if (self.width, self.height) == (w, h) {
+            Ok(())
+        } else {
+            Err(Error::Size(
+                self.width as u32,
+                self.height as u32,
+                w as u32,
+                h as u32,
+            ))
+        }
+    }
+}

@@ -1,0 +1,200 @@
+//! Integration tests: synthesis and its exact inversion, the baselines on a real render, the tool.
+use underwater_enhance::planes::Rgb;
+use underwater_enhance::{color, dcp, formation, wb};
+
+fn root() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../testdata/underwater-enhance")
+}
+
+fn motorcycle() -> (Rgb, Vec<f32>) {
+    let img = image::open(root().join("motorcycle_left.png"))
+        .unwrap()
+        .to_rgb8();
+    let d = image::open(root().join("motorcycle_depth_mm.png"))
+        .unwrap()
+        .to_luma16();
+    let far = d.as_raw().iter().copied().max().unwrap();
+    let depth = d
+        .as_raw()
+        .iter()
+        .map(|&v| f32::from(if v == 0 { far } else { v }) / 1000.0)
+        .collect();
+    (Rgb::from_image(&img), depth)
+}
+
+#[test]
+fn recovery_inverts_the_synthesis_exactly() {
+    let (clean, depth) = motorcycle();
+    for w in formation::JERLOV {
+        let (hazy, m) = formation::render(&clean, &depth, &w, 2.0).unwrap();
+        let t = &m.transmission;
+        let back = dcp::recover(&hazy, &[&t[0], &t[1], &t[2]], m.background, 1e-6);
+        let worst = (0..3)
+            .flat_map(|k| {
+                back.c[k]
+                    .iter()
+                    .zip(&clean.c[k])
+                    .map(|(a, b)| (a - b).abs())
+            })
+            .fold(0.0f32, f32::max);
+        assert!(worst < 2e-4, "{}: {worst}", w.name);
+    }
+}
+
+#[test]
+fn synthesis_follows_the_model() {
+    let clean = Rgb::filled(4, 3, [0.9, 0.6, 0.3]);
+    let w = formation::water("3C").unwrap();
+    let (img, m) = formation::render(&clean, &[2.0; 12], &w, 3.0).unwrap();
+    for k in 0..3 {
+        let t = w.n[k].powf(2.0);
+        let b = w.n[k].powf(3.0);
+        assert!((m.transmission[k][5] - t).abs() < 1e-6);
+        assert!((img.c[k][5] - (clean.c[k][5] * t + b * (1.0 - t))).abs() < 1e-6);
+    }
+    // red fades first: the farther, the bluer-greener
+    assert!(w.n[0] < w.n[1]);
+    assert!(formation::water("4C").is_err());
+    assert!(formation::render(&clean, &[-1.0; 12], &w, 3.0).is_err());
+}
+
+#[test]
+fn udcp_and_dcp_on_a_real_render() {
+    let (clean, depth) = motorcycle();
+    let w = formation::water("II").unwrap();
+    let d: Vec<f32> = depth.iter().map(|v| v * 2.0).collect();
+    let (hazy, m) = formation::render(&clean, &d, &w, 2.0).unwrap();
+    let p = dcp::DcpParams::default();
+    for (name, r) in [
+        ("dcp", dcp::dcp(&hazy, &p).unwrap()),
+        ("udcp", dcp::udcp(&hazy, &p).unwrap()),
+    ] {
+        assert!(r.transmission.iter().all(|t| t.is_finite()), "{name}");
+        // the estimated background light is bluish-green like the true one
+        assert!(
+            r.background[2] > r.background[0] && r.background[1] > r.background[0],
+            "{name}: {:?}",
+            r.background
+        );
+        let _ = m.background;
+        assert!(r.image.c.iter().flatten().all(|v| (0.0..=1.0).contains(v)));
+    }
+    // too small for the patch: an error naming the sizes
+    let tiny = Rgb::filled(10, 10, [0.5; 3]);
+    let e = dcp::dcp(&tiny, &p).unwrap_err().to_string();
+    assert!(e.contains("10×10") && e.contains("15×15"), "{e}");
+}
+
+#[test]
+fn white_balance_neutralises_a_cast() {
+    let (clean, _) = motorcycle();
+    let mut cast = clean.clone();
+    cast.c[0].iter_mut().for_each(|v| *v *= 0.5);
+    cast.c[2].iter_mut().for_each(|v| *v = (*v * 1.2).min(1.0));
+    for m in [
+        wb::WhiteBalance::GrayWorld,
+        wb::WhiteBalance::ShadesOfGray(6.0),
+        wb::WhiteBalance::WhitePatch(0.99),
+    ] {
+        let out = wb::white_balance(&cast, m);
+        let e = wb::illuminant(&out, m);
+        let spread =
+            e.iter().copied().fold(0.0f32, f32::max) - e.iter().copied().fold(1.0f32, f32::min);
+        assert!(spread < 0.03, "{m:?}: {e:?}");
+        assert!(
+            color::mean_ciede2000(&out, &clean) < color::mean_ciede2000(&cast, &clean),
+            "{m:?}"
+        );
+    }
+}
+
+mod tool {
+    use core_math::cli::run_captured;
+
+    const EXE: &str = env!("CARGO_BIN_EXE_underwater-enhance");
+
+    fn p(name: &str) -> String {
+        super::root().join(name).to_string_lossy().into_owned()
+    }
+
+    #[test]
+    fn synth_enhance_metrics() {
+        let dir = std::env::temp_dir().join(format!("uw-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let hazy = dir.join("hazy.png").to_string_lossy().into_owned();
+        let out = dir.join("out.png").to_string_lossy().into_owned();
+        let (code, _, err) = run_captured(
+            EXE,
+            &[
+                "synth",
+                &p("motorcycle_left.png"),
+                &p("motorcycle_depth_mm.png"),
+                &hazy,
+                "--water",
+                "3C",
+                "--depth-scale",
+                "2",
+            ],
+        )
+        .unwrap();
+        assert_eq!(code, 0, "{err}");
+        let maps = dir.join("maps").to_string_lossy().into_owned();
+        let (code, _, err) = run_captured(
+            EXE,
+            &["enhance", &hazy, &out, "--method", "udcp", "--maps", &maps],
+        )
+        .unwrap();
+        assert_eq!(code, 0, "{err}");
+        assert!(dir.join("maps/transmission.png").is_file());
+        let (code, json, err) = run_captured(
+            EXE,
+            &[
+                "metrics",
+                &out,
+                "--reference",
+                &p("motorcycle_left.png"),
+                "--json",
+            ],
+        )
+        .unwrap();
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+        assert!(
+            v["psnr_db"].is_number() && v["ssim"].is_number() && v["ciede2000"].is_number(),
+            "{json}"
+        );
+    }
+
+    #[test]
+    fn bad_input_is_one_line_and_nonzero() {
+        let dir = std::env::temp_dir().join(format!("uw-bad-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let gray = dir.join("gray.png");
+        image::GrayImage::new(40, 40).save(&gray).unwrap();
+        let small = dir.join("small.png");
+        image::RgbImage::new(8, 8).save(&small).unwrap();
+        let (gray, small) = (
+            gray.to_string_lossy().into_owned(),
+            small.to_string_lossy().into_owned(),
+        );
+        let out = dir.join("o.png").to_string_lossy().into_owned();
+        for args in [
+            vec!["enhance", gray.as_str(), out.as_str()],
+            vec!["enhance", small.as_str(), out.as_str()],
+            vec!["enhance", "/nonexistent.png", out.as_str()],
+            vec![
+                "synth",
+                small.as_str(),
+                small.as_str(),
+                out.as_str(),
+                "--water",
+                "II",
+            ],
+            vec!["enhance", small.as_str(), out.as_str(), "--method", "magic"],
+        ] {
+            let (code, _, err) = run_captured(EXE, &args).unwrap();
+            assert_ne!(code, 0, "{args:?}");
+            assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        }
+    }
+}
