@@ -22,7 +22,7 @@ use serde::Serialize;
 use crate::error::Error;
 use crate::market::PriceCurve;
 use crate::model::{Backend, Model, Sense};
-use crate::report::{HourDemand, Step};
+use crate::report::{HourDemand, Report, Step};
 use crate::scenario::Scenario;
 
 /// A one-hour solver.
@@ -60,6 +60,8 @@ pub struct HourProblem {
     pub market: PriceCurve,
     /// The curve (step 0: no incentive).
     pub steps: Vec<Step>,
+    /// The responders' reports, by threshold.
+    pub reports: Vec<Report>,
 }
 
 /// What one step earns.
@@ -106,6 +108,8 @@ pub struct HourResult {
     pub private_responding: usize,
     /// Binary variables of the model (0 for enumeration).
     pub binaries: usize,
+    /// Who gave up charging, with what each reported.
+    pub responders: Vec<Report>,
 }
 
 impl HourProblem {
@@ -118,6 +122,7 @@ impl HourProblem {
             other_load_mw: s.other_load_mw.at(hour),
             market: PriceCurve::of(s, hour),
             steps: demand.curve(),
+            reports: demand.reports.clone(),
         };
         // the no-incentive load must clear: that is the market without the aggregator's choice
         p.market.price(p.load_mw(0))?;
@@ -182,6 +187,15 @@ impl HourProblem {
             taxis_responding: st.taxis_responding,
             private_responding: st.private_responding,
             binaries,
+            responders: match st.incentive {
+                Some(a) => self
+                    .reports
+                    .iter()
+                    .filter(|r| r.threshold <= a)
+                    .copied()
+                    .collect(),
+                None => Vec::new(),
+            },
         })
     }
 

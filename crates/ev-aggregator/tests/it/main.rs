@@ -312,6 +312,15 @@ mod tool {
         ] {
             assert!(v[k].is_number(), "{k} in {out}");
         }
+        let who = v["responders"].as_array().unwrap();
+        assert_eq!(
+            who.len() as u64,
+            v["taxis_responding"].as_u64().unwrap() + v["private_responding"].as_u64().unwrap()
+        );
+        assert!(
+            who.iter().all(|r| r["threshold"].as_f64().unwrap()
+                <= v["incentive_usd_per_mwh"].as_f64().unwrap())
+        );
         let (code, out, _) =
             run_captured(EXE, &["solve", &path("day.toml"), "--day", "--json"]).unwrap();
         assert_eq!(code, 0);
