@@ -1,7 +1,7 @@
 //! `underwater-enhance`: synthesise underwater images with ground truth, enhance, score.
 //!
 //! ```text
-//! underwater-enhance enhance IN OUT [--method dcp|udcp] [--maps DIR]
+//! underwater-enhance enhance IN OUT [--method paper|dcp|udcp] [--maps DIR]
 //! underwater-enhance synth CLEAN DEPTH OUT --water TYPE [--depth-scale M] [--background-depth M]
 //! underwater-enhance metrics IMG --reference REF [--json]
 //! ```
@@ -14,9 +14,9 @@ use core_math::cli::{self, Args};
 use image::{DynamicImage, GenericImageView};
 use serde_json::json;
 use underwater_enhance::planes::Rgb;
-use underwater_enhance::{color, dcp, formation};
+use underwater_enhance::{color, dcp, formation, paper};
 
-const USAGE: &str = "usage: underwater-enhance enhance IN OUT [--method dcp|udcp] [--maps DIR]
+const USAGE: &str = "usage: underwater-enhance enhance IN OUT [--method paper|dcp|udcp] [--maps DIR]
        underwater-enhance synth CLEAN DEPTH OUT --water TYPE [--depth-scale M] [--background-depth M]
        underwater-enhance metrics IMG --reference REF [--json]
 water types: I, IA, IB, II, III, 1C, 3C, 5C, 7C, 9C";
@@ -60,39 +60,69 @@ fn positional(a: &mut Args, what: &str) -> Result<String, String> {
 }
 
 fn enhance_cmd(mut a: Args) -> Result<String, String> {
-    let method = a.take("--method")?.unwrap_or_else(|| "udcp".into());
+    let method = a.take("--method")?.unwrap_or_else(|| "paper".into());
     let maps = a.take("--maps")?;
     let input = positional(&mut a, "IN")?;
     let output = positional(&mut a, "OUT")?;
     a.done()?;
     let img = colour(&input)?;
+    let (w, h) = (img.width, img.height);
     let p = dcp::DcpParams::default();
-    let r = match method.as_str() {
-        "dcp" => dcp::dcp(&img, &p),
-        "udcp" => dcp::udcp(&img, &p),
-        o => return Err(format!("--method {o}: expected dcp or udcp")),
-    }
-    .map_err(|e| format!("{input}: {e}"))?;
-    save(&r.image, &output)?;
+    let e = |e: underwater_enhance::Error| format!("{input}: {e}");
+    // (file, map) pairs written with --maps
+    let mut out_maps: Vec<(&str, Vec<f32>)> = Vec::new();
+    let (image, background) = match method.as_str() {
+        "dcp" | "udcp" => {
+            let r = if method == "dcp" {
+                dcp::dcp(&img, &p)
+            } else {
+                dcp::udcp(&img, &p)
+            }
+            .map_err(e)?;
+            out_maps.push(("transmission_raw.png", r.raw_transmission));
+            out_maps.push(("transmission.png", r.transmission));
+            (r.image, r.background)
+        }
+        "paper" => {
+            let r = paper::enhance(&img, &paper::PaperParams::default()).map_err(e)?;
+            let l = &r.segments.labels;
+            // superpixel boundaries (white) and the brightest superpixel (gray): Fig. 2(a)
+            let edges = (0..w * h)
+                .map(|i| {
+                    let (x, y) = (i % w, i / w);
+                    let edge = (x + 1 < w && l[i] != l[i + 1]) || (y + 1 < h && l[i] != l[i + w]);
+                    if edge {
+                        1.0
+                    } else if l[i] == r.background_segment {
+                        0.5
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            out_maps.push(("superpixels.png", edges));
+            out_maps.push((
+                "bright_area.png",
+                r.bright.iter().map(|&b| f32::from(u8::from(b))).collect(),
+            ));
+            out_maps.push(("transmission_dcp.png", r.dcp_transmission));
+            out_maps.push(("transmission_raw.png", r.raw_transmission));
+            out_maps.push(("transmission.png", r.transmission));
+            (r.image, r.background)
+        }
+        o => return Err(format!("--method {o}: expected paper, dcp or udcp")),
+    };
+    save(&image, &output)?;
     if let Some(dir) = maps {
         let dir = std::path::Path::new(&dir);
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-        save_map(
-            &r.raw_transmission,
-            img.width,
-            img.height,
-            &dir.join("transmission_raw.png"),
-        )?;
-        save_map(
-            &r.transmission,
-            img.width,
-            img.height,
-            &dir.join("transmission.png"),
-        )?;
+        for (name, m) in &out_maps {
+            save_map(m, w, h, &dir.join(name))?;
+        }
     }
     Ok(format!(
         "wrote {output} ({method}; background light {:.3} {:.3} {:.3})",
-        r.background[0], r.background[1], r.background[2]
+        background[0], background[1], background[2]
     ))
 }
 

@@ -198,3 +198,43 @@ mod tool {
         }
     }
 }
+
+fn psnr(x: &Rgb, y: &Rgb) -> f64 {
+    core_math::metrics::psnr(&x.to_image(), &y.to_image(), 255.0).unwrap()
+}
+
+#[test]
+fn paper_pipeline_beats_dcp_and_udcp_on_renders() {
+    use underwater_enhance::paper;
+    let (clean, depth) = motorcycle();
+    let d: Vec<f32> = depth.iter().map(|v| v * 2.0).collect();
+    let p = dcp::DcpParams::default();
+    let mut gain = 0.0;
+    for name in ["II", "3C", "5C"] {
+        let (hazy, _) =
+            formation::render(&clean, &d, &formation::water(name).unwrap(), 2.0).unwrap();
+        let ours = paper::enhance(&hazy, &paper::PaperParams::default()).unwrap();
+        let (a, b, c) = (
+            psnr(&ours.image, &clean),
+            psnr(&dcp::dcp(&hazy, &p).unwrap().image, &clean),
+            psnr(&dcp::udcp(&hazy, &p).unwrap().image, &clean),
+        );
+        assert!(
+            a > b && a > c,
+            "{name}: paper {a:.2} vs dcp {b:.2}, udcp {c:.2}"
+        );
+        gain += a - psnr(&hazy, &clean);
+        // the maps are consistent: the stepwise floor only raises t, in the bright area only
+        for i in 0..hazy.len() {
+            assert!(ours.raw_transmission[i] >= ours.dcp_transmission[i]);
+            if !ours.bright[i] {
+                assert_eq!(ours.raw_transmission[i], ours.dcp_transmission[i]);
+            }
+        }
+    }
+    assert!(
+        gain / 3.0 > 0.5,
+        "mean gain over the input {:.2} dB",
+        gain / 3.0
+    );
+}

@@ -1,0 +1,223 @@
+//! The paper's pipeline, stage by stage (each public), with the decisions it leaves open made
+//! and stated (ERRATA: the paper gives no formulas or numbers).
+//!
+//! 1. [`crate::slic::slic`] superpixels on CIELAB (K = 200, m = 10).
+//! 2. [`partition`]: bright and dark area by Otsu's threshold on the superpixels' mean L*
+//!    (pixel-weighted histogram of 256 bins): the paper's two-block split of Fig. 2(b).
+//! 3. [`background_light`]: the brightest superpixel (highest mean L*, the paper's "red
+//!    block") among those of at least half the median superpixel size (a glint on metal is a
+//!    small bright segment, not the water); `B` is the per-channel median of its pixels.
+//! 4. Transmission by DCP with that background light, `t = 1 − ω dark(I/B)`.
+//! 5. [`stepwise`]: in the bright area DCP's `t` collapses towards 0 (the water looks like
+//!    haze), which over-enhances it; we raise it to at least `t_step`, the 10th percentile of
+//!    `t` over the dark area (the farthest objects' transmission: the open water behind them
+//!    cannot be better recovered than they are).
+//! 6. Guided-filter refinement (fast variant), recovery with the lower bound `t0`.
+//! 7. White balance (gray world by default).
+use serde::Serialize;
+
+use crate::dcp::{DcpParams, recover, transmission};
+use crate::error::Error;
+use crate::guided::fast_guided_filter;
+use crate::planes::Rgb;
+use crate::slic::{Segments, SlicParams, lab_planes, slic};
+use crate::wb::{WhiteBalance, white_balance};
+
+/// Parameters (defaults in [`PaperParams::default`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PaperParams {
+    /// Superpixels.
+    pub slic: SlicParams,
+    /// Dark channel, guided filter, `t0`.
+    pub dcp: DcpParams,
+    /// Quantile of the dark area's transmission that floors the bright area (0.1).
+    pub step_quantile: f32,
+    /// White balance (`None`: none).
+    pub white_balance: Option<WhiteBalance>,
+}
+
+impl Default for PaperParams {
+    fn default() -> Self {
+        Self {
+            slic: SlicParams::default(),
+            dcp: DcpParams::default(),
+            step_quantile: 0.1,
+            white_balance: Some(WhiteBalance::GrayWorld),
+        }
+    }
+}
+
+/// The maps of Fig. 2 and the result.
+#[derive(Debug, Clone)]
+pub struct PaperResult {
+    /// The enhanced image.
+    pub image: Rgb,
+    /// Superpixels.
+    pub segments: Segments,
+    /// Per pixel: in the bright area.
+    pub bright: Vec<bool>,
+    /// The brightest superpixel (its label).
+    pub background_segment: u32,
+    /// Background light.
+    pub background: [f32; 3],
+    /// DCP transmission before the stepwise correction.
+    pub dcp_transmission: Vec<f32>,
+    /// After the stepwise correction.
+    pub raw_transmission: Vec<f32>,
+    /// After guided-filter refinement.
+    pub transmission: Vec<f32>,
+}
+
+/// Mean L* per segment.
+fn segment_lightness(img: &Rgb, seg: &Segments) -> Vec<f64> {
+    let lab = lab_planes(img);
+    let mut sum = vec![(0.0f64, 0usize); seg.count];
+    for (i, &l) in seg.labels.iter().enumerate() {
+        let s = &mut sum[l as usize];
+        s.0 += f64::from(lab[0][i]);
+        s.1 += 1;
+    }
+    sum.iter().map(|(a, n)| a / (*n).max(1) as f64).collect()
+}
+
+/// Otsu's threshold on a 256-bin histogram of `values` in [0, 100]; returns the bin edge.
+fn otsu(values: &[f64]) -> f64 {
+    let mut hist = [0.0f64; 256];
+    for &v in values {
+        hist[((v / 100.0 * 255.0).round().clamp(0.0, 255.0)) as usize] += 1.0;
+    }
+    let total: f64 = hist.iter().sum();
+    let sum_all: f64 = hist.iter().enumerate().map(|(i, c)| i as f64 * c).sum();
+    let (mut w0, mut s0, mut best, mut thr) = (0.0, 0.0, -1.0, 0usize);
+    for (i, &c) in hist.iter().enumerate() {
+        w0 += c;
+        s0 += i as f64 * c;
+        let w1 = total - w0;
+        if w0 == 0.0 || w1 == 0.0 {
+            continue;
+        }
+        let (m0, m1) = (s0 / w0, (sum_all - s0) / w1);
+        let between = w0 * w1 * (m0 - m1).powi(2);
+        if between > best {
+            best = between;
+            thr = i;
+        }
+    }
+    (thr as f64 + 0.5) / 255.0 * 100.0
+}
+
+/// The bright area: pixels of superpixels whose mean L* is above Otsu's threshold over the
+/// pixel-weighted superpixel lightness.
+pub fn partition(img: &Rgb, seg: &Segments) -> Vec<bool> {
+    let light = segment_lightness(img, seg);
+    let per_pixel: Vec<f64> = seg.labels.iter().map(|&l| light[l as usize]).collect();
+    let t = otsu(&per_pixel);
+    per_pixel.iter().map(|&v| v > t).collect()
+}
+
+/// The brightest superpixel and the per-channel median of its pixels.
+pub fn background_light(img: &Rgb, seg: &Segments) -> (u32, [f32; 3]) {
+    let light = segment_lightness(img, seg);
+    // small segments (glints on metal, specks) are not the water: only segments of at least
+    // half the median size compete
+    let mut size = vec![0usize; seg.count];
+    seg.labels.iter().for_each(|&l| size[l as usize] += 1);
+    let mut sorted = size.clone();
+    sorted.sort_unstable();
+    let min_size = sorted.get(sorted.len() / 2).copied().unwrap_or(0) / 2;
+    let best = (0..seg.count)
+        .filter(|&k| size[k] >= min_size)
+        .max_by(|&a, &b| light[a].total_cmp(&light[b]))
+        .unwrap_or(0) as u32;
+    let idx: Vec<usize> = (0..img.len()).filter(|&i| seg.labels[i] == best).collect();
+    let b = std::array::from_fn(|k| {
+        let mut v: Vec<f32> = idx.iter().map(|&i| img.c[k][i]).collect();
+        if v.is_empty() {
+            return 1.0;
+        }
+        let m = v.len() / 2;
+        *v.select_nth_unstable_by(m, f32::total_cmp).1
+    });
+    (best, b)
+}
+
+/// The stepwise correction: in the bright area, `t ≥` the `q`-quantile of `t` over the dark
+/// area (unchanged where there is no dark area).
+pub fn stepwise(t: &[f32], bright: &[bool], q: f32) -> Vec<f32> {
+    let mut dark: Vec<f32> = t
+        .iter()
+        .zip(bright)
+        .filter(|(_, b)| !**b)
+        .map(|(v, _)| *v)
+        .collect();
+    if dark.is_empty() {
+        return t.to_vec();
+    }
+    let k = ((dark.len() - 1) as f32 * q.clamp(0.0, 1.0)).round() as usize;
+    let floor = *dark.select_nth_unstable_by(k, f32::total_cmp).1;
+    t.iter()
+        .zip(bright)
+        .map(|(&v, &b)| if b { v.max(floor) } else { v })
+        .collect()
+}
+
+/// The whole pipeline.
+pub fn enhance(img: &Rgb, p: &PaperParams) -> Result<PaperResult, Error> {
+    p.dcp.validate(img)?;
+    let segments = slic(img, &p.slic)?;
+    let bright = partition(img, &segments);
+    let (background_segment, background) = background_light(img, &segments);
+    let d = &p.dcp;
+    let dcp_t = transmission(img, background, &[0, 1, 2], d.patch_radius, d.omega);
+    let raw = stepwise(&dcp_t, &bright, p.step_quantile);
+    let t = fast_guided_filter(
+        &img.gray(),
+        &raw,
+        img.width,
+        img.height,
+        d.guided_radius,
+        d.guided_eps,
+        d.guided_scale,
+    )?;
+    let mut image = recover(img, &[&t, &t, &t], background, d.t0);
+    image
+        .c
+        .iter_mut()
+        .flatten()
+        .for_each(|v| *v = v.clamp(0.0, 1.0));
+    if let Some(m) = p.white_balance {
+        image = white_balance(&image, m);
+    }
+    Ok(PaperResult {
+        image,
+        segments,
+        bright,
+        background_segment,
+        background,
+        dcp_transmission: dcp_t,
+        raw_transmission: raw,
+        transmission: t,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn otsu_splits_two_modes() {
+        let mut v = vec![20.0; 300];
+        v.extend(vec![80.0; 100]);
+        let t = otsu(&v);
+        assert!(t > 20.0 && t < 80.0, "{t}");
+    }
+
+    #[test]
+    fn stepwise_floors_only_the_bright_area() {
+        let t = [0.9, 0.5, 0.3, 0.05, 0.02];
+        let bright = [false, false, false, true, true];
+        // dark area {0.9, 0.5, 0.3}: 10 % quantile (rounded index 0) = 0.3
+        assert_eq!(stepwise(&t, &bright, 0.1), vec![0.9, 0.5, 0.3, 0.3, 0.3]);
+        assert_eq!(stepwise(&t, &[true; 5], 0.1), t.to_vec());
+    }
+}
