@@ -38,6 +38,10 @@ pub const EXPERIMENTS: &[Experiment] = &[
         crate_name: "ev-aggregator",
         run: crate::experiments::ev_aggregator::run,
     },
+    Experiment {
+        crate_name: "underwater-enhance",
+        run: crate::experiments::underwater_enhance::run,
+    },
 ];
 
 /// Runs the selected experiments (all when `args` is empty).

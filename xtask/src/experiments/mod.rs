@@ -4,3 +4,4 @@ pub mod ld_thermal;
 pub mod median_denoise;
 pub mod pose_calib;
 pub mod tof_ais;
+pub mod underwater_enhance;

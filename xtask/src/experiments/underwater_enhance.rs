@@ -1,0 +1,159 @@
+//! underwater-enhance: every method on synthetic renders with ground truth, per water type,
+//! and a figure like the paper's Fig. 3 (input, DCP, UDCP, ours, ground truth).
+use std::path::Path;
+use std::time::Instant;
+
+use underwater_enhance::planes::Rgb;
+use underwater_enhance::{color, dcp, formation, paper};
+
+use crate::util::root;
+
+/// A scene: clean image and depth (m).
+struct Scene {
+    name: &'static str,
+    clean: Rgb,
+    depth: Vec<f32>,
+    depth_note: &'static str,
+}
+
+fn scenes() -> Result<Vec<Scene>, String> {
+    let r = root();
+    let open = |p: &Path| image::open(p).map_err(|e| format!("{}: {e}", p.display()));
+    let moto = open(&r.join("testdata/underwater-enhance/motorcycle_left.png"))?.to_rgb8();
+    let dmm = open(&r.join("testdata/underwater-enhance/motorcycle_depth_mm.png"))?.to_luma16();
+    let far = dmm.as_raw().iter().copied().max().unwrap_or(1);
+    let moto_depth: Vec<f32> = dmm
+        .as_raw()
+        .iter()
+        .map(|&v| 2.0 * f32::from(if v == 0 { far } else { v }) / 1000.0)
+        .collect();
+    let astro = open(&r.join("testdata/images/astronaut.png"))?.to_rgb8();
+    let (w, h) = (astro.width() as usize, astro.height() as usize);
+    // synthetic: a floor receding upwards, 2 m at the bottom row to 8 m at the top
+    let astro_depth: Vec<f32> = (0..w * h)
+        .map(|i| 2.0 + 6.0 * (1.0 - (i / w) as f32 / (h - 1) as f32))
+        .collect();
+    Ok(vec![
+        Scene {
+            name: "motorcycle",
+            clean: Rgb::from_image(&moto),
+            depth: moto_depth,
+            depth_note: "Middlebury ground truth × 2 (4.2-10 m)",
+        },
+        Scene {
+            name: "astronaut",
+            clean: Rgb::from_image(&astro),
+            depth: astro_depth,
+            depth_note: "synthetic: 2 m at the bottom row, 8 m at the top, linear",
+        },
+    ])
+}
+
+fn psnr(x: &Rgb, y: &Rgb) -> Result<f64, String> {
+    core_math::metrics::psnr(&x.to_image(), &y.to_image(), 255.0).map_err(|e| e.to_string())
+}
+
+fn ssim(x: &Rgb, y: &Rgb) -> Result<f64, String> {
+    core_math::metrics::ssim(&x.to_image(), &y.to_image(), 255.0).map_err(|e| e.to_string())
+}
+
+/// Side by side, scaled to `h` rows each.
+fn strip(images: &[&Rgb], path: &Path) -> Result<(), String> {
+    let tiles: Vec<image::RgbImage> = images.iter().map(|i| i.to_image()).collect();
+    let h = tiles.iter().map(|t| t.height()).max().unwrap_or(0);
+    let w: u32 = tiles.iter().map(|t| t.width()).sum();
+    let mut out = image::RgbImage::new(w, h);
+    let mut x0 = 0;
+    for t in &tiles {
+        image::imageops::overlay(&mut out, t, i64::from(x0), 0);
+        x0 += t.width();
+    }
+    let small = image::imageops::resize(&out, w / 2, h / 2, image::imageops::FilterType::Triangle);
+    small
+        .save(path)
+        .map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Runs the experiments and returns the Markdown report.
+pub fn run(out: &Path) -> Result<String, String> {
+    let e = |x: underwater_enhance::Error| x.to_string();
+    let scenes = scenes()?;
+    let mut md = String::from(
+        "# underwater-enhance: reproduction\n\nWritten by `cargo xtask reproduce underwater-enhance`. Renders: \
+         `I = J·t + B·(1 − t)`, `t_c = N_c^d`, `B_c = N_c^2` (background light after 2 m of water), Jerlov ratios of \
+         UWCNN's Table 1. Scenes:\n\n",
+    );
+    for s in &scenes {
+        md.push_str(&format!(
+            "- `{}` ({}×{}): depth {}\n",
+            s.name, s.clean.width, s.clean.height, s.depth_note
+        ));
+    }
+    md.push_str(
+        "\nPer render: PSNR (dB, peak 255) / SSIM / mean CIEDE2000 against the clean image; time of the method \
+         (ms, one run, debug-profile dependencies: see `cargo xtask bench` for speed).\n",
+    );
+    let p = dcp::DcpParams::default();
+    let mut wins = (0, 0, 0.0f64);
+    for w in formation::JERLOV {
+        md.push_str(&format!(
+            "\n## Water {}\n\n| scene | input | DCP | UDCP | paper pipeline | paper ms |\n|---|---|---|---|---|---|\n",
+            w.name
+        ));
+        for s in &scenes {
+            let (hazy, _) = formation::render(&s.clean, &s.depth, &w, 2.0).map_err(e)?;
+            let score = |x: &Rgb| -> Result<(f64, String), String> {
+                let ps = psnr(x, &s.clean)?;
+                Ok((
+                    ps,
+                    format!(
+                        "{ps:.2} / {:.3} / {:.2}",
+                        ssim(x, &s.clean)?,
+                        color::mean_ciede2000(x, &s.clean)
+                    ),
+                ))
+            };
+            let d = dcp::dcp(&hazy, &p).map_err(e)?;
+            let u = dcp::udcp(&hazy, &p).map_err(e)?;
+            let t0 = Instant::now();
+            let ours = paper::enhance(&hazy, &paper::PaperParams::default()).map_err(e)?;
+            let ms = t0.elapsed().as_secs_f64() * 1e3;
+            let (si, sd, su, so) = (
+                score(&hazy)?,
+                score(&d.image)?,
+                score(&u.image)?,
+                score(&ours.image)?,
+            );
+            wins.0 += usize::from(so.0 > sd.0 && so.0 > su.0);
+            wins.1 += 1;
+            wins.2 += so.0 - si.0;
+            md.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {ms:.0} |\n",
+                s.name, si.1, sd.1, su.1, so.1
+            ));
+            if w.name == "3C" {
+                let f = format!("underwater-enhance-fig3-{}.png", s.name);
+                strip(
+                    &[&hazy, &d.image, &u.image, &ours.image, &s.clean],
+                    &out.join(&f),
+                )?;
+            }
+        }
+    }
+    md.push_str(&format!(
+        "\n## Summary\n\nThe paper pipeline has a higher PSNR than both DCP and UDCP on {} of {} renders and gains \
+         {:+.2} dB over the input on average. Not yet here: Berman's haze-lines (the paper's comparison), UCIQE and \
+         UIQM, a method beyond the paper (issue 5).\n\n## Fig. 3 (water 3C): input, DCP, UDCP, paper pipeline, ground \
+         truth\n\n",
+        wins.0,
+        wins.1,
+        wins.2 / wins.1 as f64
+    ));
+    for s in &scenes {
+        md.push_str(&format!(
+            "![{0}](underwater-enhance-fig3-{0}.png)\n\n",
+            s.name
+        ));
+    }
+    Ok(md)
+}
