@@ -13,7 +13,8 @@
 //!    `t` over the dark area (the farthest objects' transmission: the open water behind them
 //!    cannot be better recovered than they are).
 //! 6. Guided-filter refinement (fast variant), recovery with the lower bound `t0`.
-//! 7. White balance (gray world by default).
+//! 7. White balance: shades of gray (p = 6) by default, the best mean PSNR of the four choices
+//!    (none, gray world, shades of gray, white patch) over the reproduction's 20 renders.
 use serde::Serialize;
 
 use crate::dcp::{DcpParams, recover, transmission};
@@ -42,7 +43,7 @@ impl Default for PaperParams {
             slic: SlicParams::default(),
             dcp: DcpParams::default(),
             step_quantile: 0.1,
-            white_balance: Some(WhiteBalance::GrayWorld),
+            white_balance: Some(WhiteBalance::ShadesOfGray(6.0)),
         }
     }
 }

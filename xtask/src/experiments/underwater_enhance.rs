@@ -140,6 +140,45 @@ pub fn run(out: &Path) -> Result<String, String> {
             }
         }
     }
+    // the white-balance default, by measurement over every render
+    md.push_str(
+        "\n## White balance of the paper pipeline (mean over the 20 renders)\n\n| white balance | PSNR (dB) | SSIM | CIEDE2000 |\n|---|---|---|---|\n",
+    );
+    use underwater_enhance::wb::WhiteBalance;
+    for (name, m) in [
+        ("none", None),
+        ("gray world", Some(WhiteBalance::GrayWorld)),
+        (
+            "shades of gray (p = 6)",
+            Some(WhiteBalance::ShadesOfGray(6.0)),
+        ),
+        (
+            "white patch (99th percentile)",
+            Some(WhiteBalance::WhitePatch(0.99)),
+        ),
+    ] {
+        let (mut ps, mut ss, mut de, mut n) = (0.0, 0.0, 0.0, 0.0);
+        for w in formation::JERLOV {
+            for s in &scenes {
+                let (hazy, _) = formation::render(&s.clean, &s.depth, &w, 2.0).map_err(e)?;
+                let pp = paper::PaperParams {
+                    white_balance: m,
+                    ..paper::PaperParams::default()
+                };
+                let r = paper::enhance(&hazy, &pp).map_err(e)?;
+                ps += psnr(&r.image, &s.clean)?;
+                ss += ssim(&r.image, &s.clean)?;
+                de += color::mean_ciede2000(&r.image, &s.clean);
+                n += 1.0;
+            }
+        }
+        md.push_str(&format!(
+            "| {name} | {:.2} | {:.3} | {:.2} |\n",
+            ps / n,
+            ss / n,
+            de / n
+        ));
+    }
     md.push_str(&format!(
         "\n## Summary\n\nThe paper pipeline has a higher PSNR than both DCP and UDCP on {} of {} renders and gains \
          {:+.2} dB over the input on average. Not yet here: Berman's haze-lines (the paper's comparison), UCIQE and \
