@@ -39,56 +39,70 @@ pub trait ParamGuard: Sized {
     }
 }
 
-/// `value` must be finite.
-pub fn require_finite(name: &'static str, value: f64) -> Result<(), Error> {
+/// Why `value` is not finite (`Ok` when it is). The predicates below return the reason of a
+/// rejection, so that crates whose field names are built at run time (`list[3].soc`) can wrap
+/// it in their own error; the `require_*` functions wrap it in [`Error::InvalidParameter`].
+pub fn finite(value: f64) -> Result<(), &'static str> {
     if value.is_finite() {
         Ok(())
     } else {
-        Err(Error::InvalidParameter {
-            name,
-            value,
-            reason: "must be finite",
-        })
+        Err("must be finite")
     }
+}
+
+/// Why `value` is not finite and > 0.
+pub fn positive(value: f64) -> Result<(), &'static str> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err("must be finite and > 0")
+    }
+}
+
+/// Why `value` is not finite and ≥ 0.
+pub fn non_negative(value: f64) -> Result<(), &'static str> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err("must be finite and >= 0")
+    }
+}
+
+/// Why `value` is not in the closed interval `[lo, hi]` (NaN never is).
+pub fn in_range(value: f64, lo: f64, hi: f64) -> Result<(), &'static str> {
+    if value >= lo && value <= hi {
+        Ok(())
+    } else {
+        Err("outside the allowed range")
+    }
+}
+
+fn named(name: &'static str, value: f64, check: Result<(), &'static str>) -> Result<(), Error> {
+    check.map_err(|reason| Error::InvalidParameter {
+        name,
+        value,
+        reason,
+    })
+}
+
+/// `value` must be finite.
+pub fn require_finite(name: &'static str, value: f64) -> Result<(), Error> {
+    named(name, value, finite(value))
 }
 
 /// `value` must be finite and > 0.
 pub fn require_positive(name: &'static str, value: f64) -> Result<(), Error> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::InvalidParameter {
-            name,
-            value,
-            reason: "must be finite and > 0",
-        })
-    }
+    named(name, value, positive(value))
 }
 
 /// `value` must be finite and ≥ 0.
 pub fn require_non_negative(name: &'static str, value: f64) -> Result<(), Error> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(())
-    } else {
-        Err(Error::InvalidParameter {
-            name,
-            value,
-            reason: "must be finite and >= 0",
-        })
-    }
+    named(name, value, non_negative(value))
 }
 
 /// `value` must lie in the closed interval `[lo, hi]`.
 pub fn require_in_range(name: &'static str, value: f64, lo: f64, hi: f64) -> Result<(), Error> {
-    if value >= lo && value <= hi {
-        Ok(())
-    } else {
-        Err(Error::InvalidParameter {
-            name,
-            value,
-            reason: "outside the allowed range",
-        })
-    }
+    named(name, value, in_range(value, lo, hi))
 }
 
 #[cfg(test)]

@@ -49,45 +49,31 @@ pub enum Error {
     },
 }
 
-/// Checks `lo <= v <= hi` (and finiteness).
-pub(crate) fn in_range(field: impl Into<String>, v: f64, lo: f64, hi: f64) -> Result<(), Error> {
-    if v.is_finite() && v >= lo && v <= hi {
-        Ok(())
-    } else {
-        Err(Error::InvalidValue {
-            field: field.into(),
-            value: v,
-            why: if v.is_finite() {
-                "is outside its range"
-            } else {
-                "is not finite"
-            },
-        })
-    }
+/// `field`'s value `v`, rejected for `check`'s reason (core-math's predicates).
+fn field(field: impl Into<String>, v: f64, check: Result<(), &'static str>) -> Result<(), Error> {
+    check.map_err(|why| Error::InvalidValue {
+        field: field.into(),
+        value: v,
+        why,
+    })
+}
+
+/// Checks `v` is finite.
+pub(crate) fn finite(name: impl Into<String>, v: f64) -> Result<(), Error> {
+    field(name, v, core_math::validate::finite(v))
+}
+
+/// Checks `lo <= v <= hi` (NaN fails).
+pub(crate) fn in_range(name: impl Into<String>, v: f64, lo: f64, hi: f64) -> Result<(), Error> {
+    field(name, v, core_math::validate::in_range(v, lo, hi))
 }
 
 /// Checks `v >= 0` (and finiteness).
-pub(crate) fn non_negative(field: impl Into<String>, v: f64) -> Result<(), Error> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(Error::InvalidValue {
-            field: field.into(),
-            value: v,
-            why: "must be finite and non-negative",
-        })
-    }
+pub(crate) fn non_negative(name: impl Into<String>, v: f64) -> Result<(), Error> {
+    field(name, v, core_math::validate::non_negative(v))
 }
 
 /// Checks `v > 0` (and finiteness).
-pub(crate) fn positive(field: impl Into<String>, v: f64) -> Result<(), Error> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::InvalidValue {
-            field: field.into(),
-            value: v,
-            why: "must be finite and positive",
-        })
-    }
+pub(crate) fn positive(name: impl Into<String>, v: f64) -> Result<(), Error> {
+    field(name, v, core_math::validate::positive(v))
 }

@@ -8,7 +8,7 @@
 use core_math::rng::{Normal, SplitMix64};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, in_range, non_negative, positive};
+use crate::error::{Error, finite, in_range, non_negative, positive};
 
 /// Hours in the horizon.
 pub const HOURS: usize = 24;
@@ -49,7 +49,7 @@ impl Hourly {
             if nonneg {
                 non_negative(f, *v)?;
             } else {
-                in_range(f, *v, f64::MIN, f64::MAX)?;
+                finite(f, *v)?;
             }
         }
         Ok(())

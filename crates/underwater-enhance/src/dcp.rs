@@ -15,7 +15,7 @@
 use core_math::window::min_filter;
 use serde::Serialize;
 
-use crate::error::{Error, in_range};
+use crate::error::{Error, in_range, positive};
 use crate::guided::fast_guided_filter;
 use crate::planes::Rgb;
 
@@ -54,13 +54,7 @@ impl DcpParams {
     pub fn validate(&self, img: &Rgb) -> Result<(), Error> {
         in_range("omega", f64::from(self.omega), 0.0, 1.0)?;
         in_range("t0", f64::from(self.t0), 1e-3, 1.0)?;
-        if !(self.guided_eps.is_finite() && self.guided_eps > 0.0) {
-            return Err(Error::Param {
-                name: "guided_eps",
-                value: f64::from(self.guided_eps),
-                why: "must be > 0",
-            });
-        }
+        positive("guided_eps", f64::from(self.guided_eps))?;
         let patch = 2 * self.patch_radius + 1;
         if img.width < patch || img.height < patch {
             return Err(Error::TooSmall {

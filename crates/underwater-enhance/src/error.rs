@@ -42,15 +42,20 @@ pub enum Error {
     Water(String),
 }
 
-/// Checks `lo <= v <= hi`.
+/// Checks `lo <= v <= hi` (core-math's predicate; NaN fails).
 pub(crate) fn in_range(name: &'static str, v: f64, lo: f64, hi: f64) -> Result<(), Error> {
-    if v.is_finite() && (lo..=hi).contains(&v) {
-        Ok(())
-    } else {
-        Err(Error::Param {
-            name,
-            value: v,
-            why: "outside its range",
-        })
-    }
+    core_math::validate::in_range(v, lo, hi).map_err(|why| Error::Param {
+        name,
+        value: v,
+        why,
+    })
+}
+
+/// Checks `v > 0` (and finiteness).
+pub(crate) fn positive(name: &'static str, v: f64) -> Result<(), Error> {
+    core_math::validate::positive(v).map_err(|why| Error::Param {
+        name,
+        value: v,
+        why,
+    })
 }

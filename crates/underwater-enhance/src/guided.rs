@@ -7,7 +7,7 @@
 //! with radius `r/s` and upsamples `m(a)`, `m(b)` bilinearly before `q = m(a)·I + m(b)`.
 use core_math::window::box_mean;
 
-use crate::error::Error;
+use crate::error::{Error, positive};
 
 fn check(guide: &[f32], p: &[f32], w: usize, h: usize, eps: f32) -> Result<(), Error> {
     if guide.len() != w * h || p.len() != w * h || w == 0 || h == 0 {
@@ -18,13 +18,7 @@ fn check(guide: &[f32], p: &[f32], w: usize, h: usize, eps: f32) -> Result<(), E
             p.len() as u32,
         ));
     }
-    if !(eps.is_finite() && eps > 0.0) {
-        return Err(Error::Param {
-            name: "eps",
-            value: f64::from(eps),
-            why: "must be > 0",
-        });
-    }
+    positive("eps", f64::from(eps))?;
     Ok(())
 }
 

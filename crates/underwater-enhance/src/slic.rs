@@ -10,7 +10,7 @@
 use serde::Serialize;
 
 use crate::color::srgb_to_lab;
-use crate::error::Error;
+use crate::error::{Error, positive};
 use crate::planes::Rgb;
 
 /// SLIC parameters (defaults in [`SlicParams::default`]).
@@ -135,13 +135,7 @@ pub fn slic(img: &Rgb, p: &SlicParams) -> Result<Segments, Error> {
             why: "must be in 1..=pixels",
         });
     }
-    if !(p.compactness.is_finite() && p.compactness > 0.0) {
-        return Err(Error::Param {
-            name: "compactness",
-            value: f64::from(p.compactness),
-            why: "must be > 0",
-        });
-    }
+    positive("compactness", f64::from(p.compactness))?;
     let lab = lab_planes(img);
     let s = ((w * h) as f32 / p.segments as f32).sqrt().max(1.0);
     let mut seeds = initial_seeds(&lab, w, h, s);
