@@ -19,8 +19,7 @@ fn load(name: &str) -> Scenario {
 }
 
 fn hour(s: &Scenario) -> HourProblem {
-    let (t, e) = (s.taxis(), s.private_evs());
-    HourProblem::new(s, &hour_demand(s, &t, &e, s.hour)).expect("clears")
+    HourProblem::of(s, s.hour).expect("clears")
 }
 
 fn export_for_peer(case3: &HourProblem, day: &DayProblem) {

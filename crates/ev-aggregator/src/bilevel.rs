@@ -129,6 +129,13 @@ impl HourProblem {
         Ok(p)
     }
 
+    /// The problem of `hour` for the scenario's own fleet (sampled here; use [`HourProblem::new`]
+    /// with [`crate::report::hour_demand`] to reuse a sampled fleet across hours).
+    pub fn of(s: &Scenario, hour: usize) -> Result<Self, Error> {
+        let (taxis, evs) = (s.taxis(), s.private_evs());
+        Self::new(s, &crate::report::hour_demand(s, &taxis, &evs, hour))
+    }
+
     /// Market load at step `s`, MW.
     pub fn load_mw(&self, s: usize) -> f64 {
         self.other_load_mw + self.steps[s].load_kw() / 1000.0
@@ -436,6 +443,45 @@ pub(crate) fn add_market(
     MarketVars { lambda, units }
 }
 
+/// How a MILP states an hour's market (the hour's `KktMilp` uses the KKT block).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Formulation {
+    /// The paper's KKT conditions with big-M binaries (exported for HiGHS in the bench).
+    Kkt,
+    /// One binary per merit-order segment in convex-hull form (the default: far tighter).
+    #[default]
+    Segments,
+}
+
+/// Adds one hour's market in `form` (the arguments as [`add_market`]'s).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn add_market_block(
+    m: &mut Model,
+    form: Formulation,
+    tag: &str,
+    market: &PriceCurve,
+    other_load_mw: f64,
+    retail_price: f64,
+    load: Vec<(usize, f64)>,
+    range_mw: (f64, f64),
+) -> MarketBlock {
+    match form {
+        Formulation::Kkt => MarketBlock::Kkt(add_market(
+            m,
+            tag,
+            market,
+            other_load_mw,
+            retail_price,
+            load,
+            range_mw,
+        )),
+        Formulation::Segments => {
+            add_market_segments(m, tag, market, other_load_mw, retail_price, load, range_mw)
+        }
+    }
+}
+
 /// Where one hour's market sits in a [`Model`], by formulation.
 #[derive(Debug, Clone)]
 pub enum MarketBlock {
@@ -484,7 +530,7 @@ impl MarketBlock {
 /// and `p x − λ x = p x − Σ c_k (L_k − D w_k)`. Exact for a one-bus merit order (on a step
 /// the maximiser takes the lower price, as [`crate::market`]'s rule), and much tighter than
 /// the big-M KKT block; segments outside `range_mw` are left out.
-pub(crate) fn add_market_segments(
+fn add_market_segments(
     m: &mut Model,
     tag: &str,
     market: &PriceCurve,

@@ -34,7 +34,8 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::bilevel::{MarketBlock, add_market, add_market_segments};
+pub use crate::bilevel::Formulation;
+use crate::bilevel::add_market_block;
 use crate::error::Error;
 use crate::market::PriceCurve;
 use crate::model::{Backend, Model, Sense};
@@ -52,17 +53,6 @@ pub enum DayMethod {
     Milp,
     /// Surrogate Lagrangian relaxation.
     Slr,
-}
-
-/// How the day MILP states each hour's market.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Formulation {
-    /// The paper's KKT conditions with big-M binaries (exported for HiGHS in the bench).
-    Kkt,
-    /// One binary per merit-order segment in convex-hull form (the default: far tighter).
-    #[default]
-    Segments,
 }
 
 /// SLR settings (defaults in [`SlrParams::default`]).
@@ -497,20 +487,7 @@ impl DayProblem {
                 / 1000.0;
             let range = (d + priv_lo, d + steps[0].load_kw() / 1000.0 + taxi_mw);
             let (tag, market, l) = (format!("_{h}"), &self.markets[h], std::mem::take(load_h));
-            let mv = match form {
-                Formulation::Kkt => MarketBlock::Kkt(add_market(
-                    &mut m,
-                    &tag,
-                    market,
-                    d,
-                    self.retail_price,
-                    l,
-                    range,
-                )),
-                Formulation::Segments => {
-                    add_market_segments(&mut m, &tag, market, d, self.retail_price, l, range)
-                }
-            };
+            let mv = add_market_block(&mut m, form, &tag, market, d, self.retail_price, l, range);
             blocks.push((zs, mv));
         }
         // the incumbent: every taxi on its own schedule, no private incentive

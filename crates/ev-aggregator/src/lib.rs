@@ -12,10 +12,9 @@
 //! the taxis' batteries; it is solved as one MILP and by surrogate Lagrangian relaxation.
 //!
 //! ```
-//! use ev_aggregator::{bilevel::{HourProblem, Method}, report::hour_demand, scenario::Scenario};
+//! use ev_aggregator::{bilevel::{HourProblem, Method}, scenario::Scenario};
 //! let s = Scenario::from_toml(include_str!("../../../testdata/ev-aggregator/case3.toml"))?;
-//! let (taxis, evs) = (s.taxis(), s.private_evs());
-//! let p = HourProblem::new(&s, &hour_demand(&s, &taxis, &evs, s.hour))?;
+//! let p = HourProblem::of(&s, s.hour)?;
 //! let r = p.solve(Method::Enumerate)?;
 //! assert!(r.profit_dr >= r.profit_no_dr);
 //! # Ok::<(), ev_aggregator::Error>(())

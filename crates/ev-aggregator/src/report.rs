@@ -150,6 +150,15 @@ impl Step {
     }
 }
 
+/// The step of `curve` in force at incentive `incentive` (the last whose threshold is at most
+/// it; step 0 below the lowest report).
+pub fn step_at(curve: &[Step], incentive: f64) -> Option<&Step> {
+    curve
+        .iter()
+        .rev()
+        .find(|st| st.incentive.is_none_or(|x| x <= incentive))
+}
+
 impl HourDemand {
     /// The curve (eq. 5): step 0 without incentive, then one step per distinct reported
     /// threshold, in increasing order.

@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use ev_aggregator::bilevel::{HourProblem, HourResult, Method};
 use ev_aggregator::day::{DayProblem, SlrParams};
-use ev_aggregator::report::hour_demand;
+use ev_aggregator::report::step_at;
 use ev_aggregator::scenario::Scenario;
 
 use crate::plot::{Series, line_chart};
@@ -18,8 +18,7 @@ pub fn scenario(name: &str) -> Result<Scenario, String> {
 
 /// The scenario's problem at its own hour.
 pub fn hour_problem(s: &Scenario) -> Result<HourProblem, String> {
-    let (t, e) = (s.taxis(), s.private_evs());
-    HourProblem::new(s, &hour_demand(s, &t, &e, s.hour)).map_err(|e| e.to_string())
+    HourProblem::of(s, s.hour).map_err(|e| e.to_string())
 }
 
 /// Table 3 of the paper: (incentive USD/MWh, charging load kW).
@@ -63,12 +62,7 @@ pub fn run(out: &Path) -> Result<String, String> {
          | incentive (USD/MWh) | paper load (kW) | our load (kW) | our taxis responding | our private EVs responding |\n|---|---|---|---|---|\n",
     );
     for (a, paper) in TABLE3 {
-        let st = p3
-            .steps
-            .iter()
-            .rev()
-            .find(|st| st.incentive.is_none_or(|x| x <= a))
-            .unwrap_or(&p3.steps[0]);
+        let st = step_at(&p3.steps, a).ok_or("empty curve")?;
         md.push_str(&format!(
             "| {a:.2} | {paper:.1} | {:.1} | {} | {} |\n",
             st.load_kw(),
@@ -103,16 +97,9 @@ pub fn run(out: &Path) -> Result<String, String> {
         let p = hour_problem(&s)?;
         let misfit = TABLE3
             .iter()
-            .map(|&(inc, paper)| {
-                let st = p
-                    .steps
-                    .iter()
-                    .rev()
-                    .find(|st| st.incentive.is_none_or(|x| x <= inc))
-                    .unwrap_or(&p.steps[0]);
-                (st.load_kw() - paper).powi(2)
-            })
-            .sum::<f64>()
+            .map(|&(inc, paper)| step_at(&p.steps, inc).map(|st| (st.load_kw() - paper).powi(2)))
+            .sum::<Option<f64>>()
+            .ok_or("empty curve")?
             .sqrt();
         md.push_str(&format!(
             "| {a:.1}{} | {misfit:.0} |\n",

@@ -13,7 +13,6 @@ use core_math::cli::{self, Args};
 use ev_aggregator::bilevel::{HourProblem, Method};
 use ev_aggregator::day::{DayProblem, Formulation, SlrParams};
 use ev_aggregator::model::Backend;
-use ev_aggregator::report::hour_demand;
 use ev_aggregator::scenario::{HOURS, Scenario};
 use serde_json::json;
 
@@ -39,8 +38,7 @@ fn hour(a: &mut Args, s: &Scenario) -> Result<usize, String> {
 }
 
 fn hour_problem(s: &Scenario, h: usize) -> Result<HourProblem, String> {
-    let (taxis, evs) = (s.taxis(), s.private_evs());
-    HourProblem::new(s, &hour_demand(s, &taxis, &evs, h)).map_err(|e| e.to_string())
+    HourProblem::of(s, h).map_err(|e| e.to_string())
 }
 
 fn pretty(v: &impl serde::Serialize) -> Result<String, String> {

@@ -4,7 +4,6 @@ use ev_aggregator::bilevel::{HourProblem, Method};
 use ev_aggregator::day::{DayProblem, Formulation, SlrParams};
 #[cfg(feature = "highs")]
 use ev_aggregator::model::Backend;
-use ev_aggregator::report::hour_demand;
 use ev_aggregator::scenario::Scenario;
 use proptest::prelude::*;
 
@@ -17,8 +16,7 @@ fn case(name: &str) -> Scenario {
 }
 
 fn problem(s: &Scenario, hour: usize) -> HourProblem {
-    let (t, e) = (s.taxis(), s.private_evs());
-    HourProblem::new(s, &hour_demand(s, &t, &e, hour)).unwrap()
+    HourProblem::of(s, hour).unwrap()
 }
 
 #[test]
@@ -269,10 +267,7 @@ fn bad_scenarios_name_the_field_or_hour() {
     assert!(err(base.replace("[taxis]", "[taxis]\nwheels = 4")).contains("wheels"));
     // demand above total generation (140 MW): an error naming the hour
     let s = Scenario::from_toml(&base.replace("85.0, 85.0, 81.6", "185.0, 185.0, 81.6")).unwrap();
-    let (t, e) = (s.taxis(), s.private_evs());
-    let msg = HourProblem::new(&s, &hour_demand(&s, &t, &e, 18))
-        .unwrap_err()
-        .to_string();
+    let msg = HourProblem::of(&s, 18).unwrap_err().to_string();
     assert!(msg.contains("hour 18") && msg.contains("140"), "{msg}");
 }
 
