@@ -146,9 +146,27 @@ fn dark_channel_method(img: &Rgb, p: &DcpParams, channels: &[usize]) -> Result<E
     let dark = dark_channel(img, channels, p.patch_radius);
     let background = estimate_background(img, &dark);
     let raw = transmission(img, background, channels, p.patch_radius, p.omega);
+    let (image, t) = refine_and_recover(img, &raw, background, p)?;
+    Ok(Enhanced {
+        image,
+        background,
+        raw_transmission: raw,
+        transmission: t,
+    })
+}
+
+/// The stages every transmission-based pipeline ends with: `raw` refined by the fast guided
+/// filter (guide: the mean of R, G, B), the recovery with `t0`, the result clamped to [0, 1].
+/// Returns the image and the refined transmission.
+pub fn refine_and_recover(
+    img: &Rgb,
+    raw: &[f32],
+    background: [f32; 3],
+    p: &DcpParams,
+) -> Result<(Rgb, Vec<f32>), Error> {
     let t = fast_guided_filter(
         &img.gray(),
-        &raw,
+        raw,
         img.width,
         img.height,
         p.guided_radius,
@@ -161,12 +179,7 @@ fn dark_channel_method(img: &Rgb, p: &DcpParams, channels: &[usize]) -> Result<E
         .iter_mut()
         .flatten()
         .for_each(|v| *v = v.clamp(0.0, 1.0));
-    Ok(Enhanced {
-        image,
-        background,
-        raw_transmission: raw,
-        transmission: t,
-    })
+    Ok((image, t))
 }
 
 /// Dark channel prior dehazing (He et al. 2009) with guided-filter refinement.

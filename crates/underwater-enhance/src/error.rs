@@ -29,14 +29,6 @@ pub enum Error {
     /// A grayscale image where colour is needed.
     #[error("{0}: a colour (RGB) image is needed, got {1}")]
     NotColour(String, String),
-    /// Reading or writing an image.
-    #[error("{path}: {why}")]
-    Io {
-        /// The file.
-        path: String,
-        /// The cause.
-        why: String,
-    },
     /// Unknown water type.
     #[error("unknown water type `{0}` (I, IA, IB, II, III, 1C, 3C, 5C, 7C, 9C)")]
     Water(String),

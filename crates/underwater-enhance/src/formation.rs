@@ -13,7 +13,7 @@
 //! `B_c = N_c^{D_b}` (UWCNN's recipe scales this by 1.5, which saturates green and blue for
 //! clear water; we do not). Direct signal and backscatter only: no forward scatter, no
 //! artificial light.
-use crate::error::{Error, in_range};
+use crate::error::{Error, in_range, positive};
 use crate::planes::Rgb;
 
 /// A water type: per-metre transmission ratio `N` for R, G, B.
@@ -76,6 +76,38 @@ pub fn water(name: &str) -> Result<Water, Error> {
         .find(|w| w.name.eq_ignore_ascii_case(name))
         .copied()
         .ok_or_else(|| Error::Water(name.to_string()))
+}
+
+/// Depth in metres ready for [`render`]: pixels without ground truth (≤ 0 or not finite) take
+/// the farthest known depth, then everything is multiplied by `scale`.
+///
+/// Errors: no valid depth at all, `scale` not finite and > 0.
+pub fn fill_depth(mut metres: Vec<f32>, scale: f32) -> Result<Vec<f32>, Error> {
+    positive("depth_scale", f64::from(scale))?;
+    let far = metres
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .fold(0.0f32, f32::max);
+    if far == 0.0 {
+        return Err(Error::Param {
+            name: "depth",
+            value: 0.0,
+            why: "has no valid (positive, finite) pixel",
+        });
+    }
+    for v in &mut metres {
+        if !(v.is_finite() && *v > 0.0) {
+            *v = far;
+        }
+        *v *= scale;
+    }
+    Ok(metres)
+}
+
+/// [`fill_depth`] of a depth map in millimetres (0 = no ground truth), as a 16-bit PNG stores it.
+pub fn depth_from_mm(mm: &[u16], scale: f32) -> Result<Vec<f32>, Error> {
+    fill_depth(mm.iter().map(|&v| f32::from(v) / 1000.0).collect(), scale)
 }
 
 /// The medium of a rendered image: what the recovery needs to invert it exactly.

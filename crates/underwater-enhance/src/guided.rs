@@ -57,6 +57,15 @@ fn coefficients(
     (mean(&a, w, h, r), mean(&b, w, h, r))
 }
 
+/// The output `q = m(a)·I + m(b)` from the (averaged) coefficients.
+fn apply(guide: &[f32], a: &[f32], b: &[f32]) -> Vec<f32> {
+    guide
+        .iter()
+        .zip(a.iter().zip(b))
+        .map(|(i, (a, b))| a * i + b)
+        .collect()
+}
+
 /// Filters `p` guided by `guide` (both `w × h`), radius `r`, regulariser `eps` (> 0).
 pub fn guided_filter(
     guide: &[f32],
@@ -68,11 +77,7 @@ pub fn guided_filter(
 ) -> Result<Vec<f32>, Error> {
     check(guide, p, w, h, eps)?;
     let (ma, mb) = coefficients(guide, p, w, h, r, eps);
-    Ok(guide
-        .iter()
-        .zip(ma.iter().zip(&mb))
-        .map(|(i, (a, b))| a * i + b)
-        .collect())
+    Ok(apply(guide, &ma, &mb))
 }
 
 /// Box-averages `x` by `s` (the last block may be partial).
@@ -138,11 +143,7 @@ pub fn fast_guided_filter(
         upsample(&ma, ws, hs, w, h, s),
         upsample(&mb, ws, hs, w, h, s),
     );
-    Ok(guide
-        .iter()
-        .zip(a.iter().zip(&b))
-        .map(|(i, (a, b))| a * i + b)
-        .collect())
+    Ok(apply(guide, &a, &b))
 }
 
 #[cfg(test)]

@@ -17,11 +17,10 @@
 //!    (none, gray world, shades of gray, white patch) over the reproduction's 20 renders.
 use serde::Serialize;
 
-use crate::dcp::{DcpParams, recover, transmission};
+use crate::dcp::{DcpParams, refine_and_recover, transmission};
 use crate::error::Error;
-use crate::guided::fast_guided_filter;
 use crate::planes::Rgb;
-use crate::slic::{Segments, SlicParams, lab_planes, slic};
+use crate::slic::{Segments, SlicParams, lab_planes, slic_lab};
 use crate::wb::{WhiteBalance, white_balance};
 
 /// Parameters (defaults in [`PaperParams::default`]).
@@ -69,13 +68,12 @@ pub struct PaperResult {
     pub transmission: Vec<f32>,
 }
 
-/// Mean L* per segment.
-fn segment_lightness(img: &Rgb, seg: &Segments) -> Vec<f64> {
-    let lab = lab_planes(img);
+/// Mean L* per segment, from the L* plane of [`lab_planes`].
+pub fn segment_lightness(lightness: &[f32], seg: &Segments) -> Vec<f64> {
     let mut sum = vec![(0.0f64, 0usize); seg.count];
     for (i, &l) in seg.labels.iter().enumerate() {
         let s = &mut sum[l as usize];
-        s.0 += f64::from(lab[0][i]);
+        s.0 += f64::from(lightness[i]);
         s.1 += 1;
     }
     sum.iter().map(|(a, n)| a / (*n).max(1) as f64).collect()
@@ -107,18 +105,17 @@ fn otsu(values: &[f64]) -> f64 {
     (thr as f64 + 0.5) / 255.0 * 100.0
 }
 
-/// The bright area: pixels of superpixels whose mean L* is above Otsu's threshold over the
-/// pixel-weighted superpixel lightness.
-pub fn partition(img: &Rgb, seg: &Segments) -> Vec<bool> {
-    let light = segment_lightness(img, seg);
+/// The bright area: pixels of superpixels whose mean L* (`light`, [`segment_lightness`]) is
+/// above Otsu's threshold over the pixel-weighted superpixel lightness.
+pub fn partition(seg: &Segments, light: &[f64]) -> Vec<bool> {
     let per_pixel: Vec<f64> = seg.labels.iter().map(|&l| light[l as usize]).collect();
     let t = otsu(&per_pixel);
     per_pixel.iter().map(|&v| v > t).collect()
 }
 
-/// The brightest superpixel and the per-channel median of its pixels.
-pub fn background_light(img: &Rgb, seg: &Segments) -> (u32, [f32; 3]) {
-    let light = segment_lightness(img, seg);
+/// The brightest superpixel (by `light`, [`segment_lightness`]) and the per-channel median of
+/// its pixels.
+pub fn background_light(img: &Rgb, seg: &Segments, light: &[f64]) -> (u32, [f32; 3]) {
     // small segments (glints on metal, specks) are not the water: only segments of at least
     // half the median size compete
     let mut size = vec![0usize; seg.count];
@@ -165,27 +162,16 @@ pub fn stepwise(t: &[f32], bright: &[bool], q: f32) -> Vec<f32> {
 /// The whole pipeline.
 pub fn enhance(img: &Rgb, p: &PaperParams) -> Result<PaperResult, Error> {
     p.dcp.validate(img)?;
-    let segments = slic(img, &p.slic)?;
-    let bright = partition(img, &segments);
-    let (background_segment, background) = background_light(img, &segments);
+    // CIELAB once: the superpixels and their lightness both need it
+    let lab = lab_planes(img);
+    let segments = slic_lab(&lab, img.width, img.height, &p.slic)?;
+    let light = segment_lightness(&lab[0], &segments);
+    let bright = partition(&segments, &light);
+    let (background_segment, background) = background_light(img, &segments, &light);
     let d = &p.dcp;
     let dcp_t = transmission(img, background, &[0, 1, 2], d.patch_radius, d.omega);
     let raw = stepwise(&dcp_t, &bright, p.step_quantile);
-    let t = fast_guided_filter(
-        &img.gray(),
-        &raw,
-        img.width,
-        img.height,
-        d.guided_radius,
-        d.guided_eps,
-        d.guided_scale,
-    )?;
-    let mut image = recover(img, &[&t, &t, &t], background, d.t0);
-    image
-        .c
-        .iter_mut()
-        .flatten()
-        .for_each(|v| *v = v.clamp(0.0, 1.0));
+    let (mut image, t) = refine_and_recover(img, &raw, background, d)?;
     if let Some(m) = p.white_balance {
         image = white_balance(&image, m);
     }

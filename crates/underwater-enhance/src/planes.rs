@@ -48,6 +48,17 @@ impl Rgb {
             c,
         }
     }
+    /// From any decoded image that has colour (8- or 16-bit, with or without alpha; converted
+    /// to 8-bit RGB). `name` labels the error for a grayscale image.
+    pub fn from_dynamic(img: &image::DynamicImage, name: &str) -> Result<Self, Error> {
+        if !img.color().has_color() {
+            return Err(Error::NotColour(
+                name.to_string(),
+                format!("{:?}", img.color()),
+            ));
+        }
+        Ok(Self::from_image(&img.to_rgb8()))
+    }
     /// To an 8-bit image (clamped to [0, 1], rounded).
     pub fn to_image(&self) -> RgbImage {
         let mut out = RgbImage::new(self.width as u32, self.height as u32);
@@ -63,18 +74,5 @@ impl Rgb {
         (0..self.len())
             .map(|i| (self.c[0][i] + self.c[1][i] + self.c[2][i]) / 3.0)
             .collect()
-    }
-    /// Errors unless `other` has the same size.
-    pub fn same_size(&self, w: usize, h: usize) -> Result<(), Error> {
-        if (self.width, self.height) == (w, h) {
-            Ok(())
-        } else {
-            Err(Error::Size(
-                self.width as u32,
-                self.height as u32,
-                w as u32,
-                h as u32,
-            ))
-        }
     }
 }

@@ -127,7 +127,16 @@ pub fn assign(lab: &[Vec<f32>; 3], w: usize, h: usize, seeds: &[Seed], s: f32, m
 
 /// Segments `img` (errors: `segments` 0 or more than the pixels, compactness ≤ 0).
 pub fn slic(img: &Rgb, p: &SlicParams) -> Result<Segments, Error> {
-    let (w, h) = (img.width, img.height);
+    slic_lab(&lab_planes(img), img.width, img.height, p)
+}
+
+/// [`slic`] on an image already in CIELAB ([`lab_planes`]), `w × h`.
+pub fn slic_lab(
+    lab: &[Vec<f32>; 3],
+    w: usize,
+    h: usize,
+    p: &SlicParams,
+) -> Result<Segments, Error> {
     if p.segments == 0 || p.segments > w * h {
         return Err(Error::Param {
             name: "segments",
@@ -136,10 +145,9 @@ pub fn slic(img: &Rgb, p: &SlicParams) -> Result<Segments, Error> {
         });
     }
     positive("compactness", f64::from(p.compactness))?;
-    let lab = lab_planes(img);
     let s = ((w * h) as f32 / p.segments as f32).sqrt().max(1.0);
-    let mut seeds = initial_seeds(&lab, w, h, s);
-    let mut label = assign(&lab, w, h, &seeds, s, p.compactness);
+    let mut seeds = initial_seeds(lab, w, h, s);
+    let mut label = assign(lab, w, h, &seeds, s, p.compactness);
     for _ in 1..p.iterations.max(1) {
         let mut acc = vec![[0.0f64; 6]; seeds.len()];
         for (i, &l) in label.iter().enumerate() {
@@ -158,7 +166,7 @@ pub fn slic(img: &Rgb, p: &SlicParams) -> Result<Segments, Error> {
                 *c = std::array::from_fn(|k| (a[k] / a[5]) as f32);
             }
         }
-        label = assign(&lab, w, h, &seeds, s, p.compactness);
+        label = assign(lab, w, h, &seeds, s, p.compactness);
     }
     Ok(connect(&label, w, h, ((s * s) / 4.0) as usize))
 }

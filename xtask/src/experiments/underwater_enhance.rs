@@ -21,12 +21,7 @@ fn scenes() -> Result<Vec<Scene>, String> {
     let open = |p: &Path| image::open(p).map_err(|e| format!("{}: {e}", p.display()));
     let moto = open(&r.join("testdata/underwater-enhance/motorcycle_left.png"))?.to_rgb8();
     let dmm = open(&r.join("testdata/underwater-enhance/motorcycle_depth_mm.png"))?.to_luma16();
-    let far = dmm.as_raw().iter().copied().max().unwrap_or(1);
-    let moto_depth: Vec<f32> = dmm
-        .as_raw()
-        .iter()
-        .map(|&v| 2.0 * f32::from(if v == 0 { far } else { v }) / 1000.0)
-        .collect();
+    let moto_depth = formation::depth_from_mm(dmm.as_raw(), 2.0).map_err(|e| e.to_string())?;
     let astro = open(&r.join("testdata/images/astronaut.png"))?.to_rgb8();
     let (w, h) = (astro.width() as usize, astro.height() as usize);
     // synthetic: a floor receding upwards, 2 m at the bottom row to 8 m at the top

@@ -26,14 +26,7 @@ fn open(path: &str) -> Result<DynamicImage, String> {
 }
 
 fn colour(path: &str) -> Result<Rgb, String> {
-    let img = open(path)?;
-    if !img.color().has_color() {
-        return Err(format!(
-            "{path}: a colour (RGB) image is needed, got {:?}",
-            img.color()
-        ));
-    }
-    Ok(Rgb::from_image(&img.to_rgb8()))
+    Rgb::from_dynamic(&open(path)?, path).map_err(|e| e.to_string())
 }
 
 fn save(img: &Rgb, path: &str) -> Result<(), String> {
@@ -133,9 +126,11 @@ fn depth(path: &str, w: usize, h: usize, scale: f32) -> Result<Vec<f32>, String>
     if (dw as usize, dh as usize) != (w, h) {
         return Err(format!("{path}: depth is {dw}×{dh}, the image {w}×{h}"));
     }
-    let mut d: Vec<f32> = match &img {
-        DynamicImage::ImageLuma16(g) => g.as_raw().iter().map(|&v| f32::from(v) / 1000.0).collect(),
-        DynamicImage::ImageRgb32F(_) | DynamicImage::ImageRgba32F(_) => img.to_luma32f().into_raw(),
+    let d = match &img {
+        DynamicImage::ImageLuma16(g) => formation::depth_from_mm(g.as_raw(), scale),
+        DynamicImage::ImageRgb32F(_) | DynamicImage::ImageRgba32F(_) => {
+            formation::fill_depth(img.to_luma32f().into_raw(), scale)
+        }
         o => {
             return Err(format!(
                 "{path}: depth must be 16-bit gray (mm) or float (m), got {:?}",
@@ -143,21 +138,7 @@ fn depth(path: &str, w: usize, h: usize, scale: f32) -> Result<Vec<f32>, String>
             ));
         }
     };
-    let far = d
-        .iter()
-        .copied()
-        .filter(|v| v.is_finite() && *v > 0.0)
-        .fold(0.0f32, f32::max);
-    if far == 0.0 {
-        return Err(format!("{path}: no valid depth"));
-    }
-    for v in &mut d {
-        if !(v.is_finite() && *v > 0.0) {
-            *v = far;
-        }
-        *v *= scale;
-    }
-    Ok(d)
+    d.map_err(|e| format!("{path}: {e}"))
 }
 
 fn synth_cmd(mut a: Args) -> Result<String, String> {

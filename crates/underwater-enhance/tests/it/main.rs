@@ -13,13 +13,10 @@ fn motorcycle() -> (Rgb, Vec<f32>) {
     let d = image::open(root().join("motorcycle_depth_mm.png"))
         .unwrap()
         .to_luma16();
-    let far = d.as_raw().iter().copied().max().unwrap();
-    let depth = d
-        .as_raw()
-        .iter()
-        .map(|&v| f32::from(if v == 0 { far } else { v }) / 1000.0)
-        .collect();
-    (Rgb::from_image(&img), depth)
+    (
+        Rgb::from_image(&img),
+        formation::depth_from_mm(d.as_raw(), 1.0).unwrap(),
+    )
 }
 
 #[test]
