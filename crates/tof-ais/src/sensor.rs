@@ -128,26 +128,24 @@ pub enum PixelStatus {
 
 /// `atan2(y, x)` in [−π, π] by octant reduction and Abramowitz & Stegun 4.4.49 (a degree-17
 /// odd polynomial for `atan` on [0, 1], |ε| ≤ 2e-8): in `f32` within 2e-6 rad of the library,
-/// far below the 12-bit phase step (1.5e-3 rad), and faster in the per-pixel loop.
-#[inline]
+/// far below the 12-bit phase step (1.5e-3 rad), and faster in the per-pixel loop. Written
+/// with selects instead of branches, so that the render's loop of it vectorises.
+#[inline(always)]
 pub fn fast_atan2(y: f32, x: f32) -> f32 {
     let (ax, ay) = (x.abs(), y.abs());
-    let (num, den, swap) = if ay > ax {
-        (ax, ay, true)
+    let swap = ay > ax;
+    let num = if swap { ax } else { ay };
+    let den = if swap { ay } else { ax };
+    let r = atan_poly(num / den);
+    let r = if swap {
+        std::f32::consts::FRAC_PI_2 - r
     } else {
-        (ay, ax, false)
+        r
     };
-    if den == 0.0 {
-        return 0.0;
-    }
-    let mut r = atan_poly(num / den);
-    if swap {
-        r = std::f32::consts::FRAC_PI_2 - r;
-    }
-    if x < 0.0 {
-        r = std::f32::consts::PI - r;
-    }
-    if y < 0.0 { -r } else { r }
+    let r = if x < 0.0 { std::f32::consts::PI - r } else { r };
+    let r = if y < 0.0 { -r } else { r };
+    // 0/0 above is NaN: the origin maps to 0
+    if den == 0.0 { 0.0 } else { r }
 }
 
 /// `atan t` on [0, 1]: Abramowitz & Stegun 4.4.49.
@@ -397,7 +395,7 @@ impl Lanes {
             let q = v.map(|x| (x.max(0.0).min(k.fs) + 0.5) as i32 as f32);
             let (re, im) = (q[0] - q[2], q[3] - q[1]);
             let amp = 0.5 * (re * re + im * im).sqrt();
-            let mut ph = atan2_branchless(im, re);
+            let mut ph = fast_atan2(im, re);
             ph += if ph < 0.0 { tau } else { 0.0 };
             // 12-bit phase → radial distance → depth along the optical axis
             self.depth[i] =
@@ -408,26 +406,6 @@ impl Lanes {
             self.code[i] = sat + 2 * (1 - sat) * (1 - valid);
         }
     }
-}
-
-/// [`fast_atan2`] without branches (selects instead), so that a loop of it vectorises; the
-/// same operations in the same order, so the same results.
-#[inline(always)]
-fn atan2_branchless(y: f32, x: f32) -> f32 {
-    let (ax, ay) = (x.abs(), y.abs());
-    let swap = ay > ax;
-    let num = if swap { ax } else { ay };
-    let den = if swap { ay } else { ax };
-    let t = num / den;
-    let r = atan_poly(t);
-    let r = if swap {
-        std::f32::consts::FRAC_PI_2 - r
-    } else {
-        r
-    };
-    let r = if x < 0.0 { std::f32::consts::PI - r } else { r };
-    let r = if y < 0.0 { -r } else { r };
-    if den == 0.0 { 0.0 } else { r }
 }
 
 #[cfg(test)]
@@ -493,9 +471,9 @@ mod tests {
         assert!((slope + 1.0).abs() < 0.15, "slope {slope}");
     }
 
-    /// The per-pixel definition of the module docs, written straight (branches, the
-    /// library-free `fast_atan2`): the reference the blocked, vectorised render must equal
-    /// bit for bit.
+    /// The per-pixel definition of the module docs, written straight (branches; the
+    /// library-free `fast_atan2` the kernel also uses, checked against the library below): the
+    /// reference the blocked, vectorised render must equal bit for bit.
     fn render_reference(
         sensor: &Sensor,
         cache: &RenderCache,
