@@ -317,16 +317,6 @@ impl DayProblem {
         }
     }
 
-    /// The day without demand response only.
-    pub fn no_dr(&self) -> DayResult {
-        let own: Vec<Schedule> = self.selfish.iter().map(|(u, _)| *u).collect();
-        let r = self.report(DayMethod::Slr, &own, f64::NAN, 0, Instant::now());
-        DayResult {
-            profit_dr: r.profit_no_dr,
-            ..r
-        }
-    }
-
     /// Solves by surrogate Lagrangian relaxation.
     pub fn solve_slr(&self, params: &SlrParams) -> DayResult {
         let t0 = Instant::now();
