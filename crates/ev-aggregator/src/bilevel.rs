@@ -266,15 +266,14 @@ impl HourProblem {
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), l| {
                 (a.min(l), b.max(l))
             });
-        let market = add_market(
-            &mut m,
-            "",
-            &self.market,
-            self.other_load_mw,
-            self.retail_price,
-            balance,
-            range,
-        );
+        let hm = HourMarket {
+            tag: "",
+            market: &self.market,
+            other_load_mw: self.other_load_mw,
+            retail_price: self.retail_price,
+            range_mw: range,
+        };
+        let market = add_market(&mut m, &hm, balance);
         // the incumbent: no incentive (when step 0 clears, as `new` checks)
         let start = if z[0].0 == 0 {
             let mut x = vec![0.0; m.vars.len()];
@@ -342,6 +341,21 @@ impl MarketVars {
     }
 }
 
+/// One hour's market as a MILP block sees it.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct HourMarket<'a> {
+    /// Suffix of the block's names (one block per hour in the day model).
+    pub tag: &'a str,
+    /// The merit order.
+    pub market: &'a PriceCurve,
+    /// `D`, MW.
+    pub other_load_mw: f64,
+    /// `p`, USD/MWh.
+    pub retail_price: f64,
+    /// Bounds of the market load `x + D`, MW (for the presolve).
+    pub range_mw: (f64, f64),
+}
+
 /// The aggregator's purchase `x` (`load`, MWh per unit of each variable): `p·x` into the
 /// objective, `−x` as the start of the balance row `Σ q − x = D`.
 fn purchase(m: &mut Model, retail_price: f64, load: Vec<(usize, f64)>) -> Vec<(usize, f64)> {
@@ -353,19 +367,17 @@ fn purchase(m: &mut Model, retail_price: f64, load: Vec<(usize, f64)>) -> Vec<(u
 
 /// Adds one hour's market to `m` as KKT conditions with data-derived big-Ms, and the
 /// aggregator's `p·x − λ·x` (by strong duality) to the objective; `load` is the aggregator's
-/// purchase `x` as `(variable, MWh per unit)`. `tag` suffixes the names (one block per hour
-/// in the day model). `range_mw` bounds the market load `x + D`: a unit full below it has
-/// `θ_max = 1, θ_min = 0` fixed, one not yet started above it `θ_max = 0, θ_min = 1` (a
-/// presolve from the data; a unit without headroom has both at 1).
-pub(crate) fn add_market(
-    m: &mut Model,
-    tag: &str,
-    market: &PriceCurve,
-    other_load_mw: f64,
-    retail_price: f64,
-    load: Vec<(usize, f64)>,
-    range_mw: (f64, f64),
-) -> MarketVars {
+/// purchase `x` as `(variable, MWh per unit)`. Presolve from `h.range_mw`: a unit full below
+/// it has `θ_max = 1, θ_min = 0` fixed, one not yet started above it `θ_max = 0, θ_min = 1`;
+/// a unit without headroom has both at 1.
+pub(crate) fn add_market(m: &mut Model, h: &HourMarket, load: Vec<(usize, f64)>) -> MarketVars {
+    let HourMarket {
+        tag,
+        market,
+        other_load_mw,
+        retail_price,
+        range_mw,
+    } = *h;
     let (c_lo, c_hi) = market.price_bounds();
     let lambda = m.var(format!("lambda{tag}"), c_lo, c_hi);
     let mut balance = purchase(m, retail_price, load);
@@ -454,31 +466,16 @@ pub enum Formulation {
     Segments,
 }
 
-/// Adds one hour's market in `form` (the arguments as [`add_market`]'s).
-#[allow(clippy::too_many_arguments)]
+/// Adds one hour's market in `form`.
 pub(crate) fn add_market_block(
     m: &mut Model,
     form: Formulation,
-    tag: &str,
-    market: &PriceCurve,
-    other_load_mw: f64,
-    retail_price: f64,
+    h: &HourMarket,
     load: Vec<(usize, f64)>,
-    range_mw: (f64, f64),
 ) -> MarketBlock {
     match form {
-        Formulation::Kkt => MarketBlock::Kkt(add_market(
-            m,
-            tag,
-            market,
-            other_load_mw,
-            retail_price,
-            load,
-            range_mw,
-        )),
-        Formulation::Segments => {
-            add_market_segments(m, tag, market, other_load_mw, retail_price, load, range_mw)
-        }
+        Formulation::Kkt => MarketBlock::Kkt(add_market(m, h, load)),
+        Formulation::Segments => add_market_segments(m, h, load),
     }
 }
 
@@ -530,15 +527,14 @@ impl MarketBlock {
 /// and `p x − λ x = p x − Σ c_k (L_k − D w_k)`. Exact for a one-bus merit order (on a step
 /// the maximiser takes the lower price, as [`crate::market`]'s rule), and much tighter than
 /// the big-M KKT block; segments outside `range_mw` are left out.
-fn add_market_segments(
-    m: &mut Model,
-    tag: &str,
-    market: &PriceCurve,
-    other_load_mw: f64,
-    retail_price: f64,
-    load: Vec<(usize, f64)>,
-    range_mw: (f64, f64),
-) -> MarketBlock {
+fn add_market_segments(m: &mut Model, h: &HourMarket, load: Vec<(usize, f64)>) -> MarketBlock {
+    let HourMarket {
+        tag,
+        market,
+        other_load_mw,
+        retail_price,
+        range_mw,
+    } = *h;
     let mut balance = purchase(m, retail_price, load);
     let mut one = Vec::new();
     let mut segs = Vec::new();

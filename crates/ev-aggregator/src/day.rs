@@ -35,7 +35,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 pub use crate::bilevel::Formulation;
-use crate::bilevel::add_market_block;
+use crate::bilevel::{HourMarket, add_market_block};
 use crate::error::Error;
 use crate::market::PriceCurve;
 use crate::model::{Backend, Model, Sense};
@@ -477,7 +477,14 @@ impl DayProblem {
                 / 1000.0;
             let range = (d + priv_lo, d + steps[0].load_kw() / 1000.0 + taxi_mw);
             let (tag, market, l) = (format!("_{h}"), &self.markets[h], std::mem::take(load_h));
-            let mv = add_market_block(&mut m, form, &tag, market, d, self.retail_price, l, range);
+            let hm = HourMarket {
+                tag: &tag,
+                market,
+                other_load_mw: d,
+                retail_price: self.retail_price,
+                range_mw: range,
+            };
+            let mv = add_market_block(&mut m, form, &hm, l);
             blocks.push((zs, mv));
         }
         // the incumbent: every taxi on its own schedule, no private incentive
