@@ -1,0 +1,90 @@
+//! A client connection to the server: watch readings and events, query status, command.
+use tokio::io::AsyncWriteExt;
+use tokio::net::TcpStream;
+use tokio::net::tcp::{OwnedReadHalf, OwnedWriteHalf};
+use tokio_stream::StreamExt;
+use tokio_util::codec::{FramedRead, LinesCodec};
+
+use crate::Error;
+use crate::proto::{self, Command, Down, Hello, MAX_LINE, Role, Up};
+
+/// An open, welcomed client connection.
+#[derive(Debug)]
+pub struct Client {
+    lines: FramedRead<OwnedReadHalf, LinesCodec>,
+    wr: OwnedWriteHalf,
+    role: Role,
+}
+
+impl Client {
+    /// Connects and says hello with `token`; refused tokens are an error.
+    pub async fn connect(addr: &str, token: &str) -> Result<Client, Error> {
+        let s = TcpStream::connect(addr)
+            .await
+            .map_err(Error::io(format!("connect to {addr}")))?;
+        let _ = s.set_nodelay(true);
+        let (rd, wr) = s.into_split();
+        let mut c = Client {
+            lines: FramedRead::new(rd, LinesCodec::new_with_max_length(MAX_LINE)),
+            wr,
+            role: Role::Viewer,
+        };
+        c.send(&Up::Hello {
+            hello: Hello::Client,
+            token: token.to_string(),
+            gateway: None,
+        })
+        .await?;
+        match c.recv().await? {
+            Some(Down::Welcome { role }) => {
+                c.role = role;
+                Ok(c)
+            }
+            Some(Down::Error { error }) => Err(Error::Refused(error)),
+            other => Err(Error::Protocol(format!(
+                "expected a welcome, got {other:?}"
+            ))),
+        }
+    }
+
+    /// The role the token gave.
+    pub fn role(&self) -> Role {
+        self.role
+    }
+
+    /// Sends one line.
+    pub async fn send(&mut self, up: &Up) -> Result<(), Error> {
+        self.wr
+            .write_all(proto::line(up).as_bytes())
+            .await
+            .map_err(Error::io("send to the server"))
+    }
+
+    /// The next line (`None`: the server closed the connection).
+    pub async fn recv(&mut self) -> Result<Option<Down>, Error> {
+        match self.lines.next().await {
+            None => Ok(None),
+            Some(Err(e)) => Err(Error::Protocol(e.to_string())),
+            Some(Ok(l)) => serde_json::from_str(&l)
+                .map(Some)
+                .map_err(|e| Error::Protocol(format!("{e}: {l}"))),
+        }
+    }
+
+    /// Sends a command and waits for its result: `Ok(detail)` if executed,
+    /// [`Error::Refused`] if refused or failed.
+    pub async fn command(&mut self, command: Command) -> Result<String, Error> {
+        self.send(&Up::Command { command }).await?;
+        loop {
+            match self.recv().await? {
+                Some(Down::Result {
+                    ok: true, detail, ..
+                }) => return Ok(detail),
+                Some(Down::Result { detail, .. }) => return Err(Error::Refused(detail)),
+                Some(Down::Error { error }) => return Err(Error::Refused(error)),
+                Some(_) => {}
+                None => return Err(Error::Protocol("the server closed the connection".into())),
+            }
+        }
+    }
+}

@@ -1,0 +1,1062 @@
+//! Detection and alarm handling: the paper's per-parameter thresholds, our multi-criteria
+//! rules, and the events (alarm, pre-alarm, supervisory, trouble) with acknowledge, silence
+//! and reset.
+//!
+//! # Rules ([`Rules`], the default)
+//! Every rule is a *score*: 1 means "alarm", [`Rules::pre_alarm`] (0.5) "pre-alarm". Deltas
+//! are against a per-node baseline: an exponential mean with time constant
+//! [`Rules::baseline_tau_s`] (30 min), frozen while any score is at least 0.3, so a burning
+//! lamp's steady flame, smoke and CO become part of the baseline and a fire does not.
+//!
+//! | kind | score | source |
+//! |---|---|---|
+//! | `heat` | T / 58 °C | EN 54-5 class A1: static response 54-65 °C |
+//! | `rate_of_rise` | min(slope / 10 K/min, ΔT / 6 K) | EN 54-5 class R (rate-of-rise), slope by least squares over 30 s |
+//! | `smoke_co` | Δsmoke·ΔCO / 20 (%/m·ppm) | Gottuk et al. 2002: smoke × CO rise |
+//! | `heat_co` | min(ΔT / 4 K, ΔCO / 15 ppm) | Cestari et al. 2005: temperature rise + CO |
+//! | `flame_heat` | min(Δflame / 60, ΔT / 3 K) | a flame sensor confirmed by heat (a lamp's flame is steady and cool) |
+//! | `smoke` | smoke / 12 %/m | single-criterion safety net (photoelectric alarm level ≈ 4 %/ft) |
+//! | `co` | CO / 150 ppm | single-criterion safety net |
+//!
+//! A rule alarms after [`Rules::confirm`] consecutive samples (2) at score ≥ 1.
+//!
+//! # Events
+//! One event per (node, kind) while it is not cleared: a condition that persists raises
+//! nothing new (no floods). Every event latches until reset; a reset re-arms the rule, so a
+//! condition still present raises a new event. Priority: alarm > pre-alarm > supervisory >
+//! trouble (NFPA 72: alarm > supervisory > trouble).
+use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
+
+use serde::{Deserialize, Serialize};
+
+use crate::Error;
+use crate::frame::{Agent, Record};
+use crate::sim::Truth;
+
+/// What an event is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Kind {
+    /// Fixed heat.
+    Heat,
+    /// Rate-of-rise heat.
+    RateOfRise,
+    /// Smoke × CO rise.
+    SmokeCo,
+    /// Heat rise + CO rise.
+    HeatCo,
+    /// Flame confirmed by heat.
+    FlameHeat,
+    /// Dense smoke alone.
+    Smoke,
+    /// High CO alone.
+    Co,
+    /// Paper: temperature over its threshold.
+    ThresholdTemperature,
+    /// Paper: CO over its threshold.
+    ThresholdCo,
+    /// Paper: smoke over its threshold.
+    ThresholdSmoke,
+    /// Paper: flame over its threshold.
+    ThresholdFlame,
+    /// An operator's manual alarm.
+    Manual,
+    /// A rule at half its alarm level.
+    PreAlarm,
+    /// An extinguishing agent was released (the suppression system is off normal).
+    Extinguishing,
+    /// A sensor reports its fault code.
+    SensorFault,
+    /// A battery at or below the low level.
+    LowBattery,
+    /// A node silent for longer than the supervision time.
+    NodeLost,
+    /// A gateway silent for longer than its timeout.
+    GatewayLost,
+}
+
+impl Kind {
+    /// The event class.
+    pub fn class(self) -> Class {
+        use Kind::*;
+        match self {
+            Heat | RateOfRise | SmokeCo | HeatCo | FlameHeat | Smoke | Co
+            | ThresholdTemperature | ThresholdCo | ThresholdSmoke | ThresholdFlame | Manual => {
+                Class::Alarm
+            }
+            PreAlarm => Class::PreAlarm,
+            Extinguishing => Class::Supervisory,
+            SensorFault | LowBattery | NodeLost | GatewayLost => Class::Trouble,
+        }
+    }
+
+    /// The snake_case name.
+    pub fn name(self) -> String {
+        serde_json::to_value(self)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default()
+    }
+}
+
+/// Event classes, highest priority first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Class {
+    /// Fire alarm.
+    Alarm,
+    /// Early warning.
+    PreAlarm,
+    /// Off-normal suppression system.
+    Supervisory,
+    /// A fault of the monitoring system itself.
+    Trouble,
+}
+
+/// Where an event is in its life.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EventState {
+    /// Raised, nobody has acknowledged it.
+    Active,
+    /// An operator has seen it.
+    Acknowledged,
+    /// Acknowledged and the speaker silenced for it.
+    Silenced,
+    /// Reset: no longer active.
+    Cleared,
+}
+
+/// One alarm, pre-alarm, supervisory or trouble event.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Event {
+    /// Identifier (what `ack`, `silence` and `reset` take).
+    pub id: i64,
+    /// The node (`None` for gateway and manual events).
+    pub node: Option<u16>,
+    /// The gateway, for gateway events.
+    pub gateway: Option<String>,
+    /// What.
+    pub kind: Kind,
+    /// Its class.
+    pub class: Class,
+    /// Its state.
+    pub state: EventState,
+    /// When it was raised, seconds (the server's clock).
+    pub raised_at: f64,
+    /// Last change, seconds.
+    pub updated_at: f64,
+    /// Values that raised it.
+    pub detail: String,
+    /// The extinguishing agent recommended (alarms only): dry powder in mural zones.
+    pub recommendation: Option<Agent>,
+}
+
+/// The paper's method: one user threshold per parameter, alarm when any is exceeded.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Thresholds {
+    /// °C (default 57).
+    pub temperature_c: f64,
+    /// ppm (default 50).
+    pub co_ppm: f64,
+    /// %/m (default 5).
+    pub smoke_pct_m: f64,
+    /// 0-254 (default 100).
+    pub flame: f64,
+}
+
+impl Default for Thresholds {
+    fn default() -> Self {
+        Self {
+            temperature_c: 57.0,
+            co_ppm: 50.0,
+            smoke_pct_m: 5.0,
+            flame: 100.0,
+        }
+    }
+}
+
+/// Our multi-criteria rules (defaults in the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Rules {
+    /// Fixed heat, °C (58).
+    pub heat_c: f64,
+    /// Rate of rise, K/min (10).
+    pub rise_k_per_min: f64,
+    /// Rise above baseline the rate-of-rise rule also needs, K (6).
+    pub rise_k: f64,
+    /// Window of the slope, seconds (30).
+    pub slope_window_s: f64,
+    /// Δsmoke·ΔCO, %/m·ppm (20).
+    pub smoke_co: f64,
+    /// ΔT of heat + CO, K (4).
+    pub heat_co_k: f64,
+    /// ΔCO of heat + CO, ppm (15).
+    pub heat_co_ppm: f64,
+    /// Flame rise (60).
+    pub flame_rise: f64,
+    /// ΔT confirming a flame, K (3).
+    pub flame_heat_k: f64,
+    /// Smoke alone, %/m (12).
+    pub smoke_pct_m: f64,
+    /// CO alone, ppm (150).
+    pub co_ppm: f64,
+    /// Pre-alarm score (0.5).
+    pub pre_alarm: f64,
+    /// Consecutive samples to confirm (2).
+    pub confirm: u32,
+    /// Baseline time constant, seconds (1800).
+    pub baseline_tau_s: f64,
+}
+
+impl Default for Rules {
+    fn default() -> Self {
+        Self {
+            heat_c: 58.0,
+            rise_k_per_min: 10.0,
+            rise_k: 6.0,
+            slope_window_s: 30.0,
+            smoke_co: 20.0,
+            heat_co_k: 4.0,
+            heat_co_ppm: 15.0,
+            flame_rise: 60.0,
+            flame_heat_k: 3.0,
+            smoke_pct_m: 12.0,
+            co_ppm: 150.0,
+            pre_alarm: 0.5,
+            confirm: 2,
+            baseline_tau_s: 1800.0,
+        }
+    }
+}
+
+/// Values and their rise over the baseline; `NaN` where a sensor is faulty (no rule fires
+/// on it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Deltas {
+    /// The values.
+    pub now: Truth,
+    /// Rise of temperature, K.
+    pub d_temperature: f64,
+    /// Rise of CO, ppm.
+    pub d_co: f64,
+    /// Rise of smoke, %/m.
+    pub d_smoke: f64,
+    /// Rise of flame.
+    pub d_flame: f64,
+    /// Temperature slope, K/min.
+    pub slope_k_per_min: f64,
+}
+
+impl Deltas {
+    /// `now` against `base`, with a slope.
+    pub fn between(now: &Truth, base: &Truth, slope_k_per_min: f64) -> Self {
+        Self {
+            now: *now,
+            d_temperature: now.temperature_c - base.temperature_c,
+            d_co: now.co_ppm - base.co_ppm,
+            d_smoke: now.smoke_pct_m - base.smoke_pct_m,
+            d_flame: now.flame - base.flame,
+            slope_k_per_min,
+        }
+    }
+}
+
+fn score(x: f64) -> f64 {
+    if x.is_nan() { 0.0 } else { x }
+}
+
+impl Rules {
+    /// Checks every value: positive and finite, pre-alarm in (0, 1), confirm 1-10.
+    pub fn validated(self) -> Result<Self, Error> {
+        let pos = [
+            ("heat_c", self.heat_c),
+            ("rise_k_per_min", self.rise_k_per_min),
+            ("rise_k", self.rise_k),
+            ("slope_window_s", self.slope_window_s),
+            ("smoke_co", self.smoke_co),
+            ("heat_co_k", self.heat_co_k),
+            ("heat_co_ppm", self.heat_co_ppm),
+            ("flame_rise", self.flame_rise),
+            ("flame_heat_k", self.flame_heat_k),
+            ("smoke_pct_m", self.smoke_pct_m),
+            ("co_ppm", self.co_ppm),
+            ("baseline_tau_s", self.baseline_tau_s),
+        ];
+        for (name, v) in pos {
+            core_math::validate::positive(v)
+                .map_err(|why| Error::Config(format!("rules.{name} = {v}: {why}")))?;
+        }
+        if !(self.pre_alarm > 0.0 && self.pre_alarm < 1.0) {
+            return Err(Error::Config(format!(
+                "rules.pre_alarm = {}: must be in (0, 1)",
+                self.pre_alarm
+            )));
+        }
+        if !(1..=10).contains(&self.confirm) {
+            return Err(Error::Config(format!(
+                "rules.confirm = {}: must be 1-10",
+                self.confirm
+            )));
+        }
+        Ok(self)
+    }
+
+    /// Every rule's score.
+    pub fn scores(&self, d: &Deltas) -> [(Kind, f64); 7] {
+        let pos = |x: f64| x.max(0.0);
+        [
+            (Kind::Heat, d.now.temperature_c / self.heat_c),
+            (
+                Kind::RateOfRise,
+                (d.slope_k_per_min / self.rise_k_per_min).min(d.d_temperature / self.rise_k),
+            ),
+            (Kind::SmokeCo, pos(d.d_smoke) * pos(d.d_co) / self.smoke_co),
+            (
+                Kind::HeatCo,
+                (d.d_temperature / self.heat_co_k).min(d.d_co / self.heat_co_ppm),
+            ),
+            (
+                Kind::FlameHeat,
+                (d.d_flame / self.flame_rise).min(d.d_temperature / self.flame_heat_k),
+            ),
+            (Kind::Smoke, d.now.smoke_pct_m / self.smoke_pct_m),
+            (Kind::Co, d.now.co_ppm / self.co_ppm),
+        ]
+        .map(|(k, s)| (k, score(s)))
+    }
+
+    /// The first rule at alarm level.
+    pub fn alarm_kind(&self, d: &Deltas) -> Option<Kind> {
+        self.scores(d)
+            .into_iter()
+            .find(|(_, s)| *s >= 1.0)
+            .map(|(k, _)| k)
+    }
+}
+
+impl Thresholds {
+    /// Checks every threshold is positive and finite.
+    pub fn validated(self) -> Result<Self, Error> {
+        for (name, v) in [
+            ("temperature_c", self.temperature_c),
+            ("co_ppm", self.co_ppm),
+            ("smoke_pct_m", self.smoke_pct_m),
+            ("flame", self.flame),
+        ] {
+            core_math::validate::positive(v)
+                .map_err(|why| Error::Config(format!("thresholds.{name} = {v}: {why}")))?;
+        }
+        Ok(self)
+    }
+
+    /// Every parameter's value over its threshold.
+    pub fn scores(&self, v: &Truth) -> [(Kind, f64); 4] {
+        [
+            (
+                Kind::ThresholdTemperature,
+                v.temperature_c / self.temperature_c,
+            ),
+            (Kind::ThresholdCo, v.co_ppm / self.co_ppm),
+            (Kind::ThresholdSmoke, v.smoke_pct_m / self.smoke_pct_m),
+            (Kind::ThresholdFlame, v.flame / self.flame),
+        ]
+        .map(|(k, s)| (k, score(s)))
+    }
+}
+
+/// Which detection method the server runs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "method")]
+pub enum Method {
+    /// The paper's thresholds (alarms on every value over its threshold; no pre-alarm).
+    Paper(Thresholds),
+    /// Our multi-criteria rules (the default).
+    Improved(Rules),
+}
+
+impl Default for Method {
+    fn default() -> Self {
+        Method::Improved(Rules::default())
+    }
+}
+
+/// The engine's configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EngineConfig {
+    /// Detection method (default: improved rules).
+    pub detection: Method,
+    /// A node silent this long raises a trouble, seconds (default 180; NFPA 72 asks ≤ 200).
+    pub supervision_s: f64,
+    /// A gateway silent this long raises a trouble, seconds (default 60).
+    pub gateway_timeout_s: f64,
+    /// Battery trouble at or below, percent (default 15).
+    pub low_battery_pct: u8,
+    /// Nodes protecting murals or relics: dry powder is recommended and water refused.
+    pub mural_nodes: HashSet<u16>,
+}
+
+impl Default for EngineConfig {
+    fn default() -> Self {
+        Self {
+            detection: Method::default(),
+            supervision_s: 180.0,
+            gateway_timeout_s: 60.0,
+            low_battery_pct: 15,
+            mural_nodes: HashSet::new(),
+        }
+    }
+}
+
+impl EngineConfig {
+    /// Checks every value.
+    pub fn validated(self) -> Result<Self, Error> {
+        match self.detection {
+            Method::Paper(t) => {
+                t.validated()?;
+            }
+            Method::Improved(r) => {
+                r.validated()?;
+            }
+        }
+        for (name, v) in [
+            ("supervision_s", self.supervision_s),
+            ("gateway_timeout_s", self.gateway_timeout_s),
+        ] {
+            core_math::validate::positive(v)
+                .map_err(|why| Error::Config(format!("{name} = {v}: {why}")))?;
+        }
+        if self.low_battery_pct > 100 {
+            return Err(Error::Config(format!(
+                "low_battery_pct = {}: must be 0-100",
+                self.low_battery_pct
+            )));
+        }
+        Ok(self)
+    }
+}
+
+#[derive(Debug, Clone, Default)]
+struct Track {
+    baseline: Option<Truth>,
+    last_t: f64,
+    temps: VecDeque<(f64, f64)>,
+    streak: BTreeMap<Kind, u32>,
+}
+
+/// The per-node detector: readings in, conditions that reached alarm level out.
+#[derive(Debug, Clone)]
+pub struct Detector {
+    method: Method,
+    tracks: HashMap<u16, Track>,
+}
+
+fn values(r: &Record) -> Truth {
+    Truth {
+        temperature_c: r.temperature_c.unwrap_or(f64::NAN),
+        humidity_pct: r.humidity_pct.unwrap_or(f64::NAN),
+        co_ppm: r.co_ppm.unwrap_or(f64::NAN),
+        smoke_pct_m: r.smoke_pct_m.unwrap_or(f64::NAN),
+        flame: r.flame.map_or(f64::NAN, f64::from),
+    }
+}
+
+/// Least-squares slope of (t, y), per minute; NaN with fewer than 3 points.
+fn slope_per_min(pts: &VecDeque<(f64, f64)>) -> f64 {
+    let n = pts.len() as f64;
+    if pts.len() < 3 {
+        return f64::NAN;
+    }
+    let (mt, my) = pts
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (t, y)| (a + t / n, b + y / n));
+    let (sxy, sxx) = pts.iter().fold((0.0, 0.0), |(a, b), (t, y)| {
+        (a + (t - mt) * (y - my), b + (t - mt) * (t - mt))
+    });
+    if sxx > 0.0 {
+        60.0 * sxy / sxx
+    } else {
+        f64::NAN
+    }
+}
+
+fn mix(a: f64, b: f64, w: f64) -> f64 {
+    match (a.is_finite(), b.is_finite()) {
+        (true, true) => a + w * (b - a),
+        (false, _) => b,
+        (true, false) => a,
+    }
+}
+
+impl Detector {
+    /// A detector with no history.
+    pub fn new(method: Method) -> Self {
+        Self {
+            method,
+            tracks: HashMap::new(),
+        }
+    }
+
+    /// Forgets the confirmation streak of (node, kind): a reset re-arms the rule.
+    pub fn rearm(&mut self, node: u16, kind: Kind) {
+        if let Some(t) = self.tracks.get_mut(&node) {
+            t.streak.remove(&kind);
+        }
+    }
+
+    /// One reading at `t`: the (kind, detail) of every rule confirmed at alarm level, and a
+    /// pre-alarm if the highest score is at pre-alarm level (improved rules only).
+    pub fn observe(&mut self, r: &Record, t: f64) -> Vec<(Kind, String)> {
+        let v = values(r);
+        let tr = self.tracks.entry(r.node).or_default();
+        if t < tr.last_t {
+            // an old reading replayed after an outage: stored, not re-detected
+            return Vec::new();
+        }
+        let dt = t - tr.last_t;
+        tr.last_t = t;
+        let base = *tr.baseline.get_or_insert(v);
+        let (scores, pre, confirm): (Vec<(Kind, f64)>, Option<f64>, u32) = match &self.method {
+            Method::Paper(th) => (th.scores(&v).to_vec(), None, 1),
+            Method::Improved(rules) => {
+                if v.temperature_c.is_finite() {
+                    tr.temps.push_back((t, v.temperature_c));
+                }
+                while tr
+                    .temps
+                    .front()
+                    .is_some_and(|(s, _)| *s < t - rules.slope_window_s)
+                {
+                    tr.temps.pop_front();
+                }
+                let d = Deltas::between(&v, &base, slope_per_min(&tr.temps));
+                let s = rules.scores(&d);
+                let top = s.iter().map(|x| x.1).fold(0.0, f64::max);
+                if top < 0.3 {
+                    let w = (dt / rules.baseline_tau_s).clamp(0.0, 1.0);
+                    let b = tr.baseline.as_mut().expect("set above");
+                    b.temperature_c = mix(b.temperature_c, v.temperature_c, w);
+                    b.humidity_pct = mix(b.humidity_pct, v.humidity_pct, w);
+                    b.co_ppm = mix(b.co_ppm, v.co_ppm, w);
+                    b.smoke_pct_m = mix(b.smoke_pct_m, v.smoke_pct_m, w);
+                    b.flame = mix(b.flame, v.flame, w);
+                }
+                (s.to_vec(), Some(rules.pre_alarm), rules.confirm)
+            }
+        };
+        let mut out = Vec::new();
+        let detail = |k: Kind, s: f64| {
+            format!(
+                "{} score {:.2}: T {:.1} °C, CO {:.1} ppm, smoke {:.2} %/m, flame {:.0}",
+                k.name(),
+                s,
+                v.temperature_c,
+                v.co_ppm,
+                v.smoke_pct_m,
+                v.flame
+            )
+        };
+        let mut top = (Kind::PreAlarm, 0.0);
+        for (k, s) in scores {
+            if s > top.1 {
+                top = (k, s);
+            }
+            let streak = tr.streak.entry(k).or_insert(0);
+            *streak = if s >= 1.0 { *streak + 1 } else { 0 };
+            if *streak >= confirm {
+                out.push((k, detail(k, s)));
+            }
+        }
+        if let Some(level) = pre {
+            let streak = tr.streak.entry(Kind::PreAlarm).or_insert(0);
+            *streak = if top.1 >= level { *streak + 1 } else { 0 };
+            if *streak >= confirm {
+                out.push((Kind::PreAlarm, detail(top.0, top.1)));
+            }
+        }
+        out
+    }
+}
+
+/// The event book: at most one uncleared event per (node, gateway, kind).
+#[derive(Debug, Clone, Default)]
+pub struct Book {
+    open: BTreeMap<i64, Event>,
+    next_id: i64,
+}
+
+type Key = (Option<u16>, Option<String>, Kind);
+
+impl Book {
+    /// Events not yet cleared, by id.
+    pub fn open(&self) -> impl Iterator<Item = &Event> {
+        self.open.values()
+    }
+
+    /// The open event with this key.
+    fn find(&self, key: &Key) -> Option<&Event> {
+        self.open
+            .values()
+            .find(|e| (e.node, e.gateway.as_ref(), e.kind) == (key.0, key.1.as_ref(), key.2))
+    }
+
+    /// Restores events after a restart; ids continue after `max_id`.
+    pub fn restore(&mut self, events: Vec<Event>, max_id: i64) {
+        for e in events {
+            if e.state != EventState::Cleared {
+                self.open.insert(e.id, e);
+            }
+        }
+        self.next_id = self.next_id.max(max_id);
+    }
+
+    /// Raises an event unless one with the key is open; the new event.
+    pub fn raise(
+        &mut self,
+        key: Key,
+        t: f64,
+        detail: String,
+        recommendation: Option<Agent>,
+    ) -> Option<Event> {
+        if self.find(&key).is_some() {
+            return None;
+        }
+        self.next_id += 1;
+        let e = Event {
+            id: self.next_id,
+            node: key.0,
+            gateway: key.1,
+            kind: key.2,
+            class: key.2.class(),
+            state: EventState::Active,
+            raised_at: t,
+            updated_at: t,
+            detail,
+            recommendation: recommendation.filter(|_| key.2.class() == Class::Alarm),
+        };
+        self.open.insert(e.id, e.clone());
+        Some(e)
+    }
+
+    /// Moves event `id` to `to` (acknowledge, silence or reset); the changed event.
+    pub fn transition(&mut self, id: i64, to: EventState, t: f64) -> Result<Event, Error> {
+        let e = self
+            .open
+            .get_mut(&id)
+            .ok_or_else(|| Error::Refused(format!("no open event {id}")))?;
+        let allowed = matches!(
+            (e.state, to),
+            (EventState::Active, EventState::Acknowledged)
+                | (
+                    EventState::Active | EventState::Acknowledged,
+                    EventState::Silenced
+                )
+                | (_, EventState::Cleared)
+        );
+        if !allowed {
+            return Err(Error::Refused(format!(
+                "event {id} is {:?}, cannot become {to:?}",
+                e.state
+            )));
+        }
+        e.state = to;
+        e.updated_at = t;
+        let e = e.clone();
+        if to == EventState::Cleared {
+            self.open.remove(&id);
+        }
+        Ok(e)
+    }
+
+    /// Whether an alarm is open and not silenced (the speaker should sound).
+    pub fn sounding(&self) -> bool {
+        self.open
+            .values()
+            .any(|e| e.class == Class::Alarm && e.state != EventState::Silenced)
+    }
+}
+
+/// Detection, supervision and the event book together: the control unit's logic, pure and
+/// clock-free (every call takes the time), so tests run days of simulated time in seconds.
+#[derive(Debug, Clone)]
+pub struct Engine {
+    cfg: EngineConfig,
+    detector: Detector,
+    book: Book,
+    last_seen: HashMap<u16, f64>,
+    gateways: HashMap<String, f64>,
+}
+
+impl Engine {
+    /// An engine with validated configuration.
+    pub fn new(cfg: EngineConfig) -> Result<Self, Error> {
+        let cfg = cfg.validated()?;
+        Ok(Self {
+            detector: Detector::new(cfg.detection),
+            cfg,
+            book: Book::default(),
+            last_seen: HashMap::new(),
+            gateways: HashMap::new(),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EngineConfig {
+        &self.cfg
+    }
+
+    /// The event book.
+    pub fn book(&self) -> &Book {
+        &self.book
+    }
+
+    /// Restores open events and the nodes' last readings after a restart (at `now`: a node
+    /// last heard before the restart is supervised from then).
+    pub fn restore(&mut self, events: Vec<Event>, max_id: i64, last_seen: Vec<(u16, f64)>) {
+        self.book.restore(events, max_id);
+        for (n, t) in last_seen {
+            self.last_seen.insert(n, t);
+        }
+    }
+
+    fn recommend(&self, node: u16) -> Agent {
+        if self.cfg.mural_nodes.contains(&node) {
+            Agent::Powder
+        } else {
+            Agent::Water
+        }
+    }
+
+    /// Whether water is allowed at `node` (not a mural zone).
+    pub fn water_allowed(&self, node: u16) -> bool {
+        !self.cfg.mural_nodes.contains(&node)
+    }
+
+    /// One reading taken at `t` and received at `now`: the events it raises (dated `now`).
+    pub fn observe(&mut self, r: &Record, t: f64, now: f64) -> Vec<Event> {
+        let seen = self.last_seen.entry(r.node).or_insert(t);
+        *seen = seen.max(t);
+        let mut raised = Vec::new();
+        for (kind, detail) in self.detector.observe(r, t) {
+            let rec = Some(self.recommend(r.node));
+            raised.extend(
+                self.book
+                    .raise((Some(r.node), None, kind), now, detail, rec),
+            );
+        }
+        let faulty: Vec<&str> = [
+            ("temperature", r.temperature_c.is_none()),
+            ("humidity", r.humidity_pct.is_none()),
+            ("co", r.co_ppm.is_none()),
+            ("smoke", r.smoke_pct_m.is_none()),
+            ("flame", r.flame.is_none()),
+        ]
+        .into_iter()
+        .filter_map(|(n, bad)| bad.then_some(n))
+        .collect();
+        if !faulty.is_empty() {
+            let d = format!("fault code from: {}", faulty.join(", "));
+            raised.extend(
+                self.book
+                    .raise((Some(r.node), None, Kind::SensorFault), now, d, None),
+            );
+        }
+        if let Some(b) = r.battery_pct.filter(|b| *b <= self.cfg.low_battery_pct) {
+            raised.extend(self.book.raise(
+                (Some(r.node), None, Kind::LowBattery),
+                now,
+                format!("battery {b} %"),
+                None,
+            ));
+        }
+        raised
+    }
+
+    /// A sign of life from a gateway.
+    pub fn gateway_seen(&mut self, gateway: &str, now: f64) {
+        self.gateways.insert(gateway.to_string(), now);
+    }
+
+    /// Supervision at `now`: troubles for nodes and gateways silent too long.
+    pub fn supervise(&mut self, now: f64) -> Vec<Event> {
+        let mut out = Vec::new();
+        let lost: Vec<(u16, f64)> = self
+            .last_seen
+            .iter()
+            .filter(|(_, t)| now - **t > self.cfg.supervision_s)
+            .map(|(n, t)| (*n, *t))
+            .collect();
+        for (n, t) in lost {
+            let d = format!("silent since {t:.1} s ({:.0} s)", now - t);
+            out.extend(
+                self.book
+                    .raise((Some(n), None, Kind::NodeLost), now, d, None),
+            );
+        }
+        let gone: Vec<(String, f64)> = self
+            .gateways
+            .iter()
+            .filter(|(_, t)| now - **t > self.cfg.gateway_timeout_s)
+            .map(|(g, t)| (g.clone(), *t))
+            .collect();
+        for (g, t) in gone {
+            let d = format!("gateway silent since {t:.1} s");
+            out.extend(
+                self.book
+                    .raise((None, Some(g), Kind::GatewayLost), now, d, None),
+            );
+        }
+        out
+    }
+
+    /// Acknowledges, silences or resets event `id`.
+    pub fn transition(&mut self, id: i64, to: EventState, now: f64) -> Result<Event, Error> {
+        let e = self.book.transition(id, to, now)?;
+        if let (EventState::Cleared, Some(n)) = (to, e.node) {
+            self.detector.rearm(n, e.kind);
+            self.detector.rearm(n, Kind::PreAlarm);
+        }
+        Ok(e)
+    }
+
+    /// An operator's manual alarm (`on`) or the silencing of every open alarm (`off`).
+    pub fn manual(&mut self, on: bool, now: f64) -> Vec<Event> {
+        if on {
+            return self
+                .book
+                .raise((None, None, Kind::Manual), now, "manual alarm".into(), None)
+                .into_iter()
+                .collect();
+        }
+        let ids: Vec<i64> = self
+            .book
+            .open()
+            .filter(|e| e.class == Class::Alarm && e.state != EventState::Silenced)
+            .map(|e| e.id)
+            .collect();
+        ids.into_iter()
+            .filter_map(|id| self.book.transition(id, EventState::Silenced, now).ok())
+            .collect()
+    }
+
+    /// An agent released at `node`: the latching supervisory event.
+    pub fn released(&mut self, node: u16, agent: Agent, now: f64) -> Option<Event> {
+        self.book.raise(
+            (Some(node), None, Kind::Extinguishing),
+            now,
+            format!("{agent:?} released"),
+            None,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rec(node: u16, t: f64, co: f64, smoke: f64, flame: u8) -> Record {
+        Record {
+            node,
+            temperature_c: Some(t),
+            humidity_pct: Some(40.0),
+            co_ppm: Some(co),
+            smoke_pct_m: Some(smoke),
+            flame: Some(flame),
+            battery_pct: Some(90),
+        }
+    }
+
+    #[test]
+    fn slope_is_exact_on_a_line() {
+        let pts: VecDeque<(f64, f64)> = (0..10)
+            .map(|i| (f64::from(i), 2.0 + 0.5 * f64::from(i)))
+            .collect();
+        assert!((slope_per_min(&pts) - 30.0).abs() < 1e-9);
+        assert!(slope_per_min(&VecDeque::from([(0.0, 1.0), (1.0, 2.0)])).is_nan());
+    }
+
+    #[test]
+    fn each_rule_alarms_on_its_own_pattern_after_confirmation() {
+        let rules = Rules::default();
+        type Pattern = Box<dyn Fn(f64) -> Record>;
+        let cases: Vec<(Kind, Pattern)> = vec![
+            (
+                Kind::Heat,
+                Box::new(|u| rec(1, if u > 0.0 { 60.0 } else { 20.0 }, 1.0, 0.0, 0)),
+            ),
+            (
+                Kind::RateOfRise,
+                Box::new(|u| rec(1, 20.0 + 0.25 * u.max(0.0), 1.0, 0.0, 0)),
+            ),
+            (
+                Kind::SmokeCo,
+                Box::new(|u| {
+                    let k = if u > 0.0 { 1.0 } else { 0.0 };
+                    rec(1, 20.0, 1.0 + 10.0 * k, 2.5 * k, 0)
+                }),
+            ),
+            (
+                Kind::FlameHeat,
+                Box::new(|u| {
+                    let k = if u > 0.0 { 1.0 } else { 0.0 };
+                    rec(1, 20.0 + 3.5 * k, 1.0, 0.0, (5.0 + 100.0 * k) as u8)
+                }),
+            ),
+            (
+                Kind::Co,
+                Box::new(|u| rec(1, 20.0, if u > 0.0 { 160.0 } else { 1.0 }, 0.0, 0)),
+            ),
+            (
+                Kind::Smoke,
+                Box::new(|u| rec(1, 20.0, 1.0, if u > 0.0 { 13.0 } else { 0.0 }, 0)),
+            ),
+        ];
+        for (kind, f) in cases {
+            let mut d = Detector::new(Method::Improved(rules));
+            let mut first = None;
+            for i in -50..60 {
+                let t = 2.0 * f64::from(i);
+                for (k, _) in d.observe(&f(t), t) {
+                    if k == kind && first.is_none() {
+                        first = Some(t);
+                    }
+                }
+            }
+            let first = first.unwrap_or_else(|| panic!("{kind:?} never alarmed"));
+            assert!((0.0..=60.0).contains(&first), "{kind:?} at {first}");
+            // one sample is never enough
+            assert!(first >= 2.0, "{kind:?} alarmed on the first sample");
+        }
+    }
+
+    #[test]
+    fn a_steady_lamp_is_learnt_and_a_puff_is_ignored() {
+        let mut d = Detector::new(Method::Improved(Rules::default()));
+        let mut kinds = HashSet::new();
+        for i in 0..3600 {
+            let t = 2.0 * f64::from(i);
+            // lamp: flame 140 ± 25, smoke 0.43, CO 3.8; a puff between 2000 and 2180 s
+            let puff = if (2000.0..2180.0).contains(&t) {
+                1.0
+            } else {
+                0.0
+            };
+            let flicker = ((i * 7919) % 51) as f64 - 25.0;
+            let r = rec(
+                9,
+                15.0 + puff,
+                3.8 + 6.0 * puff,
+                0.43 + puff,
+                (140.0 + 60.0 * puff + flicker) as u8,
+            );
+            kinds.extend(d.observe(&r, t).into_iter().map(|(k, _)| k));
+        }
+        assert!(kinds.is_empty(), "{kinds:?}");
+        // the paper's thresholds alarm on the steady flame
+        let mut p = Detector::new(Method::Paper(Thresholds::default()));
+        let hits = p.observe(&rec(9, 15.0, 3.8, 0.43, 140), 0.0);
+        assert_eq!(hits[0].0, Kind::ThresholdFlame);
+    }
+
+    #[test]
+    fn one_event_per_key_until_reset_then_rearmed() {
+        let mut e = Engine::new(EngineConfig {
+            mural_nodes: [1].into(),
+            ..EngineConfig::default()
+        })
+        .unwrap();
+        let mut raised = Vec::new();
+        for i in 0..20 {
+            let t = 2.0 * f64::from(i);
+            raised.extend(e.observe(&rec(1, 70.0, 1.0, 0.0, 0), t, t));
+        }
+        let heat: Vec<&Event> = raised.iter().filter(|x| x.kind == Kind::Heat).collect();
+        assert_eq!(heat.len(), 1, "no flood");
+        assert_eq!(heat[0].recommendation, Some(Agent::Powder), "mural zone");
+        assert_eq!(heat[0].raised_at, 2.0);
+        let id = heat[0].id;
+        assert!(e.book().sounding());
+        e.transition(id, EventState::Acknowledged, 41.0).unwrap();
+        assert!(e.transition(id, EventState::Acknowledged, 41.0).is_err());
+        e.transition(id, EventState::Silenced, 42.0).unwrap();
+        assert!(!e.book().sounding() || e.book().open().any(|x| x.kind != Kind::Heat));
+        e.transition(id, EventState::Cleared, 43.0).unwrap();
+        assert!(e.transition(id, EventState::Cleared, 43.0).is_err());
+        // still hot: re-raised after confirmation, with a new id
+        let again: Vec<Event> = (22..25)
+            .flat_map(|i| {
+                e.observe(
+                    &rec(1, 70.0, 1.0, 0.0, 0),
+                    2.0 * f64::from(i),
+                    2.0 * f64::from(i),
+                )
+            })
+            .filter(|x| x.kind == Kind::Heat)
+            .collect();
+        assert_eq!(again.len(), 1);
+        assert!(again[0].id > id);
+    }
+
+    #[test]
+    fn supervision_latches_lost_nodes_and_gateways() {
+        let mut e = Engine::new(EngineConfig::default()).unwrap();
+        e.observe(&rec(5, 20.0, 1.0, 0.0, 0), 0.0, 0.0);
+        e.gateway_seen("gw", 0.0);
+        assert!(e.supervise(59.0).is_empty());
+        let g = e.supervise(61.0);
+        assert_eq!(g.len(), 1);
+        assert_eq!(g[0].kind, Kind::GatewayLost);
+        assert!(e.supervise(170.0).is_empty());
+        let n = e.supervise(181.0);
+        assert_eq!(
+            (n.len(), n[0].kind, n[0].node),
+            (1, Kind::NodeLost, Some(5))
+        );
+        // back again: the trouble stays until reset
+        e.observe(&rec(5, 20.0, 1.0, 0.0, 0), 190.0, 190.0);
+        assert!(e.book().open().any(|x| x.kind == Kind::NodeLost));
+        assert!(e.supervise(191.0).is_empty());
+    }
+
+    #[test]
+    fn faults_and_batteries_are_troubles() {
+        let mut e = Engine::new(EngineConfig::default()).unwrap();
+        let mut r = rec(3, 20.0, 1.0, 0.0, 0);
+        r.temperature_c = None;
+        r.battery_pct = Some(10);
+        let ev = e.observe(&r, 0.0, 0.0);
+        let kinds: Vec<Kind> = ev.iter().map(|x| x.kind).collect();
+        assert_eq!(kinds, vec![Kind::SensorFault, Kind::LowBattery]);
+        assert!(ev.iter().all(|x| x.class == Class::Trouble));
+    }
+
+    #[test]
+    fn bad_configuration_names_the_value() {
+        let bad = EngineConfig {
+            supervision_s: -1.0,
+            ..EngineConfig::default()
+        };
+        assert!(
+            Engine::new(bad)
+                .unwrap_err()
+                .to_string()
+                .contains("supervision_s = -1")
+        );
+        let bad = EngineConfig {
+            detection: Method::Improved(Rules {
+                confirm: 0,
+                ..Rules::default()
+            }),
+            ..EngineConfig::default()
+        };
+        assert!(
+            Engine::new(bad)
+                .unwrap_err()
+                .to_string()
+                .contains("confirm")
+        );
+    }
+}

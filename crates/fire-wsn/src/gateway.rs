@@ -1,0 +1,414 @@
+//! The gateway (the paper's STM32): polls the coordinator over a serial line, spools every
+//! reading to disk, forwards them to the server over TCP, replays what the server has not
+//! acknowledged after an outage, and executes the server's commands as control frames.
+//!
+//! Two tasks: the *link* task owns the serial line (a query every poll interval, commands in
+//! between, each awaiting its answer with a timeout); the *upstream* task owns the server
+//! connection (reconnecting with a back-off, sending the journal from the last acknowledged
+//! reading on, pinging each poll). They share the [`Journal`].
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use serde::Serialize;
+use tokio::io::{AsyncRead, AsyncWrite, AsyncWriteExt};
+use tokio::net::TcpStream;
+use tokio::sync::{Notify, mpsc, watch};
+use tokio_stream::StreamExt;
+use tokio_util::codec::{FramedRead, LinesCodec};
+
+use crate::Error;
+use crate::clock::Clock;
+use crate::frame::{BROADCAST, Control, Frame, FrameCodec, Record, Status};
+use crate::journal::Journal;
+use crate::proto::{self, Down, Hello, MAX_LINE, Up};
+
+/// What a gateway needs.
+#[derive(Debug, Clone)]
+pub struct GatewayConfig {
+    /// The server's address.
+    pub server: String,
+    /// The gateway token.
+    pub token: String,
+    /// The gateway's (site's) name.
+    pub name: String,
+    /// Spool directory.
+    pub spool: PathBuf,
+    /// Poll interval, clock seconds (default 2).
+    pub poll_s: f64,
+    /// The clock.
+    pub clock: Clock,
+    /// How long to wait for the coordinator's answer, real seconds (default 2).
+    pub answer_timeout_s: f64,
+    /// Readings per line to the server (default 1000).
+    pub batch: usize,
+}
+
+impl GatewayConfig {
+    /// Defaults: 2 s polls, 2 s answer timeout, batches of 1000, the system clock.
+    pub fn new(server: impl Into<String>, token: impl Into<String>, spool: PathBuf) -> Self {
+        Self {
+            server: server.into(),
+            token: token.into(),
+            name: "gateway".into(),
+            spool,
+            poll_s: 2.0,
+            clock: Clock::system(),
+            answer_timeout_s: 2.0,
+            batch: 1000,
+        }
+    }
+}
+
+/// Counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct GatewayStats {
+    /// Polls sent.
+    pub polls: u64,
+    /// Polls the coordinator did not answer in time.
+    pub poll_timeouts: u64,
+    /// Readings produced (polled and spooled).
+    pub readings_produced: u64,
+    /// Readings the server acknowledged.
+    pub readings_acknowledged: u64,
+    /// Readings sent again after a reconnection.
+    pub readings_resent: u64,
+    /// Connections to the server made after the first.
+    pub reconnects: u64,
+    /// Frames that did not decode.
+    pub frame_errors: u64,
+    /// Commands executed.
+    pub commands: u64,
+}
+
+/// A running gateway.
+#[derive(Debug)]
+pub struct Gateway {
+    stats: Arc<Mutex<GatewayStats>>,
+    journal: Arc<Mutex<Journal>>,
+    stop: watch::Sender<bool>,
+    tasks: Vec<tokio::task::JoinHandle<()>>,
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+impl Gateway {
+    /// Opens the spool and starts both tasks on `link` (the coordinator's byte stream).
+    pub fn start<S>(cfg: GatewayConfig, link: S) -> Result<Gateway, Error>
+    where
+        S: AsyncRead + AsyncWrite + Send + 'static,
+    {
+        if !(cfg.poll_s.is_finite() && cfg.poll_s > 0.0) {
+            return Err(Error::Config(format!(
+                "poll interval {} s: must be > 0",
+                cfg.poll_s
+            )));
+        }
+        if cfg.name.is_empty() || cfg.token.is_empty() {
+            return Err(Error::Config("a gateway needs a name and a token".into()));
+        }
+        let journal = Arc::new(Mutex::new(Journal::open(&cfg.spool)?));
+        let stats = Arc::new(Mutex::new(GatewayStats::default()));
+        let (stop, stopped) = watch::channel(false);
+        let fresh = Arc::new(Notify::new());
+        let (cmd_tx, cmd_rx) = mpsc::unbounded_channel();
+        let (res_tx, res_rx) = mpsc::unbounded_channel();
+        let link_task = tokio::spawn(link_loop(
+            cfg.clone(),
+            link,
+            journal.clone(),
+            stats.clone(),
+            fresh.clone(),
+            cmd_rx,
+            res_tx,
+            stopped.clone(),
+        ));
+        let up_task = tokio::spawn(upstream_loop(
+            cfg,
+            journal.clone(),
+            stats.clone(),
+            fresh,
+            cmd_tx,
+            res_rx,
+            stopped,
+        ));
+        Ok(Gateway {
+            stats,
+            journal,
+            stop,
+            tasks: vec![link_task, up_task],
+        })
+    }
+
+    /// The counters now.
+    pub fn stats(&self) -> GatewayStats {
+        *lock(&self.stats)
+    }
+
+    /// Readings spooled and not yet acknowledged.
+    pub fn pending(&self) -> usize {
+        lock(&self.journal).pending().len()
+    }
+
+    /// Stops polling; keeps sending until everything is acknowledged or `drain` (real time)
+    /// runs out; stops. The final counters.
+    pub async fn stop(self, drain: Duration) -> GatewayStats {
+        let _ = self.stop.send(true);
+        let until = tokio::time::Instant::now() + drain;
+        while !lock(&self.journal).pending().is_empty() && tokio::time::Instant::now() < until {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        for t in &self.tasks {
+            t.abort();
+        }
+        for t in self.tasks {
+            let _ = t.await;
+        }
+        *lock(&self.stats)
+    }
+}
+
+type Cmd = (i64, u16, Control);
+
+/// Reads frames until `want` accepts one or the timeout; decode errors counted.
+async fn answer<R: AsyncRead + Unpin>(
+    frames: &mut FramedRead<R, FrameCodec>,
+    stats: &Mutex<GatewayStats>,
+    timeout: Duration,
+    mut want: impl FnMut(Frame) -> bool,
+) -> bool {
+    let until = tokio::time::Instant::now() + timeout;
+    loop {
+        match tokio::time::timeout_at(until, frames.next()).await {
+            Ok(Some(Ok(Ok(f)))) => {
+                if want(f) {
+                    return true;
+                }
+            }
+            Ok(Some(Ok(Err(_)))) => lock(stats).frame_errors += 1,
+            _ => return false,
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+async fn link_loop<S>(
+    cfg: GatewayConfig,
+    link: S,
+    journal: Arc<Mutex<Journal>>,
+    stats: Arc<Mutex<GatewayStats>>,
+    fresh: Arc<Notify>,
+    mut cmds: mpsc::UnboundedReceiver<Cmd>,
+    results: mpsc::UnboundedSender<Up>,
+    mut stopped: watch::Receiver<bool>,
+) where
+    S: AsyncRead + AsyncWrite,
+{
+    let (rd, mut wr) = tokio::io::split(link);
+    let mut frames = FramedRead::new(rd, FrameCodec::new());
+    let timeout = Duration::from_secs_f64(cfg.answer_timeout_s);
+    let clock = cfg.clock;
+    let mut next_poll = clock.now();
+    loop {
+        let wait = clock.real(next_poll - clock.now());
+        tokio::select! {
+            _ = stopped.changed() => return,
+            Some((id, addr, control)) = cmds.recv() => {
+                if wr.write_all(&Frame::Control { addr, control }.encode()).await.is_err() {
+                    return;
+                }
+                let mut status = None;
+                let f = control.func();
+                answer(&mut frames, &stats, timeout, |fr| match fr {
+                    Frame::ControlAck { status: s, func, .. } if func == f => {
+                        status = Some(s);
+                        true
+                    }
+                    _ => false,
+                })
+                .await;
+                lock(&stats).commands += 1;
+                let (ok, detail) = match status {
+                    Some(Status::Ok) => (true, "executed".to_string()),
+                    Some(s) => (false, format!("coordinator status {s:?}")),
+                    None => (false, "no answer from the coordinator".to_string()),
+                };
+                let _ = results.send(Up::CommandResult { id, ok, detail });
+            }
+            _ = tokio::time::sleep(wait) => {
+                next_poll += cfg.poll_s;
+                let t = clock.now();
+                if wr.write_all(&Frame::Query { addr: BROADCAST }.encode()).await.is_err() {
+                    return;
+                }
+                lock(&stats).polls += 1;
+                let mut records: Vec<Record> = Vec::new();
+                let done = answer(&mut frames, &stats, timeout, |fr| match fr {
+                    Frame::Response { records: r, more, .. } => {
+                        records.extend(r);
+                        !more
+                    }
+                    _ => false,
+                })
+                .await;
+                if !done {
+                    lock(&stats).poll_timeouts += 1;
+                }
+                if !records.is_empty() {
+                    let res = lock(&journal).append(t, &records);
+                    if res.is_ok() {
+                        lock(&stats).readings_produced += records.len() as u64;
+                        fresh.notify_one();
+                    }
+                }
+            }
+        }
+    }
+}
+
+async fn upstream_loop(
+    cfg: GatewayConfig,
+    journal: Arc<Mutex<Journal>>,
+    stats: Arc<Mutex<GatewayStats>>,
+    fresh: Arc<Notify>,
+    cmds: mpsc::UnboundedSender<Cmd>,
+    mut results: mpsc::UnboundedReceiver<Up>,
+    stopped: watch::Receiver<bool>,
+) {
+    let mut high_water = 0u64; // highest sequence number ever sent
+    let mut first = true;
+    let mut backoff = Duration::from_millis(50);
+    loop {
+        let conn =
+            tokio::time::timeout(Duration::from_secs(5), TcpStream::connect(&cfg.server)).await;
+        let Ok(Ok(stream)) = conn else {
+            tokio::time::sleep(backoff).await;
+            backoff = (backoff * 2).min(Duration::from_secs(2));
+            continue;
+        };
+        backoff = Duration::from_millis(50);
+        if !first {
+            lock(&stats).reconnects += 1;
+        }
+        first = false;
+        let _ = stream.set_nodelay(true);
+        let (rd, mut wr) = stream.into_split();
+        let mut lines = FramedRead::new(rd, LinesCodec::new_with_max_length(MAX_LINE));
+        let hello = Up::Hello {
+            hello: Hello::Gateway,
+            token: cfg.token.clone(),
+            gateway: Some(cfg.name.clone()),
+        };
+        if wr.write_all(proto::line(&hello).as_bytes()).await.is_err() {
+            continue;
+        }
+        match lines.next().await {
+            Some(Ok(l)) if matches!(serde_json::from_str(&l), Ok(Down::Welcome { .. })) => {}
+            _ => {
+                // refused or gone: try again later
+                tokio::time::sleep(Duration::from_secs(1)).await;
+                continue;
+            }
+        }
+        let mut sent = lock(&journal).acked();
+        let mut ping =
+            tokio::time::interval(cfg.clock.real(cfg.poll_s).max(Duration::from_millis(10)));
+        'conn: loop {
+            // send what is pending beyond `sent`
+            loop {
+                let batch: Vec<proto::Reading> = lock(&journal)
+                    .pending()
+                    .iter()
+                    .filter(|r| r.seq > sent)
+                    .take(cfg.batch)
+                    .copied()
+                    .collect();
+                let Some(last) = batch.last().map(|r| r.seq) else {
+                    break;
+                };
+                let again = batch.iter().filter(|r| r.seq <= high_water).count() as u64;
+                let line = proto::line(&Up::Readings { readings: batch });
+                if wr.write_all(line.as_bytes()).await.is_err() {
+                    break 'conn;
+                }
+                lock(&stats).readings_resent += again;
+                sent = last;
+                high_water = high_water.max(last);
+            }
+            tokio::select! {
+                _ = fresh.notified() => {}
+                _ = ping.tick() => {
+                    if wr.write_all(proto::line(&Up::Ping).as_bytes()).await.is_err() {
+                        break 'conn;
+                    }
+                }
+                Some(r) = results.recv() => {
+                    if wr.write_all(proto::line(&r).as_bytes()).await.is_err() {
+                        break 'conn;
+                    }
+                }
+                l = lines.next() => {
+                    let Some(Ok(l)) = l else { break 'conn };
+                    match serde_json::from_str::<Down>(&l) {
+                        Ok(Down::Ack { seq }) => {
+                            let n = lock(&journal).ack(seq).unwrap_or(0);
+                            lock(&stats).readings_acknowledged += n as u64;
+                        }
+                        Ok(Down::Command { id, addr, control }) => {
+                            let _ = cmds.send((id, addr, control));
+                        }
+                        _ => break 'conn,
+                    }
+                }
+            }
+            if *stopped.borrow() && lock(&journal).pending().is_empty() {
+                return;
+            }
+        }
+    }
+}
+
+/// A real serial port as an async byte stream (two threads bridge the blocking port).
+#[cfg(feature = "serial")]
+pub fn open_serial(path: &str, baud: u32) -> Result<tokio::io::DuplexStream, Error> {
+    use std::io::{Read, Write};
+    let port = serialport::new(path, baud)
+        .timeout(Duration::from_millis(50))
+        .open()
+        .map_err(|e| Error::Config(format!("serial port {path}: {e}")))?;
+    let mut reader = port
+        .try_clone()
+        .map_err(|e| Error::Config(format!("serial port {path}: {e}")))?;
+    let mut writer = port;
+    let (ours, theirs) = tokio::io::duplex(1 << 16);
+    let (mut trd, mut twr) = tokio::io::split(theirs);
+    let rt = tokio::runtime::Handle::current();
+    let rt2 = rt.clone();
+    std::thread::spawn(move || {
+        let mut buf = [0u8; 512];
+        loop {
+            match reader.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => {
+                    if rt.block_on(twr.write_all(&buf[..n])).is_err() {
+                        break;
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
+                Err(_) => break,
+            }
+        }
+    });
+    std::thread::spawn(move || {
+        use tokio::io::AsyncReadExt;
+        let mut buf = [0u8; 512];
+        while let Ok(n) = rt2.block_on(trd.read(&mut buf)) {
+            if n == 0 || writer.write_all(&buf[..n]).is_err() {
+                break;
+            }
+        }
+    });
+    Ok(ours)
+}

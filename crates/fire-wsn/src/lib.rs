@@ -1,0 +1,59 @@
+//! Fire monitoring for heritage buildings (after "ZigBee and Android based fire monitoring
+//! system for ancient buildings"): sensor nodes on a ZigBee tree, a gateway on the
+//! coordinator's serial line, a server that detects, supervises and stores, and clients.
+//!
+//! The central design choice: **nothing is acknowledged before it is durable, and every
+//! decision is a pure function of time-stamped readings.** The gateway writes each reading to
+//! its spool before sending it and drops it only when the server has committed it
+//! ([`journal`], [`gateway`]); the server commits readings and the events they raise in one
+//! transaction before acknowledging ([`server`], [`store`]); detection, supervision and the
+//! alarm book are clock-free ([`detect::Engine`]), so a day of butter lamps runs in a test in
+//! seconds and the same code runs behind the TCP listener.
+//!
+//! - [`frame`]: the serial frames (paper Tables 1-4) and the resynchronising decoder;
+//! - [`tree`]: ZigBee Cskip addressing and tree routing;
+//! - [`sim`]: the simulated building, sensors, scenarios, radio, coordinator;
+//! - [`detect`]: paper thresholds, multi-criteria rules, events and supervision;
+//! - [`proto`]: the server's JSON-lines protocol; [`client`]: a client of it;
+//! - [`demo`]: everything on loopback with one simulated clock.
+//!
+//! ```
+//! use fire_wsn::detect::{Engine, EngineConfig, Kind};
+//! use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
+//!
+//! // a flaming fire in the default building, polled every 2 s, in simulated time
+//! let b = Building::monastery();
+//! let s = Scenario::new(ScenarioKind::Flaming, &b);
+//! let mut coord = Coordinator::new(Environment::new(b.clone(), s), Radio::default());
+//! let mut engine = Engine::new(EngineConfig::default()).unwrap();
+//! let i = b.index(s.origin).unwrap();
+//! let mut first = None;
+//! for k in 0..100 {
+//!     let t = 2.0 * k as f64;
+//!     let r = coord.sample(i, t);
+//!     for e in engine.observe(&r, t, t) {
+//!         if e.class == fire_wsn::detect::Class::Alarm && first.is_none() {
+//!             first = Some((t, e.kind));
+//!         }
+//!     }
+//! }
+//! let (t, _kind) = first.unwrap();
+//! assert!(t > s.start_s && t < s.start_s + 20.0);
+//! ```
+#![deny(missing_docs)]
+
+pub mod client;
+pub mod clock;
+pub mod demo;
+pub mod detect;
+mod error;
+pub mod frame;
+pub mod gateway;
+pub mod journal;
+pub mod proto;
+pub mod server;
+pub mod sim;
+pub mod store;
+pub mod tree;
+
+pub use error::Error;

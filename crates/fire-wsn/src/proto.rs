@@ -1,0 +1,197 @@
+//! The server's line protocol: one JSON object per line, over TCP (the paper's GPRS link and
+//! the Android client's socket, which read lines too).
+//!
+//! Every connection starts with a hello ([`Up::Hello`]); the token decides the role
+//! ([`Role`]). Then:
+//! - a gateway sends [`Up::Readings`] (each reading numbered by the gateway's journal) and
+//!   [`Up::Ping`]; the server answers [`Down::Ack`] with the highest sequence number of a
+//!   batch once that batch is committed to the database; it sends [`Down::Command`] frames to
+//!   execute and gets [`Up::CommandResult`] back;
+//! - a client sends [`Up::Watch`] (then receives [`Down::Reading`] and [`Down::Event`] as they
+//!   happen), [`Up::Status`] (the open events) or [`Up::Command`]; commands are answered by
+//!   [`Down::Result`].
+//!
+//! A line longer than [`MAX_LINE`] bytes or one that does not parse ends that connection (with a
+//! [`Down::Error`] line first); other connections are unaffected.
+use serde::{Deserialize, Serialize};
+
+use crate::detect::Event;
+use crate::frame::{Agent, Control, Record};
+
+/// The longest line either side accepts, bytes.
+pub const MAX_LINE: usize = 4 << 20;
+
+/// A connection's role, decided by its token.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    /// Sends readings, executes commands.
+    Gateway,
+    /// Reads and commands.
+    Operator,
+    /// Reads only.
+    Viewer,
+}
+
+/// A reading as the gateway journals and sends it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Reading {
+    /// The gateway's sequence number (strictly increasing per gateway).
+    pub seq: u64,
+    /// When the gateway polled it, seconds.
+    pub t: f64,
+    /// The node's record.
+    #[serde(flatten)]
+    pub record: Record,
+}
+
+/// An operator's command.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "cmd")]
+pub enum Command {
+    /// Manual alarm: speaker on everywhere (`on`), or silence every alarm and stop the speaker.
+    Alarm {
+        /// On or off.
+        on: bool,
+    },
+    /// Acknowledge an event.
+    Ack {
+        /// Event id.
+        id: i64,
+    },
+    /// Silence an event (acknowledges it; the speaker stops when no alarm is left sounding).
+    Silence {
+        /// Event id.
+        id: i64,
+    },
+    /// Reset an event.
+    Reset {
+        /// Event id.
+        id: i64,
+    },
+    /// Release an agent at a node (water is refused in mural zones).
+    Extinguish {
+        /// Agent.
+        agent: Agent,
+        /// Node address.
+        node: u16,
+    },
+}
+
+/// What hello says.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Hello {
+    /// A gateway.
+    Gateway,
+    /// A client (operator or viewer by token).
+    Client,
+}
+
+/// Lines to the server.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "type")]
+pub enum Up {
+    /// The first line.
+    Hello {
+        /// Who connects.
+        hello: Hello,
+        /// Its token.
+        token: String,
+        /// A gateway's name (its site), required for gateways.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        gateway: Option<String>,
+    },
+    /// Readings from the gateway's journal, in sequence order.
+    Readings {
+        /// The batch.
+        readings: Vec<Reading>,
+    },
+    /// The gateway is alive (sent every poll).
+    Ping,
+    /// A command's outcome at the gateway.
+    CommandResult {
+        /// The command's id.
+        id: i64,
+        /// Executed by every addressed node.
+        ok: bool,
+        /// What happened.
+        detail: String,
+    },
+    /// Stream readings and events to this connection.
+    Watch,
+    /// Ask for the open events.
+    Status,
+    /// A command.
+    Command {
+        /// What to do.
+        command: Command,
+    },
+}
+
+/// Lines from the server.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "type")]
+pub enum Down {
+    /// Hello accepted.
+    Welcome {
+        /// The role the token gave.
+        role: Role,
+    },
+    /// The connection is being closed for this reason.
+    Error {
+        /// Why.
+        error: String,
+    },
+    /// Every reading up to `seq` is committed.
+    Ack {
+        /// Highest committed sequence number.
+        seq: u64,
+    },
+    /// A control frame for the gateway to send.
+    Command {
+        /// Command id (answer with it).
+        id: i64,
+        /// Node address (`0xFFFF`: all).
+        addr: u16,
+        /// What to send.
+        control: Control,
+    },
+    /// A reading, to watchers.
+    Reading {
+        /// The gateway.
+        gateway: String,
+        /// The reading.
+        #[serde(flatten)]
+        reading: Reading,
+    },
+    /// A new or changed event, to watchers.
+    Event {
+        /// The event.
+        event: Event,
+    },
+    /// The open events.
+    Status {
+        /// Highest priority first.
+        events: Vec<Event>,
+    },
+    /// A command's outcome.
+    Result {
+        /// Done.
+        ok: bool,
+        /// The command's id (if it was logged).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        id: Option<i64>,
+        /// What happened or why it was refused.
+        detail: String,
+    },
+}
+
+/// One line: JSON and a newline.
+pub fn line<T: Serialize>(v: &T) -> String {
+    let mut s = serde_json::to_string(v).unwrap_or_else(|e| {
+        serde_json::json!({"type": "error", "error": e.to_string()}).to_string()
+    });
+    s.push('\n');
+    s
+}

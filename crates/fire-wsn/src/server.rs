@@ -1,0 +1,815 @@
+//! The server (the control unit): one TCP listener for gateways and clients, SQLite storage,
+//! detection, supervision, commands.
+//!
+//! # Design
+//! One thread owns the database and the [`Engine`]; connections hand it jobs. It takes every
+//! job waiting, runs them in one transaction (group commit) and only after the commit answers:
+//! a gateway's batch is acknowledged ([`Down::Ack`]) once it is on disk, events and readings go
+//! out to watchers once stored. A gateway that loses its connection resends everything not
+//! acknowledged; the readings table's key (gateway, sequence number) stores each reading once.
+//!
+//! Tokens decide roles: viewers read, operators also command; every refused hello and command
+//! is logged in the `commands` table. A malformed or over-long line ends its connection only.
+use std::collections::HashMap;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::mpsc as smpsc;
+
+use serde::{Deserialize, Serialize};
+use tokio::io::AsyncWriteExt;
+use tokio::net::{TcpListener, TcpStream};
+use tokio::sync::{broadcast, mpsc, oneshot, watch};
+use tokio_stream::StreamExt;
+use tokio_util::codec::{FramedRead, LinesCodec};
+
+use crate::Error;
+use crate::clock::Clock;
+use crate::detect::{Engine, EngineConfig, Event, EventState};
+use crate::frame::{Agent, BROADCAST, Control};
+use crate::proto::{self, Command, Down, Hello, MAX_LINE, Reading, Role, Up};
+use crate::store::Store;
+
+/// The role tokens. A role without a token cannot connect.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Tokens {
+    /// Gateways' token.
+    pub gateway: Option<String>,
+    /// Operators' token.
+    pub operator: Option<String>,
+    /// Viewers' token.
+    pub viewer: Option<String>,
+}
+
+impl Tokens {
+    /// The role of `token` (empty tokens match nothing).
+    pub fn role(&self, token: &str) -> Option<Role> {
+        let is = |t: &Option<String>| t.as_deref().is_some_and(|t| !t.is_empty() && t == token);
+        if is(&self.gateway) {
+            Some(Role::Gateway)
+        } else if is(&self.operator) {
+            Some(Role::Operator)
+        } else if is(&self.viewer) {
+            Some(Role::Viewer)
+        } else {
+            None
+        }
+    }
+
+    fn validated(self) -> Result<Self, Error> {
+        let all = [&self.gateway, &self.operator, &self.viewer];
+        if all.iter().all(|t| t.is_none()) {
+            return Err(Error::Config(
+                "no tokens: give at least a gateway token (and an operator token to command)"
+                    .into(),
+            ));
+        }
+        let given: Vec<&String> = all.iter().filter_map(|t| t.as_ref()).collect();
+        if given.iter().any(|t| t.is_empty()) {
+            return Err(Error::Config("empty token".into()));
+        }
+        for (i, a) in given.iter().enumerate() {
+            if given[..i].contains(a) {
+                return Err(Error::Config(format!(
+                    "two roles share the token `{a}`: each role needs its own"
+                )));
+            }
+        }
+        Ok(self)
+    }
+}
+
+/// The server's configuration file (TOML): detection, supervision, mural zones, tokens.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FileConfig {
+    /// Detection and supervision.
+    pub engine: EngineConfig,
+    /// Tokens (command-line flags override them).
+    pub tokens: Tokens,
+}
+
+impl FileConfig {
+    /// Reads a TOML file.
+    pub fn from_path(path: &std::path::Path) -> Result<Self, Error> {
+        let s = std::fs::read_to_string(path).map_err(Error::io(path.display().to_string()))?;
+        toml::from_str(&s).map_err(|e| Error::Config(format!("{}: {e}", path.display())))
+    }
+}
+
+/// What a server needs.
+#[derive(Debug, Clone)]
+pub struct ServerConfig {
+    /// Listen address (`127.0.0.1:0` for any free port).
+    pub listen: String,
+    /// Database file.
+    pub db: PathBuf,
+    /// Detection and supervision.
+    pub engine: EngineConfig,
+    /// Tokens.
+    pub tokens: Tokens,
+    /// The clock (events and supervision).
+    pub clock: Clock,
+    /// How long a client waits for a gateway to execute a command, real seconds (10).
+    pub command_timeout_s: f64,
+}
+
+impl ServerConfig {
+    /// A configuration with defaults: improved detection, 180 s supervision, system clock.
+    pub fn new(listen: impl Into<String>, db: impl Into<PathBuf>, tokens: Tokens) -> Self {
+        Self {
+            listen: listen.into(),
+            db: db.into(),
+            engine: EngineConfig::default(),
+            tokens,
+            clock: Clock::system(),
+            command_timeout_s: 10.0,
+        }
+    }
+}
+
+enum Job {
+    Readings {
+        gateway: String,
+        readings: Vec<Reading>,
+        reply: oneshot::Sender<Result<u64, String>>,
+    },
+    Ping(String),
+    Attach {
+        gateway: String,
+        conn: u64,
+        tx: mpsc::UnboundedSender<String>,
+    },
+    Detach {
+        gateway: String,
+        conn: u64,
+    },
+    Result {
+        id: i64,
+        ok: bool,
+        detail: String,
+    },
+    Command {
+        role: Role,
+        peer: String,
+        command: Command,
+        reply: oneshot::Sender<Down>,
+    },
+    Refused {
+        peer: String,
+        what: String,
+        why: String,
+    },
+    Status(oneshot::Sender<Vec<Event>>),
+    Tick,
+    Stop,
+}
+
+struct Shared {
+    jobs: smpsc::Sender<Job>,
+    out: broadcast::Sender<Arc<str>>,
+    tokens: Tokens,
+    timeout_s: f64,
+}
+
+/// A running server.
+pub struct Server {
+    addr: SocketAddr,
+    stop: watch::Sender<bool>,
+    jobs: smpsc::Sender<Job>,
+    writer: Option<std::thread::JoinHandle<Result<(), Error>>>,
+}
+
+impl std::fmt::Debug for Server {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Server").field("addr", &self.addr).finish()
+    }
+}
+
+struct Writer {
+    engine: Engine,
+    clock: Clock,
+    out: broadcast::Sender<Arc<str>>,
+    gateways: HashMap<String, (u64, mpsc::UnboundedSender<String>)>,
+    node_gateway: HashMap<u16, String>,
+    pending: HashMap<i64, Pending>,
+    sounding: bool,
+}
+
+/// A command waiting for its gateway: who to answer, and the release it would confirm.
+type Pending = (oneshot::Sender<Down>, Option<(u16, Agent)>);
+
+enum Outcome {
+    Reply(Down),
+    Pending(i64, Option<(u16, Agent)>),
+    Refuse(String),
+}
+
+/// After the commit: replies and broadcasts.
+enum After {
+    Ack(oneshot::Sender<Result<u64, String>>, u64),
+    Reply(oneshot::Sender<Down>, Down),
+    Status(oneshot::Sender<Vec<Event>>),
+    Event(Event),
+    Reading(String, Reading),
+    Send(mpsc::UnboundedSender<String>, String),
+}
+
+impl Writer {
+    fn publish(&self, d: &Down) {
+        let _ = self.out.send(Arc::from(proto::line(d)));
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn send_control(
+        &mut self,
+        c: &rusqlite::Connection,
+        to: Option<&str>,
+        addr: u16,
+        control: Control,
+        role: &str,
+        peer: &str,
+        after: &mut Vec<After>,
+    ) -> Result<Option<i64>, Error> {
+        let targets: Vec<(String, mpsc::UnboundedSender<String>)> = self
+            .gateways
+            .iter()
+            .filter(|(g, _)| to.is_none_or(|t| t == g.as_str()))
+            .map(|(g, (_, tx))| (g.clone(), tx.clone()))
+            .collect();
+        let text = serde_json::to_string(&control).unwrap_or_default();
+        if targets.is_empty() {
+            Store::log_command(
+                c,
+                self.clock.now(),
+                role,
+                peer,
+                &text,
+                "failed",
+                "no gateway",
+            )?;
+            return Ok(None);
+        }
+        let id = Store::log_command(c, self.clock.now(), role, peer, &text, "sent", "")?;
+        for (_, tx) in targets {
+            after.push(After::Send(
+                tx,
+                proto::line(&Down::Command { id, addr, control }),
+            ));
+        }
+        Ok(Some(id))
+    }
+
+    fn command(
+        &mut self,
+        c: &rusqlite::Connection,
+        role: Role,
+        peer: &str,
+        command: Command,
+        reply: oneshot::Sender<Down>,
+        after: &mut Vec<After>,
+    ) -> Result<(), Error> {
+        let now = self.clock.now();
+        let text = serde_json::to_string(&command).unwrap_or_default();
+        let role_name = format!("{role:?}").to_lowercase();
+        match self.decide(c, role, &role_name, peer, &text, command, after)? {
+            Outcome::Reply(d) => after.push(After::Reply(reply, d)),
+            Outcome::Pending(id, released) => {
+                self.pending.insert(id, (reply, released));
+            }
+            Outcome::Refuse(why) => {
+                let id = Store::log_command(c, now, &role_name, peer, &text, "refused", &why)?;
+                after.push(After::Reply(
+                    reply,
+                    Down::Result {
+                        ok: false,
+                        id: Some(id),
+                        detail: format!("refused: {why}"),
+                    },
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn decide(
+        &mut self,
+        c: &rusqlite::Connection,
+        role: Role,
+        role_name: &str,
+        peer: &str,
+        text: &str,
+        command: Command,
+        after: &mut Vec<After>,
+    ) -> Result<Outcome, Error> {
+        let now = self.clock.now();
+        if role != Role::Operator {
+            return Ok(Outcome::Refuse(format!(
+                "the {role_name} role cannot command"
+            )));
+        }
+        match command {
+            Command::Ack { id } | Command::Silence { id } | Command::Reset { id } => {
+                let to = match command {
+                    Command::Ack { .. } => EventState::Acknowledged,
+                    Command::Silence { .. } => EventState::Silenced,
+                    _ => EventState::Cleared,
+                };
+                match self.engine.transition(id, to, now) {
+                    Ok(e) => {
+                        Store::put_event(c, &e)?;
+                        let cid = Store::log_command(c, now, role_name, peer, text, "done", "")?;
+                        after.push(After::Event(e));
+                        Ok(Outcome::Reply(Down::Result {
+                            ok: true,
+                            id: Some(cid),
+                            detail: format!("event {id} {to:?}").to_lowercase(),
+                        }))
+                    }
+                    Err(e) => Ok(Outcome::Refuse(e.to_string())),
+                }
+            }
+            Command::Alarm { on } => {
+                for e in self.engine.manual(on, now) {
+                    Store::put_event(c, &e)?;
+                    after.push(After::Event(e));
+                }
+                let cid = Store::log_command(c, now, role_name, peer, text, "done", "")?;
+                if !on {
+                    // the operator stops the speaker even if no alarm was open
+                    let off = Control::Speaker { on: false };
+                    self.send_control(c, None, BROADCAST, off, "server", "alarm off", after)?;
+                    self.sounding = false;
+                }
+                Ok(Outcome::Reply(Down::Result {
+                    ok: true,
+                    id: Some(cid),
+                    detail: format!("alarm {}", if on { "on" } else { "off" }),
+                }))
+            }
+            Command::Extinguish { agent, node } => {
+                if agent == Agent::Water && !self.engine.water_allowed(node) {
+                    return Ok(Outcome::Refuse(format!(
+                        "water refused at node {node}: a mural zone (use powder)"
+                    )));
+                }
+                let Some(g) = self.node_gateway.get(&node).cloned() else {
+                    return Ok(Outcome::Refuse(format!("node {node} has never reported")));
+                };
+                let control = Control::Extinguish { agent };
+                Ok(
+                    match self.send_control(c, Some(&g), node, control, role_name, peer, after)? {
+                        Some(id) => Outcome::Pending(id, Some((node, agent))),
+                        None => Outcome::Reply(Down::Result {
+                            ok: false,
+                            id: None,
+                            detail: format!("gateway {g} of node {node} is not connected"),
+                        }),
+                    },
+                )
+            }
+        }
+    }
+
+    fn job(
+        &mut self,
+        c: &rusqlite::Connection,
+        job: Job,
+        after: &mut Vec<After>,
+    ) -> Result<bool, Error> {
+        let now = self.clock.now();
+        match job {
+            Job::Readings {
+                gateway,
+                readings,
+                reply,
+            } => {
+                self.engine.gateway_seen(&gateway, now);
+                Store::insert_readings(c, &gateway, &readings)?;
+                let top = readings.iter().map(|r| r.seq).max().unwrap_or(0);
+                for r in &readings {
+                    self.node_gateway
+                        .entry(r.record.node)
+                        .or_insert_with(|| gateway.clone());
+                    // events carry the server's clock: alarm latency is measured there
+                    for e in self.engine.observe(&r.record, r.t, now) {
+                        Store::put_event(c, &e)?;
+                        after.push(After::Event(e));
+                    }
+                }
+                if self.out.receiver_count() > 0 {
+                    for r in readings {
+                        after.push(After::Reading(gateway.clone(), r));
+                    }
+                }
+                after.push(After::Ack(reply, top));
+            }
+            Job::Ping(g) => self.engine.gateway_seen(&g, now),
+            Job::Attach { gateway, conn, tx } => {
+                self.engine.gateway_seen(&gateway, now);
+                self.gateways.insert(gateway, (conn, tx));
+            }
+            Job::Detach { gateway, conn } => {
+                if self.gateways.get(&gateway).is_some_and(|(c, _)| *c == conn) {
+                    self.gateways.remove(&gateway);
+                }
+            }
+            Job::Result { id, ok, detail } => {
+                Store::set_command(c, id, if ok { "done" } else { "failed" }, &detail)?;
+                if let Some((reply, released)) = self.pending.remove(&id) {
+                    let confirmed = released.filter(|_| ok);
+                    if let Some(e) = confirmed.and_then(|(n, a)| self.engine.released(n, a, now)) {
+                        Store::put_event(c, &e)?;
+                        after.push(After::Event(e));
+                    }
+                    after.push(After::Reply(
+                        reply,
+                        Down::Result {
+                            ok,
+                            id: Some(id),
+                            detail,
+                        },
+                    ));
+                }
+            }
+            Job::Command {
+                role,
+                peer,
+                command,
+                reply,
+            } => self.command(c, role, &peer, command, reply, after)?,
+            Job::Refused { peer, what, why } => {
+                Store::log_command(c, now, "none", &peer, &what, "refused", &why)?;
+            }
+            Job::Status(reply) => after.push(After::Status(reply)),
+            Job::Tick => {
+                for e in self.engine.supervise(now) {
+                    Store::put_event(c, &e)?;
+                    after.push(After::Event(e));
+                }
+            }
+            Job::Stop => return Ok(false),
+        }
+        Ok(true)
+    }
+
+    /// Speaker follows the book: on when an alarm sounds, off when the last one is silenced.
+    fn speaker(&mut self, c: &rusqlite::Connection, after: &mut Vec<After>) -> Result<(), Error> {
+        let sounding = self.engine.book().sounding();
+        if sounding != self.sounding {
+            self.sounding = sounding;
+            let control = Control::Speaker { on: sounding };
+            self.send_control(c, None, BROADCAST, control, "server", "automatic", after)?;
+        }
+        Ok(())
+    }
+
+    fn run(mut self, mut store: Store, rx: smpsc::Receiver<Job>) -> Result<(), Error> {
+        let mut running = true;
+        while running {
+            let Ok(first) = rx.recv() else { break };
+            let mut jobs = vec![first];
+            while jobs.len() < 512 {
+                match rx.try_recv() {
+                    Ok(j) => jobs.push(j),
+                    Err(_) => break,
+                }
+            }
+            let mut after = Vec::new();
+            let res = store.transaction(|c| {
+                for j in jobs {
+                    if !self.job(c, j, &mut after)? {
+                        running = false;
+                    }
+                }
+                self.speaker(c, &mut after)
+            });
+            match res {
+                Ok(()) => self.deliver(after),
+                Err(e) => {
+                    // nothing committed: no acknowledgement, the gateways will resend
+                    for a in after {
+                        if let After::Ack(tx, _) = a {
+                            let _ = tx.send(Err(e.to_string()));
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn deliver(&mut self, after: Vec<After>) {
+        for a in after {
+            match a {
+                After::Ack(tx, seq) => {
+                    let _ = tx.send(Ok(seq));
+                }
+                After::Reply(tx, d) => {
+                    let _ = tx.send(d);
+                }
+                After::Status(tx) => {
+                    let mut ev: Vec<Event> = self.engine.book().open().cloned().collect();
+                    ev.sort_by_key(|e| (e.class, e.id));
+                    let _ = tx.send(ev);
+                }
+                After::Event(event) => self.publish(&Down::Event { event }),
+                After::Reading(gateway, reading) => {
+                    self.publish(&Down::Reading { gateway, reading })
+                }
+                After::Send(tx, line) => {
+                    let _ = tx.send(line);
+                }
+            }
+        }
+    }
+}
+
+impl Server {
+    /// Opens the database, restores open events, binds and starts serving.
+    pub async fn start(cfg: ServerConfig) -> Result<Server, Error> {
+        let tokens = cfg.tokens.clone().validated()?;
+        let mut engine = Engine::new(cfg.engine.clone())?;
+        let store = Store::open(&cfg.db)?;
+        let (events, max_id) = store.open_events()?;
+        engine.restore(events, max_id, store.last_seen()?);
+        let listener = TcpListener::bind(&cfg.listen)
+            .await
+            .map_err(Error::io(format!("listen on {}", cfg.listen)))?;
+        let addr = listener.local_addr().map_err(Error::io("local address"))?;
+        let (out, _) = broadcast::channel(1 << 16);
+        let (jobs, rx) = smpsc::channel();
+        let sounding = engine.book().sounding();
+        let writer = Writer {
+            engine,
+            clock: cfg.clock,
+            out: out.clone(),
+            gateways: HashMap::new(),
+            node_gateway: HashMap::new(),
+            pending: HashMap::new(),
+            sounding,
+        };
+        let writer = std::thread::Builder::new()
+            .name("fire-wsn-db".into())
+            .spawn(move || writer.run(store, rx))
+            .map_err(Error::io("database thread"))?;
+        let shared = Arc::new(Shared {
+            jobs: jobs.clone(),
+            out,
+            tokens,
+            timeout_s: cfg.command_timeout_s,
+        });
+        let (stop, mut stopped) = watch::channel(false);
+        let clock = cfg.clock;
+        let ticker = jobs.clone();
+        let mut stopped2 = stop.subscribe();
+        tokio::spawn(async move {
+            loop {
+                tokio::select! {
+                    _ = clock.sleep(1.0) => {
+                        if ticker.send(Job::Tick).is_err() { break; }
+                    }
+                    _ = stopped2.changed() => break,
+                }
+            }
+        });
+        tokio::spawn(async move {
+            let mut conn_id = 0u64;
+            loop {
+                tokio::select! {
+                    acc = listener.accept() => {
+                        let Ok((s, peer)) = acc else { continue };
+                        conn_id += 1;
+                        let sh = shared.clone();
+                        let id = conn_id;
+                        tokio::spawn(async move { connection(s, peer, sh, id).await });
+                    }
+                    _ = stopped.changed() => break,
+                }
+            }
+        });
+        Ok(Server {
+            addr,
+            stop,
+            jobs,
+            writer: Some(writer),
+        })
+    }
+
+    /// The bound address.
+    pub fn local_addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// Stops accepting, lets the database thread finish its transaction, closes.
+    pub async fn shutdown(mut self) -> Result<(), Error> {
+        let _ = self.stop.send(true);
+        let _ = self.jobs.send(Job::Stop);
+        if let Some(w) = self.writer.take() {
+            return tokio::task::spawn_blocking(move || w.join())
+                .await
+                .map_err(|e| Error::Protocol(e.to_string()))?
+                .map_err(|_| Error::Protocol("database thread panicked".into()))?;
+        }
+        Ok(())
+    }
+}
+
+async fn connection(stream: TcpStream, peer: SocketAddr, sh: Arc<Shared>, conn: u64) {
+    let _ = stream.set_nodelay(true);
+    let peer = peer.to_string();
+    let (rd, mut wr) = stream.into_split();
+    let mut lines = FramedRead::new(rd, LinesCodec::new_with_max_length(MAX_LINE));
+    let (tx, mut rx) = mpsc::unbounded_channel::<String>();
+    let write_task = tokio::spawn(async move {
+        while let Some(l) = rx.recv().await {
+            if wr.write_all(l.as_bytes()).await.is_err() {
+                break;
+            }
+        }
+        let _ = wr.shutdown().await;
+    });
+    let fail = |tx: &mpsc::UnboundedSender<String>, why: String| {
+        let _ = tx.send(proto::line(&Down::Error { error: why }));
+    };
+    let hello = tokio::time::timeout(std::time::Duration::from_secs(10), lines.next()).await;
+    let (role, gateway) = match hello {
+        Ok(Some(Ok(l))) => match serde_json::from_str::<Up>(&l) {
+            Ok(Up::Hello {
+                hello,
+                token,
+                gateway,
+            }) => match (sh.tokens.role(&token), hello, gateway) {
+                (Some(Role::Gateway), Hello::Gateway, Some(g)) if !g.is_empty() => {
+                    (Role::Gateway, g)
+                }
+                (Some(Role::Gateway), Hello::Gateway, _) => {
+                    fail(&tx, "a gateway hello needs a `gateway` name".into());
+                    return drop_conn(tx, write_task).await;
+                }
+                (Some(r @ (Role::Operator | Role::Viewer)), Hello::Client, _) => (r, String::new()),
+                (role, _, _) => {
+                    let why = match role {
+                        None => "unknown token".to_string(),
+                        Some(r) => format!("the token's role {r:?} does not match the hello"),
+                    };
+                    let _ = sh.jobs.send(Job::Refused {
+                        peer: peer.clone(),
+                        what: "hello".into(),
+                        why: why.clone(),
+                    });
+                    fail(&tx, format!("refused: {why}"));
+                    return drop_conn(tx, write_task).await;
+                }
+            },
+            Ok(_) => {
+                fail(&tx, "the first line must be a hello".into());
+                return drop_conn(tx, write_task).await;
+            }
+            Err(e) => {
+                fail(&tx, format!("bad hello: {e}"));
+                return drop_conn(tx, write_task).await;
+            }
+        },
+        _ => {
+            fail(&tx, "no hello".into());
+            return drop_conn(tx, write_task).await;
+        }
+    };
+    let _ = tx.send(proto::line(&Down::Welcome { role }));
+    if role == Role::Gateway {
+        let _ = sh.jobs.send(Job::Attach {
+            gateway: gateway.clone(),
+            conn,
+            tx: tx.clone(),
+        });
+    }
+    // acknowledgements in order, without blocking the reader
+    let (ack_tx, mut ack_rx) = mpsc::unbounded_channel::<oneshot::Receiver<Result<u64, String>>>();
+    let acker_out = tx.clone();
+    let acker = tokio::spawn(async move {
+        while let Some(r) = ack_rx.recv().await {
+            match r.await {
+                Ok(Ok(seq)) => {
+                    let _ = acker_out.send(proto::line(&Down::Ack { seq }));
+                }
+                _ => break,
+            }
+        }
+    });
+    let mut watching: Option<tokio::task::JoinHandle<()>> = None;
+    while let Some(item) = lines.next().await {
+        let msg = match item {
+            Ok(l) => serde_json::from_str::<Up>(&l).map_err(|e| format!("bad line: {e}")),
+            Err(e) => Err(format!("bad line: {e}")),
+        };
+        let msg = match msg {
+            Ok(m) => m,
+            Err(why) => {
+                fail(&tx, why);
+                break;
+            }
+        };
+        match (role, msg) {
+            (Role::Gateway, Up::Readings { readings }) => {
+                let (rtx, rrx) = oneshot::channel();
+                let job = Job::Readings {
+                    gateway: gateway.clone(),
+                    readings,
+                    reply: rtx,
+                };
+                if sh.jobs.send(job).is_err() || ack_tx.send(rrx).is_err() {
+                    break;
+                }
+            }
+            (Role::Gateway, Up::Ping) => {
+                let _ = sh.jobs.send(Job::Ping(gateway.clone()));
+            }
+            (Role::Gateway, Up::CommandResult { id, ok, detail }) => {
+                let _ = sh.jobs.send(Job::Result { id, ok, detail });
+            }
+            (Role::Operator | Role::Viewer, Up::Watch) => {
+                if watching.is_none() {
+                    let mut sub = sh.out.subscribe();
+                    let out = tx.clone();
+                    watching = Some(tokio::spawn(async move {
+                        loop {
+                            match sub.recv().await {
+                                Ok(l) => {
+                                    if out.send(l.to_string()).is_err() {
+                                        break;
+                                    }
+                                }
+                                Err(broadcast::error::RecvError::Lagged(n)) => {
+                                    let _ = out.send(proto::line(&Down::Error {
+                                        error: format!("{n} messages dropped: too slow"),
+                                    }));
+                                }
+                                Err(_) => break,
+                            }
+                        }
+                    }));
+                }
+            }
+            (Role::Operator | Role::Viewer, Up::Status) => {
+                let (stx, srx) = oneshot::channel();
+                if sh.jobs.send(Job::Status(stx)).is_err() {
+                    break;
+                }
+                if let Ok(events) = srx.await {
+                    let _ = tx.send(proto::line(&Down::Status { events }));
+                }
+            }
+            (Role::Operator | Role::Viewer, Up::Command { command }) => {
+                let (ctx, crx) = oneshot::channel();
+                let job = Job::Command {
+                    role,
+                    peer: peer.clone(),
+                    command,
+                    reply: ctx,
+                };
+                if sh.jobs.send(job).is_err() {
+                    break;
+                }
+                let wait = std::time::Duration::from_secs_f64(sh.timeout_s);
+                let d = match tokio::time::timeout(wait, crx).await {
+                    Ok(Ok(d)) => d,
+                    _ => Down::Result {
+                        ok: false,
+                        id: None,
+                        detail: "no answer from the gateway in time".into(),
+                    },
+                };
+                let _ = tx.send(proto::line(&d));
+            }
+            (r, m) => {
+                let what = serde_json::to_string(&m).unwrap_or_default();
+                if let Up::Command { .. } = m {
+                    let _ = sh.jobs.send(Job::Refused {
+                        peer: peer.clone(),
+                        what: what.clone(),
+                        why: format!("{r:?} connection"),
+                    });
+                }
+                fail(&tx, format!("a {r:?} connection cannot send {what}"));
+                break;
+            }
+        }
+    }
+    if role == Role::Gateway {
+        let _ = sh.jobs.send(Job::Detach { gateway, conn });
+    }
+    drop(ack_tx);
+    let _ = acker.await;
+    if let Some(w) = watching {
+        w.abort();
+    }
+    drop_conn(tx, write_task).await;
+}
+
+async fn drop_conn(tx: mpsc::UnboundedSender<String>, write_task: tokio::task::JoinHandle<()>) {
+    drop(tx);
+    let _ = write_task.await;
+}

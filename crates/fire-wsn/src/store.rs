@@ -1,0 +1,246 @@
+//! The server's database: SQLite (compiled in), WAL journal, `synchronous = FULL` (a
+//! committed transaction survives a crash of the process and of the machine).
+//!
+//! Tables: `readings` (primary key gateway + sequence number, so a replayed reading is stored
+//! once), `events` (every alarm, pre-alarm, supervisory and trouble event with its latest
+//! state), `commands` (every command, executed or refused, with who sent it).
+use std::path::Path;
+
+use rusqlite::{Connection, OpenFlags, params};
+use serde::Serialize;
+
+use crate::Error;
+use crate::detect::{Class, Event, EventState};
+use crate::proto::Reading;
+
+const SCHEMA: &str = "
+CREATE TABLE IF NOT EXISTS readings (
+    gateway TEXT NOT NULL, seq INTEGER NOT NULL, node INTEGER NOT NULL, t REAL NOT NULL,
+    temperature REAL, humidity REAL, co REAL, smoke REAL, flame INTEGER, battery INTEGER,
+    PRIMARY KEY (gateway, seq)) WITHOUT ROWID;
+CREATE INDEX IF NOT EXISTS readings_node_t ON readings (node, t);
+CREATE TABLE IF NOT EXISTS events (
+    id INTEGER PRIMARY KEY, node INTEGER, kind TEXT NOT NULL, class TEXT NOT NULL,
+    state TEXT NOT NULL, raised_at REAL NOT NULL, updated_at REAL NOT NULL, json TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS commands (
+    id INTEGER PRIMARY KEY, t REAL NOT NULL, role TEXT NOT NULL, peer TEXT NOT NULL,
+    command TEXT NOT NULL, status TEXT NOT NULL, detail TEXT NOT NULL);
+";
+
+/// Row counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Stats {
+    /// Readings stored.
+    pub readings: u64,
+    /// Alarm events (any state).
+    pub alarms: u64,
+    /// Trouble events.
+    pub troubles: u64,
+    /// Every event.
+    pub events: u64,
+    /// Commands logged.
+    pub commands: u64,
+    /// Of which refused.
+    pub refused: u64,
+}
+
+fn name<T: Serialize>(v: &T) -> String {
+    serde_json::to_value(v)
+        .ok()
+        .and_then(|x| x.as_str().map(str::to_string))
+        .unwrap_or_default()
+}
+
+/// An open database.
+#[derive(Debug)]
+pub struct Store {
+    conn: Connection,
+}
+
+impl Store {
+    /// Opens (creating if needed) the database at `path`.
+    pub fn open(path: &Path) -> Result<Self, Error> {
+        let conn = Connection::open(path)?;
+        conn.pragma_update(None, "journal_mode", "WAL")?;
+        conn.pragma_update(None, "synchronous", "FULL")?;
+        conn.busy_timeout(std::time::Duration::from_secs(5))?;
+        conn.execute_batch(SCHEMA)?;
+        Ok(Self { conn })
+    }
+
+    /// Opens an existing database read-only (for statistics while a server runs).
+    pub fn open_read_only(path: &Path) -> Result<Self, Error> {
+        if !path.exists() {
+            return Err(Error::Config(format!(
+                "{}: no such database",
+                path.display()
+            )));
+        }
+        let conn = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY)?;
+        conn.busy_timeout(std::time::Duration::from_secs(5))?;
+        Ok(Self { conn })
+    }
+
+    /// Runs `f` in one transaction and commits it.
+    pub fn transaction<T>(
+        &mut self,
+        f: impl FnOnce(&Connection) -> Result<T, Error>,
+    ) -> Result<T, Error> {
+        let tx = self.conn.transaction()?;
+        let out = f(&tx)?;
+        tx.commit()?;
+        Ok(out)
+    }
+
+    /// Inserts readings (a replayed one is ignored); how many were new.
+    pub fn insert_readings(c: &Connection, gateway: &str, rs: &[Reading]) -> Result<usize, Error> {
+        let mut st = c.prepare_cached(
+            "INSERT OR IGNORE INTO readings
+             (gateway, seq, node, t, temperature, humidity, co, smoke, flame, battery)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
+        )?;
+        let mut n = 0;
+        for r in rs {
+            let x = &r.record;
+            n += st.execute(params![
+                gateway,
+                r.seq as i64,
+                x.node,
+                r.t,
+                x.temperature_c,
+                x.humidity_pct,
+                x.co_ppm,
+                x.smoke_pct_m,
+                x.flame,
+                x.battery_pct
+            ])?;
+        }
+        Ok(n)
+    }
+
+    /// Writes an event's current state.
+    pub fn put_event(c: &Connection, e: &Event) -> Result<(), Error> {
+        let json = serde_json::to_string(e).map_err(|x| Error::Protocol(x.to_string()))?;
+        c.prepare_cached(
+            "INSERT INTO events (id, node, kind, class, state, raised_at, updated_at, json)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)
+             ON CONFLICT (id) DO UPDATE SET state = ?5, updated_at = ?7, json = ?8",
+        )?
+        .execute(params![
+            e.id,
+            e.node,
+            name(&e.kind),
+            name(&e.class),
+            name(&e.state),
+            e.raised_at,
+            e.updated_at,
+            json
+        ])?;
+        Ok(())
+    }
+
+    /// Logs a command; its id.
+    pub fn log_command(
+        c: &Connection,
+        t: f64,
+        role: &str,
+        peer: &str,
+        command: &str,
+        status: &str,
+        detail: &str,
+    ) -> Result<i64, Error> {
+        c.prepare_cached(
+            "INSERT INTO commands (t, role, peer, command, status, detail)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+        )?
+        .execute(params![t, role, peer, command, status, detail])?;
+        Ok(c.last_insert_rowid())
+    }
+
+    /// Updates a command's status.
+    pub fn set_command(c: &Connection, id: i64, status: &str, detail: &str) -> Result<(), Error> {
+        c.prepare_cached("UPDATE commands SET status = ?2, detail = ?3 WHERE id = ?1")?
+            .execute(params![id, status, detail])?;
+        Ok(())
+    }
+
+    /// Events not cleared, and the highest event id.
+    pub fn open_events(&self) -> Result<(Vec<Event>, i64), Error> {
+        let mut st = self
+            .conn
+            .prepare("SELECT json FROM events WHERE state != ?1 ORDER BY id")?;
+        let rows = st.query_map([name(&EventState::Cleared)], |r| r.get::<_, String>(0))?;
+        let mut out = Vec::new();
+        for j in rows {
+            let j = j?;
+            out.push(serde_json::from_str(&j).map_err(|e| Error::Protocol(format!("{e}: {j}")))?);
+        }
+        let max: Option<i64> = self
+            .conn
+            .query_row("SELECT MAX(id) FROM events", [], |r| r.get(0))?;
+        Ok((out, max.unwrap_or(0)))
+    }
+
+    /// Each node's latest reading time.
+    pub fn last_seen(&self) -> Result<Vec<(u16, f64)>, Error> {
+        let mut st = self
+            .conn
+            .prepare("SELECT node, MAX(t) FROM readings GROUP BY node")?;
+        let rows = st.query_map([], |r| Ok((r.get::<_, u16>(0)?, r.get::<_, f64>(1)?)))?;
+        Ok(rows.collect::<Result<_, _>>()?)
+    }
+
+    /// The sequence numbers stored for a gateway, ascending.
+    pub fn sequences(&self, gateway: &str) -> Result<Vec<u64>, Error> {
+        let mut st = self
+            .conn
+            .prepare("SELECT seq FROM readings WHERE gateway = ?1 ORDER BY seq")?;
+        let rows = st.query_map([gateway], |r| r.get::<_, i64>(0))?;
+        Ok(rows
+            .map(|r| r.map(|x| x as u64))
+            .collect::<Result<_, _>>()?)
+    }
+
+    /// Every event ever raised, by id.
+    pub fn events(&self) -> Result<Vec<Event>, Error> {
+        let mut st = self.conn.prepare("SELECT json FROM events ORDER BY id")?;
+        let rows = st.query_map([], |r| r.get::<_, String>(0))?;
+        let mut out = Vec::new();
+        for j in rows {
+            let j = j?;
+            out.push(serde_json::from_str(&j).map_err(|e| Error::Protocol(format!("{e}: {j}")))?);
+        }
+        Ok(out)
+    }
+
+    /// Logged commands: (role, command, status, detail), by id.
+    pub fn commands(&self) -> Result<Vec<(String, String, String, String)>, Error> {
+        let mut st = self
+            .conn
+            .prepare("SELECT role, command, status, detail FROM commands ORDER BY id")?;
+        let rows = st.query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))?;
+        Ok(rows.collect::<Result<_, _>>()?)
+    }
+
+    /// Row counts.
+    pub fn stats(&self) -> Result<Stats, Error> {
+        let count = |sql: &str| -> Result<u64, Error> {
+            Ok(self.conn.query_row(sql, [], |r| r.get::<_, i64>(0))? as u64)
+        };
+        let class = |c: Class| -> Result<u64, Error> {
+            Ok(self.conn.query_row(
+                "SELECT COUNT(*) FROM events WHERE class = ?1",
+                [name(&c)],
+                |r| r.get::<_, i64>(0),
+            )? as u64)
+        };
+        Ok(Stats {
+            readings: count("SELECT COUNT(*) FROM readings")?,
+            alarms: class(Class::Alarm)?,
+            troubles: class(Class::Trouble)?,
+            events: count("SELECT COUNT(*) FROM events")?,
+            commands: count("SELECT COUNT(*) FROM commands")?,
+            refused: count("SELECT COUNT(*) FROM commands WHERE status = 'refused'")?,
+        })
+    }
+}
