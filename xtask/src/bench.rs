@@ -158,6 +158,17 @@ fn render(root: &Path) -> Result<(), String> {
                 ));
             }
         }
+        let notes = v["extra"]["notes"].as_array().cloned().unwrap_or_default();
+        if !notes.is_empty() {
+            md.push_str("\nAlso measured in the same run:\n\n");
+            for n in notes {
+                md.push_str(&format!(
+                    "- {}: {}\n",
+                    n["what"].as_str().unwrap_or(""),
+                    n["value"].as_str().unwrap_or("")
+                ));
+            }
+        }
     }
     std::fs::write(root.join("docs/results/bench.md"), md).map_err(|e| e.to_string())
 }
@@ -281,11 +292,27 @@ pub fn run(args: &[String]) -> Result<(), String> {
             }
             println!();
         }
+        // Figures a criterion mean cannot carry (percentiles): the bench writes them to
+        // `target/criterion/<crate>-extra.json` as `{"notes": [{"what", "value"}]}`.
+        let extra_path = root.join(format!("target/criterion/{c}-extra.json"));
+        let extra = std::fs::metadata(&extra_path)
+            .and_then(|m| m.modified())
+            .is_ok_and(|m| m >= since)
+            .then(|| read_json(&extra_path).ok())
+            .flatten()
+            .unwrap_or(Value::Null);
+        for n in extra["notes"].as_array().into_iter().flatten() {
+            println!(
+                "{:<40} {}",
+                n["what"].as_str().unwrap_or(""),
+                n["value"].as_str().unwrap_or("")
+            );
+        }
         let dir = root.join("docs/results/bench");
         std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
         write_json(
             &dir.join(format!("{c}.json")),
-            &json!({"crate": c, "machine": machine(), "peers": peers_desc, "date": today(), "rows": rows}),
+            &json!({"crate": c, "machine": machine(), "peers": peers_desc, "date": today(), "rows": rows, "extra": extra}),
         )?;
     }
     render(&root)?;

@@ -42,6 +42,10 @@ pub const EXPERIMENTS: &[Experiment] = &[
         crate_name: "underwater-enhance",
         run: crate::experiments::underwater_enhance::run,
     },
+    Experiment {
+        crate_name: "fire-wsn",
+        run: crate::experiments::fire_wsn::run,
+    },
 ];
 
 /// Runs the selected experiments (all when `args` is empty).

@@ -1,1 +1,201 @@
-fn main() {}
+//! Server throughput and alarm latency on loopback, 1,000 simulated nodes.
+//!
+//! - `ingest/batch-1000`: one gateway line of 1,000 readings (one poll of a 1,000-node site),
+//!   sent and awaited until its acknowledgement (committed to SQLite, WAL, synchronous FULL);
+//! - `ingest/pipelined-10x1000`: ten such lines in flight, until the last acknowledgement
+//!   (a gateway replaying its spool);
+//! - `alarm/reading-to-watcher`: a reading that confirms a fire, from the gateway's write to
+//!   a watching client's receipt of the alarm event.
+//!
+//! The alarm latency's percentiles (p50, p99 over 1,000 alarms) are written to
+//! `target/criterion/fire-wsn-extra.json`, which `cargo xtask bench` adds to the table.
+#![allow(missing_docs)]
+use std::time::{Duration, Instant};
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use fire_wsn::client::Client;
+use fire_wsn::frame::Record;
+use fire_wsn::proto::{self, Command, Down, Hello, Reading, Up};
+use fire_wsn::server::{Server, ServerConfig, Tokens};
+use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
+use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
+use tokio::net::TcpStream;
+use tokio::net::tcp::{OwnedReadHalf, OwnedWriteHalf};
+
+struct Gw {
+    rd: tokio::io::Lines<BufReader<OwnedReadHalf>>,
+    wr: OwnedWriteHalf,
+    seq: u64,
+}
+
+impl Gw {
+    async fn connect(addr: &str) -> Gw {
+        let s = TcpStream::connect(addr).await.unwrap();
+        s.set_nodelay(true).unwrap();
+        let (rd, mut wr) = s.into_split();
+        let hello = Up::Hello {
+            hello: Hello::Gateway,
+            token: "g".into(),
+            gateway: Some("bench".into()),
+        };
+        wr.write_all(proto::line(&hello).as_bytes()).await.unwrap();
+        let mut rd = BufReader::new(rd).lines();
+        rd.next_line().await.unwrap().unwrap();
+        Gw { rd, wr, seq: 0 }
+    }
+
+    fn batch(&mut self, records: &[Record], t: f64) -> String {
+        let readings = records
+            .iter()
+            .map(|r| {
+                self.seq += 1;
+                Reading {
+                    seq: self.seq,
+                    t,
+                    record: *r,
+                }
+            })
+            .collect();
+        proto::line(&Up::Readings { readings })
+    }
+
+    async fn until_ack(&mut self, seq: u64) {
+        while let Some(l) = self.rd.next_line().await.unwrap() {
+            if let Ok(Down::Ack { seq: s }) = serde_json::from_str(&l)
+                && s >= seq
+            {
+                return;
+            }
+        }
+        panic!("connection closed");
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    let dir = std::env::temp_dir().join(format!("fire-wsn-bench-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let tokens = Tokens {
+        gateway: Some("g".into()),
+        operator: Some("o".into()),
+        viewer: None,
+    };
+    let server = rt
+        .block_on(Server::start(ServerConfig::new(
+            "127.0.0.1:0",
+            dir.join("bench.db"),
+            tokens,
+        )))
+        .unwrap();
+    let addr = server.local_addr().to_string();
+    // one poll of a 1,000-node site, as the coordinator reports it
+    let b = Building::large(1000).unwrap();
+    let s = Scenario::new(ScenarioKind::Normal, &b);
+    let mut coord = Coordinator::new(Environment::new(b, s), Radio::default());
+    let records: Vec<Record> = (0..1000).map(|i| coord.sample(i, 10.0)).collect();
+    let mut gw = rt.block_on(Gw::connect(&addr));
+    let now = || {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_secs_f64()
+    };
+
+    let mut g = c.benchmark_group("ingest");
+    g.throughput(Throughput::Elements(1000));
+    g.bench_function("batch-1000", |bch| {
+        bch.iter(|| {
+            let line = gw.batch(&records, now());
+            let top = gw.seq;
+            rt.block_on(async {
+                gw.wr.write_all(line.as_bytes()).await.unwrap();
+                gw.until_ack(top).await;
+            });
+        })
+    });
+    g.throughput(Throughput::Elements(10_000));
+    g.bench_function("pipelined-10x1000", |bch| {
+        bch.iter(|| {
+            let lines: Vec<String> = (0..10).map(|_| gw.batch(&records, now())).collect();
+            let top = gw.seq;
+            rt.block_on(async {
+                for l in &lines {
+                    gw.wr.write_all(l.as_bytes()).await.unwrap();
+                }
+                gw.until_ack(top).await;
+            });
+        })
+    });
+    g.finish();
+
+    // alarm latency: a hot node, two readings (the rule confirms on the second), the event at
+    // a watcher; then the operator resets it so the next round raises a new one
+    let mut watcher = rt.block_on(Client::connect(&addr, "o")).unwrap();
+    rt.block_on(watcher.send(&Up::Watch)).unwrap();
+    let mut operator = rt.block_on(Client::connect(&addr, "o")).unwrap();
+    let hot = Record {
+        node: 60_000,
+        temperature_c: Some(90.0),
+        ..records[0]
+    };
+    // reading times strictly increase (the detector ignores readings older than its last)
+    let mut t = now() + 1e6;
+    let mut one_alarm = |gw: &mut Gw| -> Duration {
+        t += 2.0;
+        let first = gw.batch(&[hot], t);
+        let second = gw.batch(&[hot], t + 1.0);
+        rt.block_on(async {
+            gw.wr.write_all(first.as_bytes()).await.unwrap();
+            let start = Instant::now();
+            gw.wr.write_all(second.as_bytes()).await.unwrap();
+            let id = loop {
+                if let Some(Down::Event { event }) = watcher.recv().await.unwrap()
+                    && event.node == Some(hot.node)
+                    && event.class == fire_wsn::detect::Class::Alarm
+                    && event.state == fire_wsn::detect::EventState::Active
+                {
+                    break event.id;
+                }
+            };
+            let took = start.elapsed();
+            operator.command(Command::Reset { id }).await.unwrap();
+            took
+        })
+    };
+    let mut samples: Vec<f64> = (0..1000)
+        .map(|_| one_alarm(&mut gw).as_secs_f64() * 1e3)
+        .collect();
+    samples.sort_by(f64::total_cmp);
+    let p = |q: f64| samples[((samples.len() - 1) as f64 * q).round() as usize];
+    let (p50, p99, max) = (p(0.5), p(0.99), samples[samples.len() - 1]);
+    println!("alarm latency over 1000 alarms: p50 {p50:.2} ms, p99 {p99:.2} ms, max {max:.2} ms");
+    let extra = serde_json::json!({"notes": [
+        {"what": "alarm latency p50 (reading written → watcher has the event), 1000 alarms", "value": format!("{p50:.2} ms")},
+        {"what": "alarm latency p99", "value": format!("{p99:.2} ms")},
+        {"what": "alarm latency max", "value": format!("{max:.2} ms")},
+    ]});
+    // cargo runs benches in the package's folder; the workspace's target is two levels up
+    let target = std::env::var("CARGO_TARGET_DIR").unwrap_or_else(|_| "../../target".into());
+    let out = std::path::Path::new(&target).join("criterion");
+    let _ = std::fs::create_dir_all(&out);
+    let _ = std::fs::write(
+        out.join("fire-wsn-extra.json"),
+        serde_json::to_string_pretty(&extra).unwrap(),
+    );
+    let mut g = c.benchmark_group("alarm");
+    g.sample_size(30);
+    g.bench_function("reading-to-watcher", |bch| {
+        bch.iter_custom(|n| (0..n).map(|_| one_alarm(&mut gw)).sum())
+    });
+    g.finish();
+    rt.block_on(server.shutdown()).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

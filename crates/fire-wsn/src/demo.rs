@@ -8,7 +8,8 @@ use serde::Serialize;
 
 use crate::Error;
 use crate::clock::Clock;
-use crate::detect::{Class, EngineConfig, Method, Rules};
+use crate::detect::{Class, Engine, EngineConfig, Event, Method, Rules};
+use crate::frame::{BROADCAST, Frame};
 use crate::gateway::{Gateway, GatewayConfig, GatewayStats};
 use crate::server::{Server, ServerConfig, Tokens};
 use crate::sim::{Building, Coordinator, Environment, Radio, RadioStats, Scenario, ScenarioKind};
@@ -102,6 +103,37 @@ pub struct DemoReport {
     pub radio: RadioStats,
 }
 
+/// Polls every node of `coord`'s building every `poll_s` seconds from `from` to `to` in
+/// virtual time (no network, no clock), feeding `engine` and supervising once a second; every
+/// event raised. A day of a building runs in about a second.
+pub fn virtual_run(
+    coord: &mut Coordinator,
+    engine: &mut Engine,
+    from: f64,
+    to: f64,
+    poll_s: f64,
+) -> Vec<Event> {
+    let mut out = Vec::new();
+    let mut t = from;
+    let mut next_tick = from;
+    while t < to {
+        let (frames, _) = coord.handle(&Frame::Query { addr: BROADCAST }, t);
+        for f in frames {
+            if let Frame::Response { records, .. } = f {
+                for r in records {
+                    out.extend(engine.observe(&r, t, t));
+                }
+            }
+        }
+        t += poll_s;
+        while next_tick < t.min(to) {
+            out.extend(engine.supervise(next_tick));
+            next_tick += 1.0;
+        }
+    }
+    out
+}
+
 /// Runs a demo.
 pub async fn run(opts: DemoOptions) -> Result<DemoReport, Error> {
     let building = Building::monastery();
@@ -130,9 +162,7 @@ pub async fn run(opts: DemoOptions) -> Result<DemoReport, Error> {
     let db = dir.join("fire.db");
     let clock = Clock::simulated(opts.speed);
     let mut engine = opts.engine.clone();
-    engine
-        .mural_nodes
-        .extend(building.nodes.iter().filter(|n| n.mural).map(|n| n.addr));
+    engine.mural_nodes.extend(building.mural_nodes());
     let tokens = Tokens {
         gateway: Some("demo-gateway".into()),
         operator: Some("demo-operator".into()),

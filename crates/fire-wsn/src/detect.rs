@@ -5,8 +5,9 @@
 //! # Rules ([`Rules`], the default)
 //! Every rule is a *score*: 1 means "alarm", [`Rules::pre_alarm`] (0.5) "pre-alarm". Deltas
 //! are against a per-node baseline: an exponential mean with time constant
-//! [`Rules::baseline_tau_s`] (30 min), frozen while any score is at least 0.3, so a burning
-//! lamp's steady flame, smoke and CO become part of the baseline and a fire does not.
+//! [`Rules::baseline_tau_s`] (10 min), frozen while any score is at least 0.25 (for at most 15 min), so a
+//! burning lamp's steady flame, smoke and CO and the day's temperature swing become part of the
+//! baseline and a fire does not.
 //!
 //! | kind | score | source |
 //! |---|---|---|
@@ -14,7 +15,7 @@
 //! | `rate_of_rise` | min(slope / 10 K/min, ΔT / 6 K) | EN 54-5 class R (rate-of-rise), slope by least squares over 30 s |
 //! | `smoke_co` | Δsmoke·ΔCO / 20 (%/m·ppm) | Gottuk et al. 2002: smoke × CO rise |
 //! | `heat_co` | min(ΔT / 4 K, ΔCO / 15 ppm) | Cestari et al. 2005: temperature rise + CO |
-//! | `flame_heat` | min(Δflame / 60, ΔT / 3 K) | a flame sensor confirmed by heat (a lamp's flame is steady and cool) |
+//! | `flame_heat` | min(Δflame / 60, ΔT / 4 K) | a flame sensor confirmed by heat (a lamp's flame is steady and cool) |
 //! | `smoke` | smoke / 12 %/m | single-criterion safety net (photoelectric alarm level ≈ 4 %/ft) |
 //! | `co` | CO / 150 ppm | single-criterion safety net |
 //!
@@ -197,7 +198,7 @@ pub struct Rules {
     pub heat_co_ppm: f64,
     /// Flame rise (60).
     pub flame_rise: f64,
-    /// ΔT confirming a flame, K (3).
+    /// ΔT confirming a flame, K (4).
     pub flame_heat_k: f64,
     /// Smoke alone, %/m (12).
     pub smoke_pct_m: f64,
@@ -207,7 +208,7 @@ pub struct Rules {
     pub pre_alarm: f64,
     /// Consecutive samples to confirm (2).
     pub confirm: u32,
-    /// Baseline time constant, seconds (1800).
+    /// Baseline time constant, seconds (600).
     pub baseline_tau_s: f64,
 }
 
@@ -222,12 +223,12 @@ impl Default for Rules {
             heat_co_k: 4.0,
             heat_co_ppm: 15.0,
             flame_rise: 60.0,
-            flame_heat_k: 3.0,
+            flame_heat_k: 4.0,
             smoke_pct_m: 12.0,
             co_ppm: 150.0,
             pre_alarm: 0.5,
             confirm: 2,
-            baseline_tau_s: 1800.0,
+            baseline_tau_s: 600.0,
         }
     }
 }
@@ -439,9 +440,16 @@ impl EngineConfig {
     }
 }
 
+/// The baseline stops following the values while any score is at least this,
+const BASELINE_FREEZE: f64 = 0.25;
+/// but for at most this long (a frozen baseline must not lock itself: a slow daily
+/// temperature swing would otherwise keep a rule above the freeze level for ever).
+const BASELINE_MAX_FREEZE_S: f64 = 900.0;
+
 #[derive(Debug, Clone, Default)]
 struct Track {
     baseline: Option<Truth>,
+    frozen_since: Option<f64>,
     last_t: f64,
     temps: VecDeque<(f64, f64)>,
     streak: BTreeMap<Kind, u32>,
@@ -535,7 +543,14 @@ impl Detector {
                 let d = Deltas::between(&v, &base, slope_per_min(&tr.temps));
                 let s = rules.scores(&d);
                 let top = s.iter().map(|x| x.1).fold(0.0, f64::max);
-                if top < 0.3 {
+                let frozen = if top >= BASELINE_FREEZE {
+                    let since = *tr.frozen_since.get_or_insert(t);
+                    t - since < BASELINE_MAX_FREEZE_S
+                } else {
+                    tr.frozen_since = None;
+                    false
+                };
+                if !frozen {
                     let w = (dt / rules.baseline_tau_s).clamp(0.0, 1.0);
                     let b = tr.baseline.as_mut().expect("set above");
                     b.temperature_c = mix(b.temperature_c, v.temperature_c, w);
@@ -902,7 +917,7 @@ mod tests {
                 Kind::FlameHeat,
                 Box::new(|u| {
                     let k = if u > 0.0 { 1.0 } else { 0.0 };
-                    rec(1, 20.0 + 3.5 * k, 1.0, 0.0, (5.0 + 100.0 * k) as u8)
+                    rec(1, 20.0 + 4.5 * k, 1.0, 0.0, (5.0 + 100.0 * k) as u8)
                 }),
             ),
             (

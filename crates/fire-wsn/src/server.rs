@@ -702,7 +702,7 @@ async fn connection(stream: TcpStream, peer: SocketAddr, sh: Arc<Shared>, conn: 
     let mut watching: Option<tokio::task::JoinHandle<()>> = None;
     while let Some(item) = lines.next().await {
         let msg = match item {
-            Ok(l) => serde_json::from_str::<Up>(&l).map_err(|e| format!("bad line: {e}")),
+            Ok(l) => proto::parse_up(&l).map_err(|e| format!("bad line: {e}")),
             Err(e) => Err(format!("bad line: {e}")),
         };
         let msg = match msg {
@@ -812,4 +812,61 @@ async fn connection(stream: TcpStream, peer: SocketAddr, sh: Arc<Shared>, conn: 
 async fn drop_conn(tx: mpsc::UnboundedSender<String>, write_task: tokio::task::JoinHandle<()>) {
     drop(tx);
     let _ = write_task.await;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::detect::Method;
+
+    #[test]
+    fn the_documented_configuration_parses_and_unknown_keys_do_not() {
+        let text = r#"
+[engine]
+supervision_s = 120.0
+gateway_timeout_s = 60.0
+low_battery_pct = 15
+mural_nodes = [1, 2, 3]
+[engine.detection]
+method = "improved"
+confirm = 3
+[tokens]
+gateway = "g"
+operator = "o"
+"#;
+        let c: FileConfig = toml::from_str(text).unwrap();
+        assert_eq!(c.engine.supervision_s, 120.0);
+        assert!(c.engine.mural_nodes.contains(&2));
+        let Method::Improved(r) = c.engine.detection else {
+            panic!("{:?}", c.engine.detection)
+        };
+        assert_eq!(r.confirm, 3);
+        assert_eq!(r.heat_c, 58.0, "unset values keep their defaults");
+        assert_eq!(c.tokens.role("o"), Some(Role::Operator));
+        let paper: FileConfig =
+            toml::from_str("[engine.detection]\nmethod = \"paper\"\nflame = 200.0\n").unwrap();
+        assert!(matches!(paper.engine.detection, Method::Paper(t) if t.flame == 200.0));
+        for bad in [
+            "[engine]\nsupervison_s = 1.0\n",
+            "[engine.detection]\nmethod = \"improved\"\nconfrim = 2\n",
+            "[tokens]\nadmin = \"x\"\n",
+        ] {
+            assert!(toml::from_str::<FileConfig>(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn tokens_must_be_distinct_and_non_empty() {
+        let t = |g: &str, o: &str| Tokens {
+            gateway: Some(g.into()),
+            operator: Some(o.into()),
+            viewer: None,
+        };
+        assert!(t("a", "a").validated().is_err());
+        assert!(t("", "b").validated().is_err());
+        assert!(Tokens::default().validated().is_err());
+        let ok = t("a", "b").validated().unwrap();
+        assert_eq!(ok.role(""), None);
+        assert_eq!(ok.role("a"), Some(Role::Gateway));
+    }
 }

@@ -220,6 +220,11 @@ impl Building {
         Ok(Building { tree, nodes })
     }
 
+    /// The nodes protecting murals or relics (for [`crate::detect::EngineConfig::mural_nodes`]).
+    pub fn mural_nodes(&self) -> impl Iterator<Item = u16> + '_ {
+        self.nodes.iter().filter(|n| n.mural).map(|n| n.addr)
+    }
+
     /// The index of a sensing node.
     pub fn index(&self, addr: u16) -> Option<usize> {
         self.nodes.iter().position(|n| n.addr == addr)
@@ -755,9 +760,10 @@ impl Coordinator {
 }
 
 /// Serves the coordinator on a byte stream (an in-process duplex, a pseudo-terminal or a
-/// socket): frames in, answers out after their simulated radio time. Bad frames are counted
-/// and skipped. With `garbage`, every answer is preceded by that many random bytes (line
-/// noise, for the decoder's resynchronisation). Returns when the stream closes.
+/// socket): frames in, answers out after their simulated radio time. Bad frames are
+/// skipped. With `garbage`, every answer is preceded by that many random bytes (line
+/// noise, for the decoder's resynchronisation). Returns the coordinator (its nodes' state)
+/// when the stream closes or breaks.
 pub async fn serve<S>(
     mut coord: Coordinator,
     clock: Clock,
@@ -771,7 +777,8 @@ where
     let mut frames = FramedRead::new(rd, FrameCodec::new());
     let mut noise = SplitMix64::new(coord.env.scenario.seed ^ 0xBAD);
     while let Some(item) = frames.next().await {
-        let Ok(frame) = item? else { continue };
+        let Ok(item) = item else { break };
+        let Ok(frame) = item else { continue };
         let (answers, radio_s) = coord.handle(&frame, clock.now());
         clock.sleep(radio_s).await;
         let mut out = Vec::new();
@@ -781,7 +788,9 @@ where
         for f in answers {
             f.encode_into(&mut out);
         }
-        wr.write_all(&out).await?;
+        if wr.write_all(&out).await.is_err() {
+            break;
+        }
     }
     Ok(coord)
 }

@@ -2,7 +2,9 @@
 //! committed transaction survives a crash of the process and of the machine).
 //!
 //! Tables: `readings` (primary key gateway + sequence number, so a replayed reading is stored
-//! once), `events` (every alarm, pre-alarm, supervisory and trouble event with its latest
+//! once; rows arrive in key order, so inserts touch only the rightmost pages: no index by node,
+//! which with a thousand nodes dirtied a page per node per commit and halved the throughput),
+//! `nodes` (each node's gateway and latest reading time), `events` (every alarm, pre-alarm, supervisory and trouble event with its latest
 //! state), `commands` (every command, executed or refused, with who sent it).
 use std::path::Path;
 
@@ -18,7 +20,8 @@ CREATE TABLE IF NOT EXISTS readings (
     gateway TEXT NOT NULL, seq INTEGER NOT NULL, node INTEGER NOT NULL, t REAL NOT NULL,
     temperature REAL, humidity REAL, co REAL, smoke REAL, flame INTEGER, battery INTEGER,
     PRIMARY KEY (gateway, seq)) WITHOUT ROWID;
-CREATE INDEX IF NOT EXISTS readings_node_t ON readings (node, t);
+CREATE TABLE IF NOT EXISTS nodes (
+    node INTEGER PRIMARY KEY, gateway TEXT NOT NULL, last_t REAL NOT NULL);
 CREATE TABLE IF NOT EXISTS events (
     id INTEGER PRIMARY KEY, node INTEGER, kind TEXT NOT NULL, class TEXT NOT NULL,
     state TEXT NOT NULL, raised_at REAL NOT NULL, updated_at REAL NOT NULL, json TEXT NOT NULL);
@@ -63,6 +66,10 @@ impl Store {
         let conn = Connection::open(path)?;
         conn.pragma_update(None, "journal_mode", "WAL")?;
         conn.pragma_update(None, "synchronous", "FULL")?;
+        // 64 MiB of page cache and memory-mapped reads: the readings index stays in memory
+        // instead of being copied in from the OS for every insert
+        conn.pragma_update(None, "cache_size", -65_536)?;
+        conn.pragma_update(None, "mmap_size", 1_i64 << 30)?;
         conn.busy_timeout(std::time::Duration::from_secs(5))?;
         conn.execute_batch(SCHEMA)?;
         Ok(Self { conn })
@@ -100,6 +107,18 @@ impl Store {
              VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
         )?;
         let mut n = 0;
+        let mut latest: std::collections::HashMap<u16, f64> = std::collections::HashMap::new();
+        for r in rs {
+            let t = latest.entry(r.record.node).or_insert(r.t);
+            *t = t.max(r.t);
+        }
+        let mut up = c.prepare_cached(
+            "INSERT INTO nodes (node, gateway, last_t) VALUES (?1, ?2, ?3)
+             ON CONFLICT (node) DO UPDATE SET gateway = ?2, last_t = MAX(last_t, ?3)",
+        )?;
+        for (node, t) in latest {
+            up.execute(params![node, gateway, t])?;
+        }
         for r in rs {
             let x = &r.record;
             n += st.execute(params![
@@ -183,9 +202,7 @@ impl Store {
 
     /// Each node's latest reading time.
     pub fn last_seen(&self) -> Result<Vec<(u16, f64)>, Error> {
-        let mut st = self
-            .conn
-            .prepare("SELECT node, MAX(t) FROM readings GROUP BY node")?;
+        let mut st = self.conn.prepare("SELECT node, last_t FROM nodes")?;
         let rows = st.query_map([], |r| Ok((r.get::<_, u16>(0)?, r.get::<_, f64>(1)?)))?;
         Ok(rows.collect::<Result<_, _>>()?)
     }

@@ -1,5 +1,6 @@
 //! Each paper crate's reproduction report (registered in [`crate::reproduce::EXPERIMENTS`]).
 pub mod ev_aggregator;
+pub mod fire_wsn;
 pub mod ld_thermal;
 pub mod median_denoise;
 pub mod pose_calib;

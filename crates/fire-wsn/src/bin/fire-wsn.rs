@@ -59,7 +59,7 @@ fn positive(a: &mut Args, flag: &str, default: f64) -> Result<f64, String> {
 fn baud(a: &mut Args) -> Result<u32, String> {
     match a.num("--baud")? {
         None => Ok(115_200),
-        Some(v) if v >= 1.0 && v <= 4e6 && v.fract() == 0.0 => Ok(v as u32),
+        Some(v) if (1.0..=4e6).contains(&v) && v.fract() == 0.0 => Ok(v as u32),
         Some(v) => Err(format!("--baud {v}: expected a whole rate in 1-4000000")),
     }
 }

@@ -1,0 +1,432 @@
+//! The reliability requirements: alarm latency, no nuisance alarms from the lamps,
+//! supervision, crash recovery without loss, tokens, and isolation of bad connections.
+use std::time::Duration;
+
+use fire_wsn::client::Client;
+use fire_wsn::demo::{self, DemoOptions};
+use fire_wsn::detect::{Class, Engine, EngineConfig, Event, Kind, Method, Rules, Thresholds};
+use fire_wsn::frame::{Agent, BROADCAST, Frame};
+use fire_wsn::proto::{Command, Down, Up};
+use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
+use fire_wsn::store::Store;
+use tokio::io::AsyncWriteExt;
+
+use crate::site::{self, OPERATOR, Site, VIEWER};
+
+fn run_virtual(c: &mut Coordinator, e: &mut Engine, from: f64, to: f64) -> Vec<Event> {
+    demo::virtual_run(c, e, from, to, 2.0)
+}
+
+fn world(kind: ScenarioKind, origin: Option<&str>, seed: u64) -> (Coordinator, Engine) {
+    let b = Building::monastery();
+    let mut s = Scenario::new(kind, &b);
+    if let Some(name) = origin {
+        s.origin = b.nodes.iter().find(|n| n.name == name).unwrap().addr;
+    }
+    s.seed = seed;
+    let e = Engine::new(site::engine_for(&b)).unwrap();
+    (
+        Coordinator::new(Environment::new(b, s), Radio::default()),
+        e,
+    )
+}
+
+/// Both fires, at four origins (plain shelf, lamp altar, mural, the deepest node), five seeds:
+/// the origin's first alarm comes within 10 s of the fire becoming detectable.
+#[test]
+fn every_fire_alarms_within_10_s_of_becoming_detectable() {
+    let origins = [
+        "scripture hall, shelf 1",
+        "assembly hall, lamp altar",
+        "assembly hall, west mural",
+        "guest rooms, north",
+    ];
+    let mut worst: f64 = 0.0;
+    for kind in [ScenarioKind::Flaming, ScenarioKind::Smouldering] {
+        for o in origins {
+            for seed in 1..=5 {
+                let (mut c, mut e) = world(kind, Some(o), seed);
+                let env = c.environment().clone();
+                let detectable = env.detectable_at(&Rules::default()).unwrap();
+                let ev = run_virtual(&mut c, &mut e, 0.0, detectable + 60.0);
+                let first = ev
+                    .iter()
+                    .find(|x| x.class == Class::Alarm && x.node == Some(env.scenario.origin))
+                    .unwrap_or_else(|| panic!("{kind:?} at {o} (seed {seed}): no alarm"));
+                let latency = first.raised_at - detectable;
+                assert!(
+                    (-2.0..=10.0).contains(&latency),
+                    "{kind:?} at {o} (seed {seed}): latency {latency} s ({:?})",
+                    first.kind
+                );
+                // nothing before the fire started
+                assert!(
+                    !ev.iter()
+                        .any(|x| x.class == Class::Alarm && x.raised_at < env.scenario.start_s),
+                    "{kind:?} at {o}: alarm before the fire"
+                );
+                worst = worst.max(latency);
+            }
+        }
+    }
+    println!("worst virtual-time alarm latency: {worst:.1} s");
+}
+
+/// 24 simulated hours of butter lamps and offerings at every lamp node: no alarm and no
+/// pre-alarm by the default rules; the paper's thresholds alarm at every lamp node.
+#[test]
+fn a_day_of_butter_lamps_raises_no_alarm() {
+    let (mut c, mut e) = world(ScenarioKind::ButterLamps, None, 3);
+    let ev = run_virtual(&mut c, &mut e, 0.0, 86_400.0);
+    let fire: Vec<&Event> = ev
+        .iter()
+        .filter(|x| matches!(x.class, Class::Alarm | Class::PreAlarm))
+        .collect();
+    assert!(fire.is_empty(), "{fire:#?}");
+    let b = Building::monastery();
+    let lamps = b.nodes.iter().filter(|n| n.near_lamp).count();
+    let (mut c, _) = world(ScenarioKind::ButterLamps, None, 3);
+    let mut paper = Engine::new(EngineConfig {
+        detection: Method::Paper(Thresholds::default()),
+        ..EngineConfig::default()
+    })
+    .unwrap();
+    let ev = run_virtual(&mut c, &mut paper, 0.0, 600.0);
+    let flame_nodes: std::collections::HashSet<Option<u16>> = ev
+        .iter()
+        .filter(|x| x.kind == Kind::ThresholdFlame)
+        .map(|x| x.node)
+        .collect();
+    assert_eq!(
+        flame_nodes.len(),
+        lamps,
+        "the paper's flame threshold at every lamp"
+    );
+}
+
+#[test]
+fn a_dead_node_is_a_latching_trouble_within_200_s() {
+    let (mut c, mut e) = world(ScenarioKind::NodeDeath, None, 1);
+    let origin = c.environment().scenario.origin;
+    let ev = run_virtual(&mut c, &mut e, 0.0, 600.0);
+    let lost: Vec<&Event> = ev.iter().filter(|x| x.kind == Kind::NodeLost).collect();
+    assert_eq!(lost.len(), 1, "{lost:?}");
+    assert_eq!(lost[0].node, Some(origin));
+    let after = lost[0].raised_at - 60.0;
+    assert!(after <= 200.0, "trouble {after} s after the death");
+    assert!(ev.iter().all(|x| x.class != Class::Alarm));
+}
+
+#[test]
+fn a_link_loss_is_a_trouble_for_the_whole_subtree_and_readings_resume() {
+    let (mut c, mut e) = world(ScenarioKind::LinkLoss, None, 1);
+    let env = c.environment().clone();
+    let subtree: Vec<u16> = env
+        .building
+        .nodes
+        .iter()
+        .filter(|n| {
+            env.building
+                .tree
+                .path_to_root(n.addr)
+                .contains(&env.scenario.origin)
+        })
+        .map(|n| n.addr)
+        .collect();
+    let ev = run_virtual(&mut c, &mut e, 0.0, 420.0);
+    let mut lost: Vec<u16> = ev
+        .iter()
+        .filter(|x| x.kind == Kind::NodeLost)
+        .filter_map(|x| x.node)
+        .collect();
+    lost.sort_unstable();
+    let mut want = subtree.clone();
+    want.sort_unstable();
+    assert_eq!(lost, want);
+    assert!(ev.iter().all(|x| x.class != Class::Alarm));
+    // back after the loss: every node answers again
+    let (frames, _) = c.handle(&Frame::Query { addr: BROADCAST }, 400.0);
+    let n: usize = frames
+        .iter()
+        .map(|f| match f {
+            Frame::Response { records, .. } => records.len(),
+            _ => 0,
+        })
+        .sum();
+    assert_eq!(n, env.building.nodes.len());
+}
+
+#[test]
+fn a_sensor_fault_is_a_trouble_not_an_alarm() {
+    let (mut c, mut e) = world(ScenarioKind::SensorFault, None, 1);
+    let origin = c.environment().scenario.origin;
+    let ev = run_virtual(&mut c, &mut e, 0.0, 300.0);
+    let faults: Vec<&Event> = ev.iter().filter(|x| x.kind == Kind::SensorFault).collect();
+    assert_eq!(faults.len(), 1);
+    assert_eq!(faults[0].node, Some(origin));
+    assert!(faults[0].raised_at >= 60.0 && faults[0].raised_at <= 64.0);
+    assert!(ev.iter().all(|x| x.class != Class::Alarm));
+}
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+/// Through the whole chain on loopback (gateway, TCP, server, SQLite): both fires alarm at
+/// the control unit within 10 s of detectability, a dead node is a trouble within 200 s, a
+/// normal day raises nothing, and everything produced is stored.
+#[test]
+fn end_to_end_scenarios_on_loopback() {
+    let rt = rt();
+    for (kind, duration) in [
+        (ScenarioKind::Flaming, 120.0),
+        (ScenarioKind::Smouldering, 220.0),
+        (ScenarioKind::NodeDeath, 300.0),
+        (ScenarioKind::Normal, 200.0),
+    ] {
+        let mut o = DemoOptions::new(kind);
+        o.duration_s = duration;
+        o.speed = 40.0;
+        o.garbage = 8; // line noise on the serial link
+        let r = rt.block_on(demo::run(o)).unwrap();
+        assert_eq!(
+            r.readings, r.gateway.readings_produced,
+            "{kind:?}: all stored"
+        );
+        assert_eq!(r.gateway.readings_acknowledged, r.gateway.readings_produced);
+        match kind {
+            ScenarioKind::Flaming | ScenarioKind::Smouldering => {
+                let first = r
+                    .alarms
+                    .iter()
+                    .find(|a| a.node == Some(r.origin))
+                    .unwrap_or_else(|| panic!("{kind:?}: no alarm at the origin"));
+                let l = first.latency_s.unwrap();
+                assert!((-2.0..=10.0).contains(&l), "{kind:?}: latency {l} s");
+                println!("{kind:?}: end-to-end latency {l:.2} s ({})", first.kind);
+            }
+            ScenarioKind::NodeDeath => {
+                let t = r.troubles.iter().find(|t| t.kind == "node_lost").unwrap();
+                assert_eq!(t.node, Some(r.origin));
+                assert!(t.after_start_s <= 200.0, "{}", t.after_start_s);
+                assert!(r.alarms.is_empty());
+            }
+            _ => {
+                assert!(r.alarms.is_empty() && r.troubles.is_empty(), "{r:#?}");
+                assert!(r.pre_alarms.is_empty(), "{:?}", r.pre_alarms);
+            }
+        }
+    }
+}
+
+async fn wait_for<F: Fn() -> bool>(f: F, secs: f64) -> bool {
+    let until = tokio::time::Instant::now() + Duration::from_secs_f64(secs);
+    while tokio::time::Instant::now() < until {
+        if f() {
+            return true;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    f()
+}
+
+/// Viewers and unknown tokens cannot command; every refusal is logged; water is refused in
+/// a mural zone and powder released there (a latching supervisory event); a fire sounds the
+/// speakers and silencing the alarm stops them.
+#[test]
+fn tokens_commands_and_speakers() {
+    rt().block_on(async {
+        let site = Site::start("commands", ScenarioKind::Flaming, 20.0).await;
+        let addr = site.addr();
+        // wait for the fire alarm
+        let mut op = Client::connect(&addr, OPERATOR).await.unwrap();
+        let alarm = loop {
+            op.send(&Up::Status).await.unwrap();
+            if let Some(Down::Status { events }) = op.recv().await.unwrap()
+                && let Some(e) = events.iter().find(|e| e.class == Class::Alarm)
+            {
+                break e.clone();
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        };
+        // viewers read but cannot command
+        let mut viewer = Client::connect(&addr, VIEWER).await.unwrap();
+        let refused = viewer.command(Command::Ack { id: alarm.id }).await;
+        assert!(
+            refused
+                .unwrap_err()
+                .to_string()
+                .contains("viewer role cannot command")
+        );
+        // unknown tokens are turned away at hello
+        for token in ["guess", ""] {
+            let e = Client::connect(&addr, token).await.unwrap_err();
+            assert!(e.to_string().contains("unknown token"), "{e}");
+        }
+        // a gateway token is not a client token
+        assert!(Client::connect(&addr, site::GATEWAY).await.is_err());
+        // operators command
+        op.command(Command::Ack { id: alarm.id }).await.unwrap();
+        let mural = Building::monastery()
+            .nodes
+            .iter()
+            .find(|n| n.mural)
+            .unwrap()
+            .addr;
+        let water = op
+            .command(Command::Extinguish {
+                agent: Agent::Water,
+                node: mural,
+            })
+            .await;
+        assert!(water.unwrap_err().to_string().contains("mural zone"));
+        op.command(Command::Extinguish {
+            agent: Agent::Powder,
+            node: mural,
+        })
+        .await
+        .unwrap();
+        op.command(Command::Silence { id: alarm.id }).await.unwrap();
+        // silence every other alarm too, then the speakers stop
+        op.command(Command::Alarm { on: false }).await.unwrap();
+        let db = site.dir.join("fire.db");
+        let (_, coord, _) = site.stop().await;
+        assert_eq!(coord.released(mural), Some(Agent::Powder));
+        assert!(!coord.speaker(mural), "silenced");
+        let store = Store::open_read_only(&db).unwrap();
+        let cmds = store.commands().unwrap();
+        let refused: Vec<_> = cmds.iter().filter(|c| c.2 == "refused").collect();
+        // viewer ack, two unknown tokens, gateway token as client, water at a mural
+        assert_eq!(refused.len(), 5, "{cmds:#?}");
+        // the automatic speaker command went out when the alarm was raised
+        assert!(
+            cmds.iter()
+                .any(|c| c.0 == "server" && c.1.contains("\"on\":true"))
+        );
+        let ev = store.events().unwrap();
+        assert!(
+            ev.iter()
+                .any(|e| e.kind == Kind::Extinguishing && e.node == Some(mural))
+        );
+    });
+}
+
+/// A malformed line ends its own connection only: the gateway keeps being acknowledged and
+/// another watcher keeps receiving readings.
+#[test]
+fn a_malformed_line_drops_only_its_connection() {
+    rt().block_on(async {
+        let site = Site::start("malformed", ScenarioKind::Normal, 20.0).await;
+        let addr = site.addr();
+        let mut good = Client::connect(&addr, VIEWER).await.unwrap();
+        good.send(&Up::Watch).await.unwrap();
+        for garbage in [&b"{\"type\": \"nonsense\"}\n"[..], b"\xff\xfe not json\n"] {
+            let mut bad = Client::connect(&addr, OPERATOR).await.unwrap();
+            let mut raw = tokio::net::TcpStream::connect(&addr).await.unwrap();
+            raw.write_all(garbage).await.unwrap();
+            // the raw connection gets an error line and is closed
+            let mut buf = Vec::new();
+            let _ = tokio::time::timeout(Duration::from_secs(5), async {
+                use tokio::io::AsyncReadExt;
+                raw.read_to_end(&mut buf).await
+            })
+            .await
+            .expect("closed");
+            assert!(String::from_utf8_lossy(&buf).contains("\"error\""));
+            bad.send(&Up::Status).await.unwrap();
+            assert!(matches!(
+                bad.recv().await.unwrap(),
+                Some(Down::Status { .. })
+            ));
+        }
+        let before = site.gateway.stats().readings_acknowledged;
+        let mut readings = 0;
+        while readings < 40 {
+            if let Some(Down::Reading { .. }) = good.recv().await.unwrap() {
+                readings += 1;
+            }
+        }
+        assert!(wait_for(|| site.gateway.stats().readings_acknowledged > before, 5.0).await);
+        site.stop().await;
+    });
+}
+
+/// The server is killed with SIGKILL mid-run and restarted: no acknowledged reading is lost,
+/// the gateway replays the rest, and every reading produced is stored exactly once.
+#[test]
+fn a_killed_server_loses_no_acknowledged_reading() {
+    use std::io::BufRead;
+    use std::process::{Command as Proc, Stdio};
+    let exe = env!("CARGO_BIN_EXE_fire-wsn");
+    let dir = site::scratch("sigkill");
+    let db = dir.join("fire.db");
+    let spawn = |listen: &str| {
+        let mut child = Proc::new(exe)
+            .args(["server", "--listen", listen, "--db"])
+            .arg(&db)
+            .args([
+                "--gateway-token",
+                site::GATEWAY,
+                "--operator-token",
+                OPERATOR,
+            ])
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        std::io::BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        let addr = line.trim().rsplit(' ').next().unwrap().to_string();
+        (child, addr)
+    };
+    let (mut server, addr) = spawn("127.0.0.1:0");
+    rt().block_on(async {
+        let b = Building::monastery();
+        let s = Scenario::new(ScenarioKind::Normal, &b);
+        let clock = fire_wsn::clock::Clock::simulated(20.0);
+        let (ours, theirs) = tokio::io::duplex(1 << 16);
+        let coord = Coordinator::new(Environment::new(b, s), Radio::default());
+        tokio::spawn(fire_wsn::sim::serve(coord, clock, theirs, 0));
+        let gw = fire_wsn::gateway::Gateway::start(
+            fire_wsn::gateway::GatewayConfig {
+                name: "site".into(),
+                clock,
+                poll_s: 0.5,
+                ..fire_wsn::gateway::GatewayConfig::new(addr.clone(), site::GATEWAY, dir.join("spool"))
+            },
+            ours,
+        )
+        .unwrap();
+        assert!(wait_for(|| gw.stats().readings_acknowledged >= 400, 20.0).await);
+        server.kill().unwrap(); // SIGKILL
+        server.wait().unwrap();
+        let at_kill = gw.stats();
+        // the gateway goes on polling and spooling while the server is down
+        assert!(wait_for(|| gw.stats().readings_produced >= at_kill.readings_produced + 200, 20.0).await);
+        let down = gw.stats();
+        let (mut again, _) = spawn(&addr);
+        assert!(wait_for(|| gw.pending() == 0 && gw.stats().readings_acknowledged > down.readings_acknowledged, 30.0).await);
+        let end = gw.stop(Duration::from_secs(20)).await;
+        again.kill().unwrap();
+        again.wait().unwrap();
+        let store = Store::open_read_only(&db).unwrap();
+        let seqs = store.sequences("site").unwrap();
+        let want: Vec<u64> = (1..=end.readings_produced).collect();
+        assert_eq!(seqs.len(), want.len(), "stored vs produced");
+        assert_eq!(seqs, want, "every reading exactly once");
+        assert!(end.reconnects >= 1);
+        assert_eq!(end.readings_acknowledged, end.readings_produced);
+        println!(
+            "SIGKILL: {} acknowledged before the kill, {} produced during the outage, {} resent, {} stored",
+            at_kill.readings_acknowledged,
+            down.readings_produced - at_kill.readings_produced,
+            end.readings_resent,
+            seqs.len()
+        );
+    });
+}

@@ -1,0 +1,88 @@
+//! A simulated site for the tests: server, gateway and coordinator on loopback, one clock.
+use std::path::PathBuf;
+use std::time::Duration;
+
+use fire_wsn::clock::Clock;
+use fire_wsn::detect::EngineConfig;
+use fire_wsn::gateway::{Gateway, GatewayConfig, GatewayStats};
+use fire_wsn::server::{Server, ServerConfig, Tokens};
+use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
+
+pub const GATEWAY: &str = "gw-token";
+pub const OPERATOR: &str = "op-token";
+pub const VIEWER: &str = "view-token";
+
+pub fn tokens() -> Tokens {
+    Tokens {
+        gateway: Some(GATEWAY.into()),
+        operator: Some(OPERATOR.into()),
+        viewer: Some(VIEWER.into()),
+    }
+}
+
+/// A fresh directory under the system's temporary directory.
+pub fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("fire-wsn-it-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+pub fn engine_for(b: &Building) -> EngineConfig {
+    let mut e = EngineConfig::default();
+    e.mural_nodes.extend(b.mural_nodes());
+    e
+}
+
+pub struct Site {
+    pub server: Server,
+    pub gateway: Gateway,
+    pub sim: tokio::task::JoinHandle<std::io::Result<Coordinator>>,
+    pub dir: PathBuf,
+}
+
+impl Site {
+    pub async fn start(name: &str, kind: ScenarioKind, speed: f64) -> Site {
+        let dir = scratch(name);
+        let b = Building::monastery();
+        let scenario = Scenario::new(kind, &b);
+        let clock = Clock::simulated(speed);
+        let server = Server::start(ServerConfig {
+            engine: engine_for(&b),
+            clock,
+            ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens())
+        })
+        .await
+        .unwrap();
+        let (ours, theirs) = tokio::io::duplex(1 << 16);
+        let coord = Coordinator::new(Environment::new(b, scenario), Radio::default());
+        let sim = tokio::spawn(fire_wsn::sim::serve(coord, clock, theirs, 0));
+        let gateway = Gateway::start(
+            GatewayConfig {
+                name: "site".into(),
+                clock,
+                ..GatewayConfig::new(server.local_addr().to_string(), GATEWAY, dir.join("spool"))
+            },
+            ours,
+        )
+        .unwrap();
+        Site {
+            server,
+            gateway,
+            sim,
+            dir,
+        }
+    }
+
+    pub fn addr(&self) -> String {
+        self.server.local_addr().to_string()
+    }
+
+    /// Stops everything; the gateway's counters and the coordinator (its nodes' state).
+    pub async fn stop(self) -> (GatewayStats, Coordinator, PathBuf) {
+        let st = self.gateway.stop(Duration::from_secs(10)).await;
+        let coord = self.sim.await.unwrap().unwrap();
+        self.server.shutdown().await.unwrap();
+        (st, coord, self.dir)
+    }
+}

@@ -1,0 +1,157 @@
+//! The command-line tool: its verbs end to end, and one-line errors with a non-zero exit.
+use std::io::BufRead;
+use std::process::{Command, Stdio};
+
+use core_math::cli::run_captured;
+use serde_json::Value;
+
+use crate::site::{self, OPERATOR, VIEWER};
+
+const EXE: &str = env!("CARGO_BIN_EXE_fire-wsn");
+
+#[test]
+fn bad_input_is_one_line_and_a_non_zero_exit() {
+    let cases: &[&[&str]] = &[
+        &["demo", "--scenario", "volcano"],
+        &["demo", "--duration", "-3"],
+        &["db", "stats", "--db", "/nonexistent/fire.db"],
+        &["server", "--listen", "127.0.0.1:0", "--db", "/tmp/x.db"],
+        &["gateway", "--server", "127.0.0.1:1", "--token", "t"],
+        &[
+            "client",
+            "command",
+            "launch",
+            "--server",
+            "127.0.0.1:1",
+            "--token",
+            "t",
+        ],
+        &[
+            "client",
+            "command",
+            "ack",
+            "x",
+            "--server",
+            "127.0.0.1:1",
+            "--token",
+            "t",
+        ],
+        &["sim", "meteor"],
+    ];
+    for args in cases {
+        let (code, out, err) = run_captured(EXE, args).unwrap();
+        assert_eq!(code, 1, "{args:?}: {out} {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.starts_with("fire-wsn: "), "{err}");
+    }
+    let (code, _, err) = run_captured(EXE, &["explode"]).unwrap();
+    assert_eq!(code, 2, "{err}");
+}
+
+#[test]
+fn demo_prints_alarms_with_latency() {
+    let (code, out, err) = run_captured(
+        EXE,
+        &[
+            "demo",
+            "--scenario",
+            "flaming",
+            "--duration",
+            "100",
+            "--speed",
+            "50",
+            "--json",
+        ],
+    )
+    .unwrap();
+    assert_eq!(code, 0, "{err}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    let first = &v["alarms"][0];
+    assert!(first["node"].is_u64() && first["kind"].is_string());
+    let l = first["latency_s"].as_f64().unwrap();
+    assert!((-2.0..=10.0).contains(&l), "{l}");
+    assert!(v["readings"].as_u64().unwrap() > 500);
+    assert!(v["troubles"].as_array().unwrap().is_empty());
+}
+
+/// server, gateway --sim, client command and db stats as separate processes.
+#[test]
+fn server_gateway_client_and_db_as_processes() {
+    let dir = site::scratch("tool");
+    let db = dir.join("fire.db");
+    let mut server = Command::new(EXE)
+        .args(["server", "--listen", "127.0.0.1:0", "--db"])
+        .arg(&db)
+        .args([
+            "--gateway-token",
+            "g",
+            "--operator-token",
+            OPERATOR,
+            "--viewer-token",
+            VIEWER,
+        ])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(server.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let addr = line.trim().rsplit(' ').next().unwrap().to_string();
+    let spool = dir.join("spool");
+    let (code, out, err) = run_captured(
+        EXE,
+        &[
+            "gateway",
+            "--sim",
+            "normal",
+            "--server",
+            &addr,
+            "--token",
+            "g",
+            "--speed",
+            "50",
+            "--duration",
+            "60",
+            "--json",
+            "--spool",
+            spool.to_str().unwrap(),
+        ],
+    )
+    .unwrap();
+    assert_eq!(code, 0, "{err}");
+    let g: Value = serde_json::from_str(&out).unwrap();
+    let produced = g["readings_produced"].as_u64().unwrap();
+    assert!(produced >= 19 * 20, "{g}");
+    assert_eq!(g["readings_acknowledged"].as_u64(), Some(produced));
+    let (code, _, err) = run_captured(
+        EXE,
+        &[
+            "client", "command", "alarm", "on", "--server", &addr, "--token", VIEWER,
+        ],
+    )
+    .unwrap();
+    assert_eq!(code, 1, "viewer refused");
+    assert!(err.contains("cannot command"), "{err}");
+    let (code, out, err) = run_captured(
+        EXE,
+        &[
+            "client", "command", "alarm", "on", "--server", &addr, "--token", OPERATOR,
+        ],
+    )
+    .unwrap();
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("alarm on"));
+    let (code, out, err) = run_captured(
+        EXE,
+        &["db", "stats", "--db", db.to_str().unwrap(), "--json"],
+    )
+    .unwrap();
+    assert_eq!(code, 0, "{err}");
+    let s: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(s["readings"].as_u64(), Some(produced));
+    assert_eq!(s["alarms"].as_u64(), Some(1), "the manual alarm");
+    assert!(s["commands"].as_u64().unwrap() >= 2);
+    server.kill().unwrap();
+    server.wait().unwrap();
+}
