@@ -16,6 +16,7 @@
 //! | `smoke_co` | Δsmoke·ΔCO / 20 (%/m·ppm) | Gottuk et al. 2002: smoke × CO rise |
 //! | `heat_co` | min(ΔT / 4 K, ΔCO / 15 ppm) | Cestari et al. 2005: temperature rise + CO |
 //! | `flame_heat` | min(Δflame / 60, ΔT / 4 K) | a flame sensor confirmed by heat (a lamp's flame is steady and cool) |
+//! | `flame` | Δflame / 100, only where the baseline flame is below 30 | a flame where the sensor normally sees none (not near a lamp) |
 //! | `smoke` | smoke / 12 %/m | single-criterion safety net (photoelectric alarm level ≈ 4 %/ft) |
 //! | `co` | CO / 150 ppm | single-criterion safety net |
 //!
@@ -48,6 +49,8 @@ pub enum Kind {
     HeatCo,
     /// Flame confirmed by heat.
     FlameHeat,
+    /// A flame where the sensor normally sees none.
+    Flame,
     /// Dense smoke alone.
     Smoke,
     /// High CO alone.
@@ -81,7 +84,7 @@ impl Kind {
     pub fn class(self) -> Class {
         use Kind::*;
         match self {
-            Heat | RateOfRise | SmokeCo | HeatCo | FlameHeat | Smoke | Co
+            Heat | RateOfRise | SmokeCo | HeatCo | FlameHeat | Flame | Smoke | Co
             | ThresholdTemperature | ThresholdCo | ThresholdSmoke | ThresholdFlame | Manual => {
                 Class::Alarm
             }
@@ -200,6 +203,10 @@ pub struct Rules {
     pub flame_rise: f64,
     /// ΔT confirming a flame, K (4).
     pub flame_heat_k: f64,
+    /// Flame rise that alarms alone where the sensor normally sees no flame (100).
+    pub flame_alone: f64,
+    /// Baseline flame below which the sensor "normally sees no flame" (30; a lamp's is ≈ 140).
+    pub flame_dark: f64,
     /// Smoke alone, %/m (12).
     pub smoke_pct_m: f64,
     /// CO alone, ppm (150).
@@ -224,6 +231,8 @@ impl Default for Rules {
             heat_co_ppm: 15.0,
             flame_rise: 60.0,
             flame_heat_k: 4.0,
+            flame_alone: 100.0,
+            flame_dark: 30.0,
             smoke_pct_m: 12.0,
             co_ppm: 150.0,
             pre_alarm: 0.5,
@@ -282,6 +291,8 @@ impl Rules {
             ("heat_co_ppm", self.heat_co_ppm),
             ("flame_rise", self.flame_rise),
             ("flame_heat_k", self.flame_heat_k),
+            ("flame_alone", self.flame_alone),
+            ("flame_dark", self.flame_dark),
             ("smoke_pct_m", self.smoke_pct_m),
             ("co_ppm", self.co_ppm),
             ("baseline_tau_s", self.baseline_tau_s),
@@ -306,8 +317,9 @@ impl Rules {
     }
 
     /// Every rule's score.
-    pub fn scores(&self, d: &Deltas) -> [(Kind, f64); 7] {
+    pub fn scores(&self, d: &Deltas) -> [(Kind, f64); 8] {
         let pos = |x: f64| x.max(0.0);
+        let dark = d.now.flame - d.d_flame < self.flame_dark;
         [
             (Kind::Heat, d.now.temperature_c / self.heat_c),
             (
@@ -322,6 +334,14 @@ impl Rules {
             (
                 Kind::FlameHeat,
                 (d.d_flame / self.flame_rise).min(d.d_temperature / self.flame_heat_k),
+            ),
+            (
+                Kind::Flame,
+                if dark {
+                    d.d_flame / self.flame_alone
+                } else {
+                    0.0
+                },
             ),
             (Kind::Smoke, d.now.smoke_pct_m / self.smoke_pct_m),
             (Kind::Co, d.now.co_ppm / self.co_ppm),
@@ -701,8 +721,9 @@ pub struct Engine {
     cfg: EngineConfig,
     detector: Detector,
     book: Book,
-    last_seen: HashMap<u16, f64>,
-    gateways: HashMap<String, f64>,
+    // ordered maps: supervision raises its troubles in address order, run after run
+    last_seen: BTreeMap<u16, f64>,
+    gateways: BTreeMap<String, f64>,
 }
 
 impl Engine {
@@ -713,8 +734,8 @@ impl Engine {
             detector: Detector::new(cfg.detection),
             cfg,
             book: Book::default(),
-            last_seen: HashMap::new(),
-            gateways: HashMap::new(),
+            last_seen: BTreeMap::new(),
+            gateways: BTreeMap::new(),
         })
     }
 
@@ -919,6 +940,10 @@ mod tests {
                     let k = if u > 0.0 { 1.0 } else { 0.0 };
                     rec(1, 20.0 + 4.5 * k, 1.0, 0.0, (5.0 + 100.0 * k) as u8)
                 }),
+            ),
+            (
+                Kind::Flame,
+                Box::new(|u| rec(1, 20.0, 1.0, 0.0, if u > 0.0 { 120 } else { 4 })),
             ),
             (
                 Kind::Co,

@@ -258,8 +258,9 @@ impl Record {
     }
 }
 
-/// One frame.
-#[derive(Debug, Clone, PartialEq)]
+/// One frame (serialised as JSON with a `frame` tag, for fixtures and tools).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "frame")]
 pub enum Frame {
     /// Read the sensors of `addr` ([`BROADCAST`]: of every node).
     Query {

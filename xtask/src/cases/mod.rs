@@ -6,6 +6,7 @@ use serde_json::Value;
 
 mod core_math;
 mod ev_aggregator;
+mod fire_wsn;
 mod ld_thermal;
 mod median_denoise;
 mod pose_calib;
@@ -23,6 +24,16 @@ pub struct Kind {
 
 /// Every case kind of every crate.
 pub const KINDS: &[Kind] = &[
+    Kind {
+        crate_name: "fire-wsn",
+        kind: "frames",
+        run: fire_wsn::frames,
+    },
+    Kind {
+        crate_name: "fire-wsn",
+        kind: "scenario",
+        run: fire_wsn::scenario,
+    },
     Kind {
         crate_name: "core-math",
         kind: "euler_zyx",

@@ -83,22 +83,32 @@ pub fn run(out: &Path) -> Result<String, String> {
         "## Time to the first alarm at the fire's node\n\nVirtual time (detection only, no \
          network), 4 origins (a shelf, the lamp altar, a mural, the deepest node) × 5 noise \
          seeds. Seconds after ignition, min / median / max; for ours also after the moment the \
-         fire became detectable (the noise-free values meet a rule).\n\n\
+         fire became detectable (the noise-free values meet a rule). A nuisance alarm that latched \
+         before ignition (the paper's flame threshold at the lamp altar) is not counted as the \
+         fire's alarm: the time is to the first alarm raised after ignition.\n\n\
          | fire | paper: after ignition (s) | ours: after ignition (s) | ours: after detectable (s) |\n|---|---|---|---|\n",
     );
     for kind in [ScenarioKind::Flaming, ScenarioKind::Smouldering] {
         let mut p = Vec::new();
         let mut o = Vec::new();
         let mut od = Vec::new();
+        let mut before = [0usize; 2];
         for origin in ORIGINS {
             for seed in SEEDS {
-                for (method, sink) in [(paper, &mut p), (ours, &mut o)] {
+                for (m, (method, sink)) in [(paper, &mut p), (ours, &mut o)].into_iter().enumerate()
+                {
                     let (mut c, mut e) = world(kind, Some(origin), seed, method)?;
                     let s = c.environment().scenario;
                     let ev = virtual_run(&mut c, &mut e, 0.0, s.start_s + 900.0, 2.0);
+                    let at_origin =
+                        |x: &&Event| x.class == Class::Alarm && x.node == Some(s.origin);
+                    if ev.iter().filter(at_origin).any(|x| x.raised_at < s.start_s) {
+                        before[m] += 1;
+                    }
                     if let Some(a) = ev
                         .iter()
-                        .find(|x| x.class == Class::Alarm && x.node == Some(s.origin))
+                        .filter(at_origin)
+                        .find(|x| x.raised_at >= s.start_s)
                     {
                         sink.push(a.raised_at - s.start_s);
                         if matches!(method, Method::Improved(_)) {
@@ -114,12 +124,14 @@ pub fn run(out: &Path) -> Result<String, String> {
         }
         writeln!(
             md,
-            "| {} | {} ({} of 20 alarmed) | {} ({} of 20) | {} |",
+            "| {} | {} ({} of 20 alarmed; {} with a nuisance alarm before ignition) | {} ({} of 20; {} before) | {} |",
             kind.name(),
             stats(&p),
             p.len(),
+            before[0],
             stats(&o),
             o.len(),
+            before[1],
             stats(&od)
         )
         .ok();
