@@ -118,12 +118,8 @@ pub fn virtual_run(
     let mut next_tick = from;
     while t < to {
         let (frames, _) = coord.handle(&Frame::Query { addr: BROADCAST }, t);
-        for f in frames {
-            if let Frame::Response { records, .. } = f {
-                for r in records {
-                    out.extend(engine.observe(&r, t, t));
-                }
-            }
+        for r in frames.iter().flat_map(Frame::records) {
+            out.extend(engine.observe(r, t, t));
         }
         t += poll_s;
         while next_tick < t.min(to) {

@@ -438,6 +438,14 @@ impl Frame {
         out.put_u8(END);
     }
 
+    /// A response's records (none for other frames).
+    pub fn records(&self) -> &[Record] {
+        match self {
+            Frame::Response { records, .. } => records,
+            _ => &[],
+        }
+    }
+
     /// The frame's bytes.
     pub fn encode(&self) -> Vec<u8> {
         let mut v = Vec::new();

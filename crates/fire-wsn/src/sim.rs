@@ -838,13 +838,7 @@ mod tests {
         let s = Scenario::new(ScenarioKind::NodeDeath, &b);
         let mut c = Coordinator::new(Environment::new(b, s), Radio::default());
         let (frames, radio) = c.handle(&Frame::Query { addr: BROADCAST }, 10.0);
-        let n: usize = frames
-            .iter()
-            .map(|f| match f {
-                Frame::Response { records, .. } => records.len(),
-                _ => 0,
-            })
-            .sum();
+        let n: usize = frames.iter().map(|f| f.records().len()).sum();
         assert_eq!(n, 19);
         assert!(radio > 0.0 && radio < 0.2, "{radio}");
         let (frames, _) = c.handle(&Frame::Query { addr: BROADCAST }, 100.0);
@@ -875,12 +869,7 @@ mod tests {
         let mut c = Coordinator::new(Environment::new(b, s), Radio::default());
         let count = |c: &mut Coordinator, t: f64| -> usize {
             let (f, _) = c.handle(&Frame::Query { addr: BROADCAST }, t);
-            f.iter()
-                .map(|f| match f {
-                    Frame::Response { records, .. } => records.len(),
-                    _ => 0,
-                })
-                .sum()
+            f.iter().map(|f| f.records().len()).sum()
         };
         assert_eq!(count(&mut c, 30.0), 19);
         assert_eq!(count(&mut c, 100.0), 15);

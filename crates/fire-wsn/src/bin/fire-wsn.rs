@@ -296,6 +296,10 @@ fn client_cmd(mut a: Args) -> Result<String, String> {
     }
 }
 
+fn node_name(n: Option<u16>) -> String {
+    n.map_or("-".into(), |n| n.to_string())
+}
+
 fn opt<T: std::fmt::Display>(v: Option<T>, unit: &str) -> String {
     v.map_or("fault".into(), |x| format!("{x:.1}{unit}"))
 }
@@ -322,7 +326,7 @@ fn human(d: &Down) -> String {
             e.id,
             e.class,
             e.kind.name(),
-            e.node.map_or("-".into(), |n| n.to_string()),
+            node_name(e.node),
             e.state,
             e.detail,
             e.recommendation
@@ -336,7 +340,7 @@ fn human(d: &Down) -> String {
                     e.id,
                     e.class,
                     e.kind.name(),
-                    e.node.map_or("-".into(), |n| n.to_string()),
+                    node_name(e.node),
                     e.state,
                     e.detail
                 ));
@@ -392,7 +396,7 @@ fn demo_cmd(mut a: Args) -> Result<String, String> {
         s.push_str(&format!(
             "\n  alarm {} at node {} at {:.1} s{}",
             x.kind,
-            x.node.map_or("-".into(), |n| n.to_string()),
+            node_name(x.node),
             x.raised_at,
             x.latency_s
                 .map_or(String::new(), |l| format!(" (latency {l:.1} s)"))
@@ -402,7 +406,7 @@ fn demo_cmd(mut a: Args) -> Result<String, String> {
         s.push_str(&format!(
             "\n  {} at node {} at {:.1} s ({:.1} s after the start)",
             x.kind,
-            x.node.map_or("-".into(), |n| n.to_string()),
+            node_name(x.node),
             x.raised_at,
             x.after_start_s
         ));

@@ -146,13 +146,7 @@ fn a_link_loss_is_a_trouble_for_the_whole_subtree_and_readings_resume() {
     assert!(ev.iter().all(|x| x.class != Class::Alarm));
     // back after the loss: every node answers again
     let (frames, _) = c.handle(&Frame::Query { addr: BROADCAST }, 400.0);
-    let n: usize = frames
-        .iter()
-        .map(|f| match f {
-            Frame::Response { records, .. } => records.len(),
-            _ => 0,
-        })
-        .sum();
+    let n: usize = frames.iter().map(|f| f.records().len()).sum();
     assert_eq!(n, env.building.nodes.len());
 }
 
@@ -359,31 +353,9 @@ fn a_malformed_line_drops_only_its_connection() {
 /// the gateway replays the rest, and every reading produced is stored exactly once.
 #[test]
 fn a_killed_server_loses_no_acknowledged_reading() {
-    use std::io::BufRead;
-    use std::process::{Command as Proc, Stdio};
-    let exe = env!("CARGO_BIN_EXE_fire-wsn");
     let dir = site::scratch("sigkill");
     let db = dir.join("fire.db");
-    let spawn = |listen: &str| {
-        let mut child = Proc::new(exe)
-            .args(["server", "--listen", listen, "--db"])
-            .arg(&db)
-            .args([
-                "--gateway-token",
-                site::GATEWAY,
-                "--operator-token",
-                OPERATOR,
-            ])
-            .stdout(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let mut line = String::new();
-        std::io::BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut line)
-            .unwrap();
-        let addr = line.trim().rsplit(' ').next().unwrap().to_string();
-        (child, addr)
-    };
+    let spawn = |listen: &str| site::spawn_server(listen, &db, &["--operator-token", OPERATOR]);
     let (mut server, addr) = spawn("127.0.0.1:0");
     rt().block_on(async {
         let b = Building::monastery();

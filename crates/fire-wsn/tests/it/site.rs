@@ -86,3 +86,37 @@ impl Site {
         (st, coord, self.dir)
     }
 }
+
+/// Starts `fire-wsn server` as a process on `listen` with the gateway token `gateway` and
+/// `more` flags; the child and the address it printed.
+pub fn spawn_server_with(
+    listen: &str,
+    db: &std::path::Path,
+    gateway: &str,
+    more: &[&str],
+) -> (std::process::Child, String) {
+    use std::io::BufRead;
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_fire-wsn"))
+        .args(["server", "--listen", listen, "--db"])
+        .arg(db)
+        .args(["--gateway-token", gateway])
+        .args(more)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let addr = line.trim().rsplit(' ').next().unwrap().to_string();
+    (child, addr)
+}
+
+/// [`spawn_server_with`] with the tests' gateway token.
+pub fn spawn_server(
+    listen: &str,
+    db: &std::path::Path,
+    more: &[&str],
+) -> (std::process::Child, String) {
+    spawn_server_with(listen, db, GATEWAY, more)
+}

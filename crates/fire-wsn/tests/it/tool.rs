@@ -1,7 +1,4 @@
 //! The command-line tool: its verbs end to end, and one-line errors with a non-zero exit.
-use std::io::BufRead;
-use std::process::{Command, Stdio};
-
 use core_math::cli::run_captured;
 use serde_json::Value;
 
@@ -79,25 +76,12 @@ fn demo_prints_alarms_with_latency() {
 fn server_gateway_client_and_db_as_processes() {
     let dir = site::scratch("tool");
     let db = dir.join("fire.db");
-    let mut server = Command::new(EXE)
-        .args(["server", "--listen", "127.0.0.1:0", "--db"])
-        .arg(&db)
-        .args([
-            "--gateway-token",
-            "g",
-            "--operator-token",
-            OPERATOR,
-            "--viewer-token",
-            VIEWER,
-        ])
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    std::io::BufReader::new(server.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let addr = line.trim().rsplit(' ').next().unwrap().to_string();
+    let (mut server, addr) = site::spawn_server_with(
+        "127.0.0.1:0",
+        &db,
+        "g",
+        &["--operator-token", OPERATOR, "--viewer-token", VIEWER],
+    );
     let spool = dir.join("spool");
     let (code, out, err) = run_captured(
         EXE,
