@@ -3,7 +3,8 @@
 //! Underwater image enhancement and its ground truth: an image-formation model that renders
 //! clean images and depth maps through Jerlov water types ([`formation`]), SLIC superpixels
 //! ([`slic`]), the paper's pipeline ([`paper`]), the dark-channel stages and the DCP / UDCP
-//! baselines ([`dcp`]), the guided filter, exact and fast
+//! baselines ([`dcp`]), Berman's haze-lines baseline ([`hazelines`]), the guided filter, exact
+//! and fast
 //! ([`guided`]), white balance ([`wb`]) and CIEDE2000 ([`color`]).
 //!
 //! The central design choice: every stage is a public function on planar `f32` images
@@ -30,6 +31,8 @@ pub mod dcp;
 pub mod error;
 pub mod formation;
 pub mod guided;
+pub mod hazelines;
+pub mod improved;
 pub mod paper;
 pub mod planes;
 pub mod slic;

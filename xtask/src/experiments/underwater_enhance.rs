@@ -4,7 +4,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use underwater_enhance::planes::Rgb;
-use underwater_enhance::{color, dcp, formation, paper};
+use underwater_enhance::{color, dcp, formation, hazelines, improved, paper};
 
 use crate::util::root;
 
@@ -90,9 +90,10 @@ pub fn run(out: &Path) -> Result<String, String> {
     );
     let p = dcp::DcpParams::default();
     let mut wins = (0, 0, 0.0f64);
+    let mut wins_imp = (0, 0.0f64, 0.0f64);
     for w in formation::JERLOV {
         md.push_str(&format!(
-            "\n## Water {}\n\n| scene | input | DCP | UDCP | paper pipeline | paper ms |\n|---|---|---|---|---|---|\n",
+            "\n## Water {}\n\n| scene | input | DCP | UDCP | haze-lines (water chosen) | paper pipeline | ours, per channel (water chosen) | paper ms | ours ms |\n|---|---|---|---|---|---|---|---|---|\n",
             w.name
         ));
         for s in &scenes {
@@ -110,26 +111,36 @@ pub fn run(out: &Path) -> Result<String, String> {
             };
             let d = dcp::dcp(&hazy, &p).map_err(e)?;
             let u = dcp::udcp(&hazy, &p).map_err(e)?;
+            let hl =
+                hazelines::hazelines(&hazy, &hazelines::HazeLinesParams::default()).map_err(e)?;
             let t0 = Instant::now();
             let ours = paper::enhance(&hazy, &paper::PaperParams::default()).map_err(e)?;
             let ms = t0.elapsed().as_secs_f64() * 1e3;
-            let (si, sd, su, so) = (
+            let t1 = Instant::now();
+            let imp = improved::enhance(&hazy, &improved::ImprovedParams::default()).map_err(e)?;
+            let ms_imp = t1.elapsed().as_secs_f64() * 1e3;
+            let (si, sd, su, so, sh, sm) = (
                 score(&hazy)?,
                 score(&d.image)?,
                 score(&u.image)?,
                 score(&ours.image)?,
+                score(&hl.image)?,
+                score(&imp.image)?,
             );
             wins.0 += usize::from(so.0 > sd.0 && so.0 > su.0);
             wins.1 += 1;
             wins.2 += so.0 - si.0;
+            wins_imp.0 += usize::from(sm.0 > sd.0 && sm.0 > su.0 && sm.0 > sh.0);
+            wins_imp.1 += sm.0 - si.0;
+            wins_imp.2 += sh.0 - si.0;
             md.push_str(&format!(
-                "| {} | {} | {} | {} | {} | {ms:.0} |\n",
-                s.name, si.1, sd.1, su.1, so.1
+                "| {} | {} | {} | {} | {} ({}) | {} | {} ({}) | {ms:.0} | {ms_imp:.0} |\n",
+                s.name, si.1, sd.1, su.1, sh.1, hl.water, so.1, sm.1, imp.water
             ));
             if w.name == "3C" {
                 let f = format!("underwater-enhance-fig3-{}.png", s.name);
                 strip(
-                    &[&hazy, &d.image, &u.image, &ours.image, &s.clean],
+                    &[&hazy, &hl.image, &d.image, &u.image, &ours.image, &s.clean],
                     &out.join(&f),
                 )?;
             }
@@ -176,12 +187,16 @@ pub fn run(out: &Path) -> Result<String, String> {
     }
     md.push_str(&format!(
         "\n## Summary\n\nThe paper pipeline has a higher PSNR than both DCP and UDCP on {} of {} renders and gains \
-         {:+.2} dB over the input on average. Not yet here: Berman's haze-lines (the paper's comparison), UCIQE and \
-         UIQM, a method beyond the paper (issue 5).\n\n## Fig. 3 (water 3C): input, DCP, UDCP, paper pipeline, ground \
-         truth\n\n",
+         {:+.2} dB over the input on average. Ours (per channel) has a higher PSNR than DCP, UDCP and haze-lines on {} \
+         of {} renders and gains {:+.2} dB over the input on average (haze-lines {:+.2} dB). Not yet here: UCIQE and \
+         UIQM (issue 5).\n\n## Fig. 3 (water 3C): input, haze-lines, DCP, UDCP, paper pipeline, ground truth\n\n",
         wins.0,
         wins.1,
-        wins.2 / wins.1 as f64
+        wins.2 / wins.1 as f64,
+        wins_imp.0,
+        wins.1,
+        wins_imp.1 / wins.1 as f64,
+        wins_imp.2 / wins.1 as f64
     ));
     for s in &scenes {
         md.push_str(&format!(

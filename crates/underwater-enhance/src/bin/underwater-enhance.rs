@@ -1,7 +1,7 @@
 //! `underwater-enhance`: synthesise underwater images with ground truth, enhance, score.
 //!
 //! ```text
-//! underwater-enhance enhance IN OUT [--method paper|dcp|udcp] [--maps DIR]
+//! underwater-enhance enhance IN OUT [--method paper|dcp|udcp|hazelines|per-channel] [--maps DIR]
 //! underwater-enhance synth CLEAN DEPTH OUT --water TYPE [--depth-scale M] [--background-depth M]
 //! underwater-enhance metrics IMG --reference REF [--json]
 //! ```
@@ -14,9 +14,9 @@ use core_math::cli::{self, Args};
 use image::{DynamicImage, GenericImageView};
 use serde_json::json;
 use underwater_enhance::planes::Rgb;
-use underwater_enhance::{color, dcp, formation, paper};
+use underwater_enhance::{color, dcp, formation, hazelines, improved, paper};
 
-const USAGE: &str = "usage: underwater-enhance enhance IN OUT [--method paper|dcp|udcp] [--maps DIR]
+const USAGE: &str = "usage: underwater-enhance enhance IN OUT [--method paper|dcp|udcp|hazelines|per-channel] [--maps DIR]
        underwater-enhance synth CLEAN DEPTH OUT --water TYPE [--depth-scale M] [--background-depth M]
        underwater-enhance metrics IMG --reference REF [--json]
 water types: I, IA, IB, II, III, 1C, 3C, 5C, 7C, 9C";
@@ -64,6 +64,7 @@ fn enhance_cmd(mut a: Args) -> Result<String, String> {
     let e = |e: underwater_enhance::Error| format!("{input}: {e}");
     // (file, map) pairs written with --maps
     let mut out_maps: Vec<(&str, Vec<f32>)> = Vec::new();
+    let mut water = None;
     let (image, background) = match method.as_str() {
         "dcp" | "udcp" => {
             let r = if method == "dcp" {
@@ -103,7 +104,30 @@ fn enhance_cmd(mut a: Args) -> Result<String, String> {
             out_maps.push(("transmission.png", r.transmission));
             (r.image, r.background)
         }
-        o => return Err(format!("--method {o}: expected paper, dcp or udcp")),
+        "hazelines" => {
+            let r =
+                hazelines::hazelines(&img, &hazelines::HazeLinesParams::default()).map_err(e)?;
+            out_maps.push(("transmission_raw.png", r.raw_transmission));
+            out_maps.push(("transmission.png", r.transmission));
+            water = Some(r.water);
+            (r.image, r.background)
+        }
+        "per-channel" => {
+            let r = improved::enhance(&img, &improved::ImprovedParams::default()).map_err(e)?;
+            out_maps.push((
+                "bright_area.png",
+                r.bright.iter().map(|&b| f32::from(u8::from(b))).collect(),
+            ));
+            out_maps.push(("transmission_raw.png", r.raw_transmission));
+            out_maps.push(("transmission.png", r.transmission));
+            water = Some(r.water);
+            (r.image, r.background)
+        }
+        o => {
+            return Err(format!(
+                "--method {o}: expected paper, dcp, udcp, hazelines or per-channel"
+            ));
+        }
     };
     save(&image, &output)?;
     if let Some(dir) = maps {
@@ -114,8 +138,11 @@ fn enhance_cmd(mut a: Args) -> Result<String, String> {
         }
     }
     Ok(format!(
-        "wrote {output} ({method}; background light {:.3} {:.3} {:.3})",
-        background[0], background[1], background[2]
+        "wrote {output} ({method}; background light {:.3} {:.3} {:.3}{})",
+        background[0],
+        background[1],
+        background[2],
+        water.map_or(String::new(), |w| format!("; water type {w}"))
     ))
 }
 

@@ -143,6 +143,11 @@ mod tool {
         .unwrap();
         assert_eq!(code, 0, "{err}");
         assert!(dir.join("maps/transmission.png").is_file());
+        let hl = dir.join("hl.png").to_string_lossy().into_owned();
+        let (code, said, err) =
+            run_captured(EXE, &["enhance", &hazy, &hl, "--method", "hazelines"]).unwrap();
+        assert_eq!(code, 0, "{err}");
+        assert!(said.contains("water type"), "{said}");
         let (code, json, err) = run_captured(
             EXE,
             &[

@@ -1,0 +1,81 @@
+//! Our method beyond the paper: the paper's superpixel machinery with one transmission per
+//! channel.
+//!
+//! The paper's pipeline (and DCP, UDCP) recovers all three channels with one transmission,
+//! which cannot undo per-channel attenuation: red fades within metres, blue (or, in coastal
+//! water, green) last. Here the paper's stages stay (SLIC, the bright/dark partition, the
+//! background light from the brightest superpixel, the stepwise floor in the bright area, the
+//! guided filter, white balance), but the transmission is the blue channel's, estimated by
+//! haze-lines in the water type's attenuation space ([`crate::hazelines`]), and each channel is
+//! recovered with its own `t_c = t_B^{β_c/β_B}`. The water type is chosen by gray world among
+//! the Jerlov classes.
+use serde::Serialize;
+
+use crate::error::Error;
+use crate::hazelines::{HazeLines, HazeLinesParams, restore};
+use crate::paper::{PaperParams, background_light, partition, segment_lightness, stepwise};
+use crate::planes::Rgb;
+use crate::slic::{Segments, lab_planes, slic_lab};
+use crate::wb::white_balance;
+
+/// Parameters (defaults: the paper pipeline's and haze-lines' defaults).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct ImprovedParams {
+    /// Superpixels, stepwise quantile, white balance, guided filter, `t0`.
+    pub paper: PaperParams,
+    /// Sphere points and water types.
+    pub hazelines: HazeLinesParams,
+}
+
+/// The result and its maps.
+#[derive(Debug, Clone)]
+pub struct ImprovedResult {
+    /// The enhanced image.
+    pub image: Rgb,
+    /// Superpixels.
+    pub segments: Segments,
+    /// Per pixel: in the bright area.
+    pub bright: Vec<bool>,
+    /// Background light.
+    pub background: [f32; 3],
+    /// The water type chosen.
+    pub water: &'static str,
+    /// Blue transmission by haze-lines, after the stepwise floor.
+    pub raw_transmission: Vec<f32>,
+    /// After refinement.
+    pub transmission: Vec<f32>,
+}
+
+/// The whole method.
+pub fn enhance(img: &Rgb, p: &ImprovedParams) -> Result<ImprovedResult, Error> {
+    p.paper.dcp.validate(img)?;
+    let lab = lab_planes(img);
+    let segments = slic_lab(&lab, img.width, img.height, &p.paper.slic)?;
+    let light = segment_lightness(&lab[0], &segments);
+    let bright = partition(&segments, &light);
+    let (_, background) = background_light(img, &segments, &light);
+    let hl = HazeLinesParams {
+        dcp: p.paper.dcp,
+        ..p.hazelines
+    };
+    let lines = HazeLines::new(&hl)?;
+    let water = lines.choose_water(img, background, &hl)?;
+    let raw = stepwise(
+        &lines.transmission(img, background, water),
+        &bright,
+        p.paper.step_quantile,
+    );
+    let (mut image, transmission) = restore(img, &raw, background, water, &p.paper.dcp)?;
+    if let Some(m) = p.paper.white_balance {
+        image = white_balance(&image, m);
+    }
+    Ok(ImprovedResult {
+        image,
+        segments,
+        bright,
+        background,
+        water: water.name,
+        raw_transmission: raw,
+        transmission,
+    })
+}
