@@ -4,7 +4,7 @@
 //! clean images and depth maps through Jerlov water types ([`formation`]), SLIC superpixels
 //! ([`slic`]), the paper's pipeline ([`paper`]), the dark-channel stages and the DCP / UDCP
 //! baselines ([`dcp`]), Berman's haze-lines baseline ([`hazelines`]), the guided filter, exact
-//! and fast
+//! and fast, the no-reference UIQM and UCIQE ([`quality`])
 //! ([`guided`]), white balance ([`wb`]) and CIEDE2000 ([`color`]).
 //!
 //! The central design choice: every stage is a public function on planar `f32` images
@@ -35,6 +35,7 @@ pub mod hazelines;
 pub mod improved;
 pub mod paper;
 pub mod planes;
+pub mod quality;
 pub mod slic;
 pub mod wb;
 

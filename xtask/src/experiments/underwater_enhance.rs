@@ -4,7 +4,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use underwater_enhance::planes::Rgb;
-use underwater_enhance::{color, dcp, formation, hazelines, improved, paper};
+use underwater_enhance::{color, dcp, formation, hazelines, improved, paper, quality};
 
 use crate::util::root;
 
@@ -91,6 +91,9 @@ pub fn run(out: &Path) -> Result<String, String> {
     let p = dcp::DcpParams::default();
     let mut wins = (0, 0, 0.0f64);
     let mut wins_imp = (0, 0.0f64, 0.0f64);
+    // per method (input, DCP, UDCP, haze-lines, paper, per-channel): ΣUIQM, ΣUCIQE, renders
+    // above the input's UIQM, above its UCIQE
+    let mut nr = [(0.0f64, 0.0f64, 0usize, 0usize); 6];
     for w in formation::JERLOV {
         md.push_str(&format!(
             "\n## Water {}\n\n| scene | input | DCP | UDCP | haze-lines (water chosen) | paper pipeline | ours, per channel (water chosen) | paper ms | ours ms |\n|---|---|---|---|---|---|---|---|---|\n",
@@ -127,6 +130,26 @@ pub fn run(out: &Path) -> Result<String, String> {
                 score(&hl.image)?,
                 score(&imp.image)?,
             );
+            for (k, img) in [
+                &hazy,
+                &d.image,
+                &u.image,
+                &hl.image,
+                &ours.image,
+                &imp.image,
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                let (q, c) = (quality::uiqm(img), quality::uciqe(img));
+                nr[k].0 += q.uiqm;
+                nr[k].1 += c.uciqe;
+                if k > 0 {
+                    let (qi, ci) = (quality::uiqm(&hazy), quality::uciqe(&hazy));
+                    nr[k].2 += usize::from(q.uiqm > qi.uiqm);
+                    nr[k].3 += usize::from(c.uciqe > ci.uciqe);
+                }
+            }
             wins.0 += usize::from(so.0 > sd.0 && so.0 > su.0);
             wins.1 += 1;
             wins.2 += so.0 - si.0;
@@ -145,6 +168,39 @@ pub fn run(out: &Path) -> Result<String, String> {
                 )?;
             }
         }
+    }
+    md.push_str(
+        "\n## No-reference measures (mean over the 20 renders)\n\nUIQM (FUnIE-GAN's reference) and UCIQE \
+         (JOU-UIP's port of the authors' code), definitions in `docs/underwater-enhance.md`; and on how many \
+         renders each method scores above the input.\n\n| method | UIQM | UCIQE | UIQM > input | UCIQE > input |\n|---|---|---|---|---|\n",
+    );
+    for (k, name) in [
+        "input",
+        "DCP",
+        "UDCP",
+        "haze-lines",
+        "paper pipeline",
+        "per-channel",
+    ]
+    .iter()
+    .enumerate()
+    {
+        let n = wins.1 as f64;
+        md.push_str(&format!(
+            "| {name} | {:.3} | {:.4} | {} | {} |\n",
+            nr[k].0 / n,
+            nr[k].1 / n,
+            if k == 0 {
+                "-".to_string()
+            } else {
+                format!("{} of {}", nr[k].2, wins.1)
+            },
+            if k == 0 {
+                "-".to_string()
+            } else {
+                format!("{} of {}", nr[k].3, wins.1)
+            },
+        ));
     }
     // the white-balance default, by measurement over every render
     md.push_str(
@@ -188,8 +244,7 @@ pub fn run(out: &Path) -> Result<String, String> {
     md.push_str(&format!(
         "\n## Summary\n\nThe paper pipeline has a higher PSNR than both DCP and UDCP on {} of {} renders and gains \
          {:+.2} dB over the input on average. Ours (per channel) has a higher PSNR than DCP, UDCP and haze-lines on {} \
-         of {} renders and gains {:+.2} dB over the input on average (haze-lines {:+.2} dB). Not yet here: UCIQE and \
-         UIQM (issue 5).\n\n## Fig. 3 (water 3C): input, haze-lines, DCP, UDCP, paper pipeline, ground truth\n\n",
+         of {} renders and gains {:+.2} dB over the input on average (haze-lines {:+.2} dB).\n\n## Fig. 3 (water 3C): input, haze-lines, DCP, UDCP, paper pipeline, ground truth\n\n",
         wins.0,
         wins.1,
         wins.2 / wins.1 as f64,

@@ -3,7 +3,7 @@
 //! ```text
 //! underwater-enhance enhance IN OUT [--method paper|dcp|udcp|hazelines|per-channel] [--maps DIR]
 //! underwater-enhance synth CLEAN DEPTH OUT --water TYPE [--depth-scale M] [--background-depth M]
-//! underwater-enhance metrics IMG --reference REF [--json]
+//! underwater-enhance metrics IMG [--reference REF] [--json]
 //! ```
 //! DEPTH: a 16-bit PNG in millimetres (0 = unknown: taken as the farthest known depth) or a
 //! 32-bit float TIFF in metres; `--depth-scale` multiplies it (default 1). Images are 8-bit
@@ -14,11 +14,11 @@ use core_math::cli::{self, Args};
 use image::{DynamicImage, GenericImageView};
 use serde_json::json;
 use underwater_enhance::planes::Rgb;
-use underwater_enhance::{color, dcp, formation, hazelines, improved, paper};
+use underwater_enhance::{color, dcp, formation, hazelines, improved, paper, quality};
 
 const USAGE: &str = "usage: underwater-enhance enhance IN OUT [--method paper|dcp|udcp|hazelines|per-channel] [--maps DIR]
        underwater-enhance synth CLEAN DEPTH OUT --water TYPE [--depth-scale M] [--background-depth M]
-       underwater-enhance metrics IMG --reference REF [--json]
+       underwater-enhance metrics IMG [--reference REF] [--json]
 water types: I, IA, IB, II, III, 1C, 3C, 5C, 7C, 9C";
 
 fn open(path: &str) -> Result<DynamicImage, String> {
@@ -197,28 +197,36 @@ fn synth_cmd(mut a: Args) -> Result<String, String> {
 }
 
 fn metrics_cmd(mut a: Args) -> Result<String, String> {
-    let reference = a.take("--reference")?.ok_or("give --reference REF")?;
+    let reference = a.take("--reference")?;
     let as_json = a.flag("--json");
     let path = positional(&mut a, "IMG")?;
     a.done()?;
-    let (x, y) = (colour(&path)?, colour(&reference)?);
-    if (x.width, x.height) != (y.width, y.height) {
-        return Err(format!(
-            "{path} is {}×{}, {reference} {}×{}",
-            x.width, x.height, y.width, y.height
-        ));
+    let x = colour(&path)?;
+    let (m, c) = (quality::uiqm(&x), quality::uciqe(&x));
+    let mut v = json!({"uiqm": m.uiqm, "uicm": m.uicm, "uism": m.uism, "uiconm": m.uiconm,
+        "uciqe": c.uciqe});
+    let mut text = format!("UIQM {:.3}, UCIQE {:.4}", m.uiqm, c.uciqe);
+    if let Some(reference) = reference {
+        let y = colour(&reference)?;
+        if (x.width, x.height) != (y.width, y.height) {
+            return Err(format!(
+                "{path} is {}×{}, {reference} {}×{}",
+                x.width, x.height, y.width, y.height
+            ));
+        }
+        let (xi, yi) = (x.to_image(), y.to_image());
+        let psnr = core_math::metrics::psnr(&xi, &yi, 255.0).map_err(|e| e.to_string())?;
+        let ssim = core_math::metrics::ssim(&xi, &yi, 255.0).map_err(|e| e.to_string())?;
+        let de = color::mean_ciede2000(&x, &y);
+        v["psnr_db"] = json!(psnr);
+        v["ssim"] = json!(ssim);
+        v["ciede2000"] = json!(de);
+        text = format!("PSNR {psnr:.2} dB, SSIM {ssim:.4}, CIEDE2000 {de:.2}, {text}");
     }
-    let (xi, yi) = (x.to_image(), y.to_image());
-    let psnr = core_math::metrics::psnr(&xi, &yi, 255.0).map_err(|e| e.to_string())?;
-    let ssim = core_math::metrics::ssim(&xi, &yi, 255.0).map_err(|e| e.to_string())?;
-    let de = color::mean_ciede2000(&x, &y);
-    let v = json!({"psnr_db": psnr, "ssim": ssim, "ciede2000": de});
     if as_json {
         serde_json::to_string_pretty(&v).map_err(|e| e.to_string())
     } else {
-        Ok(format!(
-            "PSNR {psnr:.2} dB, SSIM {ssim:.4}, CIEDE2000 {de:.2}"
-        ))
+        Ok(text)
     }
 }
 

@@ -240,3 +240,60 @@ fn paper_pipeline_beats_dcp_and_udcp_on_renders() {
         gain / 3.0
     );
 }
+
+/// UIQM and UCIQE against the values their reference scripts computed on four images
+/// (`testdata/underwater-enhance/quality/reference.json` says how). UIQM matches to the last
+/// digit; UCIQE to 3e-3 (measured: at most 2.9e-3; its luminance contrast to 1.1e-2), because
+/// OpenCV's 8-bit CIELAB is a table approximation of the conversion we compute exactly.
+#[test]
+fn uiqm_and_uciqe_match_their_references() {
+    use underwater_enhance::quality::{uciqe, uiqm};
+    let refs: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(root().join("quality/reference.json")).unwrap(),
+    )
+    .unwrap();
+    let (clean, _) = motorcycle();
+    // as `synth --depth-scale 2` reads it
+    let mm = image::open(root().join("motorcycle_depth_mm.png"))
+        .unwrap()
+        .to_luma16();
+    let depth2 = formation::depth_from_mm(mm.as_raw(), 2.0).unwrap();
+    let render = |w: &str| {
+        let (h, _) =
+            formation::render(&clean, &depth2, &formation::water(w).unwrap(), 2.0).unwrap();
+        // through 8 bits, as the reference read the PNG
+        Rgb::from_image(&h.to_image())
+    };
+    let astronaut = Rgb::from_image(
+        &image::open(root().join("../images/astronaut.png"))
+            .unwrap()
+            .to_rgb8(),
+    );
+    let images = [
+        ("motorcycle_left", clean.clone()),
+        ("astronaut", astronaut),
+        ("moto_3C", render("3C")),
+        ("moto_7C", render("7C")),
+    ];
+    for (name, img) in images {
+        let r = &refs["images"][name];
+        let q = uiqm(&img);
+        let c = uciqe(&img);
+        let f = |k: &str| r[k].as_f64().unwrap();
+        for (what, got, want, tol) in [
+            ("uicm", q.uicm, f("uicm"), 1e-4),
+            ("uism", q.uism, f("uism"), 1e-4),
+            ("uiconm", q.uiconm, f("uiconm"), 1e-6),
+            ("uiqm", q.uiqm, f("uiqm"), 1e-4),
+            ("var_chr", c.var_chr, f("var_chr"), 1e-3),
+            ("con_lum", c.con_lum, f("con_lum"), 1.5e-2),
+            ("aver_sat", c.aver_sat, f("aver_sat"), 1e-3),
+            ("uciqe", c.uciqe, f("uciqe"), 4e-3),
+        ] {
+            assert!(
+                (got - want).abs() <= tol,
+                "{name} {what}: ours {got}, reference {want} (tolerance {tol})"
+            );
+        }
+    }
+}
