@@ -13,6 +13,7 @@
 //! defaults (He et al. 2013's guided-filter dehazing: 15 × 15 patch, ω = 0.95, t0 = 0.1,
 //! r = 60, ε = 1e-4, here with the fast filter at s = 4).
 use core_math::window::min_filter;
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::{Error, in_range, positive};
@@ -70,6 +71,7 @@ impl DcpParams {
 /// The dark channel over `channels` with patch radius `r`.
 pub fn dark_channel(img: &Rgb, channels: &[usize], r: usize) -> Vec<f32> {
     let per_pixel: Vec<f32> = (0..img.len())
+        .into_par_iter()
         .map(|i| {
             channels
                 .iter()
@@ -77,8 +79,27 @@ pub fn dark_channel(img: &Rgb, channels: &[usize], r: usize) -> Vec<f32> {
                 .fold(f32::INFINITY, f32::min)
         })
         .collect();
-    // sizes come from a valid image: the kernel cannot fail
-    min_filter(&per_pixel, img.width, img.height, r).unwrap_or(per_pixel)
+    banded_min_filter(&per_pixel, img.width, img.height, r)
+}
+
+/// core-math's min filter on horizontal bands in parallel (one per rayon thread), each with
+/// `r` rows of halo: the same result as one call (windows are clipped at the image's edges
+/// only, which the bands keep).
+fn banded_min_filter(src: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
+    let bands = rayon::current_num_threads().clamp(1, h.max(1));
+    let rows = h.div_ceil(bands);
+    let mut out = vec![0f32; w * h];
+    out.par_chunks_mut(rows * w)
+        .enumerate()
+        .for_each(|(k, dst)| {
+            let (y0, y1) = (k * rows, (k * rows + dst.len() / w).min(h));
+            let (a, b) = (y0.saturating_sub(r), (y1 + r).min(h));
+            // sizes come from a valid image: the kernel cannot fail
+            let m = min_filter(&src[a * w..b * w], w, b - a, r)
+                .unwrap_or_else(|_| src[a * w..b * w].to_vec());
+            dst.copy_from_slice(&m[(y0 - a) * w..(y1 - a) * w]);
+        });
+    out
 }
 
 /// He's background light: the brightest `R+G+B` among the top 0.1 % of `dark`.
@@ -107,10 +128,13 @@ pub fn transmission(
     omega: f32,
 ) -> Vec<f32> {
     let mut norm = img.clone();
-    for (plane, b) in norm.c.iter_mut().zip(background) {
-        let b = b.max(1e-3);
-        plane.iter_mut().for_each(|v| *v /= b);
-    }
+    norm.c
+        .par_iter_mut()
+        .zip(background)
+        .for_each(|(plane, b)| {
+            let inv = 1.0 / b.max(1e-3);
+            plane.iter_mut().for_each(|v| *v *= inv);
+        });
     dark_channel(&norm, channels, r)
         .into_iter()
         .map(|d| 1.0 - omega * d)
@@ -120,11 +144,15 @@ pub fn transmission(
 /// `J_c = (I_c − B_c)/max(t_c, t0) + B_c` with one transmission per channel.
 pub fn recover(img: &Rgb, t: &[&[f32]; 3], background: [f32; 3], t0: f32) -> Rgb {
     let mut out = img.clone();
-    for k in 0..3 {
-        for (o, &tk) in out.c[k].iter_mut().zip(t[k]) {
-            *o = (*o - background[k]) / tk.max(t0) + background[k];
-        }
-    }
+    out.c
+        .par_iter_mut()
+        .zip(t.par_iter())
+        .zip(background)
+        .for_each(|((plane, tk), b)| {
+            for (o, &t) in plane.iter_mut().zip(tk.iter()) {
+                *o = (*o - b) / t.max(t0) + b;
+            }
+        });
     out
 }
 
@@ -176,9 +204,8 @@ pub fn refine_and_recover(
     let mut image = recover(img, &[&t, &t, &t], background, p.t0);
     image
         .c
-        .iter_mut()
-        .flatten()
-        .for_each(|v| *v = v.clamp(0.0, 1.0));
+        .par_iter_mut()
+        .for_each(|p| p.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0)));
     Ok((image, t))
 }
 
@@ -190,4 +217,31 @@ pub fn dcp(img: &Rgb, p: &DcpParams) -> Result<Enhanced, Error> {
 /// The underwater dark channel prior (Drews et al. 2013): green and blue only.
 pub fn udcp(img: &Rgb, p: &DcpParams) -> Result<Enhanced, Error> {
     dark_channel_method(img, p, &[1, 2])
+}
+
+#[cfg(test)]
+mod band_tests {
+    use super::*;
+
+    #[test]
+    fn banded_min_filter_equals_one_pass() {
+        let mut rng = core_math::rng::SplitMix64::new(9);
+        for (w, h, r) in [
+            (7usize, 5usize, 1usize),
+            (31, 40, 7),
+            (16, 3, 4),
+            (50, 51, 20),
+        ] {
+            let src: Vec<f32> = (0..w * h).map(|_| rng.uniform() as f32).collect();
+            let want = min_filter(&src, w, h, r).unwrap();
+            for threads in [1, 2, 3, 8] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let got = pool.install(|| banded_min_filter(&src, w, h, r));
+                assert_eq!(got, want, "{w}×{h} r {r} on {threads} threads");
+            }
+        }
+    }
 }

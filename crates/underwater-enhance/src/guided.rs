@@ -6,6 +6,7 @@
 //! `q = m(a)·I + m(b)`. The fast variant computes `a` and `b` on images box-averaged by `s`
 //! with radius `r/s` and upsamples `m(a)`, `m(b)` bilinearly before `q = m(a)·I + m(b)`.
 use core_math::window::box_mean;
+use rayon::prelude::*;
 
 use crate::error::{Error, positive};
 
@@ -60,8 +61,8 @@ fn coefficients(
 /// The output `q = m(a)·I + m(b)` from the (averaged) coefficients.
 fn apply(guide: &[f32], a: &[f32], b: &[f32]) -> Vec<f32> {
     guide
-        .iter()
-        .zip(a.iter().zip(b))
+        .par_iter()
+        .zip(a.par_iter().zip(b))
         .map(|(i, (a, b))| a * i + b)
         .collect()
 }
@@ -109,15 +110,15 @@ fn upsample(x: &[f32], ws: usize, hs: usize, w: usize, h: usize, s: usize) -> Ve
     };
     let xs: Vec<_> = (0..w).map(|i| coord(i, ws)).collect();
     let mut out = vec![0.0f32; w * h];
-    for y in 0..h {
+    out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
         let (y0, y1, fy) = coord(y, hs);
         let (r0, r1) = (&x[y0 * ws..(y0 + 1) * ws], &x[y1 * ws..(y1 + 1) * ws]);
-        for (o, &(x0, x1, fx)) in out[y * w..(y + 1) * w].iter_mut().zip(&xs) {
+        for (o, &(x0, x1, fx)) in row.iter_mut().zip(&xs) {
             let top = r0[x0] + (r0[x1] - r0[x0]) * fx;
             let bot = r1[x0] + (r1[x1] - r1[x0]) * fx;
             *o = top + (bot - top) * fy;
         }
-    }
+    });
     out
 }
 

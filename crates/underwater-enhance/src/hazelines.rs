@@ -218,27 +218,6 @@ fn gray_world_spread(img: &Rgb) -> f64 {
     m.iter().map(|x| (x - mean).powi(2)).sum::<f64>().sqrt()
 }
 
-/// Box-subsamples by `s`.
-fn subsample(img: &Rgb, s: usize) -> Rgb {
-    let (w, h) = (img.width.div_ceil(s), img.height.div_ceil(s));
-    let mut out = Rgb::filled(w, h, [0.0; 3]);
-    for c in 0..3 {
-        for y in 0..h {
-            for x in 0..w {
-                let (mut sum, mut n) = (0f32, 0f32);
-                for yy in y * s..((y + 1) * s).min(img.height) {
-                    for xx in x * s..((x + 1) * s).min(img.width) {
-                        sum += img.c[c][yy * img.width + xx];
-                        n += 1.0;
-                    }
-                }
-                out.c[c][y * w + x] = sum / n;
-            }
-        }
-    }
-    out
-}
-
 /// The sphere's points and their lookup table, built once per point count.
 pub struct HazeLines {
     dirs: Directions,
@@ -281,7 +260,7 @@ impl HazeLines {
                 why: "need at least one water type and a scale ≥ 1",
             });
         }
-        let small = subsample(img, p.choose_scale);
+        let small = img.downsample(p.choose_scale);
         let sp = DcpParams {
             guided_radius: (p.dcp.guided_radius / p.choose_scale).max(1),
             guided_scale: 1,

@@ -13,9 +13,9 @@ use serde::Serialize;
 
 use crate::error::Error;
 use crate::hazelines::{HazeLines, HazeLinesParams, restore};
-use crate::paper::{PaperParams, background_light, partition, segment_lightness, stepwise};
+use crate::paper::{PaperParams, background_light, partition, stepwise, superpixels};
 use crate::planes::Rgb;
-use crate::slic::{Segments, lab_planes, slic_lab};
+use crate::slic::Segments;
 use crate::wb::white_balance;
 
 /// Parameters (defaults: the paper pipeline's and haze-lines' defaults).
@@ -49,9 +49,7 @@ pub struct ImprovedResult {
 /// The whole method.
 pub fn enhance(img: &Rgb, p: &ImprovedParams) -> Result<ImprovedResult, Error> {
     p.paper.dcp.validate(img)?;
-    let lab = lab_planes(img);
-    let segments = slic_lab(&lab, img.width, img.height, &p.paper.slic)?;
-    let light = segment_lightness(&lab[0], &segments);
+    let (segments, light) = superpixels(img, &p.paper)?;
     let bright = partition(&segments, &light);
     let (_, background) = background_light(img, &segments, &light);
     let hl = HazeLinesParams {

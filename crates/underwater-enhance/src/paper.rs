@@ -34,6 +34,24 @@ pub struct PaperParams {
     pub step_quantile: f32,
     /// White balance (`None`: none).
     pub white_balance: Option<WhiteBalance>,
+    /// Superpixels are computed on the image box-averaged by this factor and their labels
+    /// scaled back (0, the default: automatic, the largest factor that keeps the SLIC grid step
+    /// at least 10 pixels; 1: full resolution). The superpixels only serve region decisions
+    /// (bright/dark area, background light), which do not need pixel-exact boundaries.
+    pub superpixel_scale: usize,
+}
+
+impl PaperParams {
+    /// The superpixel factor for an image of `pixels` pixels.
+    pub fn superpixel_factor(&self, pixels: usize) -> usize {
+        match self.superpixel_scale {
+            0 => {
+                let step = (pixels as f64 / self.slic.segments.max(1) as f64).sqrt();
+                ((step / 10.0).floor() as usize).max(1)
+            }
+            s => s,
+        }
+    }
 }
 
 impl Default for PaperParams {
@@ -43,6 +61,7 @@ impl Default for PaperParams {
             dcp: DcpParams::default(),
             step_quantile: 0.1,
             white_balance: Some(WhiteBalance::ShadesOfGray(6.0)),
+            superpixel_scale: 0,
         }
     }
 }
@@ -79,11 +98,12 @@ pub fn segment_lightness(lightness: &[f32], seg: &Segments) -> Vec<f64> {
     sum.iter().map(|(a, n)| a / (*n).max(1) as f64).collect()
 }
 
-/// Otsu's threshold on a 256-bin histogram of `values` in [0, 100]; returns the bin edge.
-fn otsu(values: &[f64]) -> f64 {
+/// Otsu's threshold on a 256-bin histogram of `values` in [0, 100], each counted with its
+/// weight; returns the bin edge.
+fn otsu_weighted(values: impl Iterator<Item = (f64, f64)>) -> f64 {
     let mut hist = [0.0f64; 256];
-    for &v in values {
-        hist[((v / 100.0 * 255.0).round().clamp(0.0, 255.0)) as usize] += 1.0;
+    for (v, w) in values {
+        hist[((v / 100.0 * 255.0).round().clamp(0.0, 255.0)) as usize] += w;
     }
     let total: f64 = hist.iter().sum();
     let sum_all: f64 = hist.iter().enumerate().map(|(i, c)| i as f64 * c).sum();
@@ -108,9 +128,11 @@ fn otsu(values: &[f64]) -> f64 {
 /// The bright area: pixels of superpixels whose mean L* (`light`, [`segment_lightness`]) is
 /// above Otsu's threshold over the pixel-weighted superpixel lightness.
 pub fn partition(seg: &Segments, light: &[f64]) -> Vec<bool> {
-    let per_pixel: Vec<f64> = seg.labels.iter().map(|&l| light[l as usize]).collect();
-    let t = otsu(&per_pixel);
-    per_pixel.iter().map(|&v| v > t).collect()
+    // pixel-weighted: each segment's lightness counted once per pixel, from the segment sizes
+    let size = seg.sizes();
+    let t = otsu_weighted(light.iter().zip(&size).map(|(&l, &n)| (l, n as f64)));
+    let bright: Vec<bool> = light.iter().map(|&v| v > t).collect();
+    seg.labels.iter().map(|&l| bright[l as usize]).collect()
 }
 
 /// The brightest superpixel (by `light`, [`segment_lightness`]) and the per-channel median of
@@ -118,8 +140,7 @@ pub fn partition(seg: &Segments, light: &[f64]) -> Vec<bool> {
 pub fn background_light(img: &Rgb, seg: &Segments, light: &[f64]) -> (u32, [f32; 3]) {
     // small segments (glints on metal, specks) are not the water: only segments of at least
     // half the median size compete
-    let mut size = vec![0usize; seg.count];
-    seg.labels.iter().for_each(|&l| size[l as usize] += 1);
+    let size = seg.sizes();
     let mut sorted = size.clone();
     sorted.sort_unstable();
     let min_size = sorted.get(sorted.len() / 2).copied().unwrap_or(0) / 2;
@@ -159,13 +180,30 @@ pub fn stepwise(t: &[f32], bright: &[bool], q: f32) -> Vec<f32> {
         .collect()
 }
 
+/// Superpixels of `img` (at [`PaperParams::superpixel_factor`], labels at full size) and
+/// their mean L*. CIELAB is computed once, on the reduced image.
+pub fn superpixels(img: &Rgb, p: &PaperParams) -> Result<(Segments, Vec<f64>), Error> {
+    let f = p.superpixel_factor(img.len());
+    let small = if f > 1 {
+        img.downsample(f)
+    } else {
+        img.clone()
+    };
+    let lab = lab_planes(&small);
+    let seg = slic_lab(&lab, small.width, small.height, &p.slic)?;
+    let light = segment_lightness(&lab[0], &seg);
+    let seg = if f > 1 {
+        seg.upsample(f, img.width, img.height)
+    } else {
+        seg
+    };
+    Ok((seg, light))
+}
+
 /// The whole pipeline.
 pub fn enhance(img: &Rgb, p: &PaperParams) -> Result<PaperResult, Error> {
     p.dcp.validate(img)?;
-    // CIELAB once: the superpixels and their lightness both need it
-    let lab = lab_planes(img);
-    let segments = slic_lab(&lab, img.width, img.height, &p.slic)?;
-    let light = segment_lightness(&lab[0], &segments);
+    let (segments, light) = superpixels(img, p)?;
     let bright = partition(&segments, &light);
     let (background_segment, background) = background_light(img, &segments, &light);
     let d = &p.dcp;
@@ -195,7 +233,7 @@ mod tests {
     fn otsu_splits_two_modes() {
         let mut v = vec![20.0; 300];
         v.extend(vec![80.0; 100]);
-        let t = otsu(&v);
+        let t = otsu_weighted(v.iter().map(|&x| (x, 1.0)));
         assert!(t > 20.0 && t < 80.0, "{t}");
     }
 

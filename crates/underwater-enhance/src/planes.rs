@@ -69,6 +69,31 @@ impl Rgb {
         }
         out
     }
+    /// Box-averaged by `s` in both directions (edge boxes average what they cover); `s = 1`
+    /// copies.
+    pub fn downsample(&self, s: usize) -> Rgb {
+        let s = s.max(1);
+        let (w, h) = (self.width.div_ceil(s), self.height.div_ceil(s));
+        let mut out = Rgb::filled(w, h, [0.0; 3]);
+        for (dst, src) in out.c.iter_mut().zip(&self.c) {
+            for y in 0..h {
+                for x in 0..w {
+                    let (mut sum, mut n) = (0f32, 0f32);
+                    for yy in y * s..((y + 1) * s).min(self.height) {
+                        for v in &src[yy * self.width + x * s
+                            ..yy * self.width + ((x + 1) * s).min(self.width)]
+                        {
+                            sum += v;
+                            n += 1.0;
+                        }
+                    }
+                    dst[y * w + x] = sum / n;
+                }
+            }
+        }
+        out
+    }
+
     /// The mean of the three channels, per pixel (the guide image of the filters).
     pub fn gray(&self) -> Vec<f32> {
         (0..self.len())

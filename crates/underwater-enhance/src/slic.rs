@@ -47,6 +47,32 @@ pub struct Segments {
     pub count: usize,
 }
 
+impl Segments {
+    /// Pixels per segment.
+    pub fn sizes(&self) -> Vec<usize> {
+        let mut size = vec![0usize; self.count];
+        self.labels.iter().for_each(|&l| size[l as usize] += 1);
+        size
+    }
+
+    /// The labels of an image `f` times larger (`width × height`), each pixel taking the label
+    /// of the pixel it was averaged into by [`Rgb::downsample`](crate::planes::Rgb::downsample).
+    pub fn upsample(&self, f: usize, width: usize, height: usize) -> Segments {
+        let f = f.max(1);
+        let mut labels = Vec::with_capacity(width * height);
+        for y in 0..height {
+            let row = (y / f).min(self.height - 1) * self.width;
+            labels.extend((0..width).map(|x| self.labels[row + (x / f).min(self.width - 1)]));
+        }
+        Segments {
+            width,
+            height,
+            labels,
+            count: self.count,
+        }
+    }
+}
+
 /// A seed: `[L, a, b, x, y]`.
 pub type Seed = [f32; 5];
 

@@ -1,0 +1,58 @@
+"""A Python/OpenCV DCP (He et al. 2009/2013) on the same hazy images as
+crates/underwater-enhance/benches/pipeline.rs (written by it to target/underwater-enhance-peer/):
+dark channel by cv2.erode of the per-pixel channel minimum (15 x 15 patch), background light by
+He's rule (brightest R+G+B among the top 0.1 % of the dark channel), t = 1 - 0.95 dark(I/B),
+cv2.ximgproc.guidedFilter on the gray image (radius 60, eps 1e-4: OpenCV's exact O(N) filter),
+recovery with t0 = 0.1, clipped. Float32 throughout, as ours. 1 and 2 threads
+(cv2.setNumThreads). Each timing is attached to our DCP and our paper pipeline of the same size
+and thread count. Prints JSON for `cargo xtask bench`."""
+import json
+import time
+
+import cv2
+import numpy as np
+
+
+def dcp(img):
+    # img: H x W x 3 float32 RGB in [0, 1]
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (15, 15))
+    dark = cv2.erode(img.min(axis=2), kernel)
+    n = max(1, dark.size // 1000)
+    idx = np.argpartition(dark.ravel(), -n)[-n:]
+    flat = img.reshape(-1, 3)
+    b = flat[idx[np.argmax(flat[idx].sum(axis=1))]]
+    norm = img / np.maximum(b, 1e-3)
+    t = 1.0 - 0.95 * cv2.erode(norm.min(axis=2), kernel)
+    gray = img.mean(axis=2).astype(np.float32)
+    t = cv2.ximgproc.guidedFilter(gray, t.astype(np.float32), 60, 1e-4)
+    t = np.maximum(t, 0.1)[..., None]
+    return np.clip((img - b) / t + b, 0.0, 1.0)
+
+
+def timeit(f, reps):
+    f()
+    ts = []
+    for _ in range(reps):
+        t = time.perf_counter_ns()
+        f()
+        ts.append(time.perf_counter_ns() - t)
+    return sum(ts) / len(ts)
+
+
+def main():
+    res = []
+    for (w, h) in ((640, 480), (1920, 1080), (3840, 2160)):
+        bgr = cv2.imread(f"target/underwater-enhance-peer/{w}x{h}.png")
+        img = (cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0)
+        for threads in (1, 2):
+            cv2.setNumThreads(threads)
+            ns = timeit(lambda: dcp(img), 10 if w < 3000 else 4)
+            for ours in ("dcp", "paper"):
+                res.append({"id": f"OpenCV DCP + ximgproc.guidedFilter ({threads}t)",
+                            "ours": f"underwater/{w}x{h}/{ours}/total/{threads}-thread",
+                            "mean_ns": ns, "elements": w * h})
+    print(json.dumps({"peers": f"OpenCV {cv2.__version__} (contrib), NumPy {np.__version__}",
+                      "results": res}))
+
+
+main()
