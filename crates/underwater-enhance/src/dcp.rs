@@ -70,15 +70,27 @@ impl DcpParams {
 
 /// The dark channel over `channels` with patch radius `r`.
 pub fn dark_channel(img: &Rgb, channels: &[usize], r: usize) -> Vec<f32> {
-    let per_pixel: Vec<f32> = (0..img.len())
-        .into_par_iter()
-        .map(|i| {
-            channels
-                .iter()
-                .map(|&k| img.c[k][i])
-                .fold(f32::INFINITY, f32::min)
-        })
-        .collect();
+    scaled_dark_channel(img, channels, [1.0; 3], r)
+}
+
+/// The dark channel of `I_c · scale_c` without forming the scaled image: the per-pixel
+/// minimum runs over the planes in slices (it vectorises), in parallel chunks.
+fn scaled_dark_channel(img: &Rgb, channels: &[usize], scale: [f32; 3], r: usize) -> Vec<f32> {
+    const CHUNK: usize = 1 << 14;
+    let mut per_pixel = vec![f32::INFINITY; img.len()];
+    per_pixel
+        .par_chunks_mut(CHUNK)
+        .enumerate()
+        .for_each(|(k, dst)| {
+            let at = k * CHUNK;
+            for &c in channels {
+                let src = &img.c[c][at..at + dst.len()];
+                let sc = scale[c];
+                for (d, &v) in dst.iter_mut().zip(src) {
+                    *d = d.min(v * sc);
+                }
+            }
+        });
     banded_min_filter(&per_pixel, img.width, img.height, r)
 }
 
@@ -127,18 +139,10 @@ pub fn transmission(
     r: usize,
     omega: f32,
 ) -> Vec<f32> {
-    let mut norm = img.clone();
-    norm.c
-        .par_iter_mut()
-        .zip(background)
-        .for_each(|(plane, b)| {
-            let inv = 1.0 / b.max(1e-3);
-            plane.iter_mut().for_each(|v| *v *= inv);
-        });
-    dark_channel(&norm, channels, r)
-        .into_iter()
-        .map(|d| 1.0 - omega * d)
-        .collect()
+    let inv = background.map(|b| 1.0 / b.max(1e-3));
+    let mut t = scaled_dark_channel(img, channels, inv, r);
+    t.par_iter_mut().for_each(|d| *d = 1.0 - omega * *d);
+    t
 }
 
 /// `J_c = (I_c − B_c)/max(t_c, t0) + B_c` with one transmission per channel.
@@ -201,11 +205,17 @@ pub fn refine_and_recover(
         p.guided_eps,
         p.guided_scale,
     )?;
-    let mut image = recover(img, &[&t, &t, &t], background, p.t0);
+    // recovery and clamp in one pass over each plane
+    let mut image = img.clone();
     image
         .c
         .par_iter_mut()
-        .for_each(|p| p.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0)));
+        .zip(background)
+        .for_each(|(plane, b)| {
+            for (o, &tk) in plane.iter_mut().zip(&t) {
+                *o = ((*o - b) / tk.max(p.t0) + b).clamp(0.0, 1.0);
+            }
+        });
     Ok((image, t))
 }
 

@@ -96,8 +96,11 @@ impl Rgb {
 
     /// The mean of the three channels, per pixel (the guide image of the filters).
     pub fn gray(&self) -> Vec<f32> {
-        (0..self.len())
-            .map(|i| (self.c[0][i] + self.c[1][i] + self.c[2][i]) / 3.0)
+        let [r, g, b] = &self.c;
+        r.iter()
+            .zip(g)
+            .zip(b)
+            .map(|((r, g), b)| (r + g + b) / 3.0)
             .collect()
     }
 }
