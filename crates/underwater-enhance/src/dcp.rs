@@ -187,16 +187,9 @@ fn dark_channel_method(img: &Rgb, p: &DcpParams, channels: &[usize]) -> Result<E
     })
 }
 
-/// The stages every transmission-based pipeline ends with: `raw` refined by the fast guided
-/// filter (guide: the mean of R, G, B), the recovery with `t0`, the result clamped to [0, 1].
-/// Returns the image and the refined transmission.
-pub fn refine_and_recover(
-    img: &Rgb,
-    raw: &[f32],
-    background: [f32; 3],
-    p: &DcpParams,
-) -> Result<(Rgb, Vec<f32>), Error> {
-    let t = fast_guided_filter(
+/// `raw` refined by the fast guided filter of `p` (guide: the mean of R, G, B).
+pub fn refine(img: &Rgb, raw: &[f32], p: &DcpParams) -> Result<Vec<f32>, Error> {
+    fast_guided_filter(
         &img.gray(),
         raw,
         img.width,
@@ -204,7 +197,18 @@ pub fn refine_and_recover(
         p.guided_radius,
         p.guided_eps,
         p.guided_scale,
-    )?;
+    )
+}
+
+/// The stages every transmission-based pipeline ends with: [`refine`], the recovery with
+/// `t0`, the result clamped to [0, 1]. Returns the image and the refined transmission.
+pub fn refine_and_recover(
+    img: &Rgb,
+    raw: &[f32],
+    background: [f32; 3],
+    p: &DcpParams,
+) -> Result<(Rgb, Vec<f32>), Error> {
+    let t = refine(img, raw, p)?;
     // recovery and clamp in one pass over each plane
     let mut image = img.clone();
     image

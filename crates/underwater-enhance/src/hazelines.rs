@@ -20,10 +20,9 @@
 //! haze-only area.
 use serde::Serialize;
 
-use crate::dcp::{DcpParams, dark_channel, estimate_background};
+use crate::dcp::{DcpParams, dark_channel, estimate_background, refine};
 use crate::error::Error;
 use crate::formation::{JERLOV, Water};
-use crate::guided::fast_guided_filter;
 use crate::planes::Rgb;
 
 /// Parameters (defaults in [`HazeLinesParams::default`]).
@@ -187,15 +186,7 @@ pub fn restore(
     w: &Water,
     p: &DcpParams,
 ) -> Result<(Rgb, Vec<f32>), Error> {
-    let t = fast_guided_filter(
-        &img.gray(),
-        raw,
-        img.width,
-        img.height,
-        p.guided_radius,
-        p.guided_eps,
-        p.guided_scale,
-    )?;
+    let t = refine(img, raw, p)?;
     let e = exponents(w);
     let mut out = img.clone();
     for c in 0..3 {
