@@ -9,6 +9,7 @@ use core_math::window::box_mean;
 use rayon::prelude::*;
 
 use crate::error::{Error, positive};
+use crate::planes::box_downsample;
 
 fn check(guide: &[f32], p: &[f32], w: usize, h: usize, eps: f32) -> Result<(), Error> {
     if guide.len() != w * h || p.len() != w * h || w == 0 || h == 0 {
@@ -81,25 +82,6 @@ pub fn guided_filter(
     Ok(apply(guide, &ma, &mb))
 }
 
-/// Box-averages `x` by `s` (the last block may be partial).
-fn downsample(x: &[f32], w: usize, h: usize, s: usize) -> (Vec<f32>, usize, usize) {
-    let (ws, hs) = (w.div_ceil(s), h.div_ceil(s));
-    let mut sum = vec![0.0f32; ws * hs];
-    let mut cnt = vec![0u32; ws * hs];
-    for y in 0..h {
-        for xx in 0..w {
-            let k = (y / s) * ws + xx / s;
-            sum[k] += x[y * w + xx];
-            cnt[k] += 1;
-        }
-    }
-    (
-        sum.iter().zip(&cnt).map(|(a, c)| a / *c as f32).collect(),
-        ws,
-        hs,
-    )
-}
-
 /// Bilinear upsampling of a `ws × hs` image of block means (block centres at
 /// `(k + ½)·s − ½`) to `w × h`, clamped at the borders.
 fn upsample(x: &[f32], ws: usize, hs: usize, w: usize, h: usize, s: usize) -> Vec<f32> {
@@ -137,8 +119,8 @@ pub fn fast_guided_filter(
     if s <= 1 {
         return guided_filter(guide, p, w, h, r, eps);
     }
-    let (gs, ws, hs) = downsample(guide, w, h, s);
-    let (ps, _, _) = downsample(p, w, h, s);
+    let (gs, ws, hs) = box_downsample(guide, w, h, s);
+    let (ps, _, _) = box_downsample(p, w, h, s);
     let (ma, mb) = coefficients(&gs, &ps, ws, hs, (r / s).max(1), eps);
     let (a, b) = (
         upsample(&ma, ws, hs, w, h, s),

@@ -24,6 +24,7 @@ use crate::dcp::{DcpParams, dark_channel, estimate_background, refine};
 use crate::error::Error;
 use crate::formation::{JERLOV, Water};
 use crate::planes::Rgb;
+use crate::wb::{WhiteBalance, illuminant};
 
 /// Parameters (defaults in [`HazeLinesParams::default`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -200,11 +201,7 @@ pub fn restore(
 
 /// The spread of the channels' means (gray world: 0).
 fn gray_world_spread(img: &Rgb) -> f64 {
-    let m: Vec<f64> = img
-        .c
-        .iter()
-        .map(|p| p.iter().map(|&v| f64::from(v)).sum::<f64>() / p.len().max(1) as f64)
-        .collect();
+    let m = illuminant(img, WhiteBalance::GrayWorld).map(f64::from);
     let mean = (m[0] + m[1] + m[2]) / 3.0;
     m.iter().map(|x| (x - mean).powi(2)).sum::<f64>().sqrt()
 }

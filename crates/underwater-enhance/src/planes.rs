@@ -76,20 +76,7 @@ impl Rgb {
         let (w, h) = (self.width.div_ceil(s), self.height.div_ceil(s));
         let mut out = Rgb::filled(w, h, [0.0; 3]);
         for (dst, src) in out.c.iter_mut().zip(&self.c) {
-            for y in 0..h {
-                for x in 0..w {
-                    let (mut sum, mut n) = (0f32, 0f32);
-                    for yy in y * s..((y + 1) * s).min(self.height) {
-                        for v in &src[yy * self.width + x * s
-                            ..yy * self.width + ((x + 1) * s).min(self.width)]
-                        {
-                            sum += v;
-                            n += 1.0;
-                        }
-                    }
-                    dst[y * w + x] = sum / n;
-                }
-            }
+            *dst = box_downsample(src, self.width, self.height, s).0;
         }
         out
     }
@@ -103,4 +90,24 @@ impl Rgb {
             .map(|((r, g), b)| (r + g + b) / 3.0)
             .collect()
     }
+}
+
+/// Box-averages the `w × h` plane `x` by `s` (the last boxes may be partial); the result and
+/// its size.
+pub fn box_downsample(x: &[f32], w: usize, h: usize, s: usize) -> (Vec<f32>, usize, usize) {
+    let (ws, hs) = (w.div_ceil(s), h.div_ceil(s));
+    let mut sum = vec![0.0f32; ws * hs];
+    let mut cnt = vec![0u32; ws * hs];
+    for y in 0..h {
+        for xx in 0..w {
+            let k = (y / s) * ws + xx / s;
+            sum[k] += x[y * w + xx];
+            cnt[k] += 1;
+        }
+    }
+    (
+        sum.iter().zip(&cnt).map(|(a, c)| a / *c as f32).collect(),
+        ws,
+        hs,
+    )
 }
