@@ -2,10 +2,11 @@
 crates/core-math/benches/kernels.rs, one thread (cv2.setNumThreads(1)), replicate borders.
 Prints JSON for `cargo xtask bench`."""
 import json
-import time
 
 import cv2
 import numpy as np
+
+from timing import mean_ns
 
 N = 2048
 
@@ -20,16 +21,6 @@ def image():
         s ^= (s << 5) & 0xFFFFFFFF
         out[i] = s >> 24
     return out.reshape(N, N)
-
-
-def timeit(f, reps=20):
-    f()
-    best = []
-    for _ in range(reps):
-        t = time.perf_counter_ns()
-        f()
-        best.append(time.perf_counter_ns() - t)
-    return sum(best) / len(best)
 
 
 def main():
@@ -48,7 +39,7 @@ def main():
             (f"window/box_mean_u8_to_f64/{name}", f"cv2.boxFilter CV_64F {name}",
              lambda: cv2.boxFilter(img, cv2.CV_64F, (k, k), borderType=cv2.BORDER_REPLICATE)),
         ]:
-            res.append({"id": peer, "ours": ours, "mean_ns": timeit(f), "elements": N * N})
+            res.append({"id": peer, "ours": ours, "mean_ns": mean_ns(f, 20), "elements": N * N})
     print(json.dumps({"peers": f"OpenCV {cv2.__version__} (1 thread), NumPy {np.__version__}",
                       "results": res}))
 

@@ -5,20 +5,11 @@ pixels are hit), 1 and 2 threads. Each timing is attached to our median of the s
 for ksize 5, to paper and improved as well (the issue's reference). Prints JSON for
 `cargo xtask bench`."""
 import json
-import time
 
 import cv2
 import numpy as np
 
-
-def timeit(f, reps=15):
-    f()
-    ts = []
-    for _ in range(reps):
-        t = time.perf_counter_ns()
-        f()
-        ts.append(time.perf_counter_ns() - t)
-    return sum(ts) / len(ts)
+from timing import mean_ns
 
 
 def main():
@@ -37,7 +28,7 @@ def main():
             img[hit & ~salt] = 0
             group = f"denoise_2048_{d}pct_{threads}t"
             for k in (3, 5):
-                ns = timeit(lambda: cv2.medianBlur(img, k))
+                ns = mean_ns(lambda: cv2.medianBlur(img, k), 15)
                 targets = [f"median{k}"] + (["paper", "improved", "amf", "mdbutmf"] if k == 5 else [])
                 if threads == 1 and k == 5:
                     targets.append("dba")

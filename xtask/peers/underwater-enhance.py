@@ -7,10 +7,11 @@ recovery with t0 = 0.1, clipped. Float32 throughout, as ours. 1 and 2 threads
 (cv2.setNumThreads). Each timing is attached to our DCP and our paper pipeline of the same size
 and thread count. Prints JSON for `cargo xtask bench`."""
 import json
-import time
 
 import cv2
 import numpy as np
+
+from timing import mean_ns
 
 
 def dcp(img):
@@ -29,16 +30,6 @@ def dcp(img):
     return np.clip((img - b) / t + b, 0.0, 1.0)
 
 
-def timeit(f, reps):
-    f()
-    ts = []
-    for _ in range(reps):
-        t = time.perf_counter_ns()
-        f()
-        ts.append(time.perf_counter_ns() - t)
-    return sum(ts) / len(ts)
-
-
 def main():
     res = []
     for (w, h) in ((640, 480), (1920, 1080), (3840, 2160)):
@@ -46,7 +37,7 @@ def main():
         img = (cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0)
         for threads in (1, 2):
             cv2.setNumThreads(threads)
-            ns = timeit(lambda: dcp(img), 10 if w < 3000 else 4)
+            ns = mean_ns(lambda: dcp(img), 10 if w < 3000 else 4)
             for ours in ("dcp", "paper"):
                 res.append({"id": f"OpenCV DCP + ximgproc.guidedFilter ({threads}t)",
                             "ours": f"underwater/{w}x{h}/{ours}/total/{threads}-thread",
