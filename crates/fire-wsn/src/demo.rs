@@ -103,6 +103,38 @@ pub struct DemoReport {
     pub radio: RadioStats,
 }
 
+/// A scenario on the default building for [`virtual_run`]: its coordinator (origin by node
+/// name, `None` for the scenario's default; noise seed `seed`) and an engine running
+/// `detection` with the building's mural nodes.
+pub fn virtual_world(
+    kind: ScenarioKind,
+    origin: Option<&str>,
+    seed: u64,
+    detection: Method,
+) -> Result<(Coordinator, Engine), Error> {
+    let b = Building::monastery();
+    let mut s = Scenario::new(kind, &b);
+    if let Some(name) = origin {
+        s.origin = b
+            .nodes
+            .iter()
+            .find(|n| n.name == name)
+            .ok_or_else(|| Error::Config(format!("no node named `{name}`")))?
+            .addr;
+    }
+    s.seed = seed;
+    let mut cfg = EngineConfig {
+        detection,
+        ..EngineConfig::default()
+    };
+    cfg.mural_nodes.extend(b.mural_nodes());
+    let engine = Engine::new(cfg)?;
+    Ok((
+        Coordinator::new(Environment::new(b, s), Radio::default()),
+        engine,
+    ))
+}
+
 /// Polls every node of `coord`'s building every `poll_s` seconds from `from` to `to` in
 /// virtual time (no network, no clock), feeding `engine` and supervising once a second; every
 /// event raised. A day of a building runs in about a second.

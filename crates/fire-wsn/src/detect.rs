@@ -274,6 +274,15 @@ impl Deltas {
     }
 }
 
+/// core-math's `positive` over named values; the first failure names `{prefix}{name}`.
+fn all_positive(prefix: &str, values: &[(&str, f64)]) -> Result<(), Error> {
+    for &(name, v) in values {
+        core_math::validate::positive(v)
+            .map_err(|why| Error::Config(format!("{prefix}{name} = {v}: {why}")))?;
+    }
+    Ok(())
+}
+
 fn score(x: f64) -> f64 {
     if x.is_nan() { 0.0 } else { x }
 }
@@ -297,10 +306,7 @@ impl Rules {
             ("co_ppm", self.co_ppm),
             ("baseline_tau_s", self.baseline_tau_s),
         ];
-        for (name, v) in pos {
-            core_math::validate::positive(v)
-                .map_err(|why| Error::Config(format!("rules.{name} = {v}: {why}")))?;
-        }
+        all_positive("rules.", &pos)?;
         if !(self.pre_alarm > 0.0 && self.pre_alarm < 1.0) {
             return Err(Error::Config(format!(
                 "rules.pre_alarm = {}: must be in (0, 1)",
@@ -361,15 +367,15 @@ impl Rules {
 impl Thresholds {
     /// Checks every threshold is positive and finite.
     pub fn validated(self) -> Result<Self, Error> {
-        for (name, v) in [
-            ("temperature_c", self.temperature_c),
-            ("co_ppm", self.co_ppm),
-            ("smoke_pct_m", self.smoke_pct_m),
-            ("flame", self.flame),
-        ] {
-            core_math::validate::positive(v)
-                .map_err(|why| Error::Config(format!("thresholds.{name} = {v}: {why}")))?;
-        }
+        all_positive(
+            "thresholds.",
+            &[
+                ("temperature_c", self.temperature_c),
+                ("co_ppm", self.co_ppm),
+                ("smoke_pct_m", self.smoke_pct_m),
+                ("flame", self.flame),
+            ],
+        )?;
         Ok(self)
     }
 
@@ -443,13 +449,13 @@ impl EngineConfig {
                 r.validated()?;
             }
         }
-        for (name, v) in [
-            ("supervision_s", self.supervision_s),
-            ("gateway_timeout_s", self.gateway_timeout_s),
-        ] {
-            core_math::validate::positive(v)
-                .map_err(|why| Error::Config(format!("{name} = {v}: {why}")))?;
-        }
+        all_positive(
+            "",
+            &[
+                ("supervision_s", self.supervision_s),
+                ("gateway_timeout_s", self.gateway_timeout_s),
+            ],
+        )?;
         if self.low_battery_pct > 100 {
             return Err(Error::Config(format!(
                 "low_battery_pct = {}: must be 0-100",
@@ -783,17 +789,19 @@ impl Engine {
                     .raise((Some(r.node), None, kind), now, detail, rec),
             );
         }
-        let faulty: Vec<&str> = [
+        let fault = [
             ("temperature", r.temperature_c.is_none()),
             ("humidity", r.humidity_pct.is_none()),
             ("co", r.co_ppm.is_none()),
             ("smoke", r.smoke_pct_m.is_none()),
             ("flame", r.flame.is_none()),
-        ]
-        .into_iter()
-        .filter_map(|(n, bad)| bad.then_some(n))
-        .collect();
-        if !faulty.is_empty() {
+        ];
+        // the names are only gathered for a faulty record (every reading passes here)
+        if fault.iter().any(|(_, bad)| *bad) {
+            let faulty: Vec<&str> = fault
+                .iter()
+                .filter_map(|(n, bad)| bad.then_some(*n))
+                .collect();
             let d = format!("fault code from: {}", faulty.join(", "));
             raised.extend(
                 self.book

@@ -202,33 +202,73 @@ pub struct Record {
     pub battery_pct: Option<u8>,
 }
 
-fn quant(v: Option<f64>, offset: f64, scale: f64, max: u32, fault: u32) -> u32 {
-    match v {
-        Some(x) if x.is_finite() => ((x + offset) * scale).round().clamp(0.0, max as f64) as u32,
-        _ => fault,
+/// A quantised field: code = round((value + offset)·scale), saturated at `max`; `fault` is
+/// the sensor-fault code.
+struct Field {
+    offset: f64,
+    scale: f64,
+    max: u32,
+    fault: u32,
+}
+
+impl Field {
+    fn code(&self, v: Option<f64>) -> u32 {
+        match v {
+            Some(x) if x.is_finite() => ((x + self.offset) * self.scale)
+                .round()
+                .clamp(0.0, f64::from(self.max)) as u32,
+            _ => self.fault,
+        }
+    }
+    /// The value of a code (`None` for the fault code and anything above `max`).
+    fn value(&self, c: u32) -> Option<f64> {
+        (c <= self.max).then(|| f64::from(c) / self.scale - self.offset)
     }
 }
 
-fn dequant(c: u32, offset: f64, scale: f64, fault: u32) -> Option<f64> {
-    (c != fault).then(|| c as f64 / scale - offset)
-}
+/// Temperature: 10 bits of 0.25 °C from −40 °C.
+const TEMPERATURE: Field = Field {
+    offset: 40.0,
+    scale: 4.0,
+    max: 1022,
+    fault: 1023,
+};
+/// Relative humidity: 6 bits of 100/62 %.
+const HUMIDITY: Field = Field {
+    offset: 0.0,
+    scale: 0.62,
+    max: 62,
+    fault: 63,
+};
+/// CO: 16 bits of 0.1 ppm.
+const CO: Field = Field {
+    offset: 0.0,
+    scale: 10.0,
+    max: 65534,
+    fault: 65535,
+};
+/// Smoke obscuration: 16 bits of 0.01 %/m.
+const SMOKE: Field = Field {
+    offset: 0.0,
+    scale: 100.0,
+    max: 65534,
+    fault: 65535,
+};
 
 /// Temperature code (10 bits) of °C.
 pub fn temperature_code(t: Option<f64>) -> u16 {
-    quant(t, 40.0, 4.0, 1022, 1023) as u16
+    TEMPERATURE.code(t) as u16
 }
 
 impl Record {
     /// The 10 bytes.
     pub fn encode(&self, out: &mut Vec<u8>) {
         let th = (u32::from(temperature_code(self.temperature_c)) << 6)
-            | quant(self.humidity_pct, 0.0, 0.62, 62, 63);
+            | HUMIDITY.code(self.humidity_pct);
         out.extend_from_slice(&self.node.to_be_bytes());
         out.extend_from_slice(&(th as u16).to_be_bytes());
-        out.extend_from_slice(&(quant(self.co_ppm, 0.0, 10.0, 65534, 65535) as u16).to_be_bytes());
-        out.extend_from_slice(
-            &(quant(self.smoke_pct_m, 0.0, 100.0, 65534, 65535) as u16).to_be_bytes(),
-        );
+        out.extend_from_slice(&(CO.code(self.co_ppm) as u16).to_be_bytes());
+        out.extend_from_slice(&(SMOKE.code(self.smoke_pct_m) as u16).to_be_bytes());
         out.push(self.flame.map_or(255, |f| f.min(254)));
         out.push(self.battery_pct.map_or(255, |b| b.min(100)));
     }
@@ -239,10 +279,10 @@ impl Record {
         let th = u16_at(2);
         Record {
             node: u16::from_be_bytes([b[0], b[1]]),
-            temperature_c: dequant(th >> 6, 40.0, 4.0, 1023),
-            humidity_pct: dequant(th & 63, 0.0, 0.62, 63),
-            co_ppm: dequant(u16_at(4), 0.0, 10.0, 65535),
-            smoke_pct_m: dequant(u16_at(6), 0.0, 100.0, 65535),
+            temperature_c: TEMPERATURE.value(th >> 6),
+            humidity_pct: HUMIDITY.value(th & 63),
+            co_ppm: CO.value(u16_at(4)),
+            smoke_pct_m: SMOKE.value(u16_at(6)),
             flame: (b[8] != 255).then_some(b[8]),
             battery_pct: (b[9] <= 100).then_some(b[9]),
         }
@@ -396,13 +436,8 @@ impl Frame {
                 }),
                 Control::Thresholds(t) => {
                     d.extend_from_slice(&temperature_code(Some(t.temperature_c)).to_be_bytes());
-                    d.extend_from_slice(
-                        &(quant(Some(t.co_ppm), 0.0, 10.0, 65534, 65535) as u16).to_be_bytes(),
-                    );
-                    d.extend_from_slice(
-                        &(quant(Some(t.smoke_pct_m), 0.0, 100.0, 65534, 65535) as u16)
-                            .to_be_bytes(),
-                    );
+                    d.extend_from_slice(&(CO.code(Some(t.co_ppm)) as u16).to_be_bytes());
+                    d.extend_from_slice(&(SMOKE.code(Some(t.smoke_pct_m)) as u16).to_be_bytes());
                     d.push(t.flame.min(254));
                 }
                 Control::Interval { seconds } => d.extend_from_slice(&seconds.to_be_bytes()),
@@ -569,11 +604,9 @@ impl Frame {
                 let co = u32::from(d.get_u16());
                 let smoke = u32::from(d.get_u16());
                 let flame = d.get_u8();
-                let (Some(temperature_c), Some(co_ppm), Some(smoke_pct_m)) = (
-                    (t <= 1022).then(|| t as f64 / 4.0 - 40.0),
-                    dequant(co, 0.0, 10.0, 65535),
-                    dequant(smoke, 0.0, 100.0, 65535),
-                ) else {
+                let (Some(temperature_c), Some(co_ppm), Some(smoke_pct_m)) =
+                    (TEMPERATURE.value(t), CO.value(co), SMOKE.value(smoke))
+                else {
                     return Err(bad("a threshold carries the fault code"));
                 };
                 Frame::Control {

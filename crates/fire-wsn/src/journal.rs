@@ -29,6 +29,16 @@ pub struct Journal {
     next_seq: u64,
 }
 
+/// Readings as journal lines.
+fn lines<'a>(rs: impl IntoIterator<Item = &'a Reading>) -> Result<String, Error> {
+    let mut buf = String::new();
+    for r in rs {
+        buf.push_str(&serde_json::to_string(r).map_err(|e| Error::Protocol(e.to_string()))?);
+        buf.push('\n');
+    }
+    Ok(buf)
+}
+
 fn write_acked(dir: &Path, seq: u64) -> Result<(), Error> {
     let tmp = dir.join("acked.tmp");
     std::fs::write(&tmp, seq.to_string()).map_err(Error::io(tmp.display().to_string()))?;
@@ -94,21 +104,13 @@ impl Journal {
 
     /// Numbers `records` (polled at `t`), writes and syncs them; the readings.
     pub fn append(&mut self, t: f64, records: &[Record]) -> Result<Vec<Reading>, Error> {
-        let mut buf = String::new();
-        let mut out = Vec::with_capacity(records.len());
-        for r in records {
-            let reading = Reading {
-                seq: self.next_seq,
-                t,
-                record: *r,
-            };
-            self.next_seq += 1;
-            buf.push_str(
-                &serde_json::to_string(&reading).map_err(|e| Error::Protocol(e.to_string()))?,
-            );
-            buf.push('\n');
-            out.push(reading);
-        }
+        let out: Vec<Reading> = records
+            .iter()
+            .zip(self.next_seq..)
+            .map(|(r, seq)| Reading { seq, t, record: *r })
+            .collect();
+        self.next_seq += out.len() as u64;
+        let buf = lines(&out)?;
         self.file
             .write_all(buf.as_bytes())
             .and_then(|_| self.file.sync_data())
@@ -143,11 +145,7 @@ impl Journal {
 
     fn compact(&mut self) -> Result<(), Error> {
         let tmp = self.dir.join("journal.tmp");
-        let mut buf = String::new();
-        for r in &self.pending {
-            buf.push_str(&serde_json::to_string(r).map_err(|e| Error::Protocol(e.to_string()))?);
-            buf.push('\n');
-        }
+        let buf = lines(self.pending.iter())?;
         let mut f = File::create(&tmp).map_err(Error::io(tmp.display().to_string()))?;
         f.write_all(buf.as_bytes())
             .and_then(|_| f.sync_all())

@@ -185,15 +185,7 @@ impl Store {
 
     /// Events not cleared, and the highest event id.
     pub fn open_events(&self) -> Result<(Vec<Event>, i64), Error> {
-        let mut st = self
-            .conn
-            .prepare("SELECT json FROM events WHERE state != ?1 ORDER BY id")?;
-        let rows = st.query_map([name(&EventState::Cleared)], |r| r.get::<_, String>(0))?;
-        let mut out = Vec::new();
-        for j in rows {
-            let j = j?;
-            out.push(serde_json::from_str(&j).map_err(|e| Error::Protocol(format!("{e}: {j}")))?);
-        }
+        let out = self.load_events("WHERE state != ?1", [name(&EventState::Cleared)])?;
         let max: Option<i64> = self
             .conn
             .query_row("SELECT MAX(id) FROM events", [], |r| r.get(0))?;
@@ -220,8 +212,18 @@ impl Store {
 
     /// Every event ever raised, by id.
     pub fn events(&self) -> Result<Vec<Event>, Error> {
-        let mut st = self.conn.prepare("SELECT json FROM events ORDER BY id")?;
-        let rows = st.query_map([], |r| r.get::<_, String>(0))?;
+        self.load_events("", [])
+    }
+
+    /// The events a `where` clause (with its parameters) selects from `events`, by id.
+    fn load_events(
+        &self,
+        filter: &str,
+        params: impl rusqlite::Params,
+    ) -> Result<Vec<Event>, Error> {
+        let sql = format!("SELECT json FROM events {filter} ORDER BY id");
+        let mut st = self.conn.prepare(&sql)?;
+        let rows = st.query_map(params, |r| r.get::<_, String>(0))?;
         let mut out = Vec::new();
         for j in rows {
             let j = j?;

@@ -1,8 +1,8 @@
 //! fire-wsn case kinds.
-use fire_wsn::demo::virtual_run;
-use fire_wsn::detect::{Engine, EngineConfig};
+use fire_wsn::demo::{virtual_run, virtual_world};
+use fire_wsn::detect::Method;
 use fire_wsn::frame::{Decoder, Frame};
-use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
+use fire_wsn::sim::ScenarioKind;
 use serde_json::{Value, json};
 
 /// Frames (JSON) to their bytes (hex), checked to decode back to themselves: the wire format
@@ -34,13 +34,9 @@ pub fn scenario(input: &Value) -> Result<Value, String> {
         .ok_or("scenario: a name")?
         .parse()
         .map_err(|e: fire_wsn::Error| e.to_string())?;
-    let b = Building::monastery();
-    let mut s = Scenario::new(kind, &b);
-    s.seed = input["seed"].as_u64().unwrap_or(7);
-    let mut cfg = EngineConfig::default();
-    cfg.mural_nodes.extend(b.mural_nodes());
-    let mut e = Engine::new(cfg).map_err(|e| e.to_string())?;
-    let mut c = Coordinator::new(Environment::new(b, s), Radio::default());
+    let seed = input["seed"].as_u64().unwrap_or(7);
+    let (mut c, mut e) =
+        virtual_world(kind, None, seed, Method::default()).map_err(|e| e.to_string())?;
     let to = input["duration_s"].as_f64().unwrap_or(600.0);
     let ev = virtual_run(&mut c, &mut e, 0.0, to, 2.0);
     Ok(json!({

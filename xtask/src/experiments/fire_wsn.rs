@@ -5,8 +5,8 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use fire_wsn::demo::{self, DemoOptions, virtual_run};
-use fire_wsn::detect::{Class, Engine, EngineConfig, Event, Kind, Method, Rules, Thresholds};
-use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
+use fire_wsn::detect::{Class, Engine, Event, Kind, Method, Rules, Thresholds};
+use fire_wsn::sim::{Coordinator, ScenarioKind};
 
 const ORIGINS: [&str; 4] = [
     "scripture hall, shelf 1",
@@ -22,27 +22,7 @@ fn world(
     seed: u64,
     method: Method,
 ) -> Result<(Coordinator, Engine), String> {
-    let b = Building::monastery();
-    let mut s = Scenario::new(kind, &b);
-    if let Some(name) = origin {
-        s.origin = b
-            .nodes
-            .iter()
-            .find(|n| n.name == name)
-            .ok_or(format!("no node `{name}`"))?
-            .addr;
-    }
-    s.seed = seed;
-    let mut cfg = EngineConfig {
-        detection: method,
-        ..EngineConfig::default()
-    };
-    cfg.mural_nodes.extend(b.mural_nodes());
-    let e = Engine::new(cfg).map_err(|e| e.to_string())?;
-    Ok((
-        Coordinator::new(Environment::new(b, s), Radio::default()),
-        e,
-    ))
+    demo::virtual_world(kind, origin, seed, method).map_err(|e| e.to_string())
 }
 
 fn stats(v: &[f64]) -> String {

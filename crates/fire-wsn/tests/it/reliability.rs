@@ -18,17 +18,7 @@ fn run_virtual(c: &mut Coordinator, e: &mut Engine, from: f64, to: f64) -> Vec<E
 }
 
 fn world(kind: ScenarioKind, origin: Option<&str>, seed: u64) -> (Coordinator, Engine) {
-    let b = Building::monastery();
-    let mut s = Scenario::new(kind, &b);
-    if let Some(name) = origin {
-        s.origin = b.nodes.iter().find(|n| n.name == name).unwrap().addr;
-    }
-    s.seed = seed;
-    let e = Engine::new(site::engine_for(&b)).unwrap();
-    (
-        Coordinator::new(Environment::new(b, s), Radio::default()),
-        e,
-    )
+    demo::virtual_world(kind, origin, seed, Method::default()).unwrap()
 }
 
 /// Both fires, at four origins (plain shelf, lamp altar, mural, the deepest node), five seeds:
