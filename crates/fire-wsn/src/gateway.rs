@@ -42,6 +42,10 @@ pub struct GatewayConfig {
     pub answer_timeout_s: f64,
     /// Readings per line to the server (default 1000).
     pub batch: usize,
+    /// Send through this MQTT broker instead of a TCP connection to `server` (default: TCP).
+    pub mqtt: Option<crate::mqtt::MqttConfig>,
+    /// The site, in MQTT topics (default `site`).
+    pub site: String,
 }
 
 impl GatewayConfig {
@@ -56,6 +60,8 @@ impl GatewayConfig {
             clock: Clock::system(),
             answer_timeout_s: 2.0,
             batch: 1000,
+            mqtt: None,
+            site: "site".into(),
         }
     }
 }
@@ -109,6 +115,10 @@ impl Gateway {
         if cfg.name.is_empty() || cfg.token.is_empty() {
             return Err(Error::Config("a gateway needs a name and a token".into()));
         }
+        let uplink = match &cfg.mqtt {
+            Some(m) => Some(crate::mqtt::Uplink::start(m, &cfg.site, &cfg.name)?),
+            None => None,
+        };
         let journal = Arc::new(Mutex::new(Journal::open(&cfg.spool)?));
         let stats = Arc::new(Mutex::new(GatewayStats::default()));
         let (stop, stopped) = watch::channel(false);
@@ -127,6 +137,7 @@ impl Gateway {
         ));
         let up_task = tokio::spawn(upstream_loop(
             cfg,
+            uplink,
             journal.clone(),
             stats.clone(),
             fresh,
@@ -268,8 +279,58 @@ async fn link_loop<S>(
     }
 }
 
+/// A connection to the server over TCP: hello, welcome, then lines both ways through the
+/// returned channels (the receiver ends when the connection does).
+async fn tcp_session(
+    cfg: &GatewayConfig,
+) -> Option<(
+    mpsc::UnboundedSender<String>,
+    mpsc::UnboundedReceiver<String>,
+)> {
+    let conn = tokio::time::timeout(Duration::from_secs(5), TcpStream::connect(&cfg.server)).await;
+    let Ok(Ok(stream)) = conn else {
+        return None;
+    };
+    let _ = stream.set_nodelay(true);
+    let (rd, mut wr) = stream.into_split();
+    let mut lines = FramedRead::new(rd, LinesCodec::new_with_max_length(MAX_LINE));
+    let hello = Up::Hello {
+        hello: Hello::Gateway,
+        token: cfg.token.clone(),
+        gateway: Some(cfg.name.clone()),
+    };
+    wr.write_all(proto::line(&hello).as_bytes()).await.ok()?;
+    match lines.next().await {
+        Some(Ok(l)) if matches!(serde_json::from_str(&l), Ok(Down::Welcome { .. })) => {}
+        _ => {
+            // refused or gone: try again later
+            tokio::time::sleep(Duration::from_secs(1)).await;
+            return None;
+        }
+    }
+    let (out_tx, mut out_rx) = mpsc::unbounded_channel::<String>();
+    let (in_tx, in_rx) = mpsc::unbounded_channel::<String>();
+    tokio::spawn(async move {
+        while let Some(l) = out_rx.recv().await {
+            if wr.write_all(l.as_bytes()).await.is_err() {
+                break;
+            }
+        }
+    });
+    tokio::spawn(async move {
+        while let Some(Ok(l)) = lines.next().await {
+            if in_tx.send(l).is_err() {
+                break;
+            }
+        }
+    });
+    Some((out_tx, in_rx))
+}
+
+#[allow(clippy::too_many_arguments)]
 async fn upstream_loop(
     cfg: GatewayConfig,
+    mut uplink: Option<crate::mqtt::Uplink>,
     journal: Arc<Mutex<Journal>>,
     stats: Arc<Mutex<GatewayStats>>,
     fresh: Arc<Notify>,
@@ -281,9 +342,14 @@ async fn upstream_loop(
     let mut first = true;
     let mut backoff = Duration::from_millis(50);
     loop {
-        let conn =
-            tokio::time::timeout(Duration::from_secs(5), TcpStream::connect(&cfg.server)).await;
-        let Ok(Ok(stream)) = conn else {
+        let session = match &mut uplink {
+            Some(u) => u.session().await,
+            None => tcp_session(&cfg).await,
+        };
+        let Some((out, mut inbound)) = session else {
+            if uplink.is_some() {
+                return; // the MQTT client is gone
+            }
             tokio::time::sleep(backoff).await;
             backoff = (backoff * 2).min(Duration::from_secs(2));
             continue;
@@ -293,25 +359,7 @@ async fn upstream_loop(
             lock(&stats).reconnects += 1;
         }
         first = false;
-        let _ = stream.set_nodelay(true);
-        let (rd, mut wr) = stream.into_split();
-        let mut lines = FramedRead::new(rd, LinesCodec::new_with_max_length(MAX_LINE));
-        let hello = Up::Hello {
-            hello: Hello::Gateway,
-            token: cfg.token.clone(),
-            gateway: Some(cfg.name.clone()),
-        };
-        if wr.write_all(proto::line(&hello).as_bytes()).await.is_err() {
-            continue;
-        }
-        match lines.next().await {
-            Some(Ok(l)) if matches!(serde_json::from_str(&l), Ok(Down::Welcome { .. })) => {}
-            _ => {
-                // refused or gone: try again later
-                tokio::time::sleep(Duration::from_secs(1)).await;
-                continue;
-            }
-        }
+        // everything not acknowledged goes again on a new connection
         let mut sent = lock(&journal).acked();
         let mut ping =
             tokio::time::interval(cfg.clock.real(cfg.poll_s).max(Duration::from_millis(10)));
@@ -329,8 +377,10 @@ async fn upstream_loop(
                     break;
                 };
                 let again = batch.iter().filter(|r| r.seq <= high_water).count() as u64;
-                let line = proto::line(&Up::Readings { readings: batch });
-                if wr.write_all(line.as_bytes()).await.is_err() {
+                if out
+                    .send(proto::line(&Up::Readings { readings: batch }))
+                    .is_err()
+                {
                     break 'conn;
                 }
                 lock(&stats).readings_resent += again;
@@ -340,18 +390,18 @@ async fn upstream_loop(
             tokio::select! {
                 _ = fresh.notified() => {}
                 _ = ping.tick() => {
-                    if wr.write_all(proto::line(&Up::Ping).as_bytes()).await.is_err() {
+                    if out.send(proto::line(&Up::Ping)).is_err() {
                         break 'conn;
                     }
                 }
                 Some(r) = results.recv() => {
-                    if wr.write_all(proto::line(&r).as_bytes()).await.is_err() {
+                    if out.send(proto::line(&r)).is_err() {
                         break 'conn;
                     }
                 }
-                l = lines.next() => {
-                    let Some(Ok(l)) = l else { break 'conn };
-                    match serde_json::from_str::<Down>(&l) {
+                l = inbound.recv() => {
+                    let Some(l) = l else { break 'conn };
+                    match serde_json::from_str::<Down>(l.trim_end()) {
                         Ok(Down::Ack { seq }) => {
                             let n = lock(&journal).ack(seq).unwrap_or(0);
                             lock(&stats).readings_acknowledged += n as u64;

@@ -15,6 +15,7 @@
 //! - [`sim`]: the simulated building, sensors, scenarios, radio, coordinator;
 //! - [`detect`]: paper thresholds, multi-criteria rules, events and supervision;
 //! - [`proto`]: the server's JSON-lines protocol; [`client`]: a client of it;
+//! - [`web`]: the operators' dashboard; [`mqtt`]: many sites through a broker;
 //! - [`demo`]: everything on loopback with one simulated clock.
 //!
 //! ```
@@ -50,10 +51,12 @@ mod error;
 pub mod frame;
 pub mod gateway;
 pub mod journal;
+pub mod mqtt;
 pub mod proto;
 pub mod server;
 pub mod sim;
 pub mod store;
 pub mod tree;
+pub mod web;
 
 pub use error::Error;

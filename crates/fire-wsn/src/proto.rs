@@ -185,6 +185,108 @@ pub enum Down {
     },
 }
 
+/// A node's state as operators see it (the highest open event on it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NodeState {
+    /// An open fire alarm (or a manual alarm, which covers every node).
+    Alarm,
+    /// An open pre-alarm.
+    PreAlarm,
+    /// An open supervisory event (agent released).
+    Supervisory,
+    /// Not heard for the supervision time, or its gateway lost.
+    Offline,
+    /// Another trouble (sensor fault, low battery).
+    Trouble,
+    /// Nothing open.
+    Normal,
+}
+
+/// One node in a [`Snapshot`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NodeView {
+    /// Address.
+    pub node: u16,
+    /// The gateway it reports through (empty until it reported).
+    pub gateway: String,
+    /// Its name on the floor plan (empty if none is configured).
+    pub name: String,
+    /// Floor-plan position, metres (if configured).
+    pub pos: Option<[f64; 2]>,
+    /// State.
+    pub state: NodeState,
+    /// When its latest reading was taken (gateway clock, seconds).
+    pub t: Option<f64>,
+    /// Its latest reading.
+    pub record: Option<Record>,
+}
+
+/// A logged command (what operators see of refused ones).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LoggedCommand {
+    /// Id.
+    pub id: i64,
+    /// When, server clock seconds.
+    pub t: f64,
+    /// Role of the sender (`none`: unknown token).
+    pub role: String,
+    /// Peer address.
+    pub peer: String,
+    /// The command as sent.
+    pub command: String,
+    /// `refused`, `sent`, `done`, `failed`.
+    pub status: String,
+    /// Why.
+    pub detail: String,
+}
+
+/// A site at a glance: what the dashboard loads, then keeps current from the live stream.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Snapshot {
+    /// The site.
+    pub site: String,
+    /// The server's clock, seconds.
+    pub now: f64,
+    /// Nodes by address (configured on the plan or heard from).
+    pub nodes: Vec<NodeView>,
+    /// Open events, highest priority first.
+    pub events: Vec<Event>,
+    /// The latest refused commands, newest first (operators only; empty for viewers).
+    pub refused: Vec<LoggedCommand>,
+    /// Gateways connected now.
+    pub gateways: Vec<String>,
+}
+
+/// The state of `node` (reporting through `gateway`) given the open events.
+pub fn node_state<'a>(
+    node: u16,
+    gateway: &str,
+    open: impl IntoIterator<Item = &'a Event>,
+) -> NodeState {
+    use crate::detect::{Class, Kind};
+    let mut best = NodeState::Normal;
+    for e in open {
+        let mine = e.node == Some(node);
+        let s = match (e.class, e.kind) {
+            (Class::Alarm, Kind::Manual) => NodeState::Alarm,
+            (_, Kind::GatewayLost)
+                if !gateway.is_empty() && e.gateway.as_deref() == Some(gateway) =>
+            {
+                NodeState::Offline
+            }
+            _ if !mine => continue,
+            (Class::Alarm, _) => NodeState::Alarm,
+            (Class::PreAlarm, _) => NodeState::PreAlarm,
+            (Class::Supervisory, _) => NodeState::Supervisory,
+            (Class::Trouble, Kind::NodeLost) => NodeState::Offline,
+            (Class::Trouble, _) => NodeState::Trouble,
+        };
+        best = best.min(s);
+    }
+    best
+}
+
 /// Parses a line to the server. A gateway's readings, the bulk of the traffic, are parsed
 /// straight into their vector (serde's internally tagged enums buffer the whole object first:
 /// 3× slower on a 1,000-reading line).

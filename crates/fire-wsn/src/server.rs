@@ -10,7 +10,15 @@
 //!
 //! Tokens decide roles: viewers read, operators also command; every refused hello and command
 //! is logged in the `commands` table. A malformed or over-long line ends its connection only.
-use std::collections::HashMap;
+//!
+//! # Sites
+//! One server can watch many sites (buildings). Each site has its own database, detection
+//! engine and database thread, so sites share nothing but the process: node addresses repeat
+//! from site to site, and a slow or broken site does not hold up the others. The TCP listener
+//! serves the server's own site ([`ServerConfig::site`]); sites heard over MQTT
+//! ([`crate::mqtt`]) are opened on their first message, their databases beside the own site's
+//! (`fire.db` → `fire-<site>.db`). The web dashboard ([`crate::web`]) shows any of them.
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -26,8 +34,10 @@ use tokio_util::codec::{FramedRead, LinesCodec};
 use crate::Error;
 use crate::clock::Clock;
 use crate::detect::{Engine, EngineConfig, Event, EventState};
-use crate::frame::{Agent, BROADCAST, Control};
-use crate::proto::{self, Command, Down, Hello, MAX_LINE, Reading, Role, Up};
+use crate::frame::{Agent, BROADCAST, Control, Record};
+use crate::proto::{
+    self, Command, Down, Hello, MAX_LINE, NodeView, Reading, Role, Snapshot, Up, node_state,
+};
 use crate::store::Store;
 
 /// The role tokens. A role without a token cannot connect.
@@ -88,6 +98,35 @@ pub struct FileConfig {
     pub engine: EngineConfig,
     /// Tokens (command-line flags override them).
     pub tokens: Tokens,
+    /// Floor-plan positions for the dashboard (`[[plan]]` tables).
+    pub plan: Vec<PlanNode>,
+}
+
+/// A node's place on a site's floor plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanNode {
+    /// The site (default: the server's own).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub site: Option<String>,
+    /// Address.
+    pub node: u16,
+    /// Name shown (default: none).
+    #[serde(default)]
+    pub name: String,
+    /// Position east, metres.
+    pub x: f64,
+    /// Position north, metres.
+    pub y: f64,
+}
+
+/// Whether `name` can name a site: 1-64 of `A-Z a-z 0-9 _ -` (it becomes part of MQTT topics
+/// and of a file name).
+pub fn valid_site(name: &str) -> bool {
+    (1..=64).contains(&name.len())
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
 }
 
 impl FileConfig {
@@ -113,6 +152,14 @@ pub struct ServerConfig {
     pub clock: Clock,
     /// How long a client waits for a gateway to execute a command, real seconds (10).
     pub command_timeout_s: f64,
+    /// The server's own site, the one its TCP listener serves (default `site`).
+    pub site: String,
+    /// Where the web dashboard listens (default: no dashboard).
+    pub http: Option<String>,
+    /// The MQTT broker to take sites from (default: none).
+    pub mqtt: Option<crate::mqtt::MqttConfig>,
+    /// Floor-plan positions (default: none; the dashboard then lists nodes only).
+    pub plan: Vec<PlanNode>,
 }
 
 impl ServerConfig {
@@ -125,11 +172,15 @@ impl ServerConfig {
             tokens,
             clock: Clock::system(),
             command_timeout_s: 10.0,
+            site: "site".into(),
+            http: None,
+            mqtt: None,
+            plan: Vec::new(),
         }
     }
 }
 
-enum Job {
+pub(crate) enum Job {
     Readings {
         gateway: String,
         readings: Vec<Reading>,
@@ -162,23 +213,236 @@ enum Job {
         why: String,
     },
     Status(oneshot::Sender<Vec<Event>>),
+    Snapshot {
+        operator: bool,
+        reply: oneshot::Sender<Snapshot>,
+    },
+    History {
+        node: u16,
+        reply: oneshot::Sender<Vec<(f64, Record)>>,
+    },
     Tick,
     Stop,
 }
 
-struct Shared {
-    jobs: smpsc::Sender<Job>,
-    out: broadcast::Sender<Arc<str>>,
-    tokens: Tokens,
-    timeout_s: f64,
+/// One site: its database thread's job queue and its live stream (lines of [`Down`]).
+pub(crate) struct Site {
+    pub(crate) name: String,
+    pub(crate) jobs: smpsc::Sender<Job>,
+    pub(crate) out: broadcast::Sender<Arc<str>>,
+    writer: std::sync::Mutex<Option<std::thread::JoinHandle<Result<(), Error>>>>,
+}
+
+impl Site {
+    /// Sends a job that answers on a oneshot; `None` if the site is stopping.
+    pub(crate) async fn ask<T>(&self, job: impl FnOnce(oneshot::Sender<T>) -> Job) -> Option<T> {
+        let (tx, rx) = oneshot::channel();
+        self.jobs.send(job(tx)).ok()?;
+        rx.await.ok()
+    }
+}
+
+/// What every listener (TCP, HTTP, MQTT) shares.
+pub(crate) struct Shared {
+    pub(crate) tokens: Tokens,
+    pub(crate) timeout_s: f64,
+    pub(crate) own_site: String,
+    sites: std::sync::Mutex<BTreeMap<String, Arc<Site>>>,
+    engine: EngineConfig,
+    clock: Clock,
+    db: PathBuf,
+    plan: Vec<PlanNode>,
+}
+
+impl Shared {
+    /// The database of `site`.
+    fn db_of(&self, site: &str) -> PathBuf {
+        if site == self.own_site {
+            return self.db.clone();
+        }
+        let stem = self
+            .db
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("fire");
+        let ext = self.db.extension().and_then(|s| s.to_str()).unwrap_or("db");
+        self.db.with_file_name(format!("{stem}-{site}.{ext}"))
+    }
+
+    /// An open site.
+    pub(crate) fn existing(&self, name: &str) -> Option<Arc<Site>> {
+        lock(&self.sites).get(name).cloned()
+    }
+
+    /// Every open site, by name.
+    pub(crate) fn all(&self) -> Vec<Arc<Site>> {
+        lock(&self.sites).values().cloned().collect()
+    }
+
+    /// The site called `name`, opened (database, events restored, thread started) on first use.
+    pub(crate) fn site(&self, name: &str) -> Result<Arc<Site>, Error> {
+        let mut sites = lock(&self.sites);
+        if let Some(s) = sites.get(name) {
+            return Ok(s.clone());
+        }
+        if !valid_site(name) {
+            return Err(Error::Config(format!(
+                "site name `{name}`: use 1-64 of A-Z a-z 0-9 _ -"
+            )));
+        }
+        let mut engine = Engine::new(self.engine.clone())?;
+        let store = Store::open(&self.db_of(name))?;
+        let (events, max_id) = store.open_events()?;
+        engine.restore(events, max_id, store.last_seen()?);
+        let mut live: BTreeMap<u16, Live> = BTreeMap::new();
+        for (gateway, r) in store.recent(HISTORY_RESTORE)? {
+            live.entry(r.record.node)
+                .or_insert_with(|| Live::new(gateway))
+                .push(r.t, r.record);
+        }
+        let (out, _) = broadcast::channel(1 << 16);
+        let (jobs, rx) = smpsc::channel();
+        let sounding = engine.book().sounding();
+        let writer = Writer {
+            engine,
+            clock: self.clock,
+            out: out.clone(),
+            gateways: HashMap::new(),
+            node_gateway: live.iter().map(|(n, l)| (*n, l.gateway.clone())).collect(),
+            pending: HashMap::new(),
+            sounding,
+            site: name.to_string(),
+            live,
+            plan: self
+                .plan
+                .iter()
+                .filter(|p| p.site.as_deref().unwrap_or(&self.own_site) == name)
+                .cloned()
+                .collect(),
+        };
+        let writer = std::thread::Builder::new()
+            .name(format!("fire-wsn-db-{name}"))
+            .spawn(move || writer.run(store, rx))
+            .map_err(Error::io("database thread"))?;
+        let site = Arc::new(Site {
+            name: name.to_string(),
+            jobs,
+            out,
+            writer: std::sync::Mutex::new(Some(writer)),
+        });
+        sites.insert(name.to_string(), site.clone());
+        Ok(site)
+    }
+
+    /// A client's command on `site`: the result (refusals included), after the gateway's
+    /// answer for commands it executes (at most the command timeout).
+    pub(crate) async fn command(
+        &self,
+        site: &Site,
+        role: Role,
+        peer: &str,
+        command: Command,
+    ) -> Down {
+        let peer = peer.to_string();
+        let job = |reply| Job::Command {
+            role,
+            peer,
+            command,
+            reply,
+        };
+        let wait = std::time::Duration::from_secs_f64(self.timeout_s);
+        match tokio::time::timeout(wait, site.ask(job)).await {
+            Ok(Some(d)) => d,
+            _ => Down::Result {
+                ok: false,
+                id: None,
+                detail: "no answer from the gateway in time".into(),
+            },
+        }
+    }
+
+    /// Logs a refused hello or command on `site`.
+    pub(crate) fn refused(&self, site: &Site, peer: &str, what: String, why: String) {
+        let _ = site.jobs.send(Job::Refused {
+            peer: peer.to_string(),
+            what,
+            why,
+        });
+    }
+
+    /// Stops every site's thread after its transaction and waits for them.
+    fn stop_all(&self) -> Result<(), Error> {
+        let sites = std::mem::take(&mut *lock(&self.sites));
+        for s in sites.values() {
+            let _ = s.jobs.send(Job::Stop);
+        }
+        let mut res = Ok(());
+        for s in sites.values() {
+            if let Some(w) = lock(&s.writer).take() {
+                match w.join() {
+                    Ok(Ok(())) => {}
+                    Ok(Err(e)) => res = Err(e),
+                    Err(_) => res = Err(Error::Protocol("database thread panicked".into())),
+                }
+            }
+        }
+        res
+    }
+}
+
+fn lock<T>(m: &std::sync::Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Readings of history kept per node for the dashboard's charts: one per
+/// [`HISTORY_STEP_S`], the last [`HISTORY_POINTS`].
+pub const HISTORY_POINTS: usize = 4320;
+/// Gateway-clock seconds between two kept history points (12 h of history at 10 s).
+pub const HISTORY_STEP_S: f64 = 10.0;
+/// Readings per gateway read back from the database at start to refill the history.
+const HISTORY_RESTORE: u64 = 200_000;
+
+/// A node's latest reading and its history.
+struct Live {
+    gateway: String,
+    t: f64,
+    record: Option<Record>,
+    history: VecDeque<(f64, Record)>,
+}
+
+impl Live {
+    fn new(gateway: String) -> Self {
+        Self {
+            gateway,
+            t: f64::NEG_INFINITY,
+            record: None,
+            history: VecDeque::new(),
+        }
+    }
+
+    fn push(&mut self, t: f64, r: Record) {
+        if t >= self.t {
+            self.t = t;
+            self.record = Some(r);
+        }
+        match self.history.back() {
+            Some((last, _)) if t < last + HISTORY_STEP_S => {}
+            _ => {
+                self.history.push_back((t, r));
+                if self.history.len() > HISTORY_POINTS {
+                    self.history.pop_front();
+                }
+            }
+        }
+    }
 }
 
 /// A running server.
 pub struct Server {
     addr: SocketAddr,
+    http: Option<SocketAddr>,
     stop: watch::Sender<bool>,
-    jobs: smpsc::Sender<Job>,
-    writer: Option<std::thread::JoinHandle<Result<(), Error>>>,
+    shared: Arc<Shared>,
 }
 
 impl std::fmt::Debug for Server {
@@ -195,6 +459,9 @@ struct Writer {
     node_gateway: HashMap<u16, String>,
     pending: HashMap<i64, Pending>,
     sounding: bool,
+    site: String,
+    live: BTreeMap<u16, Live>,
+    plan: Vec<PlanNode>,
 }
 
 /// A command waiting for its gateway: who to answer, and the release it would confirm.
@@ -211,6 +478,7 @@ enum After {
     Ack(oneshot::Sender<Result<u64, String>>, u64),
     Reply(oneshot::Sender<Down>, Down),
     Status(oneshot::Sender<Vec<Event>>),
+    Snapshot(oneshot::Sender<Snapshot>, Snapshot),
     Event(Event),
     Reading(String, Reading),
     Send(mpsc::UnboundedSender<String>, String),
@@ -393,6 +661,14 @@ impl Writer {
                     self.node_gateway
                         .entry(r.record.node)
                         .or_insert_with(|| gateway.clone());
+                    let live = self
+                        .live
+                        .entry(r.record.node)
+                        .or_insert_with(|| Live::new(gateway.clone()));
+                    if live.gateway != gateway {
+                        live.gateway.clone_from(&gateway);
+                    }
+                    live.push(r.t, r.record);
                     // events carry the server's clock: alarm latency is measured there
                     for e in self.engine.observe(&r.record, r.t, now) {
                         Store::put_event(c, &e)?;
@@ -444,6 +720,21 @@ impl Writer {
                 Store::log_command(c, now, "none", &peer, &what, "refused", &why)?;
             }
             Job::Status(reply) => after.push(After::Status(reply)),
+            Job::Snapshot { operator, reply } => {
+                let refused = if operator {
+                    Store::refused(c, 50)?
+                } else {
+                    Vec::new()
+                };
+                after.push(After::Snapshot(reply, self.snapshot(now, refused)));
+            }
+            Job::History { node, reply } => {
+                let h = self
+                    .live
+                    .get(&node)
+                    .map(|l| l.history.iter().copied().collect());
+                let _ = reply.send(h.unwrap_or_default());
+            }
             Job::Tick => {
                 for e in self.engine.supervise(now) {
                     Store::put_event(c, &e)?;
@@ -453,6 +744,45 @@ impl Writer {
             Job::Stop => return Ok(false),
         }
         Ok(true)
+    }
+
+    fn snapshot(&self, now: f64, refused: Vec<proto::LoggedCommand>) -> Snapshot {
+        let mut events: Vec<Event> = self.engine.book().open().cloned().collect();
+        events.sort_by_key(|e| (e.class, e.id));
+        let mut nodes: BTreeMap<u16, NodeView> = BTreeMap::new();
+        let view = |node: u16| NodeView {
+            node,
+            gateway: String::new(),
+            name: String::new(),
+            pos: None,
+            state: proto::NodeState::Normal,
+            t: None,
+            record: None,
+        };
+        for p in &self.plan {
+            let v = nodes.entry(p.node).or_insert_with(|| view(p.node));
+            v.name.clone_from(&p.name);
+            v.pos = Some([p.x, p.y]);
+        }
+        for (n, l) in &self.live {
+            let v = nodes.entry(*n).or_insert_with(|| view(*n));
+            v.gateway.clone_from(&l.gateway);
+            v.t = l.record.map(|_| l.t);
+            v.record = l.record;
+        }
+        for v in nodes.values_mut() {
+            v.state = node_state(v.node, &v.gateway, &events);
+        }
+        let mut gateways: Vec<String> = self.gateways.keys().cloned().collect();
+        gateways.sort();
+        Snapshot {
+            site: self.site.clone(),
+            now,
+            nodes: nodes.into_values().collect(),
+            events,
+            refused,
+            gateways,
+        }
     }
 
     /// Speaker follows the book: on when an alarm sounds, off when the last one is silenced.
@@ -515,6 +845,9 @@ impl Writer {
                     ev.sort_by_key(|e| (e.class, e.id));
                     let _ = tx.send(ev);
                 }
+                After::Snapshot(tx, snap) => {
+                    let _ = tx.send(snap);
+                }
                 After::Event(event) => self.publish(&Down::Event { event }),
                 After::Reading(gateway, reading) => {
                     self.publish(&Down::Reading { gateway, reading })
@@ -528,53 +861,68 @@ impl Writer {
 }
 
 impl Server {
-    /// Opens the database, restores open events, binds and starts serving.
+    /// Opens the own site's database, restores open events, binds (TCP, and HTTP and MQTT if
+    /// configured) and starts serving.
     pub async fn start(cfg: ServerConfig) -> Result<Server, Error> {
         let tokens = cfg.tokens.clone().validated()?;
-        let mut engine = Engine::new(cfg.engine.clone())?;
-        let store = Store::open(&cfg.db)?;
-        let (events, max_id) = store.open_events()?;
-        engine.restore(events, max_id, store.last_seen()?);
-        let listener = TcpListener::bind(&cfg.listen)
-            .await
-            .map_err(Error::io(format!("listen on {}", cfg.listen)))?;
-        let addr = listener.local_addr().map_err(Error::io("local address"))?;
-        let (out, _) = broadcast::channel(1 << 16);
-        let (jobs, rx) = smpsc::channel();
-        let sounding = engine.book().sounding();
-        let writer = Writer {
-            engine,
-            clock: cfg.clock,
-            out: out.clone(),
-            gateways: HashMap::new(),
-            node_gateway: HashMap::new(),
-            pending: HashMap::new(),
-            sounding,
-        };
-        let writer = std::thread::Builder::new()
-            .name("fire-wsn-db".into())
-            .spawn(move || writer.run(store, rx))
-            .map_err(Error::io("database thread"))?;
+        Engine::new(cfg.engine.clone())?;
+        if !valid_site(&cfg.site) {
+            return Err(Error::Config(format!(
+                "site name `{}`: use 1-64 of A-Z a-z 0-9 _ -",
+                cfg.site
+            )));
+        }
         let shared = Arc::new(Shared {
-            jobs: jobs.clone(),
-            out,
             tokens,
             timeout_s: cfg.command_timeout_s,
+            own_site: cfg.site.clone(),
+            sites: std::sync::Mutex::new(BTreeMap::new()),
+            engine: cfg.engine.clone(),
+            clock: cfg.clock,
+            db: cfg.db.clone(),
+            plan: cfg.plan.clone(),
         });
-        let (stop, mut stopped) = watch::channel(false);
+        let own = shared.site(&cfg.site)?;
+        let bind = |addr: String| async move {
+            let l = TcpListener::bind(&addr)
+                .await
+                .map_err(Error::io(format!("listen on {addr}")))?;
+            let a = l.local_addr().map_err(Error::io("local address"))?;
+            Ok::<_, Error>((l, a))
+        };
+        let started = async {
+            let (listener, addr) = bind(cfg.listen.clone()).await?;
+            let http = match &cfg.http {
+                Some(h) => Some(bind(h.clone()).await?),
+                None => None,
+            };
+            Ok::<_, Error>((listener, addr, http))
+        };
+        let (listener, addr, http) = match started.await {
+            Ok(x) => x,
+            Err(e) => {
+                let _ = shared.stop_all();
+                return Err(e);
+            }
+        };
+        let (stop, stopped) = watch::channel(false);
         let clock = cfg.clock;
-        let ticker = jobs.clone();
-        let mut stopped2 = stop.subscribe();
+        let ticking = shared.clone();
+        let mut stopped2 = stopped.clone();
         tokio::spawn(async move {
             loop {
                 tokio::select! {
                     _ = clock.sleep(1.0) => {
-                        if ticker.send(Job::Tick).is_err() { break; }
+                        for s in ticking.all() {
+                            let _ = s.jobs.send(Job::Tick);
+                        }
                     }
                     _ = stopped2.changed() => break,
                 }
             }
         });
+        let sh = shared.clone();
+        let mut stopped3 = stopped.clone();
         tokio::spawn(async move {
             let mut conn_id = 0u64;
             loop {
@@ -582,42 +930,61 @@ impl Server {
                     acc = listener.accept() => {
                         let Ok((s, peer)) = acc else { continue };
                         conn_id += 1;
-                        let sh = shared.clone();
+                        let (sh, own) = (sh.clone(), own.clone());
                         let id = conn_id;
-                        tokio::spawn(async move { connection(s, peer, sh, id).await });
+                        tokio::spawn(async move { connection(s, peer, sh, own, id).await });
                     }
-                    _ = stopped.changed() => break,
+                    _ = stopped3.changed() => break,
                 }
             }
         });
+        let http_addr = http.as_ref().map(|(_, a)| *a);
+        if let Some((l, _)) = http {
+            tokio::spawn(crate::web::serve(l, shared.clone(), stopped.clone()));
+        }
+        if let Some(m) = &cfg.mqtt {
+            crate::mqtt::serve(m.clone(), shared.clone(), stopped.clone())?;
+        }
         Ok(Server {
             addr,
+            http: http_addr,
             stop,
-            jobs,
-            writer: Some(writer),
+            shared,
         })
     }
 
-    /// The bound address.
+    /// The bound TCP address.
     pub fn local_addr(&self) -> SocketAddr {
         self.addr
     }
 
-    /// Stops accepting, lets the database thread finish its transaction, closes.
-    pub async fn shutdown(mut self) -> Result<(), Error> {
+    /// The dashboard's bound address (if it serves one).
+    pub fn http_addr(&self) -> Option<SocketAddr> {
+        self.http
+    }
+
+    /// The sites open now (the own site first opened, then those heard over MQTT), by name.
+    pub fn sites(&self) -> Vec<String> {
+        self.shared.all().iter().map(|s| s.name.clone()).collect()
+    }
+
+    /// Stops accepting, lets every site's database thread finish its transaction, closes.
+    pub async fn shutdown(self) -> Result<(), Error> {
         let _ = self.stop.send(true);
-        let _ = self.jobs.send(Job::Stop);
-        if let Some(w) = self.writer.take() {
-            return tokio::task::spawn_blocking(move || w.join())
-                .await
-                .map_err(|e| Error::Protocol(e.to_string()))?
-                .map_err(|_| Error::Protocol("database thread panicked".into()))?;
-        }
-        Ok(())
+        let sh = self.shared.clone();
+        tokio::task::spawn_blocking(move || sh.stop_all())
+            .await
+            .map_err(|e| Error::Protocol(e.to_string()))?
     }
 }
 
-async fn connection(stream: TcpStream, peer: SocketAddr, sh: Arc<Shared>, conn: u64) {
+async fn connection(
+    stream: TcpStream,
+    peer: SocketAddr,
+    sh: Arc<Shared>,
+    site: Arc<Site>,
+    conn: u64,
+) {
     let _ = stream.set_nodelay(true);
     let peer = peer.to_string();
     let (rd, mut wr) = stream.into_split();
@@ -655,11 +1022,7 @@ async fn connection(stream: TcpStream, peer: SocketAddr, sh: Arc<Shared>, conn: 
                         None => "unknown token".to_string(),
                         Some(r) => format!("the token's role {r:?} does not match the hello"),
                     };
-                    let _ = sh.jobs.send(Job::Refused {
-                        peer: peer.clone(),
-                        what: "hello".into(),
-                        why: why.clone(),
-                    });
+                    sh.refused(&site, &peer, "hello".into(), why.clone());
                     fail(&tx, format!("refused: {why}"));
                     return drop_conn(tx, write_task).await;
                 }
@@ -680,7 +1043,7 @@ async fn connection(stream: TcpStream, peer: SocketAddr, sh: Arc<Shared>, conn: 
     };
     let _ = tx.send(proto::line(&Down::Welcome { role }));
     if role == Role::Gateway {
-        let _ = sh.jobs.send(Job::Attach {
+        let _ = site.jobs.send(Job::Attach {
             gateway: gateway.clone(),
             conn,
             tx: tx.clone(),
@@ -720,19 +1083,19 @@ async fn connection(stream: TcpStream, peer: SocketAddr, sh: Arc<Shared>, conn: 
                     readings,
                     reply: rtx,
                 };
-                if sh.jobs.send(job).is_err() || ack_tx.send(rrx).is_err() {
+                if site.jobs.send(job).is_err() || ack_tx.send(rrx).is_err() {
                     break;
                 }
             }
             (Role::Gateway, Up::Ping) => {
-                let _ = sh.jobs.send(Job::Ping(gateway.clone()));
+                let _ = site.jobs.send(Job::Ping(gateway.clone()));
             }
             (Role::Gateway, Up::CommandResult { id, ok, detail }) => {
-                let _ = sh.jobs.send(Job::Result { id, ok, detail });
+                let _ = site.jobs.send(Job::Result { id, ok, detail });
             }
             (Role::Operator | Role::Viewer, Up::Watch) => {
                 if watching.is_none() {
-                    let mut sub = sh.out.subscribe();
+                    let mut sub = site.out.subscribe();
                     let out = tx.clone();
                     watching = Some(tokio::spawn(async move {
                         loop {
@@ -753,45 +1116,20 @@ async fn connection(stream: TcpStream, peer: SocketAddr, sh: Arc<Shared>, conn: 
                     }));
                 }
             }
-            (Role::Operator | Role::Viewer, Up::Status) => {
-                let (stx, srx) = oneshot::channel();
-                if sh.jobs.send(Job::Status(stx)).is_err() {
-                    break;
-                }
-                if let Ok(events) = srx.await {
+            (Role::Operator | Role::Viewer, Up::Status) => match site.ask(Job::Status).await {
+                Some(events) => {
                     let _ = tx.send(proto::line(&Down::Status { events }));
                 }
-            }
+                None => break,
+            },
             (Role::Operator | Role::Viewer, Up::Command { command }) => {
-                let (ctx, crx) = oneshot::channel();
-                let job = Job::Command {
-                    role,
-                    peer: peer.clone(),
-                    command,
-                    reply: ctx,
-                };
-                if sh.jobs.send(job).is_err() {
-                    break;
-                }
-                let wait = std::time::Duration::from_secs_f64(sh.timeout_s);
-                let d = match tokio::time::timeout(wait, crx).await {
-                    Ok(Ok(d)) => d,
-                    _ => Down::Result {
-                        ok: false,
-                        id: None,
-                        detail: "no answer from the gateway in time".into(),
-                    },
-                };
+                let d = sh.command(&site, role, &peer, command).await;
                 let _ = tx.send(proto::line(&d));
             }
             (r, m) => {
                 let what = serde_json::to_string(&m).unwrap_or_default();
                 if let Up::Command { .. } = m {
-                    let _ = sh.jobs.send(Job::Refused {
-                        peer: peer.clone(),
-                        what: what.clone(),
-                        why: format!("{r:?} connection"),
-                    });
+                    sh.refused(&site, &peer, what.clone(), format!("{r:?} connection"));
                 }
                 fail(&tx, format!("a {r:?} connection cannot send {what}"));
                 break;
@@ -799,7 +1137,7 @@ async fn connection(stream: TcpStream, peer: SocketAddr, sh: Arc<Shared>, conn: 
         }
     }
     if role == Role::Gateway {
-        let _ = sh.jobs.send(Job::Detach { gateway, conn });
+        let _ = site.jobs.send(Job::Detach { gateway, conn });
     }
     drop(ack_tx);
     let _ = acker.await;

@@ -13,7 +13,8 @@ use serde::Serialize;
 
 use crate::Error;
 use crate::detect::{Class, Event, EventState};
-use crate::proto::Reading;
+use crate::frame::Record;
+use crate::proto::{LoggedCommand, Reading};
 
 const SCHEMA: &str = "
 CREATE TABLE IF NOT EXISTS readings (
@@ -228,6 +229,61 @@ impl Store {
         for j in rows {
             let j = j?;
             out.push(serde_json::from_str(&j).map_err(|e| Error::Protocol(format!("{e}: {j}")))?);
+        }
+        Ok(out)
+    }
+
+    /// The latest `limit` refused commands, newest first.
+    pub fn refused(c: &Connection, limit: usize) -> Result<Vec<LoggedCommand>, Error> {
+        let mut st = c.prepare_cached(
+            "SELECT id, t, role, peer, command, status, detail FROM commands
+             WHERE status = 'refused' ORDER BY id DESC LIMIT ?1",
+        )?;
+        let rows = st.query_map([limit as i64], |r| {
+            Ok(LoggedCommand {
+                id: r.get(0)?,
+                t: r.get(1)?,
+                role: r.get(2)?,
+                peer: r.get(3)?,
+                command: r.get(4)?,
+                status: r.get(5)?,
+                detail: r.get(6)?,
+            })
+        })?;
+        Ok(rows.collect::<Result<_, _>>()?)
+    }
+
+    /// Each gateway's latest `per_gateway` readings (by the primary key: no scan), in sequence
+    /// order.
+    pub fn recent(&self, per_gateway: u64) -> Result<Vec<(String, Reading)>, Error> {
+        let mut gw = self.conn.prepare("SELECT DISTINCT gateway FROM nodes")?;
+        let gateways: Vec<String> = gw.query_map([], |r| r.get(0))?.collect::<Result<_, _>>()?;
+        let mut st = self.conn.prepare(
+            "SELECT seq, node, t, temperature, humidity, co, smoke, flame, battery FROM readings
+             WHERE gateway = ?1
+               AND seq > (SELECT MAX(seq) FROM readings WHERE gateway = ?1) - ?2
+             ORDER BY seq",
+        )?;
+        let mut out = Vec::new();
+        for g in gateways {
+            let rows = st.query_map(params![g, per_gateway as i64], |r| {
+                Ok(Reading {
+                    seq: r.get::<_, i64>(0)? as u64,
+                    t: r.get(2)?,
+                    record: Record {
+                        node: r.get(1)?,
+                        temperature_c: r.get(3)?,
+                        humidity_pct: r.get(4)?,
+                        co_ppm: r.get(5)?,
+                        smoke_pct_m: r.get(6)?,
+                        flame: r.get(7)?,
+                        battery_pct: r.get(8)?,
+                    },
+                })
+            })?;
+            for r in rows {
+                out.push((g.clone(), r?));
+            }
         }
         Ok(out)
     }

@@ -1,15 +1,17 @@
 //! `fire-wsn`: server, gateway, simulator, clients, database statistics and a one-command demo.
 //!
 //! ```text
-//! fire-wsn server --listen ADDR --db FILE [--config FILE] [--gateway-token T] [--operator-token T] [--viewer-token T]
-//! fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) --server ADDR --token T [--name N]
+//! fire-wsn server --listen ADDR --db FILE [--config FILE] [--gateway-token T] [--operator-token T] [--viewer-token T] [--http ADDR] [--site NAME] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U]]
+//! fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U]) --token T [--name N]
 //!                  [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
 //! fire-wsn sim SCENARIO [--speed X] [--serial DEV [--baud B]]
 //! fire-wsn client watch --server ADDR --token T [--json]
 //! fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR --token T
 //! fire-wsn db stats --db FILE [--json]
-//! fire-wsn demo [--scenario NAME] [--duration S] [--speed X] [--json]
+//! fire-wsn demo [--scenario NAME] [--duration S] [--speed X] [--http ADDR] [--json]
 //! ```
+//! MQTT passwords come from the `FIRE_WSN_MQTT_PASSWORD` environment variable (never the
+//! command line, which other users can read).
 //! Bad input: one line on stderr, exit 1.
 use std::io::Write;
 use std::path::PathBuf;
@@ -22,18 +24,19 @@ use fire_wsn::clock::Clock;
 use fire_wsn::demo::{self, DemoOptions};
 use fire_wsn::frame::Agent;
 use fire_wsn::gateway::{Gateway, GatewayConfig};
+use fire_wsn::mqtt::MqttConfig;
 use fire_wsn::proto::{Command, Down, Up};
 use fire_wsn::server::{FileConfig, Server, ServerConfig};
 use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
 use fire_wsn::store::Store;
 
-const USAGE: &str = "usage: fire-wsn server --listen ADDR --db FILE [--config FILE] [--gateway-token T] [--operator-token T] [--viewer-token T]
-       fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) --server ADDR --token T [--name N] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
+const USAGE: &str = "usage: fire-wsn server --listen ADDR --db FILE [--config FILE] [--gateway-token T] [--operator-token T] [--viewer-token T] [--http ADDR] [--site NAME] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U]]
+       fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U]) --token T [--name N] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
        fire-wsn sim SCENARIO [--speed X] [--serial DEV [--baud B]]
        fire-wsn client watch --server ADDR --token T [--json]
        fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR --token T
        fire-wsn db stats --db FILE [--json]
-       fire-wsn demo [--scenario NAME] [--duration S] [--speed X] [--json]
+       fire-wsn demo [--scenario NAME] [--duration S] [--speed X] [--http ADDR] [--json]
 scenarios: normal, butter-lamps, smouldering, flaming, sensor-fault, node-death, link-loss";
 
 fn runtime() -> Result<tokio::runtime::Runtime, String> {
@@ -85,19 +88,48 @@ fn server_cmd(mut a: Args) -> Result<String, String> {
             *slot = Some(t);
         }
     }
+    let http = a.take("--http")?;
+    let site = a.take("--site")?.unwrap_or_else(|| "site".into());
+    let mqtt = mqtt_of(&mut a, "fire-wsn-server")?;
     a.done()?;
     let cfg = ServerConfig {
         engine: file.engine,
+        http,
+        site,
+        mqtt,
+        plan: file.plan,
         ..ServerConfig::new(listen, db, tokens)
     };
     runtime()?.block_on(async move {
         let server = Server::start(cfg).await.map_err(|e| e.to_string())?;
         println!("fire-wsn server listening on {}", server.local_addr());
+        if let Some(h) = server.http_addr() {
+            println!("dashboard on http://{h}/");
+        }
         let _ = std::io::stdout().flush();
         let _ = tokio::signal::ctrl_c().await;
         server.shutdown().await.map_err(|e| e.to_string())?;
         Ok("fire-wsn server stopped".to_string())
     })
+}
+
+/// `--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U]`, the password from the environment.
+fn mqtt_of(a: &mut Args, default_id: &str) -> Result<Option<MqttConfig>, String> {
+    let id = a.take("--mqtt-id")?;
+    let user = a.take("--mqtt-user")?;
+    let Some(broker) = a.take("--mqtt")? else {
+        if id.is_some() || user.is_some() {
+            return Err("--mqtt-id and --mqtt-user need --mqtt HOST:PORT".into());
+        }
+        return Ok(None);
+    };
+    let mut m = MqttConfig::new(broker, id.unwrap_or_else(|| default_id.to_string()));
+    if let Some(u) = user {
+        let p = std::env::var("FIRE_WSN_MQTT_PASSWORD")
+            .map_err(|_| "--mqtt-user needs FIRE_WSN_MQTT_PASSWORD in the environment")?;
+        m.credentials = Some((u, p));
+    }
+    Ok(Some(m))
 }
 
 fn scenario_of(name: &str) -> Result<ScenarioKind, String> {
@@ -114,9 +146,16 @@ fn gateway_cmd(mut a: Args) -> Result<String, String> {
     let serial = a.take("--serial")?;
     let sim = a.take("--sim")?;
     let baud = baud(&mut a)?;
-    let server = need(&mut a, "--server")?;
+    let server = a.take("--server")?;
     let token = need(&mut a, "--token")?;
     let name = a.take("--name")?.unwrap_or_else(|| "gateway".into());
+    let site = a.take("--site")?.unwrap_or_else(|| "site".into());
+    let mqtt = mqtt_of(&mut a, &format!("fire-wsn-gateway-{site}-{name}"))?;
+    let server = match (server, &mqtt) {
+        (Some(_), Some(_)) => return Err("give --server or --mqtt, not both".into()),
+        (None, None) => return Err("give --server ADDR or --mqtt HOST:PORT".into()),
+        (s, _) => s.unwrap_or_default(),
+    };
     let spool = PathBuf::from(
         a.take("--spool")?
             .unwrap_or_else(|| "fire-wsn-spool".into()),
@@ -138,6 +177,8 @@ fn gateway_cmd(mut a: Args) -> Result<String, String> {
         name,
         poll_s: poll,
         clock,
+        mqtt,
+        site,
         ..GatewayConfig::new(server, token, spool)
     };
     runtime()?.block_on(async move {
@@ -374,12 +415,41 @@ fn db_cmd(mut a: Args) -> Result<String, String> {
 fn demo_cmd(mut a: Args) -> Result<String, String> {
     let kind = scenario_of(&a.take("--scenario")?.unwrap_or_else(|| "flaming".into()))?;
     let mut o = DemoOptions::new(kind);
-    o.duration_s = positive(&mut a, "--duration", o.duration_s)?;
+    let given = a.num("--duration")?;
+    if let Some(d) = given {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(format!("--duration {d}: must be a positive number"));
+        }
+        o.duration_s = d;
+    }
     o.speed = positive(&mut a, "--speed", o.speed)?;
+    o.http = a.take("--http")?;
+    let until_stopped = o.http.is_some() && given.is_none();
     let json = a.flag("--json");
     a.done()?;
+    let duration = o.duration_s;
     let r = runtime()?
-        .block_on(demo::run(o))
+        .block_on(async move {
+            let w = demo::World::start(o).await?;
+            if let Some(h) = w.server().http_addr() {
+                let [_, op, viewer] = demo::TOKENS;
+                println!(
+                    "dashboard on http://{h}/ (operator token {op}, viewer token {viewer}); {}",
+                    if until_stopped {
+                        "Ctrl-C stops"
+                    } else {
+                        "stops after --duration"
+                    }
+                );
+                let _ = std::io::stdout().flush();
+            }
+            if until_stopped {
+                let _ = tokio::signal::ctrl_c().await;
+            } else {
+                w.clock().sleep(duration).await;
+            }
+            w.finish().await
+        })
         .map_err(|e| e.to_string())?;
     if json {
         return pretty(&r);
