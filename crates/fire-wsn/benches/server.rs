@@ -7,6 +7,9 @@
 //! - `alarm/reading-to-watcher`: a reading that confirms a fire, from the gateway's write to
 //!   a watching client's receipt of the alarm event.
 //!
+//! - `mqtt/4-sites-x-1000`: four sites' 1,000-reading batches published to a real Mosquitto,
+//!   until the server's four acks come back through it (skipped without `/usr/sbin/mosquitto`).
+//!
 //! The alarm latency's percentiles (p50, p99 over 1,000 alarms) are written to
 //! `target/criterion/fire-wsn-extra.json`, which `cargo xtask bench` adds to the table.
 #![allow(missing_docs)]
@@ -171,14 +174,19 @@ fn bench(c: &mut Criterion) {
         .map(|_| one_alarm(&mut gw).as_secs_f64() * 1e3)
         .collect();
     samples.sort_by(f64::total_cmp);
-    let p = |q: f64| samples[((samples.len() - 1) as f64 * q).round() as usize];
-    let (p50, p99, max) = (p(0.5), p(0.99), samples[samples.len() - 1]);
+    let (p50, p99, max) = (
+        quantile(&samples, 0.5),
+        quantile(&samples, 0.99),
+        samples[samples.len() - 1],
+    );
     println!("alarm latency over 1000 alarms: p50 {p50:.2} ms, p99 {p99:.2} ms, max {max:.2} ms");
-    let extra = serde_json::json!({"notes": [
-        {"what": "alarm latency p50 (reading written → watcher has the event), 1000 alarms", "value": format!("{p50:.2} ms")},
-        {"what": "alarm latency p99", "value": format!("{p99:.2} ms")},
-        {"what": "alarm latency max", "value": format!("{max:.2} ms")},
-    ]});
+    let mut notes = vec![
+        serde_json::json!({"what": "alarm latency p50 (reading written → watcher has the event), 1000 alarms", "value": format!("{p50:.2} ms")}),
+        serde_json::json!({"what": "alarm latency p99", "value": format!("{p99:.2} ms")}),
+        serde_json::json!({"what": "alarm latency max", "value": format!("{max:.2} ms")}),
+    ];
+    mqtt(c, &rt, &dir, &records, &mut notes);
+    let extra = serde_json::json!({ "notes": notes });
     // cargo runs benches in the package's folder; the workspace's target is two levels up
     let target = std::env::var("CARGO_TARGET_DIR").unwrap_or_else(|_| "../../target".into());
     let out = std::path::Path::new(&target).join("criterion");
@@ -196,6 +204,158 @@ fn bench(c: &mut Criterion) {
     rt.block_on(server.shutdown()).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Milliseconds at quantile `q` of sorted samples.
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Through a real Mosquitto (skipped without one): four sites' gateways publishing 1,000-reading
+/// batches until the server's acks come back through the broker, and the alarm latency from a
+/// gateway's publish to a subscriber of `site/<site>/events`.
+fn mqtt(
+    c: &mut Criterion,
+    rt: &tokio::runtime::Runtime,
+    dir: &std::path::Path,
+    records: &[Record],
+    notes: &mut Vec<serde_json::Value>,
+) {
+    use fire_wsn::mqtt::{MqttConfig, gateway_topic};
+    use rumqttc::{AsyncClient, Event, MqttOptions, Packet, QoS};
+    let Some(bin) = mosquitto::binary() else {
+        println!("no /usr/sbin/mosquitto: MQTT benchmarks skipped");
+        return;
+    };
+    let broker = mosquitto::Broker::start(&bin, &dir.join("broker"));
+    let tokens = Tokens {
+        gateway: Some("g".into()),
+        operator: Some("o".into()),
+        viewer: None,
+    };
+    let server = rt
+        .block_on(Server::start(ServerConfig {
+            site: "own".into(),
+            mqtt: Some(MqttConfig::new(&broker.addr, "bench-server")),
+            ..ServerConfig::new("127.0.0.1:0", dir.join("mqtt.db"), tokens)
+        }))
+        .unwrap();
+    let port: u16 = broker.addr.rsplit(':').next().unwrap().parse().unwrap();
+    let mut o = MqttOptions::new("bench-gateways", "127.0.0.1", port);
+    o.set_max_packet_size(8 << 20, 8 << 20);
+    o.set_inflight(100);
+    let (client, mut el) = AsyncClient::new(o, 1024);
+    let mut n = rumqttc::NetworkOptions::new();
+    n.set_tcp_nodelay(true);
+    el.set_network_options(n);
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<(String, bytes::Bytes)>();
+    rt.spawn(async move {
+        loop {
+            match el.poll().await {
+                Ok(Event::Incoming(Packet::Publish(p))) => {
+                    let _ = tx.send((p.topic, p.payload));
+                }
+                Ok(_) => {}
+                Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
+            }
+        }
+    });
+    rt.block_on(async {
+        client
+            .subscribe("site/+/gateway/+/down", QoS::AtLeastOnce)
+            .await
+            .unwrap();
+        client
+            .subscribe("site/+/events", QoS::AtLeastOnce)
+            .await
+            .unwrap();
+        tokio::time::sleep(Duration::from_millis(300)).await;
+    });
+    let sites = ["a", "b", "c", "d"];
+    let mut seq = [0u64; 4];
+    let mut publish = |k: usize, rs: &[Record], t: f64| -> u64 {
+        let readings = rs
+            .iter()
+            .map(|r| {
+                seq[k] += 1;
+                Reading {
+                    seq: seq[k],
+                    t,
+                    record: *r,
+                }
+            })
+            .collect();
+        let line = proto::line(&Up::Readings { readings });
+        let topic = gateway_topic(sites[k], "gw", "up");
+        rt.block_on(client.publish(topic, QoS::AtLeastOnce, false, line))
+            .unwrap();
+        seq[k]
+    };
+    let mut acked = [0u64; 4];
+    let mut until_acked =
+        |want: &[u64; 4], rx: &mut tokio::sync::mpsc::UnboundedReceiver<(String, bytes::Bytes)>| {
+            rt.block_on(async {
+                while acked.iter().zip(want).any(|(a, w)| a < w) {
+                    let (topic, body) = rx.recv().await.unwrap();
+                    if let Some(k) = sites
+                        .iter()
+                        .position(|s| topic == gateway_topic(s, "gw", "down"))
+                        && let Ok(Down::Ack { seq }) = serde_json::from_slice(&body)
+                    {
+                        acked[k] = acked[k].max(seq);
+                    }
+                }
+            })
+        };
+    let mut t = 1e6;
+    let mut g = c.benchmark_group("mqtt");
+    g.throughput(Throughput::Elements(4000));
+    g.bench_function("4-sites-x-1000", |bch| {
+        bch.iter(|| {
+            t += 2.0;
+            let want: [u64; 4] = std::array::from_fn(|k| publish(k, records, t));
+            until_acked(&want, &mut rx);
+        })
+    });
+    g.finish();
+    // alarm latency: a fresh node per round at site a (no reset needed), two hot readings
+    let mut lat = Vec::new();
+    for i in 0..300u16 {
+        let hot = Record {
+            node: 50_000 + i,
+            temperature_c: Some(90.0),
+            ..records[0]
+        };
+        t += 2.0;
+        publish(0, &[hot], t);
+        let start = Instant::now();
+        publish(0, &[hot], t + 1.0);
+        rt.block_on(async {
+            loop {
+                let (topic, body) = rx.recv().await.unwrap();
+                if topic == "site/a/events"
+                    && let Ok(e) = serde_json::from_slice::<fire_wsn::detect::Event>(&body)
+                    && e.node == Some(hot.node)
+                    && e.class == fire_wsn::detect::Class::Alarm
+                {
+                    break;
+                }
+            }
+        });
+        lat.push(start.elapsed().as_secs_f64() * 1e3);
+    }
+    lat.sort_by(f64::total_cmp);
+    let (p50, p99) = (quantile(&lat, 0.5), quantile(&lat, 0.99));
+    println!("MQTT alarm latency over 300 alarms: p50 {p50:.2} ms, p99 {p99:.2} ms");
+    notes.push(serde_json::json!({"what": "MQTT alarm latency p50 (gateway publish → subscriber of site/<site>/events), 300 alarms", "value": format!("{p50:.2} ms")}));
+    notes.push(
+        serde_json::json!({"what": "MQTT alarm latency p99", "value": format!("{p99:.2} ms")}),
+    );
+    rt.block_on(server.shutdown()).unwrap();
+    drop(broker);
+}
+
+#[path = "../tests/common/mosquitto.rs"]
+mod mosquitto;
 
 criterion_group!(benches, bench);
 criterion_main!(benches);

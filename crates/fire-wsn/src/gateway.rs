@@ -361,6 +361,7 @@ async fn upstream_loop(
         first = false;
         // everything not acknowledged goes again on a new connection
         let mut sent = lock(&journal).acked();
+        let mut rewound: Option<u64> = None;
         let mut ping =
             tokio::time::interval(cfg.clock.real(cfg.poll_s).max(Duration::from_millis(10)));
         'conn: loop {
@@ -405,6 +406,16 @@ async fn upstream_loop(
                         Ok(Down::Ack { seq }) => {
                             let n = lock(&journal).ack(seq).unwrap_or(0);
                             lock(&stats).readings_acknowledged += n as u64;
+                            if rewound.is_some_and(|r| seq > r) {
+                                rewound = None;
+                            }
+                        }
+                        Ok(Down::Resend { after }) => {
+                            // once per gap: later batches in flight report the same gap
+                            if sent > after && rewound != Some(after) {
+                                sent = after;
+                                rewound = Some(after);
+                            }
                         }
                         Ok(Down::Command { id, addr, control }) => {
                             let _ = cmds.send((id, addr, control));

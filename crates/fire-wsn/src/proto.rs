@@ -4,8 +4,9 @@
 //! Every connection starts with a hello ([`Up::Hello`]); the token decides the role
 //! ([`Role`]). Then:
 //! - a gateway sends [`Up::Readings`] (each reading numbered by the gateway's journal) and
-//!   [`Up::Ping`]; the server answers [`Down::Ack`] with the highest sequence number of a
-//!   batch once that batch is committed to the database; it sends [`Down::Command`] frames to
+//!   [`Up::Ping`]; the server answers [`Down::Ack`] with the gateway's contiguous mark (every
+//!   reading up to it is committed to the database) after each batch's commit, and
+//!   [`Down::Resend`] when readings above the mark are missing; it sends [`Down::Command`] frames to
 //!   execute and gets [`Up::CommandResult`] back;
 //! - a client sends [`Up::Watch`] (then receives [`Down::Reading`] and [`Down::Event`] as they
 //!   happen), [`Up::Status`] (the open events) or [`Up::Command`]; commands are answered by
@@ -146,6 +147,11 @@ pub enum Down {
     Ack {
         /// Highest committed sequence number.
         seq: u64,
+    },
+    /// Readings above `after` are missing (the ack stays at `after`): send them again.
+    Resend {
+        /// The gateway's contiguous mark.
+        after: u64,
     },
     /// A control frame for the gateway to send.
     Command {

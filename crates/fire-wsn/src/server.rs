@@ -180,11 +180,22 @@ impl ServerConfig {
     }
 }
 
+/// A batch's outcome: committed, with the gateway's contiguous mark (every reading up to it is
+/// stored) and whether readings above it are missing; or why nothing was committed.
+pub(crate) type Committed = Result<(u64, bool), String>;
+
+/// The lines that answer a committed batch: the ack of the contiguous mark, and a resend
+/// request if readings are missing above it (lost on the way, e.g. by a broker).
+pub(crate) fn ack_lines((seq, gap): (u64, bool)) -> impl Iterator<Item = String> {
+    let resend = gap.then(|| proto::line(&Down::Resend { after: seq }));
+    std::iter::once(proto::line(&Down::Ack { seq })).chain(resend)
+}
+
 pub(crate) enum Job {
     Readings {
         gateway: String,
         readings: Vec<Reading>,
-        reply: oneshot::Sender<Result<u64, String>>,
+        reply: oneshot::Sender<Committed>,
     },
     Ping(String),
     Attach {
@@ -313,6 +324,7 @@ impl Shared {
             sounding,
             site: name.to_string(),
             live,
+            marks: HashMap::new(),
             plan: self
                 .plan
                 .iter()
@@ -462,6 +474,7 @@ struct Writer {
     site: String,
     live: BTreeMap<u16, Live>,
     plan: Vec<PlanNode>,
+    marks: HashMap<String, crate::store::Mark>,
 }
 
 /// A command waiting for its gateway: who to answer, and the release it would confirm.
@@ -475,7 +488,7 @@ enum Outcome {
 
 /// After the commit: replies and broadcasts.
 enum After {
-    Ack(oneshot::Sender<Result<u64, String>>, u64),
+    Ack(oneshot::Sender<Committed>, (u64, bool)),
     Reply(oneshot::Sender<Down>, Down),
     Status(oneshot::Sender<Vec<Event>>),
     Snapshot(oneshot::Sender<Snapshot>, Snapshot),
@@ -656,7 +669,19 @@ impl Writer {
             } => {
                 self.engine.gateway_seen(&gateway, now);
                 Store::insert_readings(c, &gateway, &readings)?;
-                let top = readings.iter().map(|r| r.seq).max().unwrap_or(0);
+                let mark = match self.marks.get_mut(&gateway) {
+                    Some(m) => m,
+                    None => self
+                        .marks
+                        .entry(gateway.clone())
+                        .or_insert(Store::mark(c, &gateway)?),
+                };
+                let before = mark.contiguous;
+                mark.add(readings.iter().map(|r| r.seq));
+                if mark.contiguous != before {
+                    Store::set_mark(c, &gateway, mark.contiguous)?;
+                }
+                let top = (mark.contiguous, !mark.above.is_empty());
                 for r in &readings {
                     self.node_gateway
                         .entry(r.record.node)
@@ -1050,13 +1075,15 @@ async fn connection(
         });
     }
     // acknowledgements in order, without blocking the reader
-    let (ack_tx, mut ack_rx) = mpsc::unbounded_channel::<oneshot::Receiver<Result<u64, String>>>();
+    let (ack_tx, mut ack_rx) = mpsc::unbounded_channel::<oneshot::Receiver<Committed>>();
     let acker_out = tx.clone();
     let acker = tokio::spawn(async move {
         while let Some(r) = ack_rx.recv().await {
             match r.await {
-                Ok(Ok(seq)) => {
-                    let _ = acker_out.send(proto::line(&Down::Ack { seq }));
+                Ok(Ok(mark)) => {
+                    for l in ack_lines(mark) {
+                        let _ = acker_out.send(l);
+                    }
                 }
                 _ => break,
             }

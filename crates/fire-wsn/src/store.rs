@@ -4,6 +4,7 @@
 //! Tables: `readings` (primary key gateway + sequence number, so a replayed reading is stored
 //! once; rows arrive in key order, so inserts touch only the rightmost pages: no index by node,
 //! which with a thousand nodes dirtied a page per node per commit and halved the throughput),
+//! `marks` (each gateway's contiguous mark: every reading up to it is stored),
 //! `nodes` (each node's gateway and latest reading time), `events` (every alarm, pre-alarm, supervisory and trouble event with its latest
 //! state), `commands` (every command, executed or refused, with who sent it).
 use std::path::Path;
@@ -21,6 +22,8 @@ CREATE TABLE IF NOT EXISTS readings (
     gateway TEXT NOT NULL, seq INTEGER NOT NULL, node INTEGER NOT NULL, t REAL NOT NULL,
     temperature REAL, humidity REAL, co REAL, smoke REAL, flame INTEGER, battery INTEGER,
     PRIMARY KEY (gateway, seq)) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS marks (
+    gateway TEXT PRIMARY KEY, contiguous INTEGER NOT NULL);
 CREATE TABLE IF NOT EXISTS nodes (
     node INTEGER PRIMARY KEY, gateway TEXT NOT NULL, last_t REAL NOT NULL);
 CREATE TABLE IF NOT EXISTS events (
@@ -53,6 +56,31 @@ fn name<T: Serialize>(v: &T) -> String {
         .ok()
         .and_then(|x| x.as_str().map(str::to_string))
         .unwrap_or_default()
+}
+
+/// A gateway's contiguous mark and the sequence numbers stored above it (readings that
+/// arrived after a gap: a broker can lose messages that a TCP stream cannot).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Mark {
+    /// Every reading `1..=contiguous` is stored.
+    pub contiguous: u64,
+    /// Stored above the mark, waiting for the gap to fill.
+    pub above: std::collections::BTreeSet<u64>,
+}
+
+impl Mark {
+    /// Adds stored sequence numbers; the mark moves over every filled gap.
+    pub fn add(&mut self, seqs: impl IntoIterator<Item = u64>) {
+        for s in seqs {
+            if s > self.contiguous {
+                self.above.insert(s);
+            }
+        }
+        while self.above.first() == Some(&(self.contiguous + 1)) {
+            self.above.pop_first();
+            self.contiguous += 1;
+        }
+    }
 }
 
 /// An open database.
@@ -233,6 +261,46 @@ impl Store {
         Ok(out)
     }
 
+    /// The mark of `gateway` as stored (a database from before marks: computed once from the
+    /// readings).
+    pub fn mark(c: &Connection, gateway: &str) -> Result<Mark, Error> {
+        let stored: Option<i64> = c
+            .query_row(
+                "SELECT contiguous FROM marks WHERE gateway = ?1",
+                [gateway],
+                |r| r.get(0),
+            )
+            .map(Some)
+            .or_else(|e| match e {
+                rusqlite::Error::QueryReturnedNoRows => Ok(None),
+                e => Err(e),
+            })?;
+        let from = stored.unwrap_or(0);
+        let mut st = c.prepare_cached(
+            "SELECT seq FROM readings WHERE gateway = ?1 AND seq > ?2 ORDER BY seq",
+        )?;
+        let rows = st.query_map(params![gateway, from], |r| r.get::<_, i64>(0))?;
+        let mut m = Mark {
+            contiguous: from as u64,
+            ..Mark::default()
+        };
+        m.add(
+            rows.map(|r| r.map(|x| x as u64))
+                .collect::<Result<Vec<_>, _>>()?,
+        );
+        Ok(m)
+    }
+
+    /// Stores the mark of `gateway`.
+    pub fn set_mark(c: &Connection, gateway: &str, contiguous: u64) -> Result<(), Error> {
+        c.prepare_cached(
+            "INSERT INTO marks (gateway, contiguous) VALUES (?1, ?2)
+             ON CONFLICT (gateway) DO UPDATE SET contiguous = ?2",
+        )?
+        .execute(params![gateway, contiguous as i64])?;
+        Ok(())
+    }
+
     /// The latest `limit` refused commands, newest first.
     pub fn refused(c: &Connection, limit: usize) -> Result<Vec<LoggedCommand>, Error> {
         let mut st = c.prepare_cached(
@@ -317,5 +385,54 @@ impl Store {
             commands: count("SELECT COUNT(*) FROM commands")?,
             refused: count("SELECT COUNT(*) FROM commands WHERE status = 'refused'")?,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_mark_moves_only_over_what_is_contiguous() {
+        let mut m = Mark::default();
+        m.add([1, 2, 3, 7, 8]);
+        assert_eq!((m.contiguous, m.above.len()), (3, 2));
+        m.add([2, 5]); // a replay and another island
+        assert_eq!((m.contiguous, m.above.len()), (3, 3));
+        m.add([4, 6]);
+        assert_eq!((m.contiguous, m.above.len()), (8, 0));
+    }
+
+    #[test]
+    fn a_stored_mark_and_the_readings_above_it_come_back() {
+        let dir = std::env::temp_dir().join(format!("fire-wsn-mark-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut s = Store::open(&dir.join("m.db")).unwrap();
+        let r = |seq| Reading {
+            seq,
+            t: seq as f64,
+            record: Record {
+                node: 1,
+                temperature_c: Some(20.0),
+                humidity_pct: None,
+                co_ppm: None,
+                smoke_pct_m: None,
+                flame: None,
+                battery_pct: None,
+            },
+        };
+        s.transaction(|c| {
+            // a database from before marks: no row in `marks`
+            Store::insert_readings(c, "g", &[r(1), r(2), r(4)])?;
+            assert_eq!(Store::mark(c, "g")?.contiguous, 2);
+            Store::set_mark(c, "g", 2)?;
+            Store::insert_readings(c, "g", &[r(3)])?;
+            let m = Store::mark(c, "g")?;
+            assert_eq!((m.contiguous, m.above.len()), (4, 0));
+            Ok(())
+        })
+        .unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -1,8 +1,11 @@
 //! fire-wsn integration tests: the decoder under random and mutated input, the reliability
 //! requirements (alarm latency, no nuisance alarms, supervision, crash recovery, security) and
-//! the command-line tool.
+//! the command-line tool; the dashboard in a browser; many sites through a real broker.
 mod browser;
 mod frames;
+#[path = "../common/mosquitto.rs"]
+mod mosquitto;
+mod mqtt;
 mod reliability;
 mod site;
 mod tool;

@@ -1,0 +1,161 @@
+//! Many sites through a real Mosquitto on loopback: one server, three simulated monasteries
+//! (the same node addresses at every site), a broker killed and restarted mid-run.
+//! `.ci/run` installs Debian's `mosquitto` and sets `FIRE_WSN_REQUIRE_MQTT=1`; elsewhere a
+//! missing broker skips the test with a message.
+use std::time::Duration;
+
+use fire_wsn::clock::Clock;
+use fire_wsn::detect::Class;
+use fire_wsn::gateway::{Gateway, GatewayConfig};
+use fire_wsn::mqtt::MqttConfig;
+use fire_wsn::server::{Server, ServerConfig};
+use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
+use fire_wsn::store::Store;
+
+use crate::mosquitto::{self, Broker};
+use crate::site::{GATEWAY, engine_for, scratch, tokens};
+
+fn broker_or_skip() -> Option<std::path::PathBuf> {
+    let b = mosquitto::binary();
+    if b.is_none() {
+        assert!(
+            std::env::var_os("FIRE_WSN_REQUIRE_MQTT").is_none(),
+            "FIRE_WSN_REQUIRE_MQTT is set but /usr/sbin/mosquitto is missing"
+        );
+        eprintln!("skipped: no /usr/sbin/mosquitto (apt-get install mosquitto)");
+    }
+    b
+}
+
+fn gateway(
+    broker: &str,
+    site: &str,
+    kind: ScenarioKind,
+    clock: Clock,
+    dir: &std::path::Path,
+) -> (
+    Gateway,
+    tokio::task::JoinHandle<std::io::Result<Coordinator>>,
+) {
+    let b = Building::monastery();
+    let coord = Coordinator::new(
+        Environment::new(b.clone(), Scenario::new(kind, &b)),
+        Radio::default(),
+    );
+    let (ours, theirs) = tokio::io::duplex(1 << 16);
+    let sim = tokio::spawn(fire_wsn::sim::serve(coord, clock, theirs, 0));
+    let g = Gateway::start(
+        GatewayConfig {
+            name: "gw1".into(),
+            site: site.into(),
+            clock,
+            mqtt: Some(MqttConfig::new(broker, format!("gw-{site}"))),
+            ..GatewayConfig::new("", GATEWAY, dir.join(format!("spool-{site}")))
+        },
+        ours,
+    )
+    .unwrap();
+    (g, sim)
+}
+
+async fn wait_for(f: impl Fn() -> bool, secs: f64) -> bool {
+    let until = tokio::time::Instant::now() + Duration::from_secs_f64(secs);
+    while tokio::time::Instant::now() < until {
+        if f() {
+            return true;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    f()
+}
+
+fn stored(dir: &std::path::Path, site: &str) -> Vec<u64> {
+    Store::open_read_only(&dir.join(format!("fire-{site}.db")))
+        .and_then(|s| s.sequences("gw1"))
+        .unwrap_or_default()
+}
+
+#[test]
+fn three_sites_through_a_broker_that_is_killed_lose_no_acknowledged_reading() {
+    let Some(bin) = broker_or_skip() else { return };
+    let dir = scratch("mqtt-sites");
+    let mut broker = Broker::start(&bin, &dir.join("broker"));
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(async {
+        let clock = Clock::simulated(20.0);
+        let b = Building::monastery();
+        let server = Server::start(ServerConfig {
+            engine: engine_for(&b),
+            clock,
+            site: "hq".into(),
+            mqtt: Some(MqttConfig::new(&broker.addr, "fire-wsn-server-test")),
+            ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens())
+        })
+        .await
+        .unwrap();
+        let sites = [
+            ("lhasa", ScenarioKind::Flaming),
+            ("shigatse", ScenarioKind::Normal),
+            ("gyantse", ScenarioKind::ButterLamps),
+        ];
+        let mut gws = Vec::new();
+        for (s, k) in sites {
+            gws.push((s, gateway(&broker.addr, s, k, clock, &dir)));
+        }
+        let all_arrived = || sites.iter().all(|(s, _)| !stored(&dir, s).is_empty());
+        assert!(
+            wait_for(all_arrived, 20.0).await,
+            "every site's readings reach its database"
+        );
+        let mut names = server.sites();
+        names.sort();
+        assert_eq!(names, ["gyantse", "hq", "lhasa", "shigatse"]);
+
+        // what the server has acknowledged before the broker dies is already stored
+        let acked_before: Vec<u64> = gws
+            .iter()
+            .map(|(_, (g, _))| g.stats().readings_acknowledged)
+            .collect();
+        broker.kill();
+        tokio::time::sleep(Duration::from_millis(1500)).await; // the gateways spool meanwhile
+        broker.restart();
+        let before = stored(&dir, "lhasa").len();
+        assert!(
+            wait_for(|| stored(&dir, "lhasa").len() > before + 19, 20.0).await,
+            "readings flow again after the broker's restart"
+        );
+        tokio::time::sleep(Duration::from_secs(2)).await;
+        for (i, (site, (g, sim))) in gws.into_iter().enumerate() {
+            let st = g.stop(Duration::from_secs(30)).await;
+            let _ = sim.await;
+            let seqs = stored(&dir, site);
+            assert!(st.readings_acknowledged >= acked_before[i]);
+            assert_eq!(
+                st.readings_acknowledged, st.readings_produced,
+                "{site}: {st:?}"
+            );
+            let want: Vec<u64> = (1..=st.readings_produced).collect();
+            assert_eq!(seqs, want, "{site}: every reading stored exactly once");
+            assert!(st.reconnects >= 1, "{site} reconnected: {st:?}");
+            eprintln!("{site}: {st:?}");
+        }
+        server.shutdown().await.unwrap();
+        // sites share nothing: only the burning one alarmed (same addresses everywhere)
+        for (s, k) in sites {
+            let store = Store::open_read_only(&dir.join(format!("fire-{s}.db"))).unwrap();
+            let alarms = store
+                .events()
+                .unwrap()
+                .into_iter()
+                .filter(|e| e.class == Class::Alarm)
+                .count();
+            assert_eq!(
+                alarms > 0,
+                k == ScenarioKind::Flaming,
+                "{s}: {alarms} alarms"
+            );
+        }
+    });
+    drop(broker);
+    let _ = std::fs::remove_dir_all(&dir);
+}
