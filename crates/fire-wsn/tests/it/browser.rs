@@ -389,7 +389,7 @@ fn an_operator_sees_the_alarm_within_2_s_and_acknowledges_it_and_a_viewer_cannot
         Duration::from_secs(5),
     )
     .expect("the floor plan");
-    op.screenshot(&shots, "dashboard-normal.png");
+    op.screenshot(&shots, "fire-wsn-dashboard-normal.png");
     let viewer = d.session("viewer", 412, 915);
     viewer.login(&url, TOKENS[2]);
 
@@ -464,8 +464,8 @@ fn an_operator_sees_the_alarm_within_2_s_and_acknowledges_it_and_a_viewer_cannot
     assert_eq!(st, 401);
     let (st, _) = http(&http_addr, "GET", "/api/snapshot", None, Some(TOKENS[0]));
     assert_eq!(st, 401, "a gateway token does not open the dashboard");
-    op.screenshot(&shots, "dashboard-alarm.png");
-    viewer.screenshot(&shots, "dashboard-alarm-phone-viewer.png");
+    op.screenshot(&shots, "fire-wsn-dashboard-alarm.png");
+    viewer.screenshot(&shots, "fire-wsn-dashboard-alarm-phone-viewer.png");
 
     // the operator acknowledges: the state changes everywhere
     let clicked = Instant::now();
@@ -515,7 +515,7 @@ fn an_operator_sees_the_alarm_within_2_s_and_acknowledges_it_and_a_viewer_cannot
     )
     .expect("three history charts");
     op.js("document.querySelector('#detail').scrollIntoView(); return true");
-    op.screenshot(&shots, "dashboard-acknowledged-history.png");
+    op.screenshot(&shots, "fire-wsn-dashboard-acknowledged-history.png");
     drop(op);
     drop(viewer);
     drop(d);
