@@ -13,7 +13,7 @@ use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, Scenari
 use fire_wsn::store::Store;
 
 use crate::mosquitto::{self, Broker};
-use crate::site::{GATEWAY, engine_for, scratch, tokens};
+use crate::site::{GATEWAY, engine_for, scratch, tokens, wait_for};
 
 fn broker_or_skip() -> Option<std::path::PathBuf> {
     let b = mosquitto::binary();
@@ -56,17 +56,6 @@ fn gateway(
     )
     .unwrap();
     (g, sim)
-}
-
-async fn wait_for(f: impl Fn() -> bool, secs: f64) -> bool {
-    let until = tokio::time::Instant::now() + Duration::from_secs_f64(secs);
-    while tokio::time::Instant::now() < until {
-        if f() {
-            return true;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    f()
 }
 
 fn stored(dir: &std::path::Path, site: &str) -> Vec<u64> {

@@ -11,7 +11,7 @@ use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, Scenari
 use fire_wsn::store::Store;
 use tokio::io::AsyncWriteExt;
 
-use crate::site::{self, OPERATOR, Site, VIEWER};
+use crate::site::{self, OPERATOR, Site, VIEWER, wait_for};
 
 fn run_virtual(c: &mut Coordinator, e: &mut Engine, from: f64, to: f64) -> Vec<Event> {
     demo::virtual_run(c, e, from, to, 2.0)
@@ -205,17 +205,6 @@ fn end_to_end_scenarios_on_loopback() {
             }
         }
     }
-}
-
-async fn wait_for<F: Fn() -> bool>(f: F, secs: f64) -> bool {
-    let until = tokio::time::Instant::now() + Duration::from_secs_f64(secs);
-    while tokio::time::Instant::now() < until {
-        if f() {
-            return true;
-        }
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    f()
 }
 
 /// Viewers and unknown tokens cannot command; every refusal is logged; water is refused in

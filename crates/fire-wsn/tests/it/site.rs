@@ -120,3 +120,15 @@ pub fn spawn_server(
 ) -> (std::process::Child, String) {
     spawn_server_with(listen, db, GATEWAY, more)
 }
+
+/// Polls `f` every 20 ms for up to `secs` real seconds; whether it became true.
+pub async fn wait_for<F: Fn() -> bool>(f: F, secs: f64) -> bool {
+    let until = tokio::time::Instant::now() + Duration::from_secs_f64(secs);
+    while tokio::time::Instant::now() < until {
+        if f() {
+            return true;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    f()
+}
