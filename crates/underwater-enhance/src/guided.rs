@@ -82,9 +82,20 @@ pub fn guided_filter(
     Ok(apply(guide, &ma, &mb))
 }
 
-/// Bilinear upsampling of a `ws × hs` image of block means (block centres at
-/// `(k + ½)·s − ½`) to `w × h`, clamped at the borders.
-fn upsample(x: &[f32], ws: usize, hs: usize, w: usize, h: usize, s: usize) -> Vec<f32> {
+/// `q = m(a)·I + m(b)` with `m(a)`, `m(b)` given as `ws × hs` images of block means (block
+/// centres at `(k + ½)·s − ½`) and upsampled bilinearly to `w × h` (clamped at the borders) on
+/// the fly: no full-resolution coefficient planes.
+#[allow(clippy::too_many_arguments)]
+fn upsample_apply(
+    guide: &[f32],
+    a: &[f32],
+    b: &[f32],
+    ws: usize,
+    hs: usize,
+    w: usize,
+    h: usize,
+    s: usize,
+) -> Vec<f32> {
     let coord = |i: usize, n: usize| {
         let u = ((i as f32 + 0.5) / s as f32 - 0.5).clamp(0.0, (n - 1) as f32);
         let i0 = u.floor() as usize;
@@ -94,11 +105,20 @@ fn upsample(x: &[f32], ws: usize, hs: usize, w: usize, h: usize, s: usize) -> Ve
     let mut out = vec![0.0f32; w * h];
     out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
         let (y0, y1, fy) = coord(y, hs);
-        let (r0, r1) = (&x[y0 * ws..(y0 + 1) * ws], &x[y1 * ws..(y1 + 1) * ws]);
-        for (o, &(x0, x1, fx)) in row.iter_mut().zip(&xs) {
-            let top = r0[x0] + (r0[x1] - r0[x0]) * fx;
-            let bot = r1[x0] + (r1[x1] - r1[x0]) * fx;
-            *o = top + (bot - top) * fy;
+        let lerp_rows = |x: &[f32]| {
+            let (r0, r1) = (&x[y0 * ws..(y0 + 1) * ws], &x[y1 * ws..(y1 + 1) * ws]);
+            // the row of the coarse image at this y, then along x per pixel
+            r0.iter()
+                .zip(r1)
+                .map(|(t, u)| t + (u - t) * fy)
+                .collect::<Vec<f32>>()
+        };
+        let (ra, rb) = (lerp_rows(a), lerp_rows(b));
+        let g = &guide[y * w..(y + 1) * w];
+        for ((o, &(x0, x1, fx)), &i) in row.iter_mut().zip(&xs).zip(g) {
+            let ma = ra[x0] + (ra[x1] - ra[x0]) * fx;
+            let mb = rb[x0] + (rb[x1] - rb[x0]) * fx;
+            *o = ma * i + mb;
         }
     });
     out
@@ -122,11 +142,7 @@ pub fn fast_guided_filter(
     let (gs, ws, hs) = box_downsample(guide, w, h, s);
     let (ps, _, _) = box_downsample(p, w, h, s);
     let (ma, mb) = coefficients(&gs, &ps, ws, hs, (r / s).max(1), eps);
-    let (a, b) = (
-        upsample(&ma, ws, hs, w, h, s),
-        upsample(&mb, ws, hs, w, h, s),
-    );
-    Ok(apply(guide, &a, &b))
+    Ok(upsample_apply(guide, &ma, &mb, ws, hs, w, h, s))
 }
 
 #[cfg(test)]

@@ -15,13 +15,14 @@
 //! 6. Guided-filter refinement (fast variant), recovery with the lower bound `t0`.
 //! 7. White balance: shades of gray (p = 6) by default, the best mean PSNR of the four choices
 //!    (none, gray world, shades of gray, white patch) over the reproduction's 20 renders.
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::dcp::{DcpParams, refine_and_recover, transmission};
 use crate::error::Error;
 use crate::planes::Rgb;
 use crate::slic::{Segments, SlicParams, lab_planes, slic_lab};
-use crate::wb::{WhiteBalance, white_balance};
+use crate::wb::{WhiteBalance, white_balance_in_place};
 
 /// Parameters (defaults in [`PaperParams::default`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -132,7 +133,7 @@ pub fn partition(seg: &Segments, light: &[f64]) -> Vec<bool> {
     let size = seg.sizes();
     let t = otsu_weighted(light.iter().zip(&size).map(|(&l, &n)| (l, n as f64)));
     let bright: Vec<bool> = light.iter().map(|&v| v > t).collect();
-    seg.labels.iter().map(|&l| bright[l as usize]).collect()
+    seg.labels.par_iter().map(|&l| bright[l as usize]).collect()
 }
 
 /// The brightest superpixel (by `light`, [`segment_lightness`]) and the per-channel median of
@@ -148,7 +149,10 @@ pub fn background_light(img: &Rgb, seg: &Segments, light: &[f64]) -> (u32, [f32;
         .filter(|&k| size[k] >= min_size)
         .max_by(|&a, &b| light[a].total_cmp(&light[b]))
         .unwrap_or(0) as u32;
-    let idx: Vec<usize> = (0..img.len()).filter(|&i| seg.labels[i] == best).collect();
+    let idx: Vec<usize> = (0..img.len())
+        .into_par_iter()
+        .filter(|&i| seg.labels[i] == best)
+        .collect();
     let b = std::array::from_fn(|k| {
         let mut v: Vec<f32> = idx.iter().map(|&i| img.c[k][i]).collect();
         if v.is_empty() {
@@ -160,22 +164,68 @@ pub fn background_light(img: &Rgb, seg: &Segments, light: &[f64]) -> (u32, [f32;
     (best, b)
 }
 
+/// An order-preserving `u32` of an `f32` (the order of [`f32::total_cmp`]).
+fn order_key(v: f32) -> u32 {
+    let b = v.to_bits();
+    if b >> 31 == 1 { !b } else { b | 0x8000_0000 }
+}
+
+/// The `q`-quantile (nearest rank) of `t` where `bright` is false, exactly: a parallel
+/// 65,536-bin histogram of the values' order keys finds the bin of the rank, then a selection
+/// among that bin's values. `None` without such values.
+fn dark_quantile(t: &[f32], bright: &[bool], q: f32) -> Option<f32> {
+    // a few large parts: each part's histogram is 256 kB
+    let part = t.len() / (2 * rayon::current_num_threads()) + 1;
+    let hist = t
+        .par_chunks(part)
+        .zip(bright.par_chunks(part))
+        .map(|(tc, bc)| {
+            let mut h = vec![0u32; 1 << 16];
+            for (&v, &b) in tc.iter().zip(bc) {
+                if !b {
+                    h[(order_key(v) >> 16) as usize] += 1;
+                }
+            }
+            h
+        })
+        .reduce(
+            || vec![0u32; 1 << 16],
+            |mut a, b| {
+                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                a
+            },
+        );
+    let n: u64 = hist.iter().map(|&c| u64::from(c)).sum();
+    if n == 0 {
+        return None;
+    }
+    let k = ((n - 1) as f32 * q.clamp(0.0, 1.0)).round() as u64;
+    let (mut below, mut bin) = (0u64, 0usize);
+    for (i, &c) in hist.iter().enumerate() {
+        if below + u64::from(c) > k {
+            bin = i;
+            break;
+        }
+        below += u64::from(c);
+    }
+    let mut inside: Vec<f32> = t
+        .par_iter()
+        .zip(bright.par_iter())
+        .filter(|&(&v, &b)| !b && (order_key(v) >> 16) as usize == bin)
+        .map(|(&v, _)| v)
+        .collect();
+    let j = (k - below) as usize;
+    Some(*inside.select_nth_unstable_by(j, f32::total_cmp).1)
+}
+
 /// The stepwise correction: in the bright area, `t ≥` the `q`-quantile of `t` over the dark
 /// area (unchanged where there is no dark area).
 pub fn stepwise(t: &[f32], bright: &[bool], q: f32) -> Vec<f32> {
-    let mut dark: Vec<f32> = t
-        .iter()
-        .zip(bright)
-        .filter(|(_, b)| !**b)
-        .map(|(v, _)| *v)
-        .collect();
-    if dark.is_empty() {
+    let Some(floor) = dark_quantile(t, bright, q) else {
         return t.to_vec();
-    }
-    let k = ((dark.len() - 1) as f32 * q.clamp(0.0, 1.0)).round() as usize;
-    let floor = *dark.select_nth_unstable_by(k, f32::total_cmp).1;
-    t.iter()
-        .zip(bright)
+    };
+    t.par_iter()
+        .zip(bright.par_iter())
         .map(|(&v, &b)| if b { v.max(floor) } else { v })
         .collect()
 }
@@ -211,7 +261,7 @@ pub fn enhance(img: &Rgb, p: &PaperParams) -> Result<PaperResult, Error> {
     let raw = stepwise(&dcp_t, &bright, p.step_quantile);
     let (mut image, t) = refine_and_recover(img, &raw, background, d)?;
     if let Some(m) = p.white_balance {
-        image = white_balance(&image, m);
+        white_balance_in_place(&mut image, m);
     }
     Ok(PaperResult {
         image,
@@ -228,6 +278,33 @@ pub fn enhance(img: &Rgb, p: &PaperParams) -> Result<PaperResult, Error> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_histogram_quantile_is_the_exact_one() {
+        let mut u = core_math::rng::SplitMix64::new(7);
+        for n in [1usize, 2, 17, 1000, 70_000] {
+            // negative values and ties included
+            let t: Vec<f32> = (0..n)
+                .map(|_| ((u.uniform() * 2.4 - 0.4) as f32 * 64.0).round() / 64.0)
+                .collect();
+            let bright: Vec<bool> = (0..n).map(|_| u.uniform() < 0.3).collect();
+            for q in [0.0f32, 0.1, 0.5, 0.93, 1.0] {
+                let mut dark: Vec<f32> = t
+                    .iter()
+                    .zip(&bright)
+                    .filter(|(_, b)| !**b)
+                    .map(|(v, _)| *v)
+                    .collect();
+                let want = if dark.is_empty() {
+                    None
+                } else {
+                    let k = ((dark.len() - 1) as f32 * q).round() as usize;
+                    Some(*dark.select_nth_unstable_by(k, f32::total_cmp).1)
+                };
+                assert_eq!(dark_quantile(&t, &bright, q), want, "n {n} q {q}");
+            }
+        }
+    }
 
     #[test]
     fn otsu_splits_two_modes() {

@@ -1,6 +1,7 @@
 //! Planar RGB images in `f32`, values in [0, 1] (the sRGB-encoded pixel values divided by 255,
 //! as the dehazing literature works on them).
 use image::RgbImage;
+use rayon::prelude::*;
 
 use crate::error::Error;
 
@@ -84,9 +85,9 @@ impl Rgb {
     /// The mean of the three channels, per pixel (the guide image of the filters).
     pub fn gray(&self) -> Vec<f32> {
         let [r, g, b] = &self.c;
-        r.iter()
-            .zip(g)
-            .zip(b)
+        r.par_iter()
+            .zip(g.par_iter())
+            .zip(b.par_iter())
             .map(|((r, g), b)| (r + g + b) / 3.0)
             .collect()
     }
@@ -95,19 +96,47 @@ impl Rgb {
 /// Box-averages the `w × h` plane `x` by `s` (the last boxes may be partial); the result and
 /// its size.
 pub fn box_downsample(x: &[f32], w: usize, h: usize, s: usize) -> (Vec<f32>, usize, usize) {
+    let s = s.max(1);
     let (ws, hs) = (w.div_ceil(s), h.div_ceil(s));
-    let mut sum = vec![0.0f32; ws * hs];
-    let mut cnt = vec![0u32; ws * hs];
-    for y in 0..h {
-        for xx in 0..w {
-            let k = (y / s) * ws + xx / s;
-            sum[k] += x[y * w + xx];
-            cnt[k] += 1;
+    let mut out = vec![0.0f32; ws * hs];
+    // one output row per task: the block's rows summed by column, then each box's columns
+    out.par_chunks_mut(ws.max(1))
+        .enumerate()
+        .for_each(|(ys, orow)| {
+            let (y0, y1) = (ys * s, ((ys + 1) * s).min(h));
+            let mut col = vec![0.0f32; w];
+            for row in x[y0 * w..y1 * w].chunks_exact(w) {
+                col.iter_mut().zip(row).for_each(|(a, v)| *a += v);
+            }
+            for (xs, o) in orow.iter_mut().enumerate() {
+                let (x0, x1) = (xs * s, ((xs + 1) * s).min(w));
+                *o = col[x0..x1].iter().sum::<f32>() / ((x1 - x0) * (y1 - y0)) as f32;
+            }
+        });
+    (out, ws, hs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn box_downsampling_is_the_mean_of_each_clipped_box() {
+        let mut u = core_math::rng::SplitMix64::new(5);
+        for (w, h, s) in [(1, 1, 1), (7, 5, 2), (10, 3, 3), (4, 9, 4), (5, 5, 8)] {
+            let x: Vec<f32> = (0..w * h).map(|_| u.uniform() as f32).collect();
+            let (got, ws, hs) = box_downsample(&x, w, h, s);
+            assert_eq!((ws, hs), (w.div_ceil(s), h.div_ceil(s)));
+            for ys in 0..hs {
+                for xs in 0..ws {
+                    let vals: Vec<f64> = (ys * s..((ys + 1) * s).min(h))
+                        .flat_map(|y| (xs * s..((xs + 1) * s).min(w)).map(move |i| (i, y)))
+                        .map(|(i, j)| f64::from(x[j * w + i]))
+                        .collect();
+                    let want = vals.iter().sum::<f64>() / vals.len() as f64;
+                    assert!((f64::from(got[ys * ws + xs]) - want).abs() < 1e-6);
+                }
+            }
         }
     }
-    (
-        sum.iter().zip(&cnt).map(|(a, c)| a / *c as f32).collect(),
-        ws,
-        hs,
-    )
 }

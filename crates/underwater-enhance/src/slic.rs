@@ -7,6 +7,7 @@
 //! its pixels. Finally connectivity is enforced: each label's connected components are split,
 //! and components smaller than `S²/4` pixels join an adjacent segment (Achanta's
 //! post-processing), so every returned segment is 4-connected.
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::color::srgb_to_lab;
@@ -50,20 +51,37 @@ pub struct Segments {
 impl Segments {
     /// Pixels per segment.
     pub fn sizes(&self) -> Vec<usize> {
-        let mut size = vec![0usize; self.count];
-        self.labels.iter().for_each(|&l| size[l as usize] += 1);
-        size
+        let count = |ls: &[u32]| {
+            let mut size = vec![0usize; self.count];
+            ls.iter().for_each(|&l| size[l as usize] += 1);
+            size
+        };
+        // a few large parts: each part's counts are `count` long
+        let part = self.labels.len() / (2 * rayon::current_num_threads()) + 1;
+        self.labels.par_chunks(part).map(count).reduce(
+            || vec![0; self.count],
+            |mut a, b| {
+                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                a
+            },
+        )
     }
 
     /// The labels of an image `f` times larger (`width × height`), each pixel taking the label
     /// of the pixel it was averaged into by [`Rgb::downsample`](crate::planes::Rgb::downsample).
     pub fn upsample(&self, f: usize, width: usize, height: usize) -> Segments {
         let f = f.max(1);
-        let mut labels = Vec::with_capacity(width * height);
-        for y in 0..height {
-            let row = (y / f).min(self.height - 1) * self.width;
-            labels.extend((0..width).map(|x| self.labels[row + (x / f).min(self.width - 1)]));
-        }
+        let cols: Vec<usize> = (0..width).map(|x| (x / f).min(self.width - 1)).collect();
+        let mut labels = vec![0u32; width * height];
+        labels
+            .par_chunks_mut(width.max(1))
+            .enumerate()
+            .for_each(|(y, out)| {
+                let row = &self.labels[(y / f).min(self.height - 1) * self.width..];
+                for (o, &c) in out.iter_mut().zip(&cols) {
+                    *o = row[c];
+                }
+            });
         Segments {
             width,
             height,
@@ -78,14 +96,13 @@ pub type Seed = [f32; 5];
 
 /// The image in CIELAB, planar.
 pub fn lab_planes(img: &Rgb) -> [Vec<f32>; 3] {
-    let mut out: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0; img.len()]);
-    for i in 0..img.len() {
-        let lab = srgb_to_lab([0, 1, 2].map(|k| f64::from(img.c[k][i].clamp(0.0, 1.0))));
-        for (plane, v) in out.iter_mut().zip(lab) {
-            plane[i] = v as f32;
-        }
-    }
-    out
+    let lab: Vec<[f32; 3]> = (0..img.len())
+        .into_par_iter()
+        .map(|i| {
+            srgb_to_lab([0, 1, 2].map(|k| f64::from(img.c[k][i].clamp(0.0, 1.0)))).map(|v| v as f32)
+        })
+        .collect();
+    std::array::from_fn(|k| lab.iter().map(|p| p[k]).collect())
 }
 
 /// Grid seeds of step `s`, moved to the lowest gradient in their 3 × 3 neighbourhood.
