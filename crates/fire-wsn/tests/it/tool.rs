@@ -36,12 +36,70 @@ fn bad_input_is_one_line_and_a_non_zero_exit() {
         &["sim", "meteor"],
         // the dashboard, sites and MQTT
         &["gateway", "--sim", "normal", "--token", "t"],
-        &["gateway", "--sim", "normal", "--token", "t", "--server", "127.0.0.1:1", "--mqtt", "127.0.0.1:1883"],
-        &["gateway", "--sim", "normal", "--token", "t", "--mqtt", "localhost"],
-        &["gateway", "--sim", "normal", "--token", "t", "--mqtt", "127.0.0.1:1883", "--site", "a/b"],
-        &["server", "--listen", "127.0.0.1:0", "--db", "/tmp/x.db", "--gateway-token", "g", "--site", "no spaces"],
-        &["server", "--listen", "127.0.0.1:0", "--db", "/tmp/x.db", "--gateway-token", "g", "--mqtt-id", "x"],
-        &["server", "--listen", "127.0.0.1:0", "--db", "/tmp/x.db", "--gateway-token", "g", "--http", "nowhere"],
+        &[
+            "gateway",
+            "--sim",
+            "normal",
+            "--token",
+            "t",
+            "--server",
+            "127.0.0.1:1",
+            "--mqtt",
+            "127.0.0.1:1883",
+        ],
+        &[
+            "gateway",
+            "--sim",
+            "normal",
+            "--token",
+            "t",
+            "--mqtt",
+            "localhost",
+        ],
+        &[
+            "gateway",
+            "--sim",
+            "normal",
+            "--token",
+            "t",
+            "--mqtt",
+            "127.0.0.1:1883",
+            "--site",
+            "a/b",
+        ],
+        &[
+            "server",
+            "--listen",
+            "127.0.0.1:0",
+            "--db",
+            "/tmp/x.db",
+            "--gateway-token",
+            "g",
+            "--site",
+            "no spaces",
+        ],
+        &[
+            "server",
+            "--listen",
+            "127.0.0.1:0",
+            "--db",
+            "/tmp/x.db",
+            "--gateway-token",
+            "g",
+            "--mqtt-id",
+            "x",
+        ],
+        &[
+            "server",
+            "--listen",
+            "127.0.0.1:0",
+            "--db",
+            "/tmp/x.db",
+            "--gateway-token",
+            "g",
+            "--http",
+            "nowhere",
+        ],
     ];
     for args in cases {
         let (code, out, err) = run_captured(EXE, args).unwrap();
@@ -166,7 +224,14 @@ fn server_serves_the_dashboard_with_the_configured_plan() {
     let mut child = std::process::Command::new(EXE)
         .args(["server", "--listen", "127.0.0.1:0", "--db"])
         .arg(dir.join("fire.db"))
-        .args(["--gateway-token", "g", "--operator-token", OPERATOR, "--viewer-token", VIEWER])
+        .args([
+            "--gateway-token",
+            "g",
+            "--operator-token",
+            OPERATOR,
+            "--viewer-token",
+            VIEWER,
+        ])
         .args(["--http", "127.0.0.1:0", "--config"])
         .arg(&config)
         .stdout(std::process::Stdio::piped())
@@ -183,21 +248,42 @@ fn server_serves_the_dashboard_with_the_configured_plan() {
         .unwrap_or_else(|| panic!("{line}"))
         .to_string();
     assert_eq!(http(&http_addr, "GET", "/", None, None).0, 200);
-    let (st, v) = http(&http_addr, "POST", "/api/login", Some(&serde_json::json!({"token": VIEWER})), None);
+    let (st, v) = http(
+        &http_addr,
+        "POST",
+        "/api/login",
+        Some(&serde_json::json!({"token": VIEWER})),
+        None,
+    );
     assert_eq!((st, v["role"].as_str()), (200, Some("viewer")));
     let (st, snap) = http(&http_addr, "GET", "/api/snapshot", None, Some(VIEWER));
     assert_eq!(st, 200);
     let node = &snap["nodes"][0];
-    assert_eq!((node["node"].as_u64(), node["name"].as_str()), (Some(7), Some("west door")));
+    assert_eq!(
+        (node["node"].as_u64(), node["name"].as_str()),
+        (Some(7), Some("west door"))
+    );
     assert_eq!(node["pos"], serde_json::json!([1.5, 2.0]));
     assert_eq!(node["state"], "normal");
     assert!(snap["refused"].as_array().unwrap().is_empty());
-    let (st, _) = http(&http_addr, "POST", "/api/command", Some(&serde_json::json!({"cmd": "alarm", "on": true})), Some(VIEWER));
+    let (st, _) = http(
+        &http_addr,
+        "POST",
+        "/api/command",
+        Some(&serde_json::json!({"cmd": "alarm", "on": true})),
+        Some(VIEWER),
+    );
     assert_eq!(st, 403);
     let (st, snap) = http(&http_addr, "GET", "/api/snapshot", None, Some(OPERATOR));
     assert_eq!(st, 200);
     assert_eq!(snap["refused"].as_array().unwrap().len(), 1, "{snap}");
-    let (st, _) = http(&http_addr, "GET", "/api/snapshot?site=elsewhere", None, Some(OPERATOR));
+    let (st, _) = http(
+        &http_addr,
+        "GET",
+        "/api/snapshot?site=elsewhere",
+        None,
+        Some(OPERATOR),
+    );
     assert_eq!(st, 404);
     child.kill().unwrap();
     child.wait().unwrap();
