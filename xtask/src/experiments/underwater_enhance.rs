@@ -14,6 +14,8 @@ struct Scene {
     clean: Rgb,
     depth: Vec<f32>,
     depth_note: &'static str,
+    /// Added after every parameter was fixed: never looked at while tuning.
+    held_out: bool,
 }
 
 fn scenes() -> Result<Vec<Scene>, String> {
@@ -28,18 +30,56 @@ fn scenes() -> Result<Vec<Scene>, String> {
     let astro_depth: Vec<f32> = (0..w * h)
         .map(|i| 2.0 + 6.0 * (1.0 - (i / w) as f32 / (h - 1) as f32))
         .collect();
+    let coffee = open(&r.join("testdata/underwater-enhance/coffee.png"))?.to_rgb8();
+    let (cw, ch) = (coffee.width() as usize, coffee.height() as usize);
+    // synthetic: a table seen from above at an angle, 1.5 m at the bottom row to 5 m at the
+    // top, growing with the square of the height in the image (perspective on a plane)
+    let coffee_depth: Vec<f32> = (0..cw * ch)
+        .map(|i| {
+            let u = 1.0 - (i / cw) as f32 / (ch - 1) as f32;
+            1.5 + 3.5 * u * u
+        })
+        .collect();
+    let cat = open(&r.join("testdata/underwater-enhance/chelsea.png"))?.to_rgb8();
+    let (kw, kh) = (cat.width() as usize, cat.height() as usize);
+    // synthetic: a dome, 3 m at the centre to 7 m at the corners
+    let cat_depth: Vec<f32> = (0..kw * kh)
+        .map(|i| {
+            let (x, y) = (
+                (i % kw) as f32 / (kw - 1) as f32 - 0.5,
+                (i / kw) as f32 / (kh - 1) as f32 - 0.5,
+            );
+            3.0 + 4.0 * ((x * x + y * y) / 0.5).sqrt()
+        })
+        .collect();
     Ok(vec![
         Scene {
             name: "motorcycle",
             clean: Rgb::from_image(&moto),
             depth: moto_depth,
             depth_note: "Middlebury ground truth × 2 (4.2-10 m)",
+            held_out: false,
         },
         Scene {
             name: "astronaut",
             clean: Rgb::from_image(&astro),
             depth: astro_depth,
             depth_note: "synthetic: 2 m at the bottom row, 8 m at the top, linear",
+            held_out: false,
+        },
+        Scene {
+            name: "coffee",
+            clean: Rgb::from_image(&coffee),
+            depth: coffee_depth,
+            depth_note: "synthetic: 1.5 m at the bottom row to 5 m at the top, quadratic; held out",
+            held_out: true,
+        },
+        Scene {
+            name: "chelsea",
+            clean: Rgb::from_image(&cat),
+            depth: cat_depth,
+            depth_note: "synthetic: 3 m at the centre to 7 m at the corners, radial; held out",
+            held_out: true,
         },
     ])
 }
@@ -90,6 +130,9 @@ pub fn run(out: &Path) -> Result<String, String> {
     );
     let p = dcp::DcpParams::default();
     let mut wins = (0, 0, 0.0f64);
+    // the paper pipeline on the tuning scenes [0] and the held-out ones [1]: renders above DCP
+    // and UDCP, renders, Σ gain over the input, renders with UIQM above the input's
+    let mut groups = [(0usize, 0usize, 0.0f64, 0usize); 2];
     let mut wins_imp = (0, 0.0f64, 0.0f64);
     // per method (input, DCP, UDCP, haze-lines, paper, per-channel): ΣUIQM, ΣUCIQE, renders
     // above the input's UIQM, above its UCIQE
@@ -153,6 +196,11 @@ pub fn run(out: &Path) -> Result<String, String> {
             wins.0 += usize::from(so.0 > sd.0 && so.0 > su.0);
             wins.1 += 1;
             wins.2 += so.0 - si.0;
+            let g = &mut groups[usize::from(s.held_out)];
+            g.0 += usize::from(so.0 > sd.0 && so.0 > su.0);
+            g.1 += 1;
+            g.2 += so.0 - si.0;
+            g.3 += usize::from(quality::uiqm(&ours.image).uiqm > quality::uiqm(&hazy).uiqm);
             wins_imp.0 += usize::from(sm.0 > sd.0 && sm.0 > su.0 && sm.0 > sh.0);
             wins_imp.1 += sm.0 - si.0;
             wins_imp.2 += sh.0 - si.0;
@@ -170,7 +218,7 @@ pub fn run(out: &Path) -> Result<String, String> {
         }
     }
     md.push_str(
-        "\n## No-reference measures (mean over the 20 renders)\n\nUIQM (FUnIE-GAN's reference) and UCIQE \
+        "\n## No-reference measures (mean over every render)\n\nUIQM (FUnIE-GAN's reference) and UCIQE \
          (JOU-UIP's port of the authors' code), definitions in `docs/underwater-enhance.md`; and on how many \
          renders each method scores above the input.\n\n| method | UIQM | UCIQE | UIQM > input | UCIQE > input |\n|---|---|---|---|---|\n",
     );
@@ -204,7 +252,7 @@ pub fn run(out: &Path) -> Result<String, String> {
     }
     // the white-balance default, by measurement over every render
     md.push_str(
-        "\n## White balance of the paper pipeline (mean over the 20 renders)\n\n| white balance | PSNR (dB) | SSIM | CIEDE2000 |\n|---|---|---|---|\n",
+        "\n## White balance of the paper pipeline (mean over every render)\n\n| white balance | PSNR (dB) | SSIM | CIEDE2000 |\n|---|---|---|---|\n",
     );
     use underwater_enhance::wb::WhiteBalance;
     for (name, m) in [
@@ -244,14 +292,23 @@ pub fn run(out: &Path) -> Result<String, String> {
     md.push_str(&format!(
         "\n## Summary\n\nThe paper pipeline has a higher PSNR than both DCP and UDCP on {} of {} renders and gains \
          {:+.2} dB over the input on average. Ours (per channel) has a higher PSNR than DCP, UDCP and haze-lines on {} \
-         of {} renders and gains {:+.2} dB over the input on average (haze-lines {:+.2} dB).\n\n## Fig. 3 (water 3C): input, haze-lines, DCP, UDCP, paper pipeline, ground truth\n\n",
+         of {} renders and gains {:+.2} dB over the input on average (haze-lines {:+.2} dB).\n\n{}\n\n## Fig. 3 (water 3C): input, haze-lines, DCP, UDCP, paper pipeline, ground truth\n\n",
         wins.0,
         wins.1,
         wins.2 / wins.1 as f64,
         wins_imp.0,
         wins.1,
         wins_imp.1 / wins.1 as f64,
-        wins_imp.2 / wins.1 as f64
+        wins_imp.2 / wins.1 as f64,
+        groups
+            .iter()
+            .zip(["Tuning scenes (motorcycle, astronaut)", "Held-out scenes (coffee, chelsea: added after every parameter was fixed)"])
+            .map(|(g, name)| format!(
+                "- {name}: the paper pipeline above DCP and UDCP on {} of {}, {:+.2} dB over the input on average, UIQM above the input's on {} of {}.",
+                g.0, g.1, g.2 / g.1.max(1) as f64, g.3, g.1
+            ))
+            .collect::<Vec<_>>()
+            .join("\n")
     ));
     for s in &scenes {
         md.push_str(&format!(
