@@ -78,6 +78,7 @@ fn three_sites_through_a_broker_that_is_killed_lose_no_acknowledged_reading() {
             clock,
             site: "hq".into(),
             mqtt: Some(MqttConfig::new(&broker.addr, "fire-wsn-server-test")),
+            http: Some("127.0.0.1:0".into()),
             ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens())
         })
         .await
@@ -99,6 +100,22 @@ fn three_sites_through_a_broker_that_is_killed_lose_no_acknowledged_reading() {
         let mut names = server.sites();
         names.sort();
         assert_eq!(names, ["gyantse", "hq", "lhasa", "shigatse"]);
+        // the dashboard's API lists them and shows each site's own nodes
+        let web = server.http_addr().unwrap().to_string();
+        let get = |path: &str| {
+            let (w, p) = (web.clone(), path.to_string());
+            tokio::task::spawn_blocking(move || {
+                crate::browser::http(&w, "GET", &p, None, Some(crate::site::OPERATOR))
+            })
+        };
+        let (st, sites_json) = get("/api/sites").await.unwrap();
+        assert_eq!(st, 200);
+        assert_eq!(sites_json.as_array().unwrap().len(), 4, "{sites_json}");
+        let (st, snap) = get("/api/snapshot?site=shigatse").await.unwrap();
+        assert_eq!(st, 200);
+        assert_eq!(snap["site"], "shigatse");
+        assert_eq!(snap["nodes"].as_array().unwrap().len(), 19);
+        assert_eq!(snap["gateways"], serde_json::json!(["gw1"]));
 
         // what the server has acknowledged before the broker dies is already stored
         let acked_before: Vec<u64> = gws
@@ -113,7 +130,13 @@ fn three_sites_through_a_broker_that_is_killed_lose_no_acknowledged_reading() {
             wait_for(|| stored(&dir, "lhasa").len() > before + 19, 20.0).await,
             "readings flow again after the broker's restart"
         );
-        tokio::time::sleep(Duration::from_secs(2)).await;
+        // the fire (at 60 simulated seconds) raises its alarm and the server switches the
+        // speakers on through the broker
+        let lhasa = &gws[0].1.0;
+        assert!(
+            wait_for(|| lhasa.stats().commands >= 1, 30.0).await,
+            "the speaker command reached lhasa's gateway"
+        );
         for (i, (site, (g, sim))) in gws.into_iter().enumerate() {
             let st = g.stop(Duration::from_secs(30)).await;
             let _ = sim.await;
@@ -126,6 +149,11 @@ fn three_sites_through_a_broker_that_is_killed_lose_no_acknowledged_reading() {
             let want: Vec<u64> = (1..=st.readings_produced).collect();
             assert_eq!(seqs, want, "{site}: every reading stored exactly once");
             assert!(st.reconnects >= 1, "{site} reconnected: {st:?}");
+            if site == "lhasa" {
+                // the fire switched the speakers on: a command down through the broker,
+                // executed by the gateway
+                assert!(st.commands >= 1, "{st:?}");
+            }
             eprintln!("{site}: {st:?}");
         }
         server.shutdown().await.unwrap();
