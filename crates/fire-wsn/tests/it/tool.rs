@@ -34,74 +34,25 @@ fn bad_input_is_one_line_and_a_non_zero_exit() {
             "t",
         ],
         &["sim", "meteor"],
-        // the dashboard, sites and MQTT
-        &["gateway", "--sim", "normal", "--token", "t"],
-        &[
-            "gateway",
-            "--sim",
-            "normal",
-            "--token",
-            "t",
-            "--server",
-            "127.0.0.1:1",
-            "--mqtt",
-            "127.0.0.1:1883",
-        ],
-        &[
-            "gateway",
-            "--sim",
-            "normal",
-            "--token",
-            "t",
-            "--mqtt",
-            "localhost",
-        ],
-        &[
-            "gateway",
-            "--sim",
-            "normal",
-            "--token",
-            "t",
-            "--mqtt",
-            "127.0.0.1:1883",
-            "--site",
-            "a/b",
-        ],
-        &[
-            "server",
-            "--listen",
-            "127.0.0.1:0",
-            "--db",
-            "/tmp/x.db",
-            "--gateway-token",
-            "g",
-            "--site",
-            "no spaces",
-        ],
-        &[
-            "server",
-            "--listen",
-            "127.0.0.1:0",
-            "--db",
-            "/tmp/x.db",
-            "--gateway-token",
-            "g",
-            "--mqtt-id",
-            "x",
-        ],
-        &[
-            "server",
-            "--listen",
-            "127.0.0.1:0",
-            "--db",
-            "/tmp/x.db",
-            "--gateway-token",
-            "g",
-            "--http",
-            "nowhere",
-        ],
     ];
-    for args in cases {
+    // the dashboard, sites and MQTT
+    let server: &[&str] = &["server", "--listen", "127.0.0.1:0", "--db", "/tmp/x.db"];
+    let server = [server, &["--gateway-token", "g"]].concat();
+    let gateway: &[&str] = &["gateway", "--sim", "normal", "--token", "t"];
+    let more: [(&[&str], &[&str]); 7] = [
+        (gateway, &[]),
+        (
+            gateway,
+            &["--server", "127.0.0.1:1", "--mqtt", "127.0.0.1:1883"],
+        ),
+        (gateway, &["--mqtt", "localhost"]),
+        (gateway, &["--mqtt", "127.0.0.1:1883", "--site", "a/b"]),
+        (&server, &["--site", "no spaces"]),
+        (&server, &["--mqtt-id", "x"]),
+        (&server, &["--http", "nowhere"]),
+    ];
+    let more: Vec<Vec<&str>> = more.iter().map(|(a, b)| [*a, *b].concat()).collect();
+    for args in cases.iter().copied().chain(more.iter().map(Vec::as_slice)) {
         let (code, out, err) = run_captured(EXE, args).unwrap();
         assert_eq!(code, 1, "{args:?}: {out} {err}");
         assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
