@@ -228,6 +228,33 @@ pub struct NodeView {
     pub record: Option<Record>,
 }
 
+/// One point of a node's history (what the dashboard's charts draw): 32 bytes, so 12 h at
+/// one point per 10 s is 138 kB per node.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HistoryPoint {
+    /// When the reading was taken (gateway clock, seconds).
+    pub t: f64,
+    /// °C (`None`: sensor fault).
+    pub temperature_c: Option<f32>,
+    /// ppm.
+    pub co_ppm: Option<f32>,
+    /// %/m.
+    pub smoke_pct_m: Option<f32>,
+}
+
+impl HistoryPoint {
+    /// The charted values of a reading taken at `t`.
+    pub fn of(t: f64, r: &Record) -> Self {
+        let f = |v: Option<f64>| v.map(|x| x as f32);
+        Self {
+            t,
+            temperature_c: f(r.temperature_c),
+            co_ppm: f(r.co_ppm),
+            smoke_pct_m: f(r.smoke_pct_m),
+        }
+    }
+}
+
 /// A logged command (what operators see of refused ones).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LoggedCommand {

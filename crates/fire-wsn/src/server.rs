@@ -230,7 +230,7 @@ pub(crate) enum Job {
     },
     History {
         node: u16,
-        reply: oneshot::Sender<Vec<(f64, Record)>>,
+        reply: oneshot::Sender<Vec<proto::HistoryPoint>>,
     },
     Tick,
     Stop,
@@ -419,7 +419,7 @@ struct Live {
     gateway: String,
     t: f64,
     record: Option<Record>,
-    history: VecDeque<(f64, Record)>,
+    history: VecDeque<proto::HistoryPoint>,
 }
 
 impl Live {
@@ -438,9 +438,9 @@ impl Live {
             self.record = Some(r);
         }
         match self.history.back() {
-            Some((last, _)) if t < last + HISTORY_STEP_S => {}
+            Some(last) if t < last.t + HISTORY_STEP_S => {}
             _ => {
-                self.history.push_back((t, r));
+                self.history.push_back(proto::HistoryPoint::of(t, &r));
                 if self.history.len() > HISTORY_POINTS {
                     self.history.pop_front();
                 }

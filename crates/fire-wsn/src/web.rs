@@ -14,7 +14,7 @@
 //! | `GET /api/whoami` | `{"role": R, "site": OWN}` |
 //! | `GET /api/sites` | `["site", …]` (open sites) |
 //! | `GET /api/snapshot?site=S` | [`Snapshot`](crate::proto::Snapshot) (refused commands for operators only) |
-//! | `GET /api/history?site=S&node=N` | `[[t, record], …]`, one per [`HISTORY_STEP_S`](crate::server::HISTORY_STEP_S) |
+//! | `GET /api/history?site=S&node=N` | [`HistoryPoint`](crate::proto::HistoryPoint)s, one per [`HISTORY_STEP_S`](crate::server::HISTORY_STEP_S) |
 //! | `GET /api/stream?site=S` | server-sent events: `reading` and `event`, each a [`Down`] line |
 //! | `POST /api/command?site=S` | a [`Command`] → `{"ok", "id", "detail"}`; 403 for viewers (and logged), 409 if refused |
 //!

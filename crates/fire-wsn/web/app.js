@@ -235,9 +235,9 @@ function renderDetail() {
   $('#dvalues').textContent = `${values(n.record)} · at ${fmtTime(n.t)} · gateway ${n.gateway || '–'}`;
   const h = S.hist;
   $('#charts').replaceChildren(
-    chart('Temperature', '°C', h.map((p) => [p[0], p[1].temperature_c])),
-    chart('CO', 'ppm', h.map((p) => [p[0], p[1].co_ppm])),
-    chart('Smoke', '%/m', h.map((p) => [p[0], p[1].smoke_pct_m])));
+    chart('Temperature', '°C', h.map((p) => [p.t, p.temperature_c])),
+    chart('CO', 'ppm', h.map((p) => [p.t, p.co_ppm])),
+    chart('Smoke', '%/m', h.map((p) => [p.t, p.smoke_pct_m])));
   const c = $('#dcmds');
   c.replaceChildren();
   if (operator()) {
@@ -309,7 +309,10 @@ function onReading(msg) {
   if (card) card.textContent = values(n.record);
   if (S.sel === n.node) {
     const last = S.hist[S.hist.length - 1];
-    if (!last || msg.reading.t >= last[0] + 10) S.hist.push([msg.reading.t, msg.reading.record]);
+    const r = msg.reading.record;
+    if (!last || msg.reading.t >= last.t + 10) {
+      S.hist.push({ t: msg.reading.t, temperature_c: r.temperature_c, co_ppm: r.co_ppm, smoke_pct_m: r.smoke_pct_m });
+    }
     renderDetail();
   }
 }
