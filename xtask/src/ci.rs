@@ -31,6 +31,18 @@ pub fn run(args: &[String]) -> Result<(), String> {
         "--test",
         "it",
     ]))?;
+    // fire-wsn's MQTT over TLS (feature `mqtt-tls`: rustls with ring) against a Mosquitto TLS
+    // listener with certificates made by openssl, and the plain MQTT test again with it
+    run_cmd(cargo().args([
+        "test",
+        "-p",
+        "fire-wsn",
+        "--features",
+        "mqtt-tls",
+        "--test",
+        "it",
+        "mqtt",
+    ]))?;
     run_cmd(
         cargo()
             .args(["doc", "--workspace", "--no-deps"])

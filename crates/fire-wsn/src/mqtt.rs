@@ -43,6 +43,9 @@ pub struct MqttConfig {
     pub credentials: Option<(String, String)>,
     /// Keep-alive, seconds (default 5: a dead gateway is `offline` within 1.5× that).
     pub keep_alive_s: u64,
+    /// TLS to the broker, verified against this CA certificate (PEM); needs the `mqtt-tls`
+    /// feature (default: plain TCP).
+    pub ca: Option<std::path::PathBuf>,
 }
 
 impl MqttConfig {
@@ -53,6 +56,7 @@ impl MqttConfig {
             client_id: client_id.into(),
             credentials: None,
             keep_alive_s: 5,
+            ca: None,
         }
     }
 
@@ -71,6 +75,9 @@ impl MqttConfig {
         if let Some((u, p)) = &self.credentials {
             o.set_credentials(u, p);
         }
+        if let Some(ca) = &self.ca {
+            tls(&mut o, ca)?;
+        }
         Ok(o)
     }
 
@@ -84,6 +91,34 @@ impl MqttConfig {
         el.set_network_options(n);
         (c, el)
     }
+}
+
+/// TLS to the broker, its certificate checked against `ca` (PEM) and the broker's host name.
+#[cfg(feature = "mqtt-tls")]
+fn tls(o: &mut MqttOptions, ca: &std::path::Path) -> Result<(), Error> {
+    let pem =
+        std::fs::read(ca).map_err(Error::io(format!("MQTT CA certificate {}", ca.display())))?;
+    // one process-wide crypto provider; a second install (another client) is a no-op. ring
+    // rather than aws-lc-rs (which rustls 0.23.48 prefers for its post-quantum key exchange):
+    // a much lighter build, and brokers such as Mosquitto 2.0 negotiate X25519 anyway
+    #[allow(deprecated)]
+    let _ = rustls::crypto::ring::default_provider().install_default();
+    o.set_transport(rumqttc::Transport::tls_with_config(
+        rumqttc::TlsConfiguration::Simple {
+            ca: pem,
+            alpn: None,
+            client_auth: None,
+        },
+    ));
+    Ok(())
+}
+
+#[cfg(not(feature = "mqtt-tls"))]
+fn tls(_: &mut MqttOptions, ca: &std::path::Path) -> Result<(), Error> {
+    Err(Error::Config(format!(
+        "MQTT over TLS (CA {}): this build has no TLS (feature `mqtt-tls`)",
+        ca.display()
+    )))
 }
 
 /// `site/<site>/gateway/<gw>/<leaf>`.

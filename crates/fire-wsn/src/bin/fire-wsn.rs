@@ -1,8 +1,8 @@
 //! `fire-wsn`: server, gateway, simulator, clients, database statistics and a one-command demo.
 //!
 //! ```text
-//! fire-wsn server --listen ADDR --db FILE [--config FILE] [--gateway-token T] [--operator-token T] [--viewer-token T] [--http ADDR] [--site NAME] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U]]
-//! fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U]) --token T [--name N]
+//! fire-wsn server --listen ADDR --db FILE [--config FILE] [--gateway-token T] [--operator-token T] [--viewer-token T] [--http ADDR] [--site NAME] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]]
+//! fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) --token T [--name N]
 //!                  [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
 //! fire-wsn sim SCENARIO [--speed X] [--serial DEV [--baud B]]
 //! fire-wsn client watch --server ADDR --token T [--json]
@@ -30,8 +30,8 @@ use fire_wsn::server::{FileConfig, Server, ServerConfig};
 use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
 use fire_wsn::store::Store;
 
-const USAGE: &str = "usage: fire-wsn server --listen ADDR --db FILE [--config FILE] [--gateway-token T] [--operator-token T] [--viewer-token T] [--http ADDR] [--site NAME] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U]]
-       fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U]) --token T [--name N] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
+const USAGE: &str = "usage: fire-wsn server --listen ADDR --db FILE [--config FILE] [--gateway-token T] [--operator-token T] [--viewer-token T] [--http ADDR] [--site NAME] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]]
+       fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) --token T [--name N] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
        fire-wsn sim SCENARIO [--speed X] [--serial DEV [--baud B]]
        fire-wsn client watch --server ADDR --token T [--json]
        fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR --token T
@@ -113,17 +113,20 @@ fn server_cmd(mut a: Args) -> Result<String, String> {
     })
 }
 
-/// `--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U]`, the password from the environment.
+/// `--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]`, the password from the
+/// environment.
 fn mqtt_of(a: &mut Args, default_id: &str) -> Result<Option<MqttConfig>, String> {
     let id = a.take("--mqtt-id")?;
     let user = a.take("--mqtt-user")?;
+    let ca = a.take("--mqtt-ca")?;
     let Some(broker) = a.take("--mqtt")? else {
-        if id.is_some() || user.is_some() {
-            return Err("--mqtt-id and --mqtt-user need --mqtt HOST:PORT".into());
+        if id.is_some() || user.is_some() || ca.is_some() {
+            return Err("--mqtt-id, --mqtt-user and --mqtt-ca need --mqtt HOST:PORT".into());
         }
         return Ok(None);
     };
     let mut m = MqttConfig::new(broker, id.unwrap_or_else(|| default_id.to_string()));
+    m.ca = ca.map(PathBuf::from);
     if let Some(u) = user {
         let p = std::env::var("FIRE_WSN_MQTT_PASSWORD")
             .map_err(|_| "--mqtt-user needs FIRE_WSN_MQTT_PASSWORD in the environment")?;

@@ -32,6 +32,11 @@ impl Broker {
     /// Starts a broker keeping its state in `dir` (sessions and queued QoS 1 messages survive
     /// a restart; saved every second and on a clean stop).
     pub fn start(bin: &Path, dir: &Path) -> Broker {
+        Self::start_with(bin, dir, "")
+    }
+
+    /// [`Broker::start`] with `listener` lines added for its one listener (TLS files, say).
+    pub fn start_with(bin: &Path, dir: &Path, listener: &str) -> Broker {
         std::fs::create_dir_all(dir).unwrap();
         let port = std::net::TcpListener::bind("127.0.0.1:0")
             .unwrap()
@@ -39,10 +44,13 @@ impl Broker {
             .unwrap()
             .port();
         let conf = dir.join("mosquitto.conf");
+        // started as root, Mosquitto switches to user `mosquitto`, which cannot read the test's
+        // key files or write its persistence directory: stay the user we are
+        let user = std::env::var("USER").unwrap_or_else(|_| "root".into());
         std::fs::write(
             &conf,
             format!(
-                "listener {port} 127.0.0.1\nallow_anonymous true\npersistence true\n\
+                "user {user}\nlistener {port} 127.0.0.1\n{listener}allow_anonymous true\npersistence true\n\
                  persistence_location {}/\nautosave_interval 1\nmax_queued_messages 1000000\n\
                  max_inflight_messages 100\nset_tcp_nodelay true\nlog_dest none\n",
                 dir.display()

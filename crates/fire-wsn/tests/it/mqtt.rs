@@ -176,3 +176,137 @@ fn three_sites_through_a_broker_that_is_killed_lose_no_acknowledged_reading() {
     drop(broker);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A CA and a broker certificate for 127.0.0.1 (openssl), in `dir`: (CA, certificate, key).
+#[cfg(feature = "mqtt-tls")]
+fn certificates(dir: &std::path::Path, name: &str) -> [std::path::PathBuf; 3] {
+    let run = |args: &[&str]| {
+        let out = std::process::Command::new("openssl")
+            .args(args)
+            .current_dir(dir)
+            .output()
+            .expect("openssl");
+        assert!(
+            out.status.success(),
+            "openssl {args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    let (ca, ca_key) = (format!("{name}-ca.crt"), format!("{name}-ca.key"));
+    let subj = format!("/CN=fire-wsn test CA {name}");
+    run(&[
+        "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", &ca_key, "-out", &ca, "-days",
+        "2", "-subj", &subj,
+    ]);
+    run(&[
+        "req",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "broker.key",
+        "-out",
+        "broker.csr",
+        "-subj",
+        "/CN=127.0.0.1",
+    ]);
+    std::fs::write(
+        dir.join("ext.cnf"),
+        "subjectAltName=IP:127.0.0.1,DNS:localhost\nbasicConstraints=CA:FALSE\nextendedKeyUsage=serverAuth\n",
+    )
+    .unwrap();
+    run(&[
+        "x509",
+        "-req",
+        "-in",
+        "broker.csr",
+        "-CA",
+        &ca,
+        "-CAkey",
+        &ca_key,
+        "-CAcreateserial",
+        "-out",
+        "broker.crt",
+        "-days",
+        "2",
+        "-extfile",
+        "ext.cnf",
+    ]);
+    [dir.join(ca), dir.join("broker.crt"), dir.join("broker.key")]
+}
+
+#[cfg(feature = "mqtt-tls")]
+#[test]
+fn a_site_over_tls_is_stored_and_plain_or_wrongly_trusting_gateways_are_not() {
+    let Some(bin) = broker_or_skip() else { return };
+    let dir = scratch("mqtt-tls");
+    let [ca, cert, key] = certificates(&dir, "good");
+    let other_ca = {
+        let d = dir.join("other");
+        std::fs::create_dir_all(&d).unwrap();
+        certificates(&d, "other")[0].clone()
+    };
+    let tls = format!(
+        "cafile {}\ncertfile {}\nkeyfile {}\n",
+        ca.display(),
+        cert.display(),
+        key.display()
+    );
+    let broker = Broker::start_with(&bin, &dir.join("broker"), &tls);
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(async {
+        let clock = Clock::simulated(20.0);
+        let trusted = |id: &str, ca: Option<&std::path::Path>| MqttConfig {
+            ca: ca.map(std::path::Path::to_path_buf),
+            ..MqttConfig::new(&broker.addr, id)
+        };
+        let server = Server::start(ServerConfig {
+            clock,
+            site: "hq".into(),
+            mqtt: Some(trusted("server-tls", Some(&ca))),
+            ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens())
+        })
+        .await
+        .unwrap();
+        let start = |site: &str, m: MqttConfig| {
+            let b = Building::monastery();
+            let coord = Coordinator::new(
+                Environment::new(b.clone(), Scenario::new(ScenarioKind::Normal, &b)),
+                Radio::default(),
+            );
+            let (ours, theirs) = tokio::io::duplex(1 << 16);
+            tokio::spawn(fire_wsn::sim::serve(coord, clock, theirs, 0));
+            Gateway::start(
+                GatewayConfig {
+                    name: "gw1".into(),
+                    site: site.into(),
+                    clock,
+                    mqtt: Some(m),
+                    ..GatewayConfig::new("", GATEWAY, dir.join(format!("spool-{site}")))
+                },
+                ours,
+            )
+            .unwrap()
+        };
+        let good = start("secure", trusted("gw-secure", Some(&ca)));
+        let plain = start("plain", trusted("gw-plain", None));
+        let wrong = start("wrong", trusted("gw-wrong", Some(&other_ca)));
+        assert!(
+            wait_for(|| good.stats().readings_acknowledged >= 57, 20.0).await,
+            "readings over TLS acknowledged: {:?}",
+            good.stats()
+        );
+        let st = good.stop(Duration::from_secs(30)).await;
+        assert_eq!(st.readings_acknowledged, st.readings_produced, "{st:?}");
+        assert_eq!(stored(&dir, "secure").len() as u64, st.readings_produced);
+        for (site, g) in [("plain", plain), ("wrong", wrong)] {
+            let st = g.stop(Duration::from_millis(100)).await;
+            assert!(st.readings_produced > 0);
+            assert_eq!(st.readings_acknowledged, 0, "{site}: {st:?}");
+            assert!(stored(&dir, site).is_empty(), "{site}");
+        }
+        server.shutdown().await.unwrap();
+    });
+    drop(broker);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -39,7 +39,7 @@ fn bad_input_is_one_line_and_a_non_zero_exit() {
     let server: &[&str] = &["server", "--listen", "127.0.0.1:0", "--db", "/tmp/x.db"];
     let server = [server, &["--gateway-token", "g"]].concat();
     let gateway: &[&str] = &["gateway", "--sim", "normal", "--token", "t"];
-    let more: [(&[&str], &[&str]); 7] = [
+    let more: [(&[&str], &[&str]); 8] = [
         (gateway, &[]),
         (
             gateway,
@@ -47,6 +47,16 @@ fn bad_input_is_one_line_and_a_non_zero_exit() {
         ),
         (gateway, &["--mqtt", "localhost"]),
         (gateway, &["--mqtt", "127.0.0.1:1883", "--site", "a/b"]),
+        // no TLS in this build, or no such file
+        (
+            gateway,
+            &[
+                "--mqtt",
+                "127.0.0.1:1883",
+                "--mqtt-ca",
+                "/nonexistent/ca.pem",
+            ],
+        ),
         (&server, &["--site", "no spaces"]),
         (&server, &["--mqtt-id", "x"]),
         (&server, &["--http", "nowhere"]),
