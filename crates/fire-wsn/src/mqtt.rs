@@ -29,8 +29,8 @@ use rumqttc::{AsyncClient, Event, LastWill, MqttOptions, Packet, Publish, QoS};
 use tokio::sync::{mpsc, oneshot, watch};
 
 use crate::Error;
-use crate::proto::{self, Down, MAX_LINE, Up};
-use crate::server::{Committed, Job, Shared, ack_lines, valid_site};
+use crate::proto::{self, Down, MAX_LINE};
+use crate::server::{Committed, Job, Shared, ack_lines, gateway_job, valid_site};
 
 /// How to reach the broker.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -248,26 +248,15 @@ pub(crate) fn serve(
                 let up = std::str::from_utf8(&p.payload)
                     .ok()
                     .and_then(|l| proto::parse_up(l).ok());
-                match up {
-                    Some(Up::Readings { readings }) => {
-                        let (rtx, rrx) = oneshot::channel();
-                        let _ = site.jobs.send(Job::Readings {
-                            gateway: g.clone(),
-                            readings,
-                            reply: rtx,
-                        });
-                        commit = Some(rrx);
-                    }
-                    Some(Up::Ping) => {
-                        let _ = site.jobs.send(Job::Ping(g.clone()));
-                    }
-                    Some(Up::CommandResult { id, ok, detail }) => {
-                        let _ = site.jobs.send(Job::Result { id, ok, detail });
+                match up.map(|u| gateway_job(&g, u)) {
+                    Some(Ok((job, c))) => {
+                        let _ = site.jobs.send(job);
+                        commit = c;
                     }
                     other => sh.refused(
                         &site,
                         &format!("mqtt {s}/{g}"),
-                        format!("{other:?}"),
+                        format!("{:?}", other.and_then(Result::err)),
                         "not a gateway message".into(),
                     ),
                 }

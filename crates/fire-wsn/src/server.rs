@@ -191,6 +191,29 @@ pub(crate) fn ack_lines((seq, gap): (u64, bool)) -> impl Iterator<Item = String>
     std::iter::once(proto::line(&Down::Ack { seq })).chain(resend)
 }
 
+/// The job of a gateway's line and, for readings, the receiver of their commit (one mapping
+/// for every transport); a line a gateway may not send comes back as `Err`.
+pub(crate) fn gateway_job(
+    gateway: &str,
+    up: Up,
+) -> Result<(Job, Option<oneshot::Receiver<Committed>>), Up> {
+    match up {
+        Up::Readings { readings } => {
+            let (reply, commit) = oneshot::channel();
+            let gateway = gateway.to_string();
+            let job = Job::Readings {
+                gateway,
+                readings,
+                reply,
+            };
+            Ok((job, Some(commit)))
+        }
+        Up::Ping => Ok((Job::Ping(gateway.to_string()), None)),
+        Up::CommandResult { id, ok, detail } => Ok((Job::Result { id, ok, detail }, None)),
+        other => Err(other),
+    }
+}
+
 pub(crate) enum Job {
     Readings {
         gateway: String,
@@ -319,7 +342,6 @@ impl Shared {
             clock: self.clock,
             out: out.clone(),
             gateways: HashMap::new(),
-            node_gateway: live.iter().map(|(n, l)| (*n, l.gateway.clone())).collect(),
             pending: HashMap::new(),
             sounding,
             site: name.to_string(),
@@ -468,7 +490,6 @@ struct Writer {
     clock: Clock,
     out: broadcast::Sender<Arc<str>>,
     gateways: HashMap<String, (u64, mpsc::UnboundedSender<String>)>,
-    node_gateway: HashMap<u16, String>,
     pending: HashMap<i64, Pending>,
     sounding: bool,
     site: String,
@@ -636,7 +657,7 @@ impl Writer {
                         "water refused at node {node}: a mural zone (use powder)"
                     )));
                 }
-                let Some(g) = self.node_gateway.get(&node).cloned() else {
+                let Some(g) = self.live.get(&node).map(|l| l.gateway.clone()) else {
                     return Ok(Outcome::Refuse(format!("node {node} has never reported")));
                 };
                 let control = Control::Extinguish { agent };
@@ -683,9 +704,7 @@ impl Writer {
                 }
                 let top = (mark.contiguous, !mark.above.is_empty());
                 for r in &readings {
-                    self.node_gateway
-                        .entry(r.record.node)
-                        .or_insert_with(|| gateway.clone());
+                    // the gateway a node reports through now (commands go there)
                     let live = self
                         .live
                         .entry(r.record.node)
@@ -890,13 +909,6 @@ impl Server {
     /// configured) and starts serving.
     pub async fn start(cfg: ServerConfig) -> Result<Server, Error> {
         let tokens = cfg.tokens.clone().validated()?;
-        Engine::new(cfg.engine.clone())?;
-        if !valid_site(&cfg.site) {
-            return Err(Error::Config(format!(
-                "site name `{}`: use 1-64 of A-Z a-z 0-9 _ -",
-                cfg.site
-            )));
-        }
         let shared = Arc::new(Shared {
             tokens,
             timeout_s: cfg.command_timeout_s,
@@ -907,6 +919,7 @@ impl Server {
             db: cfg.db.clone(),
             plan: cfg.plan.clone(),
         });
+        // validates the site name and the engine's configuration
         let own = shared.site(&cfg.site)?;
         let bind = |addr: String| async move {
             let l = TcpListener::bind(&addr)
@@ -1102,24 +1115,23 @@ async fn connection(
                 break;
             }
         };
-        match (role, msg) {
-            (Role::Gateway, Up::Readings { readings }) => {
-                let (rtx, rrx) = oneshot::channel();
-                let job = Job::Readings {
-                    gateway: gateway.clone(),
-                    readings,
-                    reply: rtx,
-                };
-                if site.jobs.send(job).is_err() || ack_tx.send(rrx).is_err() {
-                    break;
+        let msg = match role {
+            Role::Gateway => match gateway_job(&gateway, msg) {
+                Ok((job, commit)) => {
+                    let sent = site.jobs.send(job).is_ok();
+                    // readings are acknowledged in order, after their commit
+                    if let Some(rx) = commit
+                        && (!sent || ack_tx.send(rx).is_err())
+                    {
+                        break;
+                    }
+                    continue;
                 }
-            }
-            (Role::Gateway, Up::Ping) => {
-                let _ = site.jobs.send(Job::Ping(gateway.clone()));
-            }
-            (Role::Gateway, Up::CommandResult { id, ok, detail }) => {
-                let _ = site.jobs.send(Job::Result { id, ok, detail });
-            }
+                Err(other) => other,
+            },
+            _ => msg,
+        };
+        match (role, msg) {
             (Role::Operator | Role::Viewer, Up::Watch) => {
                 if watching.is_none() {
                     let mut sub = site.out.subscribe();
