@@ -30,7 +30,7 @@ use tokio::sync::{mpsc, oneshot, watch};
 
 use crate::Error;
 use crate::proto::{self, Down, MAX_LINE};
-use crate::server::{Committed, Job, Shared, ack_lines, gateway_job, valid_site};
+use crate::server::{Committed, Job, Published, Shared, ack_lines, gateway_job, valid_site};
 
 /// How to reach the broker.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -272,23 +272,23 @@ pub(crate) fn serve(
 async fn relay(
     client: AsyncClient,
     site: String,
-    mut out: tokio::sync::broadcast::Receiver<Arc<str>>,
+    mut out: tokio::sync::broadcast::Receiver<Arc<Published>>,
 ) {
     use tokio::sync::broadcast::error::RecvError;
     loop {
-        let line = match out.recv().await {
-            Ok(l) => l,
+        let m = match out.recv().await {
+            Ok(m) => m,
             Err(RecvError::Lagged(_)) => continue,
             Err(RecvError::Closed) => return,
         };
-        match serde_json::from_str::<Down>(&line) {
-            Ok(Down::Reading { reading, .. }) => {
-                let body = serde_json::to_string(&reading).unwrap_or_default();
+        match &m.down {
+            Down::Reading { reading, .. } => {
+                let body = serde_json::to_string(reading).unwrap_or_default();
                 let t = node_topic(&site, reading.record.node);
                 let _ = client.publish(t, QoS::AtMostOnce, true, body).await;
             }
-            Ok(Down::Event { event }) => {
-                let body = serde_json::to_string(&event).unwrap_or_default();
+            Down::Event { event } => {
+                let body = serde_json::to_string(event).unwrap_or_default();
                 let _ = client
                     .publish(events_topic(&site), QoS::AtLeastOnce, false, body)
                     .await;

@@ -259,11 +259,18 @@ pub(crate) enum Job {
     Stop,
 }
 
+/// A message to a site's watchers, once serialised: its line (TCP watchers, the dashboard's
+/// stream) and the message itself (the MQTT relay).
+pub(crate) struct Published {
+    pub(crate) line: String,
+    pub(crate) down: Down,
+}
+
 /// One site: its database thread's job queue and its live stream (lines of [`Down`]).
 pub(crate) struct Site {
     pub(crate) name: String,
     pub(crate) jobs: smpsc::Sender<Job>,
-    pub(crate) out: broadcast::Sender<Arc<str>>,
+    pub(crate) out: broadcast::Sender<Arc<Published>>,
     writer: std::sync::Mutex<Option<std::thread::JoinHandle<Result<(), Error>>>>,
 }
 
@@ -488,7 +495,7 @@ impl std::fmt::Debug for Server {
 struct Writer {
     engine: Engine,
     clock: Clock,
-    out: broadcast::Sender<Arc<str>>,
+    out: broadcast::Sender<Arc<Published>>,
     gateways: HashMap<String, (u64, mpsc::UnboundedSender<String>)>,
     pending: HashMap<i64, Pending>,
     sounding: bool,
@@ -519,8 +526,9 @@ enum After {
 }
 
 impl Writer {
-    fn publish(&self, d: &Down) {
-        let _ = self.out.send(Arc::from(proto::line(d)));
+    fn publish(&self, down: Down) {
+        let line = proto::line(&down);
+        let _ = self.out.send(Arc::new(Published { line, down }));
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -892,9 +900,9 @@ impl Writer {
                 After::Snapshot(tx, snap) => {
                     let _ = tx.send(snap);
                 }
-                After::Event(event) => self.publish(&Down::Event { event }),
+                After::Event(event) => self.publish(Down::Event { event }),
                 After::Reading(gateway, reading) => {
-                    self.publish(&Down::Reading { gateway, reading })
+                    self.publish(Down::Reading { gateway, reading })
                 }
                 After::Send(tx, line) => {
                     let _ = tx.send(line);
@@ -1140,7 +1148,7 @@ async fn connection(
                         loop {
                             match sub.recv().await {
                                 Ok(l) => {
-                                    if out.send(l.to_string()).is_err() {
+                                    if out.send(l.line.clone()).is_err() {
                                         break;
                                     }
                                 }

@@ -272,8 +272,8 @@ async fn stream(
     let site = site_of(&sh, &q)?;
     let events = BroadcastStream::new(site.out.subscribe()).map(|m| {
         Ok::<_, Infallible>(match m {
-            Ok(line) => {
-                let line = line.trim_end();
+            Ok(m) => {
+                let line = m.line.trim_end();
                 SseEvent::default().event(kind_of(line)).data(line)
             }
             // the page reloads its snapshot on `lagged`: nothing is silently missed
