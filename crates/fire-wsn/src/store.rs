@@ -303,11 +303,23 @@ impl Store {
 
     /// The latest `limit` refused commands, newest first.
     pub fn refused(c: &Connection, limit: usize) -> Result<Vec<LoggedCommand>, Error> {
-        let mut st = c.prepare_cached(
-            "SELECT id, t, role, peer, command, status, detail FROM commands
-             WHERE status = 'refused' ORDER BY id DESC LIMIT ?1",
-        )?;
-        let rows = st.query_map([limit as i64], |r| {
+        Self::load_commands(
+            c,
+            "WHERE status = 'refused' ORDER BY id DESC LIMIT ?1",
+            [limit as i64],
+        )
+    }
+
+    /// The commands a `where … order by …` clause (with its parameters) selects.
+    fn load_commands(
+        c: &Connection,
+        clause: &str,
+        params: impl rusqlite::Params,
+    ) -> Result<Vec<LoggedCommand>, Error> {
+        let sql =
+            format!("SELECT id, t, role, peer, command, status, detail FROM commands {clause}");
+        let mut st = c.prepare_cached(&sql)?;
+        let rows = st.query_map(params, |r| {
             Ok(LoggedCommand {
                 id: r.get(0)?,
                 t: r.get(1)?,
@@ -358,11 +370,11 @@ impl Store {
 
     /// Logged commands: (role, command, status, detail), by id.
     pub fn commands(&self) -> Result<Vec<(String, String, String, String)>, Error> {
-        let mut st = self
-            .conn
-            .prepare("SELECT role, command, status, detail FROM commands ORDER BY id")?;
-        let rows = st.query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))?;
-        Ok(rows.collect::<Result<_, _>>()?)
+        let all = Self::load_commands(&self.conn, "ORDER BY id", [])?;
+        Ok(all
+            .into_iter()
+            .map(|c| (c.role, c.command, c.status, c.detail))
+            .collect())
     }
 
     /// Row counts.
