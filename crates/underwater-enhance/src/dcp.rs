@@ -147,16 +147,27 @@ pub fn transmission(
 
 /// `J_c = (I_c − B_c)/max(t_c, t0) + B_c` with one transmission per channel.
 pub fn recover(img: &Rgb, t: &[&[f32]; 3], background: [f32; 3], t0: f32) -> Rgb {
+    recover_with(img, *t, background, |_, t| t.max(t0), false)
+}
+
+/// The recovery every method shares: `J_c = (I_c − B_c)/τ + B_c` with `τ = tc(c, t_c)` from
+/// the channel's transmission plane (the lower bound, or haze-lines' per-channel exponent,
+/// live in `tc`), the channels in parallel; clamped to [0, 1] if `clamp`.
+pub(crate) fn recover_with(
+    img: &Rgb,
+    t: [&[f32]; 3],
+    background: [f32; 3],
+    tc: impl Fn(usize, f32) -> f32 + Sync,
+    clamp: bool,
+) -> Rgb {
     let mut out = img.clone();
-    out.c
-        .par_iter_mut()
-        .zip(t.par_iter())
-        .zip(background)
-        .for_each(|((plane, tk), b)| {
-            for (o, &t) in plane.iter_mut().zip(tk.iter()) {
-                *o = (*o - b) / t.max(t0) + b;
-            }
-        });
+    out.c.par_iter_mut().enumerate().for_each(|(c, plane)| {
+        let b = background[c];
+        for (o, &tk) in plane.iter_mut().zip(t[c]) {
+            let j = (*o - b) / tc(c, tk) + b;
+            *o = if clamp { j.clamp(0.0, 1.0) } else { j };
+        }
+    });
     out
 }
 
@@ -210,16 +221,7 @@ pub fn refine_and_recover(
 ) -> Result<(Rgb, Vec<f32>), Error> {
     let t = refine(img, raw, p)?;
     // recovery and clamp in one pass over each plane
-    let mut image = img.clone();
-    image
-        .c
-        .par_iter_mut()
-        .zip(background)
-        .for_each(|(plane, b)| {
-            for (o, &tk) in plane.iter_mut().zip(&t) {
-                *o = ((*o - b) / tk.max(p.t0) + b).clamp(0.0, 1.0);
-            }
-        });
+    let image = recover_with(img, [&t, &t, &t], background, |_, tk| tk.max(p.t0), true);
     Ok((image, t))
 }
 

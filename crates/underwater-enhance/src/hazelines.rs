@@ -20,7 +20,7 @@
 //! haze-only area.
 use serde::Serialize;
 
-use crate::dcp::{DcpParams, dark_channel, estimate_background, refine};
+use crate::dcp::{DcpParams, dark_channel, estimate_background, recover_with, refine};
 use crate::error::Error;
 use crate::formation::{JERLOV, Water};
 use crate::planes::Rgb;
@@ -189,13 +189,8 @@ pub fn restore(
 ) -> Result<(Rgb, Vec<f32>), Error> {
     let t = refine(img, raw, p)?;
     let e = exponents(w);
-    let mut out = img.clone();
-    for c in 0..3 {
-        for (o, &tb) in out.c[c].iter_mut().zip(&t) {
-            let tc = tb.clamp(p.t0, 1.0).powf(1.0 / e[c]).max(p.t0);
-            *o = ((*o - background[c]) / tc + background[c]).clamp(0.0, 1.0);
-        }
-    }
+    let tc = |c: usize, tb: f32| tb.clamp(p.t0, 1.0).powf(1.0 / e[c]).max(p.t0);
+    let out = recover_with(img, [&t, &t, &t], background, tc, true);
     Ok((out, t))
 }
 
