@@ -174,39 +174,21 @@ fn order_key(v: f32) -> u32 {
 /// 65,536-bin histogram of the values' order keys finds the bin of the rank, then a selection
 /// among that bin's values. `None` without such values.
 fn dark_quantile(t: &[f32], bright: &[bool], q: f32) -> Option<f32> {
-    // a few large parts: each part's histogram is 256 kB
-    let part = t.len() / (2 * rayon::current_num_threads()) + 1;
-    let hist = t
-        .par_chunks(part)
-        .zip(bright.par_chunks(part))
-        .map(|(tc, bc)| {
-            let mut h = vec![0u32; 1 << 16];
-            for (&v, &b) in tc.iter().zip(bc) {
-                if !b {
-                    h[(order_key(v) >> 16) as usize] += 1;
-                }
-            }
-            h
-        })
-        .reduce(
-            || vec![0u32; 1 << 16],
-            |mut a, b| {
-                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-                a
-            },
-        );
-    let n: u64 = hist.iter().map(|&c| u64::from(c)).sum();
+    let hist = crate::planes::par_counts(t.len(), 1 << 16, |i| {
+        (!bright[i]).then(|| (order_key(t[i]) >> 16) as usize)
+    });
+    let n: usize = hist.iter().sum();
     if n == 0 {
         return None;
     }
-    let k = ((n - 1) as f32 * q.clamp(0.0, 1.0)).round() as u64;
-    let (mut below, mut bin) = (0u64, 0usize);
+    let k = ((n - 1) as f32 * q.clamp(0.0, 1.0)).round() as usize;
+    let (mut below, mut bin) = (0usize, 0usize);
     for (i, &c) in hist.iter().enumerate() {
-        if below + u64::from(c) > k {
+        if below + c > k {
             bin = i;
             break;
         }
-        below += u64::from(c);
+        below += c;
     }
     let mut inside: Vec<f32> = t
         .par_iter()
@@ -214,7 +196,7 @@ fn dark_quantile(t: &[f32], bright: &[bool], q: f32) -> Option<f32> {
         .filter(|&(&v, &b)| !b && (order_key(v) >> 16) as usize == bin)
         .map(|(&v, _)| v)
         .collect();
-    let j = (k - below) as usize;
+    let j = k - below;
     Some(*inside.select_nth_unstable_by(j, f32::total_cmp).1)
 }
 

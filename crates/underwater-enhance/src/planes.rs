@@ -93,6 +93,32 @@ impl Rgb {
     }
 }
 
+/// Counts per bin of the indices `0..n` (`bin(i)`: its bin, `None` to skip it), in a few large
+/// parallel parts, each with its own `bins` counters, added at the end.
+pub(crate) fn par_counts(
+    n: usize,
+    bins: usize,
+    bin: impl Fn(usize) -> Option<usize> + Sync,
+) -> Vec<usize> {
+    let part = n / (2 * rayon::current_num_threads()) + 1;
+    (0..n.div_ceil(part))
+        .into_par_iter()
+        .map(|k| {
+            let mut c = vec![0usize; bins];
+            for b in (k * part..((k + 1) * part).min(n)).filter_map(&bin) {
+                c[b] += 1;
+            }
+            c
+        })
+        .reduce(
+            || vec![0; bins],
+            |mut a, b| {
+                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                a
+            },
+        )
+}
+
 /// Box-averages the `w × h` plane `x` by `s` (the last boxes may be partial); the result and
 /// its size.
 pub fn box_downsample(x: &[f32], w: usize, h: usize, s: usize) -> (Vec<f32>, usize, usize) {

@@ -51,20 +51,8 @@ pub struct Segments {
 impl Segments {
     /// Pixels per segment.
     pub fn sizes(&self) -> Vec<usize> {
-        let count = |ls: &[u32]| {
-            let mut size = vec![0usize; self.count];
-            ls.iter().for_each(|&l| size[l as usize] += 1);
-            size
-        };
-        // a few large parts: each part's counts are `count` long
-        let part = self.labels.len() / (2 * rayon::current_num_threads()) + 1;
-        self.labels.par_chunks(part).map(count).reduce(
-            || vec![0; self.count],
-            |mut a, b| {
-                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-                a
-            },
-        )
+        let l = &self.labels;
+        crate::planes::par_counts(l.len(), self.count, |i| Some(l[i] as usize))
     }
 
     /// The labels of an image `f` times larger (`width × height`), each pixel taking the label
