@@ -27,8 +27,9 @@ fn broker_or_skip() -> Option<std::path::PathBuf> {
     b
 }
 
+/// A gateway named `gw1` at `site` publishing through `m`, polling a simulated monastery.
 fn gateway(
-    broker: &str,
+    m: MqttConfig,
     site: &str,
     kind: ScenarioKind,
     clock: Clock,
@@ -49,7 +50,7 @@ fn gateway(
             name: "gw1".into(),
             site: site.into(),
             clock,
-            mqtt: Some(MqttConfig::new(broker, format!("gw-{site}"))),
+            mqtt: Some(m),
             ..GatewayConfig::new("", GATEWAY, dir.join(format!("spool-{site}")))
         },
         ours,
@@ -90,7 +91,8 @@ fn three_sites_through_a_broker_that_is_killed_lose_no_acknowledged_reading() {
         ];
         let mut gws = Vec::new();
         for (s, k) in sites {
-            gws.push((s, gateway(&broker.addr, s, k, clock, &dir)));
+            let m = MqttConfig::new(&broker.addr, format!("gw-{s}"));
+            gws.push((s, gateway(m, s, k, clock, &dir)));
         }
         let all_arrived = || sites.iter().all(|(s, _)| !stored(&dir, s).is_empty());
         assert!(
@@ -268,26 +270,8 @@ fn a_site_over_tls_is_stored_and_plain_or_wrongly_trusting_gateways_are_not() {
         })
         .await
         .unwrap();
-        let start = |site: &str, m: MqttConfig| {
-            let b = Building::monastery();
-            let coord = Coordinator::new(
-                Environment::new(b.clone(), Scenario::new(ScenarioKind::Normal, &b)),
-                Radio::default(),
-            );
-            let (ours, theirs) = tokio::io::duplex(1 << 16);
-            tokio::spawn(fire_wsn::sim::serve(coord, clock, theirs, 0));
-            Gateway::start(
-                GatewayConfig {
-                    name: "gw1".into(),
-                    site: site.into(),
-                    clock,
-                    mqtt: Some(m),
-                    ..GatewayConfig::new("", GATEWAY, dir.join(format!("spool-{site}")))
-                },
-                ours,
-            )
-            .unwrap()
-        };
+        let start =
+            |site: &str, m: MqttConfig| gateway(m, site, ScenarioKind::Normal, clock, &dir).0;
         let good = start("secure", trusted("gw-secure", Some(&ca)));
         let plain = start("plain", trusted("gw-plain", None));
         let wrong = start("wrong", trusted("gw-wrong", Some(&other_ca)));
