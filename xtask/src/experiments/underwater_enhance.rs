@@ -129,7 +129,6 @@ pub fn run(out: &Path) -> Result<String, String> {
          (ms, one run, debug-profile dependencies: see `cargo xtask bench` for speed).\n",
     );
     let p = dcp::DcpParams::default();
-    let mut wins = (0, 0, 0.0f64);
     // the paper pipeline on the tuning scenes [0] and the held-out ones [1]: renders above DCP
     // and UDCP, renders, Σ gain over the input, renders with UIQM above the input's
     let mut groups = [(0usize, 0usize, 0.0f64, 0usize); 2];
@@ -173,6 +172,7 @@ pub fn run(out: &Path) -> Result<String, String> {
                 score(&hl.image)?,
                 score(&imp.image)?,
             );
+            let mut scores = [(0.0f64, 0.0f64); 6];
             for (k, img) in [
                 &hazy,
                 &d.image,
@@ -184,23 +184,22 @@ pub fn run(out: &Path) -> Result<String, String> {
             .into_iter()
             .enumerate()
             {
-                let (q, c) = (quality::uiqm(img), quality::uciqe(img));
-                nr[k].0 += q.uiqm;
-                nr[k].1 += c.uciqe;
-                if k > 0 {
-                    let (qi, ci) = (quality::uiqm(&hazy), quality::uciqe(&hazy));
-                    nr[k].2 += usize::from(q.uiqm > qi.uiqm);
-                    nr[k].3 += usize::from(c.uciqe > ci.uciqe);
-                }
+                let (q, c) = (quality::uiqm(img).uiqm, quality::uciqe(img).uciqe);
+                nr[k].0 += q;
+                nr[k].1 += c;
+                scores[k] = (q, c);
             }
-            wins.0 += usize::from(so.0 > sd.0 && so.0 > su.0);
-            wins.1 += 1;
-            wins.2 += so.0 - si.0;
+            // the input's scores come first: every method is counted against them
+            let input = scores[0];
+            for (k, &(q, c)) in scores.iter().enumerate().skip(1) {
+                nr[k].2 += usize::from(q > input.0);
+                nr[k].3 += usize::from(c > input.1);
+            }
             let g = &mut groups[usize::from(s.held_out)];
             g.0 += usize::from(so.0 > sd.0 && so.0 > su.0);
             g.1 += 1;
             g.2 += so.0 - si.0;
-            g.3 += usize::from(quality::uiqm(&ours.image).uiqm > quality::uiqm(&hazy).uiqm);
+            g.3 += usize::from(scores[4].0 > input.0);
             wins_imp.0 += usize::from(sm.0 > sd.0 && sm.0 > su.0 && sm.0 > sh.0);
             wins_imp.1 += sm.0 - si.0;
             wins_imp.2 += sh.0 - si.0;
@@ -217,6 +216,7 @@ pub fn run(out: &Path) -> Result<String, String> {
             }
         }
     }
+    let renders = groups[0].1 + groups[1].1;
     md.push_str(
         "\n## No-reference measures (mean over every render)\n\nUIQM (FUnIE-GAN's reference) and UCIQE \
          (JOU-UIP's port of the authors' code), definitions in `docs/underwater-enhance.md`; and on how many \
@@ -233,7 +233,7 @@ pub fn run(out: &Path) -> Result<String, String> {
     .iter()
     .enumerate()
     {
-        let n = wins.1 as f64;
+        let n = renders as f64;
         md.push_str(&format!(
             "| {name} | {:.3} | {:.4} | {} | {} |\n",
             nr[k].0 / n,
@@ -241,12 +241,12 @@ pub fn run(out: &Path) -> Result<String, String> {
             if k == 0 {
                 "-".to_string()
             } else {
-                format!("{} of {}", nr[k].2, wins.1)
+                format!("{} of {}", nr[k].2, renders)
             },
             if k == 0 {
                 "-".to_string()
             } else {
-                format!("{} of {}", nr[k].3, wins.1)
+                format!("{} of {}", nr[k].3, renders)
             },
         ));
     }
@@ -293,13 +293,13 @@ pub fn run(out: &Path) -> Result<String, String> {
         "\n## Summary\n\nThe paper pipeline has a higher PSNR than both DCP and UDCP on {} of {} renders and gains \
          {:+.2} dB over the input on average. Ours (per channel) has a higher PSNR than DCP, UDCP and haze-lines on {} \
          of {} renders and gains {:+.2} dB over the input on average (haze-lines {:+.2} dB).\n\n{}\n\n## Fig. 3 (water 3C): input, haze-lines, DCP, UDCP, paper pipeline, ground truth\n\n",
-        wins.0,
-        wins.1,
-        wins.2 / wins.1 as f64,
+        groups[0].0 + groups[1].0,
+        renders,
+        (groups[0].2 + groups[1].2) / renders as f64,
         wins_imp.0,
-        wins.1,
-        wins_imp.1 / wins.1 as f64,
-        wins_imp.2 / wins.1 as f64,
+        renders,
+        wins_imp.1 / renders as f64,
+        wins_imp.2 / renders as f64,
         groups
             .iter()
             .zip(["Tuning scenes (motorcycle, astronaut)", "Held-out scenes (coffee, chelsea: added after every parameter was fixed)"])
