@@ -117,6 +117,16 @@ function cmdButton(label, c, cls = '') {
 
 const operator = () => S.role === 'operator';
 
+// An event's commands for operators (none for viewers): what its state still allows.
+function eventButtons(e, ackLabel) {
+  if (!operator()) return [];
+  const out = [];
+  if (e.state === 'active') out.push(cmdButton(ackLabel, { cmd: 'ack', id: e.id }, 'ack'));
+  if (e.state !== 'silenced') out.push(cmdButton('Silence', { cmd: 'silence', id: e.id }, 'silence'));
+  out.push(cmdButton('Reset', { cmd: 'reset', id: e.id }, 'reset'));
+  return out;
+}
+
 // ---- rendering ----
 function renderBanner() {
   const b = $('#banner');
@@ -132,11 +142,7 @@ function renderBanner() {
   const agent = top.recommendation ? ` · use ${top.recommendation}` : '';
   b.append(el('span', { class: 'text' },
     `FIRE ALARM · ${where(top)} · ${KINDS[top.kind] || top.kind}${agent} · ${top.state}${more}`));
-  if (operator()) {
-    if (top.state === 'active') b.append(cmdButton('Acknowledge', { cmd: 'ack', id: top.id }, 'ack'));
-    if (top.state !== 'silenced') b.append(cmdButton('Silence', { cmd: 'silence', id: top.id }, 'silence'));
-    b.append(cmdButton('Reset', { cmd: 'reset', id: top.id }, 'reset'));
-  }
+  b.append(...eventButtons(top, 'Acknowledge'));
   b.classList.toggle('sounding', alarms.some((e) => e.state === 'active'));
   b.dataset.id = top.id;
   b.dataset.state = top.state;
@@ -150,12 +156,7 @@ function renderEvents() {
   tb.dataset.sig = sig;
   tb.replaceChildren();
   for (const e of S.snap.events) {
-    const acts = el('td');
-    if (operator()) {
-      if (e.state === 'active') acts.append(cmdButton('Ack', { cmd: 'ack', id: e.id }, 'ack'));
-      if (e.state !== 'silenced') acts.append(cmdButton('Silence', { cmd: 'silence', id: e.id }, 'silence'));
-      acts.append(cmdButton('Reset', { cmd: 'reset', id: e.id }, 'reset'));
-    }
+    const acts = el('td', {}, ...eventButtons(e, 'Ack'));
     tb.append(el('tr', { 'data-id': e.id, class: `c-${e.class}` },
       el('td', {}, e.id), el('td', {}, CLASSES[e.class] || e.class),
       el('td', { title: e.detail }, KINDS[e.kind] || e.kind), el('td', {}, where(e)),
