@@ -4,7 +4,7 @@ dark channel by cv2.erode of the per-pixel channel minimum (15 x 15 patch), back
 He's rule (brightest R+G+B among the top 0.1 % of the dark channel), t = 1 - 0.95 dark(I/B),
 cv2.ximgproc.guidedFilter on the gray image (radius 60, eps 1e-4: OpenCV's exact O(N) filter),
 recovery with t0 = 0.1, clipped. Float32 throughout, as ours. 1 and 2 threads
-(cv2.setNumThreads). Each timing is attached to our DCP and our paper pipeline of the same size
+(cv2.setNumThreads). Each timing is attached to our DCP, paper and tuned pipelines of the same size
 and thread count. Prints JSON for `cargo xtask bench`."""
 import json
 
@@ -38,7 +38,7 @@ def main():
         for threads in (1, 2):
             cv2.setNumThreads(threads)
             ns = mean_ns(lambda: dcp(img), 10 if w < 3000 else 4)
-            for ours in ("dcp", "paper"):
+            for ours in ("dcp", "paper", "tuned"):
                 res.append({"id": f"OpenCV DCP + ximgproc.guidedFilter ({threads}t)",
                             "ours": f"underwater/{w}x{h}/{ours}/total/{threads}-thread",
                             "mean_ns": ns, "elements": w * h})

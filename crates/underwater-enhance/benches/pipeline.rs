@@ -48,6 +48,7 @@ fn bench(c: &mut Criterion) {
         g.throughput(Throughput::Elements(u64::from(w * h)));
         g.sample_size(10);
         let pp = PaperParams::default();
+        let tuned = PaperParams::tuned();
         let dp = DcpParams::default();
         for threads in [1usize, 2] {
             let pool = rayon::ThreadPoolBuilder::new()
@@ -57,6 +58,9 @@ fn bench(c: &mut Criterion) {
             let t = format!("{threads}-thread");
             g.bench_function(format!("paper/total/{t}"), |b| {
                 b.iter(|| pool.install(|| paper::enhance(&img, &pp).unwrap()))
+            });
+            g.bench_function(format!("tuned/total/{t}"), |b| {
+                b.iter(|| pool.install(|| paper::enhance(&img, &tuned).unwrap()))
             });
             g.bench_function(format!("dcp/total/{t}"), |b| {
                 b.iter(|| pool.install(|| dcp::dcp(&img, &dp).unwrap()))

@@ -13,8 +13,13 @@
 //!    `t` over the dark area (the farthest objects' transmission: the open water behind them
 //!    cannot be better recovered than they are).
 //! 6. Guided-filter refinement (fast variant), recovery with the lower bound `t0`.
-//! 7. White balance: shades of gray (p = 6) by default, the best mean PSNR of the four choices
-//!    (none, gray world, shades of gray, white patch) over the reproduction's 20 renders.
+//! 7. White balance (the paper's colour correction; its method is unstated): shades of gray
+//!    (p = 6), the best mean PSNR of the three balances over the reproduction's first 20
+//!    renders.
+//!
+//! [`PaperParams::default`] follows the paper (`--method paper`). [`PaperParams::tuned`], the
+//! crate's and the tool's default, is the same pipeline with two choices made by measurement
+//! instead: no white balance and ω = 0.85 (`docs/underwater-enhance.md`, Reproduction).
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -43,6 +48,22 @@ pub struct PaperParams {
 }
 
 impl PaperParams {
+    /// Our default: the paper's stages without the white balance and with ω = 0.85, chosen on
+    /// 40 tuning renders (above DCP and UDCP on all 40, +2.96 dB over the input, against 33 and
+    /// +1.85 dB for [`PaperParams::default`]) and checked on 30 held-out ones (22 and +4.19 dB,
+    /// against 16 and +3.09 dB). The recovery already removes the water's cast; a balance then
+    /// shifts the scene's own colours. Set `white_balance` for footage under a coloured light.
+    pub fn tuned() -> Self {
+        Self {
+            dcp: DcpParams {
+                omega: 0.85,
+                ..DcpParams::default()
+            },
+            white_balance: None,
+            ..Self::default()
+        }
+    }
+
     /// The superpixel factor for an image of `pixels` pixels.
     pub fn superpixel_factor(&self, pixels: usize) -> usize {
         match self.superpixel_scale {

@@ -11,6 +11,7 @@ mod ld_thermal;
 mod median_denoise;
 mod pose_calib;
 mod tof_ais;
+mod underwater_enhance;
 
 /// A registered case kind.
 pub struct Kind {
@@ -88,6 +89,11 @@ pub const KINDS: &[Kind] = &[
         crate_name: "tof-ais",
         kind: "closed_loop",
         run: tof_ais::closed_loop,
+    },
+    Kind {
+        crate_name: "underwater-enhance",
+        kind: "psnr_table",
+        run: underwater_enhance::psnr_table,
     },
 ];
 

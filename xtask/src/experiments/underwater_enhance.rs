@@ -1,5 +1,5 @@
 //! underwater-enhance: every method on synthetic renders with ground truth, per water type,
-//! and a figure like the paper's Fig. 3 (input, DCP, UDCP, ours, ground truth).
+//! and a figure like the paper's Fig. 3 (input, haze-lines, DCP, UDCP, paper, tuned, ground truth).
 use std::path::Path;
 use std::time::Instant;
 
@@ -52,6 +52,34 @@ fn scenes() -> Result<Vec<Scene>, String> {
             3.0 + 4.0 * ((x * x + y * y) / 0.5).sqrt()
         })
         .collect();
+    // held out from this session's decisions (white balance, ω): three scenes added after those
+    // were fixed, with depths stated before any render of them was scored
+    let load = |name: &str| -> Result<(Rgb, usize, usize), String> {
+        let img = open(&r.join(format!("testdata/underwater-enhance/{name}.png")))?.to_rgb8();
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        Ok((Rgb::from_image(&img), w, h))
+    };
+    let (rocket, rw, rh) = load("rocket")?;
+    // a launch pad receding upwards: 2 m at the bottom row to 9 m at the top, linear
+    let rocket_depth: Vec<f32> = (0..rw * rh)
+        .map(|i| 2.0 + 7.0 * (1.0 - (i / rw) as f32 / (rh - 1) as f32))
+        .collect();
+    let (china, hw, _) = load("china")?;
+    // a wall seen at an angle: 2.5 m at the left column to 7 m at the right, linear
+    let china_depth: Vec<f32> = (0..china.len())
+        .map(|i| 2.5 + 4.5 * (i % hw) as f32 / (hw - 1) as f32)
+        .collect();
+    let (flower, fw, fh) = load("flower")?;
+    // a close-up: 1 m at the centre to 3 m at the corners, radial
+    let flower_depth: Vec<f32> = (0..fw * fh)
+        .map(|i| {
+            let (x, y) = (
+                (i % fw) as f32 / (fw - 1) as f32 - 0.5,
+                (i / fw) as f32 / (fh - 1) as f32 - 0.5,
+            );
+            1.0 + 2.0 * ((x * x + y * y) / 0.5).sqrt()
+        })
+        .collect();
     Ok(vec![
         Scene {
             name: "motorcycle",
@@ -71,14 +99,35 @@ fn scenes() -> Result<Vec<Scene>, String> {
             name: "coffee",
             clean: Rgb::from_image(&coffee),
             depth: coffee_depth,
-            depth_note: "synthetic: 1.5 m at the bottom row to 5 m at the top, quadratic; held out",
-            held_out: true,
+            depth_note: "synthetic: 1.5 m at the bottom row to 5 m at the top, quadratic",
+            held_out: false,
         },
         Scene {
             name: "chelsea",
             clean: Rgb::from_image(&cat),
             depth: cat_depth,
-            depth_note: "synthetic: 3 m at the centre to 7 m at the corners, radial; held out",
+            depth_note: "synthetic: 3 m at the centre to 7 m at the corners, radial",
+            held_out: false,
+        },
+        Scene {
+            name: "rocket",
+            clean: rocket,
+            depth: rocket_depth,
+            depth_note: "synthetic: 2 m at the bottom row to 9 m at the top, linear; held out",
+            held_out: true,
+        },
+        Scene {
+            name: "china",
+            clean: china,
+            depth: china_depth,
+            depth_note: "synthetic: 2.5 m at the left column to 7 m at the right, linear; held out",
+            held_out: true,
+        },
+        Scene {
+            name: "flower",
+            clean: flower,
+            depth: flower_depth,
+            depth_note: "synthetic: 1 m at the centre to 3 m at the corners, radial; held out",
             held_out: true,
         },
     ])
@@ -129,19 +178,29 @@ pub fn run(out: &Path) -> Result<String, String> {
          (ms, one run, debug-profile dependencies: see `cargo xtask bench` for speed).\n",
     );
     let p = dcp::DcpParams::default();
-    // the paper pipeline on the tuning scenes [0] and the held-out ones [1]: renders above DCP
-    // and UDCP, renders, Σ gain over the input, renders with UIQM above the input's
-    let mut groups = [(0usize, 0usize, 0.0f64, 0usize); 2];
+    // the default (tuned) pipeline on the tuning scenes [0] and the held-out ones [1]: renders
+    // above DCP and UDCP, renders, Σ gain over the input, renders with UIQM above the input's;
+    // then the same wins and Σ gain for the paper's own settings
+    let mut groups = [(0usize, 0usize, 0.0f64, 0usize, 0usize, 0.0f64); 2];
     let mut wins_imp = (0, 0.0f64, 0.0f64);
-    // per method (input, DCP, UDCP, haze-lines, paper, per-channel): ΣUIQM, ΣUCIQE, renders
-    // above the input's UIQM, above its UCIQE
-    let mut nr = [(0.0f64, 0.0f64, 0usize, 0usize); 6];
+    // per method (input, DCP, UDCP, haze-lines, paper, tuned, per-channel): ΣUIQM, ΣUCIQE,
+    // renders above the input's UIQM, above its UCIQE
+    let mut nr = [(0.0f64, 0.0f64, 0usize, 0usize); 7];
+    // the clean images' UIQM: renders where even the ground truth scores below the input, and
+    // where the default is above the input among the others
+    let clean_uiqm: Vec<f64> = scenes
+        .iter()
+        .map(|s| quality::uiqm(&s.clean).uiqm)
+        .collect();
+    let (mut clean_above, mut ours_above_where_clean) = (0usize, 0usize);
+    // per render, in loop order: PSNR of the input, DCP, UDCP
+    let mut refs: Vec<(f64, f64, f64)> = Vec::new();
     for w in formation::JERLOV {
         md.push_str(&format!(
-            "\n## Water {}\n\n| scene | input | DCP | UDCP | haze-lines (water chosen) | paper pipeline | ours, per channel (water chosen) | paper ms | ours ms |\n|---|---|---|---|---|---|---|---|---|\n",
+            "\n## Water {}\n\n| scene | input | DCP | UDCP | haze-lines (water chosen) | paper pipeline | tuned (default) | per channel (water chosen) | tuned ms | per-channel ms |\n|---|---|---|---|---|---|---|---|---|---|\n",
             w.name
         ));
-        for s in &scenes {
+        for (n_scene, s) in scenes.iter().enumerate() {
             let (hazy, _) = formation::render(&s.clean, &s.depth, &w, 2.0).map_err(e)?;
             let score = |x: &Rgb| -> Result<(f64, String), String> {
                 let ps = psnr(x, &s.clean)?;
@@ -158,26 +217,29 @@ pub fn run(out: &Path) -> Result<String, String> {
             let u = dcp::udcp(&hazy, &p).map_err(e)?;
             let hl =
                 hazelines::hazelines(&hazy, &hazelines::HazeLinesParams::default()).map_err(e)?;
+            let pap = paper::enhance(&hazy, &paper::PaperParams::default()).map_err(e)?;
             let t0 = Instant::now();
-            let ours = paper::enhance(&hazy, &paper::PaperParams::default()).map_err(e)?;
+            let ours = paper::enhance(&hazy, &paper::PaperParams::tuned()).map_err(e)?;
             let ms = t0.elapsed().as_secs_f64() * 1e3;
             let t1 = Instant::now();
             let imp = improved::enhance(&hazy, &improved::ImprovedParams::default()).map_err(e)?;
             let ms_imp = t1.elapsed().as_secs_f64() * 1e3;
-            let (si, sd, su, so, sh, sm) = (
+            let (si, sd, su, sp, so, sh, sm) = (
                 score(&hazy)?,
                 score(&d.image)?,
                 score(&u.image)?,
+                score(&pap.image)?,
                 score(&ours.image)?,
                 score(&hl.image)?,
                 score(&imp.image)?,
             );
-            let mut scores = [(0.0f64, 0.0f64); 6];
+            let mut scores = [(0.0f64, 0.0f64); 7];
             for (k, img) in [
                 &hazy,
                 &d.image,
                 &u.image,
                 &hl.image,
+                &pap.image,
                 &ours.image,
                 &imp.image,
             ]
@@ -195,22 +257,37 @@ pub fn run(out: &Path) -> Result<String, String> {
                 nr[k].2 += usize::from(q > input.0);
                 nr[k].3 += usize::from(c > input.1);
             }
+            if clean_uiqm[n_scene] > input.0 {
+                clean_above += 1;
+                ours_above_where_clean += usize::from(scores[5].0 > input.0);
+            }
+            refs.push((si.0, sd.0, su.0));
             let g = &mut groups[usize::from(s.held_out)];
             g.0 += usize::from(so.0 > sd.0 && so.0 > su.0);
             g.1 += 1;
             g.2 += so.0 - si.0;
-            g.3 += usize::from(scores[4].0 > input.0);
+            g.3 += usize::from(scores[5].0 > input.0);
+            g.4 += usize::from(sp.0 > sd.0 && sp.0 > su.0);
+            g.5 += sp.0 - si.0;
             wins_imp.0 += usize::from(sm.0 > sd.0 && sm.0 > su.0 && sm.0 > sh.0);
             wins_imp.1 += sm.0 - si.0;
             wins_imp.2 += sh.0 - si.0;
             md.push_str(&format!(
-                "| {} | {} | {} | {} | {} ({}) | {} | {} ({}) | {ms:.0} | {ms_imp:.0} |\n",
-                s.name, si.1, sd.1, su.1, sh.1, hl.water, so.1, sm.1, imp.water
+                "| {} | {} | {} | {} | {} ({}) | {} | {} | {} ({}) | {ms:.0} | {ms_imp:.0} |\n",
+                s.name, si.1, sd.1, su.1, sh.1, hl.water, sp.1, so.1, sm.1, imp.water
             ));
             if w.name == "3C" {
                 let f = format!("underwater-enhance-fig3-{}.png", s.name);
                 strip(
-                    &[&hazy, &hl.image, &d.image, &u.image, &ours.image, &s.clean],
+                    &[
+                        &hazy,
+                        &hl.image,
+                        &d.image,
+                        &u.image,
+                        &pap.image,
+                        &ours.image,
+                        &s.clean,
+                    ],
                     &out.join(&f),
                 )?;
             }
@@ -228,6 +305,7 @@ pub fn run(out: &Path) -> Result<String, String> {
         "UDCP",
         "haze-lines",
         "paper pipeline",
+        "tuned (default)",
         "per-channel",
     ]
     .iter()
@@ -250,62 +328,102 @@ pub fn run(out: &Path) -> Result<String, String> {
             },
         ));
     }
-    // the white-balance default, by measurement over every render
+    md.push_str(&format!(
+        "\nThe clean image itself scores a UIQM above the input's on {clean_above} of {renders} renders; on those the \
+         tuned pipeline is above the input on {ours_above_where_clean}. On the others a faithful restoration has to score \
+         below the input.\n"
+    ));
+    // the pipeline's white balance and ω, by measurement: each variant on every render, tuning
+    // and held-out scenes apart (the tuned defaults were chosen on the tuning scenes)
     md.push_str(
-        "\n## White balance of the paper pipeline (mean over every render)\n\n| white balance | PSNR (dB) | SSIM | CIEDE2000 |\n|---|---|---|---|\n",
+        "\n## White balance and ω of the paper pipeline\n\nEach variant on every render; per group: renders above DCP and \
+         UDCP, the smallest margin over the better of the two (dB), mean PSNR gain over the input, mean SSIM, mean \
+         CIEDE2000. The first row is the default (`PaperParams::tuned`), the fifth the paper's settings (`PaperParams::default`).\n\n| variant | tuning: wins / min margin / gain / SSIM / ΔE00 | \
+         held out: wins / min margin / gain / SSIM / ΔE00 |\n|---|---|---|\n",
     );
     use underwater_enhance::wb::WhiteBalance;
-    for (name, m) in [
-        ("none", None),
-        ("gray world", Some(WhiteBalance::GrayWorld)),
+    let base = paper::PaperParams::tuned();
+    let with = |wb: Option<WhiteBalance>, omega: f32| paper::PaperParams {
+        white_balance: wb,
+        dcp: dcp::DcpParams { omega, ..base.dcp },
+        ..base
+    };
+    let o = base.dcp.omega;
+    for (name, pp) in [
+        (format!("none, ω = {o}"), with(None, o)),
         (
-            "shades of gray (p = 6)",
-            Some(WhiteBalance::ShadesOfGray(6.0)),
+            format!("gray world, ω = {o}"),
+            with(Some(WhiteBalance::GrayWorld), o),
         ),
         (
-            "white patch (99th percentile)",
-            Some(WhiteBalance::WhitePatch(0.99)),
+            format!("shades of gray (p = 6), ω = {o}"),
+            with(Some(WhiteBalance::ShadesOfGray(6.0)), o),
         ),
+        (
+            format!("white patch (99th percentile), ω = {o}"),
+            with(Some(WhiteBalance::WhitePatch(0.99)), o),
+        ),
+        (
+            "shades of gray (p = 6), ω = 0.95 (the paper's settings)".to_string(),
+            with(Some(WhiteBalance::ShadesOfGray(6.0)), 0.95),
+        ),
+        ("none, ω = 0.95".to_string(), with(None, 0.95)),
+        ("none, ω = 0.9".to_string(), with(None, 0.9)),
+        ("none, ω = 0.8".to_string(), with(None, 0.8)),
     ] {
-        let (mut ps, mut ss, mut de, mut n) = (0.0, 0.0, 0.0, 0.0);
+        // per group: wins, renders, min margin, Σ gain, Σ SSIM, Σ ΔE00
+        let mut g = [(0usize, 0usize, f64::INFINITY, 0.0f64, 0.0f64, 0.0f64); 2];
+        let mut k = 0;
         for w in formation::JERLOV {
             for s in &scenes {
                 let (hazy, _) = formation::render(&s.clean, &s.depth, &w, 2.0).map_err(e)?;
-                let pp = paper::PaperParams {
-                    white_balance: m,
-                    ..paper::PaperParams::default()
-                };
                 let r = paper::enhance(&hazy, &pp).map_err(e)?;
-                ps += psnr(&r.image, &s.clean)?;
-                ss += ssim(&r.image, &s.clean)?;
-                de += color::mean_ciede2000(&r.image, &s.clean);
-                n += 1.0;
+                let ps = psnr(&r.image, &s.clean)?;
+                let (pi, pd, pu) = refs[k];
+                k += 1;
+                let x = &mut g[usize::from(s.held_out)];
+                x.0 += usize::from(ps > pd && ps > pu);
+                x.1 += 1;
+                x.2 = x.2.min(ps - pd.max(pu));
+                x.3 += ps - pi;
+                x.4 += ssim(&r.image, &s.clean)?;
+                x.5 += color::mean_ciede2000(&r.image, &s.clean);
             }
         }
-        md.push_str(&format!(
-            "| {name} | {:.2} | {:.3} | {:.2} |\n",
-            ps / n,
-            ss / n,
-            de / n
-        ));
+        let cell = |x: &(usize, usize, f64, f64, f64, f64)| {
+            let n = x.1.max(1) as f64;
+            format!(
+                "{} of {} / {:+.2} / {:+.2} / {:.3} / {:.2}",
+                x.0,
+                x.1,
+                x.2,
+                x.3 / n,
+                x.4 / n,
+                x.5 / n
+            )
+        };
+        md.push_str(&format!("| {name} | {} | {} |\n", cell(&g[0]), cell(&g[1])));
     }
     md.push_str(&format!(
-        "\n## Summary\n\nThe paper pipeline has a higher PSNR than both DCP and UDCP on {} of {} renders and gains \
-         {:+.2} dB over the input on average. Ours (per channel) has a higher PSNR than DCP, UDCP and haze-lines on {} \
-         of {} renders and gains {:+.2} dB over the input on average (haze-lines {:+.2} dB).\n\n{}\n\n## Fig. 3 (water 3C): input, haze-lines, DCP, UDCP, paper pipeline, ground truth\n\n",
+        "\n## Summary\n\nThe tuned pipeline (the default) has a higher PSNR than both DCP and UDCP on {} of {} renders and gains \
+         {:+.2} dB over the input on average; with the paper's settings, {} of {} and {:+.2} dB. Ours (per channel) has a higher PSNR than DCP, UDCP and haze-lines on {} \
+         of {} renders and gains {:+.2} dB over the input on average (haze-lines {:+.2} dB).\n\n{}\n\n## Fig. 3 (water 3C): input, haze-lines, DCP, UDCP, paper pipeline, tuned, ground truth\n\n",
         groups[0].0 + groups[1].0,
         renders,
         (groups[0].2 + groups[1].2) / renders as f64,
+        groups[0].4 + groups[1].4,
+        renders,
+        (groups[0].5 + groups[1].5) / renders as f64,
         wins_imp.0,
         renders,
         wins_imp.1 / renders as f64,
         wins_imp.2 / renders as f64,
         groups
             .iter()
-            .zip(["Tuning scenes (motorcycle, astronaut)", "Held-out scenes (coffee, chelsea: added after every parameter was fixed)"])
+            .zip(["Tuning scenes (motorcycle, astronaut, coffee, chelsea)", "Held-out scenes (rocket, china, flower: added after every parameter was fixed)"])
             .map(|(g, name)| format!(
-                "- {name}: the paper pipeline above DCP and UDCP on {} of {}, {:+.2} dB over the input on average, UIQM above the input's on {} of {}.",
-                g.0, g.1, g.2 / g.1.max(1) as f64, g.3, g.1
+                "- {name}: the tuned pipeline above DCP and UDCP on {} of {}, {:+.2} dB over the input on average, UIQM above the input's on {} of {} (paper's settings: {} of {}, {:+.2} dB).",
+                g.0, g.1, g.2 / g.1.max(1) as f64, g.3, g.1, g.4, g.1, g.5 / g.1.max(1) as f64
             ))
             .collect::<Vec<_>>()
             .join("\n")

@@ -1,7 +1,8 @@
 //! `underwater-enhance`: synthesise underwater images with ground truth, enhance, score.
 //!
 //! ```text
-//! underwater-enhance enhance IN OUT [--method paper|dcp|udcp|hazelines|per-channel] [--maps DIR]
+//! underwater-enhance enhance IN OUT [--method tuned|paper|dcp|udcp|hazelines|per-channel] [--maps DIR]
+//!                    [--white-balance none|gray-world|shades-of-gray|white-patch]
 //! underwater-enhance synth CLEAN DEPTH OUT --water TYPE [--depth-scale M] [--background-depth M]
 //! underwater-enhance metrics IMG [--reference REF] [--json]
 //! ```
@@ -14,9 +15,11 @@ use core_math::cli::{self, Args};
 use image::{DynamicImage, GenericImageView};
 use serde_json::json;
 use underwater_enhance::planes::Rgb;
+use underwater_enhance::wb::{WhiteBalance, white_balance_in_place};
 use underwater_enhance::{color, dcp, formation, hazelines, improved, paper, quality};
 
-const USAGE: &str = "usage: underwater-enhance enhance IN OUT [--method paper|dcp|udcp|hazelines|per-channel] [--maps DIR]
+const USAGE: &str = "usage: underwater-enhance enhance IN OUT [--method tuned|paper|dcp|udcp|hazelines|per-channel] [--maps DIR]
+                          [--white-balance none|gray-world|shades-of-gray|white-patch]
        underwater-enhance synth CLEAN DEPTH OUT --water TYPE [--depth-scale M] [--background-depth M]
        underwater-enhance metrics IMG [--reference REF] [--json]
 water types: I, IA, IB, II, III, 1C, 3C, 5C, 7C, 9C";
@@ -53,8 +56,21 @@ fn positional(a: &mut Args, what: &str) -> Result<String, String> {
 }
 
 fn enhance_cmd(mut a: Args) -> Result<String, String> {
-    let method = a.take("--method")?.unwrap_or_else(|| "paper".into());
+    let method = a.take("--method")?.unwrap_or_else(|| "tuned".into());
     let maps = a.take("--maps")?;
+    // None: the method's own default (shades of gray for paper and per-channel, else none)
+    let balance = match a.take("--white-balance")?.as_deref() {
+        None => None,
+        Some("none") => Some(None),
+        Some("gray-world") => Some(Some(WhiteBalance::GrayWorld)),
+        Some("shades-of-gray") => Some(Some(WhiteBalance::ShadesOfGray(6.0))),
+        Some("white-patch") => Some(Some(WhiteBalance::WhitePatch(0.99))),
+        Some(o) => {
+            return Err(format!(
+                "--white-balance {o}: expected none, gray-world, shades-of-gray or white-patch"
+            ));
+        }
+    };
     let input = positional(&mut a, "IN")?;
     let output = positional(&mut a, "OUT")?;
     a.done()?;
@@ -65,7 +81,7 @@ fn enhance_cmd(mut a: Args) -> Result<String, String> {
     // (file, map) pairs written with --maps
     let mut out_maps: Vec<(&str, Vec<f32>)> = Vec::new();
     let mut water = None;
-    let (image, background) = match method.as_str() {
+    let (mut image, background) = match method.as_str() {
         "dcp" | "udcp" => {
             let r = if method == "dcp" {
                 dcp::dcp(&img, &p)
@@ -77,8 +93,16 @@ fn enhance_cmd(mut a: Args) -> Result<String, String> {
             out_maps.push(("transmission.png", r.transmission));
             (r.image, r.background)
         }
-        "paper" => {
-            let r = paper::enhance(&img, &paper::PaperParams::default()).map_err(e)?;
+        "tuned" | "paper" => {
+            let mut q = if method == "tuned" {
+                paper::PaperParams::tuned()
+            } else {
+                paper::PaperParams::default()
+            };
+            if let Some(b) = balance {
+                q.white_balance = b;
+            }
+            let r = paper::enhance(&img, &q).map_err(e)?;
             let l = &r.segments.labels;
             // superpixel boundaries (white) and the brightest superpixel (gray): Fig. 2(a)
             let edges = (0..w * h)
@@ -113,7 +137,11 @@ fn enhance_cmd(mut a: Args) -> Result<String, String> {
             (r.image, r.background)
         }
         "per-channel" => {
-            let r = improved::enhance(&img, &improved::ImprovedParams::default()).map_err(e)?;
+            let mut q = improved::ImprovedParams::default();
+            if let Some(b) = balance {
+                q.paper.white_balance = b;
+            }
+            let r = improved::enhance(&img, &q).map_err(e)?;
             out_maps.push((
                 "bright_area.png",
                 r.bright.iter().map(|&b| f32::from(u8::from(b))).collect(),
@@ -125,10 +153,14 @@ fn enhance_cmd(mut a: Args) -> Result<String, String> {
         }
         o => {
             return Err(format!(
-                "--method {o}: expected paper, dcp, udcp, hazelines or per-channel"
+                "--method {o}: expected tuned, paper, dcp, udcp, hazelines or per-channel"
             ));
         }
     };
+    // the baselines have no balance of their own: applied to their result when asked
+    if let (Some(Some(m)), "dcp" | "udcp" | "hazelines") = (balance, method.as_str()) {
+        white_balance_in_place(&mut image, m);
+    }
     save(&image, &output)?;
     if let Some(dir) = maps {
         let dir = std::path::Path::new(&dir);

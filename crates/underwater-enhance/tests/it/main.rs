@@ -143,6 +143,30 @@ mod tool {
         .unwrap();
         assert_eq!(code, 0, "{err}");
         assert!(dir.join("maps/transmission.png").is_file());
+        // gray world on request: the result's channel means agree (the default balances nothing)
+        let gw = dir.join("gw.png").to_string_lossy().into_owned();
+        let means = |path: &str| {
+            let img = image::open(path).unwrap().to_rgb8();
+            let n = f64::from(img.width() * img.height());
+            let mut m = [0.0f64; 3];
+            for px in img.pixels() {
+                for k in 0..3 {
+                    m[k] += f64::from(px[k]) / n;
+                }
+            }
+            m
+        };
+        for (path, balance) in [(&gw, "gray-world"), (&out, "none")] {
+            let (code, _, err) =
+                run_captured(EXE, &["enhance", &hazy, path, "--white-balance", balance]).unwrap();
+            assert_eq!(code, 0, "{err}");
+        }
+        let (m, plain) = (means(&gw), means(&out));
+        let spread = |m: [f64; 3]| {
+            m.iter().copied().fold(0.0, f64::max) - m.iter().copied().fold(255.0, f64::min)
+        };
+        assert!(spread(m) < 3.0, "gray world: {m:?}");
+        assert!(spread(plain) > spread(m), "{plain:?} vs {m:?}");
         let hl = dir.join("hl.png").to_string_lossy().into_owned();
         let (code, said, err) =
             run_captured(EXE, &["enhance", &hazy, &hl, "--method", "hazelines"]).unwrap();
@@ -193,6 +217,13 @@ mod tool {
                 "II",
             ],
             vec!["enhance", small.as_str(), out.as_str(), "--method", "magic"],
+            vec![
+                "enhance",
+                small.as_str(),
+                out.as_str(),
+                "--white-balance",
+                "purple",
+            ],
         ] {
             let (code, _, err) = run_captured(EXE, &args).unwrap();
             assert_ne!(code, 0, "{args:?}");
@@ -206,39 +237,44 @@ fn psnr(x: &Rgb, y: &Rgb) -> f64 {
 }
 
 #[test]
-fn paper_pipeline_beats_dcp_and_udcp_on_renders() {
+fn paper_and_tuned_pipelines_beat_dcp_and_udcp_on_renders() {
     use underwater_enhance::paper;
     let (clean, depth) = motorcycle();
     let d: Vec<f32> = depth.iter().map(|v| v * 2.0).collect();
     let p = dcp::DcpParams::default();
-    let mut gain = 0.0;
-    for name in ["II", "3C", "5C"] {
-        let (hazy, _) =
-            formation::render(&clean, &d, &formation::water(name).unwrap(), 2.0).unwrap();
-        let ours = paper::enhance(&hazy, &paper::PaperParams::default()).unwrap();
-        let (a, b, c) = (
-            psnr(&ours.image, &clean),
-            psnr(&dcp::dcp(&hazy, &p).unwrap().image, &clean),
-            psnr(&dcp::udcp(&hazy, &p).unwrap().image, &clean),
-        );
-        assert!(
-            a > b && a > c,
-            "{name}: paper {a:.2} vs dcp {b:.2}, udcp {c:.2}"
-        );
-        gain += a - psnr(&hazy, &clean);
-        // the maps are consistent: the stepwise floor only raises t, in the bright area only
-        for i in 0..hazy.len() {
-            assert!(ours.raw_transmission[i] >= ours.dcp_transmission[i]);
-            if !ours.bright[i] {
-                assert_eq!(ours.raw_transmission[i], ours.dcp_transmission[i]);
+    for (label, params) in [
+        ("paper", paper::PaperParams::default()),
+        ("tuned", paper::PaperParams::tuned()),
+    ] {
+        let mut gain = 0.0;
+        for name in ["II", "3C", "5C"] {
+            let (hazy, _) =
+                formation::render(&clean, &d, &formation::water(name).unwrap(), 2.0).unwrap();
+            let ours = paper::enhance(&hazy, &params).unwrap();
+            let (a, b, c) = (
+                psnr(&ours.image, &clean),
+                psnr(&dcp::dcp(&hazy, &p).unwrap().image, &clean),
+                psnr(&dcp::udcp(&hazy, &p).unwrap().image, &clean),
+            );
+            assert!(
+                a > b && a > c,
+                "{label} in {name}: {a:.2} vs dcp {b:.2}, udcp {c:.2}"
+            );
+            gain += a - psnr(&hazy, &clean);
+            // the maps are consistent: the stepwise floor only raises t, in the bright area only
+            for i in 0..hazy.len() {
+                assert!(ours.raw_transmission[i] >= ours.dcp_transmission[i]);
+                if !ours.bright[i] {
+                    assert_eq!(ours.raw_transmission[i], ours.dcp_transmission[i]);
+                }
             }
         }
+        assert!(
+            gain / 3.0 > 0.5,
+            "{label}: mean gain over the input {:.2} dB",
+            gain / 3.0
+        );
     }
-    assert!(
-        gain / 3.0 > 0.5,
-        "mean gain over the input {:.2} dB",
-        gain / 3.0
-    );
 }
 
 /// UIQM and UCIQE against the values their reference scripts computed on four images
