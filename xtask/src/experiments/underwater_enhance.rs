@@ -18,6 +18,20 @@ struct Scene {
     held_out: bool,
 }
 
+/// A `w × h` depth map growing with the distance from the centre: `centre` metres there,
+/// `corner` at the corners.
+fn radial_depth(w: usize, h: usize, centre: f32, corner: f32) -> Vec<f32> {
+    (0..w * h)
+        .map(|i| {
+            let (x, y) = (
+                (i % w) as f32 / (w - 1) as f32 - 0.5,
+                (i / w) as f32 / (h - 1) as f32 - 0.5,
+            );
+            centre + (corner - centre) * ((x * x + y * y) / 0.5).sqrt()
+        })
+        .collect()
+}
+
 fn scenes() -> Result<Vec<Scene>, String> {
     let r = root();
     let open = |p: &Path| image::open(p).map_err(|e| format!("{}: {e}", p.display()));
@@ -43,17 +57,9 @@ fn scenes() -> Result<Vec<Scene>, String> {
     let cat = open(&r.join("testdata/underwater-enhance/chelsea.png"))?.to_rgb8();
     let (kw, kh) = (cat.width() as usize, cat.height() as usize);
     // synthetic: a dome, 3 m at the centre to 7 m at the corners
-    let cat_depth: Vec<f32> = (0..kw * kh)
-        .map(|i| {
-            let (x, y) = (
-                (i % kw) as f32 / (kw - 1) as f32 - 0.5,
-                (i / kw) as f32 / (kh - 1) as f32 - 0.5,
-            );
-            3.0 + 4.0 * ((x * x + y * y) / 0.5).sqrt()
-        })
-        .collect();
-    // held out from this session's decisions (white balance, ω): three scenes added after those
-    // were fixed, with depths stated before any render of them was scored
+    let cat_depth = radial_depth(kw, kh, 3.0, 7.0);
+    // held out from the tuned settings' choice (white balance, ω): three scenes added after
+    // it was made, with depths stated before any render of them was scored
     let load = |name: &str| -> Result<(Rgb, usize, usize), String> {
         let img = open(&r.join(format!("testdata/underwater-enhance/{name}.png")))?.to_rgb8();
         let (w, h) = (img.width() as usize, img.height() as usize);
@@ -71,15 +77,7 @@ fn scenes() -> Result<Vec<Scene>, String> {
         .collect();
     let (flower, fw, fh) = load("flower")?;
     // a close-up: 1 m at the centre to 3 m at the corners, radial
-    let flower_depth: Vec<f32> = (0..fw * fh)
-        .map(|i| {
-            let (x, y) = (
-                (i % fw) as f32 / (fw - 1) as f32 - 0.5,
-                (i / fw) as f32 / (fh - 1) as f32 - 0.5,
-            );
-            1.0 + 2.0 * ((x * x + y * y) / 0.5).sqrt()
-        })
-        .collect();
+    let flower_depth = radial_depth(fw, fh, 1.0, 3.0);
     Ok(vec![
         Scene {
             name: "motorcycle",
