@@ -2,7 +2,8 @@
 //!
 //! Underwater image enhancement and its ground truth: an image-formation model that renders
 //! clean images and depth maps through Jerlov water types ([`formation`]), SLIC superpixels
-//! ([`slic`]), the paper's pipeline ([`paper`]), the dark-channel stages and the DCP / UDCP
+//! ([`slic`]), the paper's pipeline ([`paper`]; [`paper::PaperParams::tuned`] is the setting we
+//! recommend, [`paper::PaperParams::default`] the paper's), the dark-channel stages and the DCP / UDCP
 //! baselines ([`dcp`]), Berman's haze-lines baseline ([`hazelines`]), the guided filter, exact
 //! and fast, the no-reference UIQM and UCIQE ([`quality`])
 //! ([`guided`]), white balance ([`wb`]) and CIEDE2000 ([`color`]).

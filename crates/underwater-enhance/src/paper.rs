@@ -18,8 +18,9 @@
 //!    renders.
 //!
 //! [`PaperParams::default`] follows the paper (`--method paper`). [`PaperParams::tuned`], the
-//! crate's and the tool's default, is the same pipeline with two choices made by measurement
-//! instead: no white balance and ω = 0.85 (`docs/underwater-enhance.md`, Reproduction).
+//! tool's default and the setting we recommend, is the same pipeline with two choices made by
+//! measurement instead: no white balance and ω = 0.85 (`docs/underwater-enhance.md`,
+//! Reproduction).
 use rayon::prelude::*;
 use serde::Serialize;
 
