@@ -176,10 +176,50 @@ pub fn run(out: &Path) -> Result<String, String> {
          (ms, one run, debug-profile dependencies: see `cargo xtask bench` for speed).\n",
     );
     let p = dcp::DcpParams::default();
-    // the default (tuned) pipeline on the tuning scenes [0] and the held-out ones [1]: renders
-    // above DCP and UDCP, renders, Σ gain over the input, renders with UIQM above the input's;
-    // then the same wins and Σ gain for the paper's own settings
-    let mut groups = [(0usize, 0usize, 0.0f64, 0usize, 0usize, 0.0f64); 2];
+    // the pipeline's white balance and ω, by measurement: each variant on every render, tuning
+    // and held-out scenes apart (the tuned settings were chosen on the tuning scenes); the
+    // first is the default (`PaperParams::tuned`), the fifth the paper's settings
+    use underwater_enhance::wb::WhiteBalance;
+    let (tuned, paper_settings) = (paper::PaperParams::tuned(), paper::PaperParams::default());
+    let with = |wb: Option<WhiteBalance>, omega: f32| paper::PaperParams {
+        white_balance: wb,
+        dcp: dcp::DcpParams { omega, ..tuned.dcp },
+        ..tuned
+    };
+    let o = tuned.dcp.omega;
+    let variants = [
+        (format!("none, ω = {o}"), with(None, o)),
+        (
+            format!("gray world, ω = {o}"),
+            with(Some(WhiteBalance::GrayWorld), o),
+        ),
+        (
+            format!("shades of gray (p = 6), ω = {o}"),
+            with(Some(WhiteBalance::ShadesOfGray(6.0)), o),
+        ),
+        (
+            format!("white patch (99th percentile), ω = {o}"),
+            with(Some(WhiteBalance::WhitePatch(0.99)), o),
+        ),
+        (
+            "shades of gray (p = 6), ω = 0.95 (the paper's settings)".to_string(),
+            with(Some(WhiteBalance::ShadesOfGray(6.0)), 0.95),
+        ),
+        ("none, ω = 0.95".to_string(), with(None, 0.95)),
+        ("none, ω = 0.9".to_string(), with(None, 0.9)),
+        ("none, ω = 0.8".to_string(), with(None, 0.8)),
+    ];
+    let find = |q: &paper::PaperParams| variants.iter().position(|(_, v)| v == q);
+    let (i_tuned, i_paper) = (
+        find(&tuned).ok_or("the tuned settings are a variant")?,
+        find(&paper_settings).ok_or("the paper's settings are a variant")?,
+    );
+    // per variant and group (tuning [0], held out [1]): wins over DCP and UDCP, renders,
+    // smallest margin over the better of the two, Σ gain over the input, Σ SSIM, Σ ΔE00
+    let mut stats =
+        vec![[(0usize, 0usize, f64::INFINITY, 0.0f64, 0.0f64, 0.0f64); 2]; variants.len()];
+    // per group: renders where the default's UIQM is above the input's
+    let mut uiqm_above = [0usize; 2];
     let mut wins_imp = (0, 0.0f64, 0.0f64);
     // per method (input, DCP, UDCP, haze-lines, paper, tuned, per-channel): ΣUIQM, ΣUCIQE,
     // renders above the input's UIQM, above its UCIQE
@@ -191,8 +231,6 @@ pub fn run(out: &Path) -> Result<String, String> {
         .map(|s| quality::uiqm(&s.clean).uiqm)
         .collect();
     let (mut clean_above, mut ours_above_where_clean) = (0usize, 0usize);
-    // per render, in loop order: PSNR of the input, DCP, UDCP
-    let mut refs: Vec<(f64, f64, f64)> = Vec::new();
     for w in formation::JERLOV {
         md.push_str(&format!(
             "\n## Water {}\n\n| scene | input | DCP | UDCP | haze-lines (water chosen) | paper pipeline | tuned (default) | per channel (water chosen) | tuned ms | per-channel ms |\n|---|---|---|---|---|---|---|---|---|---|\n",
@@ -200,49 +238,58 @@ pub fn run(out: &Path) -> Result<String, String> {
         ));
         for (n_scene, s) in scenes.iter().enumerate() {
             let (hazy, _) = formation::render(&s.clean, &s.depth, &w, 2.0).map_err(e)?;
-            let score = |x: &Rgb| -> Result<(f64, String), String> {
-                let ps = psnr(x, &s.clean)?;
+            // PSNR, SSIM, mean CIEDE2000 against the clean image
+            let score = |x: &Rgb| -> Result<(f64, f64, f64), String> {
                 Ok((
-                    ps,
-                    format!(
-                        "{ps:.2} / {:.3} / {:.2}",
-                        ssim(x, &s.clean)?,
-                        color::mean_ciede2000(x, &s.clean)
-                    ),
+                    psnr(x, &s.clean)?,
+                    ssim(x, &s.clean)?,
+                    color::mean_ciede2000(x, &s.clean),
                 ))
             };
+            let cell = |x: (f64, f64, f64)| format!("{:.2} / {:.3} / {:.2}", x.0, x.1, x.2);
             let d = dcp::dcp(&hazy, &p).map_err(e)?;
             let u = dcp::udcp(&hazy, &p).map_err(e)?;
             let hl =
                 hazelines::hazelines(&hazy, &hazelines::HazeLinesParams::default()).map_err(e)?;
-            let pap = paper::enhance(&hazy, &paper::PaperParams::default()).map_err(e)?;
-            let t0 = Instant::now();
-            let ours = paper::enhance(&hazy, &paper::PaperParams::tuned()).map_err(e)?;
-            let ms = t0.elapsed().as_secs_f64() * 1e3;
+            // every variant of the pipeline (the default timed)
+            let mut ms = 0.0;
+            let mut runs = Vec::with_capacity(variants.len());
+            for (k, (_, v)) in variants.iter().enumerate() {
+                let t0 = Instant::now();
+                runs.push(paper::enhance(&hazy, v).map_err(e)?.image);
+                if k == i_tuned {
+                    ms = t0.elapsed().as_secs_f64() * 1e3;
+                }
+            }
+            let (pap, ours) = (&runs[i_paper], &runs[i_tuned]);
             let t1 = Instant::now();
             let imp = improved::enhance(&hazy, &improved::ImprovedParams::default()).map_err(e)?;
             let ms_imp = t1.elapsed().as_secs_f64() * 1e3;
-            let (si, sd, su, sp, so, sh, sm) = (
+            let (si, sd, su, sh, sm) = (
                 score(&hazy)?,
                 score(&d.image)?,
                 score(&u.image)?,
-                score(&pap.image)?,
-                score(&ours.image)?,
                 score(&hl.image)?,
                 score(&imp.image)?,
             );
+            let group = usize::from(s.held_out);
+            let mut variant_scores = Vec::with_capacity(runs.len());
+            for (img, st) in runs.iter().zip(stats.iter_mut()) {
+                let sc = score(img)?;
+                let x = &mut st[group];
+                x.0 += usize::from(sc.0 > sd.0 && sc.0 > su.0);
+                x.1 += 1;
+                x.2 = x.2.min(sc.0 - sd.0.max(su.0));
+                x.3 += sc.0 - si.0;
+                x.4 += sc.1;
+                x.5 += sc.2;
+                variant_scores.push(sc);
+            }
+            let (sp, so) = (variant_scores[i_paper], variant_scores[i_tuned]);
             let mut scores = [(0.0f64, 0.0f64); 7];
-            for (k, img) in [
-                &hazy,
-                &d.image,
-                &u.image,
-                &hl.image,
-                &pap.image,
-                &ours.image,
-                &imp.image,
-            ]
-            .into_iter()
-            .enumerate()
+            for (k, img) in [&hazy, &d.image, &u.image, &hl.image, pap, ours, &imp.image]
+                .into_iter()
+                .enumerate()
             {
                 let (q, c) = (quality::uiqm(img).uiqm, quality::uciqe(img).uciqe);
                 nr[k].0 += q;
@@ -259,39 +306,34 @@ pub fn run(out: &Path) -> Result<String, String> {
                 clean_above += 1;
                 ours_above_where_clean += usize::from(scores[5].0 > input.0);
             }
-            refs.push((si.0, sd.0, su.0));
-            let g = &mut groups[usize::from(s.held_out)];
-            g.0 += usize::from(so.0 > sd.0 && so.0 > su.0);
-            g.1 += 1;
-            g.2 += so.0 - si.0;
-            g.3 += usize::from(scores[5].0 > input.0);
-            g.4 += usize::from(sp.0 > sd.0 && sp.0 > su.0);
-            g.5 += sp.0 - si.0;
+            uiqm_above[group] += usize::from(scores[5].0 > input.0);
             wins_imp.0 += usize::from(sm.0 > sd.0 && sm.0 > su.0 && sm.0 > sh.0);
             wins_imp.1 += sm.0 - si.0;
             wins_imp.2 += sh.0 - si.0;
             md.push_str(&format!(
                 "| {} | {} | {} | {} | {} ({}) | {} | {} | {} ({}) | {ms:.0} | {ms_imp:.0} |\n",
-                s.name, si.1, sd.1, su.1, sh.1, hl.water, sp.1, so.1, sm.1, imp.water
+                s.name,
+                cell(si),
+                cell(sd),
+                cell(su),
+                cell(sh),
+                hl.water,
+                cell(sp),
+                cell(so),
+                cell(sm),
+                imp.water
             ));
             if w.name == "3C" {
                 let f = format!("underwater-enhance-fig3-{}.png", s.name);
                 strip(
-                    &[
-                        &hazy,
-                        &hl.image,
-                        &d.image,
-                        &u.image,
-                        &pap.image,
-                        &ours.image,
-                        &s.clean,
-                    ],
+                    &[&hazy, &hl.image, &d.image, &u.image, pap, ours, &s.clean],
                     &out.join(&f),
                 )?;
             }
         }
     }
-    let renders = groups[0].1 + groups[1].1;
+    let (tg, pg) = (&stats[i_tuned], &stats[i_paper]);
+    let renders = tg[0].1 + tg[1].1;
     md.push_str(
         "\n## No-reference measures (mean over every render)\n\nUIQM (FUnIE-GAN's reference) and UCIQE \
          (JOU-UIP's port of the authors' code), definitions in `docs/underwater-enhance.md`; and on how many \
@@ -331,97 +373,50 @@ pub fn run(out: &Path) -> Result<String, String> {
          tuned pipeline is above the input on {ours_above_where_clean}. On the others a faithful restoration has to score \
          below the input.\n"
     ));
-    // the pipeline's white balance and ω, by measurement: each variant on every render, tuning
-    // and held-out scenes apart (the tuned defaults were chosen on the tuning scenes)
     md.push_str(
         "\n## White balance and ω of the paper pipeline\n\nEach variant on every render; per group: renders above DCP and \
          UDCP, the smallest margin over the better of the two (dB), mean PSNR gain over the input, mean SSIM, mean \
          CIEDE2000. The first row is the default (`PaperParams::tuned`), the fifth the paper's settings (`PaperParams::default`).\n\n| variant | tuning: wins / min margin / gain / SSIM / ΔE00 | \
          held out: wins / min margin / gain / SSIM / ΔE00 |\n|---|---|---|\n",
     );
-    use underwater_enhance::wb::WhiteBalance;
-    let base = paper::PaperParams::tuned();
-    let with = |wb: Option<WhiteBalance>, omega: f32| paper::PaperParams {
-        white_balance: wb,
-        dcp: dcp::DcpParams { omega, ..base.dcp },
-        ..base
+    let stat_cell = |x: &(usize, usize, f64, f64, f64, f64)| {
+        let n = x.1.max(1) as f64;
+        format!(
+            "{} of {} / {:+.2} / {:+.2} / {:.3} / {:.2}",
+            x.0,
+            x.1,
+            x.2,
+            x.3 / n,
+            x.4 / n,
+            x.5 / n
+        )
     };
-    let o = base.dcp.omega;
-    for (name, pp) in [
-        (format!("none, ω = {o}"), with(None, o)),
-        (
-            format!("gray world, ω = {o}"),
-            with(Some(WhiteBalance::GrayWorld), o),
-        ),
-        (
-            format!("shades of gray (p = 6), ω = {o}"),
-            with(Some(WhiteBalance::ShadesOfGray(6.0)), o),
-        ),
-        (
-            format!("white patch (99th percentile), ω = {o}"),
-            with(Some(WhiteBalance::WhitePatch(0.99)), o),
-        ),
-        (
-            "shades of gray (p = 6), ω = 0.95 (the paper's settings)".to_string(),
-            with(Some(WhiteBalance::ShadesOfGray(6.0)), 0.95),
-        ),
-        ("none, ω = 0.95".to_string(), with(None, 0.95)),
-        ("none, ω = 0.9".to_string(), with(None, 0.9)),
-        ("none, ω = 0.8".to_string(), with(None, 0.8)),
-    ] {
-        // per group: wins, renders, min margin, Σ gain, Σ SSIM, Σ ΔE00
-        let mut g = [(0usize, 0usize, f64::INFINITY, 0.0f64, 0.0f64, 0.0f64); 2];
-        let mut k = 0;
-        for w in formation::JERLOV {
-            for s in &scenes {
-                let (hazy, _) = formation::render(&s.clean, &s.depth, &w, 2.0).map_err(e)?;
-                let r = paper::enhance(&hazy, &pp).map_err(e)?;
-                let ps = psnr(&r.image, &s.clean)?;
-                let (pi, pd, pu) = refs[k];
-                k += 1;
-                let x = &mut g[usize::from(s.held_out)];
-                x.0 += usize::from(ps > pd && ps > pu);
-                x.1 += 1;
-                x.2 = x.2.min(ps - pd.max(pu));
-                x.3 += ps - pi;
-                x.4 += ssim(&r.image, &s.clean)?;
-                x.5 += color::mean_ciede2000(&r.image, &s.clean);
-            }
-        }
-        let cell = |x: &(usize, usize, f64, f64, f64, f64)| {
-            let n = x.1.max(1) as f64;
-            format!(
-                "{} of {} / {:+.2} / {:+.2} / {:.3} / {:.2}",
-                x.0,
-                x.1,
-                x.2,
-                x.3 / n,
-                x.4 / n,
-                x.5 / n
-            )
-        };
-        md.push_str(&format!("| {name} | {} | {} |\n", cell(&g[0]), cell(&g[1])));
+    for ((name, _), g) in variants.iter().zip(&stats) {
+        md.push_str(&format!(
+            "| {name} | {} | {} |\n",
+            stat_cell(&g[0]),
+            stat_cell(&g[1])
+        ));
     }
     md.push_str(&format!(
         "\n## Summary\n\nThe tuned pipeline (the default) has a higher PSNR than both DCP and UDCP on {} of {} renders and gains \
          {:+.2} dB over the input on average; with the paper's settings, {} of {} and {:+.2} dB. Ours (per channel) has a higher PSNR than DCP, UDCP and haze-lines on {} \
          of {} renders and gains {:+.2} dB over the input on average (haze-lines {:+.2} dB).\n\n{}\n\n## Fig. 3 (water 3C): input, haze-lines, DCP, UDCP, paper pipeline, tuned, ground truth\n\n",
-        groups[0].0 + groups[1].0,
+        tg[0].0 + tg[1].0,
         renders,
-        (groups[0].2 + groups[1].2) / renders as f64,
-        groups[0].4 + groups[1].4,
+        (tg[0].3 + tg[1].3) / renders as f64,
+        pg[0].0 + pg[1].0,
         renders,
-        (groups[0].5 + groups[1].5) / renders as f64,
+        (pg[0].3 + pg[1].3) / renders as f64,
         wins_imp.0,
         renders,
         wins_imp.1 / renders as f64,
         wins_imp.2 / renders as f64,
-        groups
-            .iter()
+        (0..2)
             .zip(["Tuning scenes (motorcycle, astronaut, coffee, chelsea)", "Held-out scenes (rocket, china, flower: added after every parameter was fixed)"])
-            .map(|(g, name)| format!(
+            .map(|(k, name)| format!(
                 "- {name}: the tuned pipeline above DCP and UDCP on {} of {}, {:+.2} dB over the input on average, UIQM above the input's on {} of {} (paper's settings: {} of {}, {:+.2} dB).",
-                g.0, g.1, g.2 / g.1.max(1) as f64, g.3, g.1, g.4, g.1, g.5 / g.1.max(1) as f64
+                tg[k].0, tg[k].1, tg[k].3 / tg[k].1.max(1) as f64, uiqm_above[k], tg[k].1, pg[k].0, pg[k].1, pg[k].3 / pg[k].1.max(1) as f64
             ))
             .collect::<Vec<_>>()
             .join("\n")
