@@ -5,7 +5,7 @@ He's rule (brightest R+G+B among the top 0.1 % of the dark channel), t = 1 - 0.9
 cv2.ximgproc.guidedFilter on the gray image (radius 60, eps 1e-4: OpenCV's exact O(N) filter),
 recovery with t0 = 0.1, clipped. Float32 throughout, as ours. 1 and 2 threads
 (cv2.setNumThreads). Each timing is attached to our DCP, paper and tuned pipelines of the same size
-and thread count. Prints JSON for `cargo xtask bench`."""
+and thread count (tuned both one call per frame and as a stream with kept planes). Prints JSON for `cargo xtask bench`."""
 import json
 
 import cv2
@@ -38,9 +38,9 @@ def main():
         for threads in (1, 2):
             cv2.setNumThreads(threads)
             ns = mean_ns(lambda: dcp(img), 10 if w < 3000 else 4)
-            for ours in ("dcp", "paper", "tuned"):
+            for ours in ("dcp/total", "paper/total", "tuned/total", "tuned/stream"):
                 res.append({"id": f"OpenCV DCP + ximgproc.guidedFilter ({threads}t)",
-                            "ours": f"underwater/{w}x{h}/{ours}/total/{threads}-thread",
+                            "ours": f"underwater/{w}x{h}/{ours}/{threads}-thread",
                             "mean_ns": ns, "elements": w * h})
     print(json.dumps({"peers": f"OpenCV {cv2.__version__} (contrib), NumPy {np.__version__}",
                       "results": res}))

@@ -2,7 +2,8 @@
 //! (`&[T]`, `width × height`, no padding between rows) or `image` gray buffers.
 //!
 //! - [`min_filter`] / [`max_filter`]: separable and streaming (row buffers only; the output
-//!   is the one full-size allocation). Along x, by doubling: `⌈log₂(2r+1)⌉ + 1` element-wise
+//!   is the one full-size allocation; [`min_filter_rows`] / [`max_filter_rows`] write a band
+//!   of output rows into the caller's buffer). Along x, by doubling: `⌈log₂(2r+1)⌉ + 1` element-wise
 //!   passes per row (vectorised). Along y, up to r = 3 the direct fold of the 2r+1 rows;
 //!   beyond, van Herk / Gil-Werman over blocks of 2r+1 rows: three element-wise operations
 //!   per pixel whatever `r`.
@@ -186,29 +187,40 @@ fn row_pass<T: MinMax, O: Op<T>>(row: &[T], out: &mut [T], r: usize, scratch: &m
 }
 
 /// The separable filter, streaming: horizontal results live in a few row buffers, never in a
-/// whole intermediate image, and the output is the only full-size allocation.
+/// whole intermediate image. Writes the output rows `first..first + out.len() / width` into
+/// `out`, reading only the source rows their windows cover.
 fn sliding<T: MinMax, O: Op<T>>(
     src: &[T],
     width: usize,
     height: usize,
     r: usize,
-) -> Result<Vec<T>> {
+    first: usize,
+    out: &mut [T],
+) -> Result<()> {
     check_plane(src, width, height)?;
-    if r == 0 {
-        return Ok(src.to_vec());
-    }
     let w = width;
+    if !out.len().is_multiple_of(w) || first + out.len() / w > height {
+        return Err(Error::SizeMismatch {
+            what: "output rows (a whole number of rows inside the image)",
+            expected: (height.saturating_sub(first)) * w,
+            got: out.len(),
+        });
+    }
+    let last = first + out.len() / w; // one past the last output row
+    if r == 0 {
+        out.copy_from_slice(&src[first * w..last * w]);
+        return Ok(());
+    }
     let k = 2 * r + 1;
     let z = src[0];
     let mut scratch = [Vec::new(), Vec::new(), Vec::new()];
-    let mut out = vec![z; w * height];
     let src_row = |y: usize| &src[y * w..(y + 1) * w];
     if r <= DIRECT_MAX_RADIUS {
         // Ring of k horizontally filtered rows; output row y folds source rows
         // max(0, y−r) ..= min(H−1, y+r) (clamping repeats rows, which min/max ignore).
         let mut ring = vec![z; k * w];
-        let mut done = 0usize;
-        for y in 0..height {
+        let mut done = first.saturating_sub(r);
+        for y in first..last {
             let (lo, hi) = (y.saturating_sub(r), (y + r).min(height - 1));
             while done <= hi {
                 let slot = done % k;
@@ -220,7 +232,7 @@ fn sliding<T: MinMax, O: Op<T>>(
                 );
                 done += 1;
             }
-            let o = &mut out[y * w..(y + 1) * w];
+            let o = &mut out[(y - first) * w..(y - first + 1) * w];
             let slot = |j: usize| &ring[(j % k) * w..(j % k + 1) * w];
             if lo == hi {
                 o.copy_from_slice(slot(lo));
@@ -231,7 +243,7 @@ fn sliding<T: MinMax, O: Op<T>>(
                 }
             }
         }
-        return Ok(out);
+        return Ok(());
     }
     // van Herk / Gil-Werman along y, block by block over the padded rows p = 0..H+2r (padded
     // row p is source row clamp(p − r)). Output row y = op(h[y], g[y + k − 1]) with g/h the
@@ -250,9 +262,10 @@ fn sliding<T: MinMax, O: Op<T>>(
             row_pass::<T, O>(src_row(y), &mut blk[i * w..(i + 1) * w], r, scratch);
         }
     };
-    fill(&mut cur, 0, &mut scratch);
-    let mut s = 0;
-    while s * k < height {
+    // start at the block of the first output row
+    let mut s = first / k;
+    fill(&mut cur, s, &mut scratch);
+    while s * k < last {
         let rows_s = (len - s * k).min(k);
         for i in (0..rows_s - 1).rev() {
             let (a, b) = cur.split_at_mut((i + 1) * w);
@@ -268,9 +281,9 @@ fn sliding<T: MinMax, O: Op<T>>(
                 fold_into::<T, O>(&mut b[..w], &a[(i - 1) * w..]);
             }
         }
-        for y in s * k..((s + 1) * k).min(height) {
+        for y in (s * k).max(first)..((s + 1) * k).min(last) {
             let i = y - s * k;
-            let o = &mut out[y * w..(y + 1) * w];
+            let o = &mut out[(y - first) * w..(y - first + 1) * w];
             if i == 0 {
                 o.copy_from_slice(&cur[..w]);
             } else {
@@ -281,6 +294,19 @@ fn sliding<T: MinMax, O: Op<T>>(
         std::mem::swap(&mut cur, &mut next);
         s += 1;
     }
+    Ok(())
+}
+
+/// The whole output of [`sliding`] in one new plane.
+fn sliding_plane<T: MinMax, O: Op<T>>(
+    src: &[T],
+    width: usize,
+    height: usize,
+    r: usize,
+) -> Result<Vec<T>> {
+    check_plane(src, width, height)?;
+    let mut out = src.to_vec();
+    sliding::<T, O>(src, width, height, r, 0, &mut out)?;
     Ok(out)
 }
 
@@ -288,14 +314,44 @@ fn sliding<T: MinMax, O: Op<T>>(
 ///
 /// Errors: empty image, `src.len() != width·height`.
 pub fn min_filter<T: MinMax>(src: &[T], width: usize, height: usize, r: usize) -> Result<Vec<T>> {
-    sliding::<T, MinOp>(src, width, height, r)
+    sliding_plane::<T, MinOp>(src, width, height, r)
 }
 
 /// Maximum over the `(2r+1)²` window around each pixel (window clipped to the image).
 ///
 /// Errors: empty image, `src.len() != width·height`.
 pub fn max_filter<T: MinMax>(src: &[T], width: usize, height: usize, r: usize) -> Result<Vec<T>> {
-    sliding::<T, MaxOp>(src, width, height, r)
+    sliding_plane::<T, MaxOp>(src, width, height, r)
+}
+
+/// Rows `first_row .. first_row + out.len() / width` of [`min_filter`]`(src, width, height,
+/// r)`, written into `out` (no allocation beyond a few row buffers). Parallel callers give
+/// each band of rows its own `out` slice; the result equals the one-call filter.
+///
+/// Errors: as [`min_filter`], and `out` not a whole number of rows inside the image.
+pub fn min_filter_rows<T: MinMax>(
+    src: &[T],
+    width: usize,
+    height: usize,
+    r: usize,
+    first_row: usize,
+    out: &mut [T],
+) -> Result<()> {
+    sliding::<T, MinOp>(src, width, height, r, first_row, out)
+}
+
+/// Rows of [`max_filter`] into `out`, as [`min_filter_rows`].
+///
+/// Errors: as [`min_filter_rows`].
+pub fn max_filter_rows<T: MinMax>(
+    src: &[T],
+    width: usize,
+    height: usize,
+    r: usize,
+    first_row: usize,
+    out: &mut [T],
+) -> Result<()> {
+    sliding::<T, MaxOp>(src, width, height, r, first_row, out)
 }
 
 type Gray<T> = ImageBuffer<Luma<T>, Vec<T>>;
@@ -532,6 +588,23 @@ mod tests {
         }
 
         #[test]
+        fn row_ranges_equal_the_whole_filter(
+            (w, h, src, r) in plane(),
+            a in 0usize..20,
+            b in 0usize..20,
+        ) {
+            // any band of rows, including empty ones and bands inside a van Herk block
+            let (lo, hi) = (a.min(b).min(h), a.max(b).min(h));
+            let whole_min = reference(&src, w, h, r, |v| *v.iter().min().unwrap());
+            let whole_max = reference(&src, w, h, r, |v| *v.iter().max().unwrap());
+            let mut out = vec![0u8; (hi - lo) * w];
+            min_filter_rows(&src, w, h, r, lo, &mut out).unwrap();
+            prop_assert_eq!(&out[..], &whole_min[lo * w..hi * w]);
+            max_filter_rows(&src, w, h, r, lo, &mut out).unwrap();
+            prop_assert_eq!(&out[..], &whole_max[lo * w..hi * w]);
+        }
+
+        #[test]
         fn min_u16_and_f32_match((w, h, src, r) in plane()) {
             let s16: Vec<u16> = src.iter().map(|&v| u16::from(v) * 257).collect();
             prop_assert_eq!(
@@ -594,6 +667,10 @@ mod tests {
                 ..
             })
         ));
+        // rows past the image, or not a whole number of rows
+        let src = [1u8; 12]; // 4 × 3
+        assert!(min_filter_rows(&src, 4, 3, 1, 2, &mut [0u8; 8]).is_err());
+        assert!(max_filter_rows(&src, 4, 3, 1, 0, &mut [0u8; 5]).is_err());
     }
 
     #[test]

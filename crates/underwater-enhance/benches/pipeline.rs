@@ -1,4 +1,5 @@
-//! Per-stage and total time of the paper pipeline and DCP at 640×480, 1920×1080 and 3840×2160,
+//! Per-stage and total time of the paper pipeline (one call per frame, and a
+//! [`paper::Enhancer`] that keeps its planes between frames) and DCP at 640×480, 1920×1080 and 3840×2160,
 //! on 1 and 2 threads (rayon pools), on the motorcycle rendered in water 3C and resized.
 //!
 //! The same hazy images are written to `target/underwater-enhance-peer/<w>x<h>.png` for the
@@ -61,6 +62,11 @@ fn bench(c: &mut Criterion) {
             });
             g.bench_function(format!("tuned/total/{t}"), |b| {
                 b.iter(|| pool.install(|| paper::enhance(&img, &tuned).unwrap()))
+            });
+            // a stream of frames: the enhancer keeps its planes between calls
+            let mut stream = paper::Enhancer::new(tuned);
+            g.bench_function(format!("tuned/stream/{t}"), |b| {
+                b.iter(|| pool.install(|| stream.enhance(&img).unwrap().background))
             });
             g.bench_function(format!("dcp/total/{t}"), |b| {
                 b.iter(|| pool.install(|| dcp::dcp(&img, &dp).unwrap()))

@@ -12,12 +12,12 @@
 //! [`dcp`] and [`udcp`] chain them with guided-filter refinement; [`DcpParams`] holds the
 //! defaults (He et al. 2013's guided-filter dehazing: 15 × 15 patch, ω = 0.95, t0 = 0.1,
 //! r = 60, ε = 1e-4, here with the fast filter at s = 4).
-use core_math::window::min_filter;
+use core_math::window::min_filter_rows;
 use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::{Error, in_range, positive};
-use crate::guided::fast_guided_filter;
+use crate::guided::fast_guided_filter_into;
 use crate::planes::Rgb;
 
 /// Parameters of the dark-channel methods (defaults in [`DcpParams::default`]).
@@ -74,15 +74,26 @@ pub fn dark_channel(img: &Rgb, channels: &[usize], r: usize) -> Vec<f32> {
 }
 
 /// The dark channel of `I_c · scale_c` without forming the scaled image: the per-pixel
-/// minimum runs over the planes in slices (it vectorises), in parallel chunks.
-fn scaled_dark_channel(img: &Rgb, channels: &[usize], scale: [f32; 3], r: usize) -> Vec<f32> {
+/// minimum runs over the planes in slices (it vectorises), in parallel chunks, into
+/// `per_pixel`; the patch minimum then goes into `out` (both reused: resized to the image),
+/// and `then` runs on each band of `out` while it is in cache.
+fn scaled_dark_channel_into(
+    img: &Rgb,
+    channels: &[usize],
+    scale: [f32; 3],
+    r: usize,
+    per_pixel: &mut Vec<f32>,
+    out: &mut Vec<f32>,
+    then: impl Fn(&mut [f32]) + Sync,
+) {
     const CHUNK: usize = 1 << 14;
-    let mut per_pixel = vec![f32::INFINITY; img.len()];
+    per_pixel.resize(img.len(), 0.0);
     per_pixel
         .par_chunks_mut(CHUNK)
         .enumerate()
         .for_each(|(k, dst)| {
             let at = k * CHUNK;
+            dst.fill(f32::INFINITY);
             for &c in channels {
                 let src = &img.c[c][at..at + dst.len()];
                 let sc = scale[c];
@@ -91,27 +102,39 @@ fn scaled_dark_channel(img: &Rgb, channels: &[usize], scale: [f32; 3], r: usize)
                 }
             }
         });
-    banded_min_filter(&per_pixel, img.width, img.height, r)
+    banded_min_filter_into(per_pixel, img.width, img.height, r, out, then);
 }
 
-/// core-math's min filter on horizontal bands in parallel (one per rayon thread), each with
-/// `r` rows of halo: the same result as one call (windows are clipped at the image's edges
-/// only, which the bands keep).
-fn banded_min_filter(src: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
+/// The dark channel of `I_c · scale_c` in a new plane.
+fn scaled_dark_channel(img: &Rgb, channels: &[usize], scale: [f32; 3], r: usize) -> Vec<f32> {
+    let (mut per_pixel, mut out) = (Vec::new(), Vec::new());
+    scaled_dark_channel_into(img, channels, scale, r, &mut per_pixel, &mut out, |_| {});
+    out
+}
+
+/// core-math's min filter on horizontal bands of output rows in parallel (one per rayon
+/// thread) into `out` (resized to the image), then `then` on each band while it is in cache:
+/// the same result as one call.
+fn banded_min_filter_into(
+    src: &[f32],
+    w: usize,
+    h: usize,
+    r: usize,
+    out: &mut Vec<f32>,
+    then: impl Fn(&mut [f32]) + Sync,
+) {
     let bands = rayon::current_num_threads().clamp(1, h.max(1));
-    let rows = h.div_ceil(bands);
-    let mut out = vec![0f32; w * h];
-    out.par_chunks_mut(rows * w)
+    let rows = h.div_ceil(bands).max(1);
+    out.resize(w * h, 0.0);
+    out.par_chunks_mut(rows * w.max(1))
         .enumerate()
         .for_each(|(k, dst)| {
-            let (y0, y1) = (k * rows, (k * rows + dst.len() / w).min(h));
-            let (a, b) = (y0.saturating_sub(r), (y1 + r).min(h));
             // sizes come from a valid image: the kernel cannot fail
-            let m = min_filter(&src[a * w..b * w], w, b - a, r)
-                .unwrap_or_else(|_| src[a * w..b * w].to_vec());
-            dst.copy_from_slice(&m[(y0 - a) * w..(y1 - a) * w]);
+            if min_filter_rows(src, w, h, r, k * rows, dst).is_err() {
+                dst.fill(0.0);
+            }
+            then(dst);
         });
-    out
 }
 
 /// He's background light: the brightest `R+G+B` among the top 0.1 % of `dark`.
@@ -139,10 +162,26 @@ pub fn transmission(
     r: usize,
     omega: f32,
 ) -> Vec<f32> {
-    let inv = background.map(|b| 1.0 / b.max(1e-3));
-    let mut t = scaled_dark_channel(img, channels, inv, r);
-    t.par_iter_mut().for_each(|d| *d = 1.0 - omega * *d);
+    let mut t = Vec::new();
+    transmission_into(img, background, channels, r, omega, &mut Vec::new(), &mut t);
     t
+}
+
+/// [`transmission`] into `out`, with `per_pixel` as scratch (both resized to the image and
+/// reused: nothing of image size is allocated once they have the size).
+pub fn transmission_into(
+    img: &Rgb,
+    background: [f32; 3],
+    channels: &[usize],
+    r: usize,
+    omega: f32,
+    per_pixel: &mut Vec<f32>,
+    out: &mut Vec<f32>,
+) {
+    let inv = background.map(|b| 1.0 / b.max(1e-3));
+    scaled_dark_channel_into(img, channels, inv, r, per_pixel, out, |band| {
+        band.iter_mut().for_each(|d| *d = 1.0 - omega * *d)
+    });
 }
 
 /// `J_c = (I_c − B_c)/max(t_c, t0) + B_c` with one transmission per channel.
@@ -152,7 +191,7 @@ pub fn recover(img: &Rgb, t: &[&[f32]; 3], background: [f32; 3], t0: f32) -> Rgb
 
 /// The recovery every method shares: `J_c = (I_c − B_c)/τ + B_c` with `τ = tc(c, t_c)` from
 /// the channel's transmission plane (the lower bound, or haze-lines' per-channel exponent,
-/// live in `tc`), the channels in parallel; clamped to [0, 1] if `clamp`.
+/// live in `tc`); clamped to [0, 1] if `clamp`.
 pub(crate) fn recover_with(
     img: &Rgb,
     t: [&[f32]; 3],
@@ -160,15 +199,35 @@ pub(crate) fn recover_with(
     tc: impl Fn(usize, f32) -> f32 + Sync,
     clamp: bool,
 ) -> Rgb {
-    let mut out = img.clone();
-    out.c.par_iter_mut().enumerate().for_each(|(c, plane)| {
-        let b = background[c];
-        for (o, &tk) in plane.iter_mut().zip(t[c]) {
-            let j = (*o - b) / tc(c, tk) + b;
-            *o = if clamp { j.clamp(0.0, 1.0) } else { j };
-        }
-    });
+    let mut out = Rgb::filled(0, 0, [0.0; 3]);
+    recover_with_into(img, t, background, tc, clamp, &mut out);
     out
+}
+
+/// [`recover_with`] into `out` (reshaped to `img`, its planes reused), each plane in
+/// parallel chunks.
+pub(crate) fn recover_with_into(
+    img: &Rgb,
+    t: [&[f32]; 3],
+    background: [f32; 3],
+    tc: impl Fn(usize, f32) -> f32 + Sync,
+    clamp: bool,
+    out: &mut Rgb,
+) {
+    const CHUNK: usize = 1 << 14;
+    out.reshape(img.width, img.height);
+    for (c, plane) in out.c.iter_mut().enumerate() {
+        let (b, src, tp) = (background[c], &img.c[c], t[c]);
+        plane
+            .par_chunks_mut(CHUNK)
+            .zip(src.par_chunks(CHUNK).zip(tp.par_chunks(CHUNK)))
+            .for_each(|(o, (i, tk))| {
+                for ((o, &i), &tk) in o.iter_mut().zip(i).zip(tk) {
+                    let j = (i - b) / tc(c, tk) + b;
+                    *o = if clamp { j.clamp(0.0, 1.0) } else { j };
+                }
+            });
+    }
 }
 
 /// An enhanced image and the maps behind it.
@@ -200,14 +259,29 @@ fn dark_channel_method(img: &Rgb, p: &DcpParams, channels: &[usize]) -> Result<E
 
 /// `raw` refined by the fast guided filter of `p` (guide: the mean of R, G, B).
 pub fn refine(img: &Rgb, raw: &[f32], p: &DcpParams) -> Result<Vec<f32>, Error> {
-    fast_guided_filter(
-        &img.gray(),
+    let mut t = Vec::new();
+    refine_into(img, raw, p, &mut Vec::new(), &mut t)?;
+    Ok(t)
+}
+
+/// [`refine`] into `out`, the guide built in `gray` (both reused).
+pub fn refine_into(
+    img: &Rgb,
+    raw: &[f32],
+    p: &DcpParams,
+    gray: &mut Vec<f32>,
+    out: &mut Vec<f32>,
+) -> Result<(), Error> {
+    img.gray_into(gray);
+    fast_guided_filter_into(
+        gray,
         raw,
         img.width,
         img.height,
         p.guided_radius,
         p.guided_eps,
         p.guided_scale,
+        out,
     )
 }
 
@@ -219,10 +293,32 @@ pub fn refine_and_recover(
     background: [f32; 3],
     p: &DcpParams,
 ) -> Result<(Rgb, Vec<f32>), Error> {
-    let t = refine(img, raw, p)?;
-    // recovery and clamp in one pass over each plane
-    let image = recover_with(img, [&t, &t, &t], background, |_, tk| tk.max(p.t0), true);
+    let (mut image, mut t) = (Rgb::filled(0, 0, [0.0; 3]), Vec::new());
+    refine_and_recover_into(img, raw, background, p, &mut Vec::new(), &mut t, &mut image)?;
     Ok((image, t))
+}
+
+/// [`refine_and_recover`] into `t` and `image`, with `gray` as scratch (all reused).
+pub fn refine_and_recover_into(
+    img: &Rgb,
+    raw: &[f32],
+    background: [f32; 3],
+    p: &DcpParams,
+    gray: &mut Vec<f32>,
+    t: &mut Vec<f32>,
+    image: &mut Rgb,
+) -> Result<(), Error> {
+    refine_into(img, raw, p, gray, t)?;
+    // recovery and clamp in one pass over each plane
+    recover_with_into(
+        img,
+        [t, t, t],
+        background,
+        |_, tk| tk.max(p.t0),
+        true,
+        image,
+    );
+    Ok(())
 }
 
 /// Dark channel prior dehazing (He et al. 2009) with guided-filter refinement.
@@ -249,13 +345,14 @@ mod band_tests {
             (50, 51, 20),
         ] {
             let src: Vec<f32> = (0..w * h).map(|_| rng.uniform() as f32).collect();
-            let want = min_filter(&src, w, h, r).unwrap();
+            let want = core_math::window::min_filter(&src, w, h, r).unwrap();
             for threads in [1, 2, 3, 8] {
                 let pool = rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)
                     .build()
                     .unwrap();
-                let got = pool.install(|| banded_min_filter(&src, w, h, r));
+                let mut got = vec![9.0; 3]; // the wrong size: resized
+                pool.install(|| banded_min_filter_into(&src, w, h, r, &mut got, |_| {}));
                 assert_eq!(got, want, "{w}×{h} r {r} on {threads} threads");
             }
         }

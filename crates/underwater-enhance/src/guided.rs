@@ -95,14 +95,15 @@ fn upsample_apply(
     w: usize,
     h: usize,
     s: usize,
-) -> Vec<f32> {
+    out: &mut Vec<f32>,
+) {
     let coord = |i: usize, n: usize| {
         let u = ((i as f32 + 0.5) / s as f32 - 0.5).clamp(0.0, (n - 1) as f32);
         let i0 = u.floor() as usize;
         (i0, (i0 + 1).min(n - 1), u - i0 as f32)
     };
     let xs: Vec<_> = (0..w).map(|i| coord(i, ws)).collect();
-    let mut out = vec![0.0f32; w * h];
+    out.resize(w * h, 0.0);
     out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
         let (y0, y1, fy) = coord(y, hs);
         let lerp_rows = |x: &[f32]| {
@@ -121,7 +122,6 @@ fn upsample_apply(
             *o = ma * i + mb;
         }
     });
-    out
 }
 
 /// The fast guided filter: coefficients at `1/s` resolution (radius `max(1, r/s)`), then
@@ -135,14 +135,34 @@ pub fn fast_guided_filter(
     eps: f32,
     s: usize,
 ) -> Result<Vec<f32>, Error> {
+    let mut out = Vec::new();
+    fast_guided_filter_into(guide, p, w, h, r, eps, s, &mut out)?;
+    Ok(out)
+}
+
+/// [`fast_guided_filter`] into `out` (resized, its allocation reused; for `s > 1` the only
+/// full-resolution plane written).
+#[allow(clippy::too_many_arguments)]
+pub fn fast_guided_filter_into(
+    guide: &[f32],
+    p: &[f32],
+    w: usize,
+    h: usize,
+    r: usize,
+    eps: f32,
+    s: usize,
+    out: &mut Vec<f32>,
+) -> Result<(), Error> {
     check(guide, p, w, h, eps)?;
     if s <= 1 {
-        return guided_filter(guide, p, w, h, r, eps);
+        *out = guided_filter(guide, p, w, h, r, eps)?;
+        return Ok(());
     }
     let (gs, ws, hs) = box_downsample(guide, w, h, s);
     let (ps, _, _) = box_downsample(p, w, h, s);
     let (ma, mb) = coefficients(&gs, &ps, ws, hs, (r / s).max(1), eps);
-    Ok(upsample_apply(guide, &ma, &mb, ws, hs, w, h, s))
+    upsample_apply(guide, &ma, &mb, ws, hs, w, h, s, out);
+    Ok(())
 }
 
 #[cfg(test)]

@@ -24,7 +24,7 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::dcp::{DcpParams, refine_and_recover, transmission};
+use crate::dcp::{DcpParams, refine_and_recover_into, transmission_into};
 use crate::error::Error;
 use crate::planes::Rgb;
 use crate::slic::{Segments, SlicParams, lab_planes, slic_lab};
@@ -151,30 +151,65 @@ fn otsu_weighted(values: impl Iterator<Item = (f64, f64)>) -> f64 {
 /// The bright area: pixels of superpixels whose mean L* (`light`, [`segment_lightness`]) is
 /// above Otsu's threshold over the pixel-weighted superpixel lightness.
 pub fn partition(seg: &Segments, light: &[f64]) -> Vec<bool> {
+    let mut out = Vec::new();
+    partition_into(seg, light, &mut out);
+    out
+}
+
+/// [`partition`] into `out` (resized, its allocation reused).
+pub fn partition_into(seg: &Segments, light: &[f64], out: &mut Vec<bool>) {
+    partition_sized(seg, light, &seg.sizes(), out);
+}
+
+/// [`partition_into`] with the segment sizes given.
+fn partition_sized(seg: &Segments, light: &[f64], size: &[usize], out: &mut Vec<bool>) {
     // pixel-weighted: each segment's lightness counted once per pixel, from the segment sizes
-    let size = seg.sizes();
-    let t = otsu_weighted(light.iter().zip(&size).map(|(&l, &n)| (l, n as f64)));
+    let t = otsu_weighted(light.iter().zip(size).map(|(&l, &n)| (l, n as f64)));
     let bright: Vec<bool> = light.iter().map(|&v| v > t).collect();
-    seg.labels.par_iter().map(|&l| bright[l as usize]).collect()
+    out.resize(seg.labels.len(), false);
+    out.par_iter_mut()
+        .zip(seg.labels.par_iter())
+        .for_each(|(o, &l)| *o = bright[l as usize]);
 }
 
 /// The brightest superpixel (by `light`, [`segment_lightness`]) and the per-channel median of
 /// its pixels.
 pub fn background_light(img: &Rgb, seg: &Segments, light: &[f64]) -> (u32, [f32; 3]) {
+    background_light_sized(img, seg, light, &seg.sizes())
+}
+
+/// [`background_light`] with the segment sizes given.
+fn background_light_sized(
+    img: &Rgb,
+    seg: &Segments,
+    light: &[f64],
+    size: &[usize],
+) -> (u32, [f32; 3]) {
+    const CHUNK: usize = 1 << 15;
     // small segments (glints on metal, specks) are not the water: only segments of at least
     // half the median size compete
-    let size = seg.sizes();
-    let mut sorted = size.clone();
+    let mut sorted = size.to_vec();
     sorted.sort_unstable();
     let min_size = sorted.get(sorted.len() / 2).copied().unwrap_or(0) / 2;
     let best = (0..seg.count)
         .filter(|&k| size[k] >= min_size)
         .max_by(|&a, &b| light[a].total_cmp(&light[b]))
         .unwrap_or(0) as u32;
-    let idx: Vec<usize> = (0..img.len())
-        .into_par_iter()
-        .filter(|&i| seg.labels[i] == best)
-        .collect();
+    // the segment's pixels, chunk by chunk in parallel (in order)
+    let idx: Vec<usize> = seg
+        .labels
+        .par_chunks(CHUNK)
+        .enumerate()
+        .map(|(k, c)| {
+            let at = k * CHUNK;
+            c.iter()
+                .enumerate()
+                .filter(|&(_, &l)| l == best)
+                .map(|(i, _)| at + i)
+                .collect::<Vec<usize>>()
+        })
+        .collect::<Vec<_>>()
+        .concat();
     let b = std::array::from_fn(|k| {
         let mut v: Vec<f32> = idx.iter().map(|&i| img.c[k][i]).collect();
         if v.is_empty() {
@@ -225,18 +260,38 @@ fn dark_quantile(t: &[f32], bright: &[bool], q: f32) -> Option<f32> {
 /// The stepwise correction: in the bright area, `t ≥` the `q`-quantile of `t` over the dark
 /// area (unchanged where there is no dark area).
 pub fn stepwise(t: &[f32], bright: &[bool], q: f32) -> Vec<f32> {
+    let mut out = Vec::new();
+    stepwise_into(t, bright, q, &mut out);
+    out
+}
+
+/// [`stepwise`] into `out` (resized, its allocation reused).
+pub fn stepwise_into(t: &[f32], bright: &[bool], q: f32, out: &mut Vec<f32>) {
+    out.resize(t.len(), 0.0);
     let Some(floor) = dark_quantile(t, bright, q) else {
-        return t.to_vec();
+        out.copy_from_slice(t);
+        return;
     };
-    t.par_iter()
-        .zip(bright.par_iter())
-        .map(|(&v, &b)| if b { v.max(floor) } else { v })
-        .collect()
+    out.par_iter_mut()
+        .zip(t.par_iter().zip(bright.par_iter()))
+        .for_each(|(o, (&v, &b))| *o = if b { v.max(floor) } else { v });
 }
 
 /// Superpixels of `img` (at [`PaperParams::superpixel_factor`], labels at full size) and
 /// their mean L*. CIELAB is computed once, on the reduced image.
 pub fn superpixels(img: &Rgb, p: &PaperParams) -> Result<(Segments, Vec<f64>), Error> {
+    let mut seg = Segments {
+        width: 0,
+        height: 0,
+        labels: Vec::new(),
+        count: 0,
+    };
+    let light = superpixels_into(img, p, &mut seg)?;
+    Ok((seg, light))
+}
+
+/// [`superpixels`] into `out` (its full-size label plane reused); returns the mean L*.
+pub fn superpixels_into(img: &Rgb, p: &PaperParams, out: &mut Segments) -> Result<Vec<f64>, Error> {
     let f = p.superpixel_factor(img.len());
     let small = if f > 1 {
         img.downsample(f)
@@ -246,37 +301,128 @@ pub fn superpixels(img: &Rgb, p: &PaperParams) -> Result<(Segments, Vec<f64>), E
     let lab = lab_planes(&small);
     let seg = slic_lab(&lab, small.width, small.height, &p.slic)?;
     let light = segment_lightness(&lab[0], &seg);
-    let seg = if f > 1 {
-        seg.upsample(f, img.width, img.height)
-    } else {
-        seg
-    };
-    Ok((seg, light))
+    seg.upsample_into(f, img.width, img.height, out);
+    Ok(light)
 }
 
-/// The whole pipeline.
+/// The whole pipeline (one frame; [`Enhancer`] for a stream of frames).
 pub fn enhance(img: &Rgb, p: &PaperParams) -> Result<PaperResult, Error> {
-    p.dcp.validate(img)?;
-    let (segments, light) = superpixels(img, p)?;
-    let bright = partition(&segments, &light);
-    let (background_segment, background) = background_light(img, &segments, &light);
-    let d = &p.dcp;
-    let dcp_t = transmission(img, background, &[0, 1, 2], d.patch_radius, d.omega);
-    let raw = stepwise(&dcp_t, &bright, p.step_quantile);
-    let (mut image, t) = refine_and_recover(img, &raw, background, d)?;
-    if let Some(m) = p.white_balance {
-        white_balance_in_place(&mut image, m);
+    let mut r = PaperResult::empty();
+    run(img, p, &mut r, &mut Scratch::default())?;
+    Ok(r)
+}
+
+/// The full-size plane the pipeline needs but does not return: the per-pixel minimum of the
+/// dark channel, later the guide of the guided filter.
+#[derive(Debug, Default)]
+struct Scratch {
+    plane: Vec<f32>,
+}
+
+impl PaperResult {
+    fn empty() -> Self {
+        Self {
+            image: Rgb::filled(0, 0, [0.0; 3]),
+            segments: Segments {
+                width: 0,
+                height: 0,
+                labels: Vec::new(),
+                count: 0,
+            },
+            bright: Vec::new(),
+            background_segment: 0,
+            background: [0.0; 3],
+            dcp_transmission: Vec::new(),
+            raw_transmission: Vec::new(),
+            transmission: Vec::new(),
+        }
     }
-    Ok(PaperResult {
-        image,
-        segments,
-        bright,
-        background_segment,
-        background,
-        dcp_transmission: dcp_t,
-        raw_transmission: raw,
-        transmission: t,
-    })
+}
+
+/// The pipeline into `r`, every full-size plane (maps, output, scratch) reused.
+fn run(img: &Rgb, p: &PaperParams, r: &mut PaperResult, s: &mut Scratch) -> Result<(), Error> {
+    p.dcp.validate(img)?;
+    let light = superpixels_into(img, p, &mut r.segments)?;
+    let size = r.segments.sizes();
+    partition_sized(&r.segments, &light, &size, &mut r.bright);
+    (r.background_segment, r.background) = background_light_sized(img, &r.segments, &light, &size);
+    let d = &p.dcp;
+    transmission_into(
+        img,
+        r.background,
+        &[0, 1, 2],
+        d.patch_radius,
+        d.omega,
+        &mut s.plane,
+        &mut r.dcp_transmission,
+    );
+    stepwise_into(
+        &r.dcp_transmission,
+        &r.bright,
+        p.step_quantile,
+        &mut r.raw_transmission,
+    );
+    refine_and_recover_into(
+        img,
+        &r.raw_transmission,
+        r.background,
+        d,
+        &mut s.plane,
+        &mut r.transmission,
+        &mut r.image,
+    )?;
+    if let Some(m) = p.white_balance {
+        white_balance_in_place(&mut r.image, m);
+    }
+    Ok(())
+}
+
+/// The pipeline for a stream of frames (video): the same result as [`enhance`], but every
+/// full-size plane (the maps, the output, the scratch) is kept between calls, so a frame of
+/// the previous frame's size allocates nothing of image size. On a VM where fresh memory costs
+/// a page fault per 4 KiB, this halves the time of a 1080p frame (docs/underwater-enhance.md,
+/// Speed).
+///
+/// ```
+/// use underwater_enhance::paper::{Enhancer, PaperParams, enhance};
+/// use underwater_enhance::planes::Rgb;
+/// let mut e = Enhancer::new(PaperParams::tuned());
+/// for k in 0..3 {
+///     let frame = Rgb::filled(64, 48, [0.2, 0.5 + 0.1 * k as f32, 0.6]);
+///     let out = e.enhance(&frame)?;
+///     assert_eq!(out.image, enhance(&frame, &PaperParams::tuned())?.image);
+/// }
+/// # Ok::<(), underwater_enhance::Error>(())
+/// ```
+#[derive(Debug)]
+pub struct Enhancer {
+    params: PaperParams,
+    result: PaperResult,
+    scratch: Scratch,
+}
+
+impl Enhancer {
+    /// An enhancer with `params` (checked against each frame's size when it comes).
+    pub fn new(params: PaperParams) -> Self {
+        Self {
+            params,
+            result: PaperResult::empty(),
+            scratch: Scratch::default(),
+        }
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &PaperParams {
+        &self.params
+    }
+
+    /// Enhances `img`; the result and its maps live in the enhancer until the next call.
+    ///
+    /// Errors: as [`enhance`] (a frame smaller than the patch, invalid parameters).
+    pub fn enhance(&mut self, img: &Rgb) -> Result<&PaperResult, Error> {
+        run(img, &self.params, &mut self.result, &mut self.scratch)?;
+        Ok(&self.result)
+    }
 }
 
 #[cfg(test)]
@@ -308,6 +454,29 @@ mod tests {
                 assert_eq!(dark_quantile(&t, &bright, q), want, "n {n} q {q}");
             }
         }
+    }
+
+    #[test]
+    fn the_enhancer_equals_one_call_per_frame_whatever_the_sizes() {
+        let mut u = core_math::rng::SplitMix64::new(11);
+        let mut e = Enhancer::new(PaperParams::default());
+        // larger, smaller, same: the kept planes shrink and grow without stale values
+        for (w, h) in [(64usize, 48usize), (40, 31), (40, 31), (70, 52)] {
+            let mut img = Rgb::filled(w, h, [0.0; 3]);
+            for p in &mut img.c {
+                p.iter_mut().for_each(|v| *v = u.uniform() as f32);
+            }
+            let want = enhance(&img, e.params()).unwrap();
+            let got = e.enhance(&img).unwrap();
+            assert_eq!(got.image, want.image, "{w}×{h}");
+            assert_eq!(got.segments, want.segments);
+            assert_eq!(got.bright, want.bright);
+            assert_eq!(got.background, want.background);
+            assert_eq!(got.dcp_transmission, want.dcp_transmission);
+            assert_eq!(got.raw_transmission, want.raw_transmission);
+            assert_eq!(got.transmission, want.transmission);
+        }
+        assert!(e.enhance(&Rgb::filled(8, 8, [0.5; 3])).is_err());
     }
 
     #[test]

@@ -26,6 +26,15 @@ impl Rgb {
             c: [vec![v[0]; n], vec![v[1]; n], vec![v[2]; n]],
         }
     }
+    /// Sets the size to `width × height`, keeping the planes' allocations (their values are
+    /// left unspecified for the caller to overwrite).
+    pub fn reshape(&mut self, width: usize, height: usize) {
+        self.width = width;
+        self.height = height;
+        for p in &mut self.c {
+            p.resize(width * height, 0.0);
+        }
+    }
     /// Pixels.
     pub fn len(&self) -> usize {
         self.width * self.height
@@ -84,12 +93,18 @@ impl Rgb {
 
     /// The mean of the three channels, per pixel (the guide image of the filters).
     pub fn gray(&self) -> Vec<f32> {
+        let mut out = Vec::new();
+        self.gray_into(&mut out);
+        out
+    }
+
+    /// [`Rgb::gray`] into `out` (resized, its allocation reused).
+    pub fn gray_into(&self, out: &mut Vec<f32>) {
         let [r, g, b] = &self.c;
-        r.par_iter()
-            .zip(g.par_iter())
-            .zip(b.par_iter())
-            .map(|((r, g), b)| (r + g + b) / 3.0)
-            .collect()
+        out.resize(self.len(), 0.0);
+        out.par_iter_mut()
+            .zip(r.par_iter().zip(g.par_iter()).zip(b.par_iter()))
+            .for_each(|(o, ((r, g), b))| *o = (r + g + b) / 3.0);
     }
 }
 

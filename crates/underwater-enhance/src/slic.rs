@@ -51,16 +51,51 @@ pub struct Segments {
 impl Segments {
     /// Pixels per segment.
     pub fn sizes(&self) -> Vec<usize> {
-        let l = &self.labels;
-        crate::planes::par_counts(l.len(), self.count, |i| Some(l[i] as usize))
+        // a few large chunks in parallel, each with its own counters (u32: a chunk is far
+        // below 2³² pixels), added at the end
+        let chunk = self.labels.len() / (2 * rayon::current_num_threads()) + 1;
+        self.labels
+            .par_chunks(chunk)
+            .map(|c| {
+                let mut n = vec![0u32; self.count];
+                for &l in c {
+                    if let Some(v) = n.get_mut(l as usize) {
+                        *v += 1;
+                    }
+                }
+                n
+            })
+            .reduce(
+                || vec![0; self.count],
+                |mut a, b| {
+                    a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                    a
+                },
+            )
+            .into_iter()
+            .map(|v| v as usize)
+            .collect()
     }
 
     /// The labels of an image `f` times larger (`width × height`), each pixel taking the label
     /// of the pixel it was averaged into by [`Rgb::downsample`](crate::planes::Rgb::downsample).
     pub fn upsample(&self, f: usize, width: usize, height: usize) -> Segments {
+        let mut out = Segments {
+            width: 0,
+            height: 0,
+            labels: Vec::new(),
+            count: 0,
+        };
+        self.upsample_into(f, width, height, &mut out);
+        out
+    }
+
+    /// [`Segments::upsample`] into `out` (its label plane reused).
+    pub fn upsample_into(&self, f: usize, width: usize, height: usize, out: &mut Segments) {
         let f = f.max(1);
         let cols: Vec<usize> = (0..width).map(|x| (x / f).min(self.width - 1)).collect();
-        let mut labels = vec![0u32; width * height];
+        let labels = &mut out.labels;
+        labels.resize(width * height, 0);
         labels
             .par_chunks_mut(width.max(1))
             .enumerate()
@@ -70,12 +105,7 @@ impl Segments {
                     *o = row[c];
                 }
             });
-        Segments {
-            width,
-            height,
-            labels,
-            count: self.count,
-        }
+        (out.width, out.height, out.count) = (width, height, self.count);
     }
 }
 
@@ -318,6 +348,16 @@ mod tests {
         // every segment is one 4-connected component
         let again = connect(&seg.labels, 90, 60, 0);
         assert_eq!(again.count, seg.count);
+        // sizes: a direct count, whatever the number of threads
+        let mut want = vec![0usize; seg.count];
+        seg.labels.iter().for_each(|&l| want[l as usize] += 1);
+        for threads in [1, 2, 5] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            assert_eq!(pool.install(|| seg.sizes()), want);
+        }
         // no segment straddles the colour blocks much: ≥ 95 % of each segment's pixels in one block
         let block = |i: usize| ((i % 90) * 3 / 90, (i / 90) * 2 / 60);
         for l in 0..seg.count as u32 {

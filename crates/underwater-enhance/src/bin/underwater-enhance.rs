@@ -3,12 +3,15 @@
 //! ```text
 //! underwater-enhance enhance IN OUT [--method tuned|paper|dcp|udcp|hazelines|per-channel] [--maps DIR]
 //!                    [--white-balance none|gray-world|shades-of-gray|white-patch]
+//!     IN and OUT images, or directories: every PNG/JPEG/TIFF frame of IN (by name) to OUT,
+//!     one enhancer kept across the frames (maps to DIR/<frame>/)
 //! underwater-enhance synth CLEAN DEPTH OUT --water TYPE [--depth-scale M] [--background-depth M]
 //! underwater-enhance metrics IMG [--reference REF] [--json]
 //! ```
 //! DEPTH: a 16-bit PNG in millimetres (0 = unknown: taken as the farthest known depth) or a
 //! 32-bit float TIFF in metres; `--depth-scale` multiplies it (default 1). Images are 8-bit
 //! RGB. Bad input: one line on stderr, exit 1.
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use core_math::cli::{self, Args};
@@ -20,6 +23,7 @@ use underwater_enhance::{color, dcp, formation, hazelines, improved, paper, qual
 
 const USAGE: &str = "usage: underwater-enhance enhance IN OUT [--method tuned|paper|dcp|udcp|hazelines|per-channel] [--maps DIR]
                           [--white-balance none|gray-world|shades-of-gray|white-patch]
+         (IN and OUT images, or directories of frames)
        underwater-enhance synth CLEAN DEPTH OUT --water TYPE [--depth-scale M] [--background-depth M]
        underwater-enhance metrics IMG [--reference REF] [--json]
 water types: I, IA, IB, II, III, 1C, 3C, 5C, 7C, 9C";
@@ -55,10 +59,163 @@ fn positional(a: &mut Args, what: &str) -> Result<String, String> {
         .ok_or_else(|| format!("give {what}"))
 }
 
+/// The method of an `enhance` run, with the enhancer that keeps its planes between the
+/// frames of a directory (tuned and paper).
+struct Session {
+    method: String,
+    /// `None`: the method's own default (shades of gray for paper and per-channel, else none).
+    balance: Option<Option<WhiteBalance>>,
+    stream: Option<paper::Enhancer>,
+}
+
+impl Session {
+    fn new(method: String, balance: Option<Option<WhiteBalance>>) -> Result<Self, String> {
+        let stream = match method.as_str() {
+            "tuned" | "paper" => {
+                let mut q = if method == "tuned" {
+                    paper::PaperParams::tuned()
+                } else {
+                    paper::PaperParams::default()
+                };
+                if let Some(b) = balance {
+                    q.white_balance = b;
+                }
+                Some(paper::Enhancer::new(q))
+            }
+            "dcp" | "udcp" | "hazelines" | "per-channel" => None,
+            o => {
+                return Err(format!(
+                    "--method {o}: expected tuned, paper, dcp, udcp, hazelines or per-channel"
+                ));
+            }
+        };
+        Ok(Self {
+            method,
+            balance,
+            stream,
+        })
+    }
+
+    /// Enhances `input` into `output` (and its maps into `maps`); the line to print.
+    fn file(&mut self, input: &str, output: &str, maps: Option<&Path>) -> Result<String, String> {
+        let img = colour(input)?;
+        let (w, h) = (img.width, img.height);
+        let p = dcp::DcpParams::default();
+        let e = |e: underwater_enhance::Error| format!("{input}: {e}");
+        // (file, map) pairs written with --maps
+        let mut out_maps: Vec<(&str, Vec<f32>)> = Vec::new();
+        let mut water = None;
+        let method = self.method.as_str();
+        let (mut image, background) = match (method, &mut self.stream) {
+            (_, Some(stream)) => {
+                let r = stream.enhance(&img).map_err(e)?;
+                if maps.is_some() {
+                    let l = &r.segments.labels;
+                    // superpixel boundaries (white) and the brightest superpixel (gray): Fig. 2(a)
+                    let edges = (0..w * h)
+                        .map(|i| {
+                            let (x, y) = (i % w, i / w);
+                            let edge =
+                                (x + 1 < w && l[i] != l[i + 1]) || (y + 1 < h && l[i] != l[i + w]);
+                            if edge {
+                                1.0
+                            } else if l[i] == r.background_segment {
+                                0.5
+                            } else {
+                                0.0
+                            }
+                        })
+                        .collect();
+                    out_maps.push(("superpixels.png", edges));
+                    out_maps.push((
+                        "bright_area.png",
+                        r.bright.iter().map(|&b| f32::from(u8::from(b))).collect(),
+                    ));
+                    out_maps.push(("transmission_dcp.png", r.dcp_transmission.clone()));
+                    out_maps.push(("transmission_raw.png", r.raw_transmission.clone()));
+                    out_maps.push(("transmission.png", r.transmission.clone()));
+                }
+                (r.image.clone(), r.background)
+            }
+            ("dcp" | "udcp", None) => {
+                let r = if method == "dcp" {
+                    dcp::dcp(&img, &p)
+                } else {
+                    dcp::udcp(&img, &p)
+                }
+                .map_err(e)?;
+                out_maps.push(("transmission_raw.png", r.raw_transmission));
+                out_maps.push(("transmission.png", r.transmission));
+                (r.image, r.background)
+            }
+            ("hazelines", None) => {
+                let r = hazelines::hazelines(&img, &hazelines::HazeLinesParams::default())
+                    .map_err(e)?;
+                out_maps.push(("transmission_raw.png", r.raw_transmission));
+                out_maps.push(("transmission.png", r.transmission));
+                water = Some(r.water);
+                (r.image, r.background)
+            }
+            (_, None) => {
+                // per-channel (Session::new admits no other)
+                let mut q = improved::ImprovedParams::default();
+                if let Some(b) = self.balance {
+                    q.paper.white_balance = b;
+                }
+                let r = improved::enhance(&img, &q).map_err(e)?;
+                out_maps.push((
+                    "bright_area.png",
+                    r.bright.iter().map(|&b| f32::from(u8::from(b))).collect(),
+                ));
+                out_maps.push(("transmission_raw.png", r.raw_transmission));
+                out_maps.push(("transmission.png", r.transmission));
+                water = Some(r.water);
+                (r.image, r.background)
+            }
+        };
+        // the baselines have no balance of their own: applied to their result when asked
+        if let (Some(Some(m)), "dcp" | "udcp" | "hazelines") = (self.balance, method) {
+            white_balance_in_place(&mut image, m);
+        }
+        save(&image, output)?;
+        if let Some(dir) = maps {
+            std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+            for (name, m) in &out_maps {
+                save_map(m, w, h, &dir.join(name))?;
+            }
+        }
+        Ok(format!(
+            "wrote {output} ({method}; background light {:.3} {:.3} {:.3}{})",
+            background[0],
+            background[1],
+            background[2],
+            water.map_or(String::new(), |w| format!("; water type {w}"))
+        ))
+    }
+}
+
+/// The images of a directory (PNG, JPEG, TIFF by extension), sorted by name.
+fn frames(dir: &Path) -> Result<Vec<PathBuf>, String> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| format!("cannot read {}: {e}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.is_file()
+                && p.extension().and_then(|x| x.to_str()).is_some_and(|x| {
+                    ["png", "jpg", "jpeg", "tif", "tiff"].contains(&x.to_ascii_lowercase().as_str())
+                })
+        })
+        .collect();
+    v.sort();
+    if v.is_empty() {
+        return Err(format!("{}: no PNG, JPEG or TIFF images", dir.display()));
+    }
+    Ok(v)
+}
+
 fn enhance_cmd(mut a: Args) -> Result<String, String> {
     let method = a.take("--method")?.unwrap_or_else(|| "tuned".into());
     let maps = a.take("--maps")?;
-    // None: the method's own default (shades of gray for paper and per-channel, else none)
     let balance = match a.take("--white-balance")?.as_deref() {
         None => None,
         Some("none") => Some(None),
@@ -74,107 +231,32 @@ fn enhance_cmd(mut a: Args) -> Result<String, String> {
     let input = positional(&mut a, "IN")?;
     let output = positional(&mut a, "OUT")?;
     a.done()?;
-    let img = colour(&input)?;
-    let (w, h) = (img.width, img.height);
-    let p = dcp::DcpParams::default();
-    let e = |e: underwater_enhance::Error| format!("{input}: {e}");
-    // (file, map) pairs written with --maps
-    let mut out_maps: Vec<(&str, Vec<f32>)> = Vec::new();
-    let mut water = None;
-    let (mut image, background) = match method.as_str() {
-        "dcp" | "udcp" => {
-            let r = if method == "dcp" {
-                dcp::dcp(&img, &p)
-            } else {
-                dcp::udcp(&img, &p)
-            }
-            .map_err(e)?;
-            out_maps.push(("transmission_raw.png", r.raw_transmission));
-            out_maps.push(("transmission.png", r.transmission));
-            (r.image, r.background)
-        }
-        "tuned" | "paper" => {
-            let mut q = if method == "tuned" {
-                paper::PaperParams::tuned()
-            } else {
-                paper::PaperParams::default()
-            };
-            if let Some(b) = balance {
-                q.white_balance = b;
-            }
-            let r = paper::enhance(&img, &q).map_err(e)?;
-            let l = &r.segments.labels;
-            // superpixel boundaries (white) and the brightest superpixel (gray): Fig. 2(a)
-            let edges = (0..w * h)
-                .map(|i| {
-                    let (x, y) = (i % w, i / w);
-                    let edge = (x + 1 < w && l[i] != l[i + 1]) || (y + 1 < h && l[i] != l[i + w]);
-                    if edge {
-                        1.0
-                    } else if l[i] == r.background_segment {
-                        0.5
-                    } else {
-                        0.0
-                    }
-                })
-                .collect();
-            out_maps.push(("superpixels.png", edges));
-            out_maps.push((
-                "bright_area.png",
-                r.bright.iter().map(|&b| f32::from(u8::from(b))).collect(),
-            ));
-            out_maps.push(("transmission_dcp.png", r.dcp_transmission));
-            out_maps.push(("transmission_raw.png", r.raw_transmission));
-            out_maps.push(("transmission.png", r.transmission));
-            (r.image, r.background)
-        }
-        "hazelines" => {
-            let r =
-                hazelines::hazelines(&img, &hazelines::HazeLinesParams::default()).map_err(e)?;
-            out_maps.push(("transmission_raw.png", r.raw_transmission));
-            out_maps.push(("transmission.png", r.transmission));
-            water = Some(r.water);
-            (r.image, r.background)
-        }
-        "per-channel" => {
-            let mut q = improved::ImprovedParams::default();
-            if let Some(b) = balance {
-                q.paper.white_balance = b;
-            }
-            let r = improved::enhance(&img, &q).map_err(e)?;
-            out_maps.push((
-                "bright_area.png",
-                r.bright.iter().map(|&b| f32::from(u8::from(b))).collect(),
-            ));
-            out_maps.push(("transmission_raw.png", r.raw_transmission));
-            out_maps.push(("transmission.png", r.transmission));
-            water = Some(r.water);
-            (r.image, r.background)
-        }
-        o => {
-            return Err(format!(
-                "--method {o}: expected tuned, paper, dcp, udcp, hazelines or per-channel"
-            ));
-        }
-    };
-    // the baselines have no balance of their own: applied to their result when asked
-    if let (Some(Some(m)), "dcp" | "udcp" | "hazelines") = (balance, method.as_str()) {
-        white_balance_in_place(&mut image, m);
+    let mut session = Session::new(method, balance)?;
+    let maps = maps.map(PathBuf::from);
+    if !Path::new(&input).is_dir() {
+        return session.file(&input, &output, maps.as_deref());
     }
-    save(&image, &output)?;
-    if let Some(dir) = maps {
-        let dir = std::path::Path::new(&dir);
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-        for (name, m) in &out_maps {
-            save_map(m, w, h, &dir.join(name))?;
-        }
+    // a directory of frames: each frame to OUT under its own name, its maps to MAPS/<stem>/,
+    // one enhancer for the whole sequence
+    let out = Path::new(&output);
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {output}: {e}"))?;
+    let list = frames(Path::new(&input))?;
+    let t0 = std::time::Instant::now();
+    for f in &list {
+        let name = f.file_name().unwrap_or_default();
+        let stem = f.file_stem().unwrap_or_default();
+        let line = session.file(
+            &f.to_string_lossy(),
+            &out.join(name).to_string_lossy(),
+            maps.as_ref().map(|m| m.join(stem)).as_deref(),
+        )?;
+        eprintln!("{line}");
     }
     Ok(format!(
-        "wrote {output} ({method}; background light {:.3} {:.3} {:.3}{})",
-        background[0],
-        background[1],
-        background[2],
-        water.map_or(String::new(), |w| format!("; water type {w}"))
+        "wrote {} frames to {output} ({}; {:.1} ms per frame with reading and writing)",
+        list.len(),
+        session.method,
+        t0.elapsed().as_secs_f64() * 1e3 / list.len() as f64
     ))
 }
 

@@ -192,6 +192,50 @@ mod tool {
     }
 
     #[test]
+    fn a_directory_of_frames_equals_one_call_per_frame() {
+        let dir = std::env::temp_dir().join(format!("uw-dir-{}", std::process::id()));
+        let (frames, out, maps) = (dir.join("in"), dir.join("out"), dir.join("maps"));
+        std::fs::create_dir_all(&frames).unwrap();
+        let mut u = core_math::rng::SplitMix64::new(3);
+        for k in 0..3 {
+            let img = image::RgbImage::from_fn(64, 48, |x, y| {
+                let mut v = |a: u32| {
+                    ((a * 3 + x * 2 + y + 40 * k) % 200) as u8 + (u.uniform() * 50.0) as u8
+                };
+                image::Rgb([v(1), v(5), v(9)])
+            });
+            img.save(frames.join(format!("f{k}.png"))).unwrap();
+        }
+        std::fs::write(frames.join("notes.txt"), "not a frame").unwrap();
+        let s = |p: &std::path::Path| p.to_string_lossy().into_owned();
+        let (code, said, err) = run_captured(
+            EXE,
+            &["enhance", &s(&frames), &s(&out), "--maps", &s(&maps)],
+        )
+        .unwrap();
+        assert_eq!(code, 0, "{err}");
+        assert!(said.contains("3 frames"), "{said}");
+        for k in 0..3 {
+            let one = dir.join(format!("one{k}.png"));
+            let name = format!("f{k}.png");
+            let (code, _, err) =
+                run_captured(EXE, &["enhance", &s(&frames.join(&name)), &s(&one)]).unwrap();
+            assert_eq!(code, 0, "{err}");
+            let a = image::open(out.join(&name)).unwrap().to_rgb8();
+            let b = image::open(&one).unwrap().to_rgb8();
+            assert_eq!(a, b, "frame {k}");
+            assert!(maps.join(format!("f{k}/transmission.png")).is_file());
+        }
+        assert!(!out.join("notes.txt").exists());
+        let empty = dir.join("empty");
+        std::fs::create_dir_all(&empty).unwrap();
+        let (code, _, err) =
+            run_captured(EXE, &["enhance", &s(&empty), &s(&dir.join("o2"))]).unwrap();
+        assert_ne!(code, 0);
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+    }
+
+    #[test]
     fn bad_input_is_one_line_and_nonzero() {
         let dir = std::env::temp_dir().join(format!("uw-bad-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
