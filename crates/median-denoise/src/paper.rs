@@ -1,6 +1,6 @@
 //! The paper's improved adaptive median filter, with every open decision made (see
 //! [`PaperParams`] and `docs/median-denoise.md`).
-use core_math::window::{max_filter, min_filter};
+use core_math::window::{max_filter_rows, min_filter_rows};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
@@ -84,15 +84,14 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>) -> Result<Vec<u8>> {
     let mut mask = vec![0u8; w * h];
     par_bands(&mut mask, w, |y0, chunk| {
         let rows = chunk.len() / w;
-        let ya = y0.saturating_sub(2);
-        let yb = (y0 + rows + 2).min(h);
-        let sub = &p.d[ya * w..yb * w];
-        let mn = min_filter(sub, w, yb - ya, 2)?;
-        let mx = max_filter(sub, w, yb - ya, 2)?;
+        // the band's rows of the 5 × 5 minimum and maximum
+        let (mut mn, mut mx) = (vec![T::ZERO; rows * w], vec![T::ZERO; rows * w]);
+        min_filter_rows(p.d, w, h, 2, y0, &mut mn)?;
+        max_filter_rows(p.d, w, h, 2, y0, &mut mx)?;
         for ly in 0..rows {
             let y = y0 + ly;
             let row = &p.d[y * w..y * w + w];
-            let off = (y - ya) * w;
+            let off = ly * w;
             for x in 0..w {
                 let (v, lo, hi) = (row[x], mn[off + x], mx[off + x]);
                 if (v != lo && v != hi) || lo == hi {
