@@ -280,12 +280,7 @@ pub fn stepwise_into(t: &[f32], bright: &[bool], q: f32, out: &mut Vec<f32>) {
 /// Superpixels of `img` (at [`PaperParams::superpixel_factor`], labels at full size) and
 /// their mean L*. CIELAB is computed once, on the reduced image.
 pub fn superpixels(img: &Rgb, p: &PaperParams) -> Result<(Segments, Vec<f64>), Error> {
-    let mut seg = Segments {
-        width: 0,
-        height: 0,
-        labels: Vec::new(),
-        count: 0,
-    };
+    let mut seg = Segments::default();
     let light = superpixels_into(img, p, &mut seg)?;
     Ok((seg, light))
 }
@@ -323,12 +318,7 @@ impl PaperResult {
     fn empty() -> Self {
         Self {
             image: Rgb::filled(0, 0, [0.0; 3]),
-            segments: Segments {
-                width: 0,
-                height: 0,
-                labels: Vec::new(),
-                count: 0,
-            },
+            segments: Segments::default(),
             bright: Vec::new(),
             background_segment: 0,
             background: [0.0; 3],
@@ -379,9 +369,9 @@ fn run(img: &Rgb, p: &PaperParams, r: &mut PaperResult, s: &mut Scratch) -> Resu
 
 /// The pipeline for a stream of frames (video): the same result as [`enhance`], but every
 /// full-size plane (the maps, the output, the scratch) is kept between calls, so a frame of
-/// the previous frame's size allocates nothing of image size. On a VM where fresh memory costs
-/// a page fault per 4 KiB, this halves the time of a 1080p frame (docs/underwater-enhance.md,
-/// Speed).
+/// the previous frame's size allocates nothing of image size. Where fresh memory costs a page
+/// fault per 4 KiB (this 2-core VM), a 1080p frame takes 34 ms instead of 91 ms on 2 threads
+/// (docs/underwater-enhance.md, Speed).
 ///
 /// ```
 /// use underwater_enhance::paper::{Enhancer, PaperParams, enhance};

@@ -35,8 +35,9 @@ impl Default for SlicParams {
     }
 }
 
-/// A segmentation: a label per pixel (0..count) and each segment's pixel count.
-#[derive(Debug, Clone, PartialEq)]
+/// A segmentation: a label per pixel (0..count) and the number of segments. The default
+/// is the empty segmentation of an empty image.
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Segments {
     /// Columns.
     pub width: usize,
@@ -80,12 +81,7 @@ impl Segments {
     /// The labels of an image `f` times larger (`width × height`), each pixel taking the label
     /// of the pixel it was averaged into by [`Rgb::downsample`](crate::planes::Rgb::downsample).
     pub fn upsample(&self, f: usize, width: usize, height: usize) -> Segments {
-        let mut out = Segments {
-            width: 0,
-            height: 0,
-            labels: Vec::new(),
-            count: 0,
-        };
+        let mut out = Segments::default();
         self.upsample_into(f, width, height, &mut out);
         out
     }
