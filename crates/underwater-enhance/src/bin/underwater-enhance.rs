@@ -240,6 +240,16 @@ fn enhance_cmd(mut a: Args) -> Result<String, String> {
     // one enhancer for the whole sequence
     let out = Path::new(&output);
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {output}: {e}"))?;
+    let same = |a: &str, b: &Path| {
+        std::fs::canonicalize(a)
+            .ok()
+            .is_some_and(|a| Some(a) == std::fs::canonicalize(b).ok())
+    };
+    if same(&input, out) {
+        return Err(format!(
+            "{output}: the output directory is the input directory (frames would be overwritten)"
+        ));
+    }
     let list = frames(Path::new(&input))?;
     let t0 = std::time::Instant::now();
     for f in &list {

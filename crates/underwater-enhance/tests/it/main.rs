@@ -227,6 +227,10 @@ mod tool {
             assert!(maps.join(format!("f{k}/transmission.png")).is_file());
         }
         assert!(!out.join("notes.txt").exists());
+        // the input directory as the output: refused, nothing overwritten
+        let (code, _, err) = run_captured(EXE, &["enhance", &s(&frames), &s(&frames)]).unwrap();
+        assert_ne!(code, 0);
+        assert!(err.contains("overwritten"), "{err}");
         let empty = dir.join("empty");
         std::fs::create_dir_all(&empty).unwrap();
         let (code, _, err) =
