@@ -231,8 +231,12 @@ fn order_key(v: f32) -> u32 {
 /// 65,536-bin histogram of the values' order keys finds the bin of the rank, then a selection
 /// among that bin's values. `None` without such values.
 fn dark_quantile(t: &[f32], bright: &[bool], q: f32) -> Option<f32> {
-    let hist = crate::planes::par_counts(t.len(), 1 << 16, |i| {
-        (!bright[i]).then(|| (order_key(t[i]) >> 16) as usize)
+    let hist = crate::planes::par_counts(t.len(), 1 << 16, |part, c| {
+        for (&v, &b) in t[part.clone()].iter().zip(&bright[part]) {
+            if !b {
+                c[(order_key(v) >> 16) as usize] += 1;
+            }
+        }
     });
     let n: usize = hist.iter().sum();
     if n == 0 {

@@ -108,21 +108,21 @@ impl Rgb {
     }
 }
 
-/// Counts per bin of the indices `0..n` (`bin(i)`: its bin, `None` to skip it), in a few large
-/// parallel parts, each with its own `bins` counters, added at the end.
+/// Counts per bin over the indices `0..n`, in a few large parallel parts: `count(range,
+/// counters)` adds the part's indices to its own `bins` counters (a tight loop of the
+/// caller's), and the parts' counters are added at the end. Counters are `u32` per part (a
+/// part is far below 2³² indices).
 pub(crate) fn par_counts(
     n: usize,
     bins: usize,
-    bin: impl Fn(usize) -> Option<usize> + Sync,
+    count: impl Fn(std::ops::Range<usize>, &mut [u32]) + Sync,
 ) -> Vec<usize> {
     let part = n / (2 * rayon::current_num_threads()) + 1;
     (0..n.div_ceil(part))
         .into_par_iter()
         .map(|k| {
-            let mut c = vec![0usize; bins];
-            for b in (k * part..((k + 1) * part).min(n)).filter_map(&bin) {
-                c[b] += 1;
-            }
+            let mut c = vec![0u32; bins];
+            count(k * part..((k + 1) * part).min(n), &mut c);
             c
         })
         .reduce(
@@ -132,6 +132,9 @@ pub(crate) fn par_counts(
                 a
             },
         )
+        .into_iter()
+        .map(|v| v as usize)
+        .collect()
 }
 
 /// Box-averages the `w × h` plane `x` by `s` (the last boxes may be partial); the result and

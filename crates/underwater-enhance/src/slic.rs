@@ -52,30 +52,14 @@ pub struct Segments {
 impl Segments {
     /// Pixels per segment.
     pub fn sizes(&self) -> Vec<usize> {
-        // a few large chunks in parallel, each with its own counters (u32: a chunk is far
-        // below 2³² pixels), added at the end
-        let chunk = self.labels.len() / (2 * rayon::current_num_threads()) + 1;
-        self.labels
-            .par_chunks(chunk)
-            .map(|c| {
-                let mut n = vec![0u32; self.count];
-                for &l in c {
-                    if let Some(v) = n.get_mut(l as usize) {
-                        *v += 1;
-                    }
+        let l = &self.labels;
+        crate::planes::par_counts(l.len(), self.count, |part, n| {
+            for &v in &l[part] {
+                if let Some(c) = n.get_mut(v as usize) {
+                    *c += 1;
                 }
-                n
-            })
-            .reduce(
-                || vec![0; self.count],
-                |mut a, b| {
-                    a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-                    a
-                },
-            )
-            .into_iter()
-            .map(|v| v as usize)
-            .collect()
+            }
+        })
     }
 
     /// The labels of an image `f` times larger (`width × height`), each pixel taking the label
