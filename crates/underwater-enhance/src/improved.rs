@@ -13,7 +13,7 @@ use serde::Serialize;
 
 use crate::error::Error;
 use crate::hazelines::{HazeLines, HazeLinesParams, restore};
-use crate::paper::{PaperParams, background_light, partition, stepwise, superpixels};
+use crate::paper::{PaperParams, regions_into, stepwise};
 use crate::planes::Rgb;
 use crate::slic::Segments;
 use crate::wb::white_balance;
@@ -49,9 +49,8 @@ pub struct ImprovedResult {
 /// The whole method.
 pub fn enhance(img: &Rgb, p: &ImprovedParams) -> Result<ImprovedResult, Error> {
     p.paper.dcp.validate(img)?;
-    let (segments, light) = superpixels(img, &p.paper)?;
-    let bright = partition(&segments, &light);
-    let (_, background) = background_light(img, &segments, &light);
+    let (mut segments, mut bright) = (Segments::default(), Vec::new());
+    let (_, background) = regions_into(img, &p.paper, &mut segments, &mut bright)?;
     let hl = HazeLinesParams {
         dcp: p.paper.dcp,
         ..p.hazelines

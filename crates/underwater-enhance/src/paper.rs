@@ -333,13 +333,25 @@ impl PaperResult {
     }
 }
 
+/// The region stages every superpixel pipeline starts with: [`superpixels_into`], the bright
+/// area ([`partition_into`]) and the background light ([`background_light`]), the segment
+/// sizes counted once for both. Returns the background superpixel and its light.
+pub(crate) fn regions_into(
+    img: &Rgb,
+    p: &PaperParams,
+    segments: &mut Segments,
+    bright: &mut Vec<bool>,
+) -> Result<(u32, [f32; 3]), Error> {
+    let light = superpixels_into(img, p, segments)?;
+    let size = segments.sizes();
+    partition_sized(segments, &light, &size, bright);
+    Ok(background_light_sized(img, segments, &light, &size))
+}
+
 /// The pipeline into `r`, every full-size plane (maps, output, scratch) reused.
 fn run(img: &Rgb, p: &PaperParams, r: &mut PaperResult, s: &mut Scratch) -> Result<(), Error> {
     p.dcp.validate(img)?;
-    let light = superpixels_into(img, p, &mut r.segments)?;
-    let size = r.segments.sizes();
-    partition_sized(&r.segments, &light, &size, &mut r.bright);
-    (r.background_segment, r.background) = background_light_sized(img, &r.segments, &light, &size);
+    (r.background_segment, r.background) = regions_into(img, p, &mut r.segments, &mut r.bright)?;
     let d = &p.dcp;
     transmission_into(
         img,
