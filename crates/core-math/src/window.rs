@@ -304,7 +304,7 @@ fn sliding_plane<T: MinMax, O: Op<T>>(
     height: usize,
     r: usize,
 ) -> Result<Vec<T>> {
-    check_plane(src, width, height)?;
+    // `sliding` checks the plane
     let mut out = src.to_vec();
     sliding::<T, O>(src, width, height, r, 0, &mut out)?;
     Ok(out)

@@ -199,7 +199,7 @@ pub(crate) fn recover_with(
     tc: impl Fn(usize, f32) -> f32 + Sync,
     clamp: bool,
 ) -> Rgb {
-    let mut out = Rgb::filled(0, 0, [0.0; 3]);
+    let mut out = Rgb::default();
     recover_with_into(img, t, background, tc, clamp, &mut out);
     out
 }
@@ -293,7 +293,7 @@ pub fn refine_and_recover(
     background: [f32; 3],
     p: &DcpParams,
 ) -> Result<(Rgb, Vec<f32>), Error> {
-    let (mut image, mut t) = (Rgb::filled(0, 0, [0.0; 3]), Vec::new());
+    let (mut image, mut t) = (Rgb::default(), Vec::new());
     refine_and_recover_into(img, raw, background, p, &mut Vec::new(), &mut t, &mut image)?;
     Ok((image, t))
 }

@@ -321,7 +321,7 @@ struct Scratch {
 impl PaperResult {
     fn empty() -> Self {
         Self {
-            image: Rgb::filled(0, 0, [0.0; 3]),
+            image: Rgb::default(),
             segments: Segments::default(),
             bright: Vec::new(),
             background_segment: 0,

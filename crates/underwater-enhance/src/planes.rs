@@ -5,8 +5,8 @@ use rayon::prelude::*;
 
 use crate::error::Error;
 
-/// A planar RGB image.
-#[derive(Debug, Clone, PartialEq)]
+/// A planar RGB image (the default: empty, 0 × 0).
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Rgb {
     /// Columns.
     pub width: usize,
