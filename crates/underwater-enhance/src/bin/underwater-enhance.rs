@@ -11,6 +11,7 @@
 //! DEPTH: a 16-bit PNG in millimetres (0 = unknown: taken as the farthest known depth) or a
 //! 32-bit float TIFF in metres; `--depth-scale` multiplies it (default 1). Images are 8-bit
 //! RGB. Bad input: one line on stderr, exit 1.
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -59,6 +60,11 @@ fn positional(a: &mut Args, what: &str) -> Result<String, String> {
         .ok_or_else(|| format!("give {what}"))
 }
 
+/// A 0/1 map of a mask (the bright area).
+fn mask_map(m: &[bool]) -> Cow<'static, [f32]> {
+    m.iter().map(|&b| f32::from(u8::from(b))).collect()
+}
+
 /// The method of an `enhance` run, with the enhancer that keeps its planes between the
 /// frames of a directory (tuned and paper).
 struct Session {
@@ -103,7 +109,7 @@ impl Session {
         let p = dcp::DcpParams::default();
         let e = |e: underwater_enhance::Error| format!("{input}: {e}");
         // (file, map) pairs written with --maps
-        let mut out_maps: Vec<(&str, Vec<f32>)> = Vec::new();
+        let mut out_maps: Vec<(&str, Cow<[f32]>)> = Vec::new();
         let mut water = None;
         let method = self.method.as_str();
         let (mut image, background) = match (method, &mut self.stream) {
@@ -126,16 +132,19 @@ impl Session {
                             }
                         })
                         .collect();
-                    out_maps.push(("superpixels.png", edges));
+                    out_maps.push(("superpixels.png", Cow::Owned(edges)));
+                    out_maps.push(("bright_area.png", mask_map(&r.bright)));
                     out_maps.push((
-                        "bright_area.png",
-                        r.bright.iter().map(|&b| f32::from(u8::from(b))).collect(),
+                        "transmission_dcp.png",
+                        Cow::Borrowed(&r.dcp_transmission[..]),
                     ));
-                    out_maps.push(("transmission_dcp.png", r.dcp_transmission.clone()));
-                    out_maps.push(("transmission_raw.png", r.raw_transmission.clone()));
-                    out_maps.push(("transmission.png", r.transmission.clone()));
+                    out_maps.push((
+                        "transmission_raw.png",
+                        Cow::Borrowed(&r.raw_transmission[..]),
+                    ));
+                    out_maps.push(("transmission.png", Cow::Borrowed(&r.transmission[..])));
                 }
-                (r.image.clone(), r.background)
+                (Cow::Borrowed(&r.image), r.background)
             }
             ("dcp" | "udcp", None) => {
                 let r = if method == "dcp" {
@@ -144,17 +153,17 @@ impl Session {
                     dcp::udcp(&img, &p)
                 }
                 .map_err(e)?;
-                out_maps.push(("transmission_raw.png", r.raw_transmission));
-                out_maps.push(("transmission.png", r.transmission));
-                (r.image, r.background)
+                out_maps.push(("transmission_raw.png", r.raw_transmission.into()));
+                out_maps.push(("transmission.png", r.transmission.into()));
+                (Cow::Owned(r.image), r.background)
             }
             ("hazelines", None) => {
                 let r = hazelines::hazelines(&img, &hazelines::HazeLinesParams::default())
                     .map_err(e)?;
-                out_maps.push(("transmission_raw.png", r.raw_transmission));
-                out_maps.push(("transmission.png", r.transmission));
+                out_maps.push(("transmission_raw.png", r.raw_transmission.into()));
+                out_maps.push(("transmission.png", r.transmission.into()));
                 water = Some(r.water);
-                (r.image, r.background)
+                (Cow::Owned(r.image), r.background)
             }
             (_, None) => {
                 // per-channel (Session::new admits no other)
@@ -163,19 +172,16 @@ impl Session {
                     q.paper.white_balance = b;
                 }
                 let r = improved::enhance(&img, &q).map_err(e)?;
-                out_maps.push((
-                    "bright_area.png",
-                    r.bright.iter().map(|&b| f32::from(u8::from(b))).collect(),
-                ));
-                out_maps.push(("transmission_raw.png", r.raw_transmission));
-                out_maps.push(("transmission.png", r.transmission));
+                out_maps.push(("bright_area.png", mask_map(&r.bright)));
+                out_maps.push(("transmission_raw.png", r.raw_transmission.into()));
+                out_maps.push(("transmission.png", r.transmission.into()));
                 water = Some(r.water);
-                (r.image, r.background)
+                (Cow::Owned(r.image), r.background)
             }
         };
         // the baselines have no balance of their own: applied to their result when asked
         if let (Some(Some(m)), "dcp" | "udcp" | "hazelines") = (self.balance, method) {
-            white_balance_in_place(&mut image, m);
+            white_balance_in_place(image.to_mut(), m);
         }
         save(&image, output)?;
         if let Some(dir) = maps {
