@@ -293,9 +293,9 @@ pub fn superpixels(img: &Rgb, p: &PaperParams) -> Result<(Segments, Vec<f64>), E
 pub fn superpixels_into(img: &Rgb, p: &PaperParams, out: &mut Segments) -> Result<Vec<f64>, Error> {
     let f = p.superpixel_factor(img.len());
     let small = if f > 1 {
-        img.downsample(f)
+        std::borrow::Cow::Owned(img.downsample(f))
     } else {
-        img.clone()
+        std::borrow::Cow::Borrowed(img)
     };
     let lab = lab_planes(&small);
     let seg = slic_lab(&lab, small.width, small.height, &p.slic)?;
