@@ -3,12 +3,25 @@ use std::time::Instant;
 
 use crate::util::{cargo, run_cmd};
 
+/// The property tests' seed in CI (any fixed value; changing it explores other cases).
+const PROPTEST_SEED: u64 = 20261218;
+
 /// Runs every check in order, stopping at the first failure.
 pub fn run(args: &[String]) -> Result<(), String> {
     if let Some(a) = args.first() {
         return Err(format!("`ci` takes no arguments, got `{a}`"));
     }
     let t = Instant::now();
+    // Property tests draw their cases from this seed unless the caller set one, so a CI run is
+    // reproducible: a failure found here fails again on the same commit. Local `cargo test`
+    // keeps proptest's fresh seed per run, which keeps exploring.
+    let seed = std::env::var("PROPTEST_RNG_SEED").unwrap_or_else(|_| PROPTEST_SEED.to_string());
+    println!("==> property tests seeded with PROPTEST_RNG_SEED={seed}");
+    let test = |args: &[&str]| {
+        let mut c = cargo();
+        c.args(args).env("PROPTEST_RNG_SEED", &seed);
+        run_cmd(&mut c)
+    };
     run_cmd(cargo().args(["fmt", "--all", "--", "--check"]))?;
     run_cmd(cargo().args([
         "clippy",
@@ -18,11 +31,11 @@ pub fn run(args: &[String]) -> Result<(), String> {
         "-D",
         "warnings",
     ]))?;
-    run_cmd(cargo().args(["test", "--workspace"]))?;
+    test(&["test", "--workspace"])?;
     // ev-aggregator's day MILP through HiGHS: feature `highs` builds HiGHS from source (cmake
     // and libclang, which `.ci/run` installs); its tests check the MILP against an exact
     // dynamic programme and SLR's bracket
-    run_cmd(cargo().args([
+    test(&[
         "test",
         "-p",
         "ev-aggregator",
@@ -30,10 +43,10 @@ pub fn run(args: &[String]) -> Result<(), String> {
         "highs",
         "--test",
         "it",
-    ]))?;
+    ])?;
     // fire-wsn's MQTT over TLS (feature `mqtt-tls`: rustls with ring) against a Mosquitto TLS
     // listener with certificates made by openssl, and the plain MQTT test again with it
-    run_cmd(cargo().args([
+    test(&[
         "test",
         "-p",
         "fire-wsn",
@@ -42,7 +55,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         "--test",
         "it",
         "mqtt",
-    ]))?;
+    ])?;
     run_cmd(
         cargo()
             .args(["doc", "--workspace", "--no-deps"])

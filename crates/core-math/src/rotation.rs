@@ -9,8 +9,11 @@
 //!   intrinsic; SciPy's `'ZYX'`): `R = Rz(ψ)·Ry(θ)·Rx(φ)`. At gimbal lock (|cos θ| below
 //!   [`GIMBAL_LOCK_EPS`]) only ψ − φ (θ = +90°) or ψ + φ (θ = −90°) is determined; the
 //!   convention is **roll = 0** and yaw carries the whole rotation about the vertical, which is
-//!   SciPy's choice too. The returned angles always rebuild the rotation.
+//!   SciPy's choice too. The returned angles rebuild the rotation to rounding, and at lock
+//!   to within |cos θ| < [`GIMBAL_LOCK_EPS`].
 //! - [`geodesic_angle`]`(a, b)` is the angle of `aᵀb` in `[0, π]`.
+use std::f64::consts::PI;
+
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use crate::{Error, Result};
@@ -147,25 +150,52 @@ pub fn matrix_from_euler_zyx(yaw: f64, pitch: f64, roll: f64) -> Matrix3<f64> {
 
 /// Decomposes `r` into z-y-x Euler angles (see the module docs for the gimbal-lock rule).
 ///
-/// `pitch = atan2(−r20, hypot(r00, r10))`, `roll = atan2(r21, r22)`, `yaw = atan2(r10, r00)`;
-/// at lock `roll = 0`, `yaw = atan2(−r01, r11)`.
+/// `pitch = atan2(−r20, hypot(r00, r10))` and `yaw = atan2(r10, r00)`. Roll is not taken from
+/// `atan2(r21, r22)`, whose entries shrink with cos θ, but from the combination the large
+/// entries fix to full precision: `φ − ψ = atan2(r01 − r12, r11 + r02)` (divided by 1 + sin θ)
+/// for θ ≥ 0 and `φ + ψ = atan2(−(r01 + r12), r11 − r02)` (divided by 1 − sin θ) for θ < 0.
+/// The angles then rebuild `r` to rounding even near lock, where yaw and roll are individually
+/// ill-conditioned (their error grows like ε / cos θ, the rebuilt matrix's does not). At lock
+/// roll = 0 and yaw is the determined combination; the rebuild is then off by at most
+/// |cos θ| < [`GIMBAL_LOCK_EPS`] in the entries that vanish with cos θ.
 pub fn euler_zyx_from_matrix(r: &Matrix3<f64>) -> EulerZyx {
     let cp = r[(0, 0)].hypot(r[(1, 0)]);
     let pitch = (-r[(2, 0)]).atan2(cp);
+    // ψ − φ (θ ≥ 0) or ψ + φ (θ < 0), whichever the large entries determine.
+    let up = r[(2, 0)] <= 0.0;
+    let combined = if up {
+        (r[(1, 2)] - r[(0, 1)]).atan2(r[(1, 1)] + r[(0, 2)])
+    } else {
+        (-(r[(0, 1)] + r[(1, 2)])).atan2(r[(1, 1)] - r[(0, 2)])
+    };
     if cp < GIMBAL_LOCK_EPS {
         EulerZyx {
-            yaw: (-r[(0, 1)]).atan2(r[(1, 1)]),
+            yaw: combined,
             pitch,
             roll: 0.0,
             gimbal_lock: true,
         }
     } else {
+        let yaw = r[(1, 0)].atan2(r[(0, 0)]);
+        let roll = if up { yaw - combined } else { combined - yaw };
         EulerZyx {
-            yaw: r[(1, 0)].atan2(r[(0, 0)]),
+            yaw,
             pitch,
-            roll: r[(2, 1)].atan2(r[(2, 2)]),
+            roll: wrap_pi(roll),
             gimbal_lock: false,
         }
+    }
+}
+
+/// `a` (within (−3π, 3π]) wrapped into (−π, π].
+fn wrap_pi(a: f64) -> f64 {
+    use std::f64::consts::TAU;
+    if a > PI {
+        a - TAU
+    } else if a <= -PI {
+        a + TAU
+    } else {
+        a
     }
 }
 
@@ -365,11 +395,26 @@ mod tests {
         }
 
         #[test]
-        fn euler_round_trip_near_lock(yaw in -PI..PI, dp in -1e-6f64..1e-6, roll in -PI..PI, sign in prop::bool::ANY) {
-            let pitch = if sign { FRAC_PI_2 - dp.abs() } else { -FRAC_PI_2 + dp.abs() };
-            let r = matrix_from_euler_zyx(yaw, pitch, roll);
-            let e = euler_zyx_from_matrix(&r);
-            prop_assert!((matrix_from_euler_zyx(e.yaw, e.pitch, e.roll) - r).abs().max() < 1e-12);
+        fn euler_round_trip_near_lock(
+            yaw in -PI..PI,
+            log_dp in -16.0f64..-5.0,
+            roll in -PI..PI,
+            sign in prop::bool::ANY,
+            ax in prop::array::uniform3(-3.0f64..3.0),
+        ) {
+            let dp = 10f64.powf(log_dp);
+            let pitch = if sign { FRAC_PI_2 - dp } else { -FRAC_PI_2 + dp };
+            let r0 = matrix_from_euler_zyx(yaw, pitch, roll);
+            // The same rotation with rounding errors of absolute size ε in every entry, as a
+            // measured or composed matrix has (r0's small entries are exact to ε relative).
+            let a = matrix_from_rotation_vector(&Vector3::from(ax));
+            for r in [r0, a * (a.transpose() * r0)] {
+                let e = euler_zyx_from_matrix(&r);
+                let tol = 1e-14 + if e.gimbal_lock { 2.0 * GIMBAL_LOCK_EPS } else { 0.0 };
+                let err = (matrix_from_euler_zyx(e.yaw, e.pitch, e.roll) - r).abs().max();
+                prop_assert!(err < tol, "rebuild error {err:e} at cos pitch {:e}", pitch.cos());
+                prop_assert!(e.yaw > -PI && e.yaw <= PI && e.roll > -PI && e.roll <= PI);
+            }
         }
 
         #[test]

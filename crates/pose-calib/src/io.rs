@@ -74,7 +74,7 @@ pub struct SolveResponse {
     pub rotation_angle_deg: f64,
     /// Weighted RMS residual, the points' unit.
     pub rms_residual: f64,
-    /// Gauss-Newton iterations (refined method).
+    /// Newton iterations (refined method).
     pub iterations: usize,
     /// Present when σ is given or estimable (always, for n ≥ 3).
     pub covariance: Option<CovarianceOut>,

@@ -11,7 +11,7 @@
 //! The paper solves a linear Cayley (Rodrigues) system, whose algebraic residual weights the
 //! noise by `sec²(θ/2)` and diverges at 180°. It is kept, faithful, as
 //! [`solve::Method::Rodrigues`]. The default, [`solve::Method::Refined`], starts from the same
-//! linear solve on a frame flipped by 180° when needed and finishes with Gauss-Newton on SO(3),
+//! linear solve on a frame flipped by 180° when needed and finishes with Newton on SO(3),
 //! so it reaches the maximum-likelihood (Kabsch) answer at every angle, 180° included, at the
 //! cost of a few 3×3 products. A first-order covariance ([`uncertainty`]) comes with every solve.
 //!

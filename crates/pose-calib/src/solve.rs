@@ -9,11 +9,15 @@
 //! | [`Method::Rodrigues`] | the paper's eq. (9) linear least squares (SVD generalised inverse), as printed, then the convention fix | no (algebraic residual, weighted by sec²(θ/2)) | diverges |
 //! | [`Method::Kabsch`] | SVD of the cross-covariance with the reflection fix (Kabsch 1976, Umeyama 1991) | yes | exact |
 //! | [`Method::Horn`] | unit quaternion, top eigenvector of Horn's 4×4 matrix (Horn 1987) | yes | exact |
-//! | [`Method::Refined`] (default) | Cayley linear solve on a frame flipped by 180° when the motion exceeds 90°, then Gauss-Newton on SO(3) to the geometric optimum | yes (converges to Kabsch's minimiser) | exact |
+//! | [`Method::Refined`] (default) | Cayley linear solve on a frame flipped by 180° when the motion exceeds 90°, then Newton on SO(3) to the geometric optimum | yes (converges to Kabsch's minimiser) | exact |
 //!
 //! The refined method needs only three 3×3 moment matrices of the data, so after one pass over
-//! the points each Gauss-Newton step is O(1): `g = vee(K Rᵀ − R Kᵀ)`, `δ = R H₀⁻¹ Rᵀ g`,
-//! `R ← exp([δ]×) R`, with `K = Σ w a bᵀ` and `H₀ = Σ w (|b|² I − b bᵀ)` on centred points.
+//! the points each Newton step is O(1): `S = K Rᵀ`, `g = vee(S − Sᵀ)`, `δ = H⁻¹ g` with the
+//! exact Hessian `H = tr(S) I − sym(S)`, `R ← exp([δ]×) R`, with `K = Σ w a bᵀ` on centred
+//! points. Where `H` is not positive definite (far from the optimum) the step is
+//! Gauss-Newton's, `δ = R H₀⁻¹ Rᵀ g` with `H₀ = Σ w (|b|² I − b bᵀ)`. Gauss-Newton alone
+//! stalls on nearly collinear points, where the residuals' part of the curvature is as large
+//! as the weakest curvature itself.
 use nalgebra::{Matrix3, Matrix4, SymmetricEigen, Vector3};
 
 use core_math::lstsq::Lstsq;
@@ -34,7 +38,7 @@ pub enum Method {
     Kabsch,
     /// Horn's quaternion method.
     Horn,
-    /// Flipped-frame Cayley start plus Gauss-Newton on SO(3): the default.
+    /// Flipped-frame Cayley start plus Newton on SO(3): the default.
     #[default]
     #[serde(alias = "default")]
     Refined,
@@ -68,7 +72,7 @@ impl Method {
 }
 
 /// Solver parameters. Defaults: [`Method::Refined`], collinearity tolerance `1e-6`, at most
-/// 10 Gauss-Newton iterations.
+/// 10 Newton iterations.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolveParams {
     /// The method.
@@ -76,7 +80,7 @@ pub struct SolveParams {
     /// Reject targets whose transverse spread / length `√((λ2+λ3)/λ1)` (eigenvalues of the
     /// centred scatter matrix) is below this.
     pub collinearity_tolerance: f64,
-    /// Gauss-Newton iteration cap of the refined method.
+    /// Newton iteration cap of the refined method.
     pub max_iterations: usize,
 }
 
@@ -302,7 +306,7 @@ pub struct Solution {
     pub rotation_angle: f64,
     /// √(Σ w ‖a − R b‖² / Σ w): weighted RMS residual, in the points' unit.
     pub rms_residual: f64,
-    /// Gauss-Newton iterations (refined method; 0 otherwise).
+    /// Newton iterations (refined method; 0 otherwise).
     pub iterations: usize,
     /// The moments the solve used (for the covariance).
     pub moments: Moments,
@@ -446,7 +450,7 @@ fn cayley_linear(sbb: &Matrix3<f64>, saa: &Matrix3<f64>, k: &Matrix3<f64>) -> Op
         .then(|| matrix_from_cayley(&c))
 }
 
-/// Flipped-frame Cayley start, then Gauss-Newton on SO(3) to the geometric optimum.
+/// Flipped-frame Cayley start, then Newton on SO(3) to the geometric optimum.
 pub fn refined(m: &Moments, max_iterations: usize) -> (Matrix3<f64>, usize) {
     // Start: the plain Cayley solve. Beyond 90° (or when it fails, as at exactly 180°, where
     // every a + b lies on the axis and the normal matrix is singular) also solve on `before`
@@ -474,9 +478,19 @@ pub fn refined(m: &Moments, max_iterations: usize) -> (Matrix3<f64>, usize) {
     let mut it = 0;
     while it < max_iterations {
         it += 1;
-        // g = Σ w (R b) × a
-        let g = vee(&(m.k * r.transpose() - r * m.k.transpose()));
-        let delta = r * h0_inv * r.transpose() * g;
+        // With R ← exp([δ]×)·R and S = K·Rᵀ, the cost is, to second order,
+        // const − 2 δ·g + δᵀ H δ: g = vee(S − Sᵀ) = Σ w (R b) × a and H = tr(S)·I − sym(S).
+        // Newton's step δ = H⁻¹ g. Gauss-Newton's H₀ (rotated into the frame) is H without
+        // the residuals: it stands in where H is not positive definite (far from the
+        // optimum). With nearly collinear points the weakest curvature is of the order of
+        // the residuals' part, so H₀ alone stalls or oscillates there.
+        let s = m.k * r.transpose();
+        let g = vee(&(s - s.transpose()));
+        let h = Matrix3::identity() * s.trace() - (s + s.transpose()) * 0.5;
+        let delta = match h.cholesky() {
+            Some(c) => c.solve(&g),
+            None => r * h0_inv * r.transpose() * g,
+        };
         r = matrix_from_rotation_vector(&delta) * r;
         if delta.norm() < 1e-15 {
             break;
@@ -707,11 +721,19 @@ mod tests {
             let k = kabsch(&m);
             let (rf, _) = refined(&m, 20);
             let h = horn(&m);
-            // all minimise the same cost: equal costs (the minimiser is unique here)
+            // All minimise the same cost: equal costs, to the rounding of the cost's terms
+            // (it is a difference of sums of |a|², |b|² and 2 aᵀR b, each up to ~1e6 here).
             let ck = m.cost(&k);
-            prop_assert!(m.cost(&rf) <= ck * (1.0 + 1e-9) + 1e-9);
-            prop_assert!(m.cost(&h) <= ck * (1.0 + 1e-9) + 1e-9);
-            prop_assert!(geodesic_angle(&rf, &k) < 1e-6);
+            let slack = ck * 1e-9 + 1e-13 * (m.saa.trace() + m.sbb.trace());
+            prop_assert!(m.cost(&rf) <= ck + slack, "refined {:e} vs Kabsch {ck:e}", m.cost(&rf));
+            prop_assert!(m.cost(&h) <= ck + slack, "Horn {:e} vs Kabsch {ck:e}", m.cost(&h));
+            // The cost, computed to ~1e-14 of its terms, fixes the rotation only to
+            // sqrt(2·δcost / λ_min(H₀)) about H₀'s weakest axis: nearly collinear points
+            // (accepted at this collinearity tolerance) leave the angle loose there.
+            let lam_min = m.h0().symmetric_eigenvalues().min();
+            let tol = 1e-6 + (2e-14 * (m.saa.trace() + m.sbb.trace()) / lam_min).sqrt();
+            let d = geodesic_angle(&rf, &k);
+            prop_assert!(d < tol, "refined vs Kabsch {d:e} rad, tolerance {tol:e}");
         }
     }
 }
