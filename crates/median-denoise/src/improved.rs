@@ -97,20 +97,15 @@ impl ImprovedParams {
 
 /// Number of ones in a 0/1 plane, eight bytes per popcount.
 fn count_ones(m: &[u8]) -> usize {
-    m.par_chunks(1 << 16)
-        .map(|c| {
-            let mut it = c.chunks_exact(8);
-            let mut n: usize = it
-                .by_ref()
-                .map(|b| {
-                    u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])
-                        .count_ones() as usize
-                })
-                .sum();
-            n += it.remainder().iter().filter(|&&b| b != 0).count();
-            n
+    let mut it = m.chunks_exact(8);
+    let n: usize = it
+        .by_ref()
+        .map(|b| {
+            u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]).count_ones()
+                as usize
         })
-        .sum()
+        .sum();
+    n + it.remainder().iter().filter(|&&b| b != 0).count()
 }
 
 /// Area `k²` of the structuring elements that a solid 0/MAX region must contain to be kept:
@@ -290,23 +285,22 @@ fn components(m: &[u8], w: usize, h: usize) -> (Vec<(u32, u32)>, usize) {
 /// [`plateau_side`] with the image's impulse fraction): a `k × k` square, a `3 × k²/3`
 /// horizontal and a `k²/3 × 3` vertical bar (thin lines and fringes). The region's value is
 /// the majority of its samples (MAX if more are MAX than 0); its samples of that value are
-/// kept, the others flagged.
-pub(crate) fn detect<T: Sample>(p: Plane<T>, keep_saturated: bool) -> Result<Vec<u8>> {
+/// kept, the others flagged. Returns the mask and its number of ones.
+pub(crate) fn detect<T: Sample>(p: Plane<T>, keep_saturated: bool) -> Result<(Vec<u8>, usize)> {
     let (w, h) = (p.w, p.h);
     let mut mask = vec![0u8; w * h];
-    mask.par_chunks_mut(1 << 16)
+    let n_ext: usize = mask
+        .par_chunks_mut(1 << 16)
         .zip(p.d.par_chunks(1 << 16))
-        .for_each(|(m, d)| {
+        .map(|(m, d)| {
             for (a, &v) in m.iter_mut().zip(d) {
                 *a = is_extreme(v) as u8;
             }
-        });
-    if !keep_saturated {
-        return Ok(mask);
-    }
-    let n_ext = count_ones(&mask);
-    if n_ext == 0 {
-        return Ok(mask);
+            count_ones(m)
+        })
+        .sum();
+    if !keep_saturated || n_ext == 0 {
+        return Ok((mask, n_ext));
     }
     let k = plateau_side(n_ext as f64 / (w * h) as f64, w * h);
     let bar = ((k * k).div_ceil(3)) | 1;
@@ -324,7 +318,7 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, keep_saturated: bool) -> Result<Vec
             let yb = (y1 + halo).min(h);
             let sub = &e[ya * w..yb * w];
             let mut acc: Option<Vec<u8>> = None;
-            for &(sx, sy) in &shapes {
+            for &(sx, sy) in shapes.iter().filter(|&&(sx, sy)| has_rect(sub, w, sx, sy)) {
                 if let Some(o) = open_rect(sub, w, yb - ya, sx, sy) {
                     match acc.as_mut() {
                         Some(a) => a.iter_mut().zip(&o).for_each(|(c, &v)| *c |= v),
@@ -344,7 +338,7 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, keep_saturated: bool) -> Result<Vec
         })
         .collect();
     if found.iter().all(Vec::is_empty) {
-        return Ok(mask);
+        return Ok((mask, n_ext));
     }
     let mut plateau = vec![0u8; w * h];
     for &i in found.iter().flatten() {
@@ -365,7 +359,42 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, keep_saturated: bool) -> Result<Vec
             mask[i as usize] = 0;
         }
     }
-    Ok(mask)
+    let n = count_ones(&mask);
+    Ok((mask, n))
+}
+
+/// Whether a 0/1 plane `w` wide holds an all-ones `sx × sy` rectangle: the test that spares
+/// [`open_rect`] on bands without one (all of them in pure noise). Column run lengths
+/// (saturating) row by row, vectorised; a row is scanned along x only when some run
+/// reaches `sy`.
+fn has_rect(e: &[u8], w: usize, sx: usize, sy: usize) -> bool {
+    let mut run = vec![0u8; w];
+    let sy = sy.min(255) as u8;
+    for row in e.chunks_exact(w) {
+        let mut top = 0u8;
+        for (c, &v) in run.iter_mut().zip(row) {
+            *c = c.saturating_add(1) & 0u8.wrapping_sub(v);
+            top = top.max(*c);
+        }
+        if top >= sy {
+            // runs of columns reaching `sy`, 16 columns at a time: a block without one
+            // (most of them) resets the run with one vectorised test
+            let mut len = 0;
+            for blk in run.chunks(16) {
+                if blk.iter().fold(0u8, |a, &c| a.max(c)) < sy {
+                    len = 0;
+                    continue;
+                }
+                for &c in blk {
+                    len = if c >= sy { len + 1 } else { 0 };
+                    if len >= sx {
+                        return true;
+                    }
+                }
+            }
+        }
+    }
+    false
 }
 
 /// First estimate of a flagged pixel: from the smallest window (half-size 1, 2, …,
@@ -410,154 +439,321 @@ fn estimate<T: Sample>(
     None
 }
 
-/// First estimates of the flagged pixels of the band of rows starting at `y0`, written into
-/// `chunk` (those rows of the output, a copy of the input); returns the positions of the
-/// band's flagged pixels in `chunk` (scan order, [`EDGE`] on the image border), and the
-/// pixels with no clean sample within `max_radius`.
+/// Pixels per vectorised batch: one row segment of the row kernels.
+const LANES: usize = 64;
+
+/// Whether a 0/1 row segment holds any one (eight bytes per test).
+#[inline]
+fn any_set(m: &[u8]) -> bool {
+    let mut it = m.chunks_exact(8);
+    let hit = it
+        .by_ref()
+        .any(|c| u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) != 0);
+    hit || it.remainder().iter().any(|&b| b != 0)
+}
+
+/// Covers `start .. end` with segments of [`LANES`] pixels, `(first, length, new_from)`: the
+/// last one ends at `end` and overlaps the previous one (its pixels before `new_from` were
+/// already covered), so every segment but one of a short range has the constant length the
+/// kernels are compiled for.
+fn segments(start: usize, end: usize) -> impl Iterator<Item = (usize, usize, usize)> {
+    let n = end.saturating_sub(start);
+    let full = n / LANES;
+    let tail = (!n.is_multiple_of(LANES)).then(|| {
+        if full == 0 {
+            (start, n, 0)
+        } else {
+            (end - LANES, LANES, LANES - n % LANES)
+        }
+    });
+    (0..full)
+        .map(move |k| (start + k * LANES, LANES, 0))
+        .chain(tail)
+}
+
+/// The first estimates of one band (rows `y0 ..` of the output, `chunk`): the input's rows
+/// copied, then every flagged pixel replaced by its estimate. Returns the (image) indices of
+/// the flagged pixels with no clean sample within `max_radius`.
 ///
-/// Fast path (interior pixels whose 3 × 3 window holds at least `min_clean` clean samples,
-/// gathered branch-free): the median rule sorts the eight neighbours through the sorting
-/// network lane-wise over batches of [`LANES`] pixels and reads each pixel's clean median at
-/// its rank (the flagged neighbours are 0s and MAXes at the ends); the smooth rule is the
-/// inverse-squared-distance mean in integers (weights 2 for the 4-neighbours, 1 for the
-/// diagonals), rounded to nearest. Every other pixel takes [`estimate`].
-fn first_estimates<T: Sample>(
+/// Interior pixels whose 3 × 3 window holds at least `min_clean` clean samples go through
+/// [`first_estimates_segment`]; every other flagged pixel (image border, too few clean
+/// neighbours) takes [`estimate`].
+fn first_estimates_band<T: Sample>(
     p: &Plane<T>,
     mask: &[u8],
     y0: usize,
     chunk: &mut [T],
     params: &ImprovedParams,
     smooth: bool,
-) -> (Vec<u32>, Vec<u32>) {
+) -> Vec<usize> {
     let (w, h) = (p.w, p.h);
+    chunk.copy_from_slice(&p.d[y0 * w..y0 * w + chunk.len()]);
     let mut none = Vec::new();
-    let mut flagged = Vec::new();
     let mut buf = Vec::new();
-    let wi = w as isize;
-    let offs = [-wi - 1, -wi, -wi + 1, -1, 1, wi - 1, wi, wi + 1];
-    const WT: [u32; 8] = [1, 2, 1, 2, 2, 1, 2, 1];
-    let mut lanes = [[T::ZERO; LANES]; 8];
-    // per batched pixel: its position in `chunk` and the rank of its clean median among the 8
-    let mut batch: Vec<(usize, usize)> = Vec::with_capacity(LANES);
-    let mut xs = Vec::with_capacity(w);
-    let flush = |batch: &mut Vec<(usize, usize)>, lanes: &mut [[T; LANES]; 8], chunk: &mut [T]| {
-        lanes_sort8(lanes);
-        for (j, &(li, rank)) in batch.iter().enumerate() {
-            chunk[li] = lanes[rank][j];
-        }
-        batch.clear();
+    let mut slow = |chunk: &mut [T], x: usize, y: usize| match estimate(
+        p,
+        mask,
+        (x, y),
+        params,
+        smooth,
+        &mut buf,
+    ) {
+        Some(v) => chunk[(y - y0) * w + x] = v,
+        None => none.push(y * w + x),
     };
+    let min_clean = params.min_clean.min(9) as u8;
+    let mut short = Vec::new();
     for ly in 0..chunk.len() / w {
         let y = y0 + ly;
-        set_positions(&mask[y * w..y * w + w], &mut xs);
-        let edge_row = y == 0 || y + 1 == h;
-        flagged.extend(xs.iter().map(|&x| {
-            let edge = edge_row || x == 0 || x + 1 == w;
-            (ly * w + x) as u32 | if edge { EDGE } else { 0 }
-        }));
-        let inner_row = y > 0 && y + 1 < h;
-        for &x in &xs {
-            let i = y * w + x;
-            let li = ly * w + x;
-            if inner_row && x > 0 && x + 1 < w {
-                let mut v = [T::ZERO; 8];
-                let mut c = [0u32; 8];
-                for k in 0..8 {
-                    let q = (i as isize + offs[k]) as usize;
-                    v[k] = p.d[q];
-                    c[k] = (mask[q] == 0) as u32;
-                }
-                let n = c.iter().sum::<u32>() as usize;
-                if n >= params.min_clean {
-                    if smooth {
-                        let (mut num, mut den) = (0u32, 0u32);
-                        for k in 0..8 {
-                            num += WT[k] * c[k] * v[k].raw();
-                            den += WT[k] * c[k];
-                        }
-                        chunk[li] = T::from_raw((num + den / 2) / den);
-                    } else {
-                        // The flagged neighbours are impulses (exactly 0 or MAX), so among the
-                        // eight sorted values the clean samples' lower median sits at rank
-                        // z + (n − 1) / 2, z = the flagged zeros.
-                        let j = batch.len();
-                        let mut z = 0usize;
-                        for k in 0..8 {
-                            lanes[k][j] = v[k];
-                            z += ((1 - c[k]) as usize) & ((v[k] == T::ZERO) as usize);
-                        }
-                        batch.push((li, z + (n - 1) / 2));
-                        if batch.len() == LANES {
-                            flush(&mut batch, &mut lanes, chunk);
-                        }
-                    }
-                    continue;
-                }
+        let mrow = &mask[y * w..y * w + w];
+        if y == 0 || y + 1 == h || w < 3 {
+            for x in (0..w).filter(|&x| mrow[x] != 0) {
+                slow(chunk, x, y);
             }
-            match estimate(p, mask, (x, y), params, smooth, &mut buf) {
-                Some(v) => chunk[li] = v,
-                None => none.push(i as u32),
+            continue;
+        }
+        for x in [0, w - 1] {
+            if mrow[x] != 0 {
+                slow(chunk, x, y);
+            }
+        }
+        for (xs, len, from) in segments(1, w - 1) {
+            if !any_set(&mrow[xs + from..xs + len]) {
+                continue;
+            }
+            let out = &mut chunk[ly * w + xs..ly * w + xs + len];
+            let seg = Segment { p, mask, y, xs };
+            let few = if len == LANES {
+                first_estimates_segment::<T, LANES>(seg, out, min_clean, smooth)
+            } else {
+                first_estimates_segment::<T, 0>(seg, out, min_clean, smooth)
+            };
+            if few {
+                short.clear();
+                short.extend((xs + from..xs + len).filter(|&x| {
+                    let n = (0..9)
+                        .filter(|&k| k != 4 && mask[(y + k / 3 - 1) * w + x + k % 3 - 1] == 0)
+                        .count();
+                    mrow[x] != 0 && n < min_clean as usize
+                }));
+                for &x in &short {
+                    slow(chunk, x, y);
+                }
             }
         }
     }
-    if !batch.is_empty() {
-        flush(&mut batch, &mut lanes, chunk);
-    }
-    (flagged, none)
+    none
 }
 
-/// Pixels per vectorised batch.
-const LANES: usize = 64;
+/// Where a row kernel works: `LANES` (or fewer) pixels of row `y` from column `xs`.
+#[derive(Clone, Copy)]
+struct Segment<'a, T> {
+    p: &'a Plane<'a, T>,
+    mask: &'a [u8],
+    y: usize,
+    xs: usize,
+}
 
-/// Marks a flagged pixel on the image border in its band position (positions are < 2³¹: the
-/// filter refuses wider images).
-const EDGE: u32 = 1 << 31;
-
-/// One refinement sweep's new values for the flagged pixels of the band starting at row
-/// `y0` (`pos`: their positions within the band, scan order, [`EDGE`] on the image border):
-/// the statistic of each pixel's 8
-/// neighbours in `cur` (offsets inside the image, clamped on its border), through the sorting
-/// network lane-wise.
-fn sweep_band<T: Sample>(
-    cur: &[T],
-    (w, h): (usize, usize),
-    y0: usize,
-    pos: &[u32],
+/// The first-estimate row kernel over `out.len()` interior pixels (`C` = that length when
+/// it is [`LANES`], so the compiler sees constant trip counts; 0 for a short tail): every
+/// pixel is computed branch-free, the flagged ones with at least `min_clean` clean
+/// neighbours are written. Returns whether a flagged pixel had fewer.
+///
+/// Median rule: the eight neighbours go through the sorting network lane by lane and each
+/// pixel reads its clean median at its rank (the flagged neighbours are exact 0s and MAXes,
+/// so the clean lower median of `n` sits at rank `z + (n − 1) / 2`, `z` the flagged zeros).
+/// Smooth rule: the inverse-squared-distance mean in integers (weights 2 for the
+/// 4-neighbours, 1 for the diagonals), rounded half up. Both equal [`estimate`] at radius 1.
+#[inline(always)]
+fn first_estimates_segment<T: Sample, const C: usize>(
+    s: Segment<'_, T>,
+    out: &mut [T],
+    min_clean: u8,
     smooth: bool,
-) -> Vec<T> {
-    let wi = w as isize;
-    let offs = [-wi - 1, -wi, -wi + 1, -1, 1, wi - 1, wi, wi + 1];
-    let base = y0 * w;
-    let mut vals = Vec::with_capacity(pos.len());
-    let mut lanes = [[T::ZERO; LANES]; 8];
-    for group in pos.chunks(LANES) {
-        for (j, &li) in group.iter().enumerate() {
-            let i = base + (li & !EDGE) as usize;
-            if li & EDGE == 0 {
-                for (k, o) in offs.iter().enumerate() {
-                    lanes[k][j] = cur[(i as isize + o) as usize];
-                }
-            } else {
-                for (k, v) in Plane::new(cur, w, h)
-                    .neighbours8(i % w, i / w)
-                    .into_iter()
-                    .enumerate()
-                {
-                    lanes[k][j] = v;
-                }
+) -> bool {
+    const WT: [u32; 8] = [1, 2, 1, 2, 2, 1, 2, 1];
+    let len = if C == 0 { out.len() } else { C };
+    let w = s.p.w;
+    let mut v = [[T::ZERO; LANES]; 8];
+    let mut clean = [[0u8; LANES]; 8];
+    for (k, (dy, dx)) in [
+        (0, 0),
+        (0, 1),
+        (0, 2),
+        (1, 0),
+        (1, 2),
+        (2, 0),
+        (2, 1),
+        (2, 2),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let at = (s.y + dy - 1) * w + s.xs + dx - 1;
+        v[k][..len].copy_from_slice(&s.p.d[at..at + len]);
+        for (c, &m) in clean[k][..len].iter_mut().zip(&s.mask[at..at + len]) {
+            *c = (m == 0) as u8;
+        }
+    }
+    let mut n = [0u8; LANES];
+    for c in &clean {
+        for j in 0..LANES {
+            n[j] += c[j];
+        }
+    }
+    let mut est = [T::ZERO; LANES];
+    if smooth {
+        let mut num = [0u32; LANES];
+        let mut den = [0u32; LANES];
+        for k in 0..8 {
+            for j in 0..LANES {
+                let c = clean[k][j] as u32 * WT[k];
+                num[j] += c * v[k][j].raw();
+                den[j] += c;
             }
         }
-        lanes_sort8(&mut lanes);
-        vals.extend((0..group.len()).map(|j| {
-            let r = |k: usize| lanes[k][j].raw();
-            if smooth {
-                T::from_raw((r(2) + r(3) + r(4) + r(5) + 2) / 4)
-            } else {
-                T::from_raw((r(3) + r(4)).div_ceil(2))
+        // (num + den/2) / den, exact in f32: num < 2²⁴, and for den ≥ 2 the quotient is below
+        // 2¹⁹, where an f32 ulp (≤ 2⁻⁵) is finer than the gap 1/den ≥ 1/24 to the next
+        // integer, so rounding never carries the quotient across one.
+        for j in 0..LANES {
+            let q = (num[j] + den[j] / 2) as f32 / den[j].max(1) as f32;
+            est[j] = T::from_raw(q as u32);
+        }
+    } else {
+        let mut rank = [0u8; LANES];
+        for k in 0..8 {
+            for j in 0..LANES {
+                rank[j] += (1 - clean[k][j]) & (v[k][j] == T::ZERO) as u8;
             }
-        }));
+        }
+        for j in 0..LANES {
+            rank[j] += n[j].saturating_sub(1) / 2;
+        }
+        lanes_sort8(&mut v);
+        for (k, vk) in v.iter().enumerate() {
+            for j in 0..LANES {
+                est[j] = T::select(rank[j] == k as u8, vk[j], est[j]);
+            }
+        }
     }
-    vals
+    let m = &s.mask[s.y * w + s.xs..s.y * w + s.xs + len];
+    let mut few = 0u8;
+    for j in 0..len {
+        let flagged = m[j] != 0;
+        let ok = n[j] >= min_clean;
+        out[j] = T::select(flagged & ok, est[j], out[j]);
+        few |= (flagged && !ok) as u8;
+    }
+    few != 0
+}
+
+/// `row` with its end samples repeated once on each side (`w + 2` samples into `out`).
+fn pad_row<T: Copy>(row: &[T], out: &mut [T]) {
+    let w = row.len();
+    out[1..=w].copy_from_slice(row);
+    out[0] = row[0];
+    out[w + 1] = row[w - 1];
+}
+
+/// One refinement sweep (Jacobi) over the whole image, in place: every flagged pixel takes
+/// the statistic of its 8 neighbours' current values (border replicated): the median rule
+/// the mean of the middle two, rounded up; the smooth rule the mean of the middle four,
+/// rounded half up. Bands run in parallel, each row by row with the previous rows' old values
+/// kept in padded row buffers; the rows a band reads from its neighbours are copied first.
+fn sweep<T: Sample>(out: &mut [T], mask: &[u8], (w, h): (usize, usize), smooth: bool) {
+    let bands = h.div_ceil(BAND);
+    // the old first and last rows of every band, padded
+    let edges: Vec<(Vec<T>, Vec<T>)> = (0..bands)
+        .into_par_iter()
+        .map(|b| {
+            let (y0, y1) = (b * BAND, ((b + 1) * BAND).min(h));
+            let mut first = vec![T::ZERO; w + 2];
+            let mut last = vec![T::ZERO; w + 2];
+            pad_row(&out[y0 * w..y0 * w + w], &mut first);
+            pad_row(&out[(y1 - 1) * w..y1 * w], &mut last);
+            (first, last)
+        })
+        .collect();
+    out.par_chunks_mut(BAND * w)
+        .enumerate()
+        .for_each(|(b, chunk)| {
+            let rows = chunk.len() / w;
+            let y0 = b * BAND;
+            let mut cur = edges[b].0.clone();
+            let mut prev = if b == 0 {
+                cur.clone()
+            } else {
+                edges[b - 1].1.clone()
+            };
+            let mut next = vec![T::ZERO; w + 2];
+            for ly in 0..rows {
+                if ly + 1 < rows {
+                    pad_row(&chunk[(ly + 1) * w..(ly + 2) * w], &mut next);
+                } else if b + 1 < bands {
+                    next.copy_from_slice(&edges[b + 1].0);
+                } else {
+                    next.copy_from_slice(&cur);
+                }
+                let mrow = &mask[(y0 + ly) * w..(y0 + ly + 1) * w];
+                let orow = &mut chunk[ly * w..(ly + 1) * w];
+                let rows3 = [&prev[..], &cur[..], &next[..]];
+                for (xs, len, from) in segments(0, w) {
+                    let m = &mrow[xs..xs + len];
+                    if any_set(&m[from..]) {
+                        let o = &mut orow[xs..xs + len];
+                        if len == LANES {
+                            sweep_segment::<T, LANES>(rows3, xs, m, o, smooth);
+                        } else {
+                            sweep_segment::<T, 0>(rows3, xs, m, o, smooth);
+                        }
+                    }
+                }
+                std::mem::swap(&mut prev, &mut cur);
+                std::mem::swap(&mut cur, &mut next);
+            }
+        });
+}
+
+/// The sweep's row kernel over `o.len()` pixels from column `xs` (`C` as in
+/// [`first_estimates_segment`]): the 8 neighbours from the three padded rows through the
+/// sorting network lane by lane; the flagged pixels (`m`) take the statistic.
+#[inline(always)]
+fn sweep_segment<T: Sample, const C: usize>(
+    rows: [&[T]; 3],
+    xs: usize,
+    m: &[u8],
+    o: &mut [T],
+    smooth: bool,
+) {
+    let len = if C == 0 { o.len() } else { C };
+    let mut v = [[T::ZERO; LANES]; 8];
+    let taps = [
+        (0, 0),
+        (0, 1),
+        (0, 2),
+        (1, 0),
+        (1, 2),
+        (2, 0),
+        (2, 1),
+        (2, 2),
+    ];
+    for (k, (r, dx)) in taps.into_iter().enumerate() {
+        v[k][..len].copy_from_slice(&rows[r][xs + dx..xs + dx + len]);
+    }
+    lanes_sort8(&mut v);
+    let two = T::one() + T::one();
+    if smooth {
+        for j in 0..len {
+            let sum = v[2][j].raw() + v[3][j].raw() + v[4][j].raw() + v[5][j].raw();
+            o[j] = T::select(m[j] != 0, T::from_raw((sum + 2) >> 2), o[j]);
+        }
+    } else {
+        // ⌈(v₃ + v₄) / 2⌉ = v₄ − ⌊(v₄ − v₃) / 2⌋ (v₄ ≥ v₃), in the sample type
+        for j in 0..len {
+            let val = v[4][j] - (v[4][j] - v[3][j]) / two;
+            o[j] = T::select(m[j] != 0, val, o[j]);
+        }
+    }
 }
 
 /// Improved filter on a plane: returns the image and the detector's mask.
@@ -565,46 +761,28 @@ fn sweep_band<T: Sample>(
 /// `params` are validated by the caller ([`crate::Method`]'s check in `denoise_image`).
 pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &ImprovedParams) -> Result<(Vec<T>, Vec<u8>)> {
     let (w, h) = (p.w, p.h);
-    if (BAND * w) as u64 >= EDGE as u64 {
-        return Err(Error::Unsupported(format!(
-            "an image {w} pixels wide (the improved filter takes up to {})",
-            EDGE as usize / BAND - 1
-        )));
-    }
-    let mask = detect(p, params.keep_saturated)?;
-    let n_flagged = count_ones(&mask);
+    let (mask, n_flagged) = detect(p, params.keep_saturated)?;
     let smooth = match params.rule {
         Rule::Median => false,
         Rule::Smooth => true,
         Rule::Auto => n_flagged as f64 / (w * h) as f64 > params.switch_density,
     };
-    let mut out = p.d.to_vec();
-    // First estimates, written band by band into the output (they read the input only).
-    let bands: Vec<(Vec<u32>, Vec<u32>)> = out
+    let mut out = vec![T::ZERO; w * h];
+    // First estimates, band by band into the output (they read the input only).
+    let unresolved: Vec<usize> = out
         .par_chunks_mut(BAND * w)
         .enumerate()
-        .map(|(b, chunk)| first_estimates(&p, &mask, b * BAND, chunk, params, smooth))
+        .flat_map_iter(|(b, chunk)| {
+            first_estimates_band(&p, &mask, b * BAND, chunk, params, smooth)
+        })
         .collect();
-    let unresolved: Vec<u32> = bands.iter().flat_map(|b| b.1.iter().copied()).collect();
     if !unresolved.is_empty() {
         grow(&mut out, w, h, &unresolved);
     }
-    // Jacobi sweeps: every band's new values from the current image, then written back.
-    for _ in 0..params.sweeps {
-        let cur = &out;
-        let vals: Vec<Vec<T>> = bands
-            .par_iter()
-            .enumerate()
-            .map(|(b, (pos, _))| sweep_band(cur, (w, h), b * BAND, pos, smooth))
-            .collect();
-        out.par_chunks_mut(BAND * w)
-            .zip(vals)
-            .zip(&bands)
-            .for_each(|((chunk, vals), (pos, _))| {
-                for (&li, v) in pos.iter().zip(vals) {
-                    chunk[(li & !EDGE) as usize] = v;
-                }
-            });
+    if n_flagged > 0 {
+        for _ in 0..params.sweeps {
+            sweep(&mut out, &mask, (w, h), smooth);
+        }
     }
     Ok((out, mask))
 }
@@ -612,17 +790,16 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &ImprovedParams) -> Result<
 /// Fills pixels that have no noise-free sample within `max_radius` from the outside in: each
 /// round, every pending pixel with an already known 8-neighbour takes the mean of the known
 /// ones. If nothing is known at all (every pixel flagged), the pixels keep their values.
-fn grow<T: Sample>(out: &mut [T], w: usize, h: usize, pending: &[u32]) {
+fn grow<T: Sample>(out: &mut [T], w: usize, h: usize, pending: &[usize]) {
     let mut known = vec![1u8; w * h];
     for &i in pending {
-        known[i as usize] = 0;
+        known[i] = 0;
     }
-    let mut left: Vec<u32> = pending.to_vec();
+    let mut left: Vec<usize> = pending.to_vec();
     while !left.is_empty() {
-        let upd: Vec<(u32, T)> = left
+        let upd: Vec<(usize, T)> = left
             .iter()
             .filter_map(|&i| {
-                let i = i as usize;
                 let (x, y) = ((i % w) as isize, (i / w) as isize);
                 let (mut s, mut n) = (0u32, 0u32);
                 for dy in -1..=1isize {
@@ -643,17 +820,17 @@ fn grow<T: Sample>(out: &mut [T], w: usize, h: usize, pending: &[u32]) {
                         }
                     }
                 }
-                (n > 0).then(|| (i as u32, T::from_raw((s + n / 2) / n)))
+                (n > 0).then(|| (i, T::from_raw((s + n / 2) / n)))
             })
             .collect();
         if upd.is_empty() {
             return;
         }
         for &(i, v) in &upd {
-            out[i as usize] = v;
-            known[i as usize] = 1;
+            out[i] = v;
+            known[i] = 1;
         }
-        left.retain(|&i| known[i as usize] == 0);
+        left.retain(|&i| known[i] == 0);
     }
 }
 
@@ -760,6 +937,179 @@ mod tests {
                 }
             }
             assert_eq!(map.len(), n);
+        }
+    }
+
+    /// The detector by its definition: openings of the whole 0/MAX map by the three
+    /// rectangles, components by flood fill, majority value kept.
+    fn naive_detect<T: Sample>(p: Plane<T>, keep_saturated: bool) -> Vec<u8> {
+        let (w, h) = (p.w, p.h);
+        let mut mask: Vec<u8> = p.d.iter().map(|&v| is_extreme(v) as u8).collect();
+        let n_ext = mask.iter().filter(|&&m| m != 0).count();
+        if !keep_saturated || n_ext == 0 {
+            return mask;
+        }
+        let k = plateau_side(n_ext as f64 / (w * h) as f64, w * h);
+        let bar = ((k * k).div_ceil(3)) | 1;
+        let mut plateau = vec![0u8; w * h];
+        for (sx, sy) in [(k, k), (bar, 3), (3, bar)] {
+            for (a, o) in plateau.iter_mut().zip(naive_open(&mask, w, h, sx, sy)) {
+                *a |= o;
+            }
+        }
+        let lab = naive_components(&plateau, w, h);
+        let n = lab
+            .iter()
+            .filter(|&&l| l != u32::MAX)
+            .max()
+            .map_or(0, |&l| l as usize + 1);
+        let mut votes = vec![0i64; n];
+        for (i, &l) in lab.iter().enumerate().filter(|(_, l)| **l != u32::MAX) {
+            votes[l as usize] += if p.d[i] == T::MAX { 1 } else { -1 };
+        }
+        for (i, &l) in lab.iter().enumerate().filter(|(_, l)| **l != u32::MAX) {
+            let value = if votes[l as usize] > 0 {
+                T::MAX
+            } else {
+                T::ZERO
+            };
+            if p.d[i] == value {
+                mask[i] = 0;
+            }
+        }
+        mask
+    }
+
+    /// The filter by its definition, pixel by pixel: every flagged pixel's first estimate
+    /// from [`estimate`] (radius 1 upwards), the unresolved grown, then Jacobi sweeps of the
+    /// 8 neighbours' statistic (border replicated) on plain sorted arrays.
+    fn naive_filter<T: Sample>(p: Plane<T>, params: &ImprovedParams) -> (Vec<T>, Vec<u8>) {
+        let (w, h) = (p.w, p.h);
+        let mask = naive_detect(p, params.keep_saturated);
+        let n_flagged = mask.iter().filter(|&&m| m != 0).count();
+        let smooth = match params.rule {
+            Rule::Median => false,
+            Rule::Smooth => true,
+            Rule::Auto => n_flagged as f64 / (w * h) as f64 > params.switch_density,
+        };
+        let mut out = p.d.to_vec();
+        let mut pending = Vec::new();
+        let mut buf = Vec::new();
+        for i in (0..w * h).filter(|&i| mask[i] != 0) {
+            match estimate(&p, &mask, (i % w, i / w), params, smooth, &mut buf) {
+                Some(v) => out[i] = v,
+                None => pending.push(i),
+            }
+        }
+        if !pending.is_empty() {
+            grow(&mut out, w, h, &pending);
+        }
+        for _ in 0..params.sweeps {
+            let cur = out.clone();
+            for i in (0..w * h).filter(|&i| mask[i] != 0) {
+                let mut nb = Plane::new(&cur, w, h).neighbours8(i % w, i / w);
+                nb.sort_unstable();
+                let r = |k: usize| nb[k].raw();
+                out[i] = if smooth {
+                    T::from_raw((r(2) + r(3) + r(4) + r(5) + 2) / 4)
+                } else {
+                    T::from_raw((r(3) + r(4)).div_ceil(2))
+                };
+            }
+        }
+        (out, mask)
+    }
+
+    /// A random image: texture, impulses at a random density and salt share, and sometimes
+    /// a solid saturated block and a black bar.
+    fn random_image<T: Sample>(rng: &mut SplitMix64, w: usize, h: usize) -> Vec<T> {
+        let m = T::MAX.raw();
+        let d = rng.uniform();
+        let mut v: Vec<T> = (0..w * h)
+            .map(|_| {
+                if rng.uniform() < d {
+                    if rng.uniform() < 0.5 { T::MAX } else { T::ZERO }
+                } else {
+                    T::from_raw(1 + rng.below((m - 1) as u64) as u32)
+                }
+            })
+            .collect();
+        if rng.uniform() < 0.5 && w > 4 && h > 4 {
+            let (bw, bh) = (
+                2 + rng.below(w as u64 / 2) as usize,
+                2 + rng.below(h as u64 / 2) as usize,
+            );
+            let (x0, y0) = (
+                rng.below((w - bw) as u64) as usize,
+                rng.below((h - bh) as u64) as usize,
+            );
+            for y in y0..y0 + bh {
+                v[y * w + x0..y * w + x0 + bw].fill(T::MAX);
+            }
+            let y = rng.below(h as u64) as usize;
+            v[y * w..y * w + w.min(20)].fill(T::ZERO);
+        }
+        v
+    }
+
+    fn check_against_naive<T: Sample>(seed: u64) {
+        let mut rng = SplitMix64::new(seed);
+        let sizes = [
+            (1, 1),
+            (1, 9),
+            (9, 1),
+            (2, 2),
+            (3, 3),
+            (5, 4),
+            (66, 3),
+            (70, 37),
+            (130, 70),
+        ];
+        for (case, &(w, h)) in sizes.iter().cycle().take(120).enumerate() {
+            let img = random_image::<T>(&mut rng, w, h);
+            let p = Plane::new(&img, w, h);
+            let params = ImprovedParams {
+                keep_saturated: rng.uniform() < 0.7,
+                max_radius: 1 + rng.below(4) as usize,
+                min_clean: 1 + rng.below(4) as usize,
+                rule: [Rule::Auto, Rule::Median, Rule::Smooth][rng.below(3) as usize],
+                switch_density: rng.uniform(),
+                sweeps: rng.below(4) as usize,
+            };
+            let (want, want_mask) = naive_filter(p, &params);
+            let (got, got_mask) = filter(p, &params).unwrap();
+            assert_eq!(got_mask, want_mask, "case {case}: {w}x{h} {params:?}");
+            assert_eq!(got, want, "case {case}: {w}x{h} {params:?}");
+        }
+    }
+
+    #[test]
+    fn filter_matches_its_definition() {
+        check_against_naive::<u8>(11);
+        check_against_naive::<u16>(12);
+        // one and two threads cut the bands the same way; the result cannot depend on it
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        pool.install(|| check_against_naive::<u8>(13));
+    }
+
+    #[test]
+    fn has_rect_matches_the_opening() {
+        let mut rng = SplitMix64::new(5);
+        for _ in 0..300 {
+            let w = 1 + rng.below(30) as usize;
+            let h = 1 + rng.below(30) as usize;
+            let p = 0.5 + 0.5 * rng.uniform();
+            let e: Vec<u8> = (0..w * h).map(|_| (rng.uniform() < p) as u8).collect();
+            for (sx, sy) in [(1, 1), (3, 3), (5, 3), (3, 7), (5, 5), (9, 3)] {
+                assert_eq!(
+                    has_rect(&e, w, sx, sy),
+                    naive_open(&e, w, h, sx, sy).contains(&1),
+                    "{w}x{h} {sx}x{sy}"
+                );
+            }
         }
     }
 

@@ -37,7 +37,7 @@ impl<'a, T: Copy> Plane<'a, T> {
     }
 
     /// The 8 neighbours of `(x, y)` (the 3 × 3 neighbourhood without its centre).
-    #[inline(always)]
+    #[cfg(test)]
     pub fn neighbours8(&self, x: usize, y: usize) -> [T; 8] {
         let n = self.neighbourhood9(x, y);
         [n[0], n[1], n[2], n[3], n[5], n[6], n[7], n[8]]

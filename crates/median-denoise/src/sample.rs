@@ -17,6 +17,8 @@ pub trait Sample:
     fn raw(self) -> u32;
     /// `v` as a sample; `v` must not exceed [`Sample::MAX`].
     fn from_raw(v: u32) -> Self;
+    /// `if c { a } else { b }` by bit masks: branch-free, so loops of it vectorise.
+    fn select(c: bool, a: Self, b: Self) -> Self;
     /// `v` rounded to nearest and clamped to `[0, MAX]`.
     fn from_f64(v: f64) -> Self {
         let m = Self::MAX.raw() as f64;
@@ -36,6 +38,11 @@ macro_rules! sample {
             #[inline(always)]
             fn from_raw(v: u32) -> Self {
                 v as $t
+            }
+            #[inline(always)]
+            fn select(c: bool, a: Self, b: Self) -> Self {
+                let m = (c as $t).wrapping_neg();
+                (a & m) | (b & !m)
             }
         }
     )*};

@@ -126,6 +126,47 @@ fn lanes_cs<T: MinMax>(buf: &mut [T], c: usize, a: usize, b: usize) {
 /// (fixed-size lanes: unrolled and vectorised): afterwards lane `k` holds the rank-`k` sample
 /// of every column.
 pub fn lanes_sort8<T: MinMax, const C: usize>(lanes: &mut [[T; C]; 8]) {
+    // Blocks of 16 columns held in registers through the whole network (eight 16-sample
+    // rows: eight SSE registers for u8), instead of a load and store per exchange.
+    const B: usize = 16;
+    if C.is_multiple_of(B) {
+        for blk in 0..C / B {
+            let mut r: [[T; B]; 8] =
+                std::array::from_fn(|k| std::array::from_fn(|j| lanes[k][blk * B + j]));
+            macro_rules! net {
+                ($(($a:literal, $b:literal)),*) => {$(
+                    let (x, y) = (r[$a], r[$b]);
+                    r[$a] = std::array::from_fn(|j| x[j].min2(y[j]));
+                    r[$b] = std::array::from_fn(|j| x[j].max2(y[j]));
+                )*};
+            }
+            net!(
+                (0, 2),
+                (1, 3),
+                (4, 6),
+                (5, 7),
+                (0, 4),
+                (1, 5),
+                (2, 6),
+                (3, 7),
+                (0, 1),
+                (2, 3),
+                (4, 5),
+                (6, 7),
+                (2, 4),
+                (3, 5),
+                (1, 4),
+                (3, 6),
+                (1, 2),
+                (3, 4),
+                (5, 6)
+            );
+            for (k, row) in r.iter().enumerate() {
+                lanes[k][blk * B..blk * B + B].copy_from_slice(row);
+            }
+        }
+        return;
+    }
     for (a, b) in SORT8 {
         let (lo, hi) = lanes.split_at_mut(b);
         for (p, q) in lo[a].iter_mut().zip(hi[0].iter_mut()) {
@@ -226,6 +267,28 @@ mod tests {
                 let mut lanes = a.map(|v| [v]);
                 lanes_sort8(&mut lanes);
                 assert_eq!(lanes.map(|l| l[0]).to_vec(), s);
+            }
+        }
+    }
+
+    /// The register-blocked path (columns a multiple of 16): all 2⁸ binary inputs at once,
+    /// one per column, and the same with the columns' values spread over u16.
+    #[test]
+    fn lanes_sort8_blocks_sort_every_column() {
+        let mut lanes = [[0u8; 256]; 8];
+        for c in 0..256 {
+            for (k, lane) in lanes.iter_mut().enumerate() {
+                lane[c] = ((c >> k) & 1) as u8;
+            }
+        }
+        let mut wide = lanes.map(|l| l.map(|v| v as u16 * 40_000));
+        lanes_sort8(&mut lanes);
+        lanes_sort8(&mut wide);
+        for c in 0..256 {
+            let ones = (c as u32).count_ones() as usize;
+            for k in 0..8 {
+                assert_eq!(lanes[k][c], (k >= 8 - ones) as u8, "column {c}");
+                assert_eq!(wide[k][c], (k >= 8 - ones) as u16 * 40_000, "column {c}");
             }
         }
     }
