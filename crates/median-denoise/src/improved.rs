@@ -5,7 +5,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::plane::{BAND, Plane, set_positions};
+use crate::plane::{BAND, LANES, Plane, any_set, segments, set_positions};
 use crate::sample::{Sample, is_extreme};
 use crate::sort::{lanes_sort8, median_small};
 
@@ -437,38 +437,6 @@ fn estimate<T: Sample>(
         }
     }
     None
-}
-
-/// Pixels per vectorised batch: one row segment of the row kernels.
-const LANES: usize = 64;
-
-/// Whether a 0/1 row segment holds any one (eight bytes per test).
-#[inline]
-fn any_set(m: &[u8]) -> bool {
-    let mut it = m.chunks_exact(8);
-    let hit = it
-        .by_ref()
-        .any(|c| u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) != 0);
-    hit || it.remainder().iter().any(|&b| b != 0)
-}
-
-/// Covers `start .. end` with segments of [`LANES`] pixels, `(first, length, new_from)`: the
-/// last one ends at `end` and overlaps the previous one (its pixels before `new_from` were
-/// already covered), so every segment but one of a short range has the constant length the
-/// kernels are compiled for.
-fn segments(start: usize, end: usize) -> impl Iterator<Item = (usize, usize, usize)> {
-    let n = end.saturating_sub(start);
-    let full = n / LANES;
-    let tail = (!n.is_multiple_of(LANES)).then(|| {
-        if full == 0 {
-            (start, n, 0)
-        } else {
-            (end - LANES, LANES, LANES - n % LANES)
-        }
-    });
-    (0..full)
-        .map(move |k| (start + k * LANES, LANES, 0))
-        .chain(tail)
 }
 
 /// The first estimates of one band (rows `y0 ..` of the output, `chunk`): the input's rows

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::plane::{Plane, par_bands, set_positions};
 use crate::sample::Sample;
-use crate::sort::{med3, med5, med7, median_small};
+use crate::sort::{med3, med5, med7, sort3, sort5, sort8};
 
 /// Parameters of [`crate::Method::Paper`].
 ///
@@ -88,21 +88,125 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>) -> Result<Vec<u8>> {
         let (mut mn, mut mx) = (vec![T::ZERO; rows * w], vec![T::ZERO; rows * w]);
         min_filter_rows(p.d, w, h, 2, y0, &mut mn)?;
         max_filter_rows(p.d, w, h, 2, y0, &mut mx)?;
+        // 8-bit interiors go through the row kernel; its integer sums fit 32 bits there
+        let fast = T::MAX.raw() <= 255 && w >= 5;
+        let mut rows_ws = RowSums::new(if fast { w } else { 0 });
         for ly in 0..rows {
             let y = y0 + ly;
             let row = &p.d[y * w..y * w + w];
             let off = ly * w;
-            for x in 0..w {
-                let (v, lo, hi) = (row[x], mn[off + x], mx[off + x]);
+            let out = &mut chunk[off..off + w];
+            let (lo_row, hi_row) = (&mn[off..off + w], &mx[off..off + w]);
+            let interior = fast && y >= 2 && y + 2 < h;
+            if interior {
+                rows_ws.second_stage_row(&p, y, lo_row, hi_row, out);
+            }
+            let border = [0, 1, w.saturating_sub(2), w.saturating_sub(1)];
+            let xs = if interior { &border[..] } else { &[] };
+            for x in xs.iter().copied().chain((0..w).filter(|_| !interior)) {
+                let (v, lo, hi) = (row[x], lo_row[x], hi_row[x]);
                 if (v != lo && v != hi) || lo == hi {
                     continue;
                 }
-                chunk[ly * w + x] = second_stage(&p, x, y, v, lo, hi) as u8;
+                out[x] = second_stage(&p, x, y, v, lo, hi) as u8;
             }
         }
         Ok(())
     })?;
     Ok(mask)
+}
+
+/// Row buffers of the second stage's row kernel (8-bit samples).
+struct RowSums {
+    /// Σ and Σ² of the 5 rows around the current one, per column.
+    col: Vec<u32>,
+    col2: Vec<u32>,
+    /// The row they were summed for (`usize::MAX`: none yet).
+    at: usize,
+    /// Samples equal to the window's minimum / maximum, per interior pixel.
+    n_lo: Vec<u8>,
+    n_hi: Vec<u8>,
+}
+
+impl RowSums {
+    fn new(w: usize) -> Self {
+        RowSums {
+            col: vec![0; w],
+            col2: vec![0; w],
+            at: usize::MAX,
+            n_lo: vec![0; w.saturating_sub(4)],
+            n_hi: vec![0; w.saturating_sub(4)],
+        }
+    }
+
+    /// The second stage on the interior of row `y` (columns 2 ..< w − 2, 2 ≤ y < h − 2),
+    /// every pixel at once, branch-free: the 5 × 5 sums from column sums carried from row to
+    /// row, the counts of the window's minimum and maximum over its 25 taps (whole-row
+    /// passes), the exact integer test of [`second_stage`] in `i32` (for 8-bit samples
+    /// `|k·y − Σ|² ≤ 6375²` and `k·Σy² ≤ 25 · 25 · 255²`); noncandidates stay 0.
+    fn second_stage_row<T: Sample>(
+        &mut self,
+        p: &Plane<T>,
+        y: usize,
+        lo: &[T],
+        hi: &[T],
+        out: &mut [u8],
+    ) {
+        let w = p.w;
+        let row = |yy: usize| &p.d[yy * w..yy * w + w];
+        if self.at.wrapping_add(1) == y {
+            // slide the column sums down one row
+            let (old, new) = (row(y - 3), row(y + 2));
+            for x in 0..w {
+                let (a, b) = (old[x].raw(), new[x].raw());
+                self.col[x] = self.col[x] + b - a;
+                self.col2[x] = self.col2[x] + b * b - a * a;
+            }
+        } else {
+            self.col.fill(0);
+            self.col2.fill(0);
+            for yy in y - 2..=y + 2 {
+                for (x, &v) in row(yy).iter().enumerate() {
+                    self.col[x] += v.raw();
+                    self.col2[x] += v.raw() * v.raw();
+                }
+            }
+        }
+        self.at = y;
+        let n = w - 4;
+        let (lo, hi) = (&lo[2..w - 2], &hi[2..w - 2]);
+        self.n_lo.fill(0);
+        self.n_hi.fill(0);
+        for yy in y - 2..=y + 2 {
+            for dx in 0..5 {
+                let src = &row(yy)[dx..dx + n];
+                for i in 0..n {
+                    self.n_lo[i] += (src[i] == lo[i]) as u8;
+                    self.n_hi[i] += (src[i] == hi[i]) as u8;
+                }
+            }
+        }
+        let centre = &row(y)[2..w - 2];
+        let out = &mut out[2..w - 2];
+        let (col, col2) = (&self.col, &self.col2);
+        for i in 0..n {
+            let s_all = (col[i] + col[i + 1] + col[i + 2] + col[i + 3] + col[i + 4]) as i32;
+            let s2_all = (col2[i] + col2[i + 1] + col2[i + 2] + col2[i + 3] + col2[i + 4]) as i32;
+            let (v, l, h) = (
+                centre[i].raw() as i32,
+                lo[i].raw() as i32,
+                hi[i].raw() as i32,
+            );
+            let (nl, nh) = (self.n_lo[i] as i32, self.n_hi[i] as i32);
+            let k = 25 - nl - nh;
+            let s = s_all - nl * l - nh * h;
+            let s2 = s2_all - nl * l * l - nh * h * h;
+            let a = k * v - s;
+            let noise = (k == 0) | (a * a > k * s2 - s * s);
+            let cand = ((v == l) | (v == h)) & (l != h);
+            out[i] = (cand & noise) as u8;
+        }
+    }
 }
 
 #[inline]
@@ -176,15 +280,28 @@ fn line_median<T: Sample>(
             ]),
         }),
         Some(m) => {
-            let mut buf = [T::ZERO; 8];
-            let mut n = 0;
-            for i in -l..=l {
-                // branch-free compaction: always write, advance only past unflagged samples
+            // Flagged samples enter as 0 and are skipped by rank: sorted, the z of them come
+            // first (ties with clean zeros are equal values), so the clean samples' lower
+            // median is at rank z + (n − 1) / 2. A fixed network per length, no branch on n.
+            let mut buf = [T::MAX; 8];
+            let mut z = 0;
+            for (k, i) in (-l..=l).enumerate() {
                 let j = at(i);
-                buf[n] = p.d[j];
-                n += (m[j] == 0) as usize;
+                let f = m[j] != 0;
+                buf[k] = T::select(f, T::ZERO, p.d[j]);
+                z += f as usize;
             }
-            median_small(&mut buf[..n])
+            let len = 2 * l as usize + 1;
+            if z == len {
+                return None;
+            }
+            let rank = z + (len - z - 1) / 2;
+            Some(match l {
+                1 => sort3([buf[0], buf[1], buf[2]])[rank],
+                2 => sort5([buf[0], buf[1], buf[2], buf[3], buf[4]])[rank],
+                // seven samples and one MAX, which sorts last
+                _ => sort8(buf)[rank],
+            })
         }
     }
 }
@@ -227,22 +344,49 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &PaperParams) -> Result<(Ve
     let dr = params.density_window / 2;
     let w = p.w;
     let m = &mask;
+    let h = p.h;
     par_bands(&mut out, w, |y0, chunk| {
         let mut xs = Vec::with_capacity(w);
+        // Flagged pixels per column over the rows of the density window (clipped), padded
+        // with `dr` zeros on each side, carried from row to row; then per row the window
+        // counts as (2·dr + 1) shifted whole-row sums (at most 15 · 15 < 256).
+        let mut col = vec![0u8; w + 2 * dr];
+        let mut count = vec![0u8; w];
+        for yy in y0.saturating_sub(dr)..(y0 + dr).min(h) {
+            for (c, &b) in col[dr..dr + w].iter_mut().zip(&m[yy * w..yy * w + w]) {
+                *c += b;
+            }
+        }
         for (ly, orow) in chunk.chunks_exact_mut(w).enumerate() {
             let y = y0 + ly;
+            if y + dr < h {
+                for (c, &b) in col[dr..dr + w]
+                    .iter_mut()
+                    .zip(&m[(y + dr) * w..(y + dr + 1) * w])
+                {
+                    *c += b;
+                }
+            }
+            if ly > 0 && y > dr {
+                let old = y - dr - 1;
+                for (c, &b) in col[dr..dr + w].iter_mut().zip(&m[old * w..old * w + w]) {
+                    *c -= b;
+                }
+            }
             set_positions(&m[y * w..y * w + w], &mut xs);
+            if xs.is_empty() {
+                continue;
+            }
+            count.copy_from_slice(&col[..w]);
+            for k in 1..=2 * dr {
+                for (n, &c) in count.iter_mut().zip(&col[k..k + w]) {
+                    *n += c;
+                }
+            }
             for &x in &xs {
                 let o = &mut orow[x];
                 let (x0, x1, wy0, wy1) = p.window(x, y, dr);
-                let mut count = 0u32;
-                for yy in wy0..=wy1 {
-                    count += m[yy * w + x0..=yy * w + x1]
-                        .iter()
-                        .map(|&b| b as u32)
-                        .sum::<u32>();
-                }
-                let r = count as f64 / ((x1 - x0 + 1) * (wy1 - wy0 + 1)) as f64;
+                let r = count[x] as f64 / ((x1 - x0 + 1) * (wy1 - wy0 + 1)) as f64;
                 let l = half_length(r, params);
                 let skip = params.exclude_flagged.then_some(m.as_slice());
                 let mut meds = [T::ZERO; 4];

@@ -88,8 +88,66 @@ pub(crate) fn set_positions(row: &[u8], out: &mut Vec<usize>) {
     }
 }
 
+/// Pixels per vectorised batch: one row segment of the row kernels.
+pub(crate) const LANES: usize = 64;
+
+/// Whether a 0/1 row segment holds any one (eight bytes per test).
+#[inline]
+pub(crate) fn any_set(m: &[u8]) -> bool {
+    let mut it = m.chunks_exact(8);
+    let hit = it
+        .by_ref()
+        .any(|c| u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) != 0);
+    hit || it.remainder().iter().any(|&b| b != 0)
+}
+
+/// Covers `start .. end` with segments of [`LANES`] pixels, `(first, length, new_from)`: the
+/// last one ends at `end` and overlaps the previous one (its pixels before `new_from` were
+/// already covered), so every segment but one of a short range has the constant length the
+/// kernels are compiled for.
+pub(crate) fn segments(start: usize, end: usize) -> impl Iterator<Item = (usize, usize, usize)> {
+    let n = end.saturating_sub(start);
+    let full = n / LANES;
+    let tail = (!n.is_multiple_of(LANES)).then(|| {
+        if full == 0 {
+            (start, n, 0)
+        } else {
+            (end - LANES, LANES, LANES - n % LANES)
+        }
+    });
+    (0..full)
+        .map(move |k| (start + k * LANES, LANES, 0))
+        .chain(tail)
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn segments_cover_each_pixel_once() {
+        for (start, end) in [
+            (0, 0),
+            (0, 1),
+            (1, 64),
+            (1, 65),
+            (0, 64),
+            (0, 128),
+            (2, 200),
+            (5, 3),
+        ] {
+            let mut seen = vec![0u32; end.max(start)];
+            for (xs, len, from) in super::segments(start, end) {
+                assert!(len == super::LANES || (len < super::LANES && xs == start));
+                assert!(xs >= start && xs + len <= end && from < len.max(1));
+                for n in &mut seen[xs + from..xs + len] {
+                    *n += 1;
+                }
+            }
+            for (x, &n) in seen.iter().enumerate() {
+                assert_eq!(n, (start..end).contains(&x) as u32, "{start}..{end} at {x}");
+            }
+        }
+    }
+
     #[test]
     fn set_positions_finds_every_one() {
         let mut s = core_math::rng::SplitMix64::new(2);

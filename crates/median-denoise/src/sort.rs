@@ -53,6 +53,20 @@ pub fn med9<T: MinMax>(mut p: [T; 9]) -> T {
     p[4]
 }
 
+/// Sorts three samples ascending (3 exchanges).
+#[inline(always)]
+pub fn sort3<T: MinMax>(mut p: [T; 3]) -> [T; 3] {
+    network!(p; (0, 1), (1, 2), (0, 1));
+    p
+}
+
+/// Sorts five samples ascending (the optimal 9-exchange network, Knuth TAOCP 5.3.4).
+#[inline(always)]
+pub fn sort5<T: MinMax>(mut p: [T; 5]) -> [T; 5] {
+    network!(p; (0, 1), (3, 4), (2, 4), (2, 3), (0, 3), (0, 2), (1, 4), (1, 3), (1, 2));
+    p
+}
+
 /// Sorts eight samples ascending (the optimal 19-exchange network, Knuth TAOCP 5.3.4).
 #[inline(always)]
 pub fn sort8<T: MinMax>(mut p: [T; 8]) -> [T; 8] {
@@ -264,6 +278,16 @@ mod tests {
                 s.sort_unstable();
                 let a = [v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7]];
                 assert_eq!(sort8(a).to_vec(), s, "{v:?}");
+                if bits < 32 {
+                    let mut s5 = v[..5].to_vec();
+                    s5.sort_unstable();
+                    assert_eq!(sort5([v[0], v[1], v[2], v[3], v[4]]).to_vec(), s5, "{v:?}");
+                }
+                if bits < 8 {
+                    let mut s3 = v[..3].to_vec();
+                    s3.sort_unstable();
+                    assert_eq!(sort3([v[0], v[1], v[2]]).to_vec(), s3, "{v:?}");
+                }
                 let mut lanes = a.map(|v| [v]);
                 lanes_sort8(&mut lanes);
                 assert_eq!(lanes.map(|l| l[0]).to_vec(), s);

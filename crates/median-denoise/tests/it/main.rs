@@ -74,8 +74,9 @@ fn naive_paper(v: &[u8], w: usize, h: usize, p: &PaperParams) -> Vec<u8> {
                 continue;
             }
             let (mut cnt, mut area) = (0.0, 0.0);
-            for yy in y.saturating_sub(2)..=(y + 2).min(h - 1) {
-                for xx in x.saturating_sub(2)..=(x + 2).min(w - 1) {
+            let dr = p.density_window / 2;
+            for yy in y.saturating_sub(dr)..=(y + dr).min(h - 1) {
+                for xx in x.saturating_sub(dr)..=(x + dr).min(w - 1) {
                     cnt += mask[yy * w + xx] as f64;
                     area += 1.0;
                 }
@@ -149,9 +150,19 @@ proptest! {
     }
 
     #[test]
-    fn paper_detector_and_filter_match_naive((w, h, v) in arb_image(), excl in any::<bool>(), r1 in 0.0f64..0.6) {
+    fn paper_detector_and_filter_match_naive(
+        (w, h, v) in arb_image(),
+        excl in any::<bool>(),
+        r1 in 0.0f64..0.6,
+        dr in 1usize..=7,
+    ) {
         let img = img_from(w, h, v.clone());
-        let p = PaperParams { r1, r2: r1 + 0.2, exclude_flagged: excl, ..PaperParams::default() };
+        let p = PaperParams {
+            r1,
+            r2: r1 + 0.2,
+            exclude_flagged: excl,
+            density_window: 2 * dr + 1,
+        };
         let out = denoise(&img, &Method::Paper(p)).unwrap();
         let mask: Vec<u8> = out.mask.as_raw().iter().map(|&b| (b != 0) as u8).collect();
         prop_assert_eq!(mask, naive_detect(&v, w as usize, h as usize));
