@@ -316,7 +316,10 @@ pub(crate) fn weighted_median<T: Sample>(m: &[T]) -> T {
         return T::ZERO;
     }
     let s2: u64 = m.iter().map(|v| (v.raw() as u64).pow(2)).sum();
-    T::from_raw(((s2 + s / 2) / s) as u32)
+    // ⌊(s2 + s/2) / s⌋ by an f64 division, exact: both operands are integers below 2⁵³
+    // (s2 ≤ 4 · 65535²), and a quotient that is not an integer lies at least 1/s ≥ 2⁻¹⁸ below
+    // the next one, far more than its rounding error (≤ 2⁻³⁷ at quotients < 2¹⁶).
+    T::from_raw((((s2 + s / 2) as f64) / s as f64) as u32)
 }
 
 /// Eq. (8): the window half-length for a local density `r`: 3 × 3 when `r ≤ r1`, 5 × 5 when
@@ -410,4 +413,35 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &PaperParams) -> Result<(Ve
         Ok(())
     })?;
     Ok((out, mask))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The f64 division equals the integer one on extreme and random 16-bit medians.
+    #[test]
+    fn weighted_median_equals_integer_division() {
+        let exact = |m: &[u16]| {
+            let s: u64 = m.iter().map(|&v| v as u64).sum();
+            let s2: u64 = m.iter().map(|&v| (v as u64).pow(2)).sum();
+            (s2 + s / 2).checked_div(s).unwrap_or(0) as u16
+        };
+        let mut rng = core_math::rng::SplitMix64::new(21);
+        let picks = [0u16, 1, 2, 254, 255, 256, 32767, 65534, 65535];
+        for n in 1..=4 {
+            for _ in 0..20_000 {
+                let m: Vec<u16> = (0..n)
+                    .map(|_| {
+                        if rng.uniform() < 0.5 {
+                            picks[rng.below(picks.len() as u64) as usize]
+                        } else {
+                            rng.below(65536) as u16
+                        }
+                    })
+                    .collect();
+                assert_eq!(weighted_median(&m), exact(&m), "{m:?}");
+            }
+        }
+    }
 }

@@ -145,13 +145,17 @@ pub fn lanes_sort8<T: MinMax, const C: usize>(lanes: &mut [[T; C]; 8]) {
     const B: usize = 16;
     if C.is_multiple_of(B) {
         for blk in 0..C / B {
-            let mut r: [[T; B]; 8] =
-                std::array::from_fn(|k| std::array::from_fn(|j| lanes[k][blk * B + j]));
+            let mut r = [[lanes[0][0]; B]; 8];
+            for (k, row) in r.iter_mut().enumerate() {
+                row.copy_from_slice(&lanes[k][blk * B..blk * B + B]);
+            }
             macro_rules! net {
                 ($(($a:literal, $b:literal)),*) => {$(
-                    let (x, y) = (r[$a], r[$b]);
-                    r[$a] = std::array::from_fn(|j| x[j].min2(y[j]));
-                    r[$b] = std::array::from_fn(|j| x[j].max2(y[j]));
+                    for j in 0..B {
+                        let (x, y) = (r[$a][j], r[$b][j]);
+                        r[$a][j] = x.min2(y);
+                        r[$b][j] = x.max2(y);
+                    }
                 )*};
             }
             net!(
