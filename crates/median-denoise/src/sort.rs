@@ -140,9 +140,14 @@ fn lanes_cs<T: MinMax>(buf: &mut [T], c: usize, a: usize, b: usize) {
 /// (fixed-size lanes: unrolled and vectorised): afterwards lane `k` holds the rank-`k` sample
 /// of every column.
 pub fn lanes_sort8<T: MinMax, const C: usize>(lanes: &mut [[T; C]; 8]) {
-    // Blocks of 16 columns held in registers through the whole network (eight 16-sample
-    // rows: eight SSE registers for u8), instead of a load and store per exchange.
-    const B: usize = 16;
+    // Blocks of columns held in registers through the whole network (eight rows of one
+    // vector register each for u8: 16 with SSE2, 32 with AVX2), instead of a load and store
+    // per exchange. (16-column blocks under AVX2 ran 4x slower: half-register rows.)
+    const B: usize = if cfg!(target_feature = "avx2") {
+        32
+    } else {
+        16
+    };
     if C.is_multiple_of(B) {
         for blk in 0..C / B {
             let mut r = [[lanes[0][0]; B]; 8];
