@@ -513,6 +513,19 @@ fn first_estimates_band<T: Sample>(
     none
 }
 
+/// The 8 neighbours as (row, column) offsets in the 3 × 3 window from its top-left corner,
+/// in the order of the smooth rule's weights.
+const NEIGHBOURS: [(usize, usize); 8] = [
+    (0, 0),
+    (0, 1),
+    (0, 2),
+    (1, 0),
+    (1, 2),
+    (2, 0),
+    (2, 1),
+    (2, 2),
+];
+
 /// Where a row kernel works: `LANES` (or fewer) pixels of row `y` from column `xs`.
 #[derive(Clone, Copy)]
 struct Segment<'a, T> {
@@ -544,19 +557,7 @@ fn first_estimates_segment<T: Sample, const C: usize>(
     let w = s.p.w;
     let mut v = [[T::ZERO; LANES]; 8];
     let mut clean = [[0u8; LANES]; 8];
-    for (k, (dy, dx)) in [
-        (0, 0),
-        (0, 1),
-        (0, 2),
-        (1, 0),
-        (1, 2),
-        (2, 0),
-        (2, 1),
-        (2, 2),
-    ]
-    .into_iter()
-    .enumerate()
-    {
+    for (k, (dy, dx)) in NEIGHBOURS.into_iter().enumerate() {
         let at = (s.y + dy - 1) * w + s.xs + dx - 1;
         v[k][..len].copy_from_slice(&s.p.d[at..at + len]);
         for (c, &m) in clean[k][..len].iter_mut().zip(&s.mask[at..at + len]) {
@@ -695,17 +696,7 @@ fn sweep_segment<T: Sample, const C: usize>(
 ) {
     let len = if C == 0 { o.len() } else { C };
     let mut v = [[T::ZERO; LANES]; 8];
-    let taps = [
-        (0, 0),
-        (0, 1),
-        (0, 2),
-        (1, 0),
-        (1, 2),
-        (2, 0),
-        (2, 1),
-        (2, 2),
-    ];
-    for (k, (r, dx)) in taps.into_iter().enumerate() {
+    for (k, (r, dx)) in NEIGHBOURS.into_iter().enumerate() {
         v[k][..len].copy_from_slice(&rows[r][xs + dx..xs + dx + len]);
     }
     lanes_sort8(&mut v);
@@ -865,18 +856,25 @@ mod tests {
         lab
     }
 
+    /// The opening and the rectangle test that guards it, against the definition.
     #[test]
     fn opening_matches_its_definition() {
         let mut rng = SplitMix64::new(3);
-        for _ in 0..200 {
+        for _ in 0..300 {
             let w = 1 + rng.below(30) as usize;
             let h = 1 + rng.below(30) as usize;
-            let p = 0.5 + 0.45 * rng.uniform();
+            let p = 0.5 + 0.5 * rng.uniform();
             let e: Vec<u8> = (0..w * h).map(|_| (rng.uniform() < p) as u8).collect();
-            for (sx, sy) in [(1, 1), (3, 3), (5, 3), (3, 7), (5, 5)] {
+            for (sx, sy) in [(1, 1), (3, 3), (5, 3), (3, 7), (5, 5), (9, 3)] {
+                let want = naive_open(&e, w, h, sx, sy);
+                assert_eq!(
+                    has_rect(&e, w, sx, sy),
+                    want.contains(&1),
+                    "{w}x{h} {sx}x{sy}"
+                );
                 assert_eq!(
                     open_rect(&e, w, h, sx, sy).unwrap_or_else(|| vec![0; w * h]),
-                    naive_open(&e, w, h, sx, sy),
+                    want,
                     "{w}x{h} {sx}x{sy}"
                 );
             }
@@ -1061,24 +1059,6 @@ mod tests {
             .build()
             .unwrap();
         pool.install(|| check_against_naive::<u8>(13));
-    }
-
-    #[test]
-    fn has_rect_matches_the_opening() {
-        let mut rng = SplitMix64::new(5);
-        for _ in 0..300 {
-            let w = 1 + rng.below(30) as usize;
-            let h = 1 + rng.below(30) as usize;
-            let p = 0.5 + 0.5 * rng.uniform();
-            let e: Vec<u8> = (0..w * h).map(|_| (rng.uniform() < p) as u8).collect();
-            for (sx, sy) in [(1, 1), (3, 3), (5, 3), (3, 7), (5, 5), (9, 3)] {
-                assert_eq!(
-                    has_rect(&e, w, sx, sy),
-                    naive_open(&e, w, h, sx, sy).contains(&1),
-                    "{w}x{h} {sx}x{sy}"
-                );
-            }
-        }
     }
 
     #[test]

@@ -18,6 +18,15 @@ macro_rules! network {
     };
 }
 
+/// The optimal 19-exchange network sorting eight samples (Knuth TAOCP 5.3.4), handed to the
+/// macro `$cb` after the tokens `$pre`: one list for the scalar, lane and block forms.
+macro_rules! sort8_pairs {
+    ($cb:ident ! ($($pre:tt)*)) => {
+        $cb!($($pre)* (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7), (0, 1),
+            (2, 3), (4, 5), (6, 7), (2, 4), (3, 5), (1, 4), (3, 6), (1, 2), (3, 4), (5, 6))
+    };
+}
+
 /// Median of three.
 #[inline(always)]
 pub fn med3<T: MinMax>(a: T, b: T, c: T) -> T {
@@ -70,8 +79,7 @@ pub fn sort5<T: MinMax>(mut p: [T; 5]) -> [T; 5] {
 /// Sorts eight samples ascending (the optimal 19-exchange network, Knuth TAOCP 5.3.4).
 #[inline(always)]
 pub fn sort8<T: MinMax>(mut p: [T; 8]) -> [T; 8] {
-    network!(p; (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7), (0, 1), (2, 3),
-        (4, 5), (6, 7), (2, 4), (3, 5), (1, 4), (3, 6), (1, 2), (3, 4), (5, 6));
+    sort8_pairs!(network!(p;));
     p
 }
 
@@ -154,6 +162,7 @@ pub fn lanes_sort8<T: MinMax, const C: usize>(lanes: &mut [[T; C]; 8]) {
             for (k, row) in r.iter_mut().enumerate() {
                 row.copy_from_slice(&lanes[k][blk * B..blk * B + B]);
             }
+            // literal indices (a loop over SORT8 is not unrolled, and ran 10x slower)
             macro_rules! net {
                 ($(($a:literal, $b:literal)),*) => {$(
                     for j in 0..B {
@@ -163,27 +172,7 @@ pub fn lanes_sort8<T: MinMax, const C: usize>(lanes: &mut [[T; C]; 8]) {
                     }
                 )*};
             }
-            net!(
-                (0, 2),
-                (1, 3),
-                (4, 6),
-                (5, 7),
-                (0, 4),
-                (1, 5),
-                (2, 6),
-                (3, 7),
-                (0, 1),
-                (2, 3),
-                (4, 5),
-                (6, 7),
-                (2, 4),
-                (3, 5),
-                (1, 4),
-                (3, 6),
-                (1, 2),
-                (3, 4),
-                (5, 6)
-            );
+            sort8_pairs!(net!());
             for (k, row) in r.iter().enumerate() {
                 lanes[k][blk * B..blk * B + B].copy_from_slice(row);
             }
@@ -200,27 +189,13 @@ pub fn lanes_sort8<T: MinMax, const C: usize>(lanes: &mut [[T; C]; 8]) {
     }
 }
 
-const SORT8: [(usize, usize); 19] = [
-    (0, 2),
-    (1, 3),
-    (4, 6),
-    (5, 7),
-    (0, 4),
-    (1, 5),
-    (2, 6),
-    (3, 7),
-    (0, 1),
-    (2, 3),
-    (4, 5),
-    (6, 7),
-    (2, 4),
-    (3, 5),
-    (1, 4),
-    (3, 6),
-    (1, 2),
-    (3, 4),
-    (5, 6),
-];
+/// The 19 exchanges of [`sort8`] as data, for the lane loop of an odd column count.
+const SORT8: [(usize, usize); 19] = {
+    macro_rules! pairs {
+        ($(($a:literal, $b:literal)),*) => { [$(($a, $b)),*] };
+    }
+    sort8_pairs!(pairs!())
+};
 
 /// Median of `n` (odd) lanes of `c` samples each, element-wise, by Paeth's forgetful selection:
 /// keep `(n + 3) / 2` candidates, drop their minimum and maximum, bring in the next sample,
