@@ -7,7 +7,9 @@
 //! `{"id", "ours", "mean_ns", "elements"}` where `ours` names the criterion benchmark it is
 //! compared with. A crate's Rust peers are criterion benchmarks behind its `peers` feature,
 //! with ids `peer/<name>@<our id>`. Results go to `docs/results/bench/<crate>.json`; `docs/results/bench.md` is
-//! rebuilt from all of them, with the machine's description.
+//! rebuilt from all of them, with the machine's description. `cargo xtask bench --native
+//! CRATE` builds our side with `-C target-cpu=native` into `target/native` and writes
+//! `<crate>-native.json`, a section of its own.
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::SystemTime;
@@ -191,9 +193,26 @@ fn today() -> String {
         .unwrap_or_default()
 }
 
-/// Runs the selected crates' benchmarks and peers.
+/// Splits `--native` off the crate names.
+fn parse_args(args: &[String]) -> (bool, Vec<String>) {
+    let native = args.iter().any(|a| a == "--native");
+    let crates = args.iter().filter(|a| *a != "--native").cloned().collect();
+    (native, crates)
+}
+
+/// Runs the selected crates' benchmarks and peers. With `--native` our code is built with
+/// `-C target-cpu=native` (in `target/native`, so the default build stays as it is) and the
+/// results go to `docs/results/bench/<crate>-native.json`, their own section; the peers run
+/// as always, in the same run.
 pub fn run(args: &[String]) -> Result<(), String> {
+    let (native, args) = parse_args(args);
+    let args = &args[..];
     let root = root();
+    let target = if native {
+        root.join("target/native")
+    } else {
+        root.join("target")
+    };
     let with_benches: Vec<String> = crate::util::crate_names(&root)
         .into_iter()
         .filter(|c| root.join("crates").join(c).join("benches").is_dir())
@@ -219,6 +238,10 @@ pub fn run(args: &[String]) -> Result<(), String> {
             .unwrap_or_default();
         let mut cmd = cargo();
         cmd.args(["bench", "-p", c]);
+        if native {
+            cmd.env("RUSTFLAGS", "-C target-cpu=native")
+                .env("CARGO_TARGET_DIR", &target);
+        }
         if manifest
             .lines()
             .any(|l| l.trim_start().starts_with("peers ="))
@@ -227,7 +250,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         }
         run_cmd(&mut cmd)?;
         let (rust_peers, ours): (Vec<_>, Vec<_>) =
-            criterion_results(&root.join("target/criterion"), since)
+            criterion_results(&target.join("criterion"), since)
                 .into_iter()
                 .partition(|r| r.0.starts_with("peer/"));
         let rust_peer_rows: Vec<Value> = rust_peers
@@ -294,7 +317,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         }
         // Figures a criterion mean cannot carry (percentiles): the bench writes them to
         // `target/criterion/<crate>-extra.json` as `{"notes": [{"what", "value"}]}`.
-        let extra_path = root.join(format!("target/criterion/{c}-extra.json"));
+        let extra_path = target.join(format!("criterion/{c}-extra.json"));
         let extra = std::fs::metadata(&extra_path)
             .and_then(|m| m.modified())
             .is_ok_and(|m| m >= since)
@@ -310,12 +333,37 @@ pub fn run(args: &[String]) -> Result<(), String> {
         }
         let dir = root.join("docs/results/bench");
         std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+        let (file, section) = if native {
+            (
+                format!("{c}-native.json"),
+                format!("{c} (built with -C target-cpu=native)"),
+            )
+        } else {
+            (format!("{c}.json"), c.to_string())
+        };
         write_json(
-            &dir.join(format!("{c}.json")),
-            &json!({"crate": c, "machine": machine(), "peers": peers_desc, "date": today(), "rows": rows, "extra": extra}),
+            &dir.join(file),
+            &json!({"crate": section, "machine": machine(), "peers": peers_desc, "date": today(), "rows": rows, "extra": extra}),
         )?;
     }
     render(&root)?;
     println!("wrote docs/results/bench.md");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn native_flag_is_split_off() {
+        let a = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        assert_eq!(super::parse_args(&a(&[])), (false, vec![]));
+        assert_eq!(
+            super::parse_args(&a(&["median-denoise", "--native"])),
+            (true, a(&["median-denoise"]))
+        );
+        assert_eq!(
+            super::parse_args(&a(&["tof-ais"])),
+            (false, a(&["tof-ais"]))
+        );
+    }
 }

@@ -26,9 +26,10 @@ Verbs:
   regress [--bless] [CRATE...]  recompute every case under testdata/<crate>/<case>/ and compare
                                 with its recorded expectation within the case's tolerance;
                                 --bless rewrites our own expectations (never a peer's)
-  bench [CRATE...]              the crates' criterion benchmarks and the peer scripts (Python
+  bench [--native] [CRATE...]   the crates' criterion benchmarks and the peer scripts (Python
                                 peers installed into target/peer-venv), side by side; ratio
-                                table written to docs/results/bench.md
+                                table written to docs/results/bench.md; --native builds our
+                                side with -C target-cpu=native (target/native, own section)
   ci                            fmt check, clippy -D warnings, tests, docs -D warnings, no_std
                                 check of core-math, regress (the tidy test runs with the tests)
 
