@@ -187,16 +187,16 @@ pub fn euler_zyx_from_matrix(r: &Matrix3<f64>) -> EulerZyx {
     }
 }
 
-/// `a` (within (−3π, 3π]) wrapped into (−π, π].
-fn wrap_pi(a: f64) -> f64 {
-    use std::f64::consts::TAU;
-    if a > PI {
-        a - TAU
-    } else if a <= -PI {
-        a + TAU
-    } else {
-        a
+/// Wraps an angle into (−π, π].
+pub fn wrap_pi(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let mut x = a % t;
+    if x <= -PI {
+        x += t;
+    } else if x > PI {
+        x -= t;
     }
+    x
 }
 
 /// How far a matrix is from SO(3).
@@ -315,6 +315,12 @@ mod tests {
         let t = 179.9f64.to_radians();
         let c = cayley_from_matrix(&rot_y(t)).unwrap();
         assert!((c.y - (t / 2.0).tan()).abs() / c.y < 1e-9);
+    }
+
+    #[test]
+    fn wrap() {
+        assert!((wrap_pi(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
+        assert!((wrap_pi(-0.1) + 0.1).abs() < 1e-15);
     }
 
     #[test]

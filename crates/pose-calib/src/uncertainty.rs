@@ -239,17 +239,8 @@ pub fn euler_covariance(r: &Matrix3<f64>, cov: &Matrix3<f64>) -> Option<Matrix3<
     Some(j * cov * j.transpose())
 }
 
-/// Wraps an angle into (−π, π].
-pub fn wrap_pi(a: f64) -> f64 {
-    let t = std::f64::consts::TAU;
-    let mut x = a % t;
-    if x <= -std::f64::consts::PI {
-        x += t;
-    } else if x > std::f64::consts::PI {
-        x -= t;
-    }
-    x
-}
+/// Wraps an angle into (−π, π] (core-math's, re-exported where pose-calib's users found it).
+pub use core_math::rotation::wrap_pi;
 
 #[cfg(test)]
 mod tests {
@@ -362,11 +353,5 @@ mod tests {
         let c = euler_covariance(&r, &(Matrix3::identity() * 1e-8)).unwrap();
         // pitch variance = σ² times the squared norm of d pitch / dδ (≤ 1)
         assert!(c[(1, 1)] > 0.0 && c[(1, 1)] <= 1e-8 * (1.0 + 1e-6));
-    }
-
-    #[test]
-    fn wrap() {
-        assert!((wrap_pi(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
-        assert!((wrap_pi(-0.1) + 0.1).abs() < 1e-15);
     }
 }
