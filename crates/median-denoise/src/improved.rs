@@ -470,7 +470,7 @@ fn first_estimates_band<T: Sample>(
         None => none.push(y * w + x),
     };
     let min_clean = params.min_clean.min(9) as u8;
-    let mut short = Vec::new();
+    let mut short = [0u8; LANES];
     for ly in 0..chunk.len() / w {
         let y = y0 + ly;
         let mrow = &mask[y * w..y * w + w];
@@ -492,20 +492,13 @@ fn first_estimates_band<T: Sample>(
             let out = &mut chunk[ly * w + xs..ly * w + xs + len];
             let seg = Segment { p, mask, y, xs };
             let few = if len == LANES {
-                first_estimates_segment::<T, LANES>(seg, out, min_clean, smooth)
+                first_estimates_segment::<T, LANES>(seg, out, min_clean, smooth, &mut short)
             } else {
-                first_estimates_segment::<T, 0>(seg, out, min_clean, smooth)
+                first_estimates_segment::<T, 0>(seg, out, min_clean, smooth, &mut short)
             };
             if few {
-                short.clear();
-                short.extend((xs + from..xs + len).filter(|&x| {
-                    let n = (0..9)
-                        .filter(|&k| k != 4 && mask[(y + k / 3 - 1) * w + x + k % 3 - 1] == 0)
-                        .count();
-                    mrow[x] != 0 && n < min_clean as usize
-                }));
-                for &x in &short {
-                    slow(chunk, x, y);
+                for j in (from..len).filter(|&j| short[j] != 0) {
+                    slow(chunk, xs + j, y);
                 }
             }
         }
@@ -538,7 +531,8 @@ struct Segment<'a, T> {
 /// The first-estimate row kernel over `out.len()` interior pixels (`C` = that length when
 /// it is [`LANES`], so the compiler sees constant trip counts; 0 for a short tail): every
 /// pixel is computed branch-free, the flagged ones with at least `min_clean` clean
-/// neighbours are written. Returns whether a flagged pixel had fewer.
+/// neighbours are written. The flagged ones with fewer are marked in `short` (1, else 0);
+/// returns whether there is one.
 ///
 /// Median rule: the eight neighbours go through the sorting network lane by lane and each
 /// pixel reads its clean median at its rank (the flagged neighbours are exact 0s and MAXes,
@@ -551,6 +545,7 @@ fn first_estimates_segment<T: Sample, const C: usize>(
     out: &mut [T],
     min_clean: u8,
     smooth: bool,
+    short: &mut [u8; LANES],
 ) -> bool {
     const WT: [u32; 8] = [1, 2, 1, 2, 2, 1, 2, 1];
     let len = if C == 0 { out.len() } else { C };
@@ -611,7 +606,8 @@ fn first_estimates_segment<T: Sample, const C: usize>(
         let flagged = m[j] != 0;
         let ok = n[j] >= min_clean;
         out[j] = T::select(flagged & ok, est[j], out[j]);
-        few |= (flagged && !ok) as u8;
+        short[j] = (flagged & !ok) as u8;
+        few |= short[j];
     }
     few != 0
 }
