@@ -4,7 +4,7 @@ use core_math::window::{max_filter_rows, min_filter_rows};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::plane::{Plane, par_bands, set_positions};
+use crate::plane::{ColumnSums, Plane, par_bands, set_positions, window_sums};
 use crate::sample::Sample;
 use crate::sort::{med3, med5, med7, sort3, sort5, sort8};
 
@@ -101,9 +101,9 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>) -> Result<Vec<u8>> {
             if interior {
                 rows_ws.second_stage_row(&p, y, lo_row, hi_row, out);
             }
-            let border = [0, 1, w.saturating_sub(2), w.saturating_sub(1)];
-            let xs = if interior { &border[..] } else { &[] };
-            for x in xs.iter().copied().chain((0..w).filter(|_| !interior)) {
+            // the columns the row kernel did not cover: 0..2 and w−2..w, or all
+            let (a, b) = if interior { (2, w - 2) } else { (0, 0) };
+            for x in (0..a).chain(b..w) {
                 let (v, lo, hi) = (row[x], lo_row[x], hi_row[x]);
                 if (v != lo && v != hi) || lo == hi {
                     continue;
@@ -119,10 +119,8 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>) -> Result<Vec<u8>> {
 /// Row buffers of the second stage's row kernel (8-bit samples).
 struct RowSums {
     /// Σ and Σ² of the 5 rows around the current one, per column.
-    col: Vec<u32>,
-    col2: Vec<u32>,
-    /// The row they were summed for (`usize::MAX`: none yet).
-    at: usize,
+    col: ColumnSums<u32>,
+    col2: ColumnSums<u32>,
     /// Samples equal to the window's minimum / maximum, per interior pixel.
     n_lo: Vec<u8>,
     n_hi: Vec<u8>,
@@ -130,12 +128,12 @@ struct RowSums {
 
 impl RowSums {
     fn new(w: usize) -> Self {
+        let n = w.saturating_sub(4);
         RowSums {
-            col: vec![0; w],
-            col2: vec![0; w],
-            at: usize::MAX,
-            n_lo: vec![0; w.saturating_sub(4)],
-            n_hi: vec![0; w.saturating_sub(4)],
+            col: ColumnSums::new(w, 2, 0),
+            col2: ColumnSums::new(w, 2, 0),
+            n_lo: vec![0; n],
+            n_hi: vec![0; n],
         }
     }
 
@@ -154,41 +152,25 @@ impl RowSums {
     ) {
         let w = p.w;
         let row = |yy: usize| &p.d[yy * w..yy * w + w];
-        if self.at.wrapping_add(1) == y {
-            // slide the column sums down one row
-            let (old, new) = (row(y - 3), row(y + 2));
-            for x in 0..w {
-                let (a, b) = (old[x].raw(), new[x].raw());
-                self.col[x] = self.col[x] + b - a;
-                self.col2[x] = self.col2[x] + b * b - a * a;
-            }
-        } else {
-            self.col.fill(0);
-            self.col2.fill(0);
-            for yy in y - 2..=y + 2 {
-                for (x, &v) in row(yy).iter().enumerate() {
-                    self.col[x] += v.raw();
-                    self.col2[x] += v.raw() * v.raw();
-                }
-            }
-        }
-        self.at = y;
+        let col = self.col.at(p.d, p.h, y, |v: T| v.raw());
+        let col2 = self.col2.at(p.d, p.h, y, |v: T| v.raw() * v.raw());
         let n = w - 4;
         let (lo, hi) = (&lo[2..w - 2], &hi[2..w - 2]);
-        self.n_lo.fill(0);
-        self.n_hi.fill(0);
+        // distinct slices, so the compiler knows the counters do not alias and vectorises
+        let (n_lo, n_hi) = (&mut self.n_lo[..n], &mut self.n_hi[..n]);
+        n_lo.fill(0);
+        n_hi.fill(0);
         for yy in y - 2..=y + 2 {
             for dx in 0..5 {
                 let src = &row(yy)[dx..dx + n];
                 for i in 0..n {
-                    self.n_lo[i] += (src[i] == lo[i]) as u8;
-                    self.n_hi[i] += (src[i] == hi[i]) as u8;
+                    n_lo[i] += (src[i] == lo[i]) as u8;
+                    n_hi[i] += (src[i] == hi[i]) as u8;
                 }
             }
         }
         let centre = &row(y)[2..w - 2];
         let out = &mut out[2..w - 2];
-        let (col, col2) = (&self.col, &self.col2);
         for i in 0..n {
             let s_all = (col[i] + col[i + 1] + col[i + 2] + col[i + 3] + col[i + 4]) as i32;
             let s2_all = (col2[i] + col2[i + 1] + col2[i + 2] + col2[i + 3] + col2[i + 4]) as i32;
@@ -197,7 +179,7 @@ impl RowSums {
                 lo[i].raw() as i32,
                 hi[i].raw() as i32,
             );
-            let (nl, nh) = (self.n_lo[i] as i32, self.n_hi[i] as i32);
+            let (nl, nh) = (n_lo[i] as i32, n_hi[i] as i32);
             let k = 25 - nl - nh;
             let s = s_all - nl * l - nh * h;
             let s2 = s2_all - nl * l * l - nh * h * h;
@@ -353,39 +335,16 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &PaperParams) -> Result<(Ve
         // Flagged pixels per column over the rows of the density window (clipped), padded
         // with `dr` zeros on each side, carried from row to row; then per row the window
         // counts as (2·dr + 1) shifted whole-row sums (at most 15 · 15 < 256).
-        let mut col = vec![0u8; w + 2 * dr];
+        let mut col = ColumnSums::<u8>::new(w, dr, dr);
         let mut count = vec![0u8; w];
-        for yy in y0.saturating_sub(dr)..(y0 + dr).min(h) {
-            for (c, &b) in col[dr..dr + w].iter_mut().zip(&m[yy * w..yy * w + w]) {
-                *c += b;
-            }
-        }
         for (ly, orow) in chunk.chunks_exact_mut(w).enumerate() {
             let y = y0 + ly;
-            if y + dr < h {
-                for (c, &b) in col[dr..dr + w]
-                    .iter_mut()
-                    .zip(&m[(y + dr) * w..(y + dr + 1) * w])
-                {
-                    *c += b;
-                }
-            }
-            if ly > 0 && y > dr {
-                let old = y - dr - 1;
-                for (c, &b) in col[dr..dr + w].iter_mut().zip(&m[old * w..old * w + w]) {
-                    *c -= b;
-                }
-            }
+            let cols = col.at(m, h, y, |b| b);
             set_positions(&m[y * w..y * w + w], &mut xs);
             if xs.is_empty() {
                 continue;
             }
-            count.copy_from_slice(&col[..w]);
-            for k in 1..=2 * dr {
-                for (n, &c) in count.iter_mut().zip(&col[k..k + w]) {
-                    *n += c;
-                }
-            }
+            window_sums(cols, 2 * dr + 1, &mut count);
             for &x in &xs {
                 let o = &mut orow[x];
                 let (x0, x1, wy0, wy1) = p.window(x, y, dr);

@@ -120,6 +120,72 @@ pub(crate) fn segments(start: usize, end: usize) -> impl Iterator<Item = (usize,
         .chain(tail)
 }
 
+/// Per-column sums of `f(sample)` over the rows `y − r ..= y + r` of a `w`-wide plane that
+/// lie inside it, with `pad` zero columns on each side, carried from one row to the next:
+/// moving to the row after the last one adds the entering row and takes off the leaving
+/// one; any other row is summed afresh.
+pub(crate) struct ColumnSums<A> {
+    sums: Vec<A>,
+    r: usize,
+    pad: usize,
+    row: Option<usize>,
+}
+
+impl<A> ColumnSums<A>
+where
+    A: Copy + Default + std::ops::AddAssign + std::ops::SubAssign,
+{
+    pub fn new(w: usize, r: usize, pad: usize) -> Self {
+        ColumnSums {
+            sums: vec![A::default(); w + 2 * pad],
+            r,
+            pad,
+            row: None,
+        }
+    }
+
+    /// The padded sums for row `y` of `src` (`h` rows).
+    pub fn at<T: Copy>(&mut self, src: &[T], h: usize, y: usize, f: impl Fn(T) -> A) -> &[A] {
+        let (r, pad) = (self.r, self.pad);
+        let w = self.sums.len() - 2 * pad;
+        let row = |yy: usize| &src[yy * w..yy * w + w];
+        let cols = &mut self.sums[pad..pad + w];
+        if y > 0 && self.row == Some(y - 1) {
+            if y + r < h {
+                cols.iter_mut()
+                    .zip(row(y + r))
+                    .for_each(|(c, &v)| *c += f(v));
+            }
+            if y > r {
+                cols.iter_mut()
+                    .zip(row(y - r - 1))
+                    .for_each(|(c, &v)| *c -= f(v));
+            }
+        } else {
+            cols.fill(A::default());
+            for yy in y.saturating_sub(r)..=(y + r).min(h - 1) {
+                cols.iter_mut().zip(row(yy)).for_each(|(c, &v)| *c += f(v));
+            }
+        }
+        self.row = Some(y);
+        &self.sums
+    }
+}
+
+/// `out[i] = Σ cols[i .. i + k]`: the horizontal window sums of a row of column sums, as `k`
+/// shifted whole-row additions.
+pub(crate) fn window_sums<A>(cols: &[A], k: usize, out: &mut [A])
+where
+    A: Copy + std::ops::AddAssign,
+{
+    out.copy_from_slice(&cols[..out.len()]);
+    for j in 1..k {
+        for (o, &c) in out.iter_mut().zip(&cols[j..]) {
+            *o += c;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #[test]
