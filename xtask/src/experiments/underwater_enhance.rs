@@ -78,6 +78,33 @@ fn scenes() -> Result<Vec<Scene>, String> {
     let (flower, fw, fh) = load("flower")?;
     // a close-up: 1 m at the centre to 3 m at the corners, radial
     let flower_depth = radial_depth(fw, fh, 1.0, 3.0);
+    // held out from the region decisions (the stepwise floor's gate, the background light's
+    // superpixel): two scenes added after they were made, depths stated before any render of
+    // them was scored
+    let (face, aw, ah) = load("face")?;
+    // a slope seen from above at an angle: 1.5 m at the bottom-left corner to 6 m at the
+    // top-right, linear in x + y
+    let face_depth: Vec<f32> = (0..aw * ah)
+        .map(|i| {
+            let (x, y) = (
+                (i % aw) as f32 / (aw - 1) as f32,
+                1.0 - (i / aw) as f32 / (ah - 1) as f32,
+            );
+            1.5 + 4.5 * (x + y) / 2.0
+        })
+        .collect();
+    let (hopper, gw, gh) = load("grace_hopper")?;
+    // a portrait: 2 m at the bottom centre to 6 m at the top corners, growing with the
+    // distance from the bottom centre
+    let hopper_depth: Vec<f32> = (0..gw * gh)
+        .map(|i| {
+            let (x, y) = (
+                (i % gw) as f32 / (gw - 1) as f32 - 0.5,
+                1.0 - (i / gw) as f32 / (gh - 1) as f32,
+            );
+            2.0 + 4.0 * ((x * x + y * y) / 1.25).sqrt()
+        })
+        .collect();
     Ok(vec![
         Scene {
             name: "motorcycle",
@@ -126,6 +153,20 @@ fn scenes() -> Result<Vec<Scene>, String> {
             clean: flower,
             depth: flower_depth,
             depth_note: "synthetic: 1 m at the centre to 3 m at the corners, radial; held out",
+            held_out: true,
+        },
+        Scene {
+            name: "face",
+            clean: face,
+            depth: face_depth,
+            depth_note: "synthetic: 1.5 m at the bottom-left corner to 6 m at the top-right, linear; held out",
+            held_out: true,
+        },
+        Scene {
+            name: "grace_hopper",
+            clean: hopper,
+            depth: hopper_depth,
+            depth_note: "synthetic: 2 m at the bottom centre to 6 m at the top corners, radial; held out",
             held_out: true,
         },
     ])
