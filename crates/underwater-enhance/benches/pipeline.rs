@@ -91,6 +91,14 @@ fn bench(c: &mut Criterion) {
                 })
             })
         });
+        g.bench_function("stage/background-dark-channel", |b| {
+            b.iter(|| {
+                pool.install(|| {
+                    let dark = dcp::dark_channel(&img, &[0, 1, 2], dp.patch_radius);
+                    dcp::estimate_background(&img, &dark)
+                })
+            })
+        });
         let bright = paper::partition(&seg, &light);
         let back = [0.5, 0.67, 0.64];
         g.bench_function("stage/transmission", |b| {

@@ -105,6 +105,17 @@ fn scaled_dark_channel_into(
     banded_min_filter_into(per_pixel, img.width, img.height, r, out, then);
 }
 
+/// [`dark_channel`] into `out`, with `per_pixel` as scratch (both resized and reused).
+pub(crate) fn dark_channel_into(
+    img: &Rgb,
+    channels: &[usize],
+    r: usize,
+    per_pixel: &mut Vec<f32>,
+    out: &mut Vec<f32>,
+) {
+    scaled_dark_channel_into(img, channels, [1.0; 3], r, per_pixel, out, |_| {});
+}
+
 /// The dark channel of `I_c · scale_c` in a new plane.
 fn scaled_dark_channel(img: &Rgb, channels: &[usize], scale: [f32; 3], r: usize) -> Vec<f32> {
     let (mut per_pixel, mut out) = (Vec::new(), Vec::new());
@@ -137,18 +148,28 @@ fn banded_min_filter_into(
         });
 }
 
-/// He's background light: the brightest `R+G+B` among the top 0.1 % of `dark`.
+/// He's background light: the brightest `R+G+B` among the top 0.1 % of `dark` (every pixel
+/// whose value ties the threshold, the `⌈n/1000⌉`-th largest, competes; among equal sums the
+/// first pixel in row-major order wins). The threshold by exact order statistics in parallel
+/// (a 65,536-bin histogram of the values, then a selection in one bin): no index vector, no
+/// sort.
 pub fn estimate_background(img: &Rgb, dark: &[f32]) -> [f32; 3] {
-    let n = img.len();
+    let n = img.len().min(dark.len());
     let k = (n / 1000).max(1);
-    let mut idx: Vec<usize> = (0..n).collect();
-    idx.select_nth_unstable_by(k - 1, |&a, &b| dark[b].total_cmp(&dark[a]));
-    let best = idx[..k]
-        .iter()
-        .copied()
-        .max_by(|&a, &b| {
-            let s = |i: usize| img.c[0][i] + img.c[1][i] + img.c[2][i];
-            s(a).total_cmp(&s(b))
+    let Some(threshold) = crate::planes::Ranks::new(&dark[..n], None).nth(n.saturating_sub(k))
+    else {
+        return [1.0; 3];
+    };
+    let sum = |i: usize| img.c[0][i] + img.c[1][i] + img.c[2][i];
+    let best = dark[..n]
+        .par_iter()
+        .enumerate()
+        .filter(|&(_, &d)| d.total_cmp(&threshold).is_ge())
+        .map(|(i, _)| i)
+        .reduce_with(|a, b| match sum(a).total_cmp(&sum(b)) {
+            std::cmp::Ordering::Less => b,
+            std::cmp::Ordering::Greater => a,
+            std::cmp::Ordering::Equal => a.min(b),
         })
         .unwrap_or(0);
     [img.c[0][best], img.c[1][best], img.c[2][best]]
@@ -334,6 +355,38 @@ pub fn udcp(img: &Rgb, p: &DcpParams) -> Result<Enhanced, Error> {
 #[cfg(test)]
 mod band_tests {
     use super::*;
+
+    #[test]
+    fn he_background_is_the_brightest_of_the_haziest_pixels() {
+        let mut u = core_math::rng::SplitMix64::new(21);
+        for (w, h) in [(1usize, 1usize), (40, 30), (99, 37), (64, 64)] {
+            // coarse values: many ties in the dark channel and in the sums
+            let mut img = Rgb::filled(w, h, [0.0; 3]);
+            for p in &mut img.c {
+                p.iter_mut()
+                    .for_each(|v| *v = (u.uniform() * 8.0).floor() as f32 / 8.0);
+            }
+            let dark: Vec<f32> = (0..w * h)
+                .map(|_| (u.uniform() * 4.0).floor() as f32)
+                .collect();
+            // brute force: the threshold is the ⌈n/1000⌉-th largest value; every pixel at or
+            // above it competes; the largest sum, then the first index
+            let n = w * h;
+            let mut sorted = dark.clone();
+            sorted.sort_by(|a, b| b.total_cmp(a));
+            let thr = sorted[(n / 1000).max(1) - 1];
+            let sum = |i: usize| img.c[0][i] + img.c[1][i] + img.c[2][i];
+            let mut best = None::<usize>;
+            for (i, &d) in dark.iter().enumerate() {
+                if d >= thr && best.is_none_or(|b| sum(i) > sum(b)) {
+                    best = Some(i);
+                }
+            }
+            let b = best.unwrap();
+            let want = [img.c[0][b], img.c[1][b], img.c[2][b]];
+            assert_eq!(estimate_background(&img, &dark), want, "{w}×{h}");
+        }
+    }
 
     #[test]
     fn banded_min_filter_equals_one_pass() {

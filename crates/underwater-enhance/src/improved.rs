@@ -48,9 +48,16 @@ pub struct ImprovedResult {
 
 /// The whole method.
 pub fn enhance(img: &Rgb, p: &ImprovedParams) -> Result<ImprovedResult, Error> {
-    p.paper.dcp.validate(img)?;
+    p.paper.validate(img)?;
     let (mut segments, mut bright) = (Segments::default(), Vec::new());
-    let (_, background) = regions_into(img, &p.paper, &mut segments, &mut bright)?;
+    let (_, background) = regions_into(
+        img,
+        &p.paper,
+        &mut segments,
+        &mut bright,
+        &mut Vec::new(),
+        &mut Vec::new(),
+    )?;
     let hl = HazeLinesParams {
         dcp: p.paper.dcp,
         ..p.hazelines

@@ -18,14 +18,18 @@
 //!    renders.
 //!
 //! [`PaperParams::default`] follows the paper (`--method paper`). [`PaperParams::tuned`], the
-//! tool's default and the setting we recommend, is the same pipeline with two choices made by
-//! measurement instead: no white balance and ω = 0.85 (`docs/underwater-enhance.md`,
+//! tool's default and the setting we recommend, is the same pipeline with four choices made
+//! by measurement instead: no white balance, ω = 0.92, the background light by He's rule
+//! ([`Background::DarkChannel`]) and the stepwise floor only where the bright area covers at
+//! most 80 % of the image ([`PaperParams::floor_gate`]) (`docs/underwater-enhance.md`,
 //! Reproduction).
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::dcp::{DcpParams, refine_and_recover_into, transmission_into};
-use crate::error::Error;
+use crate::dcp::{
+    DcpParams, dark_channel_into, estimate_background, refine_and_recover_into, transmission_into,
+};
+use crate::error::{Error, in_range};
 use crate::planes::Rgb;
 use crate::slic::{Segments, SlicParams, lab_planes, slic_lab};
 use crate::wb::{WhiteBalance, white_balance_in_place};
@@ -46,23 +50,62 @@ pub struct PaperParams {
     /// at least 10 pixels; 1: full resolution). The superpixels only serve region decisions
     /// (bright/dark area, background light), which do not need pixel-exact boundaries.
     pub superpixel_scale: usize,
+    /// How the background light is found ([`Background::BrightestSegment`]).
+    pub background: Background,
+    /// The stepwise floor applies only when the bright area covers at most this fraction of
+    /// the image (1: always, the paper).
+    pub floor_gate: f32,
+}
+
+/// How the pipeline finds the background light.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub enum Background {
+    /// The brightest superpixel of at least half the median size, per-channel median of its
+    /// pixels (the paper's "red block").
+    BrightestSegment,
+    /// He's rule on the image's dark channel (the patch of [`DcpParams::patch_radius`]):
+    /// the brightest `R + G + B` among the top 0.1 % of the dark channel
+    /// ([`crate::dcp::estimate_background`]). It looks for the haziest pixels, not the
+    /// brightest region: a white object near the camera is bright but not hazy.
+    DarkChannel,
+    /// A known water light (a calibration, a previous frame), R, G, B in [0, 1].
+    Given([f32; 3]),
 }
 
 impl PaperParams {
-    /// Our default: the paper's stages without the white balance and with ω = 0.85, chosen on
-    /// 40 tuning renders (above DCP and UDCP on all 40, +2.96 dB over the input, against 33 and
-    /// +1.85 dB for [`PaperParams::default`]) and checked on 30 held-out ones (22 and +4.19 dB,
-    /// against 16 and +3.09 dB). The recovery already removes the water's cast; a balance then
-    /// shifts the scene's own colours. Set `white_balance` for footage under a coloured light.
+    /// Our default: the paper's stages with four choices made by measurement
+    /// (`docs/underwater-enhance.md`, Reproduction): no white balance (the recovery already
+    /// removes the water's cast; a balance then shifts the scene's own colours: set
+    /// `white_balance` for footage under a coloured light), ω = 0.92, the background light by
+    /// He's rule ([`Background::DarkChannel`]: the brightest superpixel is often a bright
+    /// object, not the water) and the stepwise floor only when the bright area covers at most
+    /// 80 % of the image (`floor_gate`: a bright area that large is the scene, not open
+    /// water). Chosen on 70 renders of seven scenes (above DCP and UDCP on all 70, against 62
+    /// with the settings before), checked on 20 held-out renders of two more (all 20).
     pub fn tuned() -> Self {
         Self {
             dcp: DcpParams {
-                omega: 0.85,
+                omega: 0.92,
                 ..DcpParams::default()
             },
             white_balance: None,
+            background: Background::DarkChannel,
+            floor_gate: 0.8,
             ..Self::default()
         }
+    }
+
+    /// Checks every parameter against `img` (its size against the patch).
+    pub fn validate(&self, img: &Rgb) -> Result<(), Error> {
+        self.dcp.validate(img)?;
+        in_range("step_quantile", f64::from(self.step_quantile), 0.0, 1.0)?;
+        in_range("floor_gate", f64::from(self.floor_gate), 0.0, 1.0)?;
+        if let Background::Given(b) = self.background {
+            for v in b {
+                in_range("background", f64::from(v), 1e-3, 1.0)?;
+            }
+        }
+        Ok(())
     }
 
     /// The superpixel factor for an image of `pixels` pixels.
@@ -85,6 +128,8 @@ impl Default for PaperParams {
             step_quantile: 0.1,
             white_balance: Some(WhiteBalance::ShadesOfGray(6.0)),
             superpixel_scale: 0,
+            background: Background::BrightestSegment,
+            floor_gate: 1.0,
         }
     }
 }
@@ -98,12 +143,16 @@ pub struct PaperResult {
     pub segments: Segments,
     /// Per pixel: in the bright area.
     pub bright: Vec<bool>,
-    /// The brightest superpixel (its label).
+    /// The brightest superpixel (its label; the background light's source with
+    /// [`Background::BrightestSegment`]).
     pub background_segment: u32,
     /// Background light.
     pub background: [f32; 3],
     /// DCP transmission before the stepwise correction.
     pub dcp_transmission: Vec<f32>,
+    /// The stepwise floor applied to the bright area (`None`: no dark area, or the bright
+    /// area was larger than [`PaperParams::floor_gate`]).
+    pub floor: Option<f32>,
     /// After the stepwise correction.
     pub raw_transmission: Vec<f32>,
     /// After guided-filter refinement.
@@ -221,44 +270,12 @@ fn background_light_sized(
     (best, b)
 }
 
-/// An order-preserving `u32` of an `f32` (the order of [`f32::total_cmp`]).
-fn order_key(v: f32) -> u32 {
-    let b = v.to_bits();
-    if b >> 31 == 1 { !b } else { b | 0x8000_0000 }
-}
-
-/// The `q`-quantile (nearest rank) of `t` where `bright` is false, exactly: a parallel
-/// 65,536-bin histogram of the values' order keys finds the bin of the rank, then a selection
-/// among that bin's values. `None` without such values.
+/// The `q`-quantile (nearest rank) of `t` where `bright` is false, exactly
+/// ([`crate::planes::Ranks`]). `None` without such values.
 fn dark_quantile(t: &[f32], bright: &[bool], q: f32) -> Option<f32> {
-    let hist = crate::planes::par_counts(t.len(), 1 << 16, |part, c| {
-        for (&v, &b) in t[part.clone()].iter().zip(&bright[part]) {
-            if !b {
-                c[(order_key(v) >> 16) as usize] += 1;
-            }
-        }
-    });
-    let n: usize = hist.iter().sum();
-    if n == 0 {
-        return None;
-    }
-    let k = ((n - 1) as f32 * q.clamp(0.0, 1.0)).round() as usize;
-    let (mut below, mut bin) = (0usize, 0usize);
-    for (i, &c) in hist.iter().enumerate() {
-        if below + c > k {
-            bin = i;
-            break;
-        }
-        below += c;
-    }
-    let mut inside: Vec<f32> = t
-        .par_iter()
-        .zip(bright.par_iter())
-        .filter(|&(&v, &b)| !b && (order_key(v) >> 16) as usize == bin)
-        .map(|(&v, _)| v)
-        .collect();
-    let j = k - below;
-    Some(*inside.select_nth_unstable_by(j, f32::total_cmp).1)
+    let r = crate::planes::Ranks::new(t, Some(bright));
+    let n = r.len().checked_sub(1)?;
+    r.nth((n as f32 * q.clamp(0.0, 1.0)).round() as usize)
 }
 
 /// The stepwise correction: in the bright area, `t ≥` the `q`-quantile of `t` over the dark
@@ -269,16 +286,24 @@ pub fn stepwise(t: &[f32], bright: &[bool], q: f32) -> Vec<f32> {
     out
 }
 
-/// [`stepwise`] into `out` (resized, its allocation reused).
-pub fn stepwise_into(t: &[f32], bright: &[bool], q: f32, out: &mut Vec<f32>) {
+/// [`stepwise`] into `out` (resized, its allocation reused); returns the floor (`None`
+/// without a dark area: `out` is then `t`).
+pub fn stepwise_into(t: &[f32], bright: &[bool], q: f32, out: &mut Vec<f32>) -> Option<f32> {
     out.resize(t.len(), 0.0);
     let Some(floor) = dark_quantile(t, bright, q) else {
         out.copy_from_slice(t);
-        return;
+        return None;
     };
     out.par_iter_mut()
         .zip(t.par_iter().zip(bright.par_iter()))
         .for_each(|(o, (&v, &b))| *o = if b { v.max(floor) } else { v });
+    Some(floor)
+}
+
+/// The fraction of `true` in `mask` (0 for an empty mask).
+fn fraction(mask: &[bool]) -> f32 {
+    let n = mask.par_iter().filter(|&&b| b).count();
+    n as f32 / mask.len().max(1) as f32
 }
 
 /// Superpixels of `img` (at [`PaperParams::superpixel_factor`], labels at full size) and
@@ -327,6 +352,7 @@ impl PaperResult {
             background_segment: 0,
             background: [0.0; 3],
             dcp_transmission: Vec::new(),
+            floor: None,
             raw_transmission: Vec::new(),
             transmission: Vec::new(),
         }
@@ -334,24 +360,44 @@ impl PaperResult {
 }
 
 /// The region stages every superpixel pipeline starts with: [`superpixels_into`], the bright
-/// area ([`partition_into`]) and the background light ([`background_light`]), the segment
-/// sizes counted once for both. Returns the background superpixel and its light.
+/// area ([`partition_into`]) and the background light (by [`PaperParams::background`]), the
+/// segment sizes counted once for both. Returns the brightest superpixel and the light.
+/// `per_pixel` and `dark` are scratch planes (the dark channel of
+/// [`Background::DarkChannel`]).
 pub(crate) fn regions_into(
     img: &Rgb,
     p: &PaperParams,
     segments: &mut Segments,
     bright: &mut Vec<bool>,
+    per_pixel: &mut Vec<f32>,
+    dark: &mut Vec<f32>,
 ) -> Result<(u32, [f32; 3]), Error> {
     let light = superpixels_into(img, p, segments)?;
     let size = segments.sizes();
     partition_sized(segments, &light, &size, bright);
-    Ok(background_light_sized(img, segments, &light, &size))
+    let (k, b) = background_light_sized(img, segments, &light, &size);
+    Ok(match p.background {
+        Background::BrightestSegment => (k, b),
+        Background::DarkChannel => {
+            dark_channel_into(img, &[0, 1, 2], p.dcp.patch_radius, per_pixel, dark);
+            (k, estimate_background(img, dark))
+        }
+        Background::Given(g) => (k, g),
+    })
 }
 
 /// The pipeline into `r`, every full-size plane (maps, output, scratch) reused.
 fn run(img: &Rgb, p: &PaperParams, r: &mut PaperResult, s: &mut Scratch) -> Result<(), Error> {
-    p.dcp.validate(img)?;
-    (r.background_segment, r.background) = regions_into(img, p, &mut r.segments, &mut r.bright)?;
+    p.validate(img)?;
+    // the DCP map's plane serves as the dark channel's until the transmission overwrites it
+    (r.background_segment, r.background) = regions_into(
+        img,
+        p,
+        &mut r.segments,
+        &mut r.bright,
+        &mut s.plane,
+        &mut r.dcp_transmission,
+    )?;
     let d = &p.dcp;
     transmission_into(
         img,
@@ -362,12 +408,17 @@ fn run(img: &Rgb, p: &PaperParams, r: &mut PaperResult, s: &mut Scratch) -> Resu
         &mut s.plane,
         &mut r.dcp_transmission,
     );
-    stepwise_into(
-        &r.dcp_transmission,
-        &r.bright,
-        p.step_quantile,
-        &mut r.raw_transmission,
-    );
+    r.floor = if fraction(&r.bright) <= p.floor_gate {
+        stepwise_into(
+            &r.dcp_transmission,
+            &r.bright,
+            p.step_quantile,
+            &mut r.raw_transmission,
+        )
+    } else {
+        r.raw_transmission.clone_from(&r.dcp_transmission);
+        None
+    };
     refine_and_recover_into(
         img,
         &r.raw_transmission,
@@ -386,7 +437,7 @@ fn run(img: &Rgb, p: &PaperParams, r: &mut PaperResult, s: &mut Scratch) -> Resu
 /// The pipeline for a stream of frames (video): the same result as [`enhance`], but every
 /// full-size plane (the maps, the output, the scratch) is kept between calls, so a frame of
 /// the previous frame's size allocates nothing of image size. Where fresh memory costs a page
-/// fault per 4 KiB (this 2-core VM), a 1080p frame takes 34 ms instead of 91 ms on 2 threads
+/// fault per 4 KiB (this 2-core VM), a 1080p frame takes 48 ms instead of 67 ms on 2 threads
 /// (docs/underwater-enhance.md, Speed).
 ///
 /// ```
@@ -483,6 +534,111 @@ mod tests {
             assert_eq!(got.transmission, want.transmission);
         }
         assert!(e.enhance(&Rgb::filled(8, 8, [0.5; 3])).is_err());
+    }
+
+    /// A render-like image: a dark textured floor below, bright flat water above
+    /// (`water_rows` of 48).
+    fn floor_and_water(water_rows: usize) -> Rgb {
+        let (w, h) = (64usize, 48usize);
+        let mut u = core_math::rng::SplitMix64::new(5);
+        let mut img = Rgb::filled(w, h, [0.0; 3]);
+        for i in 0..w * h {
+            let v = if i / w < water_rows {
+                [0.35, 0.75, 0.8]
+            } else {
+                let g = u.uniform() as f32 * 0.3;
+                [g, g + 0.1, g + 0.15]
+            };
+            for (plane, &x) in img.c.iter_mut().zip(&v) {
+                plane[i] = x;
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn the_floor_applies_only_to_a_bright_area_within_the_gate() {
+        let p = PaperParams::tuned();
+        // water in the top quarter: bright area ≈ 25 % ≤ 80 %, floored
+        let r = enhance(&floor_and_water(12), &p).unwrap();
+        let f = r.floor.expect("floor applied");
+        for i in 0..r.bright.len() {
+            if r.bright[i] {
+                assert!(
+                    r.raw_transmission[i] >= f && r.raw_transmission[i] >= r.dcp_transmission[i]
+                );
+            } else {
+                assert_eq!(r.raw_transmission[i], r.dcp_transmission[i]);
+            }
+        }
+        // a gate below the bright area's fraction: no floor, the DCP map unchanged
+        let q = PaperParams {
+            floor_gate: 0.2,
+            ..p
+        };
+        let r = enhance(&floor_and_water(12), &q).unwrap();
+        assert_eq!(r.floor, None);
+        assert_eq!(r.raw_transmission, r.dcp_transmission);
+    }
+
+    #[test]
+    fn each_background_rule_gives_its_light() {
+        let img = floor_and_water(12);
+        let p = PaperParams::tuned();
+        let given = [0.3, 0.6, 0.7];
+        let r = enhance(
+            &img,
+            &PaperParams {
+                background: Background::Given(given),
+                ..p
+            },
+        )
+        .unwrap();
+        assert_eq!(r.background, given);
+        let r = enhance(&img, &p).unwrap();
+        let dark = crate::dcp::dark_channel(&img, &[0, 1, 2], p.dcp.patch_radius);
+        assert_eq!(r.background, estimate_background(&img, &dark));
+        // the flat water is both the haziest and the brightest region here
+        let s = enhance(
+            &img,
+            &PaperParams {
+                background: Background::BrightestSegment,
+                ..p
+            },
+        )
+        .unwrap();
+        for k in 0..3 {
+            assert!(
+                (s.background[k] - r.background[k]).abs() < 1e-6,
+                "{s:?} {r:?}",
+                s = s.background,
+                r = r.background
+            );
+        }
+        // out of domain: errors naming the parameter
+        for bad in [
+            PaperParams {
+                floor_gate: 1.5,
+                ..p
+            },
+            PaperParams {
+                step_quantile: -0.1,
+                ..p
+            },
+            PaperParams {
+                background: Background::Given([0.0, 0.5, 0.5]),
+                ..p
+            },
+            PaperParams {
+                background: Background::Given([0.5, f32::NAN, 0.5]),
+                ..p
+            },
+        ] {
+            assert!(
+                matches!(enhance(&img, &bad), Err(Error::Param { .. })),
+                "{bad:?}"
+            );
+        }
     }
 
     #[test]

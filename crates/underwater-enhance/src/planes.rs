@@ -137,6 +137,86 @@ pub(crate) fn par_counts(
         .collect()
 }
 
+/// An order-preserving `u32` of an `f32` (the order of [`f32::total_cmp`]).
+fn order_key(v: f32) -> u32 {
+    let b = v.to_bits();
+    if b >> 31 == 1 { !b } else { b | 0x8000_0000 }
+}
+
+/// Exact order statistics of a plane's values, optionally of those where `skip` is false,
+/// without sorting or copying the plane: a parallel 65,536-bin histogram of the values' order
+/// keys (the top 16 bits) finds the bin of a rank, then only that bin's values are selected.
+pub(crate) struct Ranks<'a> {
+    values: &'a [f32],
+    skip: Option<&'a [bool]>,
+    hist: Vec<usize>,
+    len: usize,
+}
+
+impl<'a> Ranks<'a> {
+    /// The histogram of `values` (those where `skip` is false, if given; same length).
+    pub(crate) fn new(values: &'a [f32], skip: Option<&'a [bool]>) -> Self {
+        let hist = par_counts(values.len(), 1 << 16, |part, c| match skip {
+            Some(s) => {
+                for (&v, &b) in values[part.clone()].iter().zip(&s[part]) {
+                    if !b {
+                        c[(order_key(v) >> 16) as usize] += 1;
+                    }
+                }
+            }
+            None => {
+                for &v in &values[part] {
+                    c[(order_key(v) >> 16) as usize] += 1;
+                }
+            }
+        });
+        let len = hist.iter().sum();
+        Self {
+            values,
+            skip,
+            hist,
+            len,
+        }
+    }
+
+    /// How many values are ranked.
+    pub(crate) fn len(&self) -> usize {
+        self.len
+    }
+
+    /// The `k`-th smallest (0-based, in [`f32::total_cmp`] order); `None` if `k ≥ len`.
+    pub(crate) fn nth(&self, k: usize) -> Option<f32> {
+        if k >= self.len {
+            return None;
+        }
+        let (mut below, mut bin) = (0usize, 0usize);
+        for (i, &c) in self.hist.iter().enumerate() {
+            if below + c > k {
+                bin = i;
+                break;
+            }
+            below += c;
+        }
+        let in_bin = |v: f32| (order_key(v) >> 16) as usize == bin;
+        let mut inside: Vec<f32> = match self.skip {
+            Some(s) => self
+                .values
+                .par_iter()
+                .zip(s.par_iter())
+                .filter(|&(&v, &b)| !b && in_bin(v))
+                .map(|(&v, _)| v)
+                .collect(),
+            None => self
+                .values
+                .par_iter()
+                .copied()
+                .filter(|&v| in_bin(v))
+                .collect(),
+        };
+        Some(*inside.select_nth_unstable_by(k - below, f32::total_cmp).1)
+    }
+}
+
 /// Box-averages the `w × h` plane `x` by `s` (the last boxes may be partial); the result and
 /// its size.
 pub fn box_downsample(x: &[f32], w: usize, h: usize, s: usize) -> (Vec<f32>, usize, usize) {
@@ -163,6 +243,33 @@ pub fn box_downsample(x: &[f32], w: usize, h: usize, s: usize) -> (Vec<f32>, usi
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ranks_are_the_sorted_values() {
+        let mut u = core_math::rng::SplitMix64::new(9);
+        for n in [0usize, 1, 2, 33, 5000] {
+            // ties, negatives and both zeros
+            let v: Vec<f32> = (0..n)
+                .map(|i| match i % 7 {
+                    0 => -0.0,
+                    1 => 0.0,
+                    _ => ((u.uniform() * 3.0 - 1.0) as f32 * 32.0).round() / 32.0,
+                })
+                .collect();
+            let mut sorted = v.clone();
+            sorted.sort_by(f32::total_cmp);
+            let r = Ranks::new(&v, None);
+            assert_eq!(r.len(), n);
+            for k in (0..n).step_by(n / 50 + 1).chain(n.checked_sub(1)) {
+                assert_eq!(
+                    r.nth(k).map(f32::to_bits),
+                    Some(sorted[k].to_bits()),
+                    "n {n} k {k}"
+                );
+            }
+            assert_eq!(r.nth(n), None);
+        }
+    }
 
     #[test]
     fn box_downsampling_is_the_mean_of_each_clipped_box() {

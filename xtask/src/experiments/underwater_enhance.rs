@@ -58,8 +58,9 @@ fn scenes() -> Result<Vec<Scene>, String> {
     let (kw, kh) = (cat.width() as usize, cat.height() as usize);
     // synthetic: a dome, 3 m at the centre to 7 m at the corners
     let cat_depth = radial_depth(kw, kh, 3.0, 7.0);
-    // held out from the tuned settings' choice (white balance, ω): three scenes added after
-    // it was made, with depths stated before any render of them was scored
+    // three scenes held out from the first choice of the tuned settings (white balance, ω),
+    // depths stated before any render of them was scored; since 2026-12-18 tuning scenes (they
+    // showed the floor gate and the background light needed changing)
     let load = |name: &str| -> Result<(Rgb, usize, usize), String> {
         let img = open(&r.join(format!("testdata/underwater-enhance/{name}.png")))?.to_rgb8();
         let (w, h) = (img.width() as usize, img.height() as usize);
@@ -138,22 +139,22 @@ fn scenes() -> Result<Vec<Scene>, String> {
             name: "rocket",
             clean: rocket,
             depth: rocket_depth,
-            depth_note: "synthetic: 2 m at the bottom row to 9 m at the top, linear; held out",
-            held_out: true,
+            depth_note: "synthetic: 2 m at the bottom row to 9 m at the top, linear",
+            held_out: false,
         },
         Scene {
             name: "china",
             clean: china,
             depth: china_depth,
-            depth_note: "synthetic: 2.5 m at the left column to 7 m at the right, linear; held out",
-            held_out: true,
+            depth_note: "synthetic: 2.5 m at the left column to 7 m at the right, linear",
+            held_out: false,
         },
         Scene {
             name: "flower",
             clean: flower,
             depth: flower_depth,
-            depth_note: "synthetic: 1 m at the centre to 3 m at the corners, radial; held out",
-            held_out: true,
+            depth_note: "synthetic: 1 m at the centre to 3 m at the corners, radial",
+            held_out: false,
         },
         Scene {
             name: "face",
@@ -217,38 +218,74 @@ pub fn run(out: &Path) -> Result<String, String> {
          (ms, one run, debug-profile dependencies: see `cargo xtask bench` for speed).\n",
     );
     let p = dcp::DcpParams::default();
-    // the pipeline's white balance and ω, by measurement: each variant on every render, tuning
-    // and held-out scenes apart (the tuned settings were chosen on the tuning scenes); the
-    // first is the default (`PaperParams::tuned`), the fifth the paper's settings
+    // the pipeline's settings, by measurement: each variant on every render, tuning and
+    // held-out scenes apart (the settings were chosen on the tuning scenes); the first is the
+    // default (`PaperParams::tuned`), one is the paper's settings (`PaperParams::default`)
+    use paper::Background;
     use underwater_enhance::wb::WhiteBalance;
     let (tuned, paper_settings) = (paper::PaperParams::tuned(), paper::PaperParams::default());
-    let with = |wb: Option<WhiteBalance>, omega: f32| paper::PaperParams {
-        white_balance: wb,
-        dcp: dcp::DcpParams { omega, ..tuned.dcp },
-        ..tuned
+    let with = |wb: Option<WhiteBalance>, omega: f32, background: Background, floor_gate: f32| {
+        paper::PaperParams {
+            white_balance: wb,
+            dcp: dcp::DcpParams { omega, ..tuned.dcp },
+            background,
+            floor_gate,
+            ..tuned
+        }
     };
-    let o = tuned.dcp.omega;
+    let (o, g, he, seg) = (
+        tuned.dcp.omega,
+        tuned.floor_gate,
+        Background::DarkChannel,
+        Background::BrightestSegment,
+    );
     let variants = [
-        (format!("none, ω = {o}"), with(None, o)),
         (
-            format!("gray world, ω = {o}"),
-            with(Some(WhiteBalance::GrayWorld), o),
+            format!("He's light, floor gate {g}, none, ω = {o} (tuned, the default)"),
+            with(None, o, he, g),
         ),
         (
-            format!("shades of gray (p = 6), ω = {o}"),
-            with(Some(WhiteBalance::ShadesOfGray(6.0)), o),
+            format!("brightest superpixel's light, floor gate {g}, none, ω = {o}"),
+            with(None, o, seg, g),
         ),
         (
-            format!("white patch (99th percentile), ω = {o}"),
-            with(Some(WhiteBalance::WhitePatch(0.99)), o),
+            format!("He's light, no floor gate, none, ω = {o}"),
+            with(None, o, he, 1.0),
         ),
         (
-            "shades of gray (p = 6), ω = 0.95 (the paper's settings)".to_string(),
-            with(Some(WhiteBalance::ShadesOfGray(6.0)), 0.95),
+            "brightest superpixel's light, no floor gate, none, ω = 0.85 (the default until 2026-12-18)"
+                .to_string(),
+            with(None, 0.85, seg, 1.0),
         ),
-        ("none, ω = 0.95".to_string(), with(None, 0.95)),
-        ("none, ω = 0.9".to_string(), with(None, 0.9)),
-        ("none, ω = 0.8".to_string(), with(None, 0.8)),
+        (
+            "brightest superpixel's light, no floor gate, shades of gray (p = 6), ω = 0.95 (the paper's settings)"
+                .to_string(),
+            with(Some(WhiteBalance::ShadesOfGray(6.0)), 0.95, seg, 1.0),
+        ),
+        (
+            format!("He's light, floor gate {g}, none, ω = 0.85"),
+            with(None, 0.85, he, g),
+        ),
+        (
+            format!("He's light, floor gate {g}, none, ω = 0.95"),
+            with(None, 0.95, he, g),
+        ),
+        (
+            format!("He's light, floor gate 0.7, none, ω = {o}"),
+            with(None, o, he, 0.7),
+        ),
+        (
+            format!("He's light, floor gate {g}, gray world, ω = {o}"),
+            with(Some(WhiteBalance::GrayWorld), o, he, g),
+        ),
+        (
+            format!("He's light, floor gate {g}, shades of gray (p = 6), ω = {o}"),
+            with(Some(WhiteBalance::ShadesOfGray(6.0)), o, he, g),
+        ),
+        (
+            format!("He's light, floor gate {g}, white patch (99th percentile), ω = {o}"),
+            with(Some(WhiteBalance::WhitePatch(0.99)), o, he, g),
+        ),
     ];
     let find = |q: &paper::PaperParams| variants.iter().position(|(_, v)| v == q);
     let (i_tuned, i_paper) = (
@@ -373,6 +410,21 @@ pub fn run(out: &Path) -> Result<String, String> {
             }
         }
     }
+    let names = |held: bool| {
+        scenes
+            .iter()
+            .filter(|s| s.held_out == held)
+            .map(|s| s.name)
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let (tuning_names, held_names) = (
+        format!("Tuning scenes ({})", names(false)),
+        format!(
+            "Held-out scenes ({}: added after every setting was fixed)",
+            names(true)
+        ),
+    );
     let (tg, pg) = (&stats[i_tuned], &stats[i_paper]);
     let renders = tg[0].1 + tg[1].1;
     md.push_str(
@@ -415,9 +467,10 @@ pub fn run(out: &Path) -> Result<String, String> {
          below the input.\n"
     ));
     md.push_str(
-        "\n## White balance and ω of the paper pipeline\n\nEach variant on every render; per group: renders above DCP and \
-         UDCP, the smallest margin over the better of the two (dB), mean PSNR gain over the input, mean SSIM, mean \
-         CIEDE2000. The first row is the default (`PaperParams::tuned`), the fifth the paper's settings (`PaperParams::default`).\n\n| variant | tuning: wins / min margin / gain / SSIM / ΔE00 | \
+        "\n## Settings of the paper pipeline\n\nEach variant on every render: background light (He's rule on the dark channel, or the \
+         brightest superpixel), the stepwise floor's gate (the floor applies when the bright area covers at most this fraction), \
+         white balance, ω; per group: renders above DCP and UDCP, the smallest margin over the better of the two (dB), mean PSNR \
+         gain over the input, mean SSIM, mean CIEDE2000. The first row is the default (`PaperParams::tuned`).\n\n| variant | tuning: wins / min margin / gain / SSIM / ΔE00 | \
          held out: wins / min margin / gain / SSIM / ΔE00 |\n|---|---|---|\n",
     );
     let stat_cell = |x: &(usize, usize, f64, f64, f64, f64)| {
@@ -454,7 +507,7 @@ pub fn run(out: &Path) -> Result<String, String> {
         wins_imp.1 / renders as f64,
         wins_imp.2 / renders as f64,
         (0..2)
-            .zip(["Tuning scenes (motorcycle, astronaut, coffee, chelsea)", "Held-out scenes (rocket, china, flower: added after every parameter was fixed)"])
+            .zip([tuning_names, held_names])
             .map(|(k, name)| format!(
                 "- {name}: the tuned pipeline above DCP and UDCP on {} of {}, {:+.2} dB over the input on average, UIQM above the input's on {} of {} (paper's settings: {} of {}, {:+.2} dB).",
                 tg[k].0, tg[k].1, tg[k].3 / tg[k].1.max(1) as f64, uiqm_above[k], tg[k].1, pg[k].0, pg[k].1, pg[k].3 / pg[k].1.max(1) as f64

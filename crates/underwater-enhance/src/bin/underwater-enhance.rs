@@ -3,6 +3,7 @@
 //! ```text
 //! underwater-enhance enhance IN OUT [--method tuned|paper|dcp|udcp|hazelines|per-channel] [--maps DIR]
 //!                    [--white-balance none|gray-world|shades-of-gray|white-patch]
+//!                    [--background segment|dark-channel|R,G,B]
 //!     IN and OUT images, or directories: every PNG/JPEG/TIFF frame of IN (by name) to OUT,
 //!     one enhancer kept across the frames (maps to DIR/<frame>/)
 //! underwater-enhance synth CLEAN DEPTH OUT --water TYPE [--depth-scale M] [--background-depth M]
@@ -24,6 +25,7 @@ use underwater_enhance::{color, dcp, formation, hazelines, improved, paper, qual
 
 const USAGE: &str = "usage: underwater-enhance enhance IN OUT [--method tuned|paper|dcp|udcp|hazelines|per-channel] [--maps DIR]
                           [--white-balance none|gray-world|shades-of-gray|white-patch]
+                          [--background segment|dark-channel|R,G,B]   (tuned and paper)
          (IN and OUT images, or directories of frames)
        underwater-enhance synth CLEAN DEPTH OUT --water TYPE [--depth-scale M] [--background-depth M]
        underwater-enhance metrics IMG [--reference REF] [--json]
@@ -75,7 +77,11 @@ struct Session {
 }
 
 impl Session {
-    fn new(method: String, balance: Option<Option<WhiteBalance>>) -> Result<Self, String> {
+    fn new(
+        method: String,
+        balance: Option<Option<WhiteBalance>>,
+        background: Option<paper::Background>,
+    ) -> Result<Self, String> {
         let stream = match method.as_str() {
             "tuned" | "paper" => {
                 let mut q = if method == "tuned" {
@@ -86,7 +92,15 @@ impl Session {
                 if let Some(b) = balance {
                     q.white_balance = b;
                 }
+                if let Some(b) = background {
+                    q.background = b;
+                }
                 Some(paper::Enhancer::new(q))
+            }
+            "dcp" | "udcp" | "hazelines" | "per-channel" if background.is_some() => {
+                return Err(format!(
+                    "--background is for --method tuned or paper, not {method}"
+                ));
             }
             "dcp" | "udcp" | "hazelines" | "per-channel" => None,
             o => {
@@ -111,13 +125,19 @@ impl Session {
         // (file, map) pairs written with --maps
         let mut out_maps: Vec<(&str, Cow<[f32]>)> = Vec::new();
         let mut water = None;
+        // tuned and paper: the stepwise floor (None inside: not applied)
+        let mut floor: Option<Option<f32>> = None;
         let method = self.method.as_str();
         let (mut image, background) = match (method, &mut self.stream) {
             (_, Some(stream)) => {
+                let from_segment =
+                    stream.params().background == paper::Background::BrightestSegment;
                 let r = stream.enhance(&img).map_err(e)?;
+                floor = Some(r.floor);
                 if maps.is_some() {
                     let l = &r.segments.labels;
-                    // superpixel boundaries (white) and the brightest superpixel (gray): Fig. 2(a)
+                    // superpixel boundaries (white) and the brightest superpixel (gray) if it
+                    // gave the background light: Fig. 2(a)
                     let edges = (0..w * h)
                         .map(|i| {
                             let (x, y) = (i % w, i / w);
@@ -125,7 +145,7 @@ impl Session {
                                 (x + 1 < w && l[i] != l[i + 1]) || (y + 1 < h && l[i] != l[i + w]);
                             if edge {
                                 1.0
-                            } else if l[i] == r.background_segment {
+                            } else if from_segment && l[i] == r.background_segment {
                                 0.5
                             } else {
                                 0.0
@@ -191,11 +211,16 @@ impl Session {
             }
         }
         Ok(format!(
-            "wrote {output} ({method}; background light {:.3} {:.3} {:.3}{})",
+            "wrote {output} ({method}; background light {:.3} {:.3} {:.3}{}{})",
             background[0],
             background[1],
             background[2],
-            water.map_or(String::new(), |w| format!("; water type {w}"))
+            water.map_or(String::new(), |w| format!("; water type {w}")),
+            match floor {
+                None => String::new(),
+                Some(None) => "; no stepwise floor".to_string(),
+                Some(Some(f)) => format!("; stepwise floor t ≥ {f:.3} in the bright area"),
+            }
         ))
     }
 }
@@ -234,10 +259,35 @@ fn enhance_cmd(mut a: Args) -> Result<String, String> {
             ));
         }
     };
+    let background = match a.take("--background")?.as_deref() {
+        None => None,
+        Some("segment") => Some(paper::Background::BrightestSegment),
+        Some("dark-channel") => Some(paper::Background::DarkChannel),
+        Some(o) => {
+            let v: Vec<f32> = o
+                .split(',')
+                .map(|x| x.trim().parse::<f32>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| {
+                    format!("--background {o}: expected segment, dark-channel or R,G,B")
+                })?;
+            let [r, g, b] = v[..] else {
+                return Err(format!(
+                    "--background {o}: expected segment, dark-channel or R,G,B (three values)"
+                ));
+            };
+            if ![r, g, b].iter().all(|x| (1e-3..=1.0).contains(x)) {
+                return Err(format!(
+                    "--background {o}: each value must be in [0.001, 1] (R, G, B / 255)"
+                ));
+            }
+            Some(paper::Background::Given([r, g, b]))
+        }
+    };
     let input = positional(&mut a, "IN")?;
     let output = positional(&mut a, "OUT")?;
     a.done()?;
-    let mut session = Session::new(method, balance)?;
+    let mut session = Session::new(method, balance, background)?;
     let maps = maps.map(PathBuf::from);
     if !Path::new(&input).is_dir() {
         return session.file(&input, &output, maps.as_deref());

@@ -167,6 +167,18 @@ mod tool {
         };
         assert!(spread(m) < 3.0, "gray world: {m:?}");
         assert!(spread(plain) > spread(m), "{plain:?} vs {m:?}");
+        // a known water light is used as given (and said); the default floor is reported
+        let (code, said, err) = run_captured(
+            EXE,
+            &["enhance", &hazy, &gw, "--background", "0.5,0.67,0.64"],
+        )
+        .unwrap();
+        assert_eq!(code, 0, "{err}");
+        assert!(
+            said.contains("background light 0.500 0.670 0.640"),
+            "{said}"
+        );
+        assert!(said.contains("floor"), "{said}");
         let hl = dir.join("hl.png").to_string_lossy().into_owned();
         let (code, said, err) =
             run_captured(EXE, &["enhance", &hazy, &hl, "--method", "hazelines"]).unwrap();
@@ -271,6 +283,36 @@ mod tool {
                 out.as_str(),
                 "--white-balance",
                 "purple",
+            ],
+            vec![
+                "enhance",
+                small.as_str(),
+                out.as_str(),
+                "--background",
+                "0.5,0.6",
+            ],
+            vec![
+                "enhance",
+                small.as_str(),
+                out.as_str(),
+                "--background",
+                "0,0.6,0.6",
+            ],
+            vec![
+                "enhance",
+                small.as_str(),
+                out.as_str(),
+                "--background",
+                "sky",
+            ],
+            vec![
+                "enhance",
+                small.as_str(),
+                out.as_str(),
+                "--method",
+                "dcp",
+                "--background",
+                "segment",
             ],
         ] {
             let (code, _, err) = run_captured(EXE, &args).unwrap();
