@@ -131,12 +131,14 @@ pub fn check(root: &Path) -> Vec<String> {
         }
     }
 
-    // No stubs or debug leftovers in the crates.
+    // No stubs or debug leftovers in the crates; `unsafe` (denied workspace-wide) allowed only
+    // where a measured kernel needs it.
     let banned = [
         concat!("todo", "!("),
         concat!("unimplemented", "!("),
         concat!("dbg", "!("),
     ];
+    let unsafe_ok = root.join(UNSAFE_ALLOWED);
     for p in crate::util::files_below(&root.join("crates")) {
         if p.extension().is_some_and(|x| x == "rs") {
             for (i, line) in read(&p).lines().enumerate() {
@@ -145,11 +147,22 @@ pub fn check(root: &Path) -> Vec<String> {
                         errs.push(format!("{}:{}: `{b}` left in", p.display(), i + 1));
                     }
                 }
+                if line.contains(concat!("allow(", "unsafe_code)")) && p != unsafe_ok {
+                    errs.push(format!(
+                        "{}:{}: allows unsafe code (only {UNSAFE_ALLOWED} may)",
+                        p.display(),
+                        i + 1
+                    ));
+                }
             }
         }
     }
     errs
 }
+
+/// The one file that may allow `unsafe` (the runtime AVX2 dispatch of median-denoise's row
+/// kernels: a measured 1.5× on this machine, one call after the CPU check).
+const UNSAFE_ALLOWED: &str = "crates/median-denoise/src/simd.rs";
 
 #[cfg(test)]
 mod tests {
@@ -207,7 +220,7 @@ mod tests {
     #[test]
     fn each_invariant_fires() {
         type Break = fn(&Path);
-        let cases: [(&str, Break, &str); 9] = [
+        let cases: [(&str, Break, &str); 10] = [
             (
                 "nocore",
                 |r| {
@@ -264,6 +277,17 @@ mod tests {
                     .unwrap()
                 },
                 "left in",
+            ),
+            (
+                "unsafe",
+                |r| {
+                    fs::write(
+                        r.join("crates/alpha/src/lib.rs"),
+                        concat!("#![allow(", "unsafe_code)]\npub fn f() {}\n"),
+                    )
+                    .unwrap()
+                },
+                "allows unsafe code",
             ),
             (
                 "toolchain",

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::plane::{BAND, LANES, Plane, any_set, segments, set_positions};
 use crate::sample::{Sample, is_extreme};
-use crate::sort::{lanes_sort8, median_small};
+use crate::sort::{lanes_sort8_blocks, median_small};
 
 /// How flagged pixels are estimated: a first estimate from the noise-free samples of the
 /// smallest window holding `min_clean` of them, then `sweeps` refinement sweeps in which each
@@ -454,6 +454,45 @@ fn first_estimates_band<T: Sample>(
     params: &ImprovedParams,
     smooth: bool,
 ) -> Vec<usize> {
+    crate::simd::run(FirstEstimates {
+        p,
+        mask,
+        y0,
+        chunk,
+        params,
+        smooth,
+    })
+}
+
+/// [`first_estimates_band`]'s arguments, as a kernel for [`crate::simd::run`].
+struct FirstEstimates<'a, T> {
+    p: &'a Plane<'a, T>,
+    mask: &'a [u8],
+    y0: usize,
+    chunk: &'a mut [T],
+    params: &'a ImprovedParams,
+    smooth: bool,
+}
+
+impl<T: Sample> crate::simd::Kernel for FirstEstimates<'_, T> {
+    type Out = Vec<usize>;
+    #[inline(always)]
+    fn run<const B: usize>(self) -> Vec<usize> {
+        first_estimates_band_with::<T, B>(self)
+    }
+}
+
+/// [`first_estimates_band`] with sorting blocks of `B` columns.
+#[inline(always)]
+fn first_estimates_band_with<T: Sample, const B: usize>(k: FirstEstimates<'_, T>) -> Vec<usize> {
+    let FirstEstimates {
+        p,
+        mask,
+        y0,
+        chunk,
+        params,
+        smooth,
+    } = k;
     let (w, h) = (p.w, p.h);
     chunk.copy_from_slice(&p.d[y0 * w..y0 * w + chunk.len()]);
     let mut none = Vec::new();
@@ -492,9 +531,9 @@ fn first_estimates_band<T: Sample>(
             let out = &mut chunk[ly * w + xs..ly * w + xs + len];
             let seg = Segment { p, mask, y, xs };
             let few = if len == LANES {
-                first_estimates_segment::<T, LANES>(seg, out, min_clean, smooth, &mut short)
+                first_estimates_segment::<T, LANES, B>(seg, out, min_clean, smooth, &mut short)
             } else {
-                first_estimates_segment::<T, 0>(seg, out, min_clean, smooth, &mut short)
+                first_estimates_segment::<T, 0, B>(seg, out, min_clean, smooth, &mut short)
             };
             if few {
                 for j in (from..len).filter(|&j| short[j] != 0) {
@@ -540,7 +579,7 @@ struct Segment<'a, T> {
 /// Smooth rule: the inverse-squared-distance mean in integers (weights 2 for the
 /// 4-neighbours, 1 for the diagonals), rounded half up. Both equal [`estimate`] at radius 1.
 #[inline(always)]
-fn first_estimates_segment<T: Sample, const C: usize>(
+fn first_estimates_segment<T: Sample, const C: usize, const B: usize>(
     s: Segment<'_, T>,
     out: &mut [T],
     min_clean: u8,
@@ -593,7 +632,7 @@ fn first_estimates_segment<T: Sample, const C: usize>(
         for j in 0..LANES {
             rank[j] += n[j].saturating_sub(1) / 2;
         }
-        lanes_sort8(&mut v);
+        lanes_sort8_blocks::<T, LANES, B>(&mut v);
         for (k, vk) in v.iter().enumerate() {
             for j in 0..LANES {
                 est[j] = T::select(rank[j] == k as u8, vk[j], est[j]);
@@ -639,51 +678,86 @@ fn sweep<T: Sample>(out: &mut [T], mask: &[u8], (w, h): (usize, usize), smooth: 
             (first, last)
         })
         .collect();
+    let edges = &edges;
     out.par_chunks_mut(BAND * w)
         .enumerate()
         .for_each(|(b, chunk)| {
-            let rows = chunk.len() / w;
-            let y0 = b * BAND;
-            let mut cur = edges[b].0.clone();
-            let mut prev = if b == 0 {
-                cur.clone()
+            crate::simd::run(SweepBand {
+                chunk,
+                b,
+                w,
+                edges,
+                mask,
+                smooth,
+            })
+        });
+}
+
+/// One band of [`sweep`] (band `b`, its rows `chunk`), as a kernel for [`crate::simd::run`].
+struct SweepBand<'a, T> {
+    chunk: &'a mut [T],
+    b: usize,
+    w: usize,
+    /// Every band's old first and last rows, padded.
+    edges: &'a [(Vec<T>, Vec<T>)],
+    mask: &'a [u8],
+    smooth: bool,
+}
+
+impl<T: Sample> crate::simd::Kernel for SweepBand<'_, T> {
+    type Out = ();
+    #[inline(always)]
+    fn run<const B: usize>(self) {
+        let SweepBand {
+            chunk,
+            b,
+            w,
+            edges,
+            mask,
+            smooth,
+        } = self;
+        let (rows, bands) = (chunk.len() / w, edges.len());
+        let y0 = b * BAND;
+        let mut cur = edges[b].0.clone();
+        let mut prev = if b == 0 {
+            cur.clone()
+        } else {
+            edges[b - 1].1.clone()
+        };
+        let mut next = vec![T::ZERO; w + 2];
+        for ly in 0..rows {
+            if ly + 1 < rows {
+                pad_row(&chunk[(ly + 1) * w..(ly + 2) * w], &mut next);
+            } else if b + 1 < bands {
+                next.copy_from_slice(&edges[b + 1].0);
             } else {
-                edges[b - 1].1.clone()
-            };
-            let mut next = vec![T::ZERO; w + 2];
-            for ly in 0..rows {
-                if ly + 1 < rows {
-                    pad_row(&chunk[(ly + 1) * w..(ly + 2) * w], &mut next);
-                } else if b + 1 < bands {
-                    next.copy_from_slice(&edges[b + 1].0);
-                } else {
-                    next.copy_from_slice(&cur);
-                }
-                let mrow = &mask[(y0 + ly) * w..(y0 + ly + 1) * w];
-                let orow = &mut chunk[ly * w..(ly + 1) * w];
-                let rows3 = [&prev[..], &cur[..], &next[..]];
-                for (xs, len, from) in segments(0, w) {
-                    let m = &mrow[xs..xs + len];
-                    if any_set(&m[from..]) {
-                        let o = &mut orow[xs..xs + len];
-                        if len == LANES {
-                            sweep_segment::<T, LANES>(rows3, xs, m, o, smooth);
-                        } else {
-                            sweep_segment::<T, 0>(rows3, xs, m, o, smooth);
-                        }
+                next.copy_from_slice(&cur);
+            }
+            let mrow = &mask[(y0 + ly) * w..(y0 + ly + 1) * w];
+            let orow = &mut chunk[ly * w..(ly + 1) * w];
+            let rows3 = [&prev[..], &cur[..], &next[..]];
+            for (xs, len, from) in segments(0, w) {
+                let m = &mrow[xs..xs + len];
+                if any_set(&m[from..]) {
+                    let o = &mut orow[xs..xs + len];
+                    if len == LANES {
+                        sweep_segment::<T, LANES, B>(rows3, xs, m, o, smooth);
+                    } else {
+                        sweep_segment::<T, 0, B>(rows3, xs, m, o, smooth);
                     }
                 }
-                std::mem::swap(&mut prev, &mut cur);
-                std::mem::swap(&mut cur, &mut next);
             }
-        });
+            std::mem::swap(&mut prev, &mut cur);
+            std::mem::swap(&mut cur, &mut next);
+        }
+    }
 }
 
 /// The sweep's row kernel over `o.len()` pixels from column `xs` (`C` as in
 /// [`first_estimates_segment`]): the 8 neighbours from the three padded rows through the
 /// sorting network lane by lane; the flagged pixels (`m`) take the statistic.
 #[inline(always)]
-fn sweep_segment<T: Sample, const C: usize>(
+fn sweep_segment<T: Sample, const C: usize, const B: usize>(
     rows: [&[T]; 3],
     xs: usize,
     m: &[u8],
@@ -695,7 +769,7 @@ fn sweep_segment<T: Sample, const C: usize>(
     for (k, (r, dx)) in NEIGHBOURS.into_iter().enumerate() {
         v[k][..len].copy_from_slice(&rows[r][xs + dx..xs + dx + len]);
     }
-    lanes_sort8(&mut v);
+    lanes_sort8_blocks::<T, LANES, B>(&mut v);
     let two = T::one() + T::one();
     if smooth {
         for j in 0..len {
@@ -1055,6 +1129,18 @@ mod tests {
             .build()
             .unwrap();
         pool.install(|| check_against_naive::<u8>(13));
+    }
+
+    /// On a CPU with AVX2 the test above ran the AVX2 instance of the row kernels; this one
+    /// runs the baseline instance (16-column blocks) against the same reference.
+    #[test]
+    fn the_baseline_kernels_match_the_definition_too() {
+        use std::sync::atomic::Ordering;
+        crate::simd::FORCE_BASELINE.store(true, Ordering::Relaxed);
+        assert!(!crate::simd::avx2());
+        check_against_naive::<u8>(21);
+        check_against_naive::<u16>(22);
+        crate::simd::FORCE_BASELINE.store(false, Ordering::Relaxed);
     }
 
     #[test]

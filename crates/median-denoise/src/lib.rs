@@ -40,6 +40,7 @@ pub mod noise;
 pub mod paper;
 mod plane;
 mod sample;
+mod simd;
 pub mod sort;
 pub mod synth;
 

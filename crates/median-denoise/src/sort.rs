@@ -144,18 +144,30 @@ fn lanes_cs<T: MinMax>(buf: &mut [T], c: usize, a: usize, b: usize) {
     }
 }
 
+/// Columns per register block of [`lanes_sort8`] as this build targets: eight rows of one
+/// vector register each for `u8`, 16 with SSE2, 32 with AVX2. (16-column blocks under AVX2
+/// ran 4× slower: half-register rows.)
+pub(crate) const BLOCK: usize = if cfg!(target_feature = "avx2") {
+    32
+} else {
+    16
+};
+
 /// The 19-exchange sorting network of [`sort8`] over 8 lanes of `C` samples, element-wise
 /// (fixed-size lanes: unrolled and vectorised): afterwards lane `k` holds the rank-`k` sample
 /// of every column.
+#[inline(always)]
 pub fn lanes_sort8<T: MinMax, const C: usize>(lanes: &mut [[T; C]; 8]) {
-    // Blocks of columns held in registers through the whole network (eight rows of one
-    // vector register each for u8: 16 with SSE2, 32 with AVX2), instead of a load and store
-    // per exchange. (16-column blocks under AVX2 ran 4x slower: half-register rows.)
-    const B: usize = if cfg!(target_feature = "avx2") {
-        32
-    } else {
-        16
-    };
+    lanes_sort8_blocks::<T, C, BLOCK>(lanes)
+}
+
+/// [`lanes_sort8`] with register blocks of `B` columns (the crate's AVX2 kernels use 32).
+#[inline(always)]
+pub(crate) fn lanes_sort8_blocks<T: MinMax, const C: usize, const B: usize>(
+    lanes: &mut [[T; C]; 8],
+) {
+    // Blocks of columns held in registers through the whole network, instead of a load and
+    // store per exchange.
     if C.is_multiple_of(B) {
         for blk in 0..C / B {
             let mut r = [[lanes[0][0]; B]; 8];
@@ -279,26 +291,38 @@ mod tests {
         }
     }
 
-    /// The register-blocked path (columns a multiple of 16): all 2⁸ binary inputs at once,
-    /// one per column, and the same with the columns' values spread over u16.
+    /// The register-blocked path (columns a multiple of the block: this build's, and the 16
+    /// and 32 of the SSE2 and AVX2 kernels): all 2⁸ binary inputs at once, one per column, and
+    /// the same with the columns' values spread over u16.
     #[test]
     fn lanes_sort8_blocks_sort_every_column() {
-        let mut lanes = [[0u8; 256]; 8];
-        for c in 0..256 {
-            for (k, lane) in lanes.iter_mut().enumerate() {
-                lane[c] = ((c >> k) & 1) as u8;
+        fn check(sort: fn(&mut [[u8; 256]; 8]), sort16: fn(&mut [[u16; 256]; 8])) {
+            let mut lanes = [[0u8; 256]; 8];
+            for c in 0..256 {
+                for (k, lane) in lanes.iter_mut().enumerate() {
+                    lane[c] = ((c >> k) & 1) as u8;
+                }
+            }
+            let mut wide = lanes.map(|l| l.map(|v| v as u16 * 40_000));
+            sort(&mut lanes);
+            sort16(&mut wide);
+            for c in 0..256 {
+                let ones = (c as u32).count_ones() as usize;
+                for k in 0..8 {
+                    assert_eq!(lanes[k][c], (k >= 8 - ones) as u8, "column {c}");
+                    assert_eq!(wide[k][c], (k >= 8 - ones) as u16 * 40_000, "column {c}");
+                }
             }
         }
-        let mut wide = lanes.map(|l| l.map(|v| v as u16 * 40_000));
-        lanes_sort8(&mut lanes);
-        lanes_sort8(&mut wide);
-        for c in 0..256 {
-            let ones = (c as u32).count_ones() as usize;
-            for k in 0..8 {
-                assert_eq!(lanes[k][c], (k >= 8 - ones) as u8, "column {c}");
-                assert_eq!(wide[k][c], (k >= 8 - ones) as u16 * 40_000, "column {c}");
-            }
-        }
+        check(lanes_sort8, lanes_sort8);
+        check(
+            lanes_sort8_blocks::<u8, 256, 16>,
+            lanes_sort8_blocks::<u16, 256, 16>,
+        );
+        check(
+            lanes_sort8_blocks::<u8, 256, 32>,
+            lanes_sort8_blocks::<u16, 256, 32>,
+        );
     }
 
     #[test]
