@@ -50,10 +50,11 @@ pub struct PaperParams {
     /// at least 10 pixels; 1: full resolution). The superpixels only serve region decisions
     /// (bright/dark area, background light), which do not need pixel-exact boundaries.
     pub superpixel_scale: usize,
-    /// How the background light is found ([`Background::BrightestSegment`]).
+    /// How the background light is found ([`Background::BrightestSegment`], the paper's;
+    /// [`PaperParams::tuned`]: [`Background::DarkChannel`]).
     pub background: Background,
     /// The stepwise floor applies only when the bright area covers at most this fraction of
-    /// the image (1: always, the paper).
+    /// the image, in [0, 1] (1: always, the paper; [`PaperParams::tuned`]: 0.8).
     pub floor_gate: f32,
 }
 

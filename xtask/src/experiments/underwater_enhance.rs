@@ -298,6 +298,10 @@ pub fn run(out: &Path) -> Result<String, String> {
         vec![[(0usize, 0usize, f64::INFINITY, 0.0f64, 0.0f64, 0.0f64); 2]; variants.len()];
     // per group: renders where the default's UIQM is above the input's
     let mut uiqm_above = [0usize; 2];
+    // per group: renders where the default's UCIQE is above the input's; ΣUIQM of the input
+    // and of the default, ΣUCIQE of the input and of the default
+    let mut uciqe_above = [0usize; 2];
+    let mut nr_group = [[0.0f64; 4]; 2];
     let mut wins_imp = (0, 0.0f64, 0.0f64);
     // per method (input, DCP, UDCP, haze-lines, paper, tuned, per-channel): ΣUIQM, ΣUCIQE,
     // renders above the input's UIQM, above its UCIQE
@@ -385,6 +389,14 @@ pub fn run(out: &Path) -> Result<String, String> {
                 ours_above_where_clean += usize::from(scores[5].0 > input.0);
             }
             uiqm_above[group] += usize::from(scores[5].0 > input.0);
+            uciqe_above[group] += usize::from(scores[5].1 > input.1);
+            for (acc, v) in
+                nr_group[group]
+                    .iter_mut()
+                    .zip([input.0, scores[5].0, input.1, scores[5].1])
+            {
+                *acc += v;
+            }
             wins_imp.0 += usize::from(sm.0 > sd.0 && sm.0 > su.0 && sm.0 > sh.0);
             wins_imp.1 += sm.0 - si.0;
             wins_imp.2 += sh.0 - si.0;
@@ -509,8 +521,11 @@ pub fn run(out: &Path) -> Result<String, String> {
         (0..2)
             .zip([tuning_names, held_names])
             .map(|(k, name)| format!(
-                "- {name}: the tuned pipeline above DCP and UDCP on {} of {}, {:+.2} dB over the input on average, UIQM above the input's on {} of {} (paper's settings: {} of {}, {:+.2} dB).",
-                tg[k].0, tg[k].1, tg[k].3 / tg[k].1.max(1) as f64, uiqm_above[k], tg[k].1, pg[k].0, pg[k].1, pg[k].3 / pg[k].1.max(1) as f64
+                "- {name}: the tuned pipeline above DCP and UDCP on {} of {}, {:+.2} dB over the input on average; UIQM above the input's on {} of {}, mean {:.3} against the input's {:.3}; UCIQE above the input's on {} of {}, mean {:.4} against {:.4} (paper's settings: {} of {}, {:+.2} dB).",
+                tg[k].0, tg[k].1, tg[k].3 / tg[k].1.max(1) as f64,
+                uiqm_above[k], tg[k].1, nr_group[k][1] / tg[k].1.max(1) as f64, nr_group[k][0] / tg[k].1.max(1) as f64,
+                uciqe_above[k], tg[k].1, nr_group[k][3] / tg[k].1.max(1) as f64, nr_group[k][2] / tg[k].1.max(1) as f64,
+                pg[k].0, pg[k].1, pg[k].3 / pg[k].1.max(1) as f64
             ))
             .collect::<Vec<_>>()
             .join("\n")
