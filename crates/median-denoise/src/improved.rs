@@ -439,32 +439,14 @@ fn estimate<T: Sample>(
     None
 }
 
-/// The first estimates of one band (rows `y0 ..` of the output, `chunk`): the input's rows
-/// copied, then every flagged pixel replaced by its estimate. Returns the (image) indices of
-/// the flagged pixels with no clean sample within `max_radius`.
+/// The first estimates of one band (rows `y0 ..` of the output, `chunk`), as a kernel for
+/// [`crate::simd::run`]: the input's rows copied, then every flagged pixel replaced by its
+/// estimate. Returns the (image) indices of the flagged pixels with no clean sample within
+/// `max_radius`.
 ///
 /// Interior pixels whose 3 × 3 window holds at least `min_clean` clean samples go through
 /// [`first_estimates_segment`]; every other flagged pixel (image border, too few clean
 /// neighbours) takes [`estimate`].
-fn first_estimates_band<T: Sample>(
-    p: &Plane<T>,
-    mask: &[u8],
-    y0: usize,
-    chunk: &mut [T],
-    params: &ImprovedParams,
-    smooth: bool,
-) -> Vec<usize> {
-    crate::simd::run(FirstEstimates {
-        p,
-        mask,
-        y0,
-        chunk,
-        params,
-        smooth,
-    })
-}
-
-/// [`first_estimates_band`]'s arguments, as a kernel for [`crate::simd::run`].
 struct FirstEstimates<'a, T> {
     p: &'a Plane<'a, T>,
     mask: &'a [u8],
@@ -482,7 +464,7 @@ impl<T: Sample> crate::simd::Kernel for FirstEstimates<'_, T> {
     }
 }
 
-/// [`first_estimates_band`] with sorting blocks of `B` columns.
+/// [`FirstEstimates`] with sorting blocks of `B` columns.
 #[inline(always)]
 fn first_estimates_band_with<T: Sample, const B: usize>(k: FirstEstimates<'_, T>) -> Vec<usize> {
     let FirstEstimates {
@@ -802,7 +784,14 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &ImprovedParams) -> Result<
         .par_chunks_mut(BAND * w)
         .enumerate()
         .flat_map_iter(|(b, chunk)| {
-            first_estimates_band(&p, &mask, b * BAND, chunk, params, smooth)
+            crate::simd::run(FirstEstimates {
+                p: &p,
+                mask: &mask,
+                y0: b * BAND,
+                chunk,
+                params,
+                smooth,
+            })
         })
         .collect();
     if !unresolved.is_empty() {

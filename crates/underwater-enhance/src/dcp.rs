@@ -70,7 +70,9 @@ impl DcpParams {
 
 /// The dark channel over `channels` with patch radius `r`.
 pub fn dark_channel(img: &Rgb, channels: &[usize], r: usize) -> Vec<f32> {
-    scaled_dark_channel(img, channels, [1.0; 3], r)
+    let (mut per_pixel, mut out) = (Vec::new(), Vec::new());
+    dark_channel_into(img, channels, r, &mut per_pixel, &mut out);
+    out
 }
 
 /// The dark channel of `I_c · scale_c` without forming the scaled image: the per-pixel
@@ -114,13 +116,6 @@ pub(crate) fn dark_channel_into(
     out: &mut Vec<f32>,
 ) {
     scaled_dark_channel_into(img, channels, [1.0; 3], r, per_pixel, out, |_| {});
-}
-
-/// The dark channel of `I_c · scale_c` in a new plane.
-fn scaled_dark_channel(img: &Rgb, channels: &[usize], scale: [f32; 3], r: usize) -> Vec<f32> {
-    let (mut per_pixel, mut out) = (Vec::new(), Vec::new());
-    scaled_dark_channel_into(img, channels, scale, r, &mut per_pixel, &mut out, |_| {});
-    out
 }
 
 /// core-math's min filter on horizontal bands of output rows in parallel (one per rayon

@@ -50,14 +50,15 @@ pub struct ImprovedResult {
 pub fn enhance(img: &Rgb, p: &ImprovedParams) -> Result<ImprovedResult, Error> {
     p.paper.validate(img)?;
     let (mut segments, mut bright) = (Segments::default(), Vec::new());
-    let (_, background) = regions_into(
+    let background = regions_into(
         img,
         &p.paper,
         &mut segments,
         &mut bright,
         &mut Vec::new(),
         &mut Vec::new(),
-    )?;
+    )?
+    .background;
     let hl = HazeLinesParams {
         dcp: p.paper.dcp,
         ..p.hazelines

@@ -211,8 +211,9 @@ pub fn partition_into(seg: &Segments, light: &[f64], out: &mut Vec<bool>) {
     partition_sized(seg, light, &seg.sizes(), out);
 }
 
-/// [`partition_into`] with the segment sizes given.
-fn partition_sized(seg: &Segments, light: &[f64], size: &[usize], out: &mut Vec<bool>) {
+/// [`partition_into`] with the segment sizes given; returns the bright area's fraction of the
+/// image (from the sizes of the bright segments).
+fn partition_sized(seg: &Segments, light: &[f64], size: &[usize], out: &mut Vec<bool>) -> f32 {
     // pixel-weighted: each segment's lightness counted once per pixel, from the segment sizes
     let t = otsu_weighted(light.iter().zip(size).map(|(&l, &n)| (l, n as f64)));
     let bright: Vec<bool> = light.iter().map(|&v| v > t).collect();
@@ -220,55 +221,61 @@ fn partition_sized(seg: &Segments, light: &[f64], size: &[usize], out: &mut Vec<
     out.par_iter_mut()
         .zip(seg.labels.par_iter())
         .for_each(|(o, &l)| *o = bright[l as usize]);
+    let n: usize = size
+        .iter()
+        .zip(&bright)
+        .filter(|(_, b)| **b)
+        .map(|(n, _)| n)
+        .sum();
+    n as f32 / seg.labels.len().max(1) as f32
 }
 
 /// The brightest superpixel (by `light`, [`segment_lightness`]) and the per-channel median of
 /// its pixels.
 pub fn background_light(img: &Rgb, seg: &Segments, light: &[f64]) -> (u32, [f32; 3]) {
-    background_light_sized(img, seg, light, &seg.sizes())
+    let best = brightest_segment(light, &seg.sizes());
+    (best, segment_median(img, seg, best))
 }
 
-/// [`background_light`] with the segment sizes given.
-fn background_light_sized(
-    img: &Rgb,
-    seg: &Segments,
-    light: &[f64],
-    size: &[usize],
-) -> (u32, [f32; 3]) {
-    const CHUNK: usize = 1 << 15;
-    // small segments (glints on metal, specks) are not the water: only segments of at least
-    // half the median size compete
+/// The brightest segment by `light` among those of at least half the median size (small
+/// segments, glints on metal and specks, are not the water).
+fn brightest_segment(light: &[f64], size: &[usize]) -> u32 {
     let mut sorted = size.to_vec();
     sorted.sort_unstable();
     let min_size = sorted.get(sorted.len() / 2).copied().unwrap_or(0) / 2;
-    let best = (0..seg.count)
+    (0..light.len().min(size.len()))
         .filter(|&k| size[k] >= min_size)
         .max_by(|&a, &b| light[a].total_cmp(&light[b]))
-        .unwrap_or(0) as u32;
+        .unwrap_or(0) as u32
+}
+
+/// The per-channel median of segment `k`'s pixels (1 where it has none).
+fn segment_median(img: &Rgb, seg: &Segments, k: u32) -> [f32; 3] {
+    const CHUNK: usize = 1 << 15;
     // the segment's pixels, chunk by chunk in parallel (in order)
     let idx: Vec<usize> = seg
         .labels
         .par_chunks(CHUNK)
         .enumerate()
-        .map(|(k, c)| {
-            let at = k * CHUNK;
-            c.iter()
+        .map(|(c, chunk)| {
+            let at = c * CHUNK;
+            chunk
+                .iter()
                 .enumerate()
-                .filter(|&(_, &l)| l == best)
+                .filter(|&(_, &l)| l == k)
                 .map(|(i, _)| at + i)
                 .collect::<Vec<usize>>()
         })
         .collect::<Vec<_>>()
         .concat();
-    let b = std::array::from_fn(|k| {
-        let mut v: Vec<f32> = idx.iter().map(|&i| img.c[k][i]).collect();
+    std::array::from_fn(|c| {
+        let mut v: Vec<f32> = idx.iter().map(|&i| img.c[c][i]).collect();
         if v.is_empty() {
             return 1.0;
         }
         let m = v.len() / 2;
         *v.select_nth_unstable_by(m, f32::total_cmp).1
-    });
-    (best, b)
+    })
 }
 
 /// The `q`-quantile (nearest rank) of `t` where `bright` is false, exactly
@@ -299,12 +306,6 @@ pub fn stepwise_into(t: &[f32], bright: &[bool], q: f32, out: &mut Vec<f32>) -> 
         .zip(t.par_iter().zip(bright.par_iter()))
         .for_each(|(o, (&v, &b))| *o = if b { v.max(floor) } else { v });
     Some(floor)
-}
-
-/// The fraction of `true` in `mask` (0 for an empty mask).
-fn fraction(mask: &[bool]) -> f32 {
-    let n = mask.par_iter().filter(|&&b| b).count();
-    n as f32 / mask.len().max(1) as f32
 }
 
 /// Superpixels of `img` (at [`PaperParams::superpixel_factor`], labels at full size) and
@@ -360,11 +361,20 @@ impl PaperResult {
     }
 }
 
+/// What the region stages decide: [`regions_into`].
+pub(crate) struct Regions {
+    /// The brightest superpixel (its label).
+    pub(crate) brightest: u32,
+    /// The background light (by [`PaperParams::background`]).
+    pub(crate) background: [f32; 3],
+    /// The bright area's fraction of the image.
+    pub(crate) bright_fraction: f32,
+}
+
 /// The region stages every superpixel pipeline starts with: [`superpixels_into`], the bright
 /// area ([`partition_into`]) and the background light (by [`PaperParams::background`]), the
-/// segment sizes counted once for both. Returns the brightest superpixel and the light.
-/// `per_pixel` and `dark` are scratch planes (the dark channel of
-/// [`Background::DarkChannel`]).
+/// segment sizes counted once for both. `per_pixel` and `dark` are scratch planes (the dark
+/// channel of [`Background::DarkChannel`]).
 pub(crate) fn regions_into(
     img: &Rgb,
     p: &PaperParams,
@@ -372,18 +382,24 @@ pub(crate) fn regions_into(
     bright: &mut Vec<bool>,
     per_pixel: &mut Vec<f32>,
     dark: &mut Vec<f32>,
-) -> Result<(u32, [f32; 3]), Error> {
+) -> Result<Regions, Error> {
     let light = superpixels_into(img, p, segments)?;
     let size = segments.sizes();
-    partition_sized(segments, &light, &size, bright);
-    let (k, b) = background_light_sized(img, segments, &light, &size);
-    Ok(match p.background {
-        Background::BrightestSegment => (k, b),
+    let bright_fraction = partition_sized(segments, &light, &size, bright);
+    let brightest = brightest_segment(&light, &size);
+    // the segment's pixels are gathered only when its light is the one used
+    let background = match p.background {
+        Background::BrightestSegment => segment_median(img, segments, brightest),
         Background::DarkChannel => {
             dark_channel_into(img, &[0, 1, 2], p.dcp.patch_radius, per_pixel, dark);
-            (k, estimate_background(img, dark))
+            estimate_background(img, dark)
         }
-        Background::Given(g) => (k, g),
+        Background::Given(g) => g,
+    };
+    Ok(Regions {
+        brightest,
+        background,
+        bright_fraction,
     })
 }
 
@@ -391,7 +407,7 @@ pub(crate) fn regions_into(
 fn run(img: &Rgb, p: &PaperParams, r: &mut PaperResult, s: &mut Scratch) -> Result<(), Error> {
     p.validate(img)?;
     // the DCP map's plane serves as the dark channel's until the transmission overwrites it
-    (r.background_segment, r.background) = regions_into(
+    let regions = regions_into(
         img,
         p,
         &mut r.segments,
@@ -399,6 +415,7 @@ fn run(img: &Rgb, p: &PaperParams, r: &mut PaperResult, s: &mut Scratch) -> Resu
         &mut s.plane,
         &mut r.dcp_transmission,
     )?;
+    (r.background_segment, r.background) = (regions.brightest, regions.background);
     let d = &p.dcp;
     transmission_into(
         img,
@@ -409,7 +426,7 @@ fn run(img: &Rgb, p: &PaperParams, r: &mut PaperResult, s: &mut Scratch) -> Resu
         &mut s.plane,
         &mut r.dcp_transmission,
     );
-    r.floor = if fraction(&r.bright) <= p.floor_gate {
+    r.floor = if regions.bright_fraction <= p.floor_gate {
         stepwise_into(
             &r.dcp_transmission,
             &r.bright,

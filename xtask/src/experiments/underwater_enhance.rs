@@ -296,16 +296,10 @@ pub fn run(out: &Path) -> Result<String, String> {
     // smallest margin over the better of the two, Σ gain over the input, Σ SSIM, Σ ΔE00
     let mut stats =
         vec![[(0usize, 0usize, f64::INFINITY, 0.0f64, 0.0f64, 0.0f64); 2]; variants.len()];
-    // per group: renders where the default's UIQM is above the input's
-    let mut uiqm_above = [0usize; 2];
-    // per group: renders where the default's UCIQE is above the input's; ΣUIQM of the input
-    // and of the default, ΣUCIQE of the input and of the default
-    let mut uciqe_above = [0usize; 2];
-    let mut nr_group = [[0.0f64; 4]; 2];
     let mut wins_imp = (0, 0.0f64, 0.0f64);
-    // per method (input, DCP, UDCP, haze-lines, paper, tuned, per-channel): ΣUIQM, ΣUCIQE,
-    // renders above the input's UIQM, above its UCIQE
-    let mut nr = [(0.0f64, 0.0f64, 0usize, 0usize); 7];
+    // per group (tuning [0], held out [1]) and method (input, DCP, UDCP, haze-lines, paper,
+    // tuned, per-channel): ΣUIQM, ΣUCIQE, renders above the input's UIQM, above its UCIQE
+    let mut nr = [[(0.0f64, 0.0f64, 0usize, 0usize); 7]; 2];
     // the clean images' UIQM: renders where even the ground truth scores below the input, and
     // where the default is above the input among the others
     let clean_uiqm: Vec<f64> = scenes
@@ -374,28 +368,19 @@ pub fn run(out: &Path) -> Result<String, String> {
                 .enumerate()
             {
                 let (q, c) = (quality::uiqm(img).uiqm, quality::uciqe(img).uciqe);
-                nr[k].0 += q;
-                nr[k].1 += c;
+                nr[group][k].0 += q;
+                nr[group][k].1 += c;
                 scores[k] = (q, c);
             }
             // the input's scores come first: every method is counted against them
             let input = scores[0];
             for (k, &(q, c)) in scores.iter().enumerate().skip(1) {
-                nr[k].2 += usize::from(q > input.0);
-                nr[k].3 += usize::from(c > input.1);
+                nr[group][k].2 += usize::from(q > input.0);
+                nr[group][k].3 += usize::from(c > input.1);
             }
             if clean_uiqm[n_scene] > input.0 {
                 clean_above += 1;
                 ours_above_where_clean += usize::from(scores[5].0 > input.0);
-            }
-            uiqm_above[group] += usize::from(scores[5].0 > input.0);
-            uciqe_above[group] += usize::from(scores[5].1 > input.1);
-            for (acc, v) in
-                nr_group[group]
-                    .iter_mut()
-                    .zip([input.0, scores[5].0, input.1, scores[5].1])
-            {
-                *acc += v;
             }
             wins_imp.0 += usize::from(sm.0 > sd.0 && sm.0 > su.0 && sm.0 > sh.0);
             wins_imp.1 += sm.0 - si.0;
@@ -457,19 +442,21 @@ pub fn run(out: &Path) -> Result<String, String> {
     .enumerate()
     {
         let n = renders as f64;
+        let (a, b) = (nr[0][k], nr[1][k]);
+        let all = (a.0 + b.0, a.1 + b.1, a.2 + b.2, a.3 + b.3);
         md.push_str(&format!(
             "| {name} | {:.3} | {:.4} | {} | {} |\n",
-            nr[k].0 / n,
-            nr[k].1 / n,
+            all.0 / n,
+            all.1 / n,
             if k == 0 {
                 "-".to_string()
             } else {
-                format!("{} of {}", nr[k].2, renders)
+                format!("{} of {}", all.2, renders)
             },
             if k == 0 {
                 "-".to_string()
             } else {
-                format!("{} of {}", nr[k].3, renders)
+                format!("{} of {}", all.3, renders)
             },
         ));
     }
@@ -523,8 +510,8 @@ pub fn run(out: &Path) -> Result<String, String> {
             .map(|(k, name)| format!(
                 "- {name}: the tuned pipeline above DCP and UDCP on {} of {}, {:+.2} dB over the input on average; UIQM above the input's on {} of {}, mean {:.3} against the input's {:.3}; UCIQE above the input's on {} of {}, mean {:.4} against {:.4} (paper's settings: {} of {}, {:+.2} dB).",
                 tg[k].0, tg[k].1, tg[k].3 / tg[k].1.max(1) as f64,
-                uiqm_above[k], tg[k].1, nr_group[k][1] / tg[k].1.max(1) as f64, nr_group[k][0] / tg[k].1.max(1) as f64,
-                uciqe_above[k], tg[k].1, nr_group[k][3] / tg[k].1.max(1) as f64, nr_group[k][2] / tg[k].1.max(1) as f64,
+                nr[k][5].2, tg[k].1, nr[k][5].0 / tg[k].1.max(1) as f64, nr[k][0].0 / tg[k].1.max(1) as f64,
+                nr[k][5].3, tg[k].1, nr[k][5].1 / tg[k].1.max(1) as f64, nr[k][0].1 / tg[k].1.max(1) as f64,
                 pg[k].0, pg[k].1, pg[k].3 / pg[k].1.max(1) as f64
             ))
             .collect::<Vec<_>>()

@@ -276,11 +276,7 @@ fn enhance_cmd(mut a: Args) -> Result<String, String> {
                     "--background {o}: expected segment, dark-channel or R,G,B (three values)"
                 ));
             };
-            if ![r, g, b].iter().all(|x| (1e-3..=1.0).contains(x)) {
-                return Err(format!(
-                    "--background {o}: each value must be in [0.001, 1] (R, G, B / 255)"
-                ));
-            }
+            // the range is PaperParams::validate's, reported with the first frame
             Some(paper::Background::Given([r, g, b]))
         }
     };
