@@ -331,7 +331,7 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, keep_saturated: bool) -> Result<(Ve
             let mut xs = Vec::new();
             let mut out = Vec::new();
             for (ly, row) in rows.chunks_exact(w).enumerate() {
-                set_positions(row, &mut xs);
+                let xs = set_positions(row, &mut xs);
                 out.extend(xs.iter().map(|&x| ((y0 + ly) * w + x) as u32));
             }
             out

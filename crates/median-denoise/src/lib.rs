@@ -177,9 +177,13 @@ fn run_plane<T: Sample>(p: Plane<T>, method: &Method) -> Result<(Vec<T>, Vec<u8>
     })
 }
 
-fn mask_image(w: u32, h: u32, m: Vec<u8>) -> Result<GrayImage> {
+fn mask_image(w: u32, h: u32, mut m: Vec<u8>) -> Result<GrayImage> {
+    use rayon::prelude::*;
     let got = m.len();
-    GrayImage::from_raw(w, h, m.into_iter().map(|b| b * 255).collect()).ok_or(Error::SizeMismatch {
+    // 0/1 to 0/255 in place, in parallel (the filters run in parallel; this pass was serial)
+    m.par_chunks_mut(1 << 16)
+        .for_each(|c| c.iter_mut().for_each(|b| *b = b.wrapping_neg()));
+    GrayImage::from_raw(w, h, m).ok_or(Error::SizeMismatch {
         expected: (w, h),
         got: (got as u32, 1),
     })

@@ -99,7 +99,14 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>) -> Result<Vec<u8>> {
             let (lo_row, hi_row) = (&mn[off..off + w], &mx[off..off + w]);
             let interior = fast && y >= 2 && y + 2 < h;
             if interior {
-                rows_ws.second_stage_row(&p, y, lo_row, hi_row, out);
+                crate::simd::run(SecondStageRow {
+                    sums: &mut rows_ws,
+                    p: &p,
+                    y,
+                    lo: lo_row,
+                    hi: hi_row,
+                    out,
+                });
             }
             // the columns the row kernel did not cover: 0..2 and w−2..w, or all
             let (a, b) = if interior { (2, w - 2) } else { (0, 0) };
@@ -142,7 +149,8 @@ impl RowSums {
     /// row, the counts of the window's minimum and maximum over its 25 taps (whole-row
     /// passes), the exact integer test of [`second_stage`] in `i32` (for 8-bit samples
     /// `|k·y − Σ|² ≤ 6375²` and `k·Σy² ≤ 25 · 25 · 255²`); noncandidates stay 0.
-    fn second_stage_row<T: Sample>(
+    #[inline(always)]
+    fn second_stage_row<T: Sample, const B: usize>(
         &mut self,
         p: &Plane<T>,
         y: usize,
@@ -158,14 +166,22 @@ impl RowSums {
         let (lo, hi) = (&lo[2..w - 2], &hi[2..w - 2]);
         // distinct slices, so the compiler knows the counters do not alias and vectorises
         let (n_lo, n_hi) = (&mut self.n_lo[..n], &mut self.n_hi[..n]);
-        n_lo.fill(0);
-        n_hi.fill(0);
-        for yy in y - 2..=y + 2 {
-            for dx in 0..5 {
-                let src = &row(yy)[dx..dx + n];
-                for i in 0..n {
-                    n_lo[i] += (src[i] == lo[i]) as u8;
-                    n_hi[i] += (src[i] == hi[i]) as u8;
+        let rows = [row(y - 2), row(y - 1), row(y), row(y + 1), row(y + 2)];
+        if n >= B {
+            // blocks of B columns, the last one overlapping its predecessor (the counts are
+            // a function of the column, so columns counted twice get the same value)
+            for i0 in (0..n).step_by(B) {
+                count_extremes::<T, B>(&rows, lo, hi, i0.min(n - B), n_lo, n_hi);
+            }
+        } else {
+            n_lo.fill(0);
+            n_hi.fill(0);
+            for src in rows {
+                for dx in 0..5 {
+                    for i in 0..n {
+                        n_lo[i] += (src[dx + i] == lo[i]) as u8;
+                        n_hi[i] += (src[dx + i] == hi[i]) as u8;
+                    }
                 }
             }
         }
@@ -189,6 +205,60 @@ impl RowSums {
             out[i] = (cand & noise) as u8;
         }
     }
+}
+
+/// [`RowSums::second_stage_row`] as a kernel for [`crate::simd::run`] (its 32-bit products
+/// and byte counts vectorise twice as wide with AVX2).
+struct SecondStageRow<'a, T> {
+    sums: &'a mut RowSums,
+    p: &'a Plane<'a, T>,
+    y: usize,
+    lo: &'a [T],
+    hi: &'a [T],
+    out: &'a mut [u8],
+}
+
+impl<T: Sample> crate::simd::Kernel for SecondStageRow<'_, T> {
+    type Out = ();
+    #[inline(always)]
+    fn run<const B: usize>(self) {
+        self.sums
+            .second_stage_row::<T, B>(self.p, self.y, self.lo, self.hi, self.out);
+    }
+}
+
+/// The counts, for the `B` interior columns from `i0`, of the samples equal to the window's
+/// minimum `lo` and maximum `hi` over the 25 taps of the 5 × 5 window (`rows` are the
+/// window's five full rows; interior column `i` is image column `i + 2`). The counters stay
+/// in registers through the taps.
+#[inline(always)]
+fn count_extremes<T: Sample, const B: usize>(
+    rows: &[&[T]; 5],
+    lo: &[T],
+    hi: &[T],
+    i0: usize,
+    n_lo: &mut [u8],
+    n_hi: &mut [u8],
+) {
+    // copied, not `array::from_fn` (which is not inlined into the AVX2 instance)
+    let block = |s: &[T], at: usize| -> [T; B] {
+        let mut b = [T::ZERO; B];
+        b.copy_from_slice(&s[at..at + B]);
+        b
+    };
+    let (l, h) = (block(lo, i0), block(hi, i0));
+    let (mut cl, mut ch) = ([0u8; B], [0u8; B]);
+    for src in rows {
+        for dx in 0..5 {
+            let v = block(src, i0 + dx);
+            for j in 0..B {
+                cl[j] += (v[j] == l[j]) as u8;
+                ch[j] += (v[j] == h[j]) as u8;
+            }
+        }
+    }
+    n_lo[i0..i0 + B].copy_from_slice(&cl);
+    n_hi[i0..i0 + B].copy_from_slice(&ch);
 }
 
 #[inline]
@@ -294,14 +364,65 @@ fn line_median<T: Sample>(
 #[inline]
 pub(crate) fn weighted_median<T: Sample>(m: &[T]) -> T {
     let s: u64 = m.iter().map(|v| v.raw() as u64).sum();
+    let s2: u64 = m.iter().map(|v| (v.raw() as u64).pow(2)).sum();
+    weighted_from_sums(s, s2)
+}
+
+/// [`weighted_median`] from `s = Σ M_k` and `s2 = Σ M_k²`.
+#[inline(always)]
+fn weighted_from_sums<T: Sample>(s: u64, s2: u64) -> T {
     if s == 0 {
         return T::ZERO;
     }
-    let s2: u64 = m.iter().map(|v| (v.raw() as u64).pow(2)).sum();
-    // ⌊(s2 + s/2) / s⌋ by an f64 division, exact: both operands are integers below 2⁵³
+    let a = s2 + s / 2;
+    if T::MAX.raw() <= 255 {
+        // 8 bits: s ≤ 4 · 255 and a ≤ 255.5 · s < 2¹⁹, and ⌊a · ⌈2³²/s⌉ / 2³²⌋ = ⌊a/s⌋ for
+        // every a < 2³²/s (the multiplier's excess e = ⌈2³²/s⌉·s − 2³² < s adds a·e/(s·2³²) <
+        // 1/s, less than the distance from a/s up to the next integer)
+        return T::from_raw(((a * RECIPROCALS[s as usize]) >> 32) as u32);
+    }
+    // ⌊a / s⌋ by an f64 division, exact: both operands are integers below 2⁵³
     // (s2 ≤ 4 · 65535²), and a quotient that is not an integer lies at least 1/s ≥ 2⁻¹⁸ below
     // the next one, far more than its rounding error (≤ 2⁻³⁷ at quotients < 2¹⁶).
-    T::from_raw((((s2 + s / 2) as f64) / s as f64) as u32)
+    T::from_raw(((a as f64) / s as f64) as u32)
+}
+
+/// `⌈2³² / s⌉` for the sums `s` of up to four 8-bit medians (index 0 unused).
+static RECIPROCALS: [u64; 4 * 255 + 1] = {
+    let mut t = [0u64; 4 * 255 + 1];
+    let mut s = 1;
+    while s < t.len() {
+        t[s] = (1u64 << 32).div_ceil(s as u64);
+        s += 1;
+    }
+    t
+};
+
+/// Eq. (11) over the four 3-sample lines through a flagged interior pixel `(x, y)` (`1 ≤ x <
+/// w − 1`, `1 ≤ y < h − 1`) with flagged samples skipped: the same value as the general path
+/// ([`line_median`] with the mask, then [`weighted_median`]), computed without its clamping and
+/// sorting. The centre is flagged, so each line keeps its two ends: both clean, the lower
+/// median is their minimum; one clean, that one (a flagged end enters as MAX, so the minimum
+/// is still right); none, the line is left out. `None` when every line is left out (the
+/// caller falls back to the literal medians).
+#[inline(always)]
+fn clean_lines3<T: Sample>(p: &Plane<T>, m: &[u8], x: usize, y: usize) -> Option<T> {
+    let c = y * p.w + x;
+    let (up, dn) = (c - p.w, c + p.w);
+    // the ends of the lines 0°, 45°, 90°, 135° (DIRECTIONS)
+    let ends = [(c - 1, c + 1), (dn - 1, up + 1), (up, dn), (up - 1, dn + 1)];
+    let (mut s, mut s2, mut lines) = (0u64, 0u64, 0u32);
+    for (a, b) in ends {
+        let (fa, fb) = (m[a] != 0, m[b] != 0);
+        let va = T::select(fa, T::MAX, p.d[a]);
+        let vb = T::select(fb, T::MAX, p.d[b]);
+        let keep = !(fa & fb) as u64;
+        let med = va.min(vb).raw() as u64 * keep;
+        s += med;
+        s2 += med * med;
+        lines += keep as u32;
+    }
+    (lines > 0).then(|| weighted_from_sums(s, s2))
 }
 
 /// Eq. (8): the window half-length for a local density `r`: 3 × 3 when `r ≤ r1`, 5 × 5 when
@@ -331,25 +452,45 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &PaperParams) -> Result<(Ve
     let m = &mask;
     let h = p.h;
     par_bands(&mut out, w, |y0, chunk| {
-        let mut xs = Vec::with_capacity(w);
+        let mut xs = Vec::new();
         // Flagged pixels per column over the rows of the density window (clipped), padded
         // with `dr` zeros on each side, carried from row to row; then per row the window
         // counts as (2·dr + 1) shifted whole-row sums (at most 15 · 15 < 256).
         let mut col = ColumnSums::<u8>::new(w, dr, dr);
         let mut count = vec![0u8; w];
+        // eq. (8) by the count, for density windows inside the image (same expression)
+        let area = (2 * dr + 1) * (2 * dr + 1);
+        let inner_l: Vec<u8> = (0..=area)
+            .map(|c| half_length(c as f64 / area as f64, params) as u8)
+            .collect();
         for (ly, orow) in chunk.chunks_exact_mut(w).enumerate() {
             let y = y0 + ly;
             let cols = col.at(m, h, y, |b| b);
-            set_positions(&m[y * w..y * w + w], &mut xs);
+            let xs = set_positions(&m[y * w..y * w + w], &mut xs);
             if xs.is_empty() {
                 continue;
             }
             window_sums(cols, 2 * dr + 1, &mut count);
-            for &x in &xs {
+            let inner_y = y >= dr && y + dr < h;
+            let lines3 = params.exclude_flagged && y >= 1 && y + 1 < h;
+            for &x in xs {
                 let o = &mut orow[x];
-                let (x0, x1, wy0, wy1) = p.window(x, y, dr);
-                let r = count[x] as f64 / ((x1 - x0 + 1) * (wy1 - wy0 + 1)) as f64;
-                let l = half_length(r, params);
+                let l = if inner_y && x >= dr && x + dr < w {
+                    inner_l[count[x] as usize] as usize
+                } else {
+                    let (x0, x1, wy0, wy1) = p.window(x, y, dr);
+                    let r = count[x] as f64 / ((x1 - x0 + 1) * (wy1 - wy0 + 1)) as f64;
+                    half_length(r, params)
+                };
+                if l == 1
+                    && lines3
+                    && x >= 1
+                    && x + 1 < w
+                    && let Some(g) = clean_lines3(&p, m, x, y)
+                {
+                    *o = g;
+                    continue;
+                }
                 let skip = params.exclude_flagged.then_some(m.as_slice());
                 let mut meds = [T::ZERO; 4];
                 let mut n = 0;
@@ -378,7 +519,22 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &PaperParams) -> Result<(Ve
 mod tests {
     use super::*;
 
-    /// The f64 division equals the integer one on extreme and random 16-bit medians.
+    /// The 8-bit reciprocal multiplication equals the integer division at every sum of four
+    /// medians and on both sides of every quotient step up to 256 (the product is monotone
+    /// in the dividend, so the steps are where it could go wrong).
+    #[test]
+    fn reciprocals_divide_exactly() {
+        for s in 1..RECIPROCALS.len() as u64 {
+            for q in 0..=256u64 {
+                for a in [q * s, q * s + s - 1, (q * s).saturating_sub(1)] {
+                    assert_eq!((a * RECIPROCALS[s as usize]) >> 32, a / s, "{a} / {s}");
+                }
+            }
+        }
+    }
+
+    /// The f64 division (16 bits) and the reciprocal (8 bits) equal the integer division on
+    /// extreme and random medians.
     #[test]
     fn weighted_median_equals_integer_division() {
         let exact = |m: &[u16]| {
@@ -400,6 +556,10 @@ mod tests {
                     })
                     .collect();
                 assert_eq!(weighted_median(&m), exact(&m), "{m:?}");
+                // the same medians scaled to 8 bits take the reciprocal path
+                let m8: Vec<u8> = m.iter().map(|&v| (v >> 8) as u8).collect();
+                let m16: Vec<u16> = m8.iter().map(|&v| v as u16).collect();
+                assert_eq!(weighted_median(&m8) as u16, exact(&m16), "{m8:?}");
             }
         }
     }

@@ -68,24 +68,31 @@ pub(crate) fn par_bands<T: Send>(
         .try_for_each(|(i, chunk)| f(i * BAND, chunk))
 }
 
-/// Appends to `out` the positions of the ones in a 0/1 `row`, eight bytes at a time (a zero
-/// word costs one test; a set byte one `trailing_zeros`).
-pub(crate) fn set_positions(row: &[u8], out: &mut Vec<usize>) {
-    out.clear();
+/// The positions of the ones in a 0/1 `row`, in order, written into `buf` (grown to the
+/// row's length as needed). A zero word of eight bytes costs one test; the bytes of any other
+/// word are written branch-free (each position stored, the count advanced by its byte), so a
+/// dense mask does not pay a mispredicted branch per one.
+pub(crate) fn set_positions<'a>(row: &[u8], buf: &'a mut Vec<usize>) -> &'a [usize] {
+    if buf.len() < row.len() {
+        buf.resize(row.len(), 0);
+    }
+    let mut n = 0;
     let mut chunks = row.chunks_exact(8);
     for (ci, c) in chunks.by_ref().enumerate() {
-        let mut word = u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]);
-        while word != 0 {
-            out.push(ci * 8 + (word.trailing_zeros() / 8) as usize);
-            word &= word - 1;
+        if u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) == 0 {
+            continue;
+        }
+        for (k, &b) in c.iter().enumerate() {
+            buf[n] = ci * 8 + k;
+            n += (b != 0) as usize;
         }
     }
     let base = row.len() - chunks.remainder().len();
     for (k, &b) in chunks.remainder().iter().enumerate() {
-        if b != 0 {
-            out.push(base + k);
-        }
+        buf[n] = base + k;
+        n += (b != 0) as usize;
     }
+    &buf[..n]
 }
 
 /// Pixels per vectorised batch: one row segment of the row kernels.
@@ -218,11 +225,10 @@ mod tests {
     fn set_positions_finds_every_one() {
         let mut s = core_math::rng::SplitMix64::new(2);
         let mut got = Vec::new();
-        for n in [0usize, 1, 7, 8, 9, 63, 100] {
+        for n in [0usize, 1, 7, 8, 9, 63, 100, 40, 3] {
             let row: Vec<u8> = (0..n).map(|_| (s.uniform() < 0.3) as u8).collect();
-            super::set_positions(&row, &mut got);
             let want: Vec<usize> = (0..n).filter(|&i| row[i] != 0).collect();
-            assert_eq!(got, want);
+            assert_eq!(super::set_positions(&row, &mut got), want);
         }
     }
 }
