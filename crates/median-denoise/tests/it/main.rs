@@ -33,11 +33,11 @@ fn naive_median<T: Copy + Ord>(v: &[T], w: usize, h: usize, r: isize) -> Vec<T> 
 }
 
 /// The paper's detector written out with floating-point mean and standard deviation.
-fn naive_detect(v: &[u8], w: usize, h: usize) -> Vec<u8> {
+fn naive_detect<T: median_denoise::Sample>(v: &[T], w: usize, h: usize) -> Vec<u8> {
     let mut m = vec![0u8; w * h];
     for y in 0..h {
         for x in 0..w {
-            let win: Vec<u8> = (y.saturating_sub(2)..=(y + 2).min(h - 1))
+            let win: Vec<T> = (y.saturating_sub(2)..=(y + 2).min(h - 1))
                 .flat_map(|yy| (x.saturating_sub(2)..=(x + 2).min(w - 1)).map(move |xx| (xx, yy)))
                 .map(|(xx, yy)| v[yy * w + xx])
                 .collect();
@@ -49,14 +49,14 @@ fn naive_detect(v: &[u8], w: usize, h: usize) -> Vec<u8> {
             let d: Vec<f64> = win
                 .iter()
                 .filter(|&&q| q != lo && q != hi)
-                .map(|&q| q as f64)
+                .map(|&q| q.raw() as f64)
                 .collect();
             let noise = if d.is_empty() {
                 true
             } else {
                 let mean = d.iter().sum::<f64>() / d.len() as f64;
                 let t = (d.iter().map(|q| (q - mean).powi(2)).sum::<f64>() / d.len() as f64).sqrt();
-                (c as f64 - mean).abs() > t + 1e-9
+                (c.raw() as f64 - mean).abs() > t + 1e-9
             };
             m[y * w + x] = noise as u8;
         }
@@ -65,7 +65,7 @@ fn naive_detect(v: &[u8], w: usize, h: usize) -> Vec<u8> {
 }
 
 /// The paper's filter written out (eqs. 7-12), from `naive_detect`.
-fn naive_paper(v: &[u8], w: usize, h: usize, p: &PaperParams) -> Vec<u8> {
+fn naive_paper<T: median_denoise::Sample>(v: &[T], w: usize, h: usize, p: &PaperParams) -> Vec<T> {
     let mask = naive_detect(v, w, h);
     let mut out = v.to_vec();
     for y in 0..h {
@@ -93,13 +93,13 @@ fn naive_paper(v: &[u8], w: usize, h: usize, p: &PaperParams) -> Vec<u8> {
                 [(1, 0), (1, -1), (0, 1), (1, 1)]
                     .iter()
                     .filter_map(|&(dx, dy)| {
-                        let mut s: Vec<u8> = (-l..=l)
+                        let mut s: Vec<T> = (-l..=l)
                             .map(|i| (x as isize + i * dx, y as isize + i * dy))
                             .filter(|&(xx, yy)| !skip || at(&mask, w, h, xx, yy) == 0)
                             .map(|(xx, yy)| at(v, w, h, xx, yy))
                             .collect();
                         s.sort();
-                        (!s.is_empty()).then(|| s[(s.len() - 1) / 2] as f64)
+                        (!s.is_empty()).then(|| s[(s.len() - 1) / 2].raw() as f64)
                     })
                     .collect()
             };
@@ -113,7 +113,7 @@ fn naive_paper(v: &[u8], w: usize, h: usize, p: &PaperParams) -> Vec<u8> {
             } else {
                 meds.iter().map(|m| m * m).sum::<f64>() / sum
             };
-            out[y * w + x] = g.round() as u8;
+            out[y * w + x] = T::from_f64(g);
         }
     }
     out
@@ -167,6 +167,12 @@ proptest! {
         let mask: Vec<u8> = out.mask.as_raw().iter().map(|&b| (b != 0) as u8).collect();
         prop_assert_eq!(mask, naive_detect(&v, w as usize, h as usize));
         prop_assert_eq!(out.image.into_raw(), naive_paper(&v, w as usize, h as usize, &p));
+        // the same image in 16 bits (impulses stay at 0 and MAX)
+        let v16: Vec<u16> = v.iter().map(|&b| b as u16 * 257 + (b % 3) as u16).collect();
+        let out = denoise(&img_from(w, h, v16.clone()), &Method::Paper(p)).unwrap();
+        let mask: Vec<u8> = out.mask.as_raw().iter().map(|&b| (b != 0) as u8).collect();
+        prop_assert_eq!(mask, naive_detect(&v16, w as usize, h as usize));
+        prop_assert_eq!(out.image.into_raw(), naive_paper(&v16, w as usize, h as usize, &p));
     }
 
     #[test]
