@@ -124,21 +124,30 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>) -> Result<Vec<u8>> {
 }
 
 /// Row buffers of the second stage's row kernel (8-bit samples).
-struct RowSums {
+struct RowSums<T> {
     /// Σ and Σ² of the 5 rows around the current one, per column.
     col: ColumnSums<u32>,
     col2: ColumnSums<u32>,
+    /// Per column over those rows: the minimum and maximum, and how many samples equal each.
+    col_lo: Vec<T>,
+    col_hi: Vec<T>,
+    col_n_lo: Vec<u8>,
+    col_n_hi: Vec<u8>,
     /// Samples equal to the window's minimum / maximum, per interior pixel.
     n_lo: Vec<u8>,
     n_hi: Vec<u8>,
 }
 
-impl RowSums {
+impl<T: Sample> RowSums<T> {
     fn new(w: usize) -> Self {
         let n = w.saturating_sub(4);
         RowSums {
             col: ColumnSums::new(w, 2, 0),
             col2: ColumnSums::new(w, 2, 0),
+            col_lo: vec![T::ZERO; w],
+            col_hi: vec![T::ZERO; w],
+            col_n_lo: vec![0; w],
+            col_n_hi: vec![0; w],
             n_lo: vec![0; n],
             n_hi: vec![0; n],
         }
@@ -146,18 +155,12 @@ impl RowSums {
 
     /// The second stage on the interior of row `y` (columns 2 ..< w − 2, 2 ≤ y < h − 2),
     /// every pixel at once, branch-free: the 5 × 5 sums from column sums carried from row to
-    /// row, the counts of the window's minimum and maximum over its 25 taps (whole-row
-    /// passes), the exact integer test of [`second_stage`] in `i32` (for 8-bit samples
+    /// row; the counts of the window's minimum and maximum separably (per column of five:
+    /// its extremes and their counts; per window: the counts of the columns whose extreme is
+    /// the window's); the exact integer test of [`second_stage`] in `i32` (for 8-bit samples
     /// `|k·y − Σ|² ≤ 6375²` and `k·Σy² ≤ 25 · 25 · 255²`); noncandidates stay 0.
     #[inline(always)]
-    fn second_stage_row<T: Sample, const B: usize>(
-        &mut self,
-        p: &Plane<T>,
-        y: usize,
-        lo: &[T],
-        hi: &[T],
-        out: &mut [u8],
-    ) {
+    fn second_stage_row(&mut self, p: &Plane<T>, y: usize, lo: &[T], hi: &[T], out: &mut [u8]) {
         let w = p.w;
         let row = |yy: usize| &p.d[yy * w..yy * w + w];
         let col = self.col.at(p.d, p.h, y, |v: T| v.raw());
@@ -166,23 +169,28 @@ impl RowSums {
         let (lo, hi) = (&lo[2..w - 2], &hi[2..w - 2]);
         // distinct slices, so the compiler knows the counters do not alias and vectorises
         let (n_lo, n_hi) = (&mut self.n_lo[..n], &mut self.n_hi[..n]);
-        let rows = [row(y - 2), row(y - 1), row(y), row(y + 1), row(y + 2)];
-        if n >= B {
-            // blocks of B columns, the last one overlapping its predecessor (the counts are
-            // a function of the column, so columns counted twice get the same value)
-            for i0 in (0..n).step_by(B) {
-                count_extremes::<T, B>(&rows, lo, hi, i0.min(n - B), n_lo, n_hi);
+        let r = [row(y - 2), row(y - 1), row(y), row(y + 1), row(y + 2)];
+        let (c_lo, c_hi) = (&mut self.col_lo[..w], &mut self.col_hi[..w]);
+        let (c_nl, c_nh) = (&mut self.col_n_lo[..w], &mut self.col_n_hi[..w]);
+        for x in 0..w {
+            let v = [r[0][x], r[1][x], r[2][x], r[3][x], r[4][x]];
+            let l = v[0].min(v[1]).min(v[2]).min(v[3]).min(v[4]);
+            let h = v[0].max(v[1]).max(v[2]).max(v[3]).max(v[4]);
+            let (mut nl, mut nh) = (0u8, 0u8);
+            for q in v {
+                nl += (q == l) as u8;
+                nh += (q == h) as u8;
             }
-        } else {
-            n_lo.fill(0);
-            n_hi.fill(0);
-            for src in rows {
-                for dx in 0..5 {
-                    for i in 0..n {
-                        n_lo[i] += (src[dx + i] == lo[i]) as u8;
-                        n_hi[i] += (src[dx + i] == hi[i]) as u8;
-                    }
-                }
+            (c_lo[x], c_hi[x], c_nl[x], c_nh[x]) = (l, h, nl, nh);
+        }
+        n_lo.fill(0);
+        n_hi.fill(0);
+        for j in 0..5 {
+            let (cl, ch) = (&c_lo[j..j + n], &c_hi[j..j + n]);
+            let (cnl, cnh) = (&c_nl[j..j + n], &c_nh[j..j + n]);
+            for i in 0..n {
+                n_lo[i] += cnl[i] & ((cl[i] == lo[i]) as u8).wrapping_neg();
+                n_hi[i] += cnh[i] & ((ch[i] == hi[i]) as u8).wrapping_neg();
             }
         }
         let centre = &row(y)[2..w - 2];
@@ -210,7 +218,7 @@ impl RowSums {
 /// [`RowSums::second_stage_row`] as a kernel for [`crate::simd::run`] (its 32-bit products
 /// and byte counts vectorise twice as wide with AVX2).
 struct SecondStageRow<'a, T> {
-    sums: &'a mut RowSums,
+    sums: &'a mut RowSums<T>,
     p: &'a Plane<'a, T>,
     y: usize,
     lo: &'a [T],
@@ -223,42 +231,8 @@ impl<T: Sample> crate::simd::Kernel for SecondStageRow<'_, T> {
     #[inline(always)]
     fn run<const B: usize>(self) {
         self.sums
-            .second_stage_row::<T, B>(self.p, self.y, self.lo, self.hi, self.out);
+            .second_stage_row(self.p, self.y, self.lo, self.hi, self.out);
     }
-}
-
-/// The counts, for the `B` interior columns from `i0`, of the samples equal to the window's
-/// minimum `lo` and maximum `hi` over the 25 taps of the 5 × 5 window (`rows` are the
-/// window's five full rows; interior column `i` is image column `i + 2`). The counters stay
-/// in registers through the taps.
-#[inline(always)]
-fn count_extremes<T: Sample, const B: usize>(
-    rows: &[&[T]; 5],
-    lo: &[T],
-    hi: &[T],
-    i0: usize,
-    n_lo: &mut [u8],
-    n_hi: &mut [u8],
-) {
-    // copied, not `array::from_fn` (which is not inlined into the AVX2 instance)
-    let block = |s: &[T], at: usize| -> [T; B] {
-        let mut b = [T::ZERO; B];
-        b.copy_from_slice(&s[at..at + B]);
-        b
-    };
-    let (l, h) = (block(lo, i0), block(hi, i0));
-    let (mut cl, mut ch) = ([0u8; B], [0u8; B]);
-    for src in rows {
-        for dx in 0..5 {
-            let v = block(src, i0 + dx);
-            for j in 0..B {
-                cl[j] += (v[j] == l[j]) as u8;
-                ch[j] += (v[j] == h[j]) as u8;
-            }
-        }
-    }
-    n_lo[i0..i0 + B].copy_from_slice(&cl);
-    n_hi[i0..i0 + B].copy_from_slice(&ch);
 }
 
 #[inline]
@@ -407,15 +381,24 @@ static RECIPROCALS: [u64; 4 * 255 + 1] = {
 /// caller falls back to the literal medians).
 #[inline(always)]
 fn clean_lines3<T: Sample>(p: &Plane<T>, m: &[u8], x: usize, y: usize) -> Option<T> {
-    let c = y * p.w + x;
-    let (up, dn) = (c - p.w, c + p.w);
-    // the ends of the lines 0°, 45°, 90°, 135° (DIRECTIONS)
-    let ends = [(c - 1, c + 1), (dn - 1, up + 1), (up, dn), (up - 1, dn + 1)];
+    // the 3 × 3 neighbourhood's rows, samples and flags (one bounds check per row)
+    let at = |yy: usize| yy * p.w + x - 1..yy * p.w + x + 2;
+    let (d, f) = (
+        [&p.d[at(y - 1)], &p.d[at(y)], &p.d[at(y + 1)]],
+        [&m[at(y - 1)], &m[at(y)], &m[at(y + 1)]],
+    );
+    // the ends (row, column) of the lines 0°, 45°, 90°, 135° (DIRECTIONS)
+    let ends = [
+        ((1, 0), (1, 2)),
+        ((2, 0), (0, 2)),
+        ((0, 1), (2, 1)),
+        ((0, 0), (2, 2)),
+    ];
     let (mut s, mut s2, mut lines) = (0u64, 0u64, 0u32);
-    for (a, b) in ends {
-        let (fa, fb) = (m[a] != 0, m[b] != 0);
-        let va = T::select(fa, T::MAX, p.d[a]);
-        let vb = T::select(fb, T::MAX, p.d[b]);
+    for ((ya, xa), (yb, xb)) in ends {
+        let (fa, fb) = (f[ya][xa] != 0, f[yb][xb] != 0);
+        let va = T::select(fa, T::MAX, d[ya][xa]);
+        let vb = T::select(fb, T::MAX, d[yb][xb]);
         let keep = !(fa & fb) as u64;
         let med = va.min(vb).raw() as u64 * keep;
         s += med;
@@ -518,6 +501,48 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &PaperParams) -> Result<(Ve
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The detector's 8-bit row kernel (separable counts, column sums) equals the per-pixel
+    /// second stage on every pixel, in the AVX2 and the baseline instance, and the filter's
+    /// output does not depend on the instance.
+    #[test]
+    fn row_kernel_equals_the_per_pixel_stage_in_both_instances() {
+        use std::sync::atomic::Ordering;
+        let mut rng = core_math::rng::SplitMix64::new(5);
+        for (w, h) in [(5, 5), (6, 9), (40, 37), (70, 12), (3, 40)] {
+            for _ in 0..20 {
+                let d: Vec<u8> = (0..w * h)
+                    .map(|_| match rng.below(4) {
+                        0 => 0,
+                        1 => 255,
+                        2 => 100 + rng.below(3) as u8,
+                        _ => rng.below(256) as u8,
+                    })
+                    .collect();
+                let p = Plane::new(&d, w, h);
+                let want: Vec<u8> = (0..w * h)
+                    .map(|i| {
+                        let (x, y) = (i % w, i / w);
+                        let (x0, x1, y0, y1) = p.window(x, y, 2);
+                        let d = &d;
+                        let win = (y0..=y1).flat_map(|yy| (x0..=x1).map(move |xx| d[yy * w + xx]));
+                        let (lo, hi) = (win.clone().min().unwrap(), win.max().unwrap());
+                        let v = d[i];
+                        ((v == lo || v == hi) && lo != hi && second_stage(&p, x, y, v, lo, hi))
+                            as u8
+                    })
+                    .collect();
+                let mut outs = Vec::new();
+                for baseline in [false, true] {
+                    crate::simd::FORCE_BASELINE.store(baseline, Ordering::Relaxed);
+                    assert_eq!(detect(p).unwrap(), want, "{w}x{h}, baseline {baseline}");
+                    outs.push(filter(p, &PaperParams::default()).unwrap().0);
+                }
+                crate::simd::FORCE_BASELINE.store(false, Ordering::Relaxed);
+                assert_eq!(outs[0], outs[1]);
+            }
+        }
+    }
 
     /// The 8-bit reciprocal multiplication equals the integer division at every sum of four
     /// medians and on both sides of every quotient step up to 256 (the product is monotone
