@@ -29,7 +29,7 @@ def main():
             group = f"denoise_2048_{d}pct_{threads}t"
             for k in (3, 5):
                 ns = mean_ns(lambda: cv2.medianBlur(img, k), 15)
-                targets = [f"median{k}"] + (["paper", "improved", "amf", "mdbutmf"] if k == 5 else [])
+                targets = [f"median{k}"] + (["paper", "improved", "paper-stream", "improved-stream", "amf", "mdbutmf"] if k == 5 else [])
                 if threads == 1 and k == 5:
                     targets.append("dba")
                 for t in targets:

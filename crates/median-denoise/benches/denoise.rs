@@ -1,12 +1,13 @@
 //! 2048 × 2048 u8 (the camera image tiled 4 × 4) at 10 % and 50 % salt-and-pepper noise, every
-//! method, 1 and 2 threads (`cargo xtask bench median-denoise`; peers: OpenCV `medianBlur`,
+//! method, 1 and 2 threads, and `improved` and `paper` on a stream of frames through one
+//! [`Denoiser`] (`cargo xtask bench median-denoise`; peers: OpenCV `medianBlur`,
 //! and imageproc `median_filter` with `--features peers`).
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use image::GrayImage;
 use median_denoise::noise::salt_and_pepper;
-use median_denoise::{Method, denoise};
+use median_denoise::{Denoiser, Method, denoise};
 
 /// The camera image tiled to 2048 × 2048 (the peer script builds the same image).
 pub fn tiled_camera() -> GrayImage {
@@ -45,6 +46,17 @@ fn methods(c: &mut Criterion) {
                 g.bench_function(&name, |b| {
                     b.iter(|| pool.install(|| black_box(denoise(&noisy, &m).expect("denoise"))))
                 });
+                // a stream of frames through one `Denoiser` (buffers kept between frames)
+                if matches!(m, Method::Improved(_) | Method::Paper(_)) {
+                    let mut d = Denoiser::new(m.clone()).expect("denoiser");
+                    g.bench_function(format!("{name}-stream"), |b| {
+                        b.iter(|| {
+                            pool.install(|| {
+                                black_box(d.denoise(&noisy).expect("denoise").mask.len())
+                            })
+                        })
+                    });
+                }
             }
             g.finish();
         }

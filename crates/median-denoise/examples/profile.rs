@@ -4,8 +4,9 @@
 //! ```text
 //! cargo build --release -p median-denoise --example profile
 //! RAYON_NUM_THREADS=1 perf record target/release/examples/profile improved 0.1
+//! RAYON_NUM_THREADS=1 perf record target/release/examples/profile paper 0.1 stream
 //! ```
-use median_denoise::{Method, denoise, noise};
+use median_denoise::{Denoiser, Method, denoise, noise};
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -27,9 +28,19 @@ fn main() {
     .to_luma8();
     let clean = image::GrayImage::from_fn(2048, 2048, |x, y| *cam.get_pixel(x % 512, y % 512));
     let (noisy, _) = noise::salt_and_pepper(&clean, density, 1).expect("noise");
+    // a third argument `stream`: the frames go through one `Denoiser` (buffers kept)
+    let mut stream = (args.next().as_deref() == Some("stream"))
+        .then(|| Denoiser::new(method.clone()).expect("a valid method"));
     let t = std::time::Instant::now();
     for _ in 0..10 {
-        std::hint::black_box(denoise(&noisy, &method).expect("denoise"));
+        match stream.as_mut() {
+            Some(d) => {
+                std::hint::black_box(d.denoise(&noisy).expect("denoise"));
+            }
+            None => {
+                std::hint::black_box(denoise(&noisy, &method).expect("denoise"));
+            }
+        }
     }
     println!("{:.1} ms", t.elapsed().as_secs_f64() * 100.0);
 }

@@ -218,9 +218,12 @@ fn open_rect(e: &[u8], w: usize, h: usize, sx: usize, sy: usize) -> Option<Vec<u
     Some(run_x(&dilate_y(&a, w, h, sy), w, sx, false))
 }
 
-/// Labels the 4-connected components of a 0/1 plane (union-find over the rows that hold
-/// ones); returns `(pixel index, label)` of every one, and the number of labels.
-fn components(m: &[u8], w: usize, h: usize) -> (Vec<(u32, u32)>, usize) {
+/// Connected components (4-connected) of the pixels `ones` of a `w`-wide plane, given as
+/// ascending pixel indices (no plane is built: the plateaus are a small part of the image):
+/// union-find over row runs, the labels of the previous and the current row kept in two
+/// `w`-wide rows that are reset only where they were set. Returns `(pixel index, label)` of
+/// every one, in the order given, and the number of labels.
+fn components(ones: &[u32], w: usize) -> (Vec<(u32, u32)>, usize) {
     fn find(p: &mut [u32], mut i: u32) -> u32 {
         while p[i as usize] != i {
             p[i as usize] = p[p[i as usize] as usize];
@@ -229,39 +232,48 @@ fn components(m: &[u8], w: usize, h: usize) -> (Vec<(u32, u32)>, usize) {
         i
     }
     let mut parent: Vec<u32> = Vec::new();
-    let mut out: Vec<(u32, u32)> = Vec::new();
-    let mut prev = vec![u32::MAX; w]; // labels of the previous row
-    let mut cur = vec![u32::MAX; w];
-    for y in 0..h {
-        let row = &m[y * w..y * w + w];
-        if !row.contains(&1) {
-            prev.fill(u32::MAX);
-            continue;
-        }
-        for x in 0..w {
-            if row[x] == 0 {
-                cur[x] = u32::MAX;
-                continue;
+    let mut out: Vec<(u32, u32)> = Vec::with_capacity(ones.len());
+    // labels of the previous and the current row, and the columns set in each
+    let (mut prev, mut cur) = (vec![u32::MAX; w], vec![u32::MAX; w]);
+    let (mut prev_set, mut cur_set) = (Vec::new(), Vec::new());
+    let mut last_y = usize::MAX;
+    for &i in ones {
+        let (y, x) = (i as usize / w, i as usize % w);
+        if y != last_y {
+            for &c in &prev_set {
+                prev[c] = u32::MAX;
             }
-            let left = if x > 0 { cur[x - 1] } else { u32::MAX };
-            let up = prev[x];
-            cur[x] = match (left != u32::MAX, up != u32::MAX) {
-                (false, false) => {
-                    parent.push(parent.len() as u32);
-                    parent.len() as u32 - 1
+            prev_set.clear();
+            if last_y != usize::MAX && y == last_y + 1 {
+                std::mem::swap(&mut prev, &mut cur);
+                std::mem::swap(&mut prev_set, &mut cur_set);
+            } else {
+                for &c in &cur_set {
+                    cur[c] = u32::MAX;
                 }
-                (true, false) => left,
-                (false, true) => up,
-                (true, true) => {
-                    let (a, b) = (find(&mut parent, left), find(&mut parent, up));
-                    let (lo, hi) = (a.min(b), a.max(b));
-                    parent[hi as usize] = lo;
-                    lo
-                }
-            };
-            out.push(((y * w + x) as u32, cur[x]));
+                cur_set.clear();
+            }
+            last_y = y;
         }
-        std::mem::swap(&mut prev, &mut cur);
+        let left = if x > 0 { cur[x - 1] } else { u32::MAX };
+        let up = prev[x];
+        let label = match (left != u32::MAX, up != u32::MAX) {
+            (false, false) => {
+                parent.push(parent.len() as u32);
+                parent.len() as u32 - 1
+            }
+            (true, false) => left,
+            (false, true) => up,
+            (true, true) => {
+                let (a, b) = (find(&mut parent, left), find(&mut parent, up));
+                let (lo, hi) = (a.min(b), a.max(b));
+                parent[hi as usize] = lo;
+                lo
+            }
+        };
+        cur[x] = label;
+        cur_set.push(x);
+        out.push((i, label));
     }
     let mut id = vec![u32::MAX; parent.len()];
     let mut n = 0u32;
@@ -286,9 +298,14 @@ fn components(m: &[u8], w: usize, h: usize) -> (Vec<(u32, u32)>, usize) {
 /// horizontal and a `k²/3 × 3` vertical bar (thin lines and fringes). The region's value is
 /// the majority of its samples (MAX if more are MAX than 0); its samples of that value are
 /// kept, the others flagged. Returns the mask and its number of ones.
-pub(crate) fn detect<T: Sample>(p: Plane<T>, keep_saturated: bool) -> Result<(Vec<u8>, usize)> {
+/// The mask goes into `mask` (resized to the image; every element is written).
+pub(crate) fn detect<T: Sample>(
+    p: Plane<T>,
+    keep_saturated: bool,
+    mask: &mut Vec<u8>,
+) -> Result<usize> {
     let (w, h) = (p.w, p.h);
-    let mut mask = vec![0u8; w * h];
+    crate::plane::fit(mask, w * h, 0);
     let n_ext: usize = mask
         .par_chunks_mut(1 << 16)
         .zip(p.d.par_chunks(1 << 16))
@@ -300,7 +317,7 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, keep_saturated: bool) -> Result<(Ve
         })
         .sum();
     if !keep_saturated || n_ext == 0 {
-        return Ok((mask, n_ext));
+        return Ok(n_ext);
     }
     let k = plateau_side(n_ext as f64 / (w * h) as f64, w * h);
     let bar = ((k * k).div_ceil(3)) | 1;
@@ -309,7 +326,7 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, keep_saturated: bool) -> Result<(Ve
     let halo = shapes.iter().map(|s| 2 * (s.1 / 2)).max().unwrap_or(0);
     // Per band, the plateau pixels of its own rows (usually none: the plane is only built
     // when some exist).
-    let e = &mask;
+    let e = &*mask;
     let found: Vec<Vec<u32>> = (0..h.div_ceil(BAND))
         .into_par_iter()
         .map(|b| {
@@ -338,29 +355,29 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, keep_saturated: bool) -> Result<(Ve
         })
         .collect();
     if found.iter().all(Vec::is_empty) {
-        return Ok((mask, n_ext));
+        return Ok(n_ext);
     }
-    let mut plateau = vec![0u8; w * h];
-    for &i in found.iter().flatten() {
-        plateau[i as usize] = 1;
-    }
-    let (lab, n) = components(&plateau, w, h);
+    // the bands' pixels in band order: ascending indices
+    let ones: Vec<u32> = found.into_iter().flatten().collect();
+    let (lab, n) = components(&ones, w);
     let mut votes = vec![0i64; n];
     for &(i, l) in &lab {
         votes[l as usize] += if p.d[i as usize] == T::MAX { 1 } else { -1 };
     }
+    let mut kept = 0;
     for &(i, l) in &lab {
         let value = if votes[l as usize] > 0 {
             T::MAX
         } else {
             T::ZERO
         };
+        // a plateau pixel is a 0/MAX sample, so it was counted in `n_ext`
         if p.d[i as usize] == value {
             mask[i as usize] = 0;
+            kept += 1;
         }
     }
-    let n = count_ones(&mask);
-    Ok((mask, n))
+    Ok(n_ext - kept)
 }
 
 /// Whether a 0/1 plane `w` wide holds an all-ones `sx × sy` rectangle: the test that spares
@@ -770,23 +787,32 @@ fn sweep_segment<T: Sample, const C: usize, const B: usize>(
 /// Improved filter on a plane: returns the image and the detector's mask.
 ///
 /// `params` are validated by the caller ([`crate::Method`]'s check in `denoise_image`).
-pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &ImprovedParams) -> Result<(Vec<T>, Vec<u8>)> {
+/// Into `out` and `mask` (resized to the image; every element is written, so buffers of an
+/// earlier frame are reused as they are).
+pub(crate) fn filter<T: Sample>(
+    p: Plane<T>,
+    params: &ImprovedParams,
+    out: &mut Vec<T>,
+    mask: &mut Vec<u8>,
+) -> Result<()> {
     let (w, h) = (p.w, p.h);
-    let (mask, n_flagged) = detect(p, params.keep_saturated)?;
+    let n_flagged = detect(p, params.keep_saturated, mask)?;
+    let mask = &*mask;
     let smooth = match params.rule {
         Rule::Median => false,
         Rule::Smooth => true,
         Rule::Auto => n_flagged as f64 / (w * h) as f64 > params.switch_density,
     };
-    let mut out = vec![T::ZERO; w * h];
-    // First estimates, band by band into the output (they read the input only).
+    crate::plane::fit(out, w * h, T::ZERO);
+    // First estimates, band by band into the output (they read the input only; each band
+    // starts as a copy of the input's rows).
     let unresolved: Vec<usize> = out
         .par_chunks_mut(BAND * w)
         .enumerate()
         .flat_map_iter(|(b, chunk)| {
             crate::simd::run(FirstEstimates {
                 p: &p,
-                mask: &mask,
+                mask,
                 y0: b * BAND,
                 chunk,
                 params,
@@ -795,14 +821,14 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &ImprovedParams) -> Result<
         })
         .collect();
     if !unresolved.is_empty() {
-        grow(&mut out, w, h, &unresolved);
+        grow(out, w, h, &unresolved);
     }
     if n_flagged > 0 {
         for _ in 0..params.sweeps {
-            sweep(&mut out, &mask, (w, h), smooth);
+            sweep(out, mask, (w, h), smooth);
         }
     }
-    Ok((out, mask))
+    Ok(())
 }
 
 /// Fills pixels that have no noise-free sample within `max_radius` from the outside in: each
@@ -947,7 +973,11 @@ mod tests {
             let w = 1 + rng.below(25) as usize;
             let h = 1 + rng.below(25) as usize;
             let m: Vec<u8> = (0..w * h).map(|_| (rng.uniform() < 0.55) as u8).collect();
-            let (list, n) = components(&m, w, h);
+            let ones: Vec<u32> = (0..w * h)
+                .filter(|&i| m[i] != 0)
+                .map(|i| i as u32)
+                .collect();
+            let (list, n) = components(&ones, w);
             let mut a = vec![u32::MAX; w * h];
             for (i, l) in list {
                 a[i as usize] = l;
@@ -1102,7 +1132,8 @@ mod tests {
                 sweeps: rng.below(4) as usize,
             };
             let (want, want_mask) = naive_filter(p, &params);
-            let (got, got_mask) = filter(p, &params).unwrap();
+            let (mut got, mut got_mask) = (Vec::new(), Vec::new());
+            filter(p, &params, &mut got, &mut got_mask).unwrap();
             assert_eq!(got_mask, want_mask, "case {case}: {w}x{h} {params:?}");
             assert_eq!(got, want, "case {case}: {w}x{h} {params:?}");
         }

@@ -165,16 +165,26 @@ pub struct Denoised<I> {
     pub mask: GrayImage,
 }
 
-/// Filters one plane; returns the plane and its 0/1 mask.
-fn run_plane<T: Sample>(p: Plane<T>, method: &Method) -> Result<(Vec<T>, Vec<u8>)> {
-    Ok(match method {
-        Method::Improved(q) => improved::filter(p, q)?,
-        Method::Paper(q) => paper::filter(p, q)?,
-        Method::Median { size } => (baselines::median(p, size / 2)?, vec![1; p.w * p.h]),
-        Method::Amf { s_max } => baselines::amf(p, *s_max)?,
-        Method::Dba => baselines::dba(p),
-        Method::Mdbutmf => baselines::mdbutmf(p)?,
-    })
+/// Filters one plane into `out` and its 0/1 mask into `mask`. `improved` and `paper` write
+/// into the buffers as they are (a [`Denoiser`]'s buffers from the previous frame are reused
+/// without a new allocation); the baselines replace them.
+fn run_plane<T: Sample>(
+    p: Plane<T>,
+    method: &Method,
+    out: &mut Vec<T>,
+    mask: &mut Vec<u8>,
+) -> Result<()> {
+    match method {
+        Method::Improved(q) => return improved::filter(p, q, out, mask),
+        Method::Paper(q) => return paper::filter(p, q, out, mask),
+        Method::Median { size } => {
+            (*out, *mask) = (baselines::median(p, size / 2)?, vec![1; p.w * p.h])
+        }
+        Method::Amf { s_max } => (*out, *mask) = baselines::amf(p, *s_max)?,
+        Method::Dba => (*out, *mask) = baselines::dba(p),
+        Method::Mdbutmf => (*out, *mask) = baselines::mdbutmf(p)?,
+    }
+    Ok(())
 }
 
 fn mask_image(w: u32, h: u32, mut m: Vec<u8>) -> Result<GrayImage> {
@@ -196,6 +206,72 @@ pub fn denoise<T: Sample>(img: &Gray<T>, method: &Method) -> Result<Denoised<Gra
     denoise_image(img, method)
 }
 
+/// A filter for a stream of gray frames (a camera's or a scanner's): on each frame the same
+/// result as [`denoise`], written into the buffers of the previous frame's result, so that
+/// `improved` and `paper` allocate no image-sized buffer once the frame size is steady (the
+/// baselines allocate as in [`denoise`]). The result lives in the denoiser until the next call.
+///
+/// ```
+/// use image::{GrayImage, Luma};
+/// use median_denoise::{Denoiser, Method, denoise, noise::salt_and_pepper};
+///
+/// let mut d = Denoiser::new(Method::default())?;
+/// let clean = GrayImage::from_fn(64, 48, |x, y| Luma([(40 + x + 2 * y) as u8]));
+/// for seed in 0..3 {
+///     let (noisy, _) = salt_and_pepper(&clean, 0.2, seed)?;
+///     let out = d.denoise(&noisy)?;
+///     assert_eq!(out.image, denoise(&noisy, &Method::default())?.image);
+/// }
+/// # Ok::<(), median_denoise::Error>(())
+/// ```
+#[derive(Debug)]
+pub struct Denoiser<T: Sample> {
+    method: Method,
+    result: Denoised<Gray<T>>,
+}
+
+impl<T: Sample> Denoiser<T> {
+    /// A denoiser running `method`.
+    ///
+    /// Errors: invalid parameters.
+    pub fn new(method: Method) -> Result<Self> {
+        method.validate()?;
+        Ok(Self {
+            method,
+            result: Self::empty(),
+        })
+    }
+
+    fn empty() -> Denoised<Gray<T>> {
+        Denoised {
+            image: Gray::new(0, 0),
+            mask: GrayImage::new(0, 0),
+        }
+    }
+
+    /// The method.
+    pub fn method(&self) -> &Method {
+        &self.method
+    }
+
+    /// Denoises one frame (any size; a new size resizes the kept buffers).
+    ///
+    /// Errors: empty image.
+    pub fn denoise(&mut self, img: &Gray<T>) -> Result<&Denoised<Gray<T>>> {
+        let (w, h) = img.dimensions();
+        error::non_empty(w, h)?;
+        let prev = std::mem::replace(&mut self.result, Self::empty());
+        let (mut out, mut mask) = (prev.image.into_raw(), prev.mask.into_raw());
+        let p = Plane::new(img.as_raw(), w as usize, h as usize);
+        run_plane(p, &self.method, &mut out, &mut mask)?;
+        self.result = Denoised {
+            image: buffer(w, h, out)?,
+            mask: mask_image(w, h, mask)?,
+        };
+        Ok(&self.result)
+    }
+}
+
 /// Denoises an image of any `image` pixel type with `u8` or `u16` channels, each channel on
 /// its own (colour noise hits channels independently). The mask is 255 where any channel was
 /// treated as noise. An alpha channel is filtered like the others.
@@ -215,31 +291,40 @@ where
     let (wu, hu) = (w as usize, h as usize);
     let c = P::CHANNEL_COUNT as usize;
     let raw = img.as_raw();
-    let (out, mask) = if c == 1 {
-        run_plane(Plane::new(raw, wu, hu), method)?
+    let (mut out, mut mask) = (Vec::new(), Vec::new());
+    if c == 1 {
+        run_plane(Plane::new(raw, wu, hu), method, &mut out, &mut mask)?;
     } else {
-        let mut out = raw.clone();
-        let mut mask = vec![0u8; wu * hu];
+        out = raw.clone();
+        mask = vec![0u8; wu * hu];
+        let (mut o, mut m) = (Vec::new(), Vec::new());
         for ch in 0..c {
             let plane: Vec<P::Subpixel> = raw.iter().skip(ch).step_by(c).copied().collect();
-            let (o, m) = run_plane(Plane::new(&plane, wu, hu), method)?;
-            for (i, v) in o.into_iter().enumerate() {
+            run_plane(Plane::new(&plane, wu, hu), method, &mut o, &mut m)?;
+            for (i, &v) in o.iter().enumerate() {
                 out[i * c + ch] = v;
             }
-            for (a, b) in mask.iter_mut().zip(m) {
+            for (a, &b) in mask.iter_mut().zip(&m) {
                 *a |= b;
             }
         }
-        (out, mask)
-    };
+    }
+    Ok(Denoised {
+        image: buffer(w, h, out)?,
+        mask: mask_image(w, h, mask)?,
+    })
+}
+
+/// `out` as a `w × h` image of pixels `P` (an error, not a panic, if the length is wrong).
+fn buffer<P: Pixel>(
+    w: u32,
+    h: u32,
+    out: Vec<P::Subpixel>,
+) -> Result<ImageBuffer<P, Vec<P::Subpixel>>> {
     let got = out.len();
-    let image = ImageBuffer::from_raw(w, h, out).ok_or(Error::SizeMismatch {
+    ImageBuffer::from_raw(w, h, out).ok_or(Error::SizeMismatch {
         expected: (w, h),
         got: (got as u32, 1),
-    })?;
-    Ok(Denoised {
-        image,
-        mask: mask_image(w, h, mask)?,
     })
 }
 

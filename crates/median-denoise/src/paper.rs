@@ -79,10 +79,12 @@ impl PaperParams {
 /// Decisions: a flat window (min = max) is not noise; an empty D (the window holds only its
 /// two extreme values) is noise. The comparison is done in integers, exactly:
 /// `(k·y − Σ)² > k·Σy² − Σ²`.
-pub(crate) fn detect<T: Sample>(p: Plane<T>) -> Result<Vec<u8>> {
+///
+/// The mask goes into `mask` (resized to the image; every element is written).
+pub(crate) fn detect<T: Sample>(p: Plane<T>, mask: &mut Vec<u8>) -> Result<()> {
     let (w, h) = (p.w, p.h);
-    let mut mask = vec![0u8; w * h];
-    par_bands(&mut mask, w, |y0, chunk| {
+    crate::plane::fit(mask, w * h, 0);
+    par_bands(mask, w, |y0, chunk| {
         let rows = chunk.len() / w;
         // the band's rows of the 5 × 5 minimum and maximum
         let (mut mn, mut mx) = (vec![T::ZERO; rows * w], vec![T::ZERO; rows * w]);
@@ -112,15 +114,12 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>) -> Result<Vec<u8>> {
             let (a, b) = if interior { (2, w - 2) } else { (0, 0) };
             for x in (0..a).chain(b..w) {
                 let (v, lo, hi) = (row[x], lo_row[x], hi_row[x]);
-                if (v != lo && v != hi) || lo == hi {
-                    continue;
-                }
-                out[x] = second_stage(&p, x, y, v, lo, hi) as u8;
+                let cand = (v == lo || v == hi) && lo != hi;
+                out[x] = (cand && second_stage(&p, x, y, v, lo, hi)) as u8;
             }
         }
         Ok(())
-    })?;
-    Ok(mask)
+    })
 }
 
 /// Row buffers of the second stage's row kernel (8-bit samples).
@@ -427,14 +426,22 @@ pub(crate) fn half_length(r: f64, params: &PaperParams) -> usize {
 /// pixel by eq. (11) over the four lines of the noisy input (non-recursive). Returns the image
 /// and the detector's mask.
 /// `params` are validated by the caller ([`crate::Method`]'s check in `denoise_image`).
-pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &PaperParams) -> Result<(Vec<T>, Vec<u8>)> {
-    let mask = detect(p)?;
-    let mut out = p.d.to_vec();
+/// Into `out` and `mask` (resized to the image; every element is written, so buffers of an
+/// earlier frame are reused as they are).
+pub(crate) fn filter<T: Sample>(
+    p: Plane<T>,
+    params: &PaperParams,
+    out: &mut Vec<T>,
+    mask: &mut Vec<u8>,
+) -> Result<()> {
+    detect(p, mask)?;
     let dr = params.density_window / 2;
-    let w = p.w;
-    let m = &mask;
-    let h = p.h;
-    par_bands(&mut out, w, |y0, chunk| {
+    let (w, h) = (p.w, p.h);
+    let m = &*mask;
+    crate::plane::fit(out, w * h, T::ZERO);
+    par_bands(out, w, |y0, chunk| {
+        // the band starts as the input's rows (the unflagged pixels keep their values)
+        chunk.copy_from_slice(&p.d[y0 * w..y0 * w + chunk.len()]);
         let mut xs = Vec::new();
         // Flagged pixels per column over the rows of the density window (clipped), padded
         // with `dr` zeros on each side, carried from row to row; then per row the window
@@ -495,7 +502,7 @@ pub(crate) fn filter<T: Sample>(p: Plane<T>, params: &PaperParams) -> Result<(Ve
         }
         Ok(())
     })?;
-    Ok((out, mask))
+    Ok(())
 }
 
 #[cfg(test)]
@@ -535,8 +542,12 @@ mod tests {
                 let mut outs = Vec::new();
                 for baseline in [false, true] {
                     crate::simd::FORCE_BASELINE.store(baseline, Ordering::Relaxed);
-                    assert_eq!(detect(p).unwrap(), want, "{w}x{h}, baseline {baseline}");
-                    outs.push(filter(p, &PaperParams::default()).unwrap().0);
+                    let mut mask = Vec::new();
+                    detect(p, &mut mask).unwrap();
+                    assert_eq!(mask, want, "{w}x{h}, baseline {baseline}");
+                    let mut out = Vec::new();
+                    filter(p, &PaperParams::default(), &mut out, &mut mask).unwrap();
+                    outs.push(out);
                 }
                 crate::simd::FORCE_BASELINE.store(false, Ordering::Relaxed);
                 assert_eq!(outs[0], outs[1]);

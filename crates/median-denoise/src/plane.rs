@@ -95,6 +95,18 @@ pub(crate) fn set_positions<'a>(row: &[u8], buf: &'a mut Vec<usize>) -> &'a [usi
     &buf[..n]
 }
 
+/// `buf` at length `n`, for a pass that writes every element: a buffer too small becomes a
+/// fresh zeroed allocation (`vec!` of zeros asks the allocator for zeroed pages, which the
+/// parallel writers then fault in, instead of a serial zeroing pass here); a large enough one
+/// is kept as it is, stale values and all.
+pub(crate) fn fit<T: Clone>(buf: &mut Vec<T>, n: usize, zero: T) {
+    if buf.capacity() < n {
+        *buf = vec![zero; n];
+    } else {
+        buf.resize(n, zero);
+    }
+}
+
 /// Pixels per vectorised batch: one row segment of the row kernels.
 pub(crate) const LANES: usize = 64;
 

@@ -3,7 +3,8 @@
 use image::{GenericImageView, GrayImage, ImageBuffer, Luma};
 use median_denoise::noise::{SaltPepper, salt_and_pepper};
 use median_denoise::{
-    Error, Gray, ImprovedParams, Method, PaperParams, denoise, denoise_dynamic, eval, synth,
+    Denoiser, Error, Gray, ImprovedParams, Method, PaperParams, denoise, denoise_dynamic, eval,
+    synth,
 };
 use proptest::prelude::*;
 
@@ -196,6 +197,45 @@ proptest! {
             prop_assert_eq!(out.image.dimensions(), (w, h));
         }
     }
+}
+
+/// A `Denoiser` gives every frame what `denoise` gives it, for every method and both sample
+/// types, while its kept buffers shrink and grow (no stale values survive).
+#[test]
+fn denoiser_equals_one_call_per_frame() {
+    fn check<T: median_denoise::Sample>(to: impl Fn(u8) -> T) {
+        let mut rng = core_math::rng::SplitMix64::new(17);
+        for m in Method::all() {
+            let mut d = Denoiser::<T>::new(m.clone()).unwrap();
+            for (w, h) in [(64u32, 48u32), (40, 31), (40, 31), (70, 52), (1, 1)] {
+                let v: Vec<T> = (0..w * h)
+                    .map(|i| {
+                        let r = rng.uniform();
+                        to(if r < 0.15 {
+                            0
+                        } else if r < 0.3 {
+                            255
+                        } else {
+                            (i % 200) as u8 + 20
+                        })
+                    })
+                    .collect();
+                let img = img_from(w, h, v);
+                let want = denoise(&img, &m).unwrap();
+                let got = d.denoise(&img).unwrap();
+                assert_eq!(got.image, want.image, "{} {w}x{h}", m.name());
+                assert_eq!(got.mask, want.mask, "{} {w}x{h}", m.name());
+            }
+        }
+    }
+    check(|b| b);
+    check(|b| b as u16 * 257);
+    assert!(matches!(
+        Denoiser::<u8>::new(Method::Median { size: 4 }),
+        Err(Error::InvalidParameter { .. })
+    ));
+    let mut d = Denoiser::<u8>::new(Method::default()).unwrap();
+    assert!(d.denoise(&GrayImage::new(0, 3)).is_err());
 }
 
 #[test]
