@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::plane::{BAND, LANES, Plane, any_set, segments, set_positions};
-use crate::sample::{Sample, is_extreme};
+use crate::sample::{Sample, floor_div_f32, is_extreme};
 use crate::sort::{lanes_sort8_blocks, median_small};
 
 /// How flagged pixels are estimated: a first estimate from the noise-free samples of the
@@ -615,11 +615,11 @@ fn first_estimates_segment<T: Sample, const C: usize, const B: usize>(
             }
         }
         // (num + den/2) / den, exact in f32: num < 2²⁴, and for den ≥ 2 the quotient is below
-        // 2¹⁹, where an f32 ulp (≤ 2⁻⁵) is finer than the gap 1/den ≥ 1/24 to the next
+        // 2¹⁹, where an f32 ulp (≤ 2⁻⁵) is finer than the gap 1/den ≥ 1/12 to the next
         // integer, so rounding never carries the quotient across one.
         for j in 0..LANES {
-            let q = (num[j] + den[j] / 2) as f32 / den[j].max(1) as f32;
-            est[j] = T::from_raw(q as u32);
+            let q = floor_div_f32(num[j] + den[j] / 2, den[j].max(1));
+            est[j] = T::from_raw(q);
         }
     } else {
         let mut rank = [0u8; LANES];

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::plane::{ColumnSums, Plane, par_bands, set_positions, window_sums};
-use crate::sample::Sample;
+use crate::sample::{Sample, floor_div_f32};
 use crate::sort::{med3, med5, med7, sort3, sort5, sort8};
 
 /// Parameters of [`crate::Method::Paper`].
@@ -349,27 +349,15 @@ fn weighted_from_sums<T: Sample>(s: u64, s2: u64) -> T {
     }
     let a = s2 + s / 2;
     if T::MAX.raw() <= 255 {
-        // 8 bits: s ≤ 4 · 255 and a ≤ 255.5 · s < 2¹⁹, and ⌊a · ⌈2³²/s⌉ / 2³²⌋ = ⌊a/s⌋ for
-        // every a < 2³²/s (the multiplier's excess e = ⌈2³²/s⌉·s − 2³² < s adds a·e/(s·2³²) <
-        // 1/s, less than the distance from a/s up to the next integer)
-        return T::from_raw(((a * RECIPROCALS[s as usize]) >> 32) as u32);
+        // 8 bits: a < 2¹⁹ and s ≤ 4 · 255, quotient below 256: its f32 rounding error
+        // (≤ 2⁻¹⁶) is below 1/s, so the f32 division is exact
+        return T::from_raw(floor_div_f32(a as u32, s as u32));
     }
     // ⌊a / s⌋ by an f64 division, exact: both operands are integers below 2⁵³
     // (s2 ≤ 4 · 65535²), and a quotient that is not an integer lies at least 1/s ≥ 2⁻¹⁸ below
     // the next one, far more than its rounding error (≤ 2⁻³⁷ at quotients < 2¹⁶).
     T::from_raw(((a as f64) / s as f64) as u32)
 }
-
-/// `⌈2³² / s⌉` for the sums `s` of up to four 8-bit medians (index 0 unused).
-static RECIPROCALS: [u64; 4 * 255 + 1] = {
-    let mut t = [0u64; 4 * 255 + 1];
-    let mut s = 1;
-    while s < t.len() {
-        t[s] = (1u64 << 32).div_ceil(s as u64);
-        s += 1;
-    }
-    t
-};
 
 /// Eq. (11) over the four 3-sample lines through a flagged interior pixel `(x, y)` (`1 ≤ x <
 /// w − 1`, `1 ≤ y < h − 1`) with flagged samples skipped: the same value as the general path
@@ -555,21 +543,7 @@ mod tests {
         }
     }
 
-    /// The 8-bit reciprocal multiplication equals the integer division at every sum of four
-    /// medians and on both sides of every quotient step up to 256 (the product is monotone
-    /// in the dividend, so the steps are where it could go wrong).
-    #[test]
-    fn reciprocals_divide_exactly() {
-        for s in 1..RECIPROCALS.len() as u64 {
-            for q in 0..=256u64 {
-                for a in [q * s, q * s + s - 1, (q * s).saturating_sub(1)] {
-                    assert_eq!((a * RECIPROCALS[s as usize]) >> 32, a / s, "{a} / {s}");
-                }
-            }
-        }
-    }
-
-    /// The f64 division (16 bits) and the reciprocal (8 bits) equal the integer division on
+    /// The f64 division (16 bits) and the f32 one (8 bits) equal the integer division on
     /// extreme and random medians.
     #[test]
     fn weighted_median_equals_integer_division() {
@@ -592,7 +566,7 @@ mod tests {
                     })
                     .collect();
                 assert_eq!(weighted_median(&m), exact(&m), "{m:?}");
-                // the same medians scaled to 8 bits take the reciprocal path
+                // the same medians scaled to 8 bits take the f32 path
                 let m8: Vec<u8> = m.iter().map(|&v| (v >> 8) as u8).collect();
                 let m16: Vec<u16> = m8.iter().map(|&v| v as u16).collect();
                 assert_eq!(weighted_median(&m8) as u16, exact(&m16), "{m8:?}");

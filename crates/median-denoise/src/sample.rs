@@ -54,3 +54,46 @@ sample!(u8, u16);
 pub(crate) fn is_extreme<T: Sample>(v: T) -> bool {
     v == T::ZERO || v == T::MAX
 }
+
+/// `⌊a / b⌋` by an `f32` division, in operations that vectorise (from and to `i32`, the
+/// result read from the bits; an `as u32` from `f32` saturates lane by lane), for
+/// `a < 2²⁴`, `1 ≤ b` and a quotient below 2²²; exact when the quotient's rounding error
+/// (at most `q · 2⁻²⁴`) is smaller than `1/b`, the least distance from a non-integer `a/b`
+/// up to the next integer (an integer quotient is exact). Adding 2²³ rounds the quotient to
+/// the nearest integer, which then sits in the low bits; one less if that rounded up.
+#[inline(always)]
+pub(crate) fn floor_div_f32(a: u32, b: u32) -> u32 {
+    const M: f32 = 8_388_608.0;
+    let q = a as i32 as f32 / b as i32 as f32;
+    let big = q + M;
+    big.to_bits()
+        .wrapping_sub(M.to_bits())
+        .wrapping_sub((big - M > q) as u32)
+}
+
+#[cfg(test)]
+mod tests {
+    /// Exact on both sides of quotient steps over the whole allowed range for the divisors of
+    /// the smooth rule (up to 12), and of every step up to 256 for the divisors of the paper's
+    /// 8-bit weighted median (up to 4 · 255).
+    #[test]
+    fn floor_div_f32_is_exact() {
+        for b in 1..=4 * 255u32 {
+            let top = if b <= 12 {
+                ((1 << 24) / b).min(1 << 22)
+            } else {
+                257
+            };
+            for q in (0..top)
+                .step_by(if b <= 12 { 97 } else { 1 })
+                .chain([top - 1])
+            {
+                for a in [q * b, q * b + b - 1, (q * b).saturating_sub(1)] {
+                    if a < 1 << 24 {
+                        assert_eq!(super::floor_div_f32(a, b), a / b, "{a} / {b}");
+                    }
+                }
+            }
+        }
+    }
+}
