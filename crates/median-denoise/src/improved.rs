@@ -382,10 +382,15 @@ pub(crate) fn detect<T: Sample>(
 
 /// Whether a 0/1 plane `w` wide holds an all-ones `sx × sy` rectangle: the test that spares
 /// [`open_rect`] on bands without one (all of them in pure noise). Column run lengths
-/// (saturating) row by row, vectorised; a row is scanned along x only when some run
-/// reaches `sy`.
+/// (saturating) row by row, vectorised; a row where some run reaches `sy` (in noise a few
+/// columns of most rows do) is tested for `sx` adjacent such columns by ANDs of the row
+/// with itself shifted, doubling the covered width each pass (vectorised too).
 fn has_rect(e: &[u8], w: usize, sx: usize, sy: usize) -> bool {
+    if sx > w {
+        return false;
+    }
     let mut run = vec![0u8; w];
+    let (mut tall, mut wide) = (vec![0u8; w], vec![0u8; w]);
     let sy = sy.min(255) as u8;
     for row in e.chunks_exact(w) {
         let mut top = 0u8;
@@ -393,22 +398,31 @@ fn has_rect(e: &[u8], w: usize, sx: usize, sy: usize) -> bool {
             *c = c.saturating_add(1) & 0u8.wrapping_sub(v);
             top = top.max(*c);
         }
-        if top >= sy {
-            // runs of columns reaching `sy`, 16 columns at a time: a block without one
-            // (most of them) resets the run with one vectorised test
-            let mut len = 0;
-            for blk in run.chunks(16) {
-                if blk.iter().fold(0u8, |a, &c| a.max(c)) < sy {
-                    len = 0;
-                    continue;
-                }
-                for &c in blk {
-                    len = if c >= sy { len + 1 } else { 0 };
-                    if len >= sx {
-                        return true;
-                    }
-                }
+        if top < sy {
+            continue;
+        }
+        // tall[c] = 1 where the columns c ..< c + covered all reach sy
+        for (t, &c) in tall.iter_mut().zip(&run) {
+            *t = (c >= sy) as u8;
+        }
+        let mut covered = 1;
+        while covered < sx {
+            let s = covered.min(sx - covered);
+            // valid from here on for c + covered + s ≤ w (the rest is never read again); into
+            // a second row, so that the pass vectorises
+            let n = w + 1 - (covered + s);
+            for (o, (&a, &b)) in wide[..n]
+                .iter_mut()
+                .zip(tall[..n].iter().zip(&tall[s..s + n]))
+            {
+                *o = a & b;
             }
+            std::mem::swap(&mut tall, &mut wide);
+            covered += s;
+        }
+        // a fold, not `any` (whose early exit is a branch per byte)
+        if tall[..w - sx + 1].iter().fold(0, |a, &t| a | t) != 0 {
+            return true;
         }
     }
     false
