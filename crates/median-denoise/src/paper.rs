@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::plane::{ColumnSums, Plane, par_bands, set_positions, window_sums};
-use crate::sample::{Sample, floor_div_f32};
+use crate::sample::Sample;
 use crate::sort::{med3, med5, med7, sort3, sort5, sort8};
 
 /// Parameters of [`crate::Method::Paper`].
@@ -84,42 +84,53 @@ impl PaperParams {
 pub(crate) fn detect<T: Sample>(p: Plane<T>, mask: &mut Vec<u8>) -> Result<()> {
     let (w, h) = (p.w, p.h);
     crate::plane::fit(mask, w * h, 0);
+    // 8-bit images at least 5 wide go through the row kernel (its integer sums fit 32 bits
+    // there), which finds the interior windows' extremes itself; the rest by core-math's
+    // O(1) minimum and maximum filters
+    let fast = T::MAX.raw() <= 255 && w >= 5;
     par_bands(mask, w, |y0, chunk| {
         let rows = chunk.len() / w;
-        // the band's rows of the 5 × 5 minimum and maximum
-        let (mut mn, mut mx) = (vec![T::ZERO; rows * w], vec![T::ZERO; rows * w]);
-        min_filter_rows(p.d, w, h, 2, y0, &mut mn)?;
-        max_filter_rows(p.d, w, h, 2, y0, &mut mx)?;
-        // 8-bit interiors go through the row kernel; its integer sums fit 32 bits there
-        let fast = T::MAX.raw() <= 255 && w >= 5;
-        let mut rows_ws = RowSums::new(if fast { w } else { 0 });
-        for ly in 0..rows {
+        if !fast {
+            let (mut mn, mut mx) = (vec![T::ZERO; rows * w], vec![T::ZERO; rows * w]);
+            min_filter_rows(p.d, w, h, 2, y0, &mut mn)?;
+            max_filter_rows(p.d, w, h, 2, y0, &mut mx)?;
+            for (i, o) in chunk.iter_mut().enumerate() {
+                let (x, y) = (i % w, y0 + i / w);
+                *o = detect_at(&p, x, y, mn[i], mx[i]) as u8;
+            }
+            return Ok(());
+        }
+        let mut sums = RowSums::new(w);
+        for (ly, out) in chunk.chunks_exact_mut(w).enumerate() {
             let y = y0 + ly;
-            let row = &p.d[y * w..y * w + w];
-            let off = ly * w;
-            let out = &mut chunk[off..off + w];
-            let (lo_row, hi_row) = (&mn[off..off + w], &mx[off..off + w]);
-            let interior = fast && y >= 2 && y + 2 < h;
+            // the columns the row kernel does not cover: 0..2 and w−2..w, or all
+            let interior = y >= 2 && y + 2 < h;
             if interior {
                 crate::simd::run(SecondStageRow {
-                    sums: &mut rows_ws,
+                    sums: &mut sums,
                     p: &p,
                     y,
-                    lo: lo_row,
-                    hi: hi_row,
                     out,
                 });
             }
-            // the columns the row kernel did not cover: 0..2 and w−2..w, or all
             let (a, b) = if interior { (2, w - 2) } else { (0, 0) };
             for x in (0..a).chain(b..w) {
-                let (v, lo, hi) = (row[x], lo_row[x], hi_row[x]);
-                let cand = (v == lo || v == hi) && lo != hi;
-                out[x] = (cand && second_stage(&p, x, y, v, lo, hi)) as u8;
+                let (x0, x1, wy0, wy1) = p.window(x, y, 2);
+                let win = (wy0..=wy1).flat_map(|yy| &p.d[yy * w + x0..=yy * w + x1]);
+                let lo = win.clone().copied().min().unwrap_or(T::ZERO);
+                let hi = win.copied().max().unwrap_or(T::ZERO);
+                out[x] = detect_at(&p, x, y, lo, hi) as u8;
             }
         }
         Ok(())
     })
+}
+
+/// Both stages at `(x, y)`, given its window's minimum `lo` and maximum `hi`.
+#[inline]
+fn detect_at<T: Sample>(p: &Plane<T>, x: usize, y: usize, lo: T, hi: T) -> bool {
+    let v = p.d[y * p.w + x];
+    (v == lo || v == hi) && lo != hi && second_stage(p, x, y, v, lo, hi)
 }
 
 /// Row buffers of the second stage's row kernel (8-bit samples).
@@ -132,7 +143,10 @@ struct RowSums<T> {
     col_hi: Vec<T>,
     col_n_lo: Vec<u8>,
     col_n_hi: Vec<u8>,
-    /// Samples equal to the window's minimum / maximum, per interior pixel.
+    /// The window's minimum and maximum, and how many samples equal each, per interior
+    /// pixel.
+    lo: Vec<T>,
+    hi: Vec<T>,
     n_lo: Vec<u8>,
     n_hi: Vec<u8>,
 }
@@ -147,6 +161,8 @@ impl<T: Sample> RowSums<T> {
             col_hi: vec![T::ZERO; w],
             col_n_lo: vec![0; w],
             col_n_hi: vec![0; w],
+            lo: vec![T::ZERO; n],
+            hi: vec![T::ZERO; n],
             n_lo: vec![0; n],
             n_hi: vec![0; n],
         }
@@ -154,19 +170,19 @@ impl<T: Sample> RowSums<T> {
 
     /// The second stage on the interior of row `y` (columns 2 ..< w − 2, 2 ≤ y < h − 2),
     /// every pixel at once, branch-free: the 5 × 5 sums from column sums carried from row to
-    /// row; the counts of the window's minimum and maximum separably (per column of five:
-    /// its extremes and their counts; per window: the counts of the columns whose extreme is
-    /// the window's); the exact integer test of [`second_stage`] in `i32` (for 8-bit samples
+    /// row; the window's minimum and maximum and their counts separably (per column of five:
+    /// its extremes and their counts; per window: the extremes of its columns', and the
+    /// counts of the columns whose extreme is the window's); the exact integer test of [`second_stage`] in `i32` (for 8-bit samples
     /// `|k·y − Σ|² ≤ 6375²` and `k·Σy² ≤ 25 · 25 · 255²`); noncandidates stay 0.
     #[inline(always)]
-    fn second_stage_row(&mut self, p: &Plane<T>, y: usize, lo: &[T], hi: &[T], out: &mut [u8]) {
+    fn second_stage_row(&mut self, p: &Plane<T>, y: usize, out: &mut [u8]) {
         let w = p.w;
         let row = |yy: usize| &p.d[yy * w..yy * w + w];
         let col = self.col.at(p.d, p.h, y, |v: T| v.raw());
         let col2 = self.col2.at(p.d, p.h, y, |v: T| v.raw() * v.raw());
         let n = w - 4;
-        let (lo, hi) = (&lo[2..w - 2], &hi[2..w - 2]);
-        // distinct slices, so the compiler knows the counters do not alias and vectorises
+        // distinct slices, so the compiler knows the buffers do not alias and vectorises
+        let (lo, hi) = (&mut self.lo[..n], &mut self.hi[..n]);
         let (n_lo, n_hi) = (&mut self.n_lo[..n], &mut self.n_hi[..n]);
         let r = [row(y - 2), row(y - 1), row(y), row(y + 1), row(y + 2)];
         let (c_lo, c_hi) = (&mut self.col_lo[..w], &mut self.col_hi[..w]);
@@ -181,6 +197,16 @@ impl<T: Sample> RowSums<T> {
                 nh += (q == h) as u8;
             }
             (c_lo[x], c_hi[x], c_nl[x], c_nh[x]) = (l, h, nl, nh);
+        }
+        // the window's extremes: the extremes of its five columns'
+        lo.copy_from_slice(&c_lo[..n]);
+        hi.copy_from_slice(&c_hi[..n]);
+        for j in 1..5 {
+            let (cl, ch) = (&c_lo[j..j + n], &c_hi[j..j + n]);
+            for i in 0..n {
+                lo[i] = lo[i].min(cl[i]);
+                hi[i] = hi[i].max(ch[i]);
+            }
         }
         n_lo.fill(0);
         n_hi.fill(0);
@@ -220,8 +246,6 @@ struct SecondStageRow<'a, T> {
     sums: &'a mut RowSums<T>,
     p: &'a Plane<'a, T>,
     y: usize,
-    lo: &'a [T],
-    hi: &'a [T],
     out: &'a mut [u8],
 }
 
@@ -229,8 +253,7 @@ impl<T: Sample> crate::simd::Kernel for SecondStageRow<'_, T> {
     type Out = ();
     #[inline(always)]
     fn run<const B: usize>(self) {
-        self.sums
-            .second_stage_row(self.p, self.y, self.lo, self.hi, self.out);
+        self.sums.second_stage_row(self.p, self.y, self.out);
     }
 }
 
@@ -349,15 +372,29 @@ fn weighted_from_sums<T: Sample>(s: u64, s2: u64) -> T {
     }
     let a = s2 + s / 2;
     if T::MAX.raw() <= 255 {
-        // 8 bits: a < 2¹⁹ and s ≤ 4 · 255, quotient below 256: its f32 rounding error
-        // (≤ 2⁻¹⁶) is below 1/s, so the f32 division is exact
-        return T::from_raw(floor_div_f32(a as u32, s as u32));
+        // 8 bits: s ≤ 4 · 255 and a ≤ 255.5 · s < 2¹⁹, and ⌊a · ⌈2³²/s⌉ / 2³²⌋ = ⌊a/s⌋ for
+        // every a < 2³²/s (the multiplier's excess e = ⌈2³²/s⌉·s − 2³² < s adds a·e/(s·2³²) <
+        // 1/s, less than the distance from a/s up to the next integer). A multiplication, not
+        // `floor_div_f32`: this runs one flagged pixel at a time, where the division's latency
+        // showed in the profile.
+        return T::from_raw(((a * RECIPROCALS[s as usize]) >> 32) as u32);
     }
     // ⌊a / s⌋ by an f64 division, exact: both operands are integers below 2⁵³
     // (s2 ≤ 4 · 65535²), and a quotient that is not an integer lies at least 1/s ≥ 2⁻¹⁸ below
     // the next one, far more than its rounding error (≤ 2⁻³⁷ at quotients < 2¹⁶).
     T::from_raw(((a as f64) / s as f64) as u32)
 }
+
+/// `⌈2³² / s⌉` for the sums `s` of up to four 8-bit medians (index 0 unused).
+static RECIPROCALS: [u64; 4 * 255 + 1] = {
+    let mut t = [0u64; 4 * 255 + 1];
+    let mut s = 1;
+    while s < t.len() {
+        t[s] = (1u64 << 32).div_ceil(s as u64);
+        s += 1;
+    }
+    t
+};
 
 /// Eq. (11) over the four 3-sample lines through a flagged interior pixel `(x, y)` (`1 ≤ x <
 /// w − 1`, `1 ≤ y < h − 1`) with flagged samples skipped: the same value as the general path
@@ -543,7 +580,21 @@ mod tests {
         }
     }
 
-    /// The f64 division (16 bits) and the f32 one (8 bits) equal the integer division on
+    /// The 8-bit reciprocal multiplication equals the integer division at every sum of four
+    /// medians and on both sides of every quotient step up to 256 (the product is monotone
+    /// in the dividend, so the steps are where it could go wrong).
+    #[test]
+    fn reciprocals_divide_exactly() {
+        for s in 1..RECIPROCALS.len() as u64 {
+            for q in 0..=256u64 {
+                for a in [q * s, q * s + s - 1, (q * s).saturating_sub(1)] {
+                    assert_eq!((a * RECIPROCALS[s as usize]) >> 32, a / s, "{a} / {s}");
+                }
+            }
+        }
+    }
+
+    /// The f64 division (16 bits) and the reciprocal (8 bits) equal the integer division on
     /// extreme and random medians.
     #[test]
     fn weighted_median_equals_integer_division() {
@@ -566,7 +617,7 @@ mod tests {
                     })
                     .collect();
                 assert_eq!(weighted_median(&m), exact(&m), "{m:?}");
-                // the same medians scaled to 8 bits take the f32 path
+                // the same medians scaled to 8 bits take the reciprocal path
                 let m8: Vec<u8> = m.iter().map(|&v| (v >> 8) as u8).collect();
                 let m16: Vec<u16> = m8.iter().map(|&v| v as u16).collect();
                 assert_eq!(weighted_median(&m8) as u16, exact(&m16), "{m8:?}");

@@ -74,20 +74,12 @@ pub(crate) fn floor_div_f32(a: u32, b: u32) -> u32 {
 #[cfg(test)]
 mod tests {
     /// Exact on both sides of quotient steps over the whole allowed range for the divisors of
-    /// the smooth rule (up to 12), and of every step up to 256 for the divisors of the paper's
-    /// 8-bit weighted median (up to 4 · 255).
+    /// the improved filter's smooth rule (1 to 12).
     #[test]
     fn floor_div_f32_is_exact() {
-        for b in 1..=4 * 255u32 {
-            let top = if b <= 12 {
-                ((1 << 24) / b).min(1 << 22)
-            } else {
-                257
-            };
-            for q in (0..top)
-                .step_by(if b <= 12 { 97 } else { 1 })
-                .chain([top - 1])
-            {
+        for b in 1..=12u32 {
+            let top = ((1 << 24) / b).min(1 << 22);
+            for q in (0..top).step_by(37).chain([top - 1]) {
                 for a in [q * b, q * b + b - 1, (q * b).saturating_sub(1)] {
                     if a < 1 << 24 {
                         assert_eq!(super::floor_div_f32(a, b), a / b, "{a} / {b}");
