@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::plane::{BAND, LANES, Plane, any_set, segments, set_positions};
 use crate::sample::{Sample, floor_div_f32, is_extreme};
-use crate::sort::{lanes_sort8_blocks, median_small};
+use crate::sort::{block_sort8, lanes_sort8_blocks, median_small};
 
 /// How flagged pixels are estimated: a first estimate from the noise-free samples of the
 /// smallest window holding `min_clean` of them, then `sweeps` refinement sweeps in which each
@@ -778,12 +778,37 @@ fn sweep_segment<T: Sample, const C: usize, const B: usize>(
     smooth: bool,
 ) {
     let len = if C == 0 { o.len() } else { C };
+    let two = T::one() + T::one();
+    if C == LANES && LANES.is_multiple_of(B) {
+        // blocks of B columns loaded from the rows into registers, sorted there, and only
+        // the statistic stored
+        for b0 in (0..LANES).step_by(B) {
+            let mut r = [[T::ZERO; B]; 8];
+            for (k, (ri, dx)) in NEIGHBOURS.into_iter().enumerate() {
+                let at = xs + dx + b0;
+                r[k].copy_from_slice(&rows[ri][at..at + B]);
+            }
+            block_sort8(&mut r);
+            let (m, o) = (&m[b0..b0 + B], &mut o[b0..b0 + B]);
+            if smooth {
+                for j in 0..B {
+                    let sum = r[2][j].raw() + r[3][j].raw() + r[4][j].raw() + r[5][j].raw();
+                    o[j] = T::select(m[j] != 0, T::from_raw((sum + 2) >> 2), o[j]);
+                }
+            } else {
+                for j in 0..B {
+                    let val = r[4][j] - (r[4][j] - r[3][j]) / two;
+                    o[j] = T::select(m[j] != 0, val, o[j]);
+                }
+            }
+        }
+        return;
+    }
     let mut v = [[T::ZERO; LANES]; 8];
     for (k, (r, dx)) in NEIGHBOURS.into_iter().enumerate() {
         v[k][..len].copy_from_slice(&rows[r][xs + dx..xs + dx + len]);
     }
     lanes_sort8_blocks::<T, LANES, B>(&mut v);
-    let two = T::one() + T::one();
     if smooth {
         for j in 0..len {
             let sum = v[2][j].raw() + v[3][j].raw() + v[4][j].raw() + v[5][j].raw();

@@ -174,17 +174,7 @@ pub(crate) fn lanes_sort8_blocks<T: MinMax, const C: usize, const B: usize>(
             for (k, row) in r.iter_mut().enumerate() {
                 row.copy_from_slice(&lanes[k][blk * B..blk * B + B]);
             }
-            // literal indices (a loop over SORT8 is not unrolled, and ran 10x slower)
-            macro_rules! net {
-                ($(($a:literal, $b:literal)),*) => {$(
-                    for j in 0..B {
-                        let (x, y) = (r[$a][j], r[$b][j]);
-                        r[$a][j] = x.min2(y);
-                        r[$b][j] = x.max2(y);
-                    }
-                )*};
-            }
-            sort8_pairs!(net!());
+            block_sort8(&mut r);
             for (k, row) in r.iter().enumerate() {
                 lanes[k][blk * B..blk * B + B].copy_from_slice(row);
             }
@@ -199,6 +189,24 @@ pub(crate) fn lanes_sort8_blocks<T: MinMax, const C: usize, const B: usize>(
             *p = m;
         }
     }
+}
+
+/// Sorts each of the `B` columns of `r` (eight rows) through the 19-exchange network, in
+/// place: a block the caller keeps in registers (`B` = 16 or 32 one-byte columns, one
+/// vector register per row).
+#[inline(always)]
+pub(crate) fn block_sort8<T: MinMax, const B: usize>(r: &mut [[T; B]; 8]) {
+    // literal indices (a loop over SORT8 is not unrolled, and ran 10x slower)
+    macro_rules! net {
+        ($(($a:literal, $b:literal)),*) => {$(
+            for j in 0..B {
+                let (x, y) = (r[$a][j], r[$b][j]);
+                r[$a][j] = x.min2(y);
+                r[$b][j] = x.max2(y);
+            }
+        )*};
+    }
+    sort8_pairs!(net!());
 }
 
 /// The 19 exchanges of [`sort8`] as data, for the lane loop of an odd column count.
