@@ -602,6 +602,9 @@ fn first_estimates_segment<T: Sample, const C: usize, const B: usize>(
     const WT: [u32; 8] = [1, 2, 1, 2, 2, 1, 2, 1];
     let len = if C == 0 { out.len() } else { C };
     let w = s.p.w;
+    if !smooth && C == LANES && LANES.is_multiple_of(B) {
+        return first_median_blocks::<T, B>(s, out, min_clean, short);
+    }
     let mut v = [[T::ZERO; LANES]; 8];
     let mut clean = [[0u8; LANES]; 8];
     for (k, (dy, dx)) in NEIGHBOURS.into_iter().enumerate() {
@@ -660,6 +663,55 @@ fn first_estimates_segment<T: Sample, const C: usize, const B: usize>(
         out[j] = T::select(flagged & ok, est[j], out[j]);
         short[j] = (flagged & !ok) as u8;
         few |= short[j];
+    }
+    few != 0
+}
+
+/// [`first_estimates_segment`]'s median rule on a full segment, block by block: each block's
+/// eight neighbour rows loaded into registers, their clean count and rank taken on the way
+/// in, sorted there, and the estimate picked from the sorted rows (no staging copies).
+#[inline(always)]
+fn first_median_blocks<T: Sample, const B: usize>(
+    s: Segment<'_, T>,
+    out: &mut [T],
+    min_clean: u8,
+    short: &mut [u8; LANES],
+) -> bool {
+    let w = s.p.w;
+    let mut few = 0u8;
+    for b0 in (0..LANES).step_by(B) {
+        let mut r = [[T::ZERO; B]; 8];
+        let (mut n, mut rank) = ([0u8; B], [0u8; B]);
+        for (k, (dy, dx)) in NEIGHBOURS.into_iter().enumerate() {
+            let at = (s.y + dy - 1) * w + s.xs + dx - 1 + b0;
+            r[k].copy_from_slice(&s.p.d[at..at + B]);
+            let m = &s.mask[at..at + B];
+            for j in 0..B {
+                let clean = (m[j] == 0) as u8;
+                n[j] += clean;
+                rank[j] += (1 - clean) & (r[k][j] == T::ZERO) as u8;
+            }
+        }
+        for j in 0..B {
+            rank[j] += n[j].saturating_sub(1) / 2;
+        }
+        block_sort8(&mut r);
+        let mut est = [T::ZERO; B];
+        for (k, rk) in r.iter().enumerate() {
+            for j in 0..B {
+                est[j] = T::select(rank[j] == k as u8, rk[j], est[j]);
+            }
+        }
+        let at = s.y * w + s.xs + b0;
+        let m = &s.mask[at..at + B];
+        let (o, sh) = (&mut out[b0..b0 + B], &mut short[b0..b0 + B]);
+        for j in 0..B {
+            let flagged = m[j] != 0;
+            let ok = n[j] >= min_clean;
+            o[j] = T::select(flagged & ok, est[j], o[j]);
+            sh[j] = (flagged & !ok) as u8;
+            few |= sh[j];
+        }
     }
     few != 0
 }
