@@ -656,15 +656,31 @@ fn first_estimates_segment<T: Sample, const C: usize, const B: usize>(
         }
     }
     let m = &s.mask[s.y * w + s.xs..s.y * w + s.xs + len];
+    let (out, short) = (&mut out[..len], &mut short[..len]);
+    write_estimates(m, &n[..len], &est[..len], min_clean, out, short) != 0
+}
+
+/// Writes `est` where the pixel is flagged (`m`) and has at least `min_clean` clean
+/// neighbours (`n`); marks the flagged ones with fewer in `short`. Returns nonzero if it
+/// marked one. All slices have `out`'s length.
+#[inline(always)]
+fn write_estimates<T: Sample>(
+    m: &[u8],
+    n: &[u8],
+    est: &[T],
+    min_clean: u8,
+    out: &mut [T],
+    short: &mut [u8],
+) -> u8 {
     let mut few = 0u8;
-    for j in 0..len {
+    for j in 0..out.len() {
         let flagged = m[j] != 0;
         let ok = n[j] >= min_clean;
         out[j] = T::select(flagged & ok, est[j], out[j]);
         short[j] = (flagged & !ok) as u8;
         few |= short[j];
     }
-    few != 0
+    few
 }
 
 /// [`first_estimates_segment`]'s median rule on a full segment, block by block: each block's
@@ -705,13 +721,7 @@ fn first_median_blocks<T: Sample, const B: usize>(
         let at = s.y * w + s.xs + b0;
         let m = &s.mask[at..at + B];
         let (o, sh) = (&mut out[b0..b0 + B], &mut short[b0..b0 + B]);
-        for j in 0..B {
-            let flagged = m[j] != 0;
-            let ok = n[j] >= min_clean;
-            o[j] = T::select(flagged & ok, est[j], o[j]);
-            sh[j] = (flagged & !ok) as u8;
-            few |= sh[j];
-        }
+        few |= write_estimates(m, &n, &est, min_clean, o, sh);
     }
     few != 0
 }
@@ -875,11 +885,11 @@ fn sweep_segment<T: Sample, const C: usize, const B: usize>(
     }
 }
 
-/// Improved filter on a plane: returns the image and the detector's mask.
+/// Improved filter on a plane: the image into `out`, the detector's mask into `mask` (both
+/// resized to the image; every element is written, so buffers of an earlier frame are
+/// reused as they are).
 ///
 /// `params` are validated by the caller ([`crate::Method`]'s check in `denoise_image`).
-/// Into `out` and `mask` (resized to the image; every element is written, so buffers of an
-/// earlier frame are reused as they are).
 pub(crate) fn filter<T: Sample>(
     p: Plane<T>,
     params: &ImprovedParams,

@@ -448,11 +448,11 @@ pub(crate) fn half_length(r: f64, params: &PaperParams) -> usize {
 
 /// The paper's filter on a plane: detect, count the local density R over `density_window`
 /// (clipped window; R = flagged / pixels in it), pick 3/5/7 by eq. (8), replace each flagged
-/// pixel by eq. (11) over the four lines of the noisy input (non-recursive). Returns the image
-/// and the detector's mask.
+/// pixel by eq. (11) over the four lines of the noisy input (non-recursive). The image goes
+/// into `out`, the detector's mask into `mask` (both resized to the image; every element is
+/// written, so buffers of an earlier frame are reused as they are).
+///
 /// `params` are validated by the caller ([`crate::Method`]'s check in `denoise_image`).
-/// Into `out` and `mask` (resized to the image; every element is written, so buffers of an
-/// earlier frame are reused as they are).
 pub(crate) fn filter<T: Sample>(
     p: Plane<T>,
     params: &PaperParams,
