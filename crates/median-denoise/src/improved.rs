@@ -335,12 +335,18 @@ pub(crate) fn detect<T: Sample>(
             let yb = (y1 + halo).min(h);
             let sub = &e[ya * w..yb * w];
             let mut acc: Option<Vec<u8>> = None;
-            for &(sx, sy) in shapes.iter().filter(|&&(sx, sy)| has_rect(sub, w, sx, sy)) {
-                if let Some(o) = open_rect(sub, w, yb - ya, sx, sy) {
-                    match acc.as_mut() {
-                        Some(a) => a.iter_mut().zip(&o).for_each(|(c, &v)| *c |= v),
-                        None => acc = Some(o),
-                    }
+            for &(sx, sy) in &shapes {
+                let Some((first, last)) = rect_rows(sub, w, sx, sy) else {
+                    continue;
+                };
+                // the opening of those rows alone: it holds every rectangle
+                let (r0, r1) = (first + 1 - sy, last + 1);
+                if let Some(o) = open_rect(&sub[r0 * w..r1 * w], w, r1 - r0, sx, sy) {
+                    let a = acc.get_or_insert_with(|| vec![0; sub.len()]);
+                    a[r0 * w..r1 * w]
+                        .iter_mut()
+                        .zip(&o)
+                        .for_each(|(c, &v)| *c |= v);
                 }
             }
             let Some(a) = acc else { return Vec::new() };
@@ -380,19 +386,22 @@ pub(crate) fn detect<T: Sample>(
     Ok(n_ext - kept)
 }
 
-/// Whether a 0/1 plane `w` wide holds an all-ones `sx × sy` rectangle: the test that spares
-/// [`open_rect`] on bands without one (all of them in pure noise). Column run lengths
+/// The first and last row on which an all-ones `sx × sy` rectangle of a 0/1 plane `w` wide
+/// ends (its bottom row), `None` if there is none: the test that spares [`open_rect`] on
+/// bands without one (all of them in pure noise) and confines it to those rows on the others
+/// (every such rectangle lies in rows `first + 1 − sy ..= last`). Column run lengths
 /// (saturating) row by row, vectorised; a row where some run reaches `sy` (in noise a few
 /// columns of most rows do) is tested for `sx` adjacent such columns by ANDs of the row
 /// with itself shifted, doubling the covered width each pass (vectorised too).
-fn has_rect(e: &[u8], w: usize, sx: usize, sy: usize) -> bool {
+fn rect_rows(e: &[u8], w: usize, sx: usize, sy: usize) -> Option<(usize, usize)> {
     if sx > w {
-        return false;
+        return None;
     }
+    let mut found: Option<(usize, usize)> = None;
     let mut run = vec![0u8; w];
     let (mut tall, mut wide) = (vec![0u8; w], vec![0u8; w]);
     let sy = sy.min(255) as u8;
-    for row in e.chunks_exact(w) {
+    for (y, row) in e.chunks_exact(w).enumerate() {
         let mut top = 0u8;
         for (c, &v) in run.iter_mut().zip(row) {
             *c = c.saturating_add(1) & 0u8.wrapping_sub(v);
@@ -422,10 +431,10 @@ fn has_rect(e: &[u8], w: usize, sx: usize, sy: usize) -> bool {
         }
         // a fold, not `any` (whose early exit is a branch per byte)
         if tall[..w - sx + 1].iter().fold(0, |a, &t| a | t) != 0 {
-            return true;
+            found = Some((found.map_or(y, |f| f.0), y));
         }
     }
-    false
+    found
 }
 
 /// First estimate of a flagged pixel: from the smallest window (half-size 1, 2, …,
@@ -1053,11 +1062,16 @@ mod tests {
             let e: Vec<u8> = (0..w * h).map(|_| (rng.uniform() < p) as u8).collect();
             for (sx, sy) in [(1, 1), (3, 3), (5, 3), (3, 7), (5, 5), (9, 3)] {
                 let want = naive_open(&e, w, h, sx, sy);
-                assert_eq!(
-                    has_rect(&e, w, sx, sy),
-                    want.contains(&1),
-                    "{w}x{h} {sx}x{sy}"
-                );
+                // the rows on which the opening's rectangles end
+                let bottoms = (0..h).filter(|&y| {
+                    y + 1 >= sy
+                        && sx <= w
+                        && (0..=w - sx).any(|x0| {
+                            (y + 1 - sy..=y).all(|yy| (x0..x0 + sx).all(|x| e[yy * w + x] != 0))
+                        })
+                });
+                let want_rows = bottoms.clone().min().zip(bottoms.max());
+                assert_eq!(rect_rows(&e, w, sx, sy), want_rows, "{w}x{h} {sx}x{sy}");
                 assert_eq!(
                     open_rect(&e, w, h, sx, sy).unwrap_or_else(|| vec![0; w * h]),
                     want,

@@ -110,14 +110,12 @@ pub(crate) fn fit<T: Clone>(buf: &mut Vec<T>, n: usize, zero: T) {
 /// Pixels per vectorised batch: one row segment of the row kernels.
 pub(crate) const LANES: usize = 64;
 
-/// Whether a 0/1 row segment holds any one (eight bytes per test).
+/// Whether a 0/1 row segment holds any one: the OR of all its bytes, tested once. (An early
+/// exit per eight bytes put a branch on each load; at the densities where most segments hold
+/// a one it mispredicted and stalled on the mask's cache misses, a sixth of a sweep.)
 #[inline]
 pub(crate) fn any_set(m: &[u8]) -> bool {
-    let mut it = m.chunks_exact(8);
-    let hit = it
-        .by_ref()
-        .any(|c| u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) != 0);
-    hit || it.remainder().iter().any(|&b| b != 0)
+    m.iter().fold(0u8, |a, &b| a | b) != 0
 }
 
 /// Covers `start .. end` with segments of [`LANES`] pixels, `(first, length, new_from)`: the
