@@ -483,10 +483,6 @@ fn estimate<T: Sample>(
 /// [`crate::simd::run`]: the input's rows copied, then every flagged pixel replaced by its
 /// estimate. Returns the (image) indices of the flagged pixels with no clean sample within
 /// `max_radius`.
-///
-/// Interior pixels whose 3 × 3 window holds at least `min_clean` clean samples go through
-/// [`first_estimates_segment`]; every other flagged pixel (image border, too few clean
-/// neighbours) takes [`estimate`].
 struct FirstEstimates<'a, T> {
     p: &'a Plane<'a, T>,
     mask: &'a [u8],
@@ -515,56 +511,85 @@ fn first_estimates_band_with<T: Sample, const B: usize>(k: FirstEstimates<'_, T>
         params,
         smooth,
     } = k;
-    let (w, h) = (p.w, p.h);
+    let w = p.w;
     chunk.copy_from_slice(&p.d[y0 * w..y0 * w + chunk.len()]);
-    let mut none = Vec::new();
-    let mut buf = Vec::new();
-    let mut slow = |chunk: &mut [T], x: usize, y: usize| match estimate(
-        p,
-        mask,
-        (x, y),
-        params,
-        smooth,
-        &mut buf,
-    ) {
-        Some(v) => chunk[(y - y0) * w + x] = v,
+    let mut scratch = RowScratch::new();
+    for (ly, row) in chunk.chunks_exact_mut(w).enumerate() {
+        first_estimates_row::<T, B>(p, mask, y0 + ly, row, params, smooth, &mut scratch);
+    }
+    scratch.none
+}
+
+/// Per-row working storage of [`first_estimates_row`], and the pixels it could not resolve.
+struct RowScratch<T> {
+    /// Image indices of the flagged pixels with no clean sample within `max_radius`.
+    none: Vec<usize>,
+    buf: Vec<T>,
+    short: [u8; LANES],
+}
+
+impl<T> RowScratch<T> {
+    fn new() -> Self {
+        RowScratch {
+            none: Vec::new(),
+            buf: Vec::new(),
+            short: [0; LANES],
+        }
+    }
+}
+
+/// The first estimates of row `y` into `row`, which holds the input's row `y`: every flagged
+/// pixel replaced by its estimate, or listed in `scratch.none` when it has none.
+///
+/// Interior pixels whose 3 × 3 window holds at least `min_clean` clean samples go through
+/// [`first_estimates_segment`]; every other flagged pixel (image border, too few clean
+/// neighbours) takes [`estimate`].
+#[inline(always)]
+fn first_estimates_row<T: Sample, const B: usize>(
+    p: &Plane<'_, T>,
+    mask: &[u8],
+    y: usize,
+    row: &mut [T],
+    params: &ImprovedParams,
+    smooth: bool,
+    scratch: &mut RowScratch<T>,
+) {
+    let (w, h) = (p.w, p.h);
+    let RowScratch { none, buf, short } = scratch;
+    let mut slow = |row: &mut [T], x: usize| match estimate(p, mask, (x, y), params, smooth, buf) {
+        Some(v) => row[x] = v,
         None => none.push(y * w + x),
     };
+    let mrow = &mask[y * w..y * w + w];
+    if y == 0 || y + 1 == h || w < 3 {
+        for x in (0..w).filter(|&x| mrow[x] != 0) {
+            slow(row, x);
+        }
+        return;
+    }
+    for x in [0, w - 1] {
+        if mrow[x] != 0 {
+            slow(row, x);
+        }
+    }
     let min_clean = params.min_clean.min(9) as u8;
-    let mut short = [0u8; LANES];
-    for ly in 0..chunk.len() / w {
-        let y = y0 + ly;
-        let mrow = &mask[y * w..y * w + w];
-        if y == 0 || y + 1 == h || w < 3 {
-            for x in (0..w).filter(|&x| mrow[x] != 0) {
-                slow(chunk, x, y);
-            }
+    for (xs, len, from) in segments(1, w - 1) {
+        if !any_set(&mrow[xs + from..xs + len]) {
             continue;
         }
-        for x in [0, w - 1] {
-            if mrow[x] != 0 {
-                slow(chunk, x, y);
-            }
-        }
-        for (xs, len, from) in segments(1, w - 1) {
-            if !any_set(&mrow[xs + from..xs + len]) {
-                continue;
-            }
-            let out = &mut chunk[ly * w + xs..ly * w + xs + len];
-            let seg = Segment { p, mask, y, xs };
-            let few = if len == LANES {
-                first_estimates_segment::<T, LANES, B>(seg, out, min_clean, smooth, &mut short)
-            } else {
-                first_estimates_segment::<T, 0, B>(seg, out, min_clean, smooth, &mut short)
-            };
-            if few {
-                for j in (from..len).filter(|&j| short[j] != 0) {
-                    slow(chunk, xs + j, y);
-                }
+        let out = &mut row[xs..xs + len];
+        let seg = Segment { p, mask, y, xs };
+        let few = if len == LANES {
+            first_estimates_segment::<T, LANES, B>(seg, out, min_clean, smooth, short)
+        } else {
+            first_estimates_segment::<T, 0, B>(seg, out, min_clean, smooth, short)
+        };
+        if few {
+            for j in (from..len).filter(|&j| short[j] != 0) {
+                slow(row, xs + j);
             }
         }
     }
-    none
 }
 
 /// The 8 neighbours as (row, column) offsets in the 3 × 3 window from its top-left corner,
@@ -819,21 +844,147 @@ impl<T: Sample> crate::simd::Kernel for SweepBand<'_, T> {
             }
             let mrow = &mask[(y0 + ly) * w..(y0 + ly + 1) * w];
             let orow = &mut chunk[ly * w..(ly + 1) * w];
-            let rows3 = [&prev[..], &cur[..], &next[..]];
-            for (xs, len, from) in segments(0, w) {
-                let m = &mrow[xs..xs + len];
-                if any_set(&m[from..]) {
-                    let o = &mut orow[xs..xs + len];
-                    if len == LANES {
-                        sweep_segment::<T, LANES, B>(rows3, xs, m, o, smooth);
-                    } else {
-                        sweep_segment::<T, 0, B>(rows3, xs, m, o, smooth);
-                    }
-                }
-            }
+            sweep_row::<T, B>([&prev[..], &cur[..], &next[..]], mrow, orow, smooth);
             std::mem::swap(&mut prev, &mut cur);
             std::mem::swap(&mut cur, &mut next);
         }
+    }
+}
+
+/// One sweep of a row: `orow` (the row's current values) gets every flagged pixel's (`mrow`)
+/// statistic of its 8 neighbours, read from the padded rows above, at and below it (`rows3`,
+/// old values; border replicated). Segments without a flagged pixel are skipped.
+#[inline(always)]
+fn sweep_row<T: Sample, const B: usize>(
+    rows3: [&[T]; 3],
+    mrow: &[u8],
+    orow: &mut [T],
+    smooth: bool,
+) {
+    for (xs, len, from) in segments(0, orow.len()) {
+        let m = &mrow[xs..xs + len];
+        if any_set(&m[from..]) {
+            let o = &mut orow[xs..xs + len];
+            if len == LANES {
+                sweep_segment::<T, LANES, B>(rows3, xs, m, o, smooth);
+            } else {
+                sweep_segment::<T, 0, B>(rows3, xs, m, o, smooth);
+            }
+        }
+    }
+}
+
+/// Most sweeps that [`filter`] runs fused with the first estimates ([`Fused`]); more run
+/// image-wide one after the other.
+const FUSE_MAX: usize = 4;
+
+/// The three most recent rows of one stage of [`Fused`], padded, tagged with their row.
+struct Ring<T> {
+    rows: [Vec<T>; 3],
+    ids: [Option<usize>; 3],
+}
+
+impl<T: Sample> Ring<T> {
+    fn new(w: usize) -> Self {
+        Ring {
+            rows: std::array::from_fn(|_| vec![T::ZERO; w + 2]),
+            ids: [None; 3],
+        }
+    }
+
+    /// Row `y`, which the pipeline's order guarantees is held.
+    fn get(&self, y: usize) -> &[T] {
+        let k = self.ids.iter().position(|&i| i == Some(y));
+        &self.rows[k.expect("the pipeline holds the rows it reads")]
+    }
+
+    /// The slot of the oldest row, retagged as row `y`.
+    fn push(&mut self, y: usize) -> &mut Vec<T> {
+        let k = (0..3)
+            .min_by_key(|&k| self.ids[k].map_or(0, |i| i + 1))
+            .unwrap_or(0);
+        self.ids[k] = Some(y);
+        &mut self.rows[k]
+    }
+}
+
+/// The first estimates and `g = params.sweeps` sweeps of one band (rows `y0 ..` of the
+/// output, `chunk`) in one pass down its rows, as a kernel for [`crate::simd::run`]. Stage 0
+/// (first estimates) runs on the band's rows and `g` rows on each side, stage `l` on `g − l`
+/// rows on each side (the rows the next stage reads), each stage holding its last three rows
+/// ([`Ring`]); the last stage writes the band. The band's rows thus pass through the cache
+/// once instead of once per stage, for `2(g − l)` extra rows per stage. Returns `false`
+/// (and leaves `chunk` unspecified) if some flagged pixel had no estimate: those need
+/// [`grow`], which works on the whole image.
+struct Fused<'a, T> {
+    p: &'a Plane<'a, T>,
+    mask: &'a [u8],
+    y0: usize,
+    chunk: &'a mut [T],
+    params: &'a ImprovedParams,
+    smooth: bool,
+}
+
+impl<T: Sample> crate::simd::Kernel for Fused<'_, T> {
+    type Out = bool;
+    #[inline(always)]
+    fn run<const B: usize>(self) -> bool {
+        let Fused {
+            p,
+            mask,
+            y0,
+            chunk,
+            params,
+            smooth,
+        } = self;
+        let (w, h, g) = (p.w, p.h, params.sweeps);
+        let y1 = y0 + chunk.len() / w;
+        // rows [lo(l), hi(l)) of stage l
+        let lo = |l: usize| y0.saturating_sub(g - l);
+        let hi = |l: usize| (y1 + g - l).min(h);
+        let mut rings: Vec<Ring<T>> = (0..g).map(|_| Ring::new(w)).collect();
+        // the next row of each stage
+        let mut next: Vec<usize> = (0..=g).map(lo).collect();
+        let mut scratch = RowScratch::new();
+        for t in lo(0)..hi(0) {
+            let row = rings[0].push(t);
+            row[1..=w].copy_from_slice(&p.d[t * w..t * w + w]);
+            first_estimates_row::<T, B>(p, mask, t, &mut row[1..=w], params, smooth, &mut scratch);
+            if !scratch.none.is_empty() {
+                return false;
+            }
+            (row[0], row[w + 1]) = (row[1], row[w]);
+            next[0] = t + 1;
+            // run the latest stage that can: a stage's rows are read before they leave
+            // its ring
+            while let Some(l) = (1..=g)
+                .rev()
+                .find(|&l| next[l] < hi(l) && next[l - 1] > (next[l] + 1).min(h - 1))
+            {
+                let r = next[l];
+                let (done, rest) = rings.split_at_mut(l);
+                let src = &done[l - 1];
+                let rows3 = [
+                    src.get(r.saturating_sub(1)),
+                    src.get(r),
+                    src.get((r + 1).min(h - 1)),
+                ];
+                let mrow = &mask[r * w..r * w + w];
+                if l < g {
+                    let dst = rest[0].push(r);
+                    dst.copy_from_slice(src.get(r));
+                    sweep_row::<T, B>(rows3, mrow, &mut dst[1..=w], smooth);
+                    (dst[0], dst[w + 1]) = (dst[1], dst[w]);
+                } else {
+                    let o = &mut chunk[(r - y0) * w..(r - y0 + 1) * w];
+                    o.copy_from_slice(&src.get(r)[1..=w]);
+                    sweep_row::<T, B>(rows3, mrow, o, smooth);
+                }
+                next[l] = r + 1;
+            }
+        }
+        debug_assert_eq!(next[g], y1);
+        true
     }
 }
 
@@ -914,6 +1065,21 @@ pub(crate) fn filter<T: Sample>(
         Rule::Auto => n_flagged as f64 / (w * h) as f64 > params.switch_density,
     };
     crate::plane::fit(out, w * h, T::ZERO);
+    if n_flagged > 0 && (1..=FUSE_MAX).contains(&params.sweeps) {
+        let resolved = out.par_chunks_mut(BAND * w).enumerate().all(|(b, chunk)| {
+            crate::simd::run(Fused {
+                p: &p,
+                mask,
+                y0: b * BAND,
+                chunk,
+                params,
+                smooth,
+            })
+        });
+        if resolved {
+            return Ok(());
+        }
+    }
     // First estimates, band by band into the output (they read the input only; each band
     // starts as a copy of the input's rows).
     let unresolved: Vec<usize> = out
@@ -1234,6 +1400,9 @@ mod tests {
             (66, 3),
             (70, 37),
             (130, 70),
+            // a last band of one row, and of two
+            (9, 33),
+            (67, 66),
         ];
         for (case, &(w, h)) in sizes.iter().cycle().take(120).enumerate() {
             let img = random_image::<T>(&mut rng, w, h);
