@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::plane::{BAND, LANES, Plane, any_set, segments, set_positions};
 use crate::sample::{Sample, floor_div_f32, is_extreme};
+use crate::simd::Plain;
 use crate::sort::{block_sort8, lanes_sort8_blocks, median_small};
 
 /// How flagged pixels are estimated: a first estimate from the noise-free samples of the
@@ -96,6 +97,7 @@ impl ImprovedParams {
 }
 
 /// Number of ones in a 0/1 plane, eight bytes per popcount.
+#[inline(always)]
 fn count_ones(m: &[u8]) -> usize {
     let mut it = m.chunks_exact(8);
     let n: usize = it
@@ -310,10 +312,12 @@ pub(crate) fn detect<T: Sample>(
         .par_chunks_mut(1 << 16)
         .zip(p.d.par_chunks(1 << 16))
         .map(|(m, d)| {
-            for (a, &v) in m.iter_mut().zip(d) {
-                *a = is_extreme(v) as u8;
-            }
-            count_ones(m)
+            crate::simd::run(Plain(|| {
+                for (a, &v) in m.iter_mut().zip(d) {
+                    *a = is_extreme(v) as u8;
+                }
+                count_ones(m)
+            }))
         })
         .sum();
     if !keep_saturated || n_ext == 0 {
@@ -334,11 +338,13 @@ pub(crate) fn detect<T: Sample>(
             let ya = y0.saturating_sub(halo);
             let yb = (y1 + halo).min(h);
             let sub = &e[ya * w..yb * w];
+            let hits: Vec<_> = crate::simd::run(Plain(|| {
+                let rows =
+                    |&(sx, sy): &(usize, usize)| rect_rows(sub, w, sx, sy).map(|r| (sx, sy, r));
+                shapes.iter().filter_map(rows).collect()
+            }));
             let mut acc: Option<Vec<u8>> = None;
-            for &(sx, sy) in &shapes {
-                let Some((first, last)) = rect_rows(sub, w, sx, sy) else {
-                    continue;
-                };
+            for (sx, sy, (first, last)) in hits {
                 // the opening of those rows alone: it holds every rectangle
                 let (r0, r1) = (first + 1 - sy, last + 1);
                 if let Some(o) = open_rect(&sub[r0 * w..r1 * w], w, r1 - r0, sx, sy) {
@@ -393,6 +399,7 @@ pub(crate) fn detect<T: Sample>(
 /// (saturating) row by row, vectorised; a row where some run reaches `sy` (in noise a few
 /// columns of most rows do) is tested for `sx` adjacent such columns by ANDs of the row
 /// with itself shifted, doubling the covered width each pass (vectorised too).
+#[inline(always)]
 fn rect_rows(e: &[u8], w: usize, sx: usize, sy: usize) -> Option<(usize, usize)> {
     if sx > w {
         return None;

@@ -25,6 +25,18 @@ pub(crate) trait Kernel {
     fn run<const B: usize>(self) -> Self::Out;
 }
 
+/// A closure as a [`Kernel`], for code without a column block: called from the AVX2 instance,
+/// its body (and whatever it inlines) is compiled for AVX2 too.
+pub(crate) struct Plain<F>(pub F);
+
+impl<R, F: FnOnce() -> R> Kernel for Plain<F> {
+    type Out = R;
+    #[inline(always)]
+    fn run<const B: usize>(self) -> R {
+        (self.0)()
+    }
+}
+
 /// Tests set this to run the baseline instance on a CPU with AVX2 (both must agree with
 /// the references; which one runs never changes a result, so concurrent tests may race on it).
 #[cfg(test)]
