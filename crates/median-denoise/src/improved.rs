@@ -312,12 +312,15 @@ pub(crate) fn detect<T: Sample>(
         .par_chunks_mut(1 << 16)
         .zip(p.d.par_chunks(1 << 16))
         .map(|(m, d)| {
-            crate::simd::run(Plain(|| {
-                for (a, &v) in m.iter_mut().zip(d) {
-                    *a = is_extreme(v) as u8;
-                }
-                count_ones(m)
-            }))
+            crate::simd::run(Plain(
+                #[inline(always)]
+                || {
+                    for (a, &v) in m.iter_mut().zip(d) {
+                        *a = is_extreme(v) as u8;
+                    }
+                    count_ones(m)
+                },
+            ))
         })
         .sum();
     if !keep_saturated || n_ext == 0 {
@@ -338,11 +341,18 @@ pub(crate) fn detect<T: Sample>(
             let ya = y0.saturating_sub(halo);
             let yb = (y1 + halo).min(h);
             let sub = &e[ya * w..yb * w];
-            let hits: Vec<_> = crate::simd::run(Plain(|| {
-                let rows =
-                    |&(sx, sy): &(usize, usize)| rect_rows(sub, w, sx, sy).map(|r| (sx, sy, r));
-                shapes.iter().filter_map(rows).collect()
-            }));
+            let hits = crate::simd::run(Plain(
+                #[inline(always)]
+                || {
+                    let mut hits = Vec::new();
+                    for &(sx, sy) in &shapes {
+                        if let Some(r) = rect_rows(sub, w, sx, sy) {
+                            hits.push((sx, sy, r));
+                        }
+                    }
+                    hits
+                },
+            ));
             let mut acc: Option<Vec<u8>> = None;
             for (sx, sy, (first, last)) in hits {
                 // the opening of those rows alone: it holds every rectangle
