@@ -1,5 +1,5 @@
 //! A profiling harness: ten runs of one method on the benchmark image (camera tiled to
-//! 2048 × 2048) at one noise density, mean wall time printed. For `perf record`:
+//! 2048 × 2048) at one noise density, mean and fastest wall time printed. For `perf record`:
 //!
 //! ```text
 //! cargo build --release -p median-denoise --example profile
@@ -32,7 +32,9 @@ fn main() {
     let mut stream = (args.next().as_deref() == Some("stream"))
         .then(|| Denoiser::new(method.clone()).expect("a valid method"));
     let t = std::time::Instant::now();
+    let mut best = f64::INFINITY;
     for _ in 0..10 {
+        let f = std::time::Instant::now();
         match stream.as_mut() {
             Some(d) => {
                 std::hint::black_box(d.denoise(&noisy).expect("denoise"));
@@ -41,6 +43,11 @@ fn main() {
                 std::hint::black_box(denoise(&noisy, &method).expect("denoise"));
             }
         }
+        best = best.min(f.elapsed().as_secs_f64() * 1e3);
     }
-    println!("{:.1} ms", t.elapsed().as_secs_f64() * 100.0);
+    // mean first: the A/B scripts read the first number
+    println!(
+        "{:.1} ms mean, {best:.2} ms fastest frame",
+        t.elapsed().as_secs_f64() * 100.0
+    );
 }
