@@ -882,8 +882,12 @@ fn sweep_row<T: Sample, const B: usize>(
         let m = &mrow[xs..xs + len];
         if any_set(&m[from..]) {
             let o = &mut orow[xs..xs + len];
-            if len == LANES {
-                sweep_segment::<T, LANES, B>(rows3, xs, m, o, smooth);
+            // the rule as a constant in each instance: the sorting network's exchanges that
+            // only feed ranks the rule does not read are dropped
+            if len == LANES && smooth {
+                sweep_segment::<T, LANES, B>(rows3, xs, m, o, true);
+            } else if len == LANES {
+                sweep_segment::<T, LANES, B>(rows3, xs, m, o, false);
             } else {
                 sweep_segment::<T, 0, B>(rows3, xs, m, o, smooth);
             }
