@@ -500,11 +500,21 @@ fn estimate<T: Sample>(
 /// [`crate::simd::run`]: the input's rows copied, then every flagged pixel replaced by its
 /// estimate. Returns the (image) indices of the flagged pixels with no clean sample within
 /// `max_radius`.
-struct FirstEstimates<'a, T> {
-    p: &'a Plane<'a, T>,
-    mask: &'a [u8],
+struct FirstEstimates<'a, T>(Band<'a, T>);
+
+/// The work of one band of rows: rows `y0 ..` of the output (`chunk`).
+struct Band<'a, T> {
+    s: Shared<'a, T>,
     y0: usize,
     chunk: &'a mut [T],
+}
+
+/// What every band of [`filter`] reads: the input `p`, the detector's `mask`, the
+/// parameters and the rule (`smooth`).
+#[derive(Clone, Copy)]
+struct Shared<'a, T> {
+    p: &'a Plane<'a, T>,
+    mask: &'a [u8],
     params: &'a ImprovedParams,
     smooth: bool,
 }
@@ -520,14 +530,8 @@ impl<T: Sample> crate::simd::Kernel for FirstEstimates<'_, T> {
 /// [`FirstEstimates`] with sorting blocks of `B` columns.
 #[inline(always)]
 fn first_estimates_band_with<T: Sample, const B: usize>(k: FirstEstimates<'_, T>) -> Vec<usize> {
-    let FirstEstimates {
-        p,
-        mask,
-        y0,
-        chunk,
-        params,
-        smooth,
-    } = k;
+    let Band { s, y0, chunk } = k.0;
+    let (p, mask, params, smooth) = (s.p, s.mask, s.params, s.smooth);
     let w = p.w;
     chunk.copy_from_slice(&p.d[y0 * w..y0 * w + chunk.len()]);
     let mut scratch = RowScratch::new();
@@ -937,27 +941,14 @@ impl<T: Sample> Ring<T> {
 /// once instead of once per stage, for `2(g − l)` extra rows per stage. Returns `false`
 /// (and leaves `chunk` unspecified) if some flagged pixel had no estimate: those need
 /// [`grow`], which works on the whole image.
-struct Fused<'a, T> {
-    p: &'a Plane<'a, T>,
-    mask: &'a [u8],
-    y0: usize,
-    chunk: &'a mut [T],
-    params: &'a ImprovedParams,
-    smooth: bool,
-}
+struct Fused<'a, T>(Band<'a, T>);
 
 impl<T: Sample> crate::simd::Kernel for Fused<'_, T> {
     type Out = bool;
     #[inline(always)]
     fn run<const B: usize>(self) -> bool {
-        let Fused {
-            p,
-            mask,
-            y0,
-            chunk,
-            params,
-            smooth,
-        } = self;
+        let Band { s, y0, chunk } = self.0;
+        let (p, mask, params, smooth) = (s.p, s.mask, s.params, s.smooth);
         let (w, h, g) = (p.w, p.h, params.sweeps);
         let y1 = y0 + chunk.len() / w;
         // rows [lo(l), hi(l)) of stage l
@@ -1086,16 +1077,19 @@ pub(crate) fn filter<T: Sample>(
         Rule::Auto => n_flagged as f64 / (w * h) as f64 > params.switch_density,
     };
     crate::plane::fit(out, w * h, T::ZERO);
+    let s = Shared {
+        p: &p,
+        mask,
+        params,
+        smooth,
+    };
     if n_flagged > 0 && (1..=FUSE_MAX).contains(&params.sweeps) {
         let resolved = out.par_chunks_mut(BAND * w).enumerate().all(|(b, chunk)| {
-            crate::simd::run(Fused {
-                p: &p,
-                mask,
+            crate::simd::run(Fused(Band {
+                s,
                 y0: b * BAND,
                 chunk,
-                params,
-                smooth,
-            })
+            }))
         });
         if resolved {
             return Ok(());
@@ -1107,14 +1101,11 @@ pub(crate) fn filter<T: Sample>(
         .par_chunks_mut(BAND * w)
         .enumerate()
         .flat_map_iter(|(b, chunk)| {
-            crate::simd::run(FirstEstimates {
-                p: &p,
-                mask,
+            crate::simd::run(FirstEstimates(Band {
+                s,
                 y0: b * BAND,
                 chunk,
-                params,
-                smooth,
-            })
+            }))
         })
         .collect();
     if !unresolved.is_empty() {
