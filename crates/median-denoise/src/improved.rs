@@ -917,10 +917,10 @@ impl<T: Sample> Ring<T> {
         }
     }
 
-    /// Row `y`, which the pipeline's order guarantees is held.
-    fn get(&self, y: usize) -> &[T] {
-        let k = self.ids.iter().position(|&i| i == Some(y));
-        &self.rows[k.expect("the pipeline holds the rows it reads")]
+    /// Row `y` (the pipeline's order guarantees that it is held).
+    fn get(&self, y: usize) -> Option<&[T]> {
+        let k = self.ids.iter().position(|&i| i == Some(y))?;
+        Some(&self.rows[k])
     }
 
     /// The slot of the oldest row, retagged as row `y`.
@@ -976,20 +976,25 @@ impl<T: Sample> crate::simd::Kernel for Fused<'_, T> {
                 let r = next[l];
                 let (done, rest) = rings.split_at_mut(l);
                 let src = &done[l - 1];
-                let rows3 = [
+                let (Some(up), Some(at), Some(down)) = (
                     src.get(r.saturating_sub(1)),
                     src.get(r),
                     src.get((r + 1).min(h - 1)),
-                ];
+                ) else {
+                    // cannot happen; were it to, the image-wide stages give the result
+                    debug_assert!(false, "stage {l} row {r}: a row left its ring early");
+                    return false;
+                };
+                let rows3 = [up, at, down];
                 let mrow = &mask[r * w..r * w + w];
                 if l < g {
                     let dst = rest[0].push(r);
-                    dst.copy_from_slice(src.get(r));
+                    dst.copy_from_slice(at);
                     sweep_row::<T, B>(rows3, mrow, &mut dst[1..=w], smooth);
                     (dst[0], dst[w + 1]) = (dst[1], dst[w]);
                 } else {
                     let o = &mut chunk[(r - y0) * w..(r - y0 + 1) * w];
-                    o.copy_from_slice(&src.get(r)[1..=w]);
+                    o.copy_from_slice(&at[1..=w]);
                     sweep_row::<T, B>(rows3, mrow, o, smooth);
                 }
                 next[l] = r + 1;
