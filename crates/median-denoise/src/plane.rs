@@ -161,7 +161,9 @@ where
         }
     }
 
-    /// The padded sums for row `y` of `src` (`h` rows).
+    /// The padded sums for row `y` of `src` (`h` rows). Inlined, so that it is compiled into
+    /// the AVX2 instance of the row kernel that calls it.
+    #[inline(always)]
     pub fn at<T: Copy>(&mut self, src: &[T], h: usize, y: usize, f: impl Fn(T) -> A) -> &[A] {
         let (r, pad) = (self.r, self.pad);
         let w = self.sums.len() - 2 * pad;
