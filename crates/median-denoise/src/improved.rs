@@ -783,10 +783,15 @@ fn first_median_blocks<T: Sample, const B: usize>(
 
 /// `row` with its end samples repeated once on each side (`w + 2` samples into `out`).
 fn pad_row<T: Copy>(row: &[T], out: &mut [T]) {
-    let w = row.len();
-    out[1..=w].copy_from_slice(row);
-    out[0] = row[0];
-    out[w + 1] = row[w - 1];
+    out[1..=row.len()].copy_from_slice(row);
+    repad(out);
+}
+
+/// A padded row's end samples set again from its interior (`row[1 ..= w]`, `w + 2` long).
+#[inline(always)]
+fn repad<T: Copy>(row: &mut [T]) {
+    let n = row.len();
+    (row[0], row[n - 1]) = (row[1], row[n - 2]);
 }
 
 /// One refinement sweep (Jacobi) over the whole image, in place: every flagged pixel takes
@@ -903,9 +908,11 @@ fn sweep_row<T: Sample, const B: usize>(
 /// image-wide one after the other.
 const FUSE_MAX: usize = 4;
 
-/// The three most recent rows of one stage of [`Fused`], padded, tagged with their row.
+/// The three most recent rows of one stage of [`Fused`], padded. A stage makes its rows in
+/// order, so row `y` lives in slot `y % 3` and replaces row `y − 3`.
 struct Ring<T> {
     rows: [Vec<T>; 3],
+    /// The row each slot holds.
     ids: [Option<usize>; 3],
 }
 
@@ -919,17 +926,13 @@ impl<T: Sample> Ring<T> {
 
     /// Row `y` (the pipeline's order guarantees that it is held).
     fn get(&self, y: usize) -> Option<&[T]> {
-        let k = self.ids.iter().position(|&i| i == Some(y))?;
-        Some(&self.rows[k])
+        (self.ids[y % 3] == Some(y)).then(|| &self.rows[y % 3][..])
     }
 
-    /// The slot of the oldest row, retagged as row `y`.
-    fn push(&mut self, y: usize) -> &mut Vec<T> {
-        let k = (0..3)
-            .min_by_key(|&k| self.ids[k].map_or(0, |i| i + 1))
-            .unwrap_or(0);
-        self.ids[k] = Some(y);
-        &mut self.rows[k]
+    /// The slot for row `y` (the next row of the stage).
+    fn push(&mut self, y: usize) -> &mut [T] {
+        self.ids[y % 3] = Some(y);
+        &mut self.rows[y % 3]
     }
 }
 
@@ -965,7 +968,7 @@ impl<T: Sample> crate::simd::Kernel for Fused<'_, T> {
             if !scratch.none.is_empty() {
                 return false;
             }
-            (row[0], row[w + 1]) = (row[1], row[w]);
+            repad(row);
             next[0] = t + 1;
             // run the latest stage that can: a stage's rows are read before they leave
             // its ring
@@ -991,7 +994,7 @@ impl<T: Sample> crate::simd::Kernel for Fused<'_, T> {
                     let dst = rest[0].push(r);
                     dst.copy_from_slice(at);
                     sweep_row::<T, B>(rows3, mrow, &mut dst[1..=w], smooth);
-                    (dst[0], dst[w + 1]) = (dst[1], dst[w]);
+                    repad(dst);
                 } else {
                     let o = &mut chunk[(r - y0) * w..(r - y0 + 1) * w];
                     o.copy_from_slice(&at[1..=w]);
