@@ -4,8 +4,10 @@ use core_math::window::{max_filter_rows, min_filter_rows};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::plane::{ColumnSums, Plane, par_bands, set_positions, window_sums};
-use crate::sample::Sample;
+use crate::plane::{
+    ColumnSums, LANES, Plane, any_set, par_bands, segments, set_positions, window_sums,
+};
+use crate::sample::{Sample, floor_div_f32};
 use crate::sort::{med3, med5, med7, sort3, sort5, sort8};
 
 /// Parameters of [`crate::Method::Paper`].
@@ -411,15 +413,8 @@ fn clean_lines3<T: Sample>(p: &Plane<T>, m: &[u8], x: usize, y: usize) -> Option
         [&p.d[at(y - 1)], &p.d[at(y)], &p.d[at(y + 1)]],
         [&m[at(y - 1)], &m[at(y)], &m[at(y + 1)]],
     );
-    // the ends (row, column) of the lines 0°, 45°, 90°, 135° (DIRECTIONS)
-    let ends = [
-        ((1, 0), (1, 2)),
-        ((2, 0), (0, 2)),
-        ((0, 1), (2, 1)),
-        ((0, 0), (2, 2)),
-    ];
     let (mut s, mut s2, mut lines) = (0u64, 0u64, 0u32);
-    for ((ya, xa), (yb, xb)) in ends {
+    for ((ya, xa), (yb, xb)) in LINE_ENDS {
         let (fa, fb) = (f[ya][xa] != 0, f[yb][xb] != 0);
         let va = T::select(fa, T::MAX, d[ya][xa]);
         let vb = T::select(fb, T::MAX, d[yb][xb]);
@@ -430,6 +425,62 @@ fn clean_lines3<T: Sample>(p: &Plane<T>, m: &[u8], x: usize, y: usize) -> Option
         lines += keep as u32;
     }
     (lines > 0).then(|| weighted_from_sums(s, s2))
+}
+
+/// The ends of the 3-sample lines 0°, 45°, 90°, 135° ([`DIRECTIONS`]) through the centre of a
+/// 3 × 3 window, as (row, column) from its top-left corner.
+const LINE_ENDS: [((usize, usize), (usize, usize)); 4] = [
+    ((1, 0), (1, 2)),
+    ((2, 0), (0, 2)),
+    ((0, 1), (2, 1)),
+    ((0, 0), (2, 2)),
+];
+
+/// [`clean_lines3`] at the [`LANES`] pixels of row `y` from column `xs` (`1 ≤ xs`,
+/// `xs + LANES < w`, `1 ≤ y < h − 1`), every pixel at once and branch-free: the estimate
+/// into `g`, whether any line is left into `ok` (1, else 0). For 8-bit samples only, where
+/// the rounded quotient `⌊(Σ M² + ⌊Σ M / 2⌋) / Σ M⌋` is exact in f32 ([`floor_div_f32`]:
+/// dividend below 2¹⁹, divisor at most 1020, quotient at most 255.5, so `q · 2⁻²⁴ < 1/1020`).
+#[inline(always)]
+fn clean_lines3_segment<T: Sample>(
+    p: &Plane<T>,
+    m: &[u8],
+    xs: usize,
+    y: usize,
+    g: &mut [T; LANES],
+    ok: &mut [u8; LANES],
+) {
+    let w = p.w;
+    // the samples and flags of row y − 1 + r from column xs − 1 + c
+    let at = |r: usize, c: usize| {
+        let i = (y - 1 + r) * w + xs + c - 1;
+        let d: &[T; LANES] = p.d[i..i + LANES].try_into().expect("LANES samples");
+        let f: &[u8; LANES] = m[i..i + LANES].try_into().expect("LANES flags");
+        (d, f)
+    };
+    // byte lanes first (a loop with u32 results would run them at eight lanes)
+    let mut meds = [[T::ZERO; LANES]; 4];
+    let mut lines = [0u8; LANES];
+    for (((ra, ca), (rb, cb)), med) in LINE_ENDS.into_iter().zip(&mut meds) {
+        let ((da, fa), (db, fb)) = (at(ra, ca), at(rb, cb));
+        for j in 0..LANES {
+            let (a, b) = (fa[j] != 0, fb[j] != 0);
+            let va = T::select(a, T::MAX, da[j]);
+            let vb = T::select(b, T::MAX, db[j]);
+            let keep = !(a & b);
+            med[j] = T::select(keep, va.min(vb), T::ZERO);
+            lines[j] += keep as u8;
+        }
+    }
+    for j in 0..LANES {
+        let m = [0, 1, 2, 3].map(|k| meds[k][j].raw());
+        let s = m[0] + m[1] + m[2] + m[3];
+        let s2 = m[0] * m[0] + m[1] * m[1] + m[2] * m[2] + m[3] * m[3];
+        g[j] = T::from_raw(floor_div_f32(s2 + s / 2, s.max(1)));
+    }
+    for j in 0..LANES {
+        ok[j] = (lines[j] > 0) as u8;
+    }
 }
 
 /// Eq. (8): the window half-length for a local density `r`: 3 × 3 when `r ≤ r1`, 5 × 5 when
@@ -464,70 +515,155 @@ pub(crate) fn filter<T: Sample>(
     let (w, h) = (p.w, p.h);
     let m = &*mask;
     crate::plane::fit(out, w * h, T::ZERO);
+    // eq. (8) by the count, for density windows inside the image (same expression); its
+    // 3 × 3 choices are the counts below `n1` (the half-length grows with the density)
+    let area = (2 * dr + 1) * (2 * dr + 1);
+    let inner_l: Vec<u8> = (0..=area)
+        .map(|c| half_length(c as f64 / area as f64, params) as u8)
+        .collect();
+    let n1 = inner_l.iter().take_while(|&&l| l == 1).count() as u8;
+    // 8-bit images with flagged samples skipped go through the row kernel on the columns
+    // whose density window and 3 × 3 lines lie inside the image
+    let (xa, xb) = (dr.max(1), w.saturating_sub(dr.max(1)));
+    let kernel = params.exclude_flagged && T::MAX.raw() <= 255 && xb >= xa + LANES;
+    let s = Shared {
+        p,
+        m,
+        params,
+        dr,
+        inner_l: &inner_l,
+        n1,
+        kernel: kernel.then_some((xa, xb)),
+    };
     par_bands(out, w, |y0, chunk| {
-        // the band starts as the input's rows (the unflagged pixels keep their values)
-        chunk.copy_from_slice(&p.d[y0 * w..y0 * w + chunk.len()]);
+        crate::simd::run(FilterBand { s: &s, y0, chunk });
+        Ok(())
+    })
+}
+
+/// [`Shared::band`] as a kernel for [`crate::simd::run`].
+struct FilterBand<'a, T> {
+    s: &'a Shared<'a, T>,
+    y0: usize,
+    chunk: &'a mut [T],
+}
+
+impl<T: Sample> crate::simd::Kernel for FilterBand<'_, T> {
+    type Out = ();
+    #[inline(always)]
+    fn run<const B: usize>(self) {
+        self.s.band(self.y0, self.chunk);
+    }
+}
+
+/// What every band of [`filter`] reads.
+struct Shared<'a, T> {
+    p: Plane<'a, T>,
+    m: &'a [u8],
+    params: &'a PaperParams,
+    /// The density window's half-side.
+    dr: usize,
+    /// Eq. (8)'s half-length by the flagged count, for density windows inside the image.
+    inner_l: &'a [u8],
+    /// The counts below this choose the 3 × 3 window (at most 15² + 1).
+    n1: u8,
+    /// The columns of the row kernel, where it runs ([`filter`]).
+    kernel: Option<(usize, usize)>,
+}
+
+impl<T: Sample> Shared<'_, T> {
+    /// Rows `y0 ..` of the output into `chunk`.
+    #[inline(always)]
+    fn band(&self, y0: usize, chunk: &mut [T]) {
+        let (p, m, dr, n1) = (&self.p, self.m, self.dr, self.n1);
+        let (w, h) = (p.w, p.h);
         let mut xs = Vec::new();
         // Flagged pixels per column over the rows of the density window (clipped), padded
         // with `dr` zeros on each side, carried from row to row; then per row the window
         // counts as (2·dr + 1) shifted whole-row sums (at most 15 · 15 < 256).
         let mut col = ColumnSums::<u8>::new(w, dr, dr);
         let mut count = vec![0u8; w];
-        // eq. (8) by the count, for density windows inside the image (same expression)
-        let area = (2 * dr + 1) * (2 * dr + 1);
-        let inner_l: Vec<u8> = (0..=area)
-            .map(|c| half_length(c as f64 / area as f64, params) as u8)
-            .collect();
+        let mut rest = vec![0u8; w];
+        let (mut g, mut ok) = ([T::ZERO; LANES], [0u8; LANES]);
         for (ly, orow) in chunk.chunks_exact_mut(w).enumerate() {
             let y = y0 + ly;
             let cols = col.at(m, h, y, |b| b);
-            let xs = set_positions(&m[y * w..y * w + w], &mut xs);
-            if xs.is_empty() {
+            let mrow = &m[y * w..y * w + w];
+            // the row starts as the input's (the unflagged pixels keep their values)
+            orow.copy_from_slice(&p.d[y * w..y * w + w]);
+            if !any_set(mrow) {
                 continue;
             }
             window_sums(cols, 2 * dr + 1, &mut count);
-            let inner_y = y >= dr && y + dr < h;
-            let lines3 = params.exclude_flagged && y >= 1 && y + 1 < h;
-            for &x in xs {
-                let o = &mut orow[x];
-                let l = if inner_y && x >= dr && x + dr < w {
-                    inner_l[count[x] as usize] as usize
-                } else {
-                    let (x0, x1, wy0, wy1) = p.window(x, y, dr);
-                    let r = count[x] as f64 / ((x1 - x0 + 1) * (wy1 - wy0 + 1)) as f64;
-                    half_length(r, params)
-                };
-                if l == 1
-                    && lines3
-                    && x >= 1
-                    && x + 1 < w
-                    && let Some(g) = clean_lines3(&p, m, x, y)
-                {
-                    *o = g;
-                    continue;
-                }
-                let skip = params.exclude_flagged.then_some(m.as_slice());
-                let mut meds = [T::ZERO; 4];
-                let mut n = 0;
-                for d in DIRECTIONS {
-                    if let Some(v) = line_median(&p, skip, x, y, d, l) {
-                        meds[n] = v;
-                        n += 1;
+            // the flagged pixels the row kernel leaves to the general path
+            let rest = if let Some((xa, xb)) = self.kernel
+                && y >= dr.max(1)
+                && y + dr.max(1) < h
+            {
+                rest.copy_from_slice(mrow);
+                for (x0, _, _) in segments(xa, xb) {
+                    if !any_set(&mrow[x0..x0 + LANES]) {
+                        continue;
+                    }
+                    clean_lines3_segment(p, m, x0, y, &mut g, &mut ok);
+                    let (o, r) = (&mut orow[x0..x0 + LANES], &mut rest[x0..x0 + LANES]);
+                    let (f, c) = (&mrow[x0..x0 + LANES], &count[x0..x0 + LANES]);
+                    for j in 0..LANES {
+                        let flagged = f[j] != 0;
+                        let done = flagged & (c[j] < n1) & (ok[j] != 0);
+                        o[j] = T::select(done, g[j], o[j]);
+                        r[j] = (flagged & !done) as u8;
                     }
                 }
-                if n == 0 {
-                    // every sample on every line is flagged: fall back to the literal reading
-                    for (k, d) in DIRECTIONS.into_iter().enumerate() {
-                        meds[k] = line_median(&p, None, x, y, d, l).unwrap_or(*o);
-                    }
-                    n = 4;
-                }
-                *o = weighted_median(&meds[..n]);
+                &rest[..]
+            } else {
+                mrow
+            };
+            for &x in set_positions(rest, &mut xs) {
+                orow[x] = self.pixel(x, y, count[x]);
             }
         }
-        Ok(())
-    })?;
-    Ok(())
+    }
+
+    /// The estimate of the flagged pixel `(x, y)` whose density window holds `count` flagged
+    /// pixels: eq. (8)'s window, then eq. (11) over its four lines.
+    #[inline(always)]
+    fn pixel(&self, x: usize, y: usize, count: u8) -> T {
+        let (p, m, params, dr) = (&self.p, self.m, self.params, self.dr);
+        let (w, h) = (p.w, p.h);
+        let l = if y >= dr && y + dr < h && x >= dr && x + dr < w {
+            self.inner_l[count as usize] as usize
+        } else {
+            let (x0, x1, wy0, wy1) = p.window(x, y, dr);
+            let r = count as f64 / ((x1 - x0 + 1) * (wy1 - wy0 + 1)) as f64;
+            half_length(r, params)
+        };
+        if l == 1
+            && params.exclude_flagged
+            && (1..h - 1).contains(&y)
+            && (1..w - 1).contains(&x)
+            && let Some(g) = clean_lines3(p, m, x, y)
+        {
+            return g;
+        }
+        let skip = params.exclude_flagged.then_some(m);
+        let mut meds = [T::ZERO; 4];
+        let mut n = 0;
+        for d in DIRECTIONS {
+            if let Some(v) = line_median(p, skip, x, y, d, l) {
+                meds[n] = v;
+                n += 1;
+            }
+        }
+        if n == 0 {
+            // every sample on every line is flagged: fall back to the literal reading
+            for (k, d) in DIRECTIONS.into_iter().enumerate() {
+                meds[k] = line_median(p, None, x, y, d, l).unwrap_or(p.d[y * w + x]);
+            }
+            n = 4;
+        }
+        weighted_median(&meds[..n])
+    }
 }
 
 #[cfg(test)]
@@ -541,7 +677,7 @@ mod tests {
     fn row_kernel_equals_the_per_pixel_stage_in_both_instances() {
         use std::sync::atomic::Ordering;
         let mut rng = core_math::rng::SplitMix64::new(5);
-        for (w, h) in [(5, 5), (6, 9), (40, 37), (70, 12), (3, 40)] {
+        for (w, h) in [(5, 5), (6, 9), (40, 37), (70, 12), (3, 40), (131, 21)] {
             for _ in 0..20 {
                 let d: Vec<u8> = (0..w * h)
                     .map(|_| match rng.below(4) {

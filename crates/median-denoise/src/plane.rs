@@ -113,9 +113,19 @@ pub(crate) const LANES: usize = 64;
 /// Whether a 0/1 row segment holds any one: the OR of all its bytes, tested once. (An early
 /// exit per eight bytes put a branch on each load; at the densities where most segments hold
 /// a one it mispredicted and stalled on the mask's cache misses, a sixth of a sweep.)
-#[inline]
+///
+/// A segment of exactly [`LANES`] bytes is folded at that constant length: at a length known
+/// only at run time, the compiler vectorises from 128 bytes on and ORs a segment byte by byte
+/// (a quarter of the paper filter's time, measured).
+#[inline(always)]
 pub(crate) fn any_set(m: &[u8]) -> bool {
-    m.iter().fold(0u8, |a, &b| a | b) != 0
+    fn fold(m: &[u8]) -> u8 {
+        m.iter().fold(0u8, |a, &b| a | b)
+    }
+    match <&[u8; LANES]>::try_from(m) {
+        Ok(seg) => fold(seg) != 0,
+        Err(_) => fold(m) != 0,
+    }
 }
 
 /// Covers `start .. end` with segments of [`LANES`] pixels, `(first, length, new_from)`: the
@@ -171,24 +181,34 @@ where
         let cols = &mut self.sums[pad..pad + w];
         if y > 0 && self.row == Some(y - 1) {
             if y + r < h {
-                cols.iter_mut()
-                    .zip(row(y + r))
-                    .for_each(|(c, &v)| *c += f(v));
+                add_row(cols, row(y + r), &f);
             }
             if y > r {
-                cols.iter_mut()
-                    .zip(row(y - r - 1))
-                    .for_each(|(c, &v)| *c -= f(v));
+                sub_row(cols, row(y - r - 1), &f);
             }
         } else {
             cols.fill(A::default());
             for yy in y.saturating_sub(r)..=(y + r).min(h - 1) {
-                cols.iter_mut().zip(row(yy)).for_each(|(c, &v)| *c += f(v));
+                add_row(cols, row(yy), &f);
             }
         }
         self.row = Some(y);
         &self.sums
     }
+}
+
+// The row updates of `ColumnSums` take the sums and the row as arguments, so the compiler
+// knows they do not overlap: inlined into the caller, a byte row into byte sums was left
+// scalar behind a run-time overlap test (a tenth of the paper filter's time, measured).
+
+#[inline(always)]
+fn add_row<A: Copy + std::ops::AddAssign, T: Copy>(cols: &mut [A], row: &[T], f: impl Fn(T) -> A) {
+    cols.iter_mut().zip(row).for_each(|(c, &v)| *c += f(v));
+}
+
+#[inline(always)]
+fn sub_row<A: Copy + std::ops::SubAssign, T: Copy>(cols: &mut [A], row: &[T], f: impl Fn(T) -> A) {
+    cols.iter_mut().zip(row).for_each(|(c, &v)| *c -= f(v));
 }
 
 /// `out[i] = Σ cols[i .. i + k]`: the horizontal window sums of a row of column sums, as `k`

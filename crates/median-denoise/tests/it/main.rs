@@ -238,6 +238,36 @@ fn denoiser_equals_one_call_per_frame() {
     assert!(d.denoise(&GrayImage::new(0, 3)).is_err());
 }
 
+/// Images wide enough for the paper filter's 64-pixel row kernel (the proptest's are at most
+/// 69 wide), textured and at densities where the 3 × 3 lines, the longer ones and the
+/// all-flagged fallback all occur, in 8 and 16 bits.
+#[test]
+fn paper_filter_matches_naive_on_wide_images() {
+    for (w, h, seed) in [
+        (150u32, 23u32, 1u64),
+        (67, 9, 2),
+        (200, 14, 3),
+        (131, 40, 4),
+    ] {
+        let clean = GrayImage::from_fn(w, h, |x, y| {
+            Luma([(60 + (x * 7 + y * 13) % 120 + (x * y) % 5) as u8])
+        });
+        for d in [0.05, 0.2, 0.45, 0.7, 0.9] {
+            let (noisy, _) = salt_and_pepper(&clean, d, seed).unwrap();
+            let v = noisy.as_raw().clone();
+            for dr in [1, 2, 3] {
+                let p = PaperParams {
+                    density_window: 2 * dr + 1,
+                    ..PaperParams::default()
+                };
+                let out = denoise(&noisy, &Method::Paper(p)).unwrap();
+                let want = naive_paper(&v, w as usize, h as usize, &p);
+                assert_eq!(out.image.into_raw(), want, "{w}x{h} d {d} dr {dr}");
+            }
+        }
+    }
+}
+
 #[test]
 fn paper_weighted_median_by_hand() {
     // a salt pixel at (3, 3) in the ramp v(x, y) = 10 + x + 5y: it is its window's maximum
