@@ -962,6 +962,14 @@ impl<T: Sample> crate::simd::Kernel for Fused<'_, T> {
         let mut next: Vec<usize> = (0..=g).map(lo).collect();
         let mut scratch = RowScratch::new();
         for t in lo(0)..hi(0) {
+            // stage 0 reads rows t − 1 ..= t + 1 of the input and the mask; the mask was
+            // written image-wide by the detector and is out of cache by now (the first loads
+            // of each new row were the stage's hot spot; 1 thread, 10 %: fastest of 30 frames
+            // 7.9 → 7.1-7.3 ms)
+            if t + 2 < h {
+                crate::simd::prefetch(&mask[(t + 2) * w..(t + 3) * w]);
+                crate::simd::prefetch(&p.d[(t + 2) * w..(t + 3) * w]);
+            }
             let row = rings[0].push(t);
             row[1..=w].copy_from_slice(&p.d[t * w..t * w + w]);
             first_estimates_row::<T, B>(p, mask, t, &mut row[1..=w], params, smooth, &mut scratch);

@@ -119,6 +119,7 @@ pub(crate) const LANES: usize = 64;
 /// (a quarter of the paper filter's time, measured).
 #[inline(always)]
 pub(crate) fn any_set(m: &[u8]) -> bool {
+    #[inline(always)]
     fn fold(m: &[u8]) -> u8 {
         m.iter().fold(0u8, |a, &b| a | b)
     }

@@ -8,7 +8,8 @@
 //! (`#[target_feature(enable = "avx2")]`) and chosen at run time when the CPU has AVX2.
 //!
 //! This module holds the crate's only `unsafe`: the call of that instance, which is sound
-//! because it is made only after `is_x86_feature_detected!("avx2")` returned true. Both
+//! because it is made only after `is_x86_feature_detected!("avx2")` returned true, and
+//! [`prefetch`], a cache hint that reads no value. Both
 //! instances compute the same function of the same safe code, only the column block width
 //! differs; the tests compare each against the naive references (`force_baseline`).
 #![allow(unsafe_code)]
@@ -76,4 +77,25 @@ pub(crate) fn run<K: Kernel>(k: K) -> K::Out {
         return unsafe { run_avx2(k) };
     }
     k.run::<BLOCK>()
+}
+
+/// Asks the CPU to bring `s` into its caches (one hint per 64-byte line), for rows a kernel
+/// reads next that are not in cache (a row pass finds every line of a fresh row missing, and
+/// the hardware prefetcher, which stays within a page and ramps up per stream, does not
+/// cover rows read a few at a time). A hint only: it changes no value.
+#[inline(always)]
+pub(crate) fn prefetch<T>(s: &[T]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let bytes = std::mem::size_of_val(s);
+        let p = s.as_ptr().cast::<i8>();
+        for off in (0..bytes).step_by(64) {
+            // SAFETY: `_mm_prefetch` needs SSE, part of every x86-64 CPU; a prefetch never
+            // faults or reads memory into a value, and `p + off` stays inside `s`.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.add(off)) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = s;
 }
