@@ -9,6 +9,7 @@ use crate::plane::{
 };
 use crate::sample::{Sample, floor_div_f32};
 use crate::sort::{med3, med5, med7, sort3, sort5, sort8};
+use core_math::window::MinMax;
 
 /// Parameters of [`crate::Method::Paper`].
 ///
@@ -436,13 +437,20 @@ const LINE_ENDS: [((usize, usize), (usize, usize)); 4] = [
     ((0, 0), (2, 2)),
 ];
 
-/// [`clean_lines3`] at the [`LANES`] pixels of row `y` from column `xs` (`1 ≤ xs`,
-/// `xs + LANES < w`, `1 ≤ y < h − 1`), every pixel at once and branch-free: the estimate
-/// into `g`, whether any line is left into `ok` (1, else 0). For 8-bit samples only, where
-/// the rounded quotient `⌊(Σ M² + ⌊Σ M / 2⌋) / Σ M⌋` is exact in f32 ([`floor_div_f32`]:
-/// dividend below 2¹⁹, divisor at most 1020, quotient at most 255.5, so `q · 2⁻²⁴ < 1/1020`).
+/// Eq. (11) over the four lines of half-length `L` through each of the [`LANES`] pixels of
+/// row `y` from column `xs`, flagged samples skipped, for flagged pixels (the centre is not
+/// read: it is flagged), every pixel at once and branch-free: the estimate into `g`, whether
+/// any line is left into `ok` (1, else 0). The same value as the general path ([`line_median`]
+/// with the mask, then [`weighted_median`]): a line's `2L` other samples with the flagged
+/// ones as MAX are sorted, so the `n` clean ones come first and their lower median is the
+/// one of rank `(n − 1) / 2`; a line with none is left out (its median enters the sums as 0).
+/// The window must lie inside the image (`L ≤ xs`, `xs + LANES + L ≤ w`, `L ≤ y < h − L`).
+///
+/// For 8-bit samples only, where the rounded quotient `⌊(Σ M² + ⌊Σ M / 2⌋) / Σ M⌋` is exact in
+/// f32 ([`floor_div_f32`]: dividend below 2¹⁹, divisor at most 1020, quotient at most 255.5,
+/// so `q · 2⁻²⁴ < 1/1020`).
 #[inline(always)]
-fn clean_lines3_segment<T: Sample>(
+fn clean_lines_segment<T: Sample, const L: usize>(
     p: &Plane<T>,
     m: &[u8],
     xs: usize,
@@ -451,25 +459,38 @@ fn clean_lines3_segment<T: Sample>(
     ok: &mut [u8; LANES],
 ) {
     let w = p.w;
-    // the samples and flags of row y − 1 + r from column xs − 1 + c
-    let at = |r: usize, c: usize| {
-        let i = (y - 1 + r) * w + xs + c - 1;
-        let d: &[T; LANES] = p.d[i..i + LANES].try_into().expect("LANES samples");
-        let f: &[u8; LANES] = m[i..i + LANES].try_into().expect("LANES flags");
-        (d, f)
-    };
     // byte lanes first (a loop with u32 results would run them at eight lanes)
     let mut meds = [[T::ZERO; LANES]; 4];
     let mut lines = [0u8; LANES];
-    for (((ra, ca), (rb, cb)), med) in LINE_ENDS.into_iter().zip(&mut meds) {
-        let ((da, fa), (db, fb)) = (at(ra, ca), at(rb, cb));
+    for ((dx, dy), med) in DIRECTIONS.into_iter().zip(&mut meds) {
+        // the line's samples at offsets −L ..= −1, 1 ..= L, as rows of LANES pixels
+        let at = |k: usize| {
+            let i = if k < L {
+                k as isize - L as isize
+            } else {
+                k as isize - L as isize + 1
+            };
+            let c = ((y as isize + i * dy) * w as isize + xs as isize + i * dx) as usize;
+            let d: &[T; LANES] = p.d[c..c + LANES].try_into().expect("LANES samples");
+            let f: &[u8; LANES] = m[c..c + LANES].try_into().expect("LANES flags");
+            (d, f)
+        };
+        let rows: [_; 6] = std::array::from_fn(|k| at(k.min(2 * L - 1)));
         for j in 0..LANES {
-            let (a, b) = (fa[j] != 0, fb[j] != 0);
-            let va = T::select(a, T::MAX, da[j]);
-            let vb = T::select(b, T::MAX, db[j]);
-            let keep = !(a & b);
-            med[j] = T::select(keep, va.min(vb), T::ZERO);
-            lines[j] += keep as u8;
+            let mut v = [T::MAX; 6];
+            let mut n = 0u8;
+            for k in 0..2 * L {
+                let f = rows[k].1[j] != 0;
+                v[k] = T::select(f, T::MAX, rows[k].0[j]);
+                n += !f as u8;
+            }
+            sort_lower::<T, L>(&mut v);
+            let mut lm = v[0];
+            for (r, &vr) in v.iter().enumerate().take(L).skip(1) {
+                lm = T::select(n > 2 * r as u8, vr, lm);
+            }
+            med[j] = T::select(n > 0, lm, T::ZERO);
+            lines[j] += (n > 0) as u8;
         }
     }
     for j in 0..LANES {
@@ -480,6 +501,43 @@ fn clean_lines3_segment<T: Sample>(
     }
     for j in 0..LANES {
         ok[j] = (lines[j] > 0) as u8;
+    }
+}
+
+/// Puts the `L` smallest of `v[.. 2L]` in ascending order into `v[.. L]` (`L` = 1, 2, 3), by
+/// fixed exchange networks (2, 4 and 6 samples sorted; 1, 5 and 12 exchanges).
+#[inline(always)]
+fn sort_lower<T: MinMax, const L: usize>(v: &mut [T; 6]) {
+    let mut cs = |a: usize, b: usize| {
+        let (x, y) = (v[a], v[b]);
+        v[a] = x.min2(y);
+        v[b] = x.max2(y);
+    };
+    match L {
+        1 => cs(0, 1),
+        2 => {
+            for (a, b) in [(0, 1), (2, 3), (0, 2), (1, 3), (1, 2)] {
+                cs(a, b);
+            }
+        }
+        _ => {
+            for (a, b) in [
+                (1, 2),
+                (4, 5),
+                (0, 2),
+                (3, 5),
+                (0, 1),
+                (3, 4),
+                (2, 5),
+                (0, 3),
+                (1, 4),
+                (2, 4),
+                (1, 3),
+                (2, 3),
+            ] {
+                cs(a, b);
+            }
+        }
     }
 }
 
@@ -515,16 +573,18 @@ pub(crate) fn filter<T: Sample>(
     let (w, h) = (p.w, p.h);
     let m = &*mask;
     crate::plane::fit(out, w * h, T::ZERO);
-    // eq. (8) by the count, for density windows inside the image (same expression); its
-    // 3 × 3 choices are the counts below `n1` (the half-length grows with the density)
+    // eq. (8) by the count, for density windows inside the image (same expression): the
+    // half-length grows with the count, so it is 1 below `n[0]`, 2 below `n[1]`, else 3
     let area = (2 * dr + 1) * (2 * dr + 1);
     let inner_l: Vec<u8> = (0..=area)
         .map(|c| half_length(c as f64 / area as f64, params) as u8)
         .collect();
-    let n1 = inner_l.iter().take_while(|&&l| l == 1).count() as u8;
-    // 8-bit images with flagged samples skipped go through the row kernel on the columns
-    // whose density window and 3 × 3 lines lie inside the image
-    let (xa, xb) = (dr.max(1), w.saturating_sub(dr.max(1)));
+    let below = |l: u8| inner_l.iter().take_while(|&&v| v <= l).count() as u8;
+    let n = [below(1), below(2)];
+    // 8-bit images with flagged samples skipped go through the row kernels on the pixels
+    // whose density window and longest lines lie inside the image
+    let margin = dr.max(3);
+    let (xa, xb) = (margin, w.saturating_sub(margin));
     let kernel = params.exclude_flagged && T::MAX.raw() <= 255 && xb >= xa + LANES;
     let s = Shared {
         p,
@@ -532,7 +592,8 @@ pub(crate) fn filter<T: Sample>(
         params,
         dr,
         inner_l: &inner_l,
-        n1,
+        n,
+        margin,
         kernel: kernel.then_some((xa, xb)),
     };
     par_bands(out, w, |y0, chunk| {
@@ -565,8 +626,11 @@ struct Shared<'a, T> {
     dr: usize,
     /// Eq. (8)'s half-length by the flagged count, for density windows inside the image.
     inner_l: &'a [u8],
-    /// The counts below this choose the 3 × 3 window (at most 15² + 1).
-    n1: u8,
+    /// The counts below `n[0]` choose the 3 × 3 window, those below `n[1]` the 5 × 5 (at
+    /// most 15² + 1).
+    n: [u8; 2],
+    /// The row kernels' distance from the image border.
+    margin: usize,
     /// The columns of the row kernel, where it runs ([`filter`]).
     kernel: Option<(usize, usize)>,
 }
@@ -575,7 +639,7 @@ impl<T: Sample> Shared<'_, T> {
     /// Rows `y0 ..` of the output into `chunk`.
     #[inline(always)]
     fn band(&self, y0: usize, chunk: &mut [T]) {
-        let (p, m, dr, n1) = (&self.p, self.m, self.dr, self.n1);
+        let (p, m, dr, n) = (&self.p, self.m, self.dr, self.n);
         let (w, h) = (p.w, p.h);
         let mut xs = Vec::new();
         // Flagged pixels per column over the rows of the density window (clipped), padded
@@ -584,7 +648,7 @@ impl<T: Sample> Shared<'_, T> {
         let mut col = ColumnSums::<u8>::new(w, dr, dr);
         let mut count = vec![0u8; w];
         let mut rest = vec![0u8; w];
-        let (mut g, mut ok) = ([T::ZERO; LANES], [0u8; LANES]);
+        let (mut g, mut ok, mut half) = ([T::ZERO; LANES], [0u8; LANES], [0u8; LANES]);
         for (ly, orow) in chunk.chunks_exact_mut(w).enumerate() {
             let y = y0 + ly;
             let cols = col.at(m, h, y, |b| b);
@@ -597,24 +661,42 @@ impl<T: Sample> Shared<'_, T> {
             window_sums(cols, 2 * dr + 1, &mut count);
             // the flagged pixels the row kernel leaves to the general path
             let rest = if let Some((xa, xb)) = self.kernel
-                && y >= dr.max(1)
-                && y + dr.max(1) < h
+                && y >= self.margin
+                && y + self.margin < h
             {
-                rest.copy_from_slice(mrow);
                 for (x0, _, _) in segments(xa, xb) {
-                    if !any_set(&mrow[x0..x0 + LANES]) {
-                        continue;
-                    }
-                    clean_lines3_segment(p, m, x0, y, &mut g, &mut ok);
-                    let (o, r) = (&mut orow[x0..x0 + LANES], &mut rest[x0..x0 + LANES]);
                     let (f, c) = (&mrow[x0..x0 + LANES], &count[x0..x0 + LANES]);
+                    // each pixel's half-length, 0 where not flagged; which ones occur
+                    let mut occurs = [0u8; 3];
                     for j in 0..LANES {
-                        let flagged = f[j] != 0;
-                        let done = flagged & (c[j] < n1) & (ok[j] != 0);
-                        o[j] = T::select(done, g[j], o[j]);
-                        r[j] = (flagged & !done) as u8;
+                        let l = 1 + (c[j] >= n[0]) as u8 + (c[j] >= n[1]) as u8;
+                        half[j] = l & ((f[j] != 0) as u8).wrapping_neg();
+                        for (k, o) in occurs.iter_mut().enumerate() {
+                            *o |= (half[j] == k as u8 + 1) as u8;
+                        }
+                    }
+                    let r = &mut rest[x0..x0 + LANES];
+                    r.copy_from_slice(f);
+                    for l in 1..=3u8 {
+                        if occurs[l as usize - 1] == 0 {
+                            continue;
+                        }
+                        match l {
+                            1 => clean_lines_segment::<T, 1>(p, m, x0, y, &mut g, &mut ok),
+                            2 => clean_lines_segment::<T, 2>(p, m, x0, y, &mut g, &mut ok),
+                            _ => clean_lines_segment::<T, 3>(p, m, x0, y, &mut g, &mut ok),
+                        }
+                        let o = &mut orow[x0..x0 + LANES];
+                        for j in 0..LANES {
+                            let done = (half[j] == l) & (ok[j] != 0);
+                            o[j] = T::select(done, g[j], o[j]);
+                            r[j] &= (!done) as u8;
+                        }
                     }
                 }
+                // the columns outside the kernels'
+                rest[..xa].copy_from_slice(&mrow[..xa]);
+                rest[xb..].copy_from_slice(&mrow[xb..]);
                 &rest[..]
             } else {
                 mrow
@@ -713,6 +795,33 @@ mod tests {
                 crate::simd::FORCE_BASELINE.store(false, Ordering::Relaxed);
                 assert_eq!(outs[0], outs[1]);
             }
+        }
+    }
+
+    /// The exchange networks put the `L` smallest of `2L` samples in order: every 0/1 input
+    /// (the 0-1 principle: a comparator network that sorts them sorts everything) and random
+    /// bytes with ties.
+    #[test]
+    fn sort_lower_orders_the_smallest() {
+        fn check<const L: usize>(v: [u8; 6]) {
+            let mut got = v;
+            sort_lower::<u8, L>(&mut got);
+            let mut want = v[..2 * L].to_vec();
+            want.sort();
+            assert_eq!(got[..L], want[..L], "L = {L}, {v:?}");
+        }
+        for bits in 0..64u8 {
+            let v = std::array::from_fn(|k| (bits >> k) & 1);
+            check::<1>(v);
+            check::<2>(v);
+            check::<3>(v);
+        }
+        let mut rng = core_math::rng::SplitMix64::new(9);
+        for _ in 0..2000 {
+            let v = std::array::from_fn(|_| rng.below(5) as u8 * 60);
+            check::<1>(v);
+            check::<2>(v);
+            check::<3>(v);
         }
     }
 
