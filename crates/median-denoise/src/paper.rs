@@ -8,8 +8,7 @@ use crate::plane::{
     ColumnSums, LANES, Plane, any_set, par_bands, segments, set_positions, window_sums,
 };
 use crate::sample::{Sample, floor_div_f32};
-use crate::sort::{med3, med5, med7, sort3, sort5, sort8};
-use core_math::window::MinMax;
+use crate::sort::{med3, med5, med7, sort_lower, sort3, sort5, sort8};
 
 /// Parameters of [`crate::Method::Paper`].
 ///
@@ -484,7 +483,7 @@ fn clean_lines_segment<T: Sample, const L: usize>(
                 v[k] = T::select(f, T::MAX, rows[k].0[j]);
                 n += !f as u8;
             }
-            sort_lower::<T, L>(&mut v);
+            let v = sort_lower::<T, L>(v);
             let mut lm = v[0];
             for (r, &vr) in v.iter().enumerate().take(L).skip(1) {
                 lm = T::select(n > 2 * r as u8, vr, lm);
@@ -501,43 +500,6 @@ fn clean_lines_segment<T: Sample, const L: usize>(
     }
     for j in 0..LANES {
         ok[j] = (lines[j] > 0) as u8;
-    }
-}
-
-/// Puts the `L` smallest of `v[.. 2L]` in ascending order into `v[.. L]` (`L` = 1, 2, 3), by
-/// fixed exchange networks (2, 4 and 6 samples sorted; 1, 5 and 12 exchanges).
-#[inline(always)]
-fn sort_lower<T: MinMax, const L: usize>(v: &mut [T; 6]) {
-    let mut cs = |a: usize, b: usize| {
-        let (x, y) = (v[a], v[b]);
-        v[a] = x.min2(y);
-        v[b] = x.max2(y);
-    };
-    match L {
-        1 => cs(0, 1),
-        2 => {
-            for (a, b) in [(0, 1), (2, 3), (0, 2), (1, 3), (1, 2)] {
-                cs(a, b);
-            }
-        }
-        _ => {
-            for (a, b) in [
-                (1, 2),
-                (4, 5),
-                (0, 2),
-                (3, 5),
-                (0, 1),
-                (3, 4),
-                (2, 5),
-                (0, 3),
-                (1, 4),
-                (2, 4),
-                (1, 3),
-                (2, 3),
-            ] {
-                cs(a, b);
-            }
-        }
     }
 }
 
@@ -795,33 +757,6 @@ mod tests {
                 crate::simd::FORCE_BASELINE.store(false, Ordering::Relaxed);
                 assert_eq!(outs[0], outs[1]);
             }
-        }
-    }
-
-    /// The exchange networks put the `L` smallest of `2L` samples in order: every 0/1 input
-    /// (the 0-1 principle: a comparator network that sorts them sorts everything) and random
-    /// bytes with ties.
-    #[test]
-    fn sort_lower_orders_the_smallest() {
-        fn check<const L: usize>(v: [u8; 6]) {
-            let mut got = v;
-            sort_lower::<u8, L>(&mut got);
-            let mut want = v[..2 * L].to_vec();
-            want.sort();
-            assert_eq!(got[..L], want[..L], "L = {L}, {v:?}");
-        }
-        for bits in 0..64u8 {
-            let v = std::array::from_fn(|k| (bits >> k) & 1);
-            check::<1>(v);
-            check::<2>(v);
-            check::<3>(v);
-        }
-        let mut rng = core_math::rng::SplitMix64::new(9);
-        for _ in 0..2000 {
-            let v = std::array::from_fn(|_| rng.below(5) as u8 * 60);
-            check::<1>(v);
-            check::<2>(v);
-            check::<3>(v);
         }
     }
 

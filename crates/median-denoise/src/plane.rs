@@ -200,7 +200,8 @@ where
 
 // The row updates of `ColumnSums` take the sums and the row as arguments, so the compiler
 // knows they do not overlap: inlined into the caller, a byte row into byte sums was left
-// scalar behind a run-time overlap test (a tenth of the paper filter's time, measured).
+// scalar behind a run-time overlap test (seen in the disassembly; the loop's time is mostly
+// the first touch of the entering row, so vectorised it gained little).
 
 #[inline(always)]
 fn add_row<A: Copy + std::ops::AddAssign, T: Copy>(cols: &mut [A], row: &[T], f: impl Fn(T) -> A) {

@@ -76,6 +76,23 @@ pub fn sort5<T: MinMax>(mut p: [T; 5]) -> [T; 5] {
     p
 }
 
+/// `p` with the `L` smallest of `p[.. 2L]` in ascending order in `p[.. L]` (`L` = 1, 2, 3):
+/// the `2L` samples sorted by a fixed network of 1, 5 or 12 exchanges.
+#[inline(always)]
+pub(crate) fn sort_lower<T: MinMax, const L: usize>(mut p: [T; 6]) -> [T; 6] {
+    match L {
+        1 => cs(&mut p, 0, 1),
+        2 => {
+            network!(p; (0, 1), (2, 3), (0, 2), (1, 3), (1, 2));
+        }
+        _ => {
+            network!(p; (1, 2), (4, 5), (0, 2), (3, 5), (0, 1), (3, 4), (2, 5), (0, 3), (1, 4),
+                (2, 4), (1, 3), (2, 3));
+        }
+    }
+    p
+}
+
 /// Sorts eight samples ascending (the optimal 19-exchange network, Knuth TAOCP 5.3.4).
 #[inline(always)]
 pub fn sort8<T: MinMax>(mut p: [T; 8]) -> [T; 8] {
@@ -252,6 +269,32 @@ pub fn lanes_median<T: MinMax>(buf: &mut [T], n: usize, c: usize) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The exchange networks put the `L` smallest of `2L` samples in order: every 0/1 input
+    /// (the 0-1 principle: a comparator network that sorts them sorts everything) and random
+    /// bytes with ties.
+    #[test]
+    fn sort_lower_orders_the_smallest() {
+        fn check<const L: usize>(v: [u8; 6]) {
+            let got = sort_lower::<u8, L>(v);
+            let mut want = v[..2 * L].to_vec();
+            want.sort();
+            assert_eq!(got[..L], want[..L], "L = {L}, {v:?}");
+        }
+        for bits in 0..64u8 {
+            let v = std::array::from_fn(|k| (bits >> k) & 1);
+            check::<1>(v);
+            check::<2>(v);
+            check::<3>(v);
+        }
+        let mut rng = core_math::rng::SplitMix64::new(9);
+        for _ in 0..2000 {
+            let v = std::array::from_fn(|_| rng.below(5) as u8 * 60);
+            check::<1>(v);
+            check::<2>(v);
+            check::<3>(v);
+        }
+    }
 
     fn sorted_median(v: &[u8]) -> u8 {
         let mut s = v.to_vec();

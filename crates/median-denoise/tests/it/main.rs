@@ -240,7 +240,7 @@ fn denoiser_equals_one_call_per_frame() {
 
 /// Images wide enough for the paper filter's 64-pixel row kernel (the proptest's are at most
 /// 69 wide), textured and at densities where the 3 × 3 lines, the longer ones and the
-/// all-flagged fallback all occur, in 8 and 16 bits.
+/// all-flagged fallback all occur, in 8 bits (the row kernels) and 16 (the per-pixel path).
 #[test]
 fn paper_filter_matches_naive_on_wide_images() {
     for (w, h, seed) in [
@@ -263,6 +263,11 @@ fn paper_filter_matches_naive_on_wide_images() {
                 let out = denoise(&noisy, &Method::Paper(p)).unwrap();
                 let want = naive_paper(&v, w as usize, h as usize, &p);
                 assert_eq!(out.image.into_raw(), want, "{w}x{h} d {d} dr {dr}");
+                // 16 bits take the per-pixel path on the same pixels
+                let v16: Vec<u16> = v.iter().map(|&b| b as u16 * 257 + (b % 3) as u16).collect();
+                let out = denoise(&img_from(w, h, v16.clone()), &Method::Paper(p)).unwrap();
+                let want = naive_paper(&v16, w as usize, h as usize, &p);
+                assert_eq!(out.image.into_raw(), want, "16 bit {w}x{h} d {d} dr {dr}");
             }
         }
     }
