@@ -414,7 +414,10 @@ fn clean_lines3<T: Sample>(p: &Plane<T>, m: &[u8], x: usize, y: usize) -> Option
         [&m[at(y - 1)], &m[at(y)], &m[at(y + 1)]],
     );
     let (mut s, mut s2, mut lines) = (0u64, 0u64, 0u32);
-    for ((ya, xa), (yb, xb)) in LINE_ENDS {
+    for (dx, dy) in DIRECTIONS {
+        // the line's ends in the window: row 1 ∓ dy, column 1 ∓ dx
+        let (ya, xa) = ((1 - dy) as usize, (1 - dx) as usize);
+        let (yb, xb) = ((1 + dy) as usize, (1 + dx) as usize);
         let (fa, fb) = (f[ya][xa] != 0, f[yb][xb] != 0);
         let va = T::select(fa, T::MAX, d[ya][xa]);
         let vb = T::select(fb, T::MAX, d[yb][xb]);
@@ -426,15 +429,6 @@ fn clean_lines3<T: Sample>(p: &Plane<T>, m: &[u8], x: usize, y: usize) -> Option
     }
     (lines > 0).then(|| weighted_from_sums(s, s2))
 }
-
-/// The ends of the 3-sample lines 0°, 45°, 90°, 135° ([`DIRECTIONS`]) through the centre of a
-/// 3 × 3 window, as (row, column) from its top-left corner.
-const LINE_ENDS: [((usize, usize), (usize, usize)); 4] = [
-    ((1, 0), (1, 2)),
-    ((2, 0), (0, 2)),
-    ((0, 1), (2, 1)),
-    ((0, 0), (2, 2)),
-];
 
 /// Eq. (11) over the four lines of half-length `L` through each of the [`LANES`] pixels of
 /// row `y` from column `xs`, flagged samples skipped, for flagged pixels (the centre is not
@@ -538,25 +532,23 @@ pub(crate) fn filter<T: Sample>(
     // eq. (8) by the count, for density windows inside the image (same expression): the
     // half-length grows with the count, so it is 1 below `n[0]`, 2 below `n[1]`, else 3
     let area = (2 * dr + 1) * (2 * dr + 1);
-    let inner_l: Vec<u8> = (0..=area)
-        .map(|c| half_length(c as f64 / area as f64, params) as u8)
-        .collect();
-    let below = |l: u8| inner_l.iter().take_while(|&&v| v <= l).count() as u8;
+    let below = |l: usize| {
+        (0..=area)
+            .take_while(|&c| half_length(c as f64 / area as f64, params) <= l)
+            .count() as u8
+    };
     let n = [below(1), below(2)];
     // 8-bit images with flagged samples skipped go through the row kernels on the pixels
     // whose density window and longest lines lie inside the image
     let margin = dr.max(3);
-    let (xa, xb) = (margin, w.saturating_sub(margin));
-    let kernel = params.exclude_flagged && T::MAX.raw() <= 255 && xb >= xa + LANES;
+    let kernel = params.exclude_flagged && T::MAX.raw() <= 255 && w >= 2 * margin + LANES;
     let s = Shared {
         p,
         m,
         params,
         dr,
-        inner_l: &inner_l,
         n,
-        margin,
-        kernel: kernel.then_some((xa, xb)),
+        margin: kernel.then_some(margin),
     };
     par_bands(out, w, |y0, chunk| {
         crate::simd::run(FilterBand { s: &s, y0, chunk });
@@ -564,7 +556,8 @@ pub(crate) fn filter<T: Sample>(
     })
 }
 
-/// [`Shared::band`] as a kernel for [`crate::simd::run`].
+/// [`Shared::band`] as a kernel for [`crate::simd::run`]. (A `Plain` closure, even marked
+/// `#[inline(always)]`, stayed an out-of-line baseline call here: a third slower, measured.)
 struct FilterBand<'a, T> {
     s: &'a Shared<'a, T>,
     y0: usize,
@@ -586,22 +579,25 @@ struct Shared<'a, T> {
     params: &'a PaperParams,
     /// The density window's half-side.
     dr: usize,
-    /// Eq. (8)'s half-length by the flagged count, for density windows inside the image.
-    inner_l: &'a [u8],
-    /// The counts below `n[0]` choose the 3 × 3 window, those below `n[1]` the 5 × 5 (at
-    /// most 15² + 1).
+    /// Eq. (8) for density windows inside the image: the counts below `n[0]` choose the
+    /// 3 × 3 window, those below `n[1]` the 5 × 5 (at most 15² + 1).
     n: [u8; 2],
-    /// The row kernels' distance from the image border.
-    margin: usize,
-    /// The columns of the row kernel, where it runs ([`filter`]).
-    kernel: Option<(usize, usize)>,
+    /// Where the row kernels run ([`filter`]): the rows and columns at least this far from
+    /// the border.
+    margin: Option<usize>,
 }
 
 impl<T: Sample> Shared<'_, T> {
+    /// Eq. (8)'s half-length for `count` flagged pixels in a density window inside the image.
+    #[inline(always)]
+    fn inner_half(&self, count: u8) -> u8 {
+        1 + (count >= self.n[0]) as u8 + (count >= self.n[1]) as u8
+    }
+
     /// Rows `y0 ..` of the output into `chunk`.
     #[inline(always)]
     fn band(&self, y0: usize, chunk: &mut [T]) {
-        let (p, m, dr, n) = (&self.p, self.m, self.dr, self.n);
+        let (p, m, dr) = (&self.p, self.m, self.dr);
         let (w, h) = (p.w, p.h);
         let mut xs = Vec::new();
         // Flagged pixels per column over the rows of the density window (clipped), padded
@@ -622,23 +618,22 @@ impl<T: Sample> Shared<'_, T> {
             }
             window_sums(cols, 2 * dr + 1, &mut count);
             // the flagged pixels the row kernel leaves to the general path
-            let rest = if let Some((xa, xb)) = self.kernel
-                && y >= self.margin
-                && y + self.margin < h
+            let rest = if let Some(mg) = self.margin
+                && y >= mg
+                && y + mg < h
             {
-                for (x0, _, _) in segments(xa, xb) {
+                rest.copy_from_slice(mrow);
+                for (x0, _, _) in segments(mg, w - mg) {
                     let (f, c) = (&mrow[x0..x0 + LANES], &count[x0..x0 + LANES]);
                     // each pixel's half-length, 0 where not flagged; which ones occur
                     let mut occurs = [0u8; 3];
                     for j in 0..LANES {
-                        let l = 1 + (c[j] >= n[0]) as u8 + (c[j] >= n[1]) as u8;
-                        half[j] = l & ((f[j] != 0) as u8).wrapping_neg();
+                        half[j] = self.inner_half(c[j]) & ((f[j] != 0) as u8).wrapping_neg();
                         for (k, o) in occurs.iter_mut().enumerate() {
                             *o |= (half[j] == k as u8 + 1) as u8;
                         }
                     }
                     let r = &mut rest[x0..x0 + LANES];
-                    r.copy_from_slice(f);
                     for l in 1..=3u8 {
                         if occurs[l as usize - 1] == 0 {
                             continue;
@@ -656,9 +651,6 @@ impl<T: Sample> Shared<'_, T> {
                         }
                     }
                 }
-                // the columns outside the kernels'
-                rest[..xa].copy_from_slice(&mrow[..xa]);
-                rest[xb..].copy_from_slice(&mrow[xb..]);
                 &rest[..]
             } else {
                 mrow
@@ -676,7 +668,7 @@ impl<T: Sample> Shared<'_, T> {
         let (p, m, params, dr) = (&self.p, self.m, self.params, self.dr);
         let (w, h) = (p.w, p.h);
         let l = if y >= dr && y + dr < h && x >= dr && x + dr < w {
-            self.inner_l[count as usize] as usize
+            self.inner_half(count) as usize
         } else {
             let (x0, x1, wy0, wy1) = p.window(x, y, dr);
             let r = count as f64 / ((x1 - x0 + 1) * (wy1 - wy0 + 1)) as f64;
