@@ -341,18 +341,11 @@ pub(crate) fn detect<T: Sample>(
             let ya = y0.saturating_sub(halo);
             let yb = (y1 + halo).min(h);
             let sub = &e[ya * w..yb * w];
-            let hits = crate::simd::run(Plain(
-                #[inline(always)]
-                || {
-                    let mut hits = Vec::new();
-                    for &(sx, sy) in &shapes {
-                        if let Some(r) = rect_rows(sub, w, sx, sy) {
-                            hits.push((sx, sy, r));
-                        }
-                    }
-                    hits
-                },
-            ));
+            let hits = crate::simd::run(RectRows {
+                e: sub,
+                w,
+                shapes: &shapes,
+            });
             let mut acc: Option<Vec<u8>> = None;
             for (sx, sy, (first, last)) in hits {
                 // the opening of those rows alone: it holds every rectangle
@@ -400,6 +393,29 @@ pub(crate) fn detect<T: Sample>(
         }
     }
     Ok(n_ext - kept)
+}
+
+/// [`rect_rows`] for each of `shapes` (those with a rectangle: `(sx, sy, rows)`), as a kernel
+/// for [`crate::simd::run`]. (As a `Plain` closure it stayed an out-of-line baseline call,
+/// seen in the profile.)
+struct RectRows<'a> {
+    e: &'a [u8],
+    w: usize,
+    shapes: &'a [(usize, usize)],
+}
+
+impl crate::simd::Kernel for RectRows<'_> {
+    type Out = Vec<(usize, usize, (usize, usize))>;
+    #[inline(always)]
+    fn run<const B: usize>(self) -> Self::Out {
+        let mut hits = Vec::new();
+        for &(sx, sy) in self.shapes {
+            if let Some(r) = rect_rows(self.e, self.w, sx, sy) {
+                hits.push((sx, sy, r));
+            }
+        }
+        hits
+    }
 }
 
 /// The first and last row on which an all-ones `sx × sy` rectangle of a 0/1 plane `w` wide
@@ -1463,16 +1479,15 @@ mod tests {
         pool.install(|| check_against_naive::<u8>(13));
     }
 
-    /// On a CPU with AVX2 the test above ran the AVX2 instance of the row kernels; this one
-    /// runs the baseline instance (16-column blocks) against the same reference.
+    /// The test above ran the widest instance of the row kernels the CPU has; this one runs
+    /// each narrower one (AVX2's 32-column blocks, the baseline's 16) against the same
+    /// reference.
     #[test]
-    fn the_baseline_kernels_match_the_definition_too() {
-        use std::sync::atomic::Ordering;
-        crate::simd::FORCE_BASELINE.store(true, Ordering::Relaxed);
-        assert!(!crate::simd::avx2());
-        check_against_naive::<u8>(21);
-        check_against_naive::<u16>(22);
-        crate::simd::FORCE_BASELINE.store(false, Ordering::Relaxed);
+    fn every_instance_of_the_kernels_matches_the_definition() {
+        crate::simd::for_each_level(|_| {
+            check_against_naive::<u8>(21);
+            check_against_naive::<u16>(22);
+        });
     }
 
     #[test]

@@ -200,25 +200,29 @@ impl<T: Sample> RowSums<T> {
             }
             (c_lo[x], c_hi[x], c_nl[x], c_nh[x]) = (l, h, nl, nh);
         }
-        // the window's extremes: the extremes of its five columns'
-        lo.copy_from_slice(&c_lo[..n]);
-        hi.copy_from_slice(&c_hi[..n]);
-        for j in 1..5 {
-            let (cl, ch) = (&c_lo[j..j + n], &c_hi[j..j + n]);
-            for i in 0..n {
-                lo[i] = lo[i].min(cl[i]);
-                hi[i] = hi[i].max(ch[i]);
+        // the window's extremes: the extremes of its five columns'; its counts: those of the
+        // columns whose extreme is the window's (one pass, the five columns as shifted rows)
+        let cl: [&[T]; 5] = std::array::from_fn(|j| &c_lo[j..j + n]);
+        let ch: [&[T]; 5] = std::array::from_fn(|j| &c_hi[j..j + n]);
+        let cnl: [&[u8]; 5] = std::array::from_fn(|j| &c_nl[j..j + n]);
+        let cnh: [&[u8]; 5] = std::array::from_fn(|j| &c_nh[j..j + n]);
+        for i in 0..n {
+            let l = cl[0][i]
+                .min(cl[1][i])
+                .min(cl[2][i])
+                .min(cl[3][i])
+                .min(cl[4][i]);
+            let h = ch[0][i]
+                .max(ch[1][i])
+                .max(ch[2][i])
+                .max(ch[3][i])
+                .max(ch[4][i]);
+            let (mut nl, mut nh) = (0u8, 0u8);
+            for j in 0..5 {
+                nl += cnl[j][i] & ((cl[j][i] == l) as u8).wrapping_neg();
+                nh += cnh[j][i] & ((ch[j][i] == h) as u8).wrapping_neg();
             }
-        }
-        n_lo.fill(0);
-        n_hi.fill(0);
-        for j in 0..5 {
-            let (cl, ch) = (&c_lo[j..j + n], &c_hi[j..j + n]);
-            let (cnl, cnh) = (&c_nl[j..j + n], &c_nh[j..j + n]);
-            for i in 0..n {
-                n_lo[i] += cnl[i] & ((cl[i] == lo[i]) as u8).wrapping_neg();
-                n_hi[i] += cnh[i] & ((ch[i] == hi[i]) as u8).wrapping_neg();
-            }
+            (lo[i], hi[i], n_lo[i], n_hi[i]) = (l, h, nl, nh);
         }
         let centre = &row(y)[2..w - 2];
         let out = &mut out[2..w - 2];
@@ -243,7 +247,7 @@ impl<T: Sample> RowSums<T> {
 }
 
 /// [`RowSums::second_stage_row`] as a kernel for [`crate::simd::run`] (its 32-bit products
-/// and byte counts vectorise twice as wide with AVX2).
+/// and byte counts vectorise twice as wide with AVX2, four times with AVX-512).
 struct SecondStageRow<'a, T> {
     sums: &'a mut RowSums<T>,
     p: &'a Plane<'a, T>,
@@ -707,11 +711,10 @@ mod tests {
     use super::*;
 
     /// The detector's 8-bit row kernel (separable counts, column sums) equals the per-pixel
-    /// second stage on every pixel, in the AVX2 and the baseline instance, and the filter's
-    /// output does not depend on the instance.
+    /// second stage on every pixel, in every instance the CPU has (AVX-512, AVX2,
+    /// baseline), and the filter's output does not depend on the instance.
     #[test]
-    fn row_kernel_equals_the_per_pixel_stage_in_both_instances() {
-        use std::sync::atomic::Ordering;
+    fn row_kernel_equals_the_per_pixel_stage_in_every_instance() {
         let mut rng = core_math::rng::SplitMix64::new(5);
         for (w, h) in [(5, 5), (6, 9), (40, 37), (70, 12), (3, 40), (131, 21)] {
             for _ in 0..20 {
@@ -737,17 +740,15 @@ mod tests {
                     })
                     .collect();
                 let mut outs = Vec::new();
-                for baseline in [false, true] {
-                    crate::simd::FORCE_BASELINE.store(baseline, Ordering::Relaxed);
+                crate::simd::for_each_level(|level| {
                     let mut mask = Vec::new();
                     detect(p, &mut mask).unwrap();
-                    assert_eq!(mask, want, "{w}x{h}, baseline {baseline}");
+                    assert_eq!(mask, want, "{w}x{h}, {level:?}");
                     let mut out = Vec::new();
                     filter(p, &PaperParams::default(), &mut out, &mut mask).unwrap();
                     outs.push(out);
-                }
-                crate::simd::FORCE_BASELINE.store(false, Ordering::Relaxed);
-                assert_eq!(outs[0], outs[1]);
+                });
+                assert!(outs.windows(2).all(|o| o[0] == o[1]), "{w}x{h}");
             }
         }
     }

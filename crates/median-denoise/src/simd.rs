@@ -1,17 +1,19 @@
-//! Runtime selection of the AVX2 build of the row kernels (x86-64).
+//! Runtime selection of the AVX-512 or AVX2 build of the row kernels (x86-64).
 //!
 //! The kernels are plain safe Rust written so that the compiler vectorises them; with AVX2
 //! (32-byte registers) the sorting network's register blocks hold 32 columns instead of 16 and
 //! the first estimates and sweeps run about 1.5× faster (`cargo xtask bench --native
-//! median-denoise` against the default build, docs/median-denoise.md). A default build
-//! targets baseline x86-64 (SSE2), so the AVX2 instance is compiled separately
-//! (`#[target_feature(enable = "avx2")]`) and chosen at run time when the CPU has AVX2.
+//! median-denoise` against the default build, docs/median-denoise.md); with AVX-512 (F, BW,
+//! VL, DQ: 64-byte registers, byte and word lanes) a block is 64 columns, one 64-pixel
+//! segment per register, and `improved` runs about 1.3× faster again. A default build
+//! targets baseline x86-64 (SSE2), so the wider instances are compiled separately
+//! (`#[target_feature(enable = ...)]`) and the widest the CPU has is chosen at run time.
 //!
-//! This module holds the crate's only `unsafe`: the call of that instance, which is sound
-//! because it is made only after `is_x86_feature_detected!("avx2")` returned true, and
-//! [`prefetch`], a cache hint that reads no value. Both
-//! instances compute the same function of the same safe code, only the column block width
-//! differs; the tests compare each against the naive references (`force_baseline`).
+//! This module holds the crate's only `unsafe`: the calls of those instances, each sound
+//! because it is made only after `is_x86_feature_detected!` returned true for every feature
+//! it was compiled with, and [`prefetch`], a cache hint that reads no value. All instances
+//! compute the same function of the same safe code, only the column block width differs;
+//! the tests compare each against the naive references ([`for_each_level`]).
 #![allow(unsafe_code)]
 
 use crate::sort::BLOCK;
@@ -38,27 +40,73 @@ impl<R, F: FnOnce() -> R> Kernel for Plain<F> {
     }
 }
 
-/// Tests set this to run the baseline instance on a CPU with AVX2 (both must agree with
-/// the references; which one runs never changes a result, so concurrent tests may race on it).
-#[cfg(test)]
-pub(crate) static FORCE_BASELINE: std::sync::atomic::AtomicBool =
-    std::sync::atomic::AtomicBool::new(false);
+/// An instance of the row kernels, narrowest first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub(crate) enum Level {
+    /// As the build targets ([`BLOCK`]-column blocks).
+    Baseline = 0,
+    /// `avx2`, 32-column blocks.
+    Avx2 = 1,
+    /// `avx512f`, `avx512bw`, `avx512vl`, `avx512dq`, 64-column blocks.
+    Avx512 = 2,
+}
 
-/// Whether the AVX2 instance may run on this CPU.
+/// Tests lower this to run a narrower instance than the CPU allows (all must agree with the
+/// references; which one runs never changes a result, so concurrent tests may race on it).
+#[cfg(test)]
+static CAP: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(Level::Avx512 as u8);
+
+/// The widest instance this CPU runs.
 #[inline]
-pub(crate) fn avx2() -> bool {
-    #[cfg(test)]
-    if FORCE_BASELINE.load(std::sync::atomic::Ordering::Relaxed) {
-        return false;
-    }
+fn detected() -> Level {
     #[cfg(target_arch = "x86_64")]
     {
-        std::arch::is_x86_feature_detected!("avx2")
+        use std::arch::is_x86_feature_detected as has;
+        if has!("avx512f") && has!("avx512bw") && has!("avx512vl") && has!("avx512dq") {
+            return Level::Avx512;
+        }
+        if has!("avx2") {
+            return Level::Avx2;
+        }
     }
-    #[cfg(not(target_arch = "x86_64"))]
+    Level::Baseline
+}
+
+/// The instance [`run`] calls: the widest the CPU runs (in tests, at most the cap).
+#[inline]
+pub(crate) fn level() -> Level {
+    #[cfg(test)]
     {
-        false
+        let levels = [Level::Baseline, Level::Avx2, Level::Avx512];
+        let cap = levels[CAP.load(std::sync::atomic::Ordering::Relaxed) as usize];
+        detected().min(cap)
     }
+    #[cfg(not(test))]
+    detected()
+}
+
+/// Runs `f` once per instance this CPU has (widest first), with [`run`] calling that one;
+/// the instance is passed to `f` (for messages). Tests that call this run one at a time.
+#[cfg(test)]
+pub(crate) fn for_each_level(mut f: impl FnMut(Level)) {
+    use std::sync::atomic::Ordering;
+    static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    // a failed test poisons the lock; the next one may still run
+    let _guard = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    for l in [Level::Avx512, Level::Avx2, Level::Baseline] {
+        if l <= detected() {
+            CAP.store(l as u8, Ordering::Relaxed);
+            assert_eq!(level(), l);
+            f(l);
+        }
+    }
+    CAP.store(Level::Avx512 as u8, Ordering::Relaxed);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq")]
+fn run_avx512<K: Kernel>(k: K) -> K::Out {
+    k.run::<64>()
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -67,16 +115,19 @@ fn run_avx2<K: Kernel>(k: K) -> K::Out {
     k.run::<32>()
 }
 
-/// Runs `k` with AVX2 where the CPU has it (32-column blocks), else as this build targets
-/// ([`BLOCK`] columns).
+/// Runs `k` in the widest instance the CPU has: AVX-512 (64-column blocks), AVX2 (32), else
+/// as this build targets ([`BLOCK`] columns).
 #[inline]
 pub(crate) fn run<K: Kernel>(k: K) -> K::Out {
-    #[cfg(target_arch = "x86_64")]
-    if avx2() {
-        // SAFETY: `run_avx2` only needs AVX2, and the CPU has it (detected just above).
-        return unsafe { run_avx2(k) };
+    match level() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `run_avx512` needs exactly the four features `detected` found.
+        Level::Avx512 => unsafe { run_avx512(k) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `run_avx2` only needs AVX2, which `detected` found.
+        Level::Avx2 => unsafe { run_avx2(k) },
+        _ => k.run::<BLOCK>(),
     }
-    k.run::<BLOCK>()
 }
 
 /// Asks the CPU to bring `s` into its caches (one hint per 64-byte line), for rows a kernel

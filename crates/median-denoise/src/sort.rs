@@ -178,7 +178,8 @@ pub fn lanes_sort8<T: MinMax, const C: usize>(lanes: &mut [[T; C]; 8]) {
     lanes_sort8_blocks::<T, C, BLOCK>(lanes)
 }
 
-/// [`lanes_sort8`] with register blocks of `B` columns (the crate's AVX2 kernels use 32).
+/// [`lanes_sort8`] with register blocks of `B` columns (the crate's AVX2 kernels use 32, its
+/// AVX-512 kernels 64).
 #[inline(always)]
 pub(crate) fn lanes_sort8_blocks<T: MinMax, const C: usize, const B: usize>(
     lanes: &mut [[T; C]; 8],
@@ -342,8 +343,8 @@ mod tests {
         }
     }
 
-    /// The register-blocked path (columns a multiple of the block: this build's, and the 16
-    /// and 32 of the SSE2 and AVX2 kernels): all 2⁸ binary inputs at once, one per column, and
+    /// The register-blocked path (columns a multiple of the block: this build's, and the 16,
+    /// 32 and 64 of the SSE2, AVX2 and AVX-512 kernels): all 2⁸ binary inputs at once, one per column, and
     /// the same with the columns' values spread over u16.
     #[test]
     fn lanes_sort8_blocks_sort_every_column() {
@@ -373,6 +374,10 @@ mod tests {
         check(
             lanes_sort8_blocks::<u8, 256, 32>,
             lanes_sort8_blocks::<u16, 256, 32>,
+        );
+        check(
+            lanes_sort8_blocks::<u8, 256, 64>,
+            lanes_sort8_blocks::<u16, 256, 64>,
         );
     }
 
