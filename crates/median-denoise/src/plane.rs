@@ -181,11 +181,13 @@ where
         let row = |yy: usize| &src[yy * w..yy * w + w];
         let cols = &mut self.sums[pad..pad + w];
         if y > 0 && self.row == Some(y - 1) {
-            if y + r < h {
-                add_row(cols, row(y + r), &f);
-            }
-            if y > r {
-                sub_row(cols, row(y - r - 1), &f);
+            match (y + r < h, y > r) {
+                // one pass: the entering row added, the leaving one taken off (the entering
+                // value first, so an unsigned sum never goes below zero)
+                (true, true) => shift_row(cols, row(y + r), row(y - r - 1), &f),
+                (true, false) => add_row(cols, row(y + r), &f),
+                (false, true) => sub_row(cols, row(y - r - 1), &f),
+                (false, false) => {}
             }
         } else {
             cols.fill(A::default());
@@ -206,6 +208,17 @@ where
 #[inline(always)]
 fn add_row<A: Copy + std::ops::AddAssign, T: Copy>(cols: &mut [A], row: &[T], f: impl Fn(T) -> A) {
     cols.iter_mut().zip(row).for_each(|(c, &v)| *c += f(v));
+}
+
+#[inline(always)]
+fn shift_row<A, T: Copy>(cols: &mut [A], enter: &[T], leave: &[T], f: impl Fn(T) -> A)
+where
+    A: Copy + std::ops::AddAssign + std::ops::SubAssign,
+{
+    for ((c, &a), &b) in cols.iter_mut().zip(enter).zip(leave) {
+        *c += f(a);
+        *c -= f(b);
+    }
 }
 
 #[inline(always)]
@@ -251,6 +264,37 @@ mod tests {
             }
             for (x, &n) in seen.iter().enumerate() {
                 assert_eq!(n, (start..end).contains(&x) as u32, "{start}..{end} at {x}");
+            }
+        }
+    }
+
+    /// Carried from row to row (every case of the entering and leaving rows: both, either,
+    /// neither) or summed afresh after a jump, the sums equal the direct ones.
+    #[test]
+    fn column_sums_equal_direct_sums() {
+        let mut s = core_math::rng::SplitMix64::new(3);
+        for (w, h, r, pad) in [
+            (5, 9, 1, 0),
+            (4, 3, 3, 2),
+            (7, 12, 2, 1),
+            (3, 1, 0, 0),
+            (6, 5, 4, 0),
+        ] {
+            let d: Vec<u8> = (0..w * h).map(|_| s.below(256) as u8).collect();
+            let mut cs = super::ColumnSums::<u32>::new(w, r, pad);
+            let rows: Vec<usize> = (0..h).chain([h / 2, 0, h - 1]).collect();
+            for y in rows {
+                let got = cs.at(&d, h, y, |v: u8| (v as u32) * (v as u32));
+                for x in 0..w + 2 * pad {
+                    let want: u32 = if x < pad || x >= w + pad {
+                        0
+                    } else {
+                        (y.saturating_sub(r)..=(y + r).min(h - 1))
+                            .map(|yy| (d[yy * w + x - pad] as u32).pow(2))
+                            .sum()
+                    };
+                    assert_eq!(got[x], want, "{w}x{h} r {r} pad {pad}, row {y}, column {x}");
+                }
             }
         }
     }
