@@ -3,7 +3,7 @@
 //! modified decision-based unsymmetric trimmed median filter (MDBUTMF, Esakkirajan et al.
 //! 2011). Borders: replicated (coordinates clamped into the image), as OpenCV's `medianBlur`.
 use crate::error::Result;
-use crate::plane::{Plane, par_bands};
+use crate::plane::{Plane, flag, par_bands};
 use crate::sample::{Sample, is_extreme};
 use crate::sort::{lanes_median, med9, median_small};
 
@@ -104,7 +104,7 @@ pub(crate) fn amf<T: Sample>(p: Plane<T>, s_max: usize) -> Result<(Vec<T>, Vec<u
         Ok(())
     })?;
     for ((m, &o), &z) in mask.iter_mut().zip(&out).zip(p.d) {
-        *m = (o != z) as u8;
+        *m = flag(o != z);
     }
     Ok((out, mask))
 }
@@ -117,7 +117,7 @@ pub(crate) fn amf<T: Sample>(p: Plane<T>, s_max: usize) -> Result<(Vec<T>, Vec<u
 pub(crate) fn dba<T: Sample>(p: Plane<T>) -> (Vec<T>, Vec<u8>) {
     let (w, h) = (p.w, p.h);
     let mut out = p.d.to_vec();
-    let mask: Vec<u8> = p.d.iter().map(|&v| is_extreme(v) as u8).collect();
+    let mask: Vec<u8> = p.d.iter().map(|&v| flag(is_extreme(v))).collect();
     for y in 0..h {
         for x in 0..w {
             if mask[y * w + x] == 0 {
@@ -173,6 +173,6 @@ pub(crate) fn mdbutmf<T: Sample>(p: Plane<T>) -> Result<(Vec<T>, Vec<u8>)> {
         }
         Ok(())
     })?;
-    let mask = p.d.iter().map(|&v| is_extreme(v) as u8).collect();
+    let mask = p.d.iter().map(|&v| flag(is_extreme(v))).collect();
     Ok((out, mask))
 }

@@ -5,7 +5,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::plane::{BAND, LANES, Plane, any_set, segments, set_positions};
+use crate::plane::{BAND, LANES, Plane, any_set, flag, segments, set_positions};
 use crate::sample::{Sample, floor_div_f32, is_extreme};
 use crate::simd::Plain;
 use crate::sort::{block_sort8, lanes_sort8_blocks, median_small};
@@ -96,9 +96,10 @@ impl ImprovedParams {
     }
 }
 
-/// Number of ones in a 0/1 plane, eight bytes per popcount.
+/// Number of flagged bytes in a 0/255 mask ([`flag`]): its set bits over 8, eight bytes per
+/// popcount.
 #[inline(always)]
-fn count_ones(m: &[u8]) -> usize {
+fn count_flagged(m: &[u8]) -> usize {
     let mut it = m.chunks_exact(8);
     let n: usize = it
         .by_ref()
@@ -107,7 +108,7 @@ fn count_ones(m: &[u8]) -> usize {
                 as usize
         })
         .sum();
-    n + it.remainder().iter().filter(|&&b| b != 0).count()
+    n / 8 + it.remainder().iter().filter(|&&b| b != 0).count()
 }
 
 /// Area `k²` of the structuring elements that a solid 0/MAX region must contain to be kept:
@@ -168,7 +169,7 @@ fn erode_y(src: &[u8], w: usize, s: usize) -> Vec<u8> {
     let mut run = vec![0u16; w];
     for (y, row) in src.chunks_exact(w).enumerate() {
         for (c, &e) in run.iter_mut().zip(row) {
-            *c = (*c + 1) * e as u16;
+            *c = (*c + 1) * (e != 0) as u16;
         }
         if y >= 2 * r {
             let o = &mut out[(y - r) * w..(y - r + 1) * w];
@@ -209,8 +210,8 @@ fn dilate_y(src: &[u8], w: usize, h: usize, s: usize) -> Vec<u8> {
     out
 }
 
-/// Binary opening (erosion then dilation) of a 0/1 plane by an `sx × sy` rectangle (odd
-/// sides), separable, O(1) per pixel. Outside the plane counts as 0, so the result is the
+/// Binary opening (erosion then dilation) of a plane (set = nonzero; the result 0/1) by an
+/// `sx × sy` rectangle (odd sides), separable, O(1) per pixel. Outside the plane counts as 0, so the result is the
 /// union of the rectangles lying wholly inside the plane and the set. `None` when empty.
 fn open_rect(e: &[u8], w: usize, h: usize, sx: usize, sy: usize) -> Option<Vec<u8>> {
     let a = erode_y(&run_x(e, w, sx, true), w, sy);
@@ -293,7 +294,7 @@ fn components(ones: &[u32], w: usize) -> (Vec<(u32, u32)>, usize) {
     (out, n as usize)
 }
 
-/// The detector, 1 = noise: every 0/MAX sample, except (with `keep_saturated`) those of a
+/// The detector, 255 = noise ([`flag`]): every 0/MAX sample, except (with `keep_saturated`) those of a
 /// solid saturated or black region. Such a region is a connected component of the union of
 /// the openings of the 0/MAX map by three structuring elements of area ≈ `k²` (`k` from
 /// [`plateau_side`] with the image's impulse fraction): a `k × k` square, a `3 × k²/3`
@@ -316,9 +317,9 @@ pub(crate) fn detect<T: Sample>(
                 #[inline(always)]
                 || {
                     for (a, &v) in m.iter_mut().zip(d) {
-                        *a = is_extreme(v) as u8;
+                        *a = flag(is_extreme(v));
                     }
-                    count_ones(m)
+                    count_flagged(m)
                 },
             ))
         })
@@ -418,8 +419,8 @@ impl crate::simd::Kernel for RectRows<'_> {
     }
 }
 
-/// The first and last row on which an all-ones `sx × sy` rectangle of a 0/1 plane `w` wide
-/// ends (its bottom row), `None` if there is none: the test that spares [`open_rect`] on
+/// The first and last row on which an all-set `sx × sy` rectangle of a plane `w` wide (set =
+/// nonzero) ends (its bottom row), `None` if there is none: the test that spares [`open_rect`] on
 /// bands without one (all of them in pure noise) and confines it to those rows on the others
 /// (every such rectangle lies in rows `first + 1 − sy ..= last`). Column run lengths
 /// (saturating) row by row, vectorised; a row where some run reaches `sy` (in noise a few
@@ -437,7 +438,7 @@ fn rect_rows(e: &[u8], w: usize, sx: usize, sy: usize) -> Option<(usize, usize)>
     for (y, row) in e.chunks_exact(w).enumerate() {
         let mut top = 0u8;
         for (c, &v) in run.iter_mut().zip(row) {
-            *c = c.saturating_add(1) & 0u8.wrapping_sub(v);
+            *c = c.saturating_add(1) & flag(v != 0);
             top = top.max(*c);
         }
         if top < sy {
@@ -1462,6 +1463,7 @@ mod tests {
             let (want, want_mask) = naive_filter(p, &params);
             let (mut got, mut got_mask) = (Vec::new(), Vec::new());
             filter(p, &params, &mut got, &mut got_mask).unwrap();
+            let want_mask: Vec<u8> = want_mask.iter().map(|&b| flag(b != 0)).collect();
             assert_eq!(got_mask, want_mask, "case {case}: {w}x{h} {params:?}");
             assert_eq!(got, want, "case {case}: {w}x{h} {params:?}");
         }

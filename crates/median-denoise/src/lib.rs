@@ -165,7 +165,8 @@ pub struct Denoised<I> {
     pub mask: GrayImage,
 }
 
-/// Filters one plane into `out` and its 0/1 mask into `mask`. `improved` and `paper` write
+/// Filters one plane into `out` and its mask into `mask` (0, or 255 where treated as noise:
+/// [`plane::flag`]). `improved` and `paper` write
 /// into the buffers as they are (a [`Denoiser`]'s buffers from the previous frame are reused
 /// without a new allocation); the baselines replace them.
 fn run_plane<T: Sample>(
@@ -178,7 +179,10 @@ fn run_plane<T: Sample>(
         Method::Improved(q) => return improved::filter(p, q, out, mask),
         Method::Paper(q) => return paper::filter(p, q, out, mask),
         Method::Median { size } => {
-            (*out, *mask) = (baselines::median(p, size / 2)?, vec![1; p.w * p.h])
+            (*out, *mask) = (
+                baselines::median(p, size / 2)?,
+                vec![plane::flag(true); p.w * p.h],
+            )
         }
         Method::Amf { s_max } => (*out, *mask) = baselines::amf(p, *s_max)?,
         Method::Dba => (*out, *mask) = baselines::dba(p),
@@ -187,12 +191,9 @@ fn run_plane<T: Sample>(
     Ok(())
 }
 
-fn mask_image(w: u32, h: u32, mut m: Vec<u8>) -> Result<GrayImage> {
-    use rayon::prelude::*;
+/// The mask image of a filter's 0/255 mask.
+fn mask_image(w: u32, h: u32, m: Vec<u8>) -> Result<GrayImage> {
     let got = m.len();
-    // 0/1 to 0/255 in place, in parallel (the filters run in parallel; this pass was serial)
-    m.par_chunks_mut(1 << 16)
-        .for_each(|c| c.iter_mut().for_each(|b| *b = b.wrapping_neg()));
     GrayImage::from_raw(w, h, m).ok_or(Error::SizeMismatch {
         expected: (w, h),
         got: (got as u32, 1),

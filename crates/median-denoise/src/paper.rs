@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::plane::{
-    ColumnSums, LANES, Plane, any_set, par_bands, segments, set_positions, window_sums,
+    ColumnSums, LANES, Plane, any_set, flag, par_bands, segments, set_positions, window_sums,
 };
 use crate::sample::{Sample, floor_div_f32};
 use crate::sort::{med3, med5, med7, sort_lower, sort3, sort5, sort8};
@@ -72,7 +72,7 @@ impl PaperParams {
     }
 }
 
-/// The paper's two-stage detector (eqs. 1-6), 1 = noise:
+/// The paper's two-stage detector (eqs. 1-6), 255 = noise ([`flag`]):
 /// 1. candidate if the pixel equals the minimum or the maximum of its 5 × 5 window (clipped
 ///    at the border);
 /// 2. with D the window's samples other than that minimum and maximum, M and T their mean and
@@ -98,7 +98,7 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, mask: &mut Vec<u8>) -> Result<()> {
             max_filter_rows(p.d, w, h, 2, y0, &mut mx)?;
             for (i, o) in chunk.iter_mut().enumerate() {
                 let (x, y) = (i % w, y0 + i / w);
-                *o = detect_at(&p, x, y, mn[i], mx[i]) as u8;
+                *o = flag(detect_at(&p, x, y, mn[i], mx[i]));
             }
             return Ok(());
         }
@@ -121,7 +121,7 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, mask: &mut Vec<u8>) -> Result<()> {
                 let win = (wy0..=wy1).flat_map(|yy| &p.d[yy * w + x0..=yy * w + x1]);
                 let lo = win.clone().copied().min().unwrap_or(T::ZERO);
                 let hi = win.copied().max().unwrap_or(T::ZERO);
-                out[x] = detect_at(&p, x, y, lo, hi) as u8;
+                out[x] = flag(detect_at(&p, x, y, lo, hi));
             }
         }
         Ok(())
@@ -241,7 +241,7 @@ impl<T: Sample> RowSums<T> {
             let a = k * v - s;
             let noise = (k == 0) | (a * a > k * s2 - s * s);
             let cand = ((v == l) | (v == h)) & (l != h);
-            out[i] = (cand & noise) as u8;
+            out[i] = flag(cand & noise);
         }
     }
 }
@@ -613,7 +613,8 @@ impl<T: Sample> Shared<'_, T> {
         let (mut g, mut ok, mut half) = ([T::ZERO; LANES], [0u8; LANES], [0u8; LANES]);
         for (ly, orow) in chunk.chunks_exact_mut(w).enumerate() {
             let y = y0 + ly;
-            let cols = col.at(m, h, y, |b| b);
+            // a flag is 0 or 255: its low bit counts it
+            let cols = col.at(m, h, y, |b| b & 1);
             let mrow = &m[y * w..y * w + w];
             // the row starts as the input's (the unflagged pixels keep their values)
             orow.copy_from_slice(&p.d[y * w..y * w + w]);
@@ -651,7 +652,7 @@ impl<T: Sample> Shared<'_, T> {
                         for j in 0..LANES {
                             let done = (half[j] == l) & (ok[j] != 0);
                             o[j] = T::select(done, g[j], o[j]);
-                            r[j] &= (!done) as u8;
+                            r[j] &= flag(!done);
                         }
                     }
                 }
@@ -735,8 +736,7 @@ mod tests {
                         let win = (y0..=y1).flat_map(|yy| (x0..=x1).map(move |xx| d[yy * w + xx]));
                         let (lo, hi) = (win.clone().min().unwrap(), win.max().unwrap());
                         let v = d[i];
-                        ((v == lo || v == hi) && lo != hi && second_stage(&p, x, y, v, lo, hi))
-                            as u8
+                        flag((v == lo || v == hi) && lo != hi && second_stage(&p, x, y, v, lo, hi))
                     })
                     .collect();
                 let mut outs = Vec::new();

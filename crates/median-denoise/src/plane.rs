@@ -68,7 +68,15 @@ pub(crate) fn par_bands<T: Send>(
         .try_for_each(|(i, chunk)| f(i * BAND, chunk))
 }
 
-/// The positions of the ones in a 0/1 `row`, in order, written into `buf` (grown to the
+/// A detector's mask byte: 255 (the mask image's white) where `noise`, else 0. The filters
+/// write their masks this way, so the mask goes out as an image without another pass; the
+/// code that reads them tests `!= 0`.
+#[inline(always)]
+pub(crate) fn flag(noise: bool) -> u8 {
+    (noise as u8).wrapping_neg()
+}
+
+/// The positions of the nonzero bytes of `row`, in order, written into `buf` (grown to the
 /// row's length as needed). A zero word of eight bytes costs one test; the bytes of any other
 /// word are written branch-free (each position stored, the count advanced by its byte), so a
 /// dense mask does not pay a mispredicted branch per one.
@@ -110,7 +118,7 @@ pub(crate) fn fit<T: Clone>(buf: &mut Vec<T>, n: usize, zero: T) {
 /// Pixels per vectorised batch: one row segment of the row kernels.
 pub(crate) const LANES: usize = 64;
 
-/// Whether a 0/1 row segment holds any one: the OR of all its bytes, tested once. (An early
+/// Whether a row segment of a mask holds any nonzero byte: the OR of all its bytes, tested once. (An early
 /// exit per eight bytes put a branch on each load; at the densities where most segments hold
 /// a one it mispredicted and stalled on the mask's cache misses, a sixth of a sweep.)
 ///
