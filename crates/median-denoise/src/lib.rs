@@ -17,6 +17,12 @@
 //! against the clean image. Borders are replicated (coordinates clamped into the image); the
 //! paper's statistics windows are clipped to the image.
 //!
+//! Speed: rows run in parallel on rayon's global pool (`RAYON_NUM_THREADS`, or
+//! `ThreadPool::install`); the row kernels run in the widest SIMD instance the CPU has
+//! (AVX-512, AVX2, else baseline x86-64), chosen at run time, with identical results; a
+//! stream of frames goes through a [`Denoiser`], which allocates no image-sized buffer per
+//! frame. Measured figures: `docs/median-denoise.md` in the repository.
+//!
 //! ```
 //! use image::{GrayImage, Luma};
 //! use median_denoise::{denoise, noise::salt_and_pepper, Method};
