@@ -40,8 +40,9 @@ impl<R, F: FnOnce() -> R> Kernel for Plain<F> {
     }
 }
 
-/// An instance of the row kernels, narrowest first.
+/// An instance of the row kernels, narrowest first. (Off x86-64 only the baseline exists.)
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub(crate) enum Level {
     /// As the build targets ([`BLOCK`]-column blocks).
     Baseline = 0,
