@@ -1,5 +1,6 @@
 //! A profiling harness: ten runs of one method on the benchmark image (camera tiled to
-//! 2048 × 2048) at one noise density, mean and fastest wall time printed. For `perf record`:
+//! 2048 × 2048, or `SIZE` × `SIZE` from the environment) at one noise density, mean and
+//! fastest wall time printed. For `perf record`:
 //!
 //! ```text
 //! cargo build --release -p median-denoise --example profile
@@ -26,7 +27,11 @@ fn main() {
     ))
     .expect("testdata/images/camera.png")
     .to_luma8();
-    let clean = image::GrayImage::from_fn(2048, 2048, |x, y| *cam.get_pixel(x % 512, y % 512));
+    let n: u32 = match std::env::var("SIZE") {
+        Ok(v) => v.parse().expect("SIZE: a side in pixels"),
+        Err(_) => 2048,
+    };
+    let clean = image::GrayImage::from_fn(n, n, |x, y| *cam.get_pixel(x % 512, y % 512));
     let (noisy, _) = noise::salt_and_pepper(&clean, density, 1).expect("noise");
     // a third argument `stream`: the frames go through one `Denoiser` (buffers kept)
     let mut stream = (args.next().as_deref() == Some("stream"))
