@@ -211,8 +211,9 @@ fn dilate_y(src: &[u8], w: usize, h: usize, s: usize) -> Vec<u8> {
 }
 
 /// Binary opening (erosion then dilation) of a plane (set = nonzero; the result 0/1) by an
-/// `sx × sy` rectangle (odd sides), separable, O(1) per pixel. Outside the plane counts as 0, so the result is the
-/// union of the rectangles lying wholly inside the plane and the set. `None` when empty.
+/// `sx × sy` rectangle (odd sides), separable, O(1) per pixel. Outside the plane counts as
+/// 0, so the result is the union of the rectangles lying wholly inside the plane and the
+/// set. `None` when empty.
 fn open_rect(e: &[u8], w: usize, h: usize, sx: usize, sy: usize) -> Option<Vec<u8>> {
     let a = erode_y(&run_x(e, w, sx, true), w, sy);
     if !a.contains(&1) {
@@ -294,10 +295,10 @@ fn components(ones: &[u32], w: usize) -> (Vec<(u32, u32)>, usize) {
     (out, n as usize)
 }
 
-/// The detector, 255 = noise ([`flag`]): every 0/MAX sample, except (with `keep_saturated`) those of a
-/// solid saturated or black region. Such a region is a connected component of the union of
-/// the openings of the 0/MAX map by three structuring elements of area ≈ `k²` (`k` from
-/// [`plateau_side`] with the image's impulse fraction): a `k × k` square, a `3 × k²/3`
+/// The detector, 255 = noise ([`flag`]): every 0/MAX sample, except (with `keep_saturated`)
+/// those of a solid saturated or black region. Such a region is a connected component of the
+/// union of the openings of the 0/MAX map by three structuring elements of area ≈ `k²` (`k`
+/// from [`plateau_side`] with the image's impulse fraction): a `k × k` square, a `3 × k²/3`
 /// horizontal and a `k²/3 × 3` vertical bar (thin lines and fringes). The region's value is
 /// the majority of its samples (MAX if more are MAX than 0); its samples of that value are
 /// kept, the others flagged. Returns the mask and its number of ones.

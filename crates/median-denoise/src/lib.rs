@@ -172,9 +172,9 @@ pub struct Denoised<I> {
 }
 
 /// Filters one plane into `out` and its mask into `mask` (0, or 255 where treated as noise:
-/// [`plane::flag`]). `improved` and `paper` write
-/// into the buffers as they are (a [`Denoiser`]'s buffers from the previous frame are reused
-/// without a new allocation); the baselines replace them.
+/// [`plane::flag`]). `improved` and `paper` write into the buffers as they are (a
+/// [`Denoiser`]'s buffers from the previous frame are reused without a new allocation); the
+/// baselines replace them.
 fn run_plane<T: Sample>(
     p: Plane<T>,
     method: &Method,

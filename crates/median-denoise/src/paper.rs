@@ -247,7 +247,9 @@ impl<T: Sample> RowSums<T> {
 }
 
 /// [`RowSums::second_stage_row`] as a kernel for [`crate::simd::run`] (its 32-bit products
-/// and byte counts vectorise twice as wide with AVX2, four times with AVX-512).
+/// and byte counts vectorise twice as wide with AVX2, four times with AVX-512). One call per
+/// row, not per band: with the band's row loop inside the kernel the frame ran about 10 %
+/// slower (1 thread, 10 %, alternating builds, both orders).
 struct SecondStageRow<'a, T> {
     sums: &'a mut RowSums<T>,
     p: &'a Plane<'a, T>,
@@ -633,7 +635,7 @@ impl<T: Sample> Shared<'_, T> {
                     // each pixel's half-length, 0 where not flagged; which ones occur
                     let mut occurs = [0u8; 3];
                     for j in 0..LANES {
-                        half[j] = self.inner_half(c[j]) & ((f[j] != 0) as u8).wrapping_neg();
+                        half[j] = self.inner_half(c[j]) & flag(f[j] != 0);
                         for (k, o) in occurs.iter_mut().enumerate() {
                             *o |= (half[j] == k as u8 + 1) as u8;
                         }

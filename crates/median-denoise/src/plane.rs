@@ -118,9 +118,10 @@ pub(crate) fn fit<T: Clone>(buf: &mut Vec<T>, n: usize, zero: T) {
 /// Pixels per vectorised batch: one row segment of the row kernels.
 pub(crate) const LANES: usize = 64;
 
-/// Whether a row segment of a mask holds any nonzero byte: the OR of all its bytes, tested once. (An early
-/// exit per eight bytes put a branch on each load; at the densities where most segments hold
-/// a one it mispredicted and stalled on the mask's cache misses, a sixth of a sweep.)
+/// Whether a row segment of a mask holds any nonzero byte: the OR of all its bytes, tested
+/// once. (An early exit per eight bytes put a branch on each load; at the densities where
+/// most segments hold a one it mispredicted and stalled on the mask's cache misses, a sixth
+/// of a sweep.)
 ///
 /// A segment of exactly [`LANES`] bytes is folded at that constant length: at a length known
 /// only at run time, the compiler vectorises from 128 bytes on and ORs a segment byte by byte

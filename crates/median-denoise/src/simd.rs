@@ -52,8 +52,12 @@ pub(crate) enum Level {
     Avx512 = 2,
 }
 
-/// Tests lower this to run a narrower instance than the CPU allows (all must agree with the
-/// references; which one runs never changes a result, so concurrent tests may race on it).
+/// Every instance, narrowest first (`LEVELS[l as usize] == l`).
+#[cfg(test)]
+const LEVELS: [Level; 3] = [Level::Baseline, Level::Avx2, Level::Avx512];
+
+/// [`for_each_level`] lowers this to run a narrower instance than the CPU allows. Tests that
+/// do not call it may then run a narrower one too, which never changes a result.
 #[cfg(test)]
 static CAP: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(Level::Avx512 as u8);
 
@@ -78,8 +82,7 @@ fn detected() -> Level {
 pub(crate) fn level() -> Level {
     #[cfg(test)]
     {
-        let levels = [Level::Baseline, Level::Avx2, Level::Avx512];
-        let cap = levels[CAP.load(std::sync::atomic::Ordering::Relaxed) as usize];
+        let cap = LEVELS[CAP.load(std::sync::atomic::Ordering::Relaxed) as usize];
         detected().min(cap)
     }
     #[cfg(not(test))]
@@ -92,16 +95,21 @@ pub(crate) fn level() -> Level {
 pub(crate) fn for_each_level(mut f: impl FnMut(Level)) {
     use std::sync::atomic::Ordering;
     static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    // a failed test poisons the lock; the next one may still run
-    let _guard = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    for l in [Level::Avx512, Level::Avx2, Level::Baseline] {
-        if l <= detected() {
-            CAP.store(l as u8, Ordering::Relaxed);
-            assert_eq!(level(), l);
-            f(l);
+    // the widest instance again when done, also when `f` fails
+    struct Uncap;
+    impl Drop for Uncap {
+        fn drop(&mut self) {
+            CAP.store(Level::Avx512 as u8, Ordering::Relaxed);
         }
     }
-    CAP.store(Level::Avx512 as u8, Ordering::Relaxed);
+    // a failed test poisons the lock; the next one may still run
+    let _guard = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _uncap = Uncap;
+    for &l in LEVELS.iter().rev().filter(|&&l| l <= detected()) {
+        CAP.store(l as u8, Ordering::Relaxed);
+        assert_eq!(level(), l);
+        f(l);
+    }
 }
 
 #[cfg(target_arch = "x86_64")]

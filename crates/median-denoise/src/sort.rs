@@ -344,8 +344,8 @@ mod tests {
     }
 
     /// The register-blocked path (columns a multiple of the block: this build's, and the 16,
-    /// 32 and 64 of the SSE2, AVX2 and AVX-512 kernels): all 2⁸ binary inputs at once, one per column, and
-    /// the same with the columns' values spread over u16.
+    /// 32 and 64 of the SSE2, AVX2 and AVX-512 kernels): all 2⁸ binary inputs at once, one
+    /// per column, and the same with the columns' values spread over u16.
     #[test]
     fn lanes_sort8_blocks_sort_every_column() {
         fn check(sort: fn(&mut [[u8; 256]; 8]), sort16: fn(&mut [[u16; 256]; 8])) {
