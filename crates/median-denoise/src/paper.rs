@@ -8,6 +8,8 @@ use crate::plane::{
     ColumnSums, LANES, Plane, any_set, flag, par_bands, segments, set_positions, window_sums,
 };
 use crate::sample::{Sample, floor_div_f32};
+#[cfg(target_arch = "x86_64")]
+use crate::simd::{avx512::StageRow, bytes};
 use crate::sort::{med3, med5, med7, sort_lower, sort3, sort5, sort8};
 
 /// Parameters of [`crate::Method::Paper`].
@@ -138,7 +140,7 @@ fn detect_at<T: Sample>(p: &Plane<T>, x: usize, y: usize, lo: T, hi: T) -> bool 
 /// Row buffers of the second stage's row kernel (8-bit samples).
 struct RowSums<T> {
     /// Σ and Σ² of the 5 rows around the current one, per column.
-    col: ColumnSums<u32>,
+    col: ColumnSums<u16>,
     col2: ColumnSums<u32>,
     /// Per column over those rows: the minimum and maximum, and how many samples equal each.
     col_lo: Vec<T>,
@@ -180,7 +182,7 @@ impl<T: Sample> RowSums<T> {
     fn second_stage_row(&mut self, p: &Plane<T>, y: usize, out: &mut [u8]) {
         let w = p.w;
         let row = |yy: usize| &p.d[yy * w..yy * w + w];
-        let col = self.col.at(p.d, p.h, y, |v: T| v.raw());
+        let col = self.col.at(p.d, p.h, y, |v: T| v.raw() as u16);
         let col2 = self.col2.at(p.d, p.h, y, |v: T| v.raw() * v.raw());
         let n = w - 4;
         // distinct slices, so the compiler knows the buffers do not alias and vectorises
@@ -226,6 +228,22 @@ impl<T: Sample> RowSums<T> {
         }
         let centre = &row(y)[2..w - 2];
         let out = &mut out[2..w - 2];
+        #[cfg(target_arch = "x86_64")]
+        if let Some(t) = crate::simd::avx512()
+            && let (Some(centre), Some(lo), Some(hi)) = (bytes(centre), bytes(lo), bytes(hi))
+        {
+            let (n_lo, n_hi) = (&*n_lo, &*n_hi);
+            let r = StageRow {
+                centre,
+                lo,
+                hi,
+                n_lo,
+                n_hi,
+                col,
+                col2,
+            };
+            return crate::simd::avx512::second_stage(t, &r, out);
+        }
         for i in 0..n {
             let s_all = (col[i] + col[i + 1] + col[i + 2] + col[i + 3] + col[i + 4]) as i32;
             let s2_all = (col2[i] + col2[i + 1] + col2[i + 2] + col2[i + 3] + col2[i + 4]) as i32;
@@ -718,6 +736,30 @@ mod tests {
     /// baseline), and the filter's output does not depend on the instance.
     #[test]
     fn row_kernel_equals_the_per_pixel_stage_in_every_instance() {
+        let check = |d: &[u8], w: usize, h: usize| {
+            let p = Plane::new(d, w, h);
+            let want: Vec<u8> = (0..w * h)
+                .map(|i| {
+                    let (x, y) = (i % w, i / w);
+                    let (x0, x1, y0, y1) = p.window(x, y, 2);
+                    let win = (y0..=y1).flat_map(|yy| (x0..=x1).map(move |xx| d[yy * w + xx]));
+                    let (lo, hi) = (win.clone().min().unwrap(), win.max().unwrap());
+                    let v = d[i];
+                    flag((v == lo || v == hi) && lo != hi && second_stage(&p, x, y, v, lo, hi))
+                })
+                .collect();
+            let mut outs = Vec::new();
+            crate::simd::for_each_level(|level| {
+                let mut mask = Vec::new();
+                detect(p, &mut mask).unwrap();
+                assert_eq!(mask, want, "{w}x{h}, {level:?}");
+                let mut out = Vec::new();
+                filter(p, &PaperParams::default(), &mut out, &mut mask).unwrap();
+                outs.push(out);
+            });
+            assert!(outs.windows(2).all(|o| o[0] == o[1]), "{w}x{h}");
+            want
+        };
         let mut rng = core_math::rng::SplitMix64::new(5);
         for (w, h) in [(5, 5), (6, 9), (40, 37), (70, 12), (3, 40), (131, 21)] {
             for _ in 0..20 {
@@ -729,30 +771,21 @@ mod tests {
                         _ => rng.below(256) as u8,
                     })
                     .collect();
-                let p = Plane::new(&d, w, h);
-                let want: Vec<u8> = (0..w * h)
-                    .map(|i| {
-                        let (x, y) = (i % w, i / w);
-                        let (x0, x1, y0, y1) = p.window(x, y, 2);
-                        let d = &d;
-                        let win = (y0..=y1).flat_map(|yy| (x0..=x1).map(move |xx| d[yy * w + xx]));
-                        let (lo, hi) = (win.clone().min().unwrap(), win.max().unwrap());
-                        let v = d[i];
-                        flag((v == lo || v == hi) && lo != hi && second_stage(&p, x, y, v, lo, hi))
-                    })
-                    .collect();
-                let mut outs = Vec::new();
-                crate::simd::for_each_level(|level| {
-                    let mut mask = Vec::new();
-                    detect(p, &mut mask).unwrap();
-                    assert_eq!(mask, want, "{w}x{h}, {level:?}");
-                    let mut out = Vec::new();
-                    filter(p, &PaperParams::default(), &mut out, &mut mask).unwrap();
-                    outs.push(out);
-                });
-                assert!(outs.windows(2).all(|o| o[0] == o[1]), "{w}x{h}");
+                check(&d, w, h);
             }
         }
+        // a tie, |y − M| = T exactly, is not noise: the window of (20, 4) holds 255 (the
+        // centre), 213 four times, 3 once and 0 elsewhere, so D = {3, 213 × 4} (M = 171,
+        // T = 84) and 255 − M = T
+        let (w, h) = (40, 9);
+        let mut d = vec![0u8; w * h];
+        d[4 * w + 20] = 255;
+        for (x, y) in [(18, 2), (19, 3), (21, 5), (22, 6)] {
+            d[y * w + x] = 213;
+        }
+        d[2 * w + 22] = 3;
+        let want = check(&d, w, h);
+        assert_eq!(want[4 * w + 20], 0);
     }
 
     /// The 8-bit reciprocal multiplication equals the integer division at every sum of four

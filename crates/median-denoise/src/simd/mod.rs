@@ -18,6 +18,9 @@
 
 use crate::sort::BLOCK;
 
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx512;
+
 /// A row kernel instantiated for a column block width `B` of the sorting network: the same
 /// safe code for every width. `run` must be `#[inline(always)]` so that its body is compiled
 /// inside the AVX2 instance.
@@ -137,6 +140,27 @@ pub(crate) fn run<K: Kernel>(k: K) -> K::Out {
         Level::Avx2 => unsafe { run_avx2(k) },
         _ => k.run::<BLOCK>(),
     }
+}
+
+/// The token of the intrinsic kernels ([`avx512`]) when the AVX-512 instance runs ([`level`];
+/// in tests, when [`for_each_level`] has not capped it) and the CPU also has VBMI2; `None`
+/// otherwise (an AVX-512 CPU without VBMI2, such as Skylake-SP, runs the safe code in the
+/// AVX-512 instance).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+pub(crate) fn avx512() -> Option<avx512::Avx512> {
+    (level() == Level::Avx512 && std::arch::is_x86_feature_detected!("avx512vbmi2"))
+        .then_some(avx512::Avx512(()))
+}
+
+/// `s` as bytes when `T` is `u8` (the intrinsic kernels take bytes; the filters are generic
+/// over the sample type), else `None`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(crate) fn bytes<T: 'static>(s: &[T]) -> Option<&[u8]> {
+    // SAFETY: `T` is `u8`, so this is the same slice with its own type
+    (std::any::TypeId::of::<T>() == std::any::TypeId::of::<u8>())
+        .then(|| unsafe { std::slice::from_raw_parts(s.as_ptr().cast::<u8>(), s.len()) })
 }
 
 /// Asks the CPU to bring `s` into its caches (one hint per 64-byte line), for rows a kernel
