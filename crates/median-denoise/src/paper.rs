@@ -9,7 +9,10 @@ use crate::plane::{
 };
 use crate::sample::{Sample, floor_div_f32};
 #[cfg(target_arch = "x86_64")]
-use crate::simd::{avx512::StageRow, bytes};
+use crate::simd::{
+    avx512::{Lines3Row, StageRow},
+    bytes, bytes_mut,
+};
 use crate::sort::{med3, med5, med7, sort_lower, sort3, sort5, sort8};
 
 /// Parameters of [`crate::Method::Paper`].
@@ -648,7 +651,14 @@ impl<T: Sample> Shared<'_, T> {
                 && y + mg < h
             {
                 rest.copy_from_slice(mrow);
-                for (x0, _, _) in segments(mg, w - mg) {
+                // with the intrinsic kernels, the 3 × 3 case of the whole row first; the
+                // segments then only for the longer windows, if the row has any
+                let first = match self.lines3_row(y, mg, &count, orow, &mut rest) {
+                    Some(false) => 4,
+                    Some(true) => 2,
+                    None => 1,
+                };
+                for (x0, _, _) in segments(mg, w - mg).filter(|_| first <= 3) {
                     let (f, c) = (&mrow[x0..x0 + LANES], &count[x0..x0 + LANES]);
                     // each pixel's half-length, 0 where not flagged; which ones occur
                     let mut occurs = [0u8; 3];
@@ -659,7 +669,7 @@ impl<T: Sample> Shared<'_, T> {
                         }
                     }
                     let r = &mut rest[x0..x0 + LANES];
-                    for l in 1..=3u8 {
+                    for l in first..=3u8 {
                         if occurs[l as usize - 1] == 0 {
                             continue;
                         }
@@ -684,6 +694,47 @@ impl<T: Sample> Shared<'_, T> {
                 orow[x] = self.pixel(x, y, count[x]);
             }
         }
+    }
+
+    /// With the intrinsic kernels ([`crate::simd::avx512`], 8-bit samples): the 3 × 3 case of
+    /// the row kernels on the columns `mg .. w − mg` of row `y` (density counts `count`) by
+    /// [`crate::simd::avx512::lines3_row`], the estimates into `orow` and the pixels done
+    /// cleared in `rest`; then whether a flagged pixel there needs a longer window. `None`
+    /// without them (the segments do every case).
+    #[inline(always)]
+    fn lines3_row(
+        &self,
+        y: usize,
+        mg: usize,
+        count: &[u8],
+        orow: &mut [T],
+        rest: &mut [u8],
+    ) -> Option<bool> {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(t) = crate::simd::avx512()
+            && let (Some(d), Some(orow)) = (bytes(self.p.d), bytes_mut(orow))
+        {
+            let w = self.p.w;
+            fn rows(s: &[u8], y: usize, w: usize) -> [&[u8]; 3] {
+                [y - 1, y, y + 1].map(|yy| &s[yy * w..yy * w + w])
+            }
+            let r = Lines3Row {
+                d: rows(d, y, w),
+                m: rows(self.m, y, w),
+                count,
+                below: self.n[0],
+            };
+            return Some(crate::simd::avx512::lines3_row(
+                t,
+                &r,
+                mg..w - mg,
+                orow,
+                rest,
+            ));
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = (y, mg, count, orow, rest);
+        None
     }
 
     /// The estimate of the flagged pixel `(x, y)` whose density window holds `count` flagged

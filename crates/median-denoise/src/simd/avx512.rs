@@ -110,3 +110,151 @@ unsafe fn second_stage_impl(r: &StageRow, out: &mut [u8]) {
         i += 32;
     }
 }
+
+/// The rows around row `y` that [`lines3_row`] reads.
+pub(crate) struct Lines3Row<'a> {
+    /// Rows `y − 1`, `y`, `y + 1` of the image and of the detector's mask (whole rows).
+    pub d: [&'a [u8]; 3],
+    pub m: [&'a [u8]; 3],
+    /// The flagged pixels in each pixel's density window (row `y`).
+    pub count: &'a [u8],
+    /// Counts below this choose the 3 × 3 window (eq. 8).
+    pub below: u8,
+}
+
+/// The paper filter's 3 × 3 case on the columns `span` of a row (eqs. 10-12, flagged samples
+/// skipped): for each flagged pixel whose count is below `r.below`, the four 2-sample lines
+/// through it (its centre is flagged) give the lower median of their clean ends (both clean:
+/// the minimum; one: that one; none: the line is left out), and the pixel gets their
+/// weighted median, written into `orow`, and its byte in `rest` cleared. A pixel whose lines
+/// are all left out keeps both. Returns whether a flagged pixel of the span has a count of
+/// at least `r.below` (a longer window, left to the caller).
+///
+/// The same values as the safe row kernel (`clean_lines_segment::<1>` and its selects), 64
+/// pixels per step in byte lanes; the weighted medians only for the pixels done, compacted
+/// (`vpcompressb`) into 16 per 32-bit step and expanded back (`vpexpandb`).
+///
+/// Panics unless `1 ≤ span.start`, `span.end < w` (the rows' length) and `orow`, `rest`,
+/// `r.count` and every row hold `w` bytes.
+pub(crate) fn lines3_row(
+    _: Avx512,
+    r: &Lines3Row,
+    span: std::ops::Range<usize>,
+    orow: &mut [u8],
+    rest: &mut [u8],
+) -> bool {
+    let w = orow.len();
+    let rows_ok = r.d.iter().chain(&r.m).all(|s| s.len() == w);
+    assert!(rows_ok && rest.len() == w && r.count.len() == w);
+    assert!(span.start >= 1 && span.end < w);
+    // SAFETY: the token proves the features; every access is masked to the columns
+    // `span.start − 1 ..= span.end`, inside the rows (checked above).
+    unsafe { lines3_row_impl(r, span, orow, rest) }
+}
+
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq,avx512vbmi2")]
+unsafe fn lines3_row_impl(
+    r: &Lines3Row,
+    span: std::ops::Range<usize>,
+    orow: &mut [u8],
+    rest: &mut [u8],
+) -> bool {
+    let (zero, max) = (_mm512_setzero_si512(), _mm512_set1_epi8(-1));
+    let below = _mm512_set1_epi8(r.below as i8);
+    // each line's two ends: (row, column offset), in the order of `DIRECTIONS`
+    const ENDS: [[(usize, isize); 2]; 4] = [
+        [(1, -1), (1, 1)],
+        [(2, -1), (0, 1)],
+        [(0, 0), (2, 0)],
+        [(0, -1), (2, 1)],
+    ];
+    let mut longer = false;
+    let mut x = span.start;
+    while x < span.end {
+        let k: __mmask64 = if span.end - x >= 64 {
+            u64::MAX
+        } else {
+            (1 << (span.end - x)) - 1
+        };
+        // SAFETY: lanes below `span.end − x`, at columns `x + off + lane` inside
+        // `span.start − 1 ..= span.end`
+        let ld = |s: &[u8], off: isize| unsafe {
+            _mm512_maskz_loadu_epi8(k, s.as_ptr().offset(x as isize + off).cast())
+        };
+        let f = ld(r.m[1], 0);
+        let flagged = _mm512_test_epi8_mask(f, f);
+        let short = _mm512_cmplt_epu8_mask(ld(r.count, 0), below);
+        longer |= flagged & !short != 0;
+        let want = flagged & short;
+        if want == 0 {
+            x += 64;
+            continue;
+        }
+        let mut meds = [zero; 4];
+        let mut kept: __mmask64 = 0;
+        for (med, ends) in meds.iter_mut().zip(ENDS) {
+            let [a, b] = ends.map(|(row, off)| {
+                let (v, f) = (ld(r.d[row], off), ld(r.m[row], off));
+                let fm = _mm512_test_epi8_mask(f, f);
+                (_mm512_mask_mov_epi8(v, fm, max), fm)
+            });
+            let none = a.1 & b.1;
+            *med = _mm512_maskz_mov_epi8(!none, _mm512_min_epu8(a.0, b.0));
+            kept |= !none;
+        }
+        let done = want & kept;
+        let cm = meds.map(|v| _mm512_maskz_compress_epi8(done, v));
+        let mut est = zero;
+        for chunk in 0..done.count_ones().div_ceil(16) {
+            // the chunk's 16 bytes moved to the bottom of each register
+            let part = |v: __m512i| match chunk {
+                0 => v,
+                1 => _mm512_alignr_epi32::<4>(v, v),
+                2 => _mm512_alignr_epi32::<8>(v, v),
+                _ => _mm512_alignr_epi32::<12>(v, v),
+            };
+            let m = cm.map(|v| _mm512_cvtepu8_epi32(_mm512_castsi512_si128(part(v))));
+            let g = _mm512_cvtepi32_epi8(weighted16(m));
+            est = match chunk {
+                0 => _mm512_inserti32x4::<0>(est, g),
+                1 => _mm512_inserti32x4::<1>(est, g),
+                2 => _mm512_inserti32x4::<2>(est, g),
+                _ => _mm512_inserti32x4::<3>(est, g),
+            };
+        }
+        let g = _mm512_maskz_expand_epi8(done, est);
+        // SAFETY: masked to the pixels done, columns inside `span`
+        unsafe {
+            _mm512_mask_storeu_epi8(orow.as_mut_ptr().add(x).cast(), done, g);
+            _mm512_mask_storeu_epi8(rest.as_mut_ptr().add(x).cast(), done, zero);
+        }
+        x += 64;
+    }
+    longer
+}
+
+/// Eqs. (11)-(12) on 16 pixels from their four medians `m` (32-bit lanes, a line left out as
+/// 0): `⌊(Σ M² + ⌊Σ M / 2⌋) / max(Σ M, 1)⌋` by the operations of
+/// [`crate::sample::floor_div_f32`], lane by lane (exact for 8-bit medians).
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq,avx512vbmi2")]
+#[inline]
+fn weighted16(m: [__m512i; 4]) -> __m512i {
+    let m_bits = _mm512_set1_epi32(8_388_608.0f32.to_bits() as i32);
+    let (big_m, one) = (_mm512_castsi512_ps(m_bits), _mm512_set1_epi32(1));
+    let s = _mm512_add_epi32(_mm512_add_epi32(m[0], m[1]), _mm512_add_epi32(m[2], m[3]));
+    // a median's square as a paired product with the zero upper half of its lane
+    let sq = m.map(|v| _mm512_madd_epi16(v, v));
+    let s2 = _mm512_add_epi32(
+        _mm512_add_epi32(sq[0], sq[1]),
+        _mm512_add_epi32(sq[2], sq[3]),
+    );
+    let a = _mm512_add_epi32(s2, _mm512_srli_epi32::<1>(s));
+    let q = _mm512_div_ps(
+        _mm512_cvtepi32_ps(a),
+        _mm512_cvtepi32_ps(_mm512_max_epi32(s, one)),
+    );
+    let big = _mm512_add_ps(q, big_m);
+    let r = _mm512_sub_epi32(_mm512_castps_si512(big), m_bits);
+    let up = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(_mm512_sub_ps(big, big_m), q);
+    _mm512_mask_sub_epi32(r, up, r, one)
+}

@@ -163,6 +163,15 @@ pub(crate) fn bytes<T: 'static>(s: &[T]) -> Option<&[u8]> {
         .then(|| unsafe { std::slice::from_raw_parts(s.as_ptr().cast::<u8>(), s.len()) })
 }
 
+/// [`bytes`] for a mutable slice.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(crate) fn bytes_mut<T: 'static>(s: &mut [T]) -> Option<&mut [u8]> {
+    // SAFETY: `T` is `u8`, so this is the same slice with its own type
+    (std::any::TypeId::of::<T>() == std::any::TypeId::of::<u8>())
+        .then(|| unsafe { std::slice::from_raw_parts_mut(s.as_mut_ptr().cast::<u8>(), s.len()) })
+}
+
 /// Asks the CPU to bring `s` into its caches (one hint per 64-byte line), for rows a kernel
 /// reads next that are not in cache (a row pass finds every line of a fresh row missing, and
 /// the hardware prefetcher, which stays within a page and ramps up per stream, does not
