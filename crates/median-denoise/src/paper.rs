@@ -10,7 +10,7 @@ use crate::plane::{
 use crate::sample::{Sample, floor_div_f32};
 #[cfg(target_arch = "x86_64")]
 use crate::simd::{
-    avx512::{Lines3Row, StageRow},
+    avx512::{LinesRow, StageRow},
     bytes, bytes_mut,
 };
 use crate::sort::{med3, med5, med7, sort_lower, sort3, sort5, sort8};
@@ -110,23 +110,23 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, mask: &mut Vec<u8>) -> Result<()> {
         let mut sums = RowSums::new(w);
         for (ly, out) in chunk.chunks_exact_mut(w).enumerate() {
             let y = y0 + ly;
-            // the columns the row kernel does not cover: 0..2 and w−2..w, or all
+            // the pixels whose window is clipped: columns 0..2 and w−2..w, or the whole row,
+            // from the per-column statistics the row kernel leaves (or `columns` makes)
             let interior = y >= 2 && y + 2 < h;
-            if interior {
+            let clipped = if interior {
                 crate::simd::run(SecondStageRow {
                     sums: &mut sums,
                     p: &p,
                     y,
                     out,
                 });
-            }
-            let (a, b) = if interior { (2, w - 2) } else { (0, 0) };
-            for x in (0..a).chain(b..w) {
-                let (x0, x1, wy0, wy1) = p.window(x, y, 2);
-                let win = (wy0..=wy1).flat_map(|yy| &p.d[yy * w + x0..=yy * w + x1]);
-                let lo = win.clone().copied().min().unwrap_or(T::ZERO);
-                let hi = win.copied().max().unwrap_or(T::ZERO);
-                out[x] = flag(detect_at(&p, x, y, lo, hi));
+                [0..2, w - 2..w]
+            } else {
+                sums.columns(&p, y);
+                [0..w, 0..0]
+            };
+            for x in clipped.into_iter().flatten() {
+                out[x] = flag(sums.clipped(&p, x, y));
             }
         }
         Ok(())
@@ -173,6 +173,67 @@ impl<T: Sample> RowSums<T> {
             n_lo: vec![0; n],
             n_hi: vec![0; n],
         }
+    }
+
+    /// The per-column statistics of row `y` over the rows of its windows that lie inside
+    /// the image (for the rows near the top and bottom, which the row kernel does not do):
+    /// the sums, and each column's extremes and their counts.
+    fn columns(&mut self, p: &Plane<T>, y: usize) {
+        let w = p.w;
+        self.col.at(p.d, p.h, y, |v: T| v.raw() as u16);
+        self.col2.at(p.d, p.h, y, |v: T| v.raw() * v.raw());
+        let (_, _, y0, y1) = p.window(0, y, 2);
+        for x in 0..w {
+            let v = (y0..=y1).map(|yy| p.d[yy * w + x]);
+            let (l, h) = (
+                v.clone().min().unwrap_or(T::ZERO),
+                v.clone().max().unwrap_or(T::ZERO),
+            );
+            self.col_lo[x] = l;
+            self.col_hi[x] = h;
+            self.col_n_lo[x] = v.clone().filter(|&q| q == l).count() as u8;
+            self.col_n_hi[x] = v.filter(|&q| q == h).count() as u8;
+        }
+    }
+
+    /// Both stages at `(x, y)` from the per-column statistics of row `y` (left by the row
+    /// kernel or [`RowSums::columns`]), for a window clipped at the border: the columns'
+    /// extremes give the window's, the columns whose extreme is the window's give its counts,
+    /// and the test is [`second_stage`]'s, in `i64`.
+    fn clipped(&self, p: &Plane<T>, x: usize, y: usize) -> bool {
+        let (x0, x1, y0, y1) = p.window(x, y, 2);
+        let cols = x0..=x1;
+        let lo = cols
+            .clone()
+            .map(|c| self.col_lo[c])
+            .min()
+            .unwrap_or(T::ZERO);
+        let hi = cols
+            .clone()
+            .map(|c| self.col_hi[c])
+            .max()
+            .unwrap_or(T::ZERO);
+        let v = p.d[y * p.w + x];
+        if !((v == lo || v == hi) && lo != hi) {
+            return false;
+        }
+        let (col, col2) = (self.col.sums(), self.col2.sums());
+        let (mut nl, mut nh, mut s_all, mut s2_all) = (0i64, 0i64, 0i64, 0i64);
+        for c in cols.clone() {
+            nl += (self.col_lo[c] == lo) as i64 * self.col_n_lo[c] as i64;
+            nh += (self.col_hi[c] == hi) as i64 * self.col_n_hi[c] as i64;
+            s_all += col[c] as i64;
+            s2_all += col2[c] as i64;
+        }
+        let (l, h) = (lo.raw() as i64, hi.raw() as i64);
+        let k = ((x1 - x0 + 1) * (y1 - y0 + 1)) as i64 - nl - nh;
+        if k == 0 {
+            return true;
+        }
+        let s = s_all - nl * l - nh * h;
+        let s2 = s2_all - nl * l * l - nh * h * h;
+        let a = k * v.raw() as i64 - s;
+        a * a > k * s2 - s * s
     }
 
     /// The second stage on the interior of row `y` (columns 2 ..< w − 2, 2 ≤ y < h − 2),
@@ -651,11 +712,11 @@ impl<T: Sample> Shared<'_, T> {
                 && y + mg < h
             {
                 rest.copy_from_slice(mrow);
-                // with the intrinsic kernels, the 3 × 3 case of the whole row first; the
-                // segments then only for the longer windows, if the row has any
-                let first = match self.lines3_row(y, mg, &count, orow, &mut rest) {
+                // with the intrinsic kernels, the 3 × 3 and 5 × 5 cases of the whole row
+                // first; the segments then only for the 7 × 7 windows, if the row has any
+                let first = match self.lines_row(y, mg, &count, orow, &mut rest) {
                     Some(false) => 4,
-                    Some(true) => 2,
+                    Some(true) => 3,
                     None => 1,
                 };
                 for (x0, _, _) in segments(mg, w - mg).filter(|_| first <= 3) {
@@ -696,13 +757,13 @@ impl<T: Sample> Shared<'_, T> {
         }
     }
 
-    /// With the intrinsic kernels ([`crate::simd::avx512`], 8-bit samples): the 3 × 3 case of
-    /// the row kernels on the columns `mg .. w − mg` of row `y` (density counts `count`) by
-    /// [`crate::simd::avx512::lines3_row`], the estimates into `orow` and the pixels done
-    /// cleared in `rest`; then whether a flagged pixel there needs a longer window. `None`
-    /// without them (the segments do every case).
+    /// With the intrinsic kernels ([`crate::simd::avx512`], 8-bit samples): the 3 × 3 and
+    /// 5 × 5 cases of the row kernels on the columns `mg .. w − mg` of row `y` (density
+    /// counts `count`) by [`crate::simd::avx512::lines_row`], the estimates into `orow` and
+    /// the pixels done cleared in `rest`; then whether a flagged pixel there needs the 7 × 7
+    /// window. `None` without them (the segments do every case).
     #[inline(always)]
-    fn lines3_row(
+    fn lines_row(
         &self,
         y: usize,
         mg: usize,
@@ -715,16 +776,16 @@ impl<T: Sample> Shared<'_, T> {
             && let (Some(d), Some(orow)) = (bytes(self.p.d), bytes_mut(orow))
         {
             let w = self.p.w;
-            fn rows(s: &[u8], y: usize, w: usize) -> [&[u8]; 3] {
-                [y - 1, y, y + 1].map(|yy| &s[yy * w..yy * w + w])
+            fn rows(s: &[u8], y: usize, w: usize) -> [&[u8]; 5] {
+                [y - 2, y - 1, y, y + 1, y + 2].map(|yy| &s[yy * w..yy * w + w])
             }
-            let r = Lines3Row {
+            let r = LinesRow {
                 d: rows(d, y, w),
                 m: rows(self.m, y, w),
                 count,
-                below: self.n[0],
+                below: self.n,
             };
-            return Some(crate::simd::avx512::lines3_row(
+            return Some(crate::simd::avx512::lines_row(
                 t,
                 &r,
                 mg..w - mg,
@@ -837,6 +898,32 @@ mod tests {
         d[2 * w + 22] = 3;
         let want = check(&d, w, h);
         assert_eq!(want[4 * w + 20], 0);
+        // a pepper pixel whose four 5-sample lines are salt: 17 flagged pixels in its density
+        // window choose the 5 × 5 window, every line is left out, and the literal medians
+        // (255 on each line) give 255
+        let (w, h, (px, py)) = (80, 12, (40, 6));
+        let mut d: Vec<u8> = (0..w * h).map(|i| 100 + (i % 7) as u8).collect();
+        d[py * w + px] = 0;
+        for (dx, dy) in DIRECTIONS {
+            for i in [-2, -1, 1, 2] {
+                d[(py as isize + i * dy) as usize * w + (px as isize + i * dx) as usize] = 255;
+            }
+        }
+        let mask = check(&d, w, h);
+        let count = (py - 2..=py + 2)
+            .flat_map(|yy| (px - 2..=px + 2).map(move |xx| yy * w + xx))
+            .filter(|&i| mask[i] != 0)
+            .count();
+        assert_eq!(count, 17);
+        let (mut out, mut m) = (Vec::new(), Vec::new());
+        filter(
+            Plane::new(&d, w, h),
+            &PaperParams::default(),
+            &mut out,
+            &mut m,
+        )
+        .unwrap();
+        assert_eq!(out[py * w + px], 255);
     }
 
     /// The 8-bit reciprocal multiplication equals the integer division at every sum of four

@@ -181,6 +181,11 @@ where
         }
     }
 
+    /// The padded sums of the row [`ColumnSums::at`] last returned.
+    pub fn sums(&self) -> &[A] {
+        &self.sums
+    }
+
     /// The padded sums for row `y` of `src` (`h` rows). Inlined, so that it is compiled into
     /// the AVX2 instance of the row kernel that calls it.
     #[inline(always)]

@@ -111,34 +111,35 @@ unsafe fn second_stage_impl(r: &StageRow, out: &mut [u8]) {
     }
 }
 
-/// The rows around row `y` that [`lines3_row`] reads.
-pub(crate) struct Lines3Row<'a> {
-    /// Rows `y − 1`, `y`, `y + 1` of the image and of the detector's mask (whole rows).
-    pub d: [&'a [u8]; 3],
-    pub m: [&'a [u8]; 3],
+/// The rows around row `y` that [`lines_row`] reads.
+pub(crate) struct LinesRow<'a> {
+    /// Rows `y − 2 ..= y + 2` of the image and of the detector's mask (whole rows).
+    pub d: [&'a [u8]; 5],
+    pub m: [&'a [u8]; 5],
     /// The flagged pixels in each pixel's density window (row `y`).
     pub count: &'a [u8],
-    /// Counts below this choose the 3 × 3 window (eq. 8).
-    pub below: u8,
+    /// Eq. (8) by the count: below `below[0]` the 3 × 3 window, below `below[1]` the 5 × 5.
+    pub below: [u8; 2],
 }
 
-/// The paper filter's 3 × 3 case on the columns `span` of a row (eqs. 10-12, flagged samples
-/// skipped): for each flagged pixel whose count is below `r.below`, the four 2-sample lines
-/// through it (its centre is flagged) give the lower median of their clean ends (both clean:
-/// the minimum; one: that one; none: the line is left out), and the pixel gets their
-/// weighted median, written into `orow`, and its byte in `rest` cleared. A pixel whose lines
-/// are all left out keeps both. Returns whether a flagged pixel of the span has a count of
-/// at least `r.below` (a longer window, left to the caller).
+/// The paper filter's 3 × 3 and 5 × 5 cases on the columns `span` of a row (eqs. 10-12,
+/// flagged samples skipped): each flagged pixel whose count chooses one of them gets the
+/// weighted median of its four lines' lower medians of their clean samples (a line with none
+/// is left out), written into `orow`, and its byte in `rest` cleared. A pixel whose lines are
+/// all left out keeps both. Returns whether a flagged pixel of the span has a count that
+/// chooses the 7 × 7 window (left to the caller).
 ///
-/// The same values as the safe row kernel (`clean_lines_segment::<1>` and its selects), 64
-/// pixels per step in byte lanes; the weighted medians only for the pixels done, compacted
-/// (`vpcompressb`) into 16 per 32-bit step and expanded back (`vpexpandb`).
+/// The same values as the safe row kernel (`clean_lines_segment` and its selects), 64
+/// pixels per step in byte lanes: a 3 × 3 line's lower median is the minimum of its two
+/// ends with flagged ones as 255, a 5 × 5 line's the smallest or second smallest of its
+/// four (two flagged or more: the smallest); the weighted medians only for the pixels done,
+/// compacted (`vpcompressb`) into 16 per 32-bit step and expanded back (`vpexpandb`).
 ///
-/// Panics unless `1 ≤ span.start`, `span.end < w` (the rows' length) and `orow`, `rest`,
-/// `r.count` and every row hold `w` bytes.
-pub(crate) fn lines3_row(
+/// Panics unless `2 ≤ span.start`, `span.end + 2 ≤ w` (the rows' length) and `orow`,
+/// `rest`, `r.count` and every row hold `w` bytes.
+pub(crate) fn lines_row(
     _: Avx512,
-    r: &Lines3Row,
+    r: &LinesRow,
     span: std::ops::Range<usize>,
     orow: &mut [u8],
     rest: &mut [u8],
@@ -146,28 +147,25 @@ pub(crate) fn lines3_row(
     let w = orow.len();
     let rows_ok = r.d.iter().chain(&r.m).all(|s| s.len() == w);
     assert!(rows_ok && rest.len() == w && r.count.len() == w);
-    assert!(span.start >= 1 && span.end < w);
+    assert!(span.start >= 2 && span.end + 2 <= w);
     // SAFETY: the token proves the features; every access is masked to the columns
-    // `span.start − 1 ..= span.end`, inside the rows (checked above).
-    unsafe { lines3_row_impl(r, span, orow, rest) }
+    // `span.start − 2 .. span.end + 2`, inside the rows (checked above).
+    unsafe { lines_row_impl(r, span, orow, rest) }
 }
 
 #[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq,avx512vbmi2")]
-unsafe fn lines3_row_impl(
-    r: &Lines3Row,
+unsafe fn lines_row_impl(
+    r: &LinesRow,
     span: std::ops::Range<usize>,
     orow: &mut [u8],
     rest: &mut [u8],
 ) -> bool {
     let (zero, max) = (_mm512_setzero_si512(), _mm512_set1_epi8(-1));
-    let below = _mm512_set1_epi8(r.below as i8);
-    // each line's two ends: (row, column offset), in the order of `DIRECTIONS`
-    const ENDS: [[(usize, isize); 2]; 4] = [
-        [(1, -1), (1, 1)],
-        [(2, -1), (0, 1)],
-        [(0, 0), (2, 0)],
-        [(0, -1), (2, 1)],
-    ];
+    let below = r.below.map(|b| _mm512_set1_epi8(b as i8));
+    // each line's samples but the centre, (row − y + 2, column offset), in the order of
+    // `DIRECTIONS`: for the 3 × 3 window the two at ±1, for the 5 × 5 the four at ±1, ±2
+    const DIRS: [(isize, isize); 4] = [(1, 0), (1, -1), (0, 1), (1, 1)];
+    let at = |(dx, dy): (isize, isize), i: isize| ((2 + i * dy) as usize, i * dx);
     let mut longer = false;
     let mut x = span.start;
     while x < span.end {
@@ -177,32 +175,59 @@ unsafe fn lines3_row_impl(
             (1 << (span.end - x)) - 1
         };
         // SAFETY: lanes below `span.end − x`, at columns `x + off + lane` inside
-        // `span.start − 1 ..= span.end`
+        // `span.start − 2 .. span.end + 2`
         let ld = |s: &[u8], off: isize| unsafe {
             _mm512_maskz_loadu_epi8(k, s.as_ptr().offset(x as isize + off).cast())
         };
-        let f = ld(r.m[1], 0);
+        // a sample with flagged ones as 255, and the flags
+        let sample = |(row, off): (usize, isize)| {
+            let (v, f) = (ld(r.d[row], off), ld(r.m[row], off));
+            let fm = _mm512_test_epi8_mask(f, f);
+            (_mm512_mask_mov_epi8(v, fm, max), fm)
+        };
+        let f = ld(r.m[2], 0);
         let flagged = _mm512_test_epi8_mask(f, f);
-        let short = _mm512_cmplt_epu8_mask(ld(r.count, 0), below);
-        longer |= flagged & !short != 0;
-        let want = flagged & short;
-        if want == 0 {
+        let c = ld(r.count, 0);
+        let short = _mm512_cmplt_epu8_mask(c, below[0]);
+        let mid = _mm512_cmplt_epu8_mask(c, below[1]) & !short;
+        longer |= flagged & !(short | mid) != 0;
+        let (want3, want5) = (flagged & short, flagged & mid);
+        if want3 | want5 == 0 {
             x += 64;
             continue;
         }
         let mut meds = [zero; 4];
-        let mut kept: __mmask64 = 0;
-        for (med, ends) in meds.iter_mut().zip(ENDS) {
-            let [a, b] = ends.map(|(row, off)| {
-                let (v, f) = (ld(r.d[row], off), ld(r.m[row], off));
-                let fm = _mm512_test_epi8_mask(f, f);
-                (_mm512_mask_mov_epi8(v, fm, max), fm)
-            });
-            let none = a.1 & b.1;
-            *med = _mm512_maskz_mov_epi8(!none, _mm512_min_epu8(a.0, b.0));
-            kept |= !none;
+        let mut done: __mmask64 = 0;
+        if want3 != 0 {
+            let mut kept: __mmask64 = 0;
+            for (med, d) in meds.iter_mut().zip(DIRS) {
+                let (a, b) = (sample(at(d, -1)), sample(at(d, 1)));
+                let none = a.1 & b.1;
+                *med = _mm512_maskz_mov_epi8(!none, _mm512_min_epu8(a.0, b.0));
+                kept |= !none;
+            }
+            done |= want3 & kept;
         }
-        let done = want & kept;
+        if want5 != 0 {
+            let mut kept: __mmask64 = 0;
+            for (med, d) in meds.iter_mut().zip(DIRS) {
+                let [(a, fa), (b, fb), (c, fc), (e, fe)] = [-2, -1, 1, 2].map(|i| sample(at(d, i)));
+                // the smallest and second smallest of four
+                let (ab, ab_hi) = (_mm512_min_epu8(a, b), _mm512_max_epu8(a, b));
+                let (ce, ce_hi) = (_mm512_min_epu8(c, e), _mm512_max_epu8(c, e));
+                let first = _mm512_min_epu8(ab, ce);
+                let second =
+                    _mm512_min_epu8(_mm512_max_epu8(ab, ce), _mm512_min_epu8(ab_hi, ce_hi));
+                // two flagged or more leave at most two clean: their lower median is the
+                // smallest
+                let two = (fa & (fb | fc | fe)) | (fb & (fc | fe)) | (fc & fe);
+                let none = fa & fb & fc & fe;
+                let m5 = _mm512_maskz_mov_epi8(!none, _mm512_mask_mov_epi8(second, two, first));
+                *med = _mm512_mask_mov_epi8(*med, want5, m5);
+                kept |= !none;
+            }
+            done |= want5 & kept;
+        }
         let cm = meds.map(|v| _mm512_maskz_compress_epi8(done, v));
         let mut est = zero;
         for chunk in 0..done.count_ones().div_ceil(16) {
