@@ -700,9 +700,11 @@ impl<T: Sample> Shared<'_, T> {
             // a flag is 0 or 255: its low bit counts it
             let cols = col.at(m, h, y, |b| b & 1);
             let mrow = &m[y * w..y * w + w];
-            // the row starts as the input's (the unflagged pixels keep their values)
-            orow.copy_from_slice(&p.d[y * w..y * w + w]);
+            // the row starts as the input's (the unflagged pixels keep their values): copied
+            // here, or by the intrinsic line kernel as it goes
+            let input = &p.d[y * w..y * w + w];
             if !any_set(mrow) {
+                orow.copy_from_slice(input);
                 continue;
             }
             window_sums(cols, 2 * dr + 1, &mut count);
@@ -717,7 +719,10 @@ impl<T: Sample> Shared<'_, T> {
                 let first = match self.lines_row(y, mg, &count, orow, &mut rest) {
                     Some(false) => 4,
                     Some(true) => 3,
-                    None => 1,
+                    None => {
+                        orow.copy_from_slice(input);
+                        1
+                    }
                 };
                 for (x0, _, _) in segments(mg, w - mg).filter(|_| first <= 3) {
                     let (f, c) = (&mrow[x0..x0 + LANES], &count[x0..x0 + LANES]);
@@ -749,6 +754,7 @@ impl<T: Sample> Shared<'_, T> {
                 }
                 &rest[..]
             } else {
+                orow.copy_from_slice(input);
                 mrow
             };
             for &x in set_positions(rest, &mut xs) {
@@ -759,9 +765,10 @@ impl<T: Sample> Shared<'_, T> {
 
     /// With the intrinsic kernels ([`crate::simd::avx512`], 8-bit samples): the 3 × 3 and
     /// 5 × 5 cases of the row kernels on the columns `mg .. w − mg` of row `y` (density
-    /// counts `count`) by [`crate::simd::avx512::lines_row`], the estimates into `orow` and
-    /// the pixels done cleared in `rest`; then whether a flagged pixel there needs the 7 × 7
-    /// window. `None` without them (the segments do every case).
+    /// counts `count`) by [`crate::simd::avx512::lines_row`]: `orow` is written whole (the
+    /// input row with the estimates) and the pixels done are cleared in `rest`; then whether
+    /// a flagged pixel there needs the 7 × 7 window. `None` without them (`orow` untouched;
+    /// the segments do every case).
     #[inline(always)]
     fn lines_row(
         &self,

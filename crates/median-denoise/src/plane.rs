@@ -240,17 +240,50 @@ fn sub_row<A: Copy + std::ops::SubAssign, T: Copy>(cols: &mut [A], row: &[T], f:
     cols.iter_mut().zip(row).for_each(|(c, &v)| *c -= f(v));
 }
 
-/// `out[i] = Σ cols[i .. i + k]`: the horizontal window sums of a row of column sums, as `k`
-/// shifted whole-row additions.
+/// `out[i] = Σ cols[i .. i + k]`: the horizontal window sums of a row of column sums. For
+/// the odd `k` from 3 to 15 in one pass over `k` shifted rows, else as `k` shifted whole-row
+/// additions. Inlined, so that it is compiled into the instance of the row kernel that calls
+/// it.
+#[inline(always)]
 pub(crate) fn window_sums<A>(cols: &[A], k: usize, out: &mut [A])
 where
     A: Copy + std::ops::AddAssign,
 {
-    out.copy_from_slice(&cols[..out.len()]);
-    for j in 1..k {
-        for (o, &c) in out.iter_mut().zip(&cols[j..]) {
-            *o += c;
+    match k {
+        3 => shifted_sums::<A, 3>(cols, out),
+        5 => shifted_sums::<A, 5>(cols, out),
+        7 => shifted_sums::<A, 7>(cols, out),
+        9 => shifted_sums::<A, 9>(cols, out),
+        11 => shifted_sums::<A, 11>(cols, out),
+        13 => shifted_sums::<A, 13>(cols, out),
+        15 => shifted_sums::<A, 15>(cols, out),
+        _ => {
+            out.copy_from_slice(&cols[..out.len()]);
+            for j in 1..k {
+                for (o, &c) in out.iter_mut().zip(&cols[j..]) {
+                    *o += c;
+                }
+            }
         }
+    }
+}
+
+/// [`window_sums`] for a constant `K`: each sum from `K` shifted rows, one store per element.
+/// (Added row by row instead, each pass reloads and stores `out` again; a sixth of the paper
+/// filter's remaining time, measured.)
+#[inline(always)]
+fn shifted_sums<A, const K: usize>(cols: &[A], out: &mut [A])
+where
+    A: Copy + std::ops::AddAssign,
+{
+    let n = out.len();
+    let rows: [&[A]; K] = std::array::from_fn(|j| &cols[j..j + n]);
+    for (i, o) in out.iter_mut().enumerate() {
+        let mut s = rows[0][i];
+        for r in &rows[1..] {
+            s += r[i];
+        }
+        *o = s;
     }
 }
 
