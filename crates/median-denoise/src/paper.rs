@@ -246,6 +246,9 @@ impl<T: Sample> RowSums<T> {
     fn second_stage_row(&mut self, p: &Plane<T>, y: usize, out: &mut [u8]) {
         let w = p.w;
         let row = |yy: usize| &p.d[yy * w..yy * w + w];
+        if y + 4 < p.h {
+            crate::simd::prefetch(row(y + 4));
+        }
         let col = self.col.at(p.d, p.h, y, |v: T| v.raw() as u16);
         let col2 = self.col2.at(p.d, p.h, y, |v: T| v.raw() * v.raw());
         let n = w - 4;
@@ -697,6 +700,12 @@ impl<T: Sample> Shared<'_, T> {
         let (mut g, mut ok, mut half) = ([T::ZERO; LANES], [0u8; LANES], [0u8; LANES]);
         for (ly, orow) in chunk.chunks_exact_mut(w).enumerate() {
             let y = y0 + ly;
+            // the rows the next rows read first (the frame's detection in between has moved
+            // them out of the near caches)
+            if y + 4 < h {
+                crate::simd::prefetch(&p.d[(y + 4) * w..(y + 5) * w]);
+                crate::simd::prefetch(&m[(y + 4) * w..(y + 5) * w]);
+            }
             // a flag is 0 or 255: its low bit counts it
             let cols = col.at(m, h, y, |b| b & 1);
             let mrow = &m[y * w..y * w + w];
@@ -713,7 +722,6 @@ impl<T: Sample> Shared<'_, T> {
                 && y >= mg
                 && y + mg < h
             {
-                rest.copy_from_slice(mrow);
                 // with the intrinsic kernels, the 3 × 3 and 5 × 5 cases of the whole row
                 // first; the segments then only for the 7 × 7 windows, if the row has any
                 let first = match self.lines_row(y, mg, &count, orow, &mut rest) {
@@ -721,6 +729,7 @@ impl<T: Sample> Shared<'_, T> {
                     Some(true) => 3,
                     None => {
                         orow.copy_from_slice(input);
+                        rest.copy_from_slice(mrow);
                         1
                     }
                 };
@@ -766,9 +775,9 @@ impl<T: Sample> Shared<'_, T> {
     /// With the intrinsic kernels ([`crate::simd::avx512`], 8-bit samples): the 3 × 3 and
     /// 5 × 5 cases of the row kernels on the columns `mg .. w − mg` of row `y` (density
     /// counts `count`) by [`crate::simd::avx512::lines_row`]: `orow` is written whole (the
-    /// input row with the estimates) and the pixels done are cleared in `rest`; then whether
-    /// a flagged pixel there needs the 7 × 7 window. `None` without them (`orow` untouched;
-    /// the segments do every case).
+    /// input row with the estimates), and `rest` (the row's flags without the pixels done);
+    /// then whether a flagged pixel there needs the 7 × 7 window. `None` without them (both
+    /// untouched; the segments do every case).
     #[inline(always)]
     fn lines_row(
         &self,

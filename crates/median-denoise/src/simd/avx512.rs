@@ -123,12 +123,12 @@ pub(crate) struct LinesRow<'a> {
 }
 
 /// The paper filter's 3 × 3 and 5 × 5 cases on the columns `span` of a row (eqs. 10-12,
-/// flagged samples skipped), the whole output row into `orow`: each flagged pixel whose
-/// count chooses one of them gets the weighted median of its four lines' lower medians of
-/// their clean samples (a line with none is left out), and its byte in `rest` cleared;
-/// every other pixel gets its input value (`r.d[2]`), as does a pixel whose lines are all
-/// left out (its `rest` byte kept). Returns whether a flagged pixel of the span has a count
-/// that chooses the 7 × 7 window (left to the caller).
+/// flagged samples skipped), the whole output row into `orow` and the flags still to do into
+/// `rest`: each flagged pixel whose count chooses one of them gets the weighted median of
+/// its four lines' lower medians of their clean samples (a line with none is left out), and
+/// a 0 in `rest`; every other pixel gets its input value (`r.d[2]`) and its flag (`r.m[2]`),
+/// as does a pixel whose lines are all left out. Returns whether a flagged pixel of the span
+/// has a count that chooses the 7 × 7 window (left to the caller).
 ///
 /// The same values as the safe row kernel (`clean_lines_segment` and its selects), 64
 /// pixels per step in byte lanes: a 3 × 3 line's lower median is the minimum of its two
@@ -149,8 +149,10 @@ pub(crate) fn lines_row(
     let rows_ok = r.d.iter().chain(&r.m).all(|s| s.len() == w);
     assert!(rows_ok && rest.len() == w && r.count.len() == w);
     assert!(span.start >= 2 && span.end + 2 <= w);
-    orow[..span.start].copy_from_slice(&r.d[2][..span.start]);
-    orow[span.end..].copy_from_slice(&r.d[2][span.end..]);
+    for (to, from) in [(&mut *orow, r.d[2]), (&mut *rest, r.m[2])] {
+        to[..span.start].copy_from_slice(&from[..span.start]);
+        to[span.end..].copy_from_slice(&from[span.end..]);
+    }
     // SAFETY: the token proves the features; every access is masked to the columns
     // `span.start − 2 .. span.end + 2`, inside the rows (checked above).
     unsafe { lines_row_impl(r, span, orow, rest) }
@@ -170,7 +172,7 @@ unsafe fn lines_row_impl(
     const DIRS: [(isize, isize); 4] = [(1, 0), (1, -1), (0, 1), (1, 1)];
     let at = |(dx, dy): (isize, isize), i: isize| ((2 + i * dy) as usize, i * dx);
     let mut longer = false;
-    let out = orow.as_mut_ptr();
+    let (out, left) = (orow.as_mut_ptr(), rest.as_mut_ptr());
     let mut x = span.start;
     while x < span.end {
         let k: __mmask64 = if span.end - x >= 64 {
@@ -197,12 +199,15 @@ unsafe fn lines_row_impl(
         longer |= flagged & !(short | mid) != 0;
         let (want3, want5) = (flagged & short, flagged & mid);
         let input = ld(r.d[2], 0);
-        let store = |v: __m512i| {
-            // SAFETY: the output row's store is masked to the columns of the span
-            unsafe { _mm512_mask_storeu_epi8(out.add(x).cast(), k, v) }
+        let store = |v: __m512i, flags: __m512i| {
+            // SAFETY: the output rows' stores are masked to the columns of the span
+            unsafe {
+                _mm512_mask_storeu_epi8(out.add(x).cast(), k, v);
+                _mm512_mask_storeu_epi8(left.add(x).cast(), k, flags);
+            }
         };
         if want3 | want5 == 0 {
-            store(input);
+            store(input, f);
             x += 64;
             continue;
         }
@@ -257,9 +262,10 @@ unsafe fn lines_row_impl(
                 _ => _mm512_inserti32x4::<3>(est, g),
             };
         }
-        store(_mm512_mask_expand_epi8(input, done, est));
-        // SAFETY: masked to the pixels done, columns inside `span`
-        unsafe { _mm512_mask_storeu_epi8(rest.as_mut_ptr().add(x).cast(), done, zero) };
+        store(
+            _mm512_mask_expand_epi8(input, done, est),
+            _mm512_maskz_mov_epi8(!done, f),
+        );
         x += 64;
     }
     longer
