@@ -147,9 +147,9 @@ pub fn check(root: &Path) -> Vec<String> {
                         errs.push(format!("{}:{}: `{b}` left in", p.display(), i + 1));
                     }
                 }
-                if line.contains(concat!("allow(", "unsafe_code)")) && p != unsafe_ok {
+                if line.contains(concat!("allow(", "unsafe_code)")) && !p.starts_with(&unsafe_ok) {
                     errs.push(format!(
-                        "{}:{}: allows unsafe code (only {UNSAFE_ALLOWED} may)",
+                        "{}:{}: allows unsafe code (only {UNSAFE_ALLOWED}/ may)",
                         p.display(),
                         i + 1
                     ));
@@ -160,9 +160,11 @@ pub fn check(root: &Path) -> Vec<String> {
     errs
 }
 
-/// The one file that may allow `unsafe` (the runtime AVX2 dispatch of median-denoise's row
-/// kernels: a measured 1.5× on this machine, one call after the CPU check).
-const UNSAFE_ALLOWED: &str = "crates/median-denoise/src/simd.rs";
+/// The one module that may allow `unsafe`: median-denoise's `simd` (the runtime dispatch of
+/// its row kernels to their AVX2 and AVX-512 builds, a measured 1.5× and 1.3×, one call
+/// after the CPU check; and the paper method's AVX-512 intrinsic kernels, behind a token
+/// only that check makes).
+const UNSAFE_ALLOWED: &str = "crates/median-denoise/src/simd";
 
 #[cfg(test)]
 mod tests {

@@ -240,8 +240,11 @@ impl<T: Sample> RowSums<T> {
     /// every pixel at once, branch-free: the 5 × 5 sums from column sums carried from row to
     /// row; the window's minimum and maximum and their counts separably (per column of five:
     /// its extremes and their counts; per window: the extremes of its columns', and the
-    /// counts of the columns whose extreme is the window's); the exact integer test of [`second_stage`] in `i32` (for 8-bit samples
-    /// `|k·y − Σ|² ≤ 6375²` and `k·Σy² ≤ 25 · 25 · 255²`); noncandidates stay 0.
+    /// counts of the columns whose extreme is the window's); the exact integer test of
+    /// [`second_stage`] in `i32` (for 8-bit samples `|k·y − Σ|² ≤ 6375²` and
+    /// `k·Σy² ≤ 25 · 25 · 255²`), or with the intrinsic kernels in 16-bit lanes
+    /// ([`crate::simd::avx512::second_stage`]); noncandidates stay 0. The input row it reads
+    /// first two rows from now is prefetched.
     #[inline(always)]
     fn second_stage_row(&mut self, p: &Plane<T>, y: usize, out: &mut [u8]) {
         let w = p.w;

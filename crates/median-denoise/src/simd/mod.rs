@@ -9,11 +9,20 @@
 //! targets baseline x86-64 (SSE2), so the wider instances are compiled separately
 //! (`#[target_feature(enable = ...)]`) and the widest the CPU has is chosen at run time.
 //!
+//! Where the compiler does not find the instructions that make a step fast, the paper
+//! method's steps are also written with AVX-512 intrinsics ([`avx512`]: the detector's exact
+//! test, the 3 × 3 and 5 × 5 line medians and their weighted medians on compacted pixels),
+//! run in the AVX-512 instance when the CPU also has VBMI2.
+//!
 //! This module holds the crate's only `unsafe`: the calls of those instances, each sound
 //! because it is made only after `is_x86_feature_detected!` returned true for every feature
-//! it was compiled with, and [`prefetch`], a cache hint that reads no value. All instances
-//! compute the same function of the same safe code, only the column block width differs;
-//! the tests compare each against the naive references ([`for_each_level`]).
+//! it was compiled with; the intrinsic kernels, callable only with the token [`avx512()`]
+//! makes after the same check, every access masked to lengths their wrappers assert;
+//! [`bytes`], a slice seen as the `u8` it is; and [`prefetch`], a cache hint that reads no
+//! value. All instances compute the same function of the same safe code, only the column
+//! block width differs, and the intrinsic kernels the same values as the safe code beside
+//! their callers; the tests compare each against the naive references and each other
+//! ([`for_each_level`]).
 #![allow(unsafe_code)]
 
 use crate::sort::BLOCK;
