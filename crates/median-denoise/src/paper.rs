@@ -249,8 +249,14 @@ impl<T: Sample> RowSums<T> {
     fn second_stage_row(&mut self, p: &Plane<T>, y: usize, out: &mut [u8]) {
         let w = p.w;
         let row = |yy: usize| &p.d[yy * w..yy * w + w];
-        if y + 4 < p.h {
-            crate::simd::prefetch(row(y + 4));
+        // the intrinsic kernel spreads its prefetches over the row
+        #[cfg(target_arch = "x86_64")]
+        let token = crate::simd::avx512();
+        #[cfg(not(target_arch = "x86_64"))]
+        let token: Option<()> = None;
+        let ahead = if y + 4 < p.h { row(y + 4) } else { &[] };
+        if token.is_none() {
+            crate::simd::prefetch(ahead);
         }
         let col = self.col.at(p.d, p.h, y, |v: T| v.raw() as u16);
         let col2 = self.col2.at(p.d, p.h, y, |v: T| v.raw() * v.raw());
@@ -299,8 +305,9 @@ impl<T: Sample> RowSums<T> {
         let centre = &row(y)[2..w - 2];
         let out = &mut out[2..w - 2];
         #[cfg(target_arch = "x86_64")]
-        if let Some(t) = crate::simd::avx512()
-            && let (Some(centre), Some(lo), Some(hi)) = (bytes(centre), bytes(lo), bytes(hi))
+        if let Some(t) = token
+            && let (Some(centre), Some(lo), Some(hi), Some(ahead)) =
+                (bytes(centre), bytes(lo), bytes(hi), bytes(ahead))
         {
             let (n_lo, n_hi) = (&*n_lo, &*n_hi);
             let r = StageRow {
@@ -311,6 +318,7 @@ impl<T: Sample> RowSums<T> {
                 n_hi,
                 col,
                 col2,
+                ahead,
             };
             return crate::simd::avx512::second_stage(t, &r, out);
         }
@@ -704,11 +712,14 @@ impl<T: Sample> Shared<'_, T> {
         for (ly, orow) in chunk.chunks_exact_mut(w).enumerate() {
             let y = y0 + ly;
             // the rows the next rows read first (the frame's detection in between has moved
-            // them out of the near caches)
-            if y + 4 < h {
-                crate::simd::prefetch(&p.d[(y + 4) * w..(y + 5) * w]);
-                crate::simd::prefetch(&m[(y + 4) * w..(y + 5) * w]);
-            }
+            // them out of the near caches): prefetched here, or by the intrinsic line kernel
+            // as it goes
+            let prefetch = || {
+                if y + 4 < h {
+                    crate::simd::prefetch(&p.d[(y + 4) * w..(y + 5) * w]);
+                    crate::simd::prefetch(&m[(y + 4) * w..(y + 5) * w]);
+                }
+            };
             // a flag is 0 or 255: its low bit counts it
             let cols = col.at(m, h, y, |b| b & 1);
             let mrow = &m[y * w..y * w + w];
@@ -716,6 +727,7 @@ impl<T: Sample> Shared<'_, T> {
             // here, or by the intrinsic line kernel as it goes
             let input = &p.d[y * w..y * w + w];
             if !any_set(mrow) {
+                prefetch();
                 orow.copy_from_slice(input);
                 continue;
             }
@@ -731,6 +743,7 @@ impl<T: Sample> Shared<'_, T> {
                     Some(false) => 4,
                     Some(true) => 3,
                     None => {
+                        prefetch();
                         orow.copy_from_slice(input);
                         rest.copy_from_slice(mrow);
                         1
@@ -766,6 +779,7 @@ impl<T: Sample> Shared<'_, T> {
                 }
                 &rest[..]
             } else {
+                prefetch();
                 orow.copy_from_slice(input);
                 mrow
             };
@@ -798,11 +812,15 @@ impl<T: Sample> Shared<'_, T> {
             fn rows(s: &[u8], y: usize, w: usize) -> [&[u8]; 5] {
                 [y - 2, y - 1, y, y + 1, y + 2].map(|yy| &s[yy * w..yy * w + w])
             }
+            fn ahead(s: &[u8], y: usize, w: usize) -> &[u8] {
+                s.get((y + 4) * w..(y + 5) * w).unwrap_or(&[])
+            }
             let r = LinesRow {
                 d: rows(d, y, w),
                 m: rows(self.m, y, w),
                 count,
                 below: self.n,
+                ahead: [ahead(d, y, w), ahead(self.m, y, w)],
             };
             return Some(crate::simd::avx512::lines_row(
                 t,

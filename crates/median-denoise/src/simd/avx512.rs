@@ -27,6 +27,8 @@ pub(crate) struct StageRow<'a> {
     /// Σ and Σ² per column over the window's five rows (`out.len() + 4` columns).
     pub col: &'a [u16],
     pub col2: &'a [u32],
+    /// A row to prefetch as the kernel goes (empty for none).
+    pub ahead: &'a [u8],
 }
 
 /// The exact second-stage test of the paper's detector on one row, 255 where noise, else 0:
@@ -61,6 +63,7 @@ unsafe fn second_stage_impl(r: &StageRow, out: &mut [u8]) {
             (1 << (n - i)) - 1
         };
         let (m0, m1) = (m as __mmask16, (m >> 16) as __mmask16);
+        ahead(r.ahead, i);
         // SAFETY: every load and the store is masked to the lanes at `i + lane < n` (the
         // sums' loads to `i + j + lane < n + 4`, `j ≤ 4`), inside the slices (checked by
         // `second_stage`)
@@ -120,6 +123,8 @@ pub(crate) struct LinesRow<'a> {
     pub count: &'a [u8],
     /// Eq. (8) by the count: below `below[0]` the 3 × 3 window, below `below[1]` the 5 × 5.
     pub below: [u8; 2],
+    /// Rows to prefetch as the kernel goes (empty for none).
+    pub ahead: [&'a [u8]; 2],
 }
 
 /// The paper filter's 3 × 3 and 5 × 5 cases on the columns `span` of a row (eqs. 10-12,
@@ -191,6 +196,9 @@ unsafe fn lines_row_impl(
             let fm = _mm512_test_epi8_mask(f, f);
             (_mm512_mask_mov_epi8(v, fm, max), fm)
         };
+        for a in r.ahead {
+            ahead(a, x);
+        }
         let f = ld(r.m[2], 0);
         let flagged = _mm512_test_epi8_mask(f, f);
         let c = ld(r.count, 0);
@@ -295,4 +303,16 @@ fn weighted16(m: [__m512i; 4]) -> __m512i {
     let r = _mm512_sub_epi32(_mm512_castps_si512(big), m_bits);
     let up = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(_mm512_sub_ps(big, big_m), q);
     _mm512_mask_sub_epi32(r, up, r, one)
+}
+
+/// A cache hint for the line of `row` at `x`, if inside: the kernels spread their prefetches
+/// of the rows they read next over their steps (a whole row's hints at once filled the line
+/// fill buffers and stalled there, measured).
+#[inline(always)]
+fn ahead(row: &[u8], x: usize) {
+    if x < row.len() {
+        // SAFETY: `_mm_prefetch` needs SSE; a prefetch never faults or reads memory into a
+        // value, and `x` is inside `row`
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(row.as_ptr().add(x).cast()) };
+    }
 }
