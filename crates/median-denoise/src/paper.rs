@@ -278,6 +278,27 @@ impl<T: Sample> RowSums<T> {
             }
             (c_lo[x], c_hi[x], c_nl[x], c_nh[x]) = (l, h, nl, nh);
         }
+        #[cfg(target_arch = "x86_64")]
+        if let Some(t) = token
+            && let (Some(centre), Some(col_lo), Some(col_hi), Some(ahead)) = (
+                bytes(&row(y)[2..w - 2]),
+                bytes(c_lo),
+                bytes(c_hi),
+                bytes(ahead),
+            )
+        {
+            let r = StageRow {
+                centre,
+                col_lo,
+                col_hi,
+                col_n_lo: c_nl,
+                col_n_hi: c_nh,
+                col,
+                col2,
+                ahead,
+            };
+            return crate::simd::avx512::second_stage(t, &r, &mut out[2..w - 2]);
+        }
         // the window's extremes: the extremes of its five columns'; its counts: those of the
         // columns whose extreme is the window's (one pass, the five columns as shifted rows)
         let cl: [&[T]; 5] = std::array::from_fn(|j| &c_lo[j..j + n]);
@@ -304,24 +325,6 @@ impl<T: Sample> RowSums<T> {
         }
         let centre = &row(y)[2..w - 2];
         let out = &mut out[2..w - 2];
-        #[cfg(target_arch = "x86_64")]
-        if let Some(t) = token
-            && let (Some(centre), Some(lo), Some(hi), Some(ahead)) =
-                (bytes(centre), bytes(lo), bytes(hi), bytes(ahead))
-        {
-            let (n_lo, n_hi) = (&*n_lo, &*n_hi);
-            let r = StageRow {
-                centre,
-                lo,
-                hi,
-                n_lo,
-                n_hi,
-                col,
-                col2,
-                ahead,
-            };
-            return crate::simd::avx512::second_stage(t, &r, out);
-        }
         for i in 0..n {
             let s_all = (col[i] + col[i + 1] + col[i + 2] + col[i + 3] + col[i + 4]) as i32;
             let s2_all = (col2[i] + col2[i + 1] + col2[i + 2] + col2[i + 3] + col2[i + 4]) as i32;

@@ -13,41 +13,41 @@ use std::arch::x86_64::*;
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Avx512(pub(super) ());
 
-/// One row of the paper detector's second stage, every input per interior pixel `i` (the
-/// window sums per column `i .. i + 5`).
+/// One row of the paper detector's second stage: for each interior pixel `i`, its value and
+/// the statistics of the five columns `i .. i + 5` of its 5 × 5 window.
 pub(crate) struct StageRow<'a> {
-    /// The pixel's value.
+    /// The pixels' values (`out.len()`).
     pub centre: &'a [u8],
-    /// Its 5 × 5 window's minimum and maximum.
-    pub lo: &'a [u8],
-    pub hi: &'a [u8],
-    /// How many of the window's samples equal the minimum, the maximum.
-    pub n_lo: &'a [u8],
-    pub n_hi: &'a [u8],
-    /// Σ and Σ² per column over the window's five rows (`out.len() + 4` columns).
+    /// Per column over the window's five rows: the minimum and maximum, how many samples
+    /// equal each, Σ and Σ² (`out.len() + 4` columns).
+    pub col_lo: &'a [u8],
+    pub col_hi: &'a [u8],
+    pub col_n_lo: &'a [u8],
+    pub col_n_hi: &'a [u8],
     pub col: &'a [u16],
     pub col2: &'a [u32],
     /// A row to prefetch as the kernel goes (empty for none).
     pub ahead: &'a [u8],
 }
 
-/// The exact second-stage test of the paper's detector on one row, 255 where noise, else 0:
+/// Both stages of the paper's detector on one row's interior, 255 where noise, else 0: the
+/// window's minimum and maximum are the extremes of its five columns', their counts those
+/// of the columns whose extreme is the window's (64 pixels per step in byte lanes); then
 /// with `k = 25 − n_lo − n_hi`, `s` and `s2` the window's sums of D's samples and squares,
 /// `a = k·v − s`, noise when `k = 0` or `a² + s² > k·s2`, for candidates (`v` is the
-/// minimum or the maximum, and they differ). 32 pixels per step in 16-bit lanes; `a² + s²`
+/// minimum or the maximum, and they differ), 32 pixels per step in 16-bit lanes; `a² + s²`
 /// and the minimum's and maximum's share of `s2` as paired products (`vpmaddwd`), so only
 /// `k·s2` is a 32-bit product. (For 8-bit samples every 16-bit value is below 2¹⁵: `|a|`,
-/// `s`, `n·l` ≤ 25 · 255.)
+/// `s`, `n·l` ≤ 25 · 255.) The same values as the safe row kernel.
 ///
-/// Panics if an input is shorter than `out` (the sums: than `out.len() + 4`).
+/// Panics if `centre` is shorter than `out` or a column row than `out.len() + 4`.
 pub(crate) fn second_stage(_: Avx512, r: &StageRow, out: &mut [u8]) {
     let n = out.len();
-    let short = [r.centre, r.lo, r.hi, r.n_lo, r.n_hi]
-        .iter()
-        .any(|s| s.len() < n);
-    assert!(!short && r.col.len() >= n + 4 && r.col2.len() >= n + 4);
+    let cols = [r.col_lo, r.col_hi, r.col_n_lo, r.col_n_hi];
+    let short = cols.iter().any(|s| s.len() < n + 4);
+    assert!(!short && r.centre.len() >= n && r.col.len() >= n + 4 && r.col2.len() >= n + 4);
     // SAFETY: the token proves the features; every load and store is masked to the lanes
-    // below `n` (the sums' to those below `n + 4`), checked above.
+    // below `n` (the column rows' to those below `n + 4`), checked above.
     unsafe { second_stage_impl(r, out) }
 }
 
@@ -55,37 +55,69 @@ pub(crate) fn second_stage(_: Avx512, r: &StageRow, out: &mut [u8]) {
 unsafe fn second_stage_impl(r: &StageRow, out: &mut [u8]) {
     let n = out.len();
     let zero = _mm512_setzero_si512();
-    let mut i = 0;
-    while i < n {
-        let m: __mmask32 = if n - i >= 32 {
-            u32::MAX
+    let mut x = 0;
+    while x < n {
+        let k: __mmask64 = if n - x >= 64 {
+            u64::MAX
         } else {
-            (1 << (n - i)) - 1
+            (1 << (n - x)) - 1
         };
-        let (m0, m1) = (m as __mmask16, (m >> 16) as __mmask16);
-        ahead(r.ahead, i);
-        // SAFETY: every load and the store is masked to the lanes at `i + lane < n` (the
-        // sums' loads to `i + j + lane < n + 4`, `j ≤ 4`), inside the slices (checked by
-        // `second_stage`)
-        unsafe {
-            let bytes = |s: &[u8]| {
-                _mm512_cvtepu8_epi16(_mm256_maskz_loadu_epi8(m, s.as_ptr().add(i).cast()))
+        ahead(r.ahead, x);
+        // SAFETY: masked to the lanes at `x + j + lane < n + 4` (`j ≤ 4`), inside the column
+        // rows (checked by `second_stage`)
+        let ld = |s: &[u8], j: usize| unsafe {
+            _mm512_maskz_loadu_epi8(k, s.as_ptr().add(x + j).cast())
+        };
+        // the window's extremes and their counts, from its five columns'
+        let (cl, ch) = (
+            [0, 1, 2, 3, 4].map(|j| ld(r.col_lo, j)),
+            [0, 1, 2, 3, 4].map(|j| ld(r.col_hi, j)),
+        );
+        let lo8 = cl[1..].iter().fold(cl[0], |a, &b| _mm512_min_epu8(a, b));
+        let hi8 = ch[1..].iter().fold(ch[0], |a, &b| _mm512_max_epu8(a, b));
+        let (mut nl8, mut nh8) = (zero, zero);
+        for j in 0..5 {
+            let (el, eh) = (
+                _mm512_cmpeq_epi8_mask(cl[j], lo8),
+                _mm512_cmpeq_epi8_mask(ch[j], hi8),
+            );
+            nl8 = _mm512_mask_add_epi8(nl8, el, nl8, ld(r.col_n_lo, j));
+            nh8 = _mm512_mask_add_epi8(nh8, eh, nh8, ld(r.col_n_hi, j));
+        }
+        let v8 = ld(r.centre, 0);
+        let mut flags: __mmask64 = 0;
+        for half in 0..2 {
+            let i = x + 32 * half;
+            if i >= n {
+                break;
+            }
+            let m = (k >> (32 * half)) as __mmask32;
+            let (m0, m1) = (m as __mmask16, (m >> 16) as __mmask16);
+            let wide = |v: __m512i| {
+                let part = if half == 0 {
+                    _mm512_castsi512_si256(v)
+                } else {
+                    _mm512_extracti64x4_epi64::<1>(v)
+                };
+                _mm512_cvtepu8_epi16(part)
             };
-            let (v, l, h) = (bytes(r.centre), bytes(r.lo), bytes(r.hi));
-            let (nl, nh) = (bytes(r.n_lo), bytes(r.n_hi));
+            let (v, l, h, nl, nh) = (wide(v8), wide(lo8), wide(hi8), wide(nl8), wide(nh8));
             let (mut s_all, mut s2_a, mut s2_b) = (zero, zero, zero);
             for j in 0..5 {
-                let c = _mm512_maskz_loadu_epi16(m, r.col.as_ptr().add(i + j).cast());
-                s_all = _mm512_add_epi16(s_all, c);
-                let a = _mm512_maskz_loadu_epi32(m0, r.col2.as_ptr().add(i + j).cast());
-                let b = _mm512_maskz_loadu_epi32(m1, r.col2.as_ptr().add(i + 16 + j).cast());
-                s2_a = _mm512_add_epi32(s2_a, a);
-                s2_b = _mm512_add_epi32(s2_b, b);
+                // SAFETY: masked to the lanes at `i + j + lane < n + 4`
+                unsafe {
+                    let c = _mm512_maskz_loadu_epi16(m, r.col.as_ptr().add(i + j).cast());
+                    s_all = _mm512_add_epi16(s_all, c);
+                    let a = _mm512_maskz_loadu_epi32(m0, r.col2.as_ptr().add(i + j).cast());
+                    let b = _mm512_maskz_loadu_epi32(m1, r.col2.as_ptr().add(i + 16 + j).cast());
+                    s2_a = _mm512_add_epi32(s2_a, a);
+                    s2_b = _mm512_add_epi32(s2_b, b);
+                }
             }
-            let k = _mm512_sub_epi16(_mm512_sub_epi16(_mm512_set1_epi16(25), nl), nh);
+            let kk = _mm512_sub_epi16(_mm512_sub_epi16(_mm512_set1_epi16(25), nl), nh);
             let (nll, nhh) = (_mm512_mullo_epi16(nl, l), _mm512_mullo_epi16(nh, h));
             let s = _mm512_sub_epi16(_mm512_sub_epi16(s_all, nll), nhh);
-            let a = _mm512_sub_epi16(_mm512_mullo_epi16(k, v), s);
+            let a = _mm512_sub_epi16(_mm512_mullo_epi16(kk, v), s);
             // 32-bit lanes in the order of the 16-bit unpacks: per 128-bit lane, pixels 0-3
             // of its eight (`lo`) and 4-7 (`hi`); the column sums of squares are permuted
             // into it by 128-bit lanes, and the pack at the end restores pixel order
@@ -98,19 +130,26 @@ unsafe fn second_stage_impl(r: &StageRow, out: &mut [u8]) {
             let c_hi = _mm512_madd_epi16(_mm512_unpackhi_epi16(nll, nhh), lh_hi);
             let s2_lo = _mm512_sub_epi32(_mm512_shuffle_i32x4::<0b10_00_10_00>(s2_a, s2_b), c_lo);
             let s2_hi = _mm512_sub_epi32(_mm512_shuffle_i32x4::<0b11_01_11_01>(s2_a, s2_b), c_hi);
-            let k_lo = _mm512_unpacklo_epi16(k, zero);
-            let k_hi = _mm512_unpackhi_epi16(k, zero);
+            let k_lo = _mm512_unpacklo_epi16(kk, zero);
+            let k_hi = _mm512_unpackhi_epi16(kk, zero);
             let d_lo = _mm512_sub_epi32(q_lo, _mm512_mullo_epi32(k_lo, s2_lo));
             let d_hi = _mm512_sub_epi32(q_hi, _mm512_mullo_epi32(k_hi, s2_hi));
             // the sign survives the saturating pack
             let d = _mm512_packs_epi32(d_lo, d_hi);
-            let noise = _mm512_cmpgt_epi16_mask(d, zero) | _mm512_cmpeq_epi16_mask(k, zero);
-            let cand = (_mm512_cmpeq_epi16_mask(v, l) | _mm512_cmpeq_epi16_mask(v, h))
-                & _mm512_cmpneq_epi16_mask(l, h);
-            let f = _mm256_movm_epi8(noise & cand);
-            _mm256_mask_storeu_epi8(out.as_mut_ptr().add(i).cast(), m, f);
+            let noise = _mm512_cmpgt_epi16_mask(d, zero) | _mm512_cmpeq_epi16_mask(kk, zero);
+            flags |= ((noise & m) as u64) << (32 * half);
         }
-        i += 32;
+        let cand = (_mm512_cmpeq_epi8_mask(v8, lo8) | _mm512_cmpeq_epi8_mask(v8, hi8))
+            & _mm512_cmpneq_epi8_mask(lo8, hi8);
+        // SAFETY: masked to the lanes at `x + lane < n`
+        unsafe {
+            _mm512_mask_storeu_epi8(
+                out.as_mut_ptr().add(x).cast(),
+                k,
+                _mm512_movm_epi8(flags & cand),
+            );
+        }
+        x += 64;
     }
 }
 
