@@ -273,7 +273,8 @@ unsafe fn lines_row_impl(
         if want5 != 0 {
             let mut kept: __mmask64 = 0;
             for (med, d) in meds.iter_mut().zip(DIRS) {
-                let [(a, fa), (b, fb), (c, fc), (e, fe)] = [-2, -1, 1, 2].map(|i| sample(at(d, i)));
+                let ((a, fa), (b, fb)) = (sample(at(d, -2)), sample(at(d, -1)));
+                let ((c, fc), (e, fe)) = (sample(at(d, 1)), sample(at(d, 2)));
                 // the smallest and second smallest of four
                 let (ab, ab_hi) = (_mm512_min_epu8(a, b), _mm512_max_epu8(a, b));
                 let (ce, ce_hi) = (_mm512_min_epu8(c, e), _mm512_max_epu8(c, e));
