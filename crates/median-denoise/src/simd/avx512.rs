@@ -258,38 +258,47 @@ unsafe fn lines_row_impl(
             x += 64;
             continue;
         }
-        let mut meds = [zero; 4];
-        let mut done: __mmask64 = 0;
+        // the four lines one by one (a loop over them kept the medians in memory and
+        // indexed the rows at run time)
+        let line3 = |d: (isize, isize)| {
+            let ((a, fa), (b, fb)) = (sample(at(d, -1)), sample(at(d, 1)));
+            let none = fa & fb;
+            (_mm512_maskz_mov_epi8(!none, _mm512_min_epu8(a, b)), none)
+        };
+        let line5 = |d: (isize, isize)| {
+            let ((a, fa), (b, fb)) = (sample(at(d, -2)), sample(at(d, -1)));
+            let ((c, fc), (e, fe)) = (sample(at(d, 1)), sample(at(d, 2)));
+            // the smallest and second smallest of four
+            let (ab, ab_hi) = (_mm512_min_epu8(a, b), _mm512_max_epu8(a, b));
+            let (ce, ce_hi) = (_mm512_min_epu8(c, e), _mm512_max_epu8(c, e));
+            let first = _mm512_min_epu8(ab, ce);
+            let second = _mm512_min_epu8(_mm512_max_epu8(ab, ce), _mm512_min_epu8(ab_hi, ce_hi));
+            // two flagged or more leave at most two clean: their lower median is the
+            // smallest
+            let two = (fa & (fb | fc | fe)) | (fb & (fc | fe)) | (fc & fe);
+            let none = fa & fb & fc & fe;
+            (
+                _mm512_maskz_mov_epi8(!none, _mm512_mask_mov_epi8(second, two, first)),
+                none,
+            )
+        };
+        let (mut meds, mut done) = ([zero; 4], 0);
         if want3 != 0 {
-            let mut kept: __mmask64 = 0;
-            for (med, d) in meds.iter_mut().zip(DIRS) {
-                let (a, b) = (sample(at(d, -1)), sample(at(d, 1)));
-                let none = a.1 & b.1;
-                *med = _mm512_maskz_mov_epi8(!none, _mm512_min_epu8(a.0, b.0));
-                kept |= !none;
-            }
-            done |= want3 & kept;
+            let (m0, n0) = line3(DIRS[0]);
+            let (m1, n1) = line3(DIRS[1]);
+            let (m2, n2) = line3(DIRS[2]);
+            let (m3, n3) = line3(DIRS[3]);
+            meds = [m0, m1, m2, m3];
+            done |= want3 & !(n0 & n1 & n2 & n3);
         }
         if want5 != 0 {
-            let mut kept: __mmask64 = 0;
-            for (med, d) in meds.iter_mut().zip(DIRS) {
-                let ((a, fa), (b, fb)) = (sample(at(d, -2)), sample(at(d, -1)));
-                let ((c, fc), (e, fe)) = (sample(at(d, 1)), sample(at(d, 2)));
-                // the smallest and second smallest of four
-                let (ab, ab_hi) = (_mm512_min_epu8(a, b), _mm512_max_epu8(a, b));
-                let (ce, ce_hi) = (_mm512_min_epu8(c, e), _mm512_max_epu8(c, e));
-                let first = _mm512_min_epu8(ab, ce);
-                let second =
-                    _mm512_min_epu8(_mm512_max_epu8(ab, ce), _mm512_min_epu8(ab_hi, ce_hi));
-                // two flagged or more leave at most two clean: their lower median is the
-                // smallest
-                let two = (fa & (fb | fc | fe)) | (fb & (fc | fe)) | (fc & fe);
-                let none = fa & fb & fc & fe;
-                let m5 = _mm512_maskz_mov_epi8(!none, _mm512_mask_mov_epi8(second, two, first));
-                *med = _mm512_mask_mov_epi8(*med, want5, m5);
-                kept |= !none;
-            }
-            done |= want5 & kept;
+            let (m0, n0) = line5(DIRS[0]);
+            let (m1, n1) = line5(DIRS[1]);
+            let (m2, n2) = line5(DIRS[2]);
+            let (m3, n3) = line5(DIRS[3]);
+            let m5 = [m0, m1, m2, m3];
+            meds = std::array::from_fn(|q| _mm512_mask_mov_epi8(meds[q], want5, m5[q]));
+            done |= want5 & !(n0 & n1 & n2 & n3);
         }
         let cm = meds.map(|v| _mm512_maskz_compress_epi8(done, v));
         let mut est = zero;
