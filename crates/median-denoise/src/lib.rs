@@ -19,9 +19,11 @@
 //!
 //! Speed: rows run in parallel on rayon's global pool (`RAYON_NUM_THREADS`, or
 //! `ThreadPool::install`); the row kernels run in the widest SIMD instance the CPU has
-//! (AVX-512, AVX2, else baseline x86-64), chosen at run time, with identical results; a
-//! stream of frames goes through a [`Denoiser`], which allocates no image-sized buffer per
-//! frame. Measured figures: `docs/median-denoise.md` in the repository.
+//! (AVX-512, AVX2, else baseline x86-64), chosen at run time, with identical results (on
+//! CPUs with AVX-512 VBMI2, `paper`'s detector and 3 × 3 and 5 × 5 replacement run kernels
+//! written with intrinsics, again with identical results); a stream of frames goes through
+//! a [`Denoiser`], which allocates no image-sized buffer per frame. Measured figures:
+//! `docs/median-denoise.md` in the repository.
 //!
 //! ```
 //! use image::{GrayImage, Luma};
