@@ -269,8 +269,8 @@ where
 }
 
 /// [`window_sums`] for a constant `K`: each sum from `K` shifted rows, one store per element.
-/// (Added row by row instead, each pass reloads and stores `out` again; a sixth of the paper
-/// filter's remaining time, measured.)
+/// (Added row by row instead, each pass reloads and stores `out` again: under `perf` that was
+/// 45 % of the paper filter's safe part.)
 #[inline(always)]
 fn shifted_sums<A, const K: usize>(cols: &[A], out: &mut [A])
 where
