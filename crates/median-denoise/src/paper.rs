@@ -199,7 +199,7 @@ impl<T: Sample> RowSums<T> {
     /// Both stages at `(x, y)` from the per-column statistics of row `y` (left by the row
     /// kernel or [`RowSums::columns`]), for a window clipped at the border: the columns'
     /// extremes give the window's, the columns whose extreme is the window's give its counts,
-    /// and the test is [`second_stage`]'s, in `i64`.
+    /// and the test is [`exact_test`].
     fn clipped(&self, p: &Plane<T>, x: usize, y: usize) -> bool {
         let (x0, x1, y0, y1) = p.window(x, y, 2);
         let cols = x0..=x1;
@@ -225,15 +225,8 @@ impl<T: Sample> RowSums<T> {
             s_all += col[c] as i64;
             s2_all += col2[c] as i64;
         }
-        let (l, h) = (lo.raw() as i64, hi.raw() as i64);
-        let k = ((x1 - x0 + 1) * (y1 - y0 + 1)) as i64 - nl - nh;
-        if k == 0 {
-            return true;
-        }
-        let s = s_all - nl * l - nh * h;
-        let s2 = s2_all - nl * l * l - nh * h * h;
-        let a = k * v.raw() as i64 - s;
-        a * a > k * s2 - s * s
+        let n = ((x1 - x0 + 1) * (y1 - y0 + 1)) as i64;
+        exact_test(v, [lo, hi], [nl, nh], n, s_all, s2_all)
     }
 
     /// The second stage on the interior of row `y` (columns 2 ..< w − 2, 2 ≤ y < h − 2),
@@ -380,13 +373,29 @@ fn second_stage<T: Sample>(p: &Plane<T>, x: usize, y: usize, v: T, lo: T, hi: T)
             s2_all += v * v;
         }
     }
-    let (l, h) = (lo.raw() as i64, hi.raw() as i64);
-    let k = n - n_lo - n_hi;
-    let s = s_all - n_lo * l - n_hi * h;
-    let s2 = s2_all - n_lo * l * l - n_hi * h * h;
+    exact_test(v, [lo, hi], [n_lo, n_hi], n, s_all, s2_all)
+}
+
+/// The second stage's test for the value `v` of a window of `n` samples whose sums are
+/// `s_all` and `s2_all` (values, squares), with minimum and maximum `ext` counted `counts`
+/// times: D is the rest; noise when D is empty or `(k·v − Σ)² > k·Σy² − Σ²` over D, in
+/// `i64`, exactly.
+#[inline]
+fn exact_test<T: Sample>(
+    v: T,
+    ext: [T; 2],
+    counts: [i64; 2],
+    n: i64,
+    s_all: i64,
+    s2_all: i64,
+) -> bool {
+    let ([nl, nh], [l, h]) = (counts, ext.map(|e| e.raw() as i64));
+    let k = n - nl - nh;
     if k == 0 {
         return true;
     }
+    let s = s_all - nl * l - nh * h;
+    let s2 = s2_all - nl * l * l - nh * h * h;
     let a = k * v.raw() as i64 - s;
     a * a > k * s2 - s * s
 }

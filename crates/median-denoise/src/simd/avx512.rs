@@ -213,7 +213,7 @@ unsafe fn lines_row_impl(
     let below = r.below.map(|b| _mm512_set1_epi8(b as i8));
     // each line's samples but the centre, (row − y + 2, column offset), in the order of
     // `DIRECTIONS`: for the 3 × 3 window the two at ±1, for the 5 × 5 the four at ±1, ±2
-    const DIRS: [(isize, isize); 4] = [(1, 0), (1, -1), (0, 1), (1, 1)];
+    const DIRS: [(isize, isize); 4] = crate::paper::DIRECTIONS;
     let at = |(dx, dy): (isize, isize), i: isize| ((2 + i * dy) as usize, i * dx);
     let mut longer = false;
     let (out, left) = (orow.as_mut_ptr(), rest.as_mut_ptr());
@@ -359,9 +359,7 @@ fn weighted16(m: [__m512i; 4]) -> __m512i {
 /// fill buffers and stalled there, measured).
 #[inline(always)]
 fn ahead(row: &[u8], x: usize) {
-    if x < row.len() {
-        // SAFETY: `_mm_prefetch` needs SSE; a prefetch never faults or reads memory into a
-        // value, and `x` is inside `row`
-        unsafe { _mm_prefetch::<_MM_HINT_T0>(row.as_ptr().add(x).cast()) };
+    if let Some(line) = row.get(x..x + 1) {
+        super::prefetch(line);
     }
 }
