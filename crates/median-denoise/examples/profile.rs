@@ -1,4 +1,4 @@
-//! A profiling harness: ten runs of one method on the benchmark image (camera tiled to
+//! A profiling harness: ten runs (or `FRAMES`) of one method on the benchmark image (camera tiled to
 //! 2048 × 2048, or `SIZE` × `SIZE` from the environment) at one noise density, mean and
 //! fastest wall time printed. For `perf record`:
 //!
@@ -38,7 +38,11 @@ fn main() {
         .then(|| Denoiser::new(method.clone()).expect("a valid method"));
     let t = std::time::Instant::now();
     let mut best = f64::INFINITY;
-    for _ in 0..10 {
+    let frames: u32 = match std::env::var("FRAMES") {
+        Ok(v) => v.parse().expect("FRAMES: a count"),
+        Err(_) => 10,
+    };
+    for _ in 0..frames {
         let f = std::time::Instant::now();
         match stream.as_mut() {
             Some(d) => {
@@ -48,11 +52,15 @@ fn main() {
                 std::hint::black_box(denoise(&noisy, &method).expect("denoise"));
             }
         }
-        best = best.min(f.elapsed().as_secs_f64() * 1e3);
+        let ms = f.elapsed().as_secs_f64() * 1e3;
+        if std::env::var_os("EACH").is_some() {
+            eprintln!("{ms:.2}");
+        }
+        best = best.min(ms);
     }
     // mean first: the A/B scripts read the first number
     println!(
         "{:.1} ms mean, {best:.2} ms fastest frame",
-        t.elapsed().as_secs_f64() * 100.0
+        t.elapsed().as_secs_f64() * 1e3 / frames as f64
     );
 }

@@ -5,7 +5,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::plane::{BAND, LANES, Plane, any_set, flag, segments, set_positions};
+use crate::plane::{BAND, LANES, Plane, any_set, flag, row_and_ahead, segments, set_positions};
 use crate::sample::{Sample, floor_div_f32, is_extreme};
 use crate::simd::Plain;
 use crate::sort::{block_sort8, lanes_sort8_blocks, median_small};
@@ -1022,7 +1022,9 @@ impl<T: Sample> crate::simd::Kernel for Fused<'_, T> {
                     sweep_row::<T, B>(rows3, mrow, &mut dst[1..=w], smooth);
                     repad(dst);
                 } else {
-                    let o = &mut chunk[(r - y0) * w..(r - y0 + 1) * w];
+                    // the output row written two rows from now (see `row_and_ahead`)
+                    let (o, ahead) = row_and_ahead(chunk, w, r - y0, 2);
+                    crate::simd::prefetch(ahead);
                     o.copy_from_slice(&at[1..=w]);
                     sweep_row::<T, B>(rows3, mrow, o, smooth);
                 }

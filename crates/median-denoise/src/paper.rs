@@ -5,7 +5,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::plane::{
-    ColumnSums, LANES, Plane, any_set, flag, par_bands, segments, set_positions, window_sums,
+    ColumnSums, LANES, Plane, any_set, flag, par_bands, row_and_ahead, segments, set_positions,
+    window_sums,
 };
 use crate::sample::{Sample, floor_div_f32};
 #[cfg(target_arch = "x86_64")]
@@ -108,8 +109,9 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, mask: &mut Vec<u8>) -> Result<()> {
             return Ok(());
         }
         let mut sums = RowSums::new(w);
-        for (ly, out) in chunk.chunks_exact_mut(w).enumerate() {
+        for ly in 0..rows {
             let y = y0 + ly;
+            let (out, out_ahead) = row_and_ahead(chunk, w, ly, 2);
             // the pixels whose window is clipped: columns 0..2 and w−2..w, or the whole row,
             // from the per-column statistics the row kernel leaves (or `columns` makes)
             let interior = y >= 2 && y + 2 < h;
@@ -119,6 +121,7 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, mask: &mut Vec<u8>) -> Result<()> {
                     p: &p,
                     y,
                     out,
+                    out_ahead,
                 });
                 [0..2, w - 2..w]
             } else {
@@ -237,9 +240,9 @@ impl<T: Sample> RowSums<T> {
     /// [`second_stage`] in `i32` (for 8-bit samples `|k·y − Σ|² ≤ 6375²` and
     /// `k·Σy² ≤ 25 · 25 · 255²`), or with the intrinsic kernels in 16-bit lanes
     /// ([`crate::simd::avx512::second_stage`]); noncandidates stay 0. The input row it reads
-    /// first two rows from now is prefetched.
+    /// first two rows from now, and `out_ahead` (the mask row it writes then), are prefetched.
     #[inline(always)]
-    fn second_stage_row(&mut self, p: &Plane<T>, y: usize, out: &mut [u8]) {
+    fn second_stage_row(&mut self, p: &Plane<T>, y: usize, out: &mut [u8], out_ahead: &[u8]) {
         let w = p.w;
         let row = |yy: usize| &p.d[yy * w..yy * w + w];
         // the intrinsic kernel spreads its prefetches over the row
@@ -250,6 +253,7 @@ impl<T: Sample> RowSums<T> {
         let ahead = if y + 4 < p.h { row(y + 4) } else { &[] };
         if token.is_none() {
             crate::simd::prefetch(ahead);
+            crate::simd::prefetch(out_ahead);
         }
         let col = self.col.at(p.d, p.h, y, |v: T| v.raw() as u16);
         let col2 = self.col2.at(p.d, p.h, y, |v: T| v.raw() * v.raw());
@@ -288,7 +292,7 @@ impl<T: Sample> RowSums<T> {
                 col_n_hi: c_nh,
                 col,
                 col2,
-                ahead,
+                ahead: [ahead, out_ahead],
             };
             return crate::simd::avx512::second_stage(t, &r, &mut out[2..w - 2]);
         }
@@ -347,13 +351,15 @@ struct SecondStageRow<'a, T> {
     p: &'a Plane<'a, T>,
     y: usize,
     out: &'a mut [u8],
+    out_ahead: &'a [u8],
 }
 
 impl<T: Sample> crate::simd::Kernel for SecondStageRow<'_, T> {
     type Out = ();
     #[inline(always)]
     fn run<const B: usize>(self) {
-        self.sums.second_stage_row(self.p, self.y, self.out);
+        self.sums
+            .second_stage_row(self.p, self.y, self.out, self.out_ahead);
     }
 }
 
@@ -721,16 +727,18 @@ impl<T: Sample> Shared<'_, T> {
         let mut count = vec![0u8; w];
         let mut rest = vec![0u8; w];
         let (mut g, mut ok, mut half) = ([T::ZERO; LANES], [0u8; LANES], [0u8; LANES]);
-        for (ly, orow) in chunk.chunks_exact_mut(w).enumerate() {
+        for ly in 0..chunk.len() / w {
             let y = y0 + ly;
+            let (orow, out_ahead) = row_and_ahead(chunk, w, ly, 2);
             // the rows the next rows read first (the frame's detection in between has moved
-            // them out of the near caches): prefetched here, or by the intrinsic line kernel
-            // as it goes
+            // them out of the near caches) and the output row written two rows from now:
+            // prefetched here, or by the intrinsic line kernel as it goes
             let prefetch = || {
                 if y + 4 < h {
                     crate::simd::prefetch(&p.d[(y + 4) * w..(y + 5) * w]);
                     crate::simd::prefetch(&m[(y + 4) * w..(y + 5) * w]);
                 }
+                crate::simd::prefetch(out_ahead);
             };
             // a flag is 0 or 255: its low bit counts it
             let cols = col.at(m, h, y, |b| b & 1);
@@ -751,7 +759,7 @@ impl<T: Sample> Shared<'_, T> {
             {
                 // with the intrinsic kernels, the 3 × 3 and 5 × 5 cases of the whole row
                 // first; the segments then only for the 7 × 7 windows, if the row has any
-                let first = match self.lines_row(y, mg, &count, orow, &mut rest) {
+                let first = match self.lines_row(y, mg, &count, orow, &mut rest, out_ahead) {
                     Some(false) => 4,
                     Some(true) => 3,
                     None => {
@@ -815,10 +823,12 @@ impl<T: Sample> Shared<'_, T> {
         count: &[u8],
         orow: &mut [T],
         rest: &mut [u8],
+        out_ahead: &[T],
     ) -> Option<bool> {
         #[cfg(target_arch = "x86_64")]
         if let Some(t) = crate::simd::avx512()
-            && let (Some(d), Some(orow)) = (bytes(self.p.d), bytes_mut(orow))
+            && let (Some(d), Some(orow), Some(out_ahead)) =
+                (bytes(self.p.d), bytes_mut(orow), bytes(out_ahead))
         {
             let w = self.p.w;
             fn rows(s: &[u8], y: usize, w: usize) -> [&[u8]; 5] {
@@ -832,7 +842,7 @@ impl<T: Sample> Shared<'_, T> {
                 m: rows(self.m, y, w),
                 count,
                 below: self.n,
-                ahead: [ahead(d, y, w), ahead(self.m, y, w)],
+                ahead: [ahead(d, y, w), ahead(self.m, y, w), out_ahead],
             };
             return Some(crate::simd::avx512::lines_row(
                 t,
@@ -843,7 +853,7 @@ impl<T: Sample> Shared<'_, T> {
             ));
         }
         #[cfg(not(target_arch = "x86_64"))]
-        let _ = (y, mg, count, orow, rest);
+        let _ = (y, mg, count, orow, rest, out_ahead);
         None
     }
 

@@ -26,8 +26,8 @@ pub(crate) struct StageRow<'a> {
     pub col_n_hi: &'a [u8],
     pub col: &'a [u16],
     pub col2: &'a [u32],
-    /// A row to prefetch as the kernel goes (empty for none).
-    pub ahead: &'a [u8],
+    /// Rows to prefetch as the kernel goes (empty for none).
+    pub ahead: [&'a [u8]; 2],
 }
 
 /// Both stages of the paper's detector on one row's interior, 255 where noise, else 0: the
@@ -62,7 +62,9 @@ unsafe fn second_stage_impl(r: &StageRow, out: &mut [u8]) {
         } else {
             (1 << (n - x)) - 1
         };
-        ahead(r.ahead, x);
+        for a in r.ahead {
+            ahead(a, x);
+        }
         // SAFETY: masked to the lanes at `x + j + lane < n + 4` (`j ≤ 4`), inside the column
         // rows (checked by `second_stage`)
         let ld = |s: &[u8], j: usize| unsafe {
@@ -163,7 +165,7 @@ pub(crate) struct LinesRow<'a> {
     /// Eq. (8) by the count: below `below[0]` the 3 × 3 window, below `below[1]` the 5 × 5.
     pub below: [u8; 2],
     /// Rows to prefetch as the kernel goes (empty for none).
-    pub ahead: [&'a [u8]; 2],
+    pub ahead: [&'a [u8]; 3],
 }
 
 /// The paper filter's 3 × 3 and 5 × 5 cases on the columns `span` of a row (eqs. 10-12,
