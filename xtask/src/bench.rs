@@ -6,7 +6,10 @@
 //! pinned `xtask/peers/requirements.txt`. A peer script prints a JSON array of
 //! `{"id", "ours", "mean_ns", "elements"}` where `ours` names the criterion benchmark it is
 //! compared with. A crate's Rust peers are criterion benchmarks behind its `peers` feature,
-//! with ids `peer/<name>@<our id>`. Results go to `docs/results/bench/<crate>.json`; `docs/results/bench.md` is
+//! with ids `peer/<name>@<our id>`. The peer script runs twice, before and after ours, and each
+//! peer timing is the faster of its two (this VM's slow phases last minutes: one run of
+//! `cv2.medianBlur` measured 14.8 ms where the runs around it took 9.8-11.9 ms; the faster
+//! peer time keeps the ratios from crediting us with the peer's bad phase). Results go to `docs/results/bench/<crate>.json`; `docs/results/bench.md` is
 //! rebuilt from all of them, with the machine's description. `cargo xtask bench --native
 //! CRATE` builds our side with `-C target-cpu=native` into `target/native` and writes
 //! `<crate>-native.json`, a section of its own.
@@ -119,7 +122,8 @@ fn render(root: &Path) -> Result<(), String> {
     files.sort();
     let mut md = String::from(
         "# Benchmarks\n\nWritten by `cargo xtask bench [CRATE...]`: our criterion benchmarks and the \
-         peers' scripts (pinned in `xtask/peers/requirements.txt`) in the same run. Throughput is \
+         peers' scripts (pinned in `xtask/peers/requirements.txt`) in the same run, before and after \
+         ours (each peer timing the faster of the two). Throughput is \
          elements per second (pixels for image kernels, solves for solvers); the ratio is ours / \
          peer (> 1: we are faster). Each crate's section says on which machine it was measured.\n",
     );
@@ -231,6 +235,16 @@ pub fn run(args: &[String]) -> Result<(), String> {
         .collect();
     let mut python = None;
     for c in selected {
+        let script = root.join("xtask/peers").join(format!("{c}.py"));
+        let before = if script.is_file() {
+            let py = match &python {
+                Some(py) => py,
+                None => python.insert(ensure_venv(&root)?),
+            };
+            Some(run_peer_script(py, &script, &root)?)
+        } else {
+            None
+        };
         let since = SystemTime::now();
         // A crate's Rust peers (e.g. imageproc) sit behind its `peers` feature, out of the
         // default build; their criterion ids are `peer/<name>@<our id>`.
@@ -260,31 +274,12 @@ pub fn run(args: &[String]) -> Result<(), String> {
                 Some(json!({"id": name, "ours": target, "mean_ns": ns, "elements": el}))
             })
             .collect();
-        let script = root.join("xtask/peers").join(format!("{c}.py"));
         let mut peer_rows: Vec<Value> = Vec::new();
         let mut peers_desc = "none".to_string();
-        if script.is_file() {
-            if python.is_none() {
-                python = Some(ensure_venv(&root)?);
-            }
-            let py = python.as_ref().unwrap();
-            println!("==> {} {}", py.display(), script.display());
-            let out = Command::new(py)
-                .arg(&script)
-                .current_dir(&root)
-                .output()
-                .map_err(|e| format!("cannot run {}: {e}", script.display()))?;
-            if !out.status.success() {
-                return Err(format!(
-                    "{} failed: {}",
-                    script.display(),
-                    String::from_utf8_lossy(&out.stderr)
-                ));
-            }
-            let v: Value = serde_json::from_slice(&out.stdout)
-                .map_err(|e| format!("{}: bad JSON: {e}", script.display()))?;
-            peers_desc = v["peers"].as_str().unwrap_or("").to_string();
-            peer_rows = v["results"].as_array().cloned().unwrap_or_default();
+        if let (Some((desc, first)), Some(py)) = (before, &python) {
+            let (_, second) = run_peer_script(py, &script, &root)?;
+            peers_desc = desc;
+            peer_rows = faster_of(first, &second);
         }
         if !rust_peer_rows.is_empty() {
             peers_desc.push_str("; Rust peers in the same criterion run (feature `peers`)");
@@ -351,8 +346,68 @@ pub fn run(args: &[String]) -> Result<(), String> {
     Ok(())
 }
 
+/// Runs a peer script; returns its description and result rows.
+fn run_peer_script(py: &Path, script: &Path, root: &Path) -> Result<(String, Vec<Value>), String> {
+    println!("==> {} {}", py.display(), script.display());
+    let out = Command::new(py)
+        .arg(script)
+        .current_dir(root)
+        .output()
+        .map_err(|e| format!("cannot run {}: {e}", script.display()))?;
+    if !out.status.success() {
+        return Err(format!(
+            "{} failed: {}",
+            script.display(),
+            String::from_utf8_lossy(&out.stderr)
+        ));
+    }
+    let v: Value = serde_json::from_slice(&out.stdout)
+        .map_err(|e| format!("{}: bad JSON: {e}", script.display()))?;
+    Ok((
+        v["peers"].as_str().unwrap_or("").to_string(),
+        v["results"].as_array().cloned().unwrap_or_default(),
+    ))
+}
+
+/// The rows of `first` with each `mean_ns` the smaller of its own and that of the row of
+/// `second` with the same `id` and `ours` (a row missing from `second` keeps its own).
+fn faster_of(mut first: Vec<Value>, second: &[Value]) -> Vec<Value> {
+    for r in &mut first {
+        let twin = second
+            .iter()
+            .find(|q| q["id"] == r["id"] && q["ours"] == r["ours"])
+            .and_then(|q| q["mean_ns"].as_f64());
+        if let (Some(a), Some(b)) = (r["mean_ns"].as_f64(), twin) {
+            r["mean_ns"] = json!(a.min(b));
+        }
+    }
+    first
+}
+
 #[cfg(test)]
 mod tests {
+    use serde_json::json;
+
+    #[test]
+    fn the_faster_peer_timing_is_kept() {
+        let row = |id: &str, ours: &str, ns: f64| json!({"id": id, "ours": ours, "mean_ns": ns});
+        let first = vec![
+            row("cv", "a", 10.0),
+            row("cv", "b", 5.0),
+            row("x", "a", 7.0),
+        ];
+        let second = [row("cv", "b", 4.0), row("cv", "a", 12.0)];
+        let got = super::faster_of(first, &second);
+        assert_eq!(
+            got,
+            vec![
+                row("cv", "a", 10.0),
+                row("cv", "b", 4.0),
+                row("x", "a", 7.0)
+            ]
+        );
+    }
+
     #[test]
     fn native_flag_is_split_off() {
         let a = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
