@@ -752,21 +752,22 @@ impl<T: Sample> Shared<'_, T> {
                 continue;
             }
             window_sums(cols, 2 * dr + 1, &mut count);
-            // the flagged pixels the row kernel leaves to the general path
-            let rest = if let Some(mg) = self.margin
+            // the flagged pixels the row kernel leaves to the general path, and the columns
+            // where it may have left some
+            let (rest, scan) = if let Some(mg) = self.margin
                 && y >= mg
                 && y + mg < h
             {
                 // with the intrinsic kernels, the 3 × 3 and 5 × 5 cases of the whole row
                 // first; the segments then only for the 7 × 7 windows, if the row has any
-                let first = match self.lines_row(y, mg, &count, orow, &mut rest, out_ahead) {
-                    Some(false) => 4,
-                    Some(true) => 3,
+                let (first, left) = match self.lines_row(y, mg, &count, orow, &mut rest, out_ahead)
+                {
+                    Some((longer, left)) => (if longer { 3 } else { 4 }, left),
                     None => {
                         prefetch();
                         orow.copy_from_slice(input);
                         rest.copy_from_slice(mrow);
-                        1
+                        (1, true)
                     }
                 };
                 for (x0, _, _) in segments(mg, w - mg).filter(|_| first <= 3) {
@@ -797,14 +798,23 @@ impl<T: Sample> Shared<'_, T> {
                         }
                     }
                 }
-                &rest[..]
+                // nothing left between the margins: only the two sides to scan
+                let scan = if left {
+                    [0..w, 0..0]
+                } else {
+                    [0..mg, w - mg..w]
+                };
+                (&rest[..], scan)
             } else {
                 prefetch();
                 orow.copy_from_slice(input);
-                mrow
+                (mrow, [0..w, 0..0])
             };
-            for &x in set_positions(rest, &mut xs) {
-                orow[x] = self.pixel(x, y, count[x]);
+            for cols in scan {
+                for &i in set_positions(&rest[cols.clone()], &mut xs) {
+                    let x = cols.start + i;
+                    orow[x] = self.pixel(x, y, count[x]);
+                }
             }
         }
     }
@@ -813,8 +823,8 @@ impl<T: Sample> Shared<'_, T> {
     /// 5 × 5 cases of the row kernels on the columns `mg .. w − mg` of row `y` (density
     /// counts `count`) by [`crate::simd::avx512::lines_row`]: `orow` is written whole (the
     /// input row with the estimates), and `rest` (the row's flags without the pixels done);
-    /// then whether a flagged pixel there needs the 7 × 7 window. `None` without them (both
-    /// untouched; the segments do every case).
+    /// then whether a flagged pixel there needs the 7 × 7 window, and whether any flag is
+    /// left there. `None` without them (both untouched; the segments do every case).
     #[inline(always)]
     fn lines_row(
         &self,
@@ -824,7 +834,7 @@ impl<T: Sample> Shared<'_, T> {
         orow: &mut [T],
         rest: &mut [u8],
         out_ahead: &[T],
-    ) -> Option<bool> {
+    ) -> Option<(bool, bool)> {
         #[cfg(target_arch = "x86_64")]
         if let Some(t) = crate::simd::avx512()
             && let (Some(d), Some(orow), Some(out_ahead)) =

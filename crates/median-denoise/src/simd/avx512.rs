@@ -174,7 +174,8 @@ pub(crate) struct LinesRow<'a> {
 /// its four lines' lower medians of their clean samples (a line with none is left out), and
 /// a 0 in `rest`; every other pixel gets its input value (`r.d[2]`) and its flag (`r.m[2]`),
 /// as does a pixel whose lines are all left out. Returns whether a flagged pixel of the span
-/// has a count that chooses the 7 × 7 window (left to the caller).
+/// has a count that chooses the 7 × 7 window (left to the caller), and whether any flag of
+/// the span is left in `rest`.
 ///
 /// The same values as the safe row kernel (`clean_lines_segment` and its selects), 64
 /// pixels per step in byte lanes: a 3 × 3 line's lower median is the minimum of its two
@@ -190,7 +191,7 @@ pub(crate) fn lines_row(
     span: std::ops::Range<usize>,
     orow: &mut [u8],
     rest: &mut [u8],
-) -> bool {
+) -> (bool, bool) {
     let w = orow.len();
     let rows_ok = r.d.iter().chain(&r.m).all(|s| s.len() == w);
     assert!(rows_ok && rest.len() == w && r.count.len() == w);
@@ -210,14 +211,14 @@ unsafe fn lines_row_impl(
     span: std::ops::Range<usize>,
     orow: &mut [u8],
     rest: &mut [u8],
-) -> bool {
+) -> (bool, bool) {
     let (zero, max) = (_mm512_setzero_si512(), _mm512_set1_epi8(-1));
     let below = r.below.map(|b| _mm512_set1_epi8(b as i8));
     // each line's samples but the centre, (row − y + 2, column offset), in the order of
     // `DIRECTIONS`: for the 3 × 3 window the two at ±1, for the 5 × 5 the four at ±1, ±2
     const DIRS: [(isize, isize); 4] = crate::paper::DIRECTIONS;
     let at = |(dx, dy): (isize, isize), i: isize| ((2 + i * dy) as usize, i * dx);
-    let mut longer = false;
+    let (mut longer, mut kept) = (false, false);
     let (out, left) = (orow.as_mut_ptr(), rest.as_mut_ptr());
     let mut x = span.start;
     while x < span.end {
@@ -256,6 +257,7 @@ unsafe fn lines_row_impl(
             }
         };
         if want3 | want5 == 0 {
+            kept |= flagged != 0;
             store(input, f);
             x += 64;
             continue;
@@ -321,13 +323,14 @@ unsafe fn lines_row_impl(
                 _ => _mm512_inserti32x4::<3>(est, g),
             };
         }
+        kept |= flagged & !done != 0;
         store(
             _mm512_mask_expand_epi8(input, done, est),
             _mm512_maskz_mov_epi8(!done, f),
         );
         x += 64;
     }
-    longer
+    (longer, kept)
 }
 
 /// Eqs. (11)-(12) on 16 pixels from their four medians `m` (32-bit lanes, a line left out as
