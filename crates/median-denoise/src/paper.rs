@@ -112,23 +112,16 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, mask: &mut Vec<u8>) -> Result<()> {
         for ly in 0..rows {
             let y = y0 + ly;
             let (out, out_ahead) = row_and_ahead(chunk, w, ly, 2);
-            // the pixels whose window is clipped: columns 0..2 and w−2..w, or the whole row,
-            // from the per-column statistics the row kernel leaves (or `columns` makes)
-            let interior = y >= 2 && y + 2 < h;
-            let clipped = if interior {
-                crate::simd::run(SecondStageRow {
-                    sums: &mut sums,
-                    p: &p,
-                    y,
-                    out,
-                    out_ahead,
-                });
-                [0..2, w - 2..w]
-            } else {
-                sums.columns(&p, y);
-                [0..w, 0..0]
-            };
-            for x in clipped.into_iter().flatten() {
+            crate::simd::run(SecondStageRow {
+                sums: &mut sums,
+                p: &p,
+                y,
+                out,
+                out_ahead,
+            });
+            // the pixels whose window is clipped at the sides, from the per-column
+            // statistics the row kernel leaves
+            for x in [0, 1, w - 2, w - 1] {
                 out[x] = flag(sums.clipped(&p, x, y));
             }
         }
@@ -179,23 +172,31 @@ impl<T: Sample> RowSums<T> {
     }
 
     /// The per-column statistics of row `y` over the rows of its windows that lie inside
-    /// the image (for the rows near the top and bottom, which the row kernel does not do):
-    /// the sums, and each column's extremes and their counts.
+    /// the image (the rows near the top and bottom; [`RowSums::interior_columns`] does the
+    /// others): the sums, and each column's extremes and their counts.
     fn columns(&mut self, p: &Plane<T>, y: usize) {
         let w = p.w;
         self.col.at(p.d, p.h, y, |v: T| v.raw() as u16);
         self.col2.at(p.d, p.h, y, |v: T| v.raw() * v.raw());
         let (_, _, y0, y1) = p.window(0, y, 2);
-        for x in 0..w {
-            let v = (y0..=y1).map(|yy| p.d[yy * w + x]);
-            let (l, h) = (
-                v.clone().min().unwrap_or(T::ZERO),
-                v.clone().max().unwrap_or(T::ZERO),
-            );
-            self.col_lo[x] = l;
-            self.col_hi[x] = h;
-            self.col_n_lo[x] = v.clone().filter(|&q| q == l).count() as u8;
-            self.col_n_hi[x] = v.filter(|&q| q == h).count() as u8;
+        let row = |yy: usize| &p.d[yy * w..yy * w + w];
+        // whole-row passes (they vectorise): the extremes, then the counts
+        let (c_lo, c_hi) = (&mut self.col_lo[..w], &mut self.col_hi[..w]);
+        let (c_nl, c_nh) = (&mut self.col_n_lo[..w], &mut self.col_n_hi[..w]);
+        c_lo.copy_from_slice(row(y0));
+        c_hi.copy_from_slice(row(y0));
+        for yy in y0 + 1..=y1 {
+            for ((l, h), &v) in c_lo.iter_mut().zip(c_hi.iter_mut()).zip(row(yy)) {
+                (*l, *h) = ((*l).min(v), (*h).max(v));
+            }
+        }
+        c_nl.fill(0);
+        c_nh.fill(0);
+        for yy in y0..=y1 {
+            for (x, &v) in row(yy).iter().enumerate() {
+                c_nl[x] += (v == c_lo[x]) as u8;
+                c_nh[x] += (v == c_hi[x]) as u8;
+            }
         }
     }
 
@@ -232,15 +233,41 @@ impl<T: Sample> RowSums<T> {
         exact_test(v, [lo, hi], [nl, nh], n, s_all, s2_all)
     }
 
-    /// The second stage on the interior of row `y` (columns 2 ..< w − 2, 2 ≤ y < h − 2),
-    /// every pixel at once, branch-free: the 5 × 5 sums from column sums carried from row to
-    /// row; the window's minimum and maximum and their counts separably (per column of five:
-    /// its extremes and their counts; per window: the extremes of its columns', and the
-    /// counts of the columns whose extreme is the window's); the exact integer test of
-    /// [`second_stage`] in `i32` (for 8-bit samples `|k·y − Σ|² ≤ 6375²` and
-    /// `k·Σy² ≤ 25 · 25 · 255²`), or with the intrinsic kernels in 16-bit lanes
-    /// ([`crate::simd::avx512::second_stage`]); noncandidates stay 0. The input row it reads
-    /// first two rows from now, and `out_ahead` (the mask row it writes then), are prefetched.
+    /// [`RowSums::columns`] for an interior row (2 ≤ y < h − 2): one pass over its window's
+    /// five rows, the sums carried from the row before.
+    #[inline(always)]
+    fn interior_columns(&mut self, p: &Plane<T>, y: usize) {
+        let w = p.w;
+        let row = |yy: usize| &p.d[yy * w..yy * w + w];
+        self.col.at(p.d, p.h, y, |v: T| v.raw() as u16);
+        self.col2.at(p.d, p.h, y, |v: T| v.raw() * v.raw());
+        let r = [row(y - 2), row(y - 1), row(y), row(y + 1), row(y + 2)];
+        // distinct slices, so the compiler knows the buffers do not alias and vectorises
+        let (c_lo, c_hi) = (&mut self.col_lo[..w], &mut self.col_hi[..w]);
+        let (c_nl, c_nh) = (&mut self.col_n_lo[..w], &mut self.col_n_hi[..w]);
+        for x in 0..w {
+            let v = [r[0][x], r[1][x], r[2][x], r[3][x], r[4][x]];
+            let l = v[0].min(v[1]).min(v[2]).min(v[3]).min(v[4]);
+            let h = v[0].max(v[1]).max(v[2]).max(v[3]).max(v[4]);
+            let (mut nl, mut nh) = (0u8, 0u8);
+            for q in v {
+                nl += (q == l) as u8;
+                nh += (q == h) as u8;
+            }
+            (c_lo[x], c_hi[x], c_nl[x], c_nh[x]) = (l, h, nl, nh);
+        }
+    }
+
+    /// The second stage on row `y`'s columns 2 ..< w − 2, every pixel at once, branch-free:
+    /// the per-column statistics over the window's rows (for the interior rows, 2 ≤ y < h −
+    /// 2, one pass over the five rows, with Σ and Σ² carried from row to row; else
+    /// [`RowSums::columns`]); the window's minimum and maximum and their counts separably
+    /// (per window: the extremes of its five columns', and the counts of the columns whose
+    /// extreme is the window's); the exact integer test of [`second_stage`] in `i32` (for
+    /// 8-bit samples `|k·y − Σ|² ≤ 6375²` and `k·Σy² ≤ 25 · 25 · 255²`), or with the
+    /// intrinsic kernels in 16-bit lanes ([`crate::simd::avx512::second_stage`]);
+    /// noncandidates stay 0. The input row it reads first two rows from now, and `out_ahead`
+    /// (the mask row it writes then), are prefetched.
     #[inline(always)]
     fn second_stage_row(&mut self, p: &Plane<T>, y: usize, out: &mut [u8], out_ahead: &[u8]) {
         let w = p.w;
@@ -255,26 +282,21 @@ impl<T: Sample> RowSums<T> {
             crate::simd::prefetch(ahead);
             crate::simd::prefetch(out_ahead);
         }
-        let col = self.col.at(p.d, p.h, y, |v: T| v.raw() as u16);
-        let col2 = self.col2.at(p.d, p.h, y, |v: T| v.raw() * v.raw());
+        // the samples of a window of five columns
+        let (_, _, y0, y1) = p.window(0, y, 2);
+        let samples = 5 * (y1 - y0 + 1) as i32;
+        if samples < 25 {
+            self.columns(p, y);
+        } else {
+            self.interior_columns(p, y);
+        }
+        let (col, col2) = (self.col.sums(), self.col2.sums());
         let n = w - 4;
         // distinct slices, so the compiler knows the buffers do not alias and vectorises
         let (lo, hi) = (&mut self.lo[..n], &mut self.hi[..n]);
         let (n_lo, n_hi) = (&mut self.n_lo[..n], &mut self.n_hi[..n]);
-        let r = [row(y - 2), row(y - 1), row(y), row(y + 1), row(y + 2)];
-        let (c_lo, c_hi) = (&mut self.col_lo[..w], &mut self.col_hi[..w]);
-        let (c_nl, c_nh) = (&mut self.col_n_lo[..w], &mut self.col_n_hi[..w]);
-        for x in 0..w {
-            let v = [r[0][x], r[1][x], r[2][x], r[3][x], r[4][x]];
-            let l = v[0].min(v[1]).min(v[2]).min(v[3]).min(v[4]);
-            let h = v[0].max(v[1]).max(v[2]).max(v[3]).max(v[4]);
-            let (mut nl, mut nh) = (0u8, 0u8);
-            for q in v {
-                nl += (q == l) as u8;
-                nh += (q == h) as u8;
-            }
-            (c_lo[x], c_hi[x], c_nl[x], c_nh[x]) = (l, h, nl, nh);
-        }
+        let (c_lo, c_hi) = (&self.col_lo[..w], &self.col_hi[..w]);
+        let (c_nl, c_nh) = (&self.col_n_lo[..w], &self.col_n_hi[..w]);
         #[cfg(target_arch = "x86_64")]
         if let Some(t) = token
             && let (Some(centre), Some(col_lo), Some(col_hi), Some(ahead)) = (
@@ -292,6 +314,7 @@ impl<T: Sample> RowSums<T> {
                 col_n_hi: c_nh,
                 col,
                 col2,
+                samples: samples as i16,
                 ahead: [ahead, out_ahead],
             };
             return crate::simd::avx512::second_stage(t, &r, &mut out[2..w - 2]);
@@ -331,7 +354,7 @@ impl<T: Sample> RowSums<T> {
                 hi[i].raw() as i32,
             );
             let (nl, nh) = (n_lo[i] as i32, n_hi[i] as i32);
-            let k = 25 - nl - nh;
+            let k = samples - nl - nh;
             let s = s_all - nl * l - nh * h;
             let s2 = s2_all - nl * l * l - nh * h * h;
             let a = k * v - s;

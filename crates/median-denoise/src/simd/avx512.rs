@@ -26,6 +26,9 @@ pub(crate) struct StageRow<'a> {
     pub col_n_hi: &'a [u8],
     pub col: &'a [u16],
     pub col2: &'a [u32],
+    /// The samples of a window of five columns (25, or 5 per row inside the image near the
+    /// top and bottom).
+    pub samples: i16,
     /// Rows to prefetch as the kernel goes (empty for none).
     pub ahead: [&'a [u8]; 2],
 }
@@ -33,7 +36,7 @@ pub(crate) struct StageRow<'a> {
 /// Both stages of the paper's detector on one row's interior, 255 where noise, else 0: the
 /// window's minimum and maximum are the extremes of its five columns', their counts those
 /// of the columns whose extreme is the window's (64 pixels per step in byte lanes); then
-/// with `k = 25 − n_lo − n_hi`, `s` and `s2` the window's sums of D's samples and squares,
+/// with `k = r.samples − n_lo − n_hi`, `s` and `s2` the window's sums of D's samples and squares,
 /// `a = k·v − s`, noise when `k = 0` or `a² + s² > k·s2`, for candidates (`v` is the
 /// minimum or the maximum, and they differ), 32 pixels per step in 16-bit lanes; `a² + s²`
 /// and the minimum's and maximum's share of `s2` as paired products (`vpmaddwd`), so only
@@ -46,6 +49,7 @@ pub(crate) fn second_stage(_: Avx512, r: &StageRow, out: &mut [u8]) {
     let cols = [r.col_lo, r.col_hi, r.col_n_lo, r.col_n_hi];
     let short = cols.iter().any(|s| s.len() < n + 4);
     assert!(!short && r.centre.len() >= n && r.col.len() >= n + 4 && r.col2.len() >= n + 4);
+    assert!((1..=25).contains(&r.samples));
     // SAFETY: the token proves the features; every load and store is masked to the lanes
     // below `n` (the column rows' to those below `n + 4`), checked above.
     unsafe { second_stage_impl(r, out) }
@@ -116,7 +120,7 @@ unsafe fn second_stage_impl(r: &StageRow, out: &mut [u8]) {
                     s2_b = _mm512_add_epi32(s2_b, b);
                 }
             }
-            let kk = _mm512_sub_epi16(_mm512_sub_epi16(_mm512_set1_epi16(25), nl), nh);
+            let kk = _mm512_sub_epi16(_mm512_sub_epi16(_mm512_set1_epi16(r.samples), nl), nh);
             let (nll, nhh) = (_mm512_mullo_epi16(nl, l), _mm512_mullo_epi16(nh, h));
             let s = _mm512_sub_epi16(_mm512_sub_epi16(s_all, nll), nhh);
             let a = _mm512_sub_epi16(_mm512_mullo_epi16(kk, v), s);
