@@ -68,8 +68,8 @@ pub(crate) fn par_bands<T: Send>(
         .try_for_each(|(i, chunk)| f(i * BAND, chunk))
 }
 
-/// Row `i` of a band of `w`-wide rows, to write, and row `i + ahead` (empty past the band's
-/// end), for the row kernels to prefetch: a frame's output rows are not in the near caches,
+/// Row `i` of a band of `w`-wide rows, to write, and row `i + ahead` (`ahead ≥ 1`; empty
+/// past the band's end), for the row kernels to prefetch: a frame's output rows are not in the near caches,
 /// and without the hints the kernels' stores waited for their lines (`perf`: the first store
 /// of each row held most of the samples of the filter's copies; 1 thread, 10 %, 6-8 % of a
 /// frame, alternating builds).
@@ -79,6 +79,7 @@ pub(crate) fn row_and_ahead<T>(
     i: usize,
     ahead: usize,
 ) -> (&mut [T], &[T]) {
+    assert!(ahead >= 1, "the row ahead of row {i} is row {i} itself");
     let (head, tail) = band.split_at_mut((i + 1) * w);
     let next = tail.get((ahead - 1) * w..ahead * w).unwrap_or(&[]);
     (&mut head[i * w..], next)
