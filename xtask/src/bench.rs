@@ -6,13 +6,14 @@
 //! pinned `xtask/peers/requirements.txt`. A peer script prints a JSON array of
 //! `{"id", "ours", "mean_ns", "elements"}` where `ours` names the criterion benchmark it is
 //! compared with. A crate's Rust peers are criterion benchmarks behind its `peers` feature,
-//! with ids `peer/<name>@<our id>`. The peer script runs twice, before and after ours, and each
-//! peer timing is the faster of its two (this VM's slow phases last minutes: one run of
+//! with ids `peer/<name>@<our id>`. The peer script runs twice, before and after ours, and
+//! each peer timing is the faster of its two (this VM's slow phases last minutes: one run of
 //! `cv2.medianBlur` measured 14.8 ms where the runs around it took 9.8-11.9 ms; the faster
-//! peer time keeps the ratios from crediting us with the peer's bad phase). Results go to `docs/results/bench/<crate>.json`; `docs/results/bench.md` is
-//! rebuilt from all of them, with the machine's description. `cargo xtask bench --native
-//! CRATE` builds our side with `-C target-cpu=native` into `target/native` and writes
-//! `<crate>-native.json`, a section of its own.
+//! peer time keeps the ratios from crediting us with the peer's bad phase). Results go to
+//! `docs/results/bench/<crate>.json`; `docs/results/bench.md` is rebuilt from all of them,
+//! with the machine's description. `cargo xtask bench --native CRATE` builds our side with
+//! `-C target-cpu=native` into `target/native` and writes `<crate>-native.json`, a section of
+//! its own.
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::SystemTime;
@@ -236,15 +237,18 @@ pub fn run(args: &[String]) -> Result<(), String> {
     let mut python = None;
     for c in selected {
         let script = root.join("xtask/peers").join(format!("{c}.py"));
-        let before = if script.is_file() {
-            let py = match &python {
-                Some(py) => py,
-                None => python.insert(ensure_venv(&root)?),
-            };
-            Some(run_peer_script(py, &script, &root)?)
+        let py = if script.is_file() {
+            if python.is_none() {
+                python = Some(ensure_venv(&root)?);
+            }
+            python.clone()
         } else {
             None
         };
+        let before = py
+            .as_ref()
+            .map(|py| run_peer_script(py, &script, &root))
+            .transpose()?;
         let since = SystemTime::now();
         // A crate's Rust peers (e.g. imageproc) sit behind its `peers` feature, out of the
         // default build; their criterion ids are `peer/<name>@<our id>`.
@@ -276,7 +280,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
             .collect();
         let mut peer_rows: Vec<Value> = Vec::new();
         let mut peers_desc = "none".to_string();
-        if let (Some((desc, first)), Some(py)) = (before, &python) {
+        if let (Some(py), Some((desc, first))) = (&py, before) {
             let (_, second) = run_peer_script(py, &script, &root)?;
             peers_desc = desc;
             peer_rows = faster_of(first, &second);

@@ -1,6 +1,7 @@
-//! A profiling harness: ten runs (or `FRAMES`) of one method on the benchmark image (camera tiled to
-//! 2048 × 2048, or `SIZE` × `SIZE` from the environment) at one noise density, mean and
-//! fastest wall time printed. For `perf record`:
+//! A profiling harness: ten runs (or `FRAMES`) of one method on the benchmark image (camera
+//! tiled to 2048 × 2048, or `SIZE` × `SIZE` from the environment) at one noise density, mean
+//! and fastest wall time printed (with `EACH` set, every frame's time on stderr). For
+//! `perf record`:
 //!
 //! ```text
 //! cargo build --release -p median-denoise --example profile

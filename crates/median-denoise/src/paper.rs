@@ -93,8 +93,9 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, mask: &mut Vec<u8>) -> Result<()> {
     let (w, h) = (p.w, p.h);
     crate::plane::fit(mask, w * h, 0);
     // 8-bit images at least 5 wide go through the row kernel (its integer sums fit 32 bits
-    // there), which finds the interior windows' extremes itself; the rest by core-math's
-    // O(1) minimum and maximum filters
+    // there), which finds the windows' extremes itself (the four side pixels of each row
+    // from the column statistics it leaves); the rest by core-math's O(1) minimum and
+    // maximum filters
     let fast = T::MAX.raw() <= 255 && w >= 5;
     par_bands(mask, w, |y0, chunk| {
         let rows = chunk.len() / w;
@@ -171,14 +172,11 @@ impl<T: Sample> RowSums<T> {
         }
     }
 
-    /// The per-column statistics of row `y` over the rows of its windows that lie inside
-    /// the image (the rows near the top and bottom; [`RowSums::interior_columns`] does the
-    /// others): the sums, and each column's extremes and their counts.
-    fn columns(&mut self, p: &Plane<T>, y: usize) {
+    /// Each column's extremes and their counts over the rows `y0 ..= y1` of its windows that
+    /// lie inside the image (the rows near the top and bottom; [`RowSums::interior_columns`]
+    /// does the others).
+    fn columns(&mut self, p: &Plane<T>, y0: usize, y1: usize) {
         let w = p.w;
-        self.col.at(p.d, p.h, y, |v: T| v.raw() as u16);
-        self.col2.at(p.d, p.h, y, |v: T| v.raw() * v.raw());
-        let (_, _, y0, y1) = p.window(0, y, 2);
         let row = |yy: usize| &p.d[yy * w..yy * w + w];
         // whole-row passes (they vectorise): the extremes, then the counts
         let (c_lo, c_hi) = (&mut self.col_lo[..w], &mut self.col_hi[..w]);
@@ -234,13 +232,11 @@ impl<T: Sample> RowSums<T> {
     }
 
     /// [`RowSums::columns`] for an interior row (2 ≤ y < h − 2): one pass over its window's
-    /// five rows, the sums carried from the row before.
+    /// five rows (whole-row passes per row, as `columns` makes, were measured slower here).
     #[inline(always)]
     fn interior_columns(&mut self, p: &Plane<T>, y: usize) {
         let w = p.w;
         let row = |yy: usize| &p.d[yy * w..yy * w + w];
-        self.col.at(p.d, p.h, y, |v: T| v.raw() as u16);
-        self.col2.at(p.d, p.h, y, |v: T| v.raw() * v.raw());
         let r = [row(y - 2), row(y - 1), row(y), row(y + 1), row(y + 2)];
         // distinct slices, so the compiler knows the buffers do not alias and vectorises
         let (c_lo, c_hi) = (&mut self.col_lo[..w], &mut self.col_hi[..w]);
@@ -282,11 +278,14 @@ impl<T: Sample> RowSums<T> {
             crate::simd::prefetch(ahead);
             crate::simd::prefetch(out_ahead);
         }
-        // the samples of a window of five columns
+        // the sums carried from the row before; the extremes and counts over the window's
+        // rows inside the image, whose number gives the samples of a window of five columns
+        self.col.at(p.d, p.h, y, |v: T| v.raw() as u16);
+        self.col2.at(p.d, p.h, y, |v: T| v.raw() * v.raw());
         let (_, _, y0, y1) = p.window(0, y, 2);
         let samples = 5 * (y1 - y0 + 1) as i32;
         if samples < 25 {
-            self.columns(p, y);
+            self.columns(p, y0, y1);
         } else {
             self.interior_columns(p, y);
         }

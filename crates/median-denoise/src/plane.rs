@@ -69,10 +69,10 @@ pub(crate) fn par_bands<T: Send>(
 }
 
 /// Row `i` of a band of `w`-wide rows, to write, and row `i + ahead` (`ahead ≥ 1`; empty
-/// past the band's end), for the row kernels to prefetch: a frame's output rows are not in the near caches,
-/// and without the hints the kernels' stores waited for their lines (`perf`: the first store
-/// of each row held most of the samples of the filter's copies; 1 thread, 10 %, 6-8 % of a
-/// frame, alternating builds).
+/// past the band's end), for the row kernels to prefetch: a frame's output rows are not in
+/// the near caches, and without the hints the kernels' stores waited for their lines
+/// (`perf`: the first store of each row held most of the samples of the filter's copies; 1
+/// thread, 10 %, 6-8 % of a frame, alternating builds).
 pub(crate) fn row_and_ahead<T>(
     band: &mut [T],
     w: usize,

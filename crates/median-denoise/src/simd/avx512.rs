@@ -33,17 +33,18 @@ pub(crate) struct StageRow<'a> {
     pub ahead: [&'a [u8]; 2],
 }
 
-/// Both stages of the paper's detector on one row's interior, 255 where noise, else 0: the
-/// window's minimum and maximum are the extremes of its five columns', their counts those
-/// of the columns whose extreme is the window's (64 pixels per step in byte lanes); then
-/// with `k = r.samples − n_lo − n_hi`, `s` and `s2` the window's sums of D's samples and squares,
-/// `a = k·v − s`, noise when `k = 0` or `a² + s² > k·s2`, for candidates (`v` is the
-/// minimum or the maximum, and they differ), 32 pixels per step in 16-bit lanes; `a² + s²`
-/// and the minimum's and maximum's share of `s2` as paired products (`vpmaddwd`), so only
-/// `k·s2` is a 32-bit product. (For 8-bit samples every 16-bit value is below 2¹⁵: `|a|`,
-/// `s`, `n·l` ≤ 25 · 255.) The same values as the safe row kernel.
+/// Both stages of the paper's detector on one row's columns 2 ..< w − 2, 255 where noise,
+/// else 0: the window's minimum and maximum are the extremes of its five columns', their
+/// counts those of the columns whose extreme is the window's (64 pixels per step in byte
+/// lanes); then with `k = r.samples − n_lo − n_hi`, `s` and `s2` the window's sums of D's
+/// samples and squares, `a = k·v − s`, noise when `k = 0` or `a² + s² > k·s2`, for
+/// candidates (`v` is the minimum or the maximum, and they differ), 32 pixels per step in
+/// 16-bit lanes; `a² + s²` and the minimum's and maximum's share of `s2` as paired products
+/// (`vpmaddwd`), so only `k·s2` is a 32-bit product. (For 8-bit samples every 16-bit value
+/// is below 2¹⁵: `|a|`, `s`, `n·l` ≤ 25 · 255.) The same values as the safe row kernel.
 ///
-/// Panics if `centre` is shorter than `out` or a column row than `out.len() + 4`.
+/// Panics if `centre` is shorter than `out`, a column row than `out.len() + 4`, or
+/// `r.samples` is outside 1 ..= 25.
 pub(crate) fn second_stage(_: Avx512, r: &StageRow, out: &mut [u8]) {
     let n = out.len();
     let cols = [r.col_lo, r.col_hi, r.col_n_lo, r.col_n_hi];
