@@ -59,12 +59,12 @@ impl Gw {
                 }
             })
             .collect();
-        proto::line(&Up::Readings { readings })
+        proto::line(&Up::Readings { readings, epoch: 0 })
     }
 
     async fn until_ack(&mut self, seq: u64) {
         while let Some(l) = self.rd.next_line().await.unwrap() {
-            if let Ok(Down::Ack { seq: s }) = serde_json::from_str(&l)
+            if let Ok(Down::Ack { seq: s, .. }) = serde_json::from_str(&l)
                 && s >= seq
             {
                 return;
@@ -284,7 +284,7 @@ fn mqtt(
                 }
             })
             .collect();
-        let line = proto::line(&Up::Readings { readings });
+        let line = proto::line(&Up::Readings { readings, epoch: 0 });
         let topic = gateway_topic(sites[k], "gw", "up");
         rt.block_on(client.publish(topic, QoS::AtLeastOnce, false, line))
             .unwrap();
@@ -299,7 +299,7 @@ fn mqtt(
                     if let Some(k) = sites
                         .iter()
                         .position(|s| topic == gateway_topic(s, "gw", "down"))
-                        && let Ok(Down::Ack { seq }) = serde_json::from_slice(&body)
+                        && let Ok(Down::Ack { seq, .. }) = serde_json::from_slice(&body)
                     {
                         acked[k] = acked[k].max(seq);
                     }

@@ -6,6 +6,13 @@
 //! between, each awaiting its answer with a timeout); the *upstream* task owns the server
 //! connection (reconnecting with a back-off, sending the journal from the last acknowledged
 //! reading on, pinging each poll). They share the [`Journal`].
+//!
+//! # Safety policy
+//! The gateway is the last software between a command and the valves, so it enforces the
+//! site's safety policy itself, whoever sent the command: water is never released at a mural
+//! node ([`GatewayConfig::mural_nodes`]), nor broadcast where a mural node is configured. A
+//! refused command never reaches the coordinator; the refusal goes back to the server as the
+//! command's result.
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -46,6 +53,8 @@ pub struct GatewayConfig {
     pub mqtt: Option<crate::mqtt::MqttConfig>,
     /// The site, in MQTT topics (default `site`).
     pub site: String,
+    /// Nodes in mural zones: water is refused there (default: none).
+    pub mural_nodes: std::collections::BTreeSet<u16>,
 }
 
 impl GatewayConfig {
@@ -62,6 +71,24 @@ impl GatewayConfig {
             batch: 1000,
             mqtt: None,
             site: "site".into(),
+            mural_nodes: Default::default(),
+        }
+    }
+
+    /// Whether the safety policy lets `control` go to `addr`; why not.
+    pub fn allows(&self, addr: u16, control: &Control) -> Result<(), String> {
+        match control {
+            Control::Extinguish {
+                agent: crate::frame::Agent::Water,
+            } if self.mural_nodes.contains(&addr) => {
+                Err(format!("water at node {addr}, a mural zone"))
+            }
+            Control::Extinguish {
+                agent: crate::frame::Agent::Water,
+            } if addr == BROADCAST && !self.mural_nodes.is_empty() => {
+                Err("water to every node, mural zones among them".into())
+            }
+            _ => Ok(()),
         }
     }
 }
@@ -85,6 +112,8 @@ pub struct GatewayStats {
     pub frame_errors: u64,
     /// Commands executed.
     pub commands: u64,
+    /// Commands refused by the safety policy (never sent to the coordinator).
+    pub commands_refused: u64,
 }
 
 /// A running gateway.
@@ -378,8 +407,12 @@ async fn upstream_loop(
                     break;
                 };
                 let again = batch.iter().filter(|r| r.seq <= high_water).count() as u64;
+                let epoch = lock(&journal).epoch();
                 if out
-                    .send(proto::line(&Up::Readings { readings: batch }))
+                    .send(proto::line(&Up::Readings {
+                        readings: batch,
+                        epoch,
+                    }))
                     .is_err()
                 {
                     break 'conn;
@@ -403,23 +436,47 @@ async fn upstream_loop(
                 l = inbound.recv() => {
                     let Some(l) = l else { break 'conn };
                     match serde_json::from_str::<Down>(l.trim_end()) {
-                        Ok(Down::Ack { seq }) => {
-                            let n = lock(&journal).ack(seq).unwrap_or(0);
+                        Ok(Down::Ack { epoch, .. } | Down::Resend { epoch, .. })
+                            if epoch != lock(&journal).epoch() =>
+                        {
+                            // an answer about an earlier epoch's readings: nothing pending
+                        }
+                        Ok(Down::Ack { seq, .. }) => {
+                            let n = match lock(&journal).ack(seq) {
+                                Ok(n) => n,
+                                Err(e) => {
+                                    // kept pending: sent again, stored once
+                                    tracing::error!(gateway = %cfg.name, "journal: {e}");
+                                    0
+                                }
+                            };
                             lock(&stats).readings_acknowledged += n as u64;
                             if rewound.is_some_and(|r| seq > r) {
                                 rewound = None;
                             }
                         }
-                        Ok(Down::Resend { after }) => {
+                        Ok(Down::Resend { after, .. }) => {
                             // once per gap: later batches in flight report the same gap
                             if sent > after && rewound != Some(after) {
                                 sent = after;
                                 rewound = Some(after);
                             }
                         }
-                        Ok(Down::Command { id, addr, control }) => {
-                            let _ = cmds.send((id, addr, control));
-                        }
+                        Ok(Down::Command { id, addr, control }) => match cfg.allows(addr, &control) {
+                            Ok(()) => {
+                                if cmds.send((id, addr, control)).is_err() {
+                                    return; // the link task is gone
+                                }
+                            }
+                            Err(why) => {
+                                lock(&stats).commands_refused += 1;
+                                let detail = format!("refused by the gateway: {why}");
+                                let r = Up::CommandResult { id, ok: false, detail };
+                                if out.send(proto::line(&r)).is_err() {
+                                    break 'conn;
+                                }
+                            }
+                        },
                         _ => break 'conn,
                     }
                 }

@@ -30,7 +30,9 @@ use tokio::sync::{mpsc, oneshot, watch};
 
 use crate::Error;
 use crate::proto::{self, Down, MAX_LINE};
-use crate::server::{Committed, Job, Published, Shared, ack_lines, gateway_job, valid_site};
+use crate::server::{
+    Committed, Job, OUTBOX, Published, Shared, ack_lines, gateway_job, valid_site,
+};
 
 /// How to reach the broker.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -208,10 +210,18 @@ pub(crate) fn serve(
             };
             let (s, g, leaf) = (s.to_string(), g.to_string(), leaf.to_string());
             let site = match sh.site(&s) {
-                Ok(site) if valid_site(&g) => site,
-                _ => {
-                    // not a site or gateway name we can keep: drop it
-                    let _ = wait_tx.send((None, p, String::new()));
+                Ok(site) if valid_site(&g) && sh.creds.broker_gateway(&s, &g) => site,
+                other => {
+                    // not a configured site or gateway: nothing opened, nothing stored
+                    let why = match other {
+                        Err(e) => e.to_string(),
+                        Ok(_) => format!("gateway `{g}` is not configured at site `{s}`"),
+                    };
+                    tracing::warn!(topic = %p.topic, "broker message refused: {why}");
+                    sh.refusal(&sh.own_site, &format!("mqtt {s}/{g}"), "publish", &why);
+                    if wait_tx.send((None, p, String::new())).is_err() {
+                        break;
+                    }
                     continue;
                 }
             };
@@ -224,7 +234,7 @@ pub(crate) fn serve(
             if online && !attached.contains_key(&key) {
                 conn += 1;
                 attached.insert(key.clone(), conn);
-                let (tx, mut rx) = mpsc::unbounded_channel::<String>();
+                let (tx, mut rx) = mpsc::channel::<String>(OUTBOX);
                 let _ = site.jobs.send(Job::Attach {
                     gateway: g.clone(),
                     conn,

@@ -106,6 +106,9 @@ pub enum Up {
     Readings {
         /// The batch.
         readings: Vec<Reading>,
+        /// The journal's epoch (see [`crate::journal`]): sequence numbers count within it.
+        #[serde(default)]
+        epoch: u64,
     },
     /// The gateway is alive (sent every poll).
     Ping,
@@ -143,15 +146,22 @@ pub enum Down {
         /// Why.
         error: String,
     },
-    /// Every reading up to `seq` is committed.
+    /// Every reading of `epoch` up to `seq` is committed.
     Ack {
         /// Highest committed sequence number.
         seq: u64,
+        /// The journal epoch it counts in.
+        #[serde(default)]
+        epoch: u64,
     },
-    /// Readings above `after` are missing (the ack stays at `after`): send them again.
+    /// Readings of `epoch` above `after` are missing (the ack stays at `after`): send them
+    /// again.
     Resend {
         /// The gateway's contiguous mark.
         after: u64,
+        /// The journal epoch it counts in.
+        #[serde(default)]
+        epoch: u64,
     },
     /// A control frame for the gateway to send.
     Command {
@@ -330,6 +340,8 @@ pub fn parse_up(line: &str) -> Result<Up, serde_json::Error> {
         #[serde(rename = "type")]
         _type: Tag,
         readings: Vec<Reading>,
+        #[serde(default)]
+        epoch: u64,
     }
     #[derive(Deserialize)]
     #[serde(rename_all = "snake_case")]
@@ -341,6 +353,7 @@ pub fn parse_up(line: &str) -> Result<Up, serde_json::Error> {
     {
         return Ok(Up::Readings {
             readings: b.readings,
+            epoch: b.epoch,
         });
     }
     serde_json::from_str(line)
@@ -376,6 +389,7 @@ mod tests {
         };
         let up = Up::Readings {
             readings: vec![r, Reading { seq: 8, ..r }],
+            epoch: 1_766_000_000_000_000_000,
         };
         let l = line(&up);
         assert!(l.starts_with(r#"{"type":"readings""#));

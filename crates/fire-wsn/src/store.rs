@@ -17,13 +17,29 @@ use crate::detect::{Class, Event, EventState};
 use crate::frame::Record;
 use crate::proto::{LoggedCommand, Reading};
 
+/// A database of the first schema (readings keyed by gateway and sequence number, no epoch):
+/// its tables are set aside before [`SCHEMA`] makes the current ones, then copied into epoch 0.
+const MIGRATE_1_SET_ASIDE: &str = "
+ALTER TABLE readings RENAME TO readings_1;
+ALTER TABLE marks RENAME TO marks_1;
+";
+const MIGRATE_1_COPY: &str = "
+INSERT INTO readings SELECT gateway, 0, seq, node, t, temperature, humidity, co, smoke, flame,
+    battery FROM readings_1;
+INSERT INTO marks SELECT gateway, 0, contiguous FROM marks_1;
+DROP TABLE readings_1;
+DROP TABLE marks_1;
+";
+
 const SCHEMA: &str = "
 CREATE TABLE IF NOT EXISTS readings (
-    gateway TEXT NOT NULL, seq INTEGER NOT NULL, node INTEGER NOT NULL, t REAL NOT NULL,
-    temperature REAL, humidity REAL, co REAL, smoke REAL, flame INTEGER, battery INTEGER,
-    PRIMARY KEY (gateway, seq)) WITHOUT ROWID;
+    gateway TEXT NOT NULL, epoch INTEGER NOT NULL, seq INTEGER NOT NULL, node INTEGER NOT NULL,
+    t REAL NOT NULL, temperature REAL, humidity REAL, co REAL, smoke REAL, flame INTEGER,
+    battery INTEGER,
+    PRIMARY KEY (gateway, epoch, seq)) WITHOUT ROWID;
 CREATE TABLE IF NOT EXISTS marks (
-    gateway TEXT PRIMARY KEY, contiguous INTEGER NOT NULL);
+    gateway TEXT NOT NULL, epoch INTEGER NOT NULL, contiguous INTEGER NOT NULL,
+    PRIMARY KEY (gateway, epoch));
 CREATE TABLE IF NOT EXISTS nodes (
     node INTEGER PRIMARY KEY, gateway TEXT NOT NULL, last_t REAL NOT NULL);
 CREATE TABLE IF NOT EXISTS events (
@@ -83,10 +99,87 @@ impl Mark {
     }
 }
 
+/// One write of a batch. The database thread collects a batch's writes and applies them in
+/// one transaction ([`Store::apply`]); when the commit fails it keeps them and applies them
+/// again, so nothing that was decided in memory is lost to a failed commit.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Write {
+    /// Readings of a gateway's boot epoch (a replayed one is stored once).
+    Readings {
+        /// The gateway.
+        gateway: String,
+        /// Its journal's epoch.
+        epoch: u64,
+        /// The readings.
+        readings: Vec<Reading>,
+    },
+    /// A gateway's contiguous mark in an epoch.
+    Mark {
+        /// The gateway.
+        gateway: String,
+        /// The epoch.
+        epoch: u64,
+        /// Every reading `1..=contiguous` of the epoch is stored.
+        contiguous: u64,
+    },
+    /// An event's current state.
+    Event(Event),
+    /// A new command (its id chosen by the database thread).
+    Command(LoggedCommand),
+    /// A command's new status.
+    CommandStatus {
+        /// The command.
+        id: i64,
+        /// `done` or `failed`.
+        status: String,
+        /// What the gateway said.
+        detail: String,
+    },
+}
+
+/// A fault-injection hook for tests: commits that fail after their writes, before the commit,
+/// so the transaction rolls back as it would on a full disk or an I/O error. Clones share the
+/// counts.
+#[derive(Debug, Clone, Default)]
+pub struct Faults(std::sync::Arc<[std::sync::atomic::AtomicU32; 2]>);
+
+impl Faults {
+    /// Makes the next `n` commits fail.
+    pub fn fail_next(&self, n: u32) {
+        self.0[0].store(n, std::sync::atomic::Ordering::SeqCst);
+    }
+
+    /// Makes the next `n` commits that write an alarm event fail (whatever else they hold).
+    pub fn fail_alarm_commits(&self, n: u32) {
+        self.0[1].store(n, std::sync::atomic::Ordering::SeqCst);
+    }
+
+    /// Failures still to come, of both kinds.
+    pub fn remaining(&self) -> u32 {
+        self.0
+            .iter()
+            .map(|c| c.load(std::sync::atomic::Ordering::SeqCst))
+            .sum()
+    }
+
+    /// Whether the commit of `writes` fails (counting it).
+    fn take(&self, writes: &[Write]) -> bool {
+        use std::sync::atomic::Ordering::SeqCst;
+        let count = |c: &std::sync::atomic::AtomicU32| {
+            c.fetch_update(SeqCst, SeqCst, |n| n.checked_sub(1)).is_ok()
+        };
+        let alarm = writes
+            .iter()
+            .any(|w| matches!(w, Write::Event(e) if e.class == Class::Alarm));
+        count(&self.0[0]) || (alarm && count(&self.0[1]))
+    }
+}
+
 /// An open database.
 #[derive(Debug)]
 pub struct Store {
     conn: Connection,
+    faults: Faults,
 }
 
 impl Store {
@@ -100,8 +193,25 @@ impl Store {
         conn.pragma_update(None, "cache_size", -65_536)?;
         conn.pragma_update(None, "mmap_size", 1_i64 << 30)?;
         conn.busy_timeout(std::time::Duration::from_secs(5))?;
-        conn.execute_batch(SCHEMA)?;
-        Ok(Self { conn })
+        let first_schema: bool = conn.query_row(
+            "SELECT EXISTS (SELECT 1 FROM sqlite_master WHERE name = 'readings')
+                AND NOT EXISTS (SELECT 1 FROM pragma_table_info('readings') WHERE name = 'epoch')",
+            [],
+            |r| r.get(0),
+        )?;
+        let tx = conn.unchecked_transaction()?;
+        if first_schema {
+            tx.execute_batch(MIGRATE_1_SET_ASIDE)?;
+        }
+        tx.execute_batch(SCHEMA)?;
+        if first_schema {
+            tx.execute_batch(MIGRATE_1_COPY)?;
+        }
+        tx.commit()?;
+        Ok(Self {
+            conn,
+            faults: Faults::default(),
+        })
     }
 
     /// Opens an existing database read-only (for statistics while a server runs).
@@ -114,7 +224,64 @@ impl Store {
         }
         let conn = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY)?;
         conn.busy_timeout(std::time::Duration::from_secs(5))?;
-        Ok(Self { conn })
+        Ok(Self {
+            conn,
+            faults: Faults::default(),
+        })
+    }
+
+    /// Fails commits as `faults` says (tests).
+    pub fn set_faults(&mut self, faults: Faults) {
+        self.faults = faults;
+    }
+
+    /// Runs a read on the connection (outside any transaction).
+    pub fn read<T>(&self, f: impl FnOnce(&Connection) -> Result<T, Error>) -> Result<T, Error> {
+        f(&self.conn)
+    }
+
+    /// Applies a batch's writes in one transaction and commits it; on an error nothing is
+    /// written and `writes` can be applied again.
+    pub fn apply(&mut self, writes: &[Write]) -> Result<(), Error> {
+        let fail = self.faults.take(writes);
+        self.transaction(|c| {
+            for w in writes {
+                match w {
+                    Write::Readings {
+                        gateway,
+                        epoch,
+                        readings,
+                    } => {
+                        Self::insert_readings(c, gateway, *epoch, readings)?;
+                    }
+                    Write::Mark {
+                        gateway,
+                        epoch,
+                        contiguous,
+                    } => Self::set_mark(c, gateway, *epoch, *contiguous)?,
+                    Write::Event(e) => Self::put_event(c, e)?,
+                    Write::Command(cmd) => Self::put_command(c, cmd)?,
+                    Write::CommandStatus { id, status, detail } => {
+                        Self::set_command(c, *id, status, detail)?
+                    }
+                }
+            }
+            if fail {
+                return Err(Error::Db(rusqlite::Error::SqliteFailure(
+                    rusqlite::ffi::Error::new(rusqlite::ffi::SQLITE_IOERR),
+                    Some("injected commit failure".into()),
+                )));
+            }
+            Ok(())
+        })
+    }
+
+    /// The highest command id logged (0: none).
+    pub fn max_command_id(&self) -> Result<i64, Error> {
+        let max: Option<i64> = self
+            .conn
+            .query_row("SELECT MAX(id) FROM commands", [], |r| r.get(0))?;
+        Ok(max.unwrap_or(0))
     }
 
     /// Runs `f` in one transaction and commits it.
@@ -129,11 +296,16 @@ impl Store {
     }
 
     /// Inserts readings (a replayed one is ignored); how many were new.
-    pub fn insert_readings(c: &Connection, gateway: &str, rs: &[Reading]) -> Result<usize, Error> {
+    pub fn insert_readings(
+        c: &Connection,
+        gateway: &str,
+        epoch: u64,
+        rs: &[Reading],
+    ) -> Result<usize, Error> {
         let mut st = c.prepare_cached(
             "INSERT OR IGNORE INTO readings
-             (gateway, seq, node, t, temperature, humidity, co, smoke, flame, battery)
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
+             (gateway, epoch, seq, node, t, temperature, humidity, co, smoke, flame, battery)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)",
         )?;
         let mut n = 0;
         let mut latest: std::collections::HashMap<u16, f64> = std::collections::HashMap::new();
@@ -152,6 +324,7 @@ impl Store {
             let x = &r.record;
             n += st.execute(params![
                 gateway,
+                epoch as i64,
                 r.seq as i64,
                 x.node,
                 r.t,
@@ -187,22 +360,22 @@ impl Store {
         Ok(())
     }
 
-    /// Logs a command; its id.
-    pub fn log_command(
-        c: &Connection,
-        t: f64,
-        role: &str,
-        peer: &str,
-        command: &str,
-        status: &str,
-        detail: &str,
-    ) -> Result<i64, Error> {
+    /// Logs a command under its id.
+    pub fn put_command(c: &Connection, cmd: &LoggedCommand) -> Result<(), Error> {
         c.prepare_cached(
-            "INSERT INTO commands (t, role, peer, command, status, detail)
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+            "INSERT INTO commands (id, t, role, peer, command, status, detail)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
         )?
-        .execute(params![t, role, peer, command, status, detail])?;
-        Ok(c.last_insert_rowid())
+        .execute(params![
+            cmd.id,
+            cmd.t,
+            cmd.role,
+            cmd.peer,
+            cmd.command,
+            cmd.status,
+            cmd.detail
+        ])?;
+        Ok(())
     }
 
     /// Updates a command's status.
@@ -221,6 +394,13 @@ impl Store {
         Ok((out, max.unwrap_or(0)))
     }
 
+    /// Each node's gateway (the one its readings were stored from).
+    pub fn bindings(&self) -> Result<Vec<(u16, String)>, Error> {
+        let mut st = self.conn.prepare("SELECT node, gateway FROM nodes")?;
+        let rows = st.query_map([], |r| Ok((r.get::<_, u16>(0)?, r.get::<_, String>(1)?)))?;
+        Ok(rows.collect::<Result<_, _>>()?)
+    }
+
     /// Each node's latest reading time.
     pub fn last_seen(&self) -> Result<Vec<(u16, f64)>, Error> {
         let mut st = self.conn.prepare("SELECT node, last_t FROM nodes")?;
@@ -228,11 +408,11 @@ impl Store {
         Ok(rows.collect::<Result<_, _>>()?)
     }
 
-    /// The sequence numbers stored for a gateway, ascending.
+    /// The sequence numbers stored for a gateway, ascending by epoch, then number.
     pub fn sequences(&self, gateway: &str) -> Result<Vec<u64>, Error> {
         let mut st = self
             .conn
-            .prepare("SELECT seq FROM readings WHERE gateway = ?1 ORDER BY seq")?;
+            .prepare("SELECT seq FROM readings WHERE gateway = ?1 ORDER BY epoch, seq")?;
         let rows = st.query_map([gateway], |r| r.get::<_, i64>(0))?;
         Ok(rows
             .map(|r| r.map(|x| x as u64))
@@ -261,13 +441,13 @@ impl Store {
         Ok(out)
     }
 
-    /// The mark of `gateway` as stored (a database from before marks: computed once from the
+    /// The mark of `gateway` in `epoch` as stored (a database from before marks: computed once from the
     /// readings).
-    pub fn mark(c: &Connection, gateway: &str) -> Result<Mark, Error> {
+    pub fn mark(c: &Connection, gateway: &str, epoch: u64) -> Result<Mark, Error> {
         let stored: Option<i64> = c
             .query_row(
-                "SELECT contiguous FROM marks WHERE gateway = ?1",
-                [gateway],
+                "SELECT contiguous FROM marks WHERE gateway = ?1 AND epoch = ?2",
+                params![gateway, epoch as i64],
                 |r| r.get(0),
             )
             .map(Some)
@@ -277,9 +457,9 @@ impl Store {
             })?;
         let from = stored.unwrap_or(0);
         let mut st = c.prepare_cached(
-            "SELECT seq FROM readings WHERE gateway = ?1 AND seq > ?2 ORDER BY seq",
+            "SELECT seq FROM readings WHERE gateway = ?1 AND epoch = ?2 AND seq > ?3 ORDER BY seq",
         )?;
-        let rows = st.query_map(params![gateway, from], |r| r.get::<_, i64>(0))?;
+        let rows = st.query_map(params![gateway, epoch as i64, from], |r| r.get::<_, i64>(0))?;
         let mut m = Mark {
             contiguous: from as u64,
             ..Mark::default()
@@ -291,13 +471,18 @@ impl Store {
         Ok(m)
     }
 
-    /// Stores the mark of `gateway`.
-    pub fn set_mark(c: &Connection, gateway: &str, contiguous: u64) -> Result<(), Error> {
+    /// Stores the mark of `gateway` in `epoch`.
+    pub fn set_mark(
+        c: &Connection,
+        gateway: &str,
+        epoch: u64,
+        contiguous: u64,
+    ) -> Result<(), Error> {
         c.prepare_cached(
-            "INSERT INTO marks (gateway, contiguous) VALUES (?1, ?2)
-             ON CONFLICT (gateway) DO UPDATE SET contiguous = ?2",
+            "INSERT INTO marks (gateway, epoch, contiguous) VALUES (?1, ?2, ?3)
+             ON CONFLICT (gateway, epoch) DO UPDATE SET contiguous = ?3",
         )?
-        .execute(params![gateway, contiguous as i64])?;
+        .execute(params![gateway, epoch as i64, contiguous as i64])?;
         Ok(())
     }
 
@@ -333,16 +518,14 @@ impl Store {
         Ok(rows.collect::<Result<_, _>>()?)
     }
 
-    /// Each gateway's latest `per_gateway` readings (by the primary key: no scan), in sequence
-    /// order.
+    /// Each gateway's latest `per_gateway` readings (by the primary key, backwards: no scan), in
+    /// (epoch, sequence) order.
     pub fn recent(&self, per_gateway: u64) -> Result<Vec<(String, Reading)>, Error> {
         let mut gw = self.conn.prepare("SELECT DISTINCT gateway FROM nodes")?;
         let gateways: Vec<String> = gw.query_map([], |r| r.get(0))?.collect::<Result<_, _>>()?;
         let mut st = self.conn.prepare(
             "SELECT seq, node, t, temperature, humidity, co, smoke, flame, battery FROM readings
-             WHERE gateway = ?1
-               AND seq > (SELECT MAX(seq) FROM readings WHERE gateway = ?1) - ?2
-             ORDER BY seq",
+             WHERE gateway = ?1 ORDER BY epoch DESC, seq DESC LIMIT ?2",
         )?;
         let mut out = Vec::new();
         for g in gateways {
@@ -361,9 +544,9 @@ impl Store {
                     },
                 })
             })?;
-            for r in rows {
-                out.push((g.clone(), r?));
-            }
+            let mut newest_first = rows.collect::<Result<Vec<_>, _>>()?;
+            newest_first.reverse();
+            out.extend(newest_first.into_iter().map(|r| (g.clone(), r)));
         }
         Ok(out)
     }
@@ -436,12 +619,14 @@ mod tests {
         };
         s.transaction(|c| {
             // a database from before marks: no row in `marks`
-            Store::insert_readings(c, "g", &[r(1), r(2), r(4)])?;
-            assert_eq!(Store::mark(c, "g")?.contiguous, 2);
-            Store::set_mark(c, "g", 2)?;
-            Store::insert_readings(c, "g", &[r(3)])?;
-            let m = Store::mark(c, "g")?;
+            Store::insert_readings(c, "g", 7, &[r(1), r(2), r(4)])?;
+            assert_eq!(Store::mark(c, "g", 7)?.contiguous, 2);
+            Store::set_mark(c, "g", 7, 2)?;
+            Store::insert_readings(c, "g", 7, &[r(3)])?;
+            let m = Store::mark(c, "g", 7)?;
             assert_eq!((m.contiguous, m.above.len()), (4, 0));
+            // another epoch of the same gateway starts from nothing
+            assert_eq!(Store::mark(c, "g", 8)?, Mark::default());
             Ok(())
         })
         .unwrap();

@@ -142,7 +142,7 @@ fn token(headers: &HeaderMap) -> Option<String> {
 
 /// The client role of a request (operator or viewer), else 401.
 fn role(sh: &Shared, headers: &HeaderMap) -> ApiResult<Role> {
-    match token(headers).and_then(|t| sh.tokens.role(&t)) {
+    match token(headers).and_then(|t| sh.creds.tokens.role(&t)) {
         Some(r @ (Role::Operator | Role::Viewer)) => Ok(r),
         _ => Err(ApiError(StatusCode::UNAUTHORIZED, "log in first".into())),
     }
@@ -176,7 +176,7 @@ async fn login(
     ConnectInfo(peer): ConnectInfo<SocketAddr>,
     Json(l): Json<Login>,
 ) -> ApiResult<Response> {
-    match sh.tokens.role(&l.token) {
+    match sh.creds.tokens.role(&l.token) {
         Some(r @ (Role::Operator | Role::Viewer)) => {
             let cookie = format!(
                 "{COOKIE}={}; Path=/; HttpOnly; SameSite=Strict; Max-Age=43200",
@@ -193,9 +193,8 @@ async fn login(
                 None => "unknown token".to_string(),
                 Some(r) => format!("a {r:?} token cannot log in to the dashboard"),
             };
-            if let Some(own) = sh.existing(&sh.own_site) {
-                sh.refused(&own, &format!("http {peer}"), "login".into(), why.clone());
-            }
+            sh.refusal(&sh.own_site, &peer.ip().to_string(), "http login", &why);
+            tokio::time::sleep(sh.hello_failed(peer.ip())).await;
             Err(ApiError(StatusCode::UNAUTHORIZED, why))
         }
     }
@@ -333,7 +332,7 @@ mod tests {
 
     #[test]
     fn sse_event_names_are_the_line_types() {
-        let l = crate::proto::line(&Down::Ack { seq: 3 });
+        let l = crate::proto::line(&Down::Ack { seq: 3, epoch: 0 });
         assert_eq!(kind_of(l.trim_end()), "ack");
         assert_eq!(kind_of("garbage"), "message");
     }

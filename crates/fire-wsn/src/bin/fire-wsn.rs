@@ -2,16 +2,17 @@
 //!
 //! ```text
 //! fire-wsn server --listen ADDR --db FILE [--config FILE] [--gateway-token T] [--operator-token T] [--viewer-token T] [--http ADDR] [--site NAME] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]]
-//! fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) --token T [--name N]
-//!                  [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
+//! fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) [--token T] [--name N]
+//!                  [--mural-nodes A,B,..] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
 //! fire-wsn sim SCENARIO [--speed X] [--serial DEV [--baud B]]
 //! fire-wsn client watch --server ADDR --token T [--json]
 //! fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR --token T
 //! fire-wsn db stats --db FILE [--json]
 //! fire-wsn demo [--scenario NAME] [--duration S] [--speed X] [--http ADDR] [--json]
 //! ```
-//! MQTT passwords come from the `FIRE_WSN_MQTT_PASSWORD` environment variable (never the
-//! command line, which other users can read).
+//! MQTT passwords come from the `FIRE_WSN_MQTT_PASSWORD` environment variable, a gateway's
+//! secret from `FIRE_WSN_GATEWAY_SECRET` when `--token` is not given (the command line is
+//! visible to other users). Logs go to stderr, their level from `RUST_LOG` (default `warn`).
 //! Bad input: one line on stderr, exit 1.
 use std::io::Write;
 use std::path::PathBuf;
@@ -31,7 +32,7 @@ use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, Scenari
 use fire_wsn::store::Store;
 
 const USAGE: &str = "usage: fire-wsn server --listen ADDR --db FILE [--config FILE] [--gateway-token T] [--operator-token T] [--viewer-token T] [--http ADDR] [--site NAME] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]]
-       fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) --token T [--name N] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
+       fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) [--token T] [--name N] [--mural-nodes A,B,..] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
        fire-wsn sim SCENARIO [--speed X] [--serial DEV [--baud B]]
        fire-wsn client watch --server ADDR --token T [--json]
        fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR --token T
@@ -98,6 +99,8 @@ fn server_cmd(mut a: Args) -> Result<String, String> {
         site,
         mqtt,
         plan: file.plan,
+        sites: file.site.into_iter().map(|s| s.name).collect(),
+        gateways: file.gateway,
         ..ServerConfig::new(listen, db, tokens)
     };
     runtime()?.block_on(async move {
@@ -150,8 +153,23 @@ fn gateway_cmd(mut a: Args) -> Result<String, String> {
     let sim = a.take("--sim")?;
     let baud = baud(&mut a)?;
     let server = a.take("--server")?;
-    let token = need(&mut a, "--token")?;
+    let token = match a.take("--token")? {
+        Some(t) => t,
+        None => std::env::var("FIRE_WSN_GATEWAY_SECRET")
+            .map_err(|_| "give the gateway's secret in FIRE_WSN_GATEWAY_SECRET (or --token)")?,
+    };
     let name = a.take("--name")?.unwrap_or_else(|| "gateway".into());
+    let mural_nodes = match a.take("--mural-nodes")? {
+        None => Default::default(),
+        Some(list) => list
+            .split(',')
+            .map(|n| {
+                n.trim()
+                    .parse::<u16>()
+                    .map_err(|_| format!("--mural-nodes: `{n}` is not a node address (0-65535)"))
+            })
+            .collect::<Result<_, _>>()?,
+    };
     let site = a.take("--site")?.unwrap_or_else(|| "site".into());
     let mqtt = mqtt_of(&mut a, &format!("fire-wsn-gateway-{site}-{name}"))?;
     let server = match (server, &mqtt) {
@@ -182,6 +200,7 @@ fn gateway_cmd(mut a: Args) -> Result<String, String> {
         clock,
         mqtt,
         site,
+        mural_nodes,
         ..GatewayConfig::new(server, token, spool)
     };
     runtime()?.block_on(async move {
@@ -488,6 +507,15 @@ fn demo_cmd(mut a: Args) -> Result<String, String> {
 }
 
 fn main() -> ExitCode {
+    // logs on stderr, the level from RUST_LOG (default: warnings and errors)
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .init();
     cli::run(
         "fire-wsn",
         USAGE,

@@ -1,6 +1,8 @@
 //! fire-wsn integration tests: the decoder under random and mutated input, the reliability
-//! requirements (alarm latency, no nuisance alarms, supervision, crash recovery, security) and
+//! requirements (alarm latency, no nuisance alarms, supervision, crash recovery, security), the
+//! attacks and faults of the threat model (`attacks`) and
 //! the command-line tool; the dashboard in a browser; many sites through a real broker.
+mod attacks;
 mod browser;
 mod frames;
 #[path = "../common/mosquitto.rs"]

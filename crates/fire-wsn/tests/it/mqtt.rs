@@ -80,6 +80,7 @@ fn three_sites_through_a_broker_that_is_killed_lose_no_acknowledged_reading() {
             site: "hq".into(),
             mqtt: Some(MqttConfig::new(&broker.addr, "fire-wsn-server-test")),
             http: Some("127.0.0.1:0".into()),
+            sites: vec!["lhasa".into(), "shigatse".into(), "gyantse".into()],
             ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens())
         })
         .await
@@ -94,10 +95,22 @@ fn three_sites_through_a_broker_that_is_killed_lose_no_acknowledged_reading() {
             let m = MqttConfig::new(&broker.addr, format!("gw-{s}"));
             gws.push((s, gateway(m, s, k, clock, &dir)));
         }
+        // a publisher on a site the server was not configured for: no site is opened
+        let m = MqttConfig::new(&broker.addr, "gw-intruder");
+        let (intruder, _) = gateway(m, "intruder", ScenarioKind::Flaming, clock, &dir);
         let all_arrived = || sites.iter().all(|(s, _)| !stored(&dir, s).is_empty());
         assert!(
             wait_for(all_arrived, 20.0).await,
             "every site's readings reach its database"
+        );
+        let st = intruder.stop(Duration::from_millis(100)).await;
+        assert!(
+            st.readings_produced > 0 && st.readings_acknowledged == 0,
+            "{st:?}"
+        );
+        assert!(
+            !dir.join("fire-intruder.db").exists(),
+            "no database for an unconfigured site"
         );
         let mut names = server.sites();
         names.sort();
@@ -266,6 +279,7 @@ fn a_site_over_tls_is_stored_and_plain_or_wrongly_trusting_gateways_are_not() {
             clock,
             site: "hq".into(),
             mqtt: Some(trusted("server-tls", Some(&ca))),
+            sites: vec!["secure".into(), "plain".into(), "wrong".into()],
             ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens())
         })
         .await

@@ -43,17 +43,27 @@ pub struct Site {
 
 impl Site {
     pub async fn start(name: &str, kind: ScenarioKind, speed: f64) -> Site {
+        Self::start_with(name, kind, speed, |_| {}).await
+    }
+
+    /// [`Site::start`] with the server's configuration changed by `server`.
+    pub async fn start_with(
+        name: &str,
+        kind: ScenarioKind,
+        speed: f64,
+        server: impl FnOnce(&mut ServerConfig),
+    ) -> Site {
         let dir = scratch(name);
         let b = Building::monastery();
         let scenario = Scenario::new(kind, &b);
         let clock = Clock::simulated(speed);
-        let server = Server::start(ServerConfig {
+        let mut cfg = ServerConfig {
             engine: engine_for(&b),
             clock,
             ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens())
-        })
-        .await
-        .unwrap();
+        };
+        server(&mut cfg);
+        let server = Server::start(cfg).await.unwrap();
         let (ours, theirs) = tokio::io::duplex(1 << 16);
         let coord = Coordinator::new(Environment::new(b, scenario), Radio::default());
         let sim = tokio::spawn(fire_wsn::sim::serve(coord, clock, theirs, 0));

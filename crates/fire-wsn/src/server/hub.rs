@@ -1,0 +1,410 @@
+//! What every front end (TCP, HTTP, MQTT) shares: the sites, their job queues and live
+//! streams, and the mapping of a gateway's lines to jobs. Imports no transport.
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::net::IpAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::mpsc as smpsc;
+use std::time::{Duration, Instant};
+
+use tokio::sync::{broadcast, mpsc, oneshot};
+
+use super::config::{Credentials, PlanNode, ServerConfig, valid_site};
+use super::tcp::Connections;
+use super::writer::Writer;
+use crate::Error;
+use crate::clock::Clock;
+use crate::detect::{EngineConfig, Event};
+use crate::proto::{self, Command, Down, Reading, Role, Snapshot, Up};
+use crate::store::Faults;
+
+/// Lines queued to one connection (or one gateway's MQTT topic) at most; a watcher that falls
+/// this far behind is told it lagged and dropped, so a peer that stops reading costs a bounded
+/// amount of memory.
+pub(crate) const OUTBOX: usize = 1024;
+
+/// The queue of lines to one connection.
+pub(crate) type Outbox = mpsc::Sender<String>;
+
+/// A committed batch of a gateway: its contiguous mark in its journal epoch (every reading up
+/// to it is stored) and whether readings above it are missing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Acked {
+    pub(crate) epoch: u64,
+    pub(crate) seq: u64,
+    pub(crate) gap: bool,
+}
+
+/// A batch's outcome: committed, or why nothing was.
+pub(crate) type Committed = Result<Acked, String>;
+
+/// The lines that answer a committed batch: the ack of the contiguous mark, and a resend
+/// request if readings are missing above it (lost on the way, e.g. by a broker).
+pub(crate) fn ack_lines(a: Acked) -> impl Iterator<Item = String> {
+    let (seq, epoch) = (a.seq, a.epoch);
+    let resend = a
+        .gap
+        .then(|| proto::line(&Down::Resend { after: seq, epoch }));
+    std::iter::once(proto::line(&Down::Ack { seq, epoch })).chain(resend)
+}
+
+/// The job of a gateway's line and, for readings, the receiver of their commit (one mapping
+/// for every transport); a line a gateway may not send comes back as `Err`.
+pub(crate) fn gateway_job(
+    gateway: &str,
+    up: Up,
+) -> Result<(Job, Option<oneshot::Receiver<Committed>>), Up> {
+    match up {
+        Up::Readings { readings, epoch } => {
+            let (reply, commit) = oneshot::channel();
+            let gateway = gateway.to_string();
+            let job = Job::Readings {
+                gateway,
+                epoch,
+                readings,
+                reply,
+            };
+            Ok((job, Some(commit)))
+        }
+        Up::Ping => Ok((Job::Ping(gateway.to_string()), None)),
+        Up::CommandResult { id, ok, detail } => {
+            let gateway = gateway.to_string();
+            Ok((
+                Job::Result {
+                    gateway,
+                    id,
+                    ok,
+                    detail,
+                },
+                None,
+            ))
+        }
+        other => Err(other),
+    }
+}
+
+/// What a site's database thread does, in arrival order.
+pub(crate) enum Job {
+    Readings {
+        gateway: String,
+        epoch: u64,
+        readings: Vec<Reading>,
+        reply: oneshot::Sender<Committed>,
+    },
+    Ping(String),
+    Attach {
+        gateway: String,
+        conn: u64,
+        tx: Outbox,
+    },
+    Detach {
+        gateway: String,
+        conn: u64,
+    },
+    Result {
+        gateway: String,
+        id: i64,
+        ok: bool,
+        detail: String,
+    },
+    Command {
+        role: Role,
+        peer: String,
+        command: Command,
+        reply: oneshot::Sender<Down>,
+    },
+    Refused {
+        peer: String,
+        what: String,
+        why: String,
+    },
+    Status(oneshot::Sender<Vec<Event>>),
+    Snapshot {
+        operator: bool,
+        reply: oneshot::Sender<Snapshot>,
+    },
+    History {
+        node: u16,
+        reply: oneshot::Sender<Vec<proto::HistoryPoint>>,
+    },
+    Tick,
+    Stop,
+}
+
+/// A message to a site's watchers, once serialised: its line (TCP watchers, the dashboard's
+/// stream) and the message itself (the MQTT relay).
+pub(crate) struct Published {
+    pub(crate) line: String,
+    pub(crate) down: Down,
+}
+
+/// One site: its database thread's job queue and its live stream (lines of [`Down`]).
+pub(crate) struct Site {
+    pub(crate) name: String,
+    pub(crate) jobs: smpsc::Sender<Job>,
+    pub(crate) out: broadcast::Sender<Arc<Published>>,
+    writer: std::sync::Mutex<Option<std::thread::JoinHandle<Result<(), Error>>>>,
+}
+
+impl Site {
+    /// Sends a job that answers on a oneshot; `None` if the site is stopping.
+    pub(crate) async fn ask<T>(&self, job: impl FnOnce(oneshot::Sender<T>) -> Job) -> Option<T> {
+        let (tx, rx) = oneshot::channel();
+        self.jobs.send(job(tx)).ok()?;
+        rx.await.ok()
+    }
+}
+
+/// Refusals waiting to be logged, by (site, peer address, what, why): their count.
+type Refusals = BTreeMap<(String, String, String, String), u64>;
+/// Distinct refusals kept between two flushes; past it they are counted under one key.
+const REFUSALS: usize = 4096;
+/// Addresses whose failed hellos are remembered; past it the oldest are forgotten.
+const FAILURES: usize = 16_384;
+/// A failure older than this no longer counts towards the back-off.
+const FAILURE_MEMORY: Duration = Duration::from_secs(60);
+/// The back-off of an address's first failed hello; it doubles with each failure.
+const BACKOFF_FIRST: Duration = Duration::from_millis(100);
+/// The longest back-off.
+const BACKOFF_MAX: Duration = Duration::from_secs(5);
+
+/// What every listener (TCP, HTTP, MQTT) shares.
+pub(crate) struct Shared {
+    pub(crate) creds: Credentials,
+    pub(crate) connections: Arc<Connections>,
+    refusals: std::sync::Mutex<Refusals>,
+    failures: std::sync::Mutex<HashMap<IpAddr, (u32, Instant)>>,
+    pub(crate) timeout_s: f64,
+    pub(crate) own_site: String,
+    sites: std::sync::Mutex<BTreeMap<String, Arc<Site>>>,
+    /// The sites that may be opened: the own site and those configured.
+    pub(crate) allowed: BTreeSet<String>,
+    pub(crate) engine: EngineConfig,
+    pub(crate) clock: Clock,
+    pub(crate) db: PathBuf,
+    pub(crate) plan: Vec<PlanNode>,
+    pub(crate) faults: Faults,
+}
+
+impl Shared {
+    pub(crate) fn new(cfg: &ServerConfig, creds: Credentials, allowed: BTreeSet<String>) -> Self {
+        Self {
+            creds,
+            connections: Arc::default(),
+            refusals: Default::default(),
+            failures: Default::default(),
+            timeout_s: cfg.command_timeout_s,
+            own_site: cfg.site.clone(),
+            sites: Default::default(),
+            allowed,
+            engine: cfg.engine.clone(),
+            clock: cfg.clock,
+            db: cfg.db.clone(),
+            plan: cfg.plan.clone(),
+            faults: cfg.faults.clone(),
+        }
+    }
+
+    /// Notes a refused hello, login or publication of `peer` on `site`, to be logged with the next flush
+    /// ([`Shared::flush_refusals`], once a second): one row per (peer, what, why) and second,
+    /// however many attempts.
+    pub(crate) fn refusal(&self, site: &str, peer: &str, what: &str, why: &str) {
+        tracing::warn!(%site, peer, what, why, "refused");
+        let mut r = lock(&self.refusals);
+        let mut key = (
+            site.to_string(),
+            peer.to_string(),
+            what.to_string(),
+            why.to_string(),
+        );
+        if r.len() >= REFUSALS && !r.contains_key(&key) {
+            key = (
+                site.to_string(),
+                "many".into(),
+                what.into(),
+                "over the refusal log's cap".into(),
+            );
+        }
+        *r.entry(key).or_insert(0) += 1;
+    }
+
+    /// Logs the refusals noted since the last flush, one job per (site, peer, what, why).
+    pub(crate) fn flush_refusals(&self) {
+        let batch = std::mem::take(&mut *lock(&self.refusals));
+        for ((site, peer, what, why), n) in batch {
+            let Some(s) = self.existing(&site) else {
+                continue;
+            };
+            let what = if n == 1 {
+                what
+            } else {
+                format!("{what} ×{n}")
+            };
+            if s.jobs.send(Job::Refused { peer, what, why }).is_err() {
+                tracing::error!(%site, "refusal not logged: the site is stopping");
+            }
+        }
+    }
+
+    /// Counts a failed hello of `ip`; how long to wait before answering it (doubling with
+    /// the address's failures in the last minute, at most [`BACKOFF_MAX`]).
+    pub(crate) fn hello_failed(&self, ip: IpAddr) -> Duration {
+        let now = Instant::now();
+        let mut f = lock(&self.failures);
+        if f.len() >= FAILURES {
+            f.retain(|_, (_, at)| now.duration_since(*at) < FAILURE_MEMORY);
+            if f.len() >= FAILURES {
+                f.clear();
+            }
+        }
+        let e = f.entry(ip).or_insert((0, now));
+        if now.duration_since(e.1) >= FAILURE_MEMORY {
+            e.0 = 0;
+        }
+        e.0 = e.0.saturating_add(1);
+        e.1 = now;
+        BACKOFF_FIRST
+            .saturating_mul(1 << (e.0 - 1).min(16))
+            .min(BACKOFF_MAX)
+    }
+
+    /// Forgets the failures of `ip` after a good hello.
+    pub(crate) fn hello_succeeded(&self, ip: IpAddr) {
+        lock(&self.failures).remove(&ip);
+    }
+
+    /// The database of `site`.
+    fn db_of(&self, site: &str) -> PathBuf {
+        if site == self.own_site {
+            return self.db.clone();
+        }
+        let stem = self
+            .db
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("fire");
+        let ext = self.db.extension().and_then(|s| s.to_str()).unwrap_or("db");
+        self.db.with_file_name(format!("{stem}-{site}.{ext}"))
+    }
+
+    /// An open site.
+    pub(crate) fn existing(&self, name: &str) -> Option<Arc<Site>> {
+        lock(&self.sites).get(name).cloned()
+    }
+
+    /// Every open site, by name.
+    pub(crate) fn all(&self) -> Vec<Arc<Site>> {
+        lock(&self.sites).values().cloned().collect()
+    }
+
+    /// The site called `name`, opened (database, events restored, thread started) on first use;
+    /// refused unless it is the own site or a configured one.
+    pub(crate) fn site(&self, name: &str) -> Result<Arc<Site>, Error> {
+        let mut sites = lock(&self.sites);
+        if let Some(s) = sites.get(name) {
+            return Ok(s.clone());
+        }
+        if !valid_site(name) {
+            return Err(Error::Config(format!(
+                "site name `{name}`: use 1-64 of A-Z a-z 0-9 _ -"
+            )));
+        }
+        if !self.allowed.contains(name) {
+            return Err(Error::Refused(format!("site `{name}` is not configured")));
+        }
+        let plan = self
+            .plan
+            .iter()
+            .filter(|p| p.site.as_deref().unwrap_or(&self.own_site) == name)
+            .cloned()
+            .collect();
+        let db = self.db_of(name);
+        let (writer, store, out) = Writer::open(
+            name,
+            self.engine.clone(),
+            self.clock,
+            &db,
+            plan,
+            self.creds.provisioned(name),
+            self.faults.clone(),
+        )?;
+        let (jobs, rx) = smpsc::channel();
+        let writer = std::thread::Builder::new()
+            .name(format!("fire-wsn-db-{name}"))
+            .spawn(move || writer.run(store, rx))
+            .map_err(Error::io("database thread"))?;
+        let site = Arc::new(Site {
+            name: name.to_string(),
+            jobs,
+            out,
+            writer: std::sync::Mutex::new(Some(writer)),
+        });
+        sites.insert(name.to_string(), site.clone());
+        Ok(site)
+    }
+
+    /// A client's command on `site`: the result (refusals included), after the gateway's
+    /// answer for commands it executes (at most the command timeout).
+    pub(crate) async fn command(
+        &self,
+        site: &Site,
+        role: Role,
+        peer: &str,
+        command: Command,
+    ) -> Down {
+        let peer = peer.to_string();
+        let job = |reply| Job::Command {
+            role,
+            peer,
+            command,
+            reply,
+        };
+        let wait = std::time::Duration::from_secs_f64(self.timeout_s);
+        match tokio::time::timeout(wait, site.ask(job)).await {
+            Ok(Some(d)) => d,
+            _ => Down::Result {
+                ok: false,
+                id: None,
+                detail: "no answer from the gateway in time".into(),
+            },
+        }
+    }
+
+    /// Logs a refused hello or command on `site`.
+    pub(crate) fn refused(&self, site: &Site, peer: &str, what: String, why: String) {
+        tracing::warn!(site = %site.name, %peer, %what, %why, "refused");
+        let job = Job::Refused {
+            peer: peer.to_string(),
+            what,
+            why,
+        };
+        if site.jobs.send(job).is_err() {
+            tracing::error!(site = %site.name, "refusal not logged: the site is stopping");
+        }
+    }
+
+    /// Stops every site's thread after its transaction and waits for them.
+    pub(crate) fn stop_all(&self) -> Result<(), Error> {
+        let sites = std::mem::take(&mut *lock(&self.sites));
+        for s in sites.values() {
+            if s.jobs.send(Job::Stop).is_err() {
+                tracing::error!(site = %s.name, "database thread already gone");
+            }
+        }
+        let mut res = Ok(());
+        for s in sites.values() {
+            if let Some(w) = lock(&s.writer).take() {
+                match w.join() {
+                    Ok(Ok(())) => {}
+                    Ok(Err(e)) => res = Err(e),
+                    Err(_) => res = Err(Error::Protocol("database thread panicked".into())),
+                }
+            }
+        }
+        res
+    }
+}
+
+pub(crate) fn lock<T>(m: &std::sync::Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}

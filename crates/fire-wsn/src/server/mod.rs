@@ -1,0 +1,188 @@
+//! The server (the control unit): one TCP listener for gateways and clients, SQLite storage,
+//! detection, supervision, commands.
+//!
+//! # Design
+//! One thread owns the database and the [`Engine`]; connections hand it jobs. It takes every
+//! job waiting, runs them in one transaction (group commit) and only after the commit answers:
+//! a gateway's batch is acknowledged ([`Down::Ack`]) once it is on disk, events and readings go
+//! out to watchers once stored. A gateway that loses its connection resends everything not
+//! acknowledged; the readings table's key (gateway, sequence number) stores each reading once.
+//!
+//! Each gateway has its own identity ([`GatewayIdentity`]: name, site, secret, nodes); client
+//! tokens decide roles: viewers read, operators also command. Refused hellos and commands are
+//! logged (hellos batched, per peer, so a flood of wrong secrets costs no row per attempt) and
+//! a peer that keeps failing is made to wait. A malformed or over-long line ends its
+//! connection only; before the hello, a line may hold at most [`HELLO_LINE`] bytes.
+//!
+//! # Rooms
+//! [`hub`](self) (sites, jobs, what the front ends share; no transport), the database thread
+//! (`writer`), the configuration (`config`), the TCP front end (`tcp`); the dashboard
+//! ([`crate::web`]) and the broker ([`crate::mqtt`]) are front ends on the hub too.
+//!
+//! # Sites
+//! One server can watch many sites (buildings). Each site has its own database, detection
+//! engine and database thread, so sites share nothing but the process: node addresses repeat
+//! from site to site, and a slow or broken site does not hold up the others. The TCP listener
+//! serves the server's own site ([`ServerConfig::site`]) to clients, and each gateway's site
+//! to it; other sites must be configured ([`ServerConfig::sites`]) and are opened on their
+//! first message, their databases beside the own site's (`fire.db` → `fire-<site>.db`). A
+//! site that is not configured is never opened. The web dashboard ([`crate::web`]) shows any
+//! of them.
+use std::collections::BTreeSet;
+use std::net::SocketAddr;
+use std::sync::Arc;
+
+use tokio::net::TcpListener;
+use tokio::sync::watch;
+
+use crate::Error;
+
+mod config;
+mod hub;
+mod tcp;
+mod writer;
+
+pub use config::{
+    FileConfig, GatewayIdentity, PlanNode, ServerConfig, SiteEntry, Tokens, valid_site,
+};
+pub(crate) use hub::{Committed, Job, OUTBOX, Published, Shared, Site, ack_lines, gateway_job};
+pub use tcp::{CONNECTIONS, CONNECTIONS_PER_PEER, HELLO_LINE, HELLO_TIMEOUT};
+pub use writer::{HISTORY_POINTS, HISTORY_STEP_S};
+
+use config::Credentials;
+
+/// A running server.
+pub struct Server {
+    addr: SocketAddr,
+    http: Option<SocketAddr>,
+    stop: watch::Sender<bool>,
+    shared: Arc<Shared>,
+}
+
+impl std::fmt::Debug for Server {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Server").field("addr", &self.addr).finish()
+    }
+}
+
+impl Server {
+    /// Opens the own site's database, restores open events, binds (TCP, and HTTP and MQTT if
+    /// configured) and starts serving.
+    pub async fn start(cfg: ServerConfig) -> Result<Server, Error> {
+        if !(cfg.command_timeout_s.is_finite() && cfg.command_timeout_s > 0.0) {
+            return Err(Error::Config(format!(
+                "command timeout {} s: must be > 0",
+                cfg.command_timeout_s
+            )));
+        }
+        let mut allowed: BTreeSet<String> = cfg.sites.iter().cloned().collect();
+        allowed.insert(cfg.site.clone());
+        if let Some(bad) = allowed.iter().find(|s| !valid_site(s)) {
+            return Err(Error::Config(format!(
+                "site name `{bad}`: use 1-64 of A-Z a-z 0-9 _ -"
+            )));
+        }
+        let creds = Credentials::new(cfg.tokens.clone(), &cfg.gateways, &cfg.site, &allowed)?;
+        let shared = Arc::new(Shared::new(&cfg, creds, allowed));
+        // validates the site name and the engine's configuration
+        let own = shared.site(&cfg.site)?;
+        let bind = |addr: String| async move {
+            let l = TcpListener::bind(&addr)
+                .await
+                .map_err(Error::io(format!("listen on {addr}")))?;
+            let a = l.local_addr().map_err(Error::io("local address"))?;
+            Ok::<_, Error>((l, a))
+        };
+        let started = async {
+            let (listener, addr) = bind(cfg.listen.clone()).await?;
+            let http = match &cfg.http {
+                Some(h) => Some(bind(h.clone()).await?),
+                None => None,
+            };
+            Ok::<_, Error>((listener, addr, http))
+        };
+        let (listener, addr, http) = match started.await {
+            Ok(x) => x,
+            Err(e) => {
+                if let Err(s) = shared.stop_all() {
+                    tracing::error!("stopping after a failed start: {s}");
+                }
+                return Err(e);
+            }
+        };
+        if shared.creds.tokens.gateway.is_some() {
+            tracing::warn!(
+                "a shared gateway token is configured: any gateway that has it may use any \
+                 name without an identity of its own; give each gateway a [[gateway]] identity"
+            );
+        }
+        tracing::info!(
+            %addr,
+            site = %cfg.site,
+            sites = ?shared.allowed,
+            gateways = cfg.gateways.len(),
+            http = ?http.as_ref().map(|(_, a)| *a),
+            mqtt = ?cfg.mqtt.as_ref().map(|m| &m.broker),
+            "server started"
+        );
+        let (stop, stopped) = watch::channel(false);
+        let clock = cfg.clock;
+        let ticking = shared.clone();
+        let mut stopped2 = stopped.clone();
+        tokio::spawn(async move {
+            loop {
+                tokio::select! {
+                    _ = clock.sleep(1.0) => {
+                        for s in ticking.all() {
+                            if s.jobs.send(Job::Tick).is_err() {
+                                tracing::error!(site = %s.name, "tick not sent: database thread gone");
+                            }
+                        }
+                        ticking.flush_refusals();
+                    }
+                    _ = stopped2.changed() => break,
+                }
+            }
+        });
+        tokio::spawn(tcp::serve(listener, shared.clone(), own, stopped.clone()));
+        let http_addr = http.as_ref().map(|(_, a)| *a);
+        if let Some((l, _)) = http {
+            tokio::spawn(crate::web::serve(l, shared.clone(), stopped.clone()));
+        }
+        if let Some(m) = &cfg.mqtt {
+            crate::mqtt::serve(m.clone(), shared.clone(), stopped.clone())?;
+        }
+        Ok(Server {
+            addr,
+            http: http_addr,
+            stop,
+            shared,
+        })
+    }
+
+    /// The bound TCP address.
+    pub fn local_addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// The dashboard's bound address (if it serves one).
+    pub fn http_addr(&self) -> Option<SocketAddr> {
+        self.http
+    }
+
+    /// The sites open now (the own site first opened, then those heard over MQTT), by name.
+    pub fn sites(&self) -> Vec<String> {
+        self.shared.all().iter().map(|s| s.name.clone()).collect()
+    }
+
+    /// Stops accepting, lets every site's database thread finish its transaction, closes.
+    pub async fn shutdown(self) -> Result<(), Error> {
+        // the receivers are the server's own tasks: none gone means none to tell
+        let _ = self.stop.send(true);
+        self.shared.flush_refusals();
+        let sh = self.shared.clone();
+        tokio::task::spawn_blocking(move || sh.stop_all())
+            .await
+            .map_err(|e| Error::Protocol(e.to_string()))?
+    }
+}

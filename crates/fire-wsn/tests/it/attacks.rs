@@ -1,0 +1,530 @@
+//! The threat model's attacks and faults (docs/fire-wsn.md, "Security model"): each row of its
+//! table that is defended has a test here.
+use std::time::{Duration, Instant};
+
+use fire_wsn::client::Client;
+use fire_wsn::clock::Clock;
+use fire_wsn::detect::{Class, EventState};
+use fire_wsn::frame::{Agent, Control, Record};
+use fire_wsn::gateway::{Gateway, GatewayConfig};
+use fire_wsn::proto::{self, Down, Hello, Reading, Up};
+use fire_wsn::server::{GatewayIdentity, HELLO_LINE, Server, ServerConfig, Tokens};
+use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
+use fire_wsn::store::{Faults, Store};
+use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
+use tokio::net::TcpStream;
+
+use crate::site::{self, OPERATOR, Site, scratch, wait_for};
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+/// A raw protocol connection: lines out, lines in.
+struct Raw {
+    rd: BufReader<tokio::net::tcp::OwnedReadHalf>,
+    wr: tokio::net::tcp::OwnedWriteHalf,
+}
+
+impl Raw {
+    async fn connect(addr: &str) -> Raw {
+        let (rd, wr) = TcpStream::connect(addr).await.unwrap().into_split();
+        Raw {
+            rd: BufReader::new(rd),
+            wr,
+        }
+    }
+
+    async fn send(&mut self, up: &Up) {
+        self.wr.write_all(proto::line(up).as_bytes()).await.unwrap();
+    }
+
+    /// The next line within 10 s (`None`: closed).
+    async fn recv(&mut self) -> Option<Down> {
+        let mut l = String::new();
+        let n = tokio::time::timeout(Duration::from_secs(10), self.rd.read_line(&mut l))
+            .await
+            .expect("a line in time")
+            .ok()?;
+        (n > 0).then(|| serde_json::from_str(&l).unwrap())
+    }
+
+    /// A gateway's hello; the answer.
+    async fn gateway(addr: &str, name: &str, secret: &str) -> (Raw, Option<Down>) {
+        let mut r = Raw::connect(addr).await;
+        r.send(&Up::Hello {
+            hello: Hello::Gateway,
+            token: secret.into(),
+            gateway: Some(name.into()),
+        })
+        .await;
+        let answer = r.recv().await;
+        (r, answer)
+    }
+}
+
+fn record(node: u16, temperature_c: f64) -> Record {
+    Record {
+        node,
+        temperature_c: Some(temperature_c),
+        humidity_pct: Some(40.0),
+        co_ppm: Some(1.0),
+        smoke_pct_m: Some(0.0),
+        flame: Some(0),
+        battery_pct: Some(90),
+    }
+}
+
+fn readings(epoch: u64, first: u64, t: f64, nodes: &[u16]) -> Up {
+    let readings = nodes
+        .iter()
+        .zip(first..)
+        .map(|(&n, seq)| Reading {
+            seq,
+            t,
+            record: record(n, 20.0),
+        })
+        .collect();
+    Up::Readings { readings, epoch }
+}
+
+const EAST: &str = "east-secret-0123456789";
+const WEST: &str = "west-secret-9876543210";
+
+/// Two gateways with their own secrets, east provisioned for nodes 1 and 2, west for none.
+fn identities() -> Vec<GatewayIdentity> {
+    vec![
+        GatewayIdentity {
+            name: "east".into(),
+            secret: Some(EAST.into()),
+            nodes: Some(vec![1, 2]),
+            ..GatewayIdentity::default()
+        },
+        GatewayIdentity {
+            name: "west".into(),
+            secret: Some(WEST.into()),
+            ..GatewayIdentity::default()
+        },
+    ]
+}
+
+/// A gateway with a wrong secret or another gateway's name is refused; a gateway's readings
+/// for nodes it does not own and its results for commands it was not sent are refused and
+/// logged, and nothing of them is stored.
+#[test]
+fn gateways_speak_only_for_themselves() {
+    let dir = scratch("spoof");
+    rt().block_on(async {
+        let tokens = Tokens {
+            operator: Some(OPERATOR.into()),
+            ..Tokens::default()
+        };
+        let server = Server::start(ServerConfig {
+            gateways: identities(),
+            clock: Clock::simulated(1.0),
+            ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens)
+        })
+        .await
+        .unwrap();
+        let addr = server.local_addr().to_string();
+        // west's secret does not open east, nor does a guess or an unconfigured name
+        for (name, secret) in [("east", WEST), ("east", "guess"), ("north", EAST)] {
+            let (_, answer) = Raw::gateway(&addr, name, secret).await;
+            assert!(
+                matches!(&answer, Some(Down::Error { error }) if error.contains("refused")),
+                "{name}/{secret}: {answer:?}"
+            );
+        }
+        let (mut east, w) = Raw::gateway(&addr, "east", EAST).await;
+        assert!(matches!(w, Some(Down::Welcome { .. })), "{w:?}");
+        let (mut west, w) = Raw::gateway(&addr, "west", WEST).await;
+        assert!(matches!(w, Some(Down::Welcome { .. })), "{w:?}");
+        // west speaks for east's node 1 (and for node 7, which binds to it)
+        west.send(&readings(5, 1, 1.0, &[1, 7])).await;
+        assert!(matches!(
+            west.recv().await,
+            Some(Down::Ack { seq: 2, epoch: 5 })
+        ));
+        // east speaks for its own node 1, and for west's node 7 now bound to west
+        east.send(&readings(9, 1, 1.0, &[1, 7])).await;
+        assert!(matches!(
+            east.recv().await,
+            Some(Down::Ack { seq: 2, epoch: 9 })
+        ));
+        // a result for a command id never sent to west
+        west.send(&Up::CommandResult {
+            id: 1,
+            ok: true,
+            detail: "forged".into(),
+        })
+        .await;
+        west.send(&Up::Ping).await;
+        drop((east, west));
+        tokio::time::sleep(Duration::from_millis(1500)).await; // one refusal flush
+        server.shutdown().await.unwrap();
+    });
+    let store = Store::open_read_only(&dir.join("fire.db")).unwrap();
+    assert_eq!(
+        store.sequences("west").unwrap(),
+        vec![2],
+        "only node 7 from west"
+    );
+    assert_eq!(
+        store.sequences("east").unwrap(),
+        vec![1],
+        "only node 1 from east"
+    );
+    let refused: Vec<_> = store
+        .commands()
+        .unwrap()
+        .into_iter()
+        .filter(|c| c.2 == "refused")
+        .collect();
+    let has = |s: &str| refused.iter().any(|c| c.3.contains(s));
+    assert!(has("west may not speak for nodes {1}"), "{refused:#?}");
+    assert!(has("east may not speak for nodes {7}"), "{refused:#?}");
+    assert!(has("west was not sent command 1"), "{refused:#?}");
+    assert!(has("unknown gateway or wrong secret"), "{refused:#?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Water at a mural node sent straight to the gateway, by a server that skips the server's
+/// own check: the gateway refuses it, reports the refusal, and the valve never opens; powder
+/// at the same node goes through.
+#[test]
+fn water_at_a_mural_is_refused_by_the_gateway_itself() {
+    let dir = scratch("gateway-policy");
+    rt().block_on(async {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap().to_string();
+        let b = Building::monastery();
+        let mural = b.nodes.iter().find(|n| n.mural).unwrap().addr;
+        let clock = Clock::simulated(10.0);
+        let coord = Coordinator::new(
+            Environment::new(b.clone(), Scenario::new(ScenarioKind::Normal, &b)),
+            Radio::default(),
+        );
+        let (ours, theirs) = tokio::io::duplex(1 << 16);
+        let sim = tokio::spawn(fire_wsn::sim::serve(coord, clock, theirs, 0));
+        let gw = Gateway::start(
+            GatewayConfig {
+                name: "site".into(),
+                clock,
+                mural_nodes: b.mural_nodes().collect(),
+                ..GatewayConfig::new(addr, "secret", dir.join("spool"))
+            },
+            ours,
+        )
+        .unwrap();
+        let (s, _) = listener.accept().await.unwrap();
+        let (rd, mut wr) = s.into_split();
+        let mut rd = BufReader::new(rd);
+        let mut line = String::new();
+        rd.read_line(&mut line).await.unwrap(); // the hello
+        let send = |d: Down| proto::line(&d);
+        wr.write_all(
+            send(Down::Welcome {
+                role: fire_wsn::proto::Role::Gateway,
+            })
+            .as_bytes(),
+        )
+        .await
+        .unwrap();
+        for (id, agent) in [(7, Agent::Water), (8, Agent::Powder)] {
+            let control = Control::Extinguish { agent };
+            let cmd = Down::Command {
+                id,
+                addr: mural,
+                control,
+            };
+            wr.write_all(send(cmd).as_bytes()).await.unwrap();
+        }
+        let mut results = Vec::new();
+        while results.len() < 2 {
+            line.clear();
+            let n = tokio::time::timeout(Duration::from_secs(10), rd.read_line(&mut line))
+                .await
+                .expect("results in time")
+                .unwrap();
+            assert!(n > 0, "the gateway closed the connection");
+            if let Ok(Up::CommandResult { id, ok, detail }) = proto::parse_up(&line) {
+                results.push((id, ok, detail));
+            }
+        }
+        results.sort_by_key(|r| r.0);
+        assert!(!results[0].1, "{results:?}");
+        assert!(
+            results[0].2.contains("refused by the gateway"),
+            "{results:?}"
+        );
+        assert!(results[1].1, "powder executed: {results:?}");
+        let st = gw.stop(Duration::from_millis(100)).await;
+        assert_eq!(st.commands_refused, 1);
+        let coord = sim.await.unwrap().unwrap();
+        assert_eq!(coord.released(mural), Some(Agent::Powder), "never water");
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Every commit that would store the fire's first alarm fails (six times): the alarm event,
+/// the speaker command and the broadcast to watchers all happen once the store recovers, each
+/// exactly once.
+#[test]
+fn a_failed_commit_loses_no_alarm_and_repeats_no_output() {
+    let faults = Faults::default();
+    faults.fail_alarm_commits(6);
+    let speed = 20.0;
+    rt().block_on(async {
+        let f = faults.clone();
+        let site = Site::start_with("commit-fault", ScenarioKind::Flaming, speed, |c| {
+            c.faults = f
+        })
+        .await;
+        let clock = Clock::simulated(speed);
+        let mut w = Client::connect(&site.addr(), OPERATOR).await.unwrap();
+        w.send(&Up::Watch).await.unwrap();
+        let mut seen = Vec::new();
+        let until = Instant::now() + Duration::from_secs(60);
+        let mut recovery = None;
+        while Instant::now() < until {
+            let Ok(Ok(Some(d))) = tokio::time::timeout(Duration::from_secs(1), w.recv()).await
+            else {
+                continue;
+            };
+            if let Down::Event { event } = d {
+                if event.class == Class::Alarm && recovery.is_none() {
+                    recovery = Some((clock.now() - event.raised_at) / speed);
+                }
+                seen.push(event);
+            }
+            // a few seconds past the first alarm: every output has had time to repeat
+            if recovery.is_some() && seen.iter().filter(|e| e.class == Class::Alarm).count() > 0 {
+                let after = Instant::now() + Duration::from_secs(3);
+                while Instant::now() < after {
+                    if let Ok(Ok(Some(Down::Event { event }))) =
+                        tokio::time::timeout(Duration::from_millis(200), w.recv()).await
+                    {
+                        seen.push(event);
+                    }
+                }
+                break;
+            }
+        }
+        assert_eq!(faults.remaining(), 0, "every injected failure happened");
+        let recovery = recovery.expect("the alarm reached the watcher");
+        let mut keys: Vec<(i64, EventState)> = seen.iter().map(|e| (e.id, e.state)).collect();
+        let n = keys.len();
+        keys.sort_by_key(|k| (k.0, format!("{:?}", k.1)));
+        keys.dedup();
+        assert_eq!(keys.len(), n, "an event sent twice: {seen:#?}");
+        let db = site.dir.join("fire.db");
+        let origin = site.gateway.stats();
+        let (_, coord, dir) = site.stop().await;
+        let b = Building::monastery();
+        let any_node = b.nodes[0].addr;
+        assert!(coord.speaker(any_node), "the speakers sound");
+        let store = Store::open_read_only(&db).unwrap();
+        let speaker_on = store
+            .commands()
+            .unwrap()
+            .into_iter()
+            .filter(|c| c.0 == "server" && c.1.contains("\"on\":true"))
+            .count();
+        assert_eq!(speaker_on, 1, "one automatic speaker command");
+        let stored_alarms: Vec<_> = store
+            .events()
+            .unwrap()
+            .into_iter()
+            .filter(|e| e.class == Class::Alarm)
+            .collect();
+        assert!(!stored_alarms.is_empty());
+        for a in &stored_alarms {
+            assert!(
+                seen.iter().any(|e| e.id == a.id),
+                "stored alarm {} not broadcast",
+                a.id
+            );
+        }
+        println!(
+            "commit fault: 6 failed commits, the alarm reached the watcher {recovery:.3} s after \
+             it was raised; {} readings acknowledged",
+            origin.readings_acknowledged
+        );
+        let _ = std::fs::remove_dir_all(dir);
+    });
+}
+
+/// The gateway's `acked` file is deleted after everything was acknowledged, then its spool is
+/// wiped: each time its numbering starts again at 1 in a new epoch, and the server stores the
+/// new readings instead of taking them for replays.
+#[test]
+fn a_restarted_journal_numbering_is_stored_not_dropped() {
+    let dir = scratch("epochs");
+    let db = dir.join("fire.db");
+    let (server, addr) = site::spawn_server("127.0.0.1:0", &db, &[]);
+    let server = KillOnDrop(server);
+    let mut produced = 0;
+    let mut epochs = Vec::new();
+    rt().block_on(async {
+        for step in ["first run", "acked deleted", "spool wiped"] {
+            match step {
+                "acked deleted" => std::fs::remove_file(dir.join("spool/acked")).unwrap(),
+                "spool wiped" => std::fs::remove_dir_all(dir.join("spool")).unwrap(),
+                _ => {}
+            }
+            let b = Building::monastery();
+            let clock = Clock::simulated(20.0);
+            let coord = Coordinator::new(
+                Environment::new(b.clone(), Scenario::new(ScenarioKind::Normal, &b)),
+                Radio::default(),
+            );
+            let (ours, theirs) = tokio::io::duplex(1 << 16);
+            tokio::spawn(fire_wsn::sim::serve(coord, clock, theirs, 0));
+            let gw = Gateway::start(
+                GatewayConfig {
+                    name: "site".into(),
+                    clock,
+                    poll_s: 0.5,
+                    ..GatewayConfig::new(addr.clone(), site::GATEWAY, dir.join("spool"))
+                },
+                ours,
+            )
+            .unwrap();
+            assert!(
+                wait_for(|| gw.stats().readings_acknowledged >= 100, 20.0).await,
+                "{step}"
+            );
+            let st = gw.stop(Duration::from_secs(20)).await;
+            assert_eq!(
+                st.readings_acknowledged, st.readings_produced,
+                "{step}: {st:?}"
+            );
+            produced += st.readings_produced;
+            let e: u64 = std::fs::read_to_string(dir.join("spool/epoch"))
+                .unwrap()
+                .parse()
+                .unwrap();
+            epochs.push(e);
+        }
+    });
+    drop(server);
+    assert!(epochs[0] < epochs[1] && epochs[1] < epochs[2], "{epochs:?}");
+    let store = Store::open_read_only(&db).unwrap();
+    let seqs = store.sequences("site").unwrap();
+    assert_eq!(
+        seqs.len() as u64,
+        produced,
+        "every reading of every epoch stored"
+    );
+    assert_eq!(
+        seqs.iter().filter(|&&s| s == 1).count(),
+        3,
+        "three numberings from 1"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A line longer than the pre-hello limit is cut off there (the connection gets that error
+/// and is closed), however well-formed the rest of it would be.
+#[test]
+fn a_stranger_may_send_only_a_short_line() {
+    rt().block_on(async {
+        let site = Site::start("long-hello", ScenarioKind::Normal, 20.0).await;
+        // a hello padded just past the limit: a valid line, but too long to read
+        let hello = Up::Hello {
+            hello: Hello::Client,
+            token: "x".repeat(HELLO_LINE),
+            gateway: None,
+        };
+        let mut s = TcpStream::connect(site.addr()).await.unwrap();
+        s.write_all(proto::line(&hello).as_bytes()).await.unwrap();
+        let mut answer = Vec::new();
+        tokio::time::timeout(Duration::from_secs(5), s.read_to_end(&mut answer))
+            .await
+            .expect("closed in time")
+            .unwrap();
+        let answer = String::from_utf8_lossy(&answer);
+        assert!(answer.contains("max line length exceeded"), "{answer}");
+        site.stop().await;
+    });
+}
+
+/// A child process killed when dropped (also when a test fails).
+struct KillOnDrop(std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// The server's resident memory, KiB.
+fn rss_kib(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let line = status.lines().find(|l| l.starts_with("VmRSS:")).unwrap();
+    line.split_whitespace().nth(1).unwrap().parse().unwrap()
+}
+
+/// A watcher that never reads while 100,000 readings stream past: it is told it lagged and
+/// dropped, and the server's memory stays flat (measured on the `fire-wsn server` process).
+#[cfg(target_os = "linux")]
+#[test]
+fn a_watcher_that_never_reads_costs_bounded_memory() {
+    let dir = scratch("stalled-watcher");
+    let db = dir.join("fire.db");
+    let (server, addr) = site::spawn_server("127.0.0.1:0", &db, &["--viewer-token", site::VIEWER]);
+    let server = KillOnDrop(server);
+    let pid = server.0.id();
+    let rss = rt().block_on(async {
+        // the watcher says hello, asks to watch, and never reads again
+        let mut stalled = Raw::connect(&addr).await;
+        stalled
+            .send(&Up::Hello {
+                hello: Hello::Client,
+                token: site::VIEWER.into(),
+                gateway: None,
+            })
+            .await;
+        stalled.send(&Up::Watch).await;
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        let (mut gw, w) = Raw::gateway(&addr, "site", site::GATEWAY).await;
+        assert!(matches!(w, Some(Down::Welcome { .. })), "{w:?}");
+        let nodes: Vec<u16> = (1..=1000).collect();
+        let mut rss = Vec::new();
+        for batch in 0..100u64 {
+            gw.send(&readings(1, batch * 1000 + 1, batch as f64 * 2.0, &nodes))
+                .await;
+            loop {
+                match gw.recv().await {
+                    Some(Down::Ack { seq, .. }) if seq == (batch + 1) * 1000 => break,
+                    Some(_) => {}
+                    None => panic!("the server closed the gateway"),
+                }
+            }
+            if (batch + 1) % 20 == 0 {
+                rss.push(((batch + 1) * 1000, rss_kib(pid)));
+            }
+        }
+        // the stalled watcher was dropped with a lag notice among the lines it never read
+        let mut all = String::new();
+        tokio::time::timeout(Duration::from_secs(10), stalled.rd.read_to_string(&mut all))
+            .await
+            .expect("the stalled watcher's connection was closed")
+            .unwrap();
+        assert!(all.contains("lagged"), "{} bytes, no lag notice", all.len());
+        rss
+    });
+    drop(server);
+    println!("server RSS (readings, KiB) with a watcher that never reads: {rss:?}");
+    let growth = rss.last().unwrap().1 as i64 - rss[0].1 as i64;
+    assert!(
+        growth < 16 << 10,
+        "RSS grew {growth} KiB from 20,000 to 100,000 readings"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
