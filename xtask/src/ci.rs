@@ -56,6 +56,18 @@ pub fn run(args: &[String]) -> Result<(), String> {
         "it",
         "mqtt",
     ])?;
+    // fire-wsn's flood test loads both cores: alone, after the others, so that neither its
+    // latency figures nor the other tests' timings suffer from the overlap
+    test(&[
+        "test",
+        "-p",
+        "fire-wsn",
+        "--test",
+        "it",
+        "--",
+        "--ignored",
+        "attacks::",
+    ])?;
     run_cmd(
         cargo()
             .args(["doc", "--workspace", "--no-deps"])

@@ -89,11 +89,10 @@ fn bench(c: &mut Criterion) {
         viewer: None,
     };
     let server = rt
-        .block_on(Server::start(ServerConfig::new(
-            "127.0.0.1:0",
-            dir.join("bench.db"),
-            tokens,
-        )))
+        .block_on(Server::start(ServerConfig {
+            plaintext: true,
+            ..ServerConfig::new("127.0.0.1:0", dir.join("bench.db"), tokens)
+        }))
         .unwrap();
     let addr = server.local_addr().to_string();
     // one poll of a 1,000-node site, as the coordinator reports it
@@ -236,6 +235,7 @@ fn mqtt(
         .block_on(Server::start(ServerConfig {
             site: "own".into(),
             mqtt: Some(MqttConfig::new(&broker.addr, "bench-server")),
+            plaintext: true,
             ..ServerConfig::new("127.0.0.1:0", dir.join("mqtt.db"), tokens)
         }))
         .unwrap();

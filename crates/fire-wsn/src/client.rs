@@ -1,29 +1,41 @@
 //! A client connection to the server: watch readings and events, query status, command.
-use tokio::io::AsyncWriteExt;
-use tokio::net::TcpStream;
-use tokio::net::tcp::{OwnedReadHalf, OwnedWriteHalf};
+use tokio::io::{AsyncWriteExt, ReadHalf, WriteHalf};
 use tokio_stream::StreamExt;
 use tokio_util::codec::{FramedRead, LinesCodec};
 
 use crate::Error;
 use crate::proto::{self, Command, Down, Hello, MAX_LINE, Role, Up};
+use crate::tls::BoxIo;
 
 /// An open, welcomed client connection.
-#[derive(Debug)]
 pub struct Client {
-    lines: FramedRead<OwnedReadHalf, LinesCodec>,
-    wr: OwnedWriteHalf,
+    lines: FramedRead<ReadHalf<BoxIo>, LinesCodec>,
+    wr: WriteHalf<BoxIo>,
     role: Role,
 }
 
+impl std::fmt::Debug for Client {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Client").field("role", &self.role).finish()
+    }
+}
+
 impl Client {
-    /// Connects and says hello with `token`; refused tokens are an error.
+    /// Connects over plain TCP and says hello with `token`; refused tokens are an error.
     pub async fn connect(addr: &str, token: &str) -> Result<Client, Error> {
-        let s = TcpStream::connect(addr)
-            .await
-            .map_err(Error::io(format!("connect to {addr}")))?;
-        let _ = s.set_nodelay(true);
-        let (rd, wr) = s.into_split();
+        Self::connect_with(addr, token, None).await
+    }
+
+    /// Connects (over TLS verified by `tls` when given, see [`crate::tls::connector`]) and
+    /// says hello with `token`; refused tokens, and a server whose certificate does not
+    /// verify, are an error (the token is sent only after the handshake).
+    pub async fn connect_with(
+        addr: &str,
+        token: &str,
+        tls: Option<&tokio_rustls::TlsConnector>,
+    ) -> Result<Client, Error> {
+        let s = crate::tls::connect(addr, tls).await?;
+        let (rd, wr) = tokio::io::split(s);
         let mut c = Client {
             lines: FramedRead::new(rd, LinesCodec::new_with_max_length(MAX_LINE)),
             wr,

@@ -233,6 +233,7 @@ impl World {
             clock,
             http: opts.http.clone(),
             plan,
+            plaintext: true,
             ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens)
         })
         .await?;
@@ -244,6 +245,7 @@ impl World {
                 name: "demo".into(),
                 poll_s: opts.poll_s,
                 clock,
+                plaintext: true,
                 ..GatewayConfig::new(
                     server.local_addr().to_string(),
                     TOKENS[0],

@@ -12,14 +12,15 @@
 //! site's safety policy itself, whoever sent the command: water is never released at a mural
 //! node ([`GatewayConfig::mural_nodes`]), nor broadcast where a mural node is configured. A
 //! refused command never reaches the coordinator; the refusal goes back to the server as the
-//! command's result.
+//! command's result. It executes only commands signed by the server with its own secret
+//! ([`proto::command_mac`]), before their expiry, once ([`Replays`]): over a broker, whoever
+//! may publish on its `down` topic still cannot command it.
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use serde::Serialize;
 use tokio::io::{AsyncRead, AsyncWrite, AsyncWriteExt};
-use tokio::net::TcpStream;
 use tokio::sync::{Notify, mpsc, watch};
 use tokio_stream::StreamExt;
 use tokio_util::codec::{FramedRead, LinesCodec};
@@ -55,6 +56,13 @@ pub struct GatewayConfig {
     pub site: String,
     /// Nodes in mural zones: water is refused there (default: none).
     pub mural_nodes: std::collections::BTreeSet<u16>,
+    /// Connect to the server over TLS, verifying its certificate against this CA (PEM)
+    /// (default: none).
+    pub ca: Option<PathBuf>,
+    /// Connect to the server over plain TCP (default: false; then [`GatewayConfig::ca`] is
+    /// required for a TCP server). For tests and a trusted network: the secret crosses it in
+    /// the clear.
+    pub plaintext: bool,
 }
 
 impl GatewayConfig {
@@ -72,6 +80,8 @@ impl GatewayConfig {
             mqtt: None,
             site: "site".into(),
             mural_nodes: Default::default(),
+            ca: None,
+            plaintext: false,
         }
     }
 
@@ -144,9 +154,25 @@ impl Gateway {
         if cfg.name.is_empty() || cfg.token.is_empty() {
             return Err(Error::Config("a gateway needs a name and a token".into()));
         }
-        let uplink = match &cfg.mqtt {
-            Some(m) => Some(crate::mqtt::Uplink::start(m, &cfg.site, &cfg.name)?),
-            None => None,
+        let (uplink, tls) = match (&cfg.mqtt, &cfg.ca, cfg.plaintext) {
+            (Some(m), _, _) => (
+                Some(crate::mqtt::Uplink::start(m, &cfg.site, &cfg.name)?),
+                None,
+            ),
+            (None, Some(ca), false) => (None, Some(crate::tls::connector(ca)?)),
+            (None, None, true) => (None, None),
+            (None, Some(_), true) => {
+                return Err(Error::Config(
+                    "a CA and plaintext both given: choose one".into(),
+                ));
+            }
+            (None, None, false) => {
+                return Err(Error::Config(
+                    "no CA to verify the server with: give one, or plaintext for a trusted \
+                     network"
+                        .into(),
+                ));
+            }
         };
         let journal = Arc::new(Mutex::new(Journal::open(&cfg.spool)?));
         let stats = Arc::new(Mutex::new(GatewayStats::default()));
@@ -167,6 +193,7 @@ impl Gateway {
         let up_task = tokio::spawn(upstream_loop(
             cfg,
             uplink,
+            tls,
             journal.clone(),
             stats.clone(),
             fresh,
@@ -308,20 +335,29 @@ async fn link_loop<S>(
     }
 }
 
-/// A connection to the server over TCP: hello, welcome, then lines both ways through the
-/// returned channels (the receiver ends when the connection does).
+/// A connection to the server over TCP (TLS verified by `tls` when given; the secret goes
+/// only to a server whose certificate verifies): hello, welcome, then lines both ways through
+/// the returned channels (the receiver ends when the connection does).
 async fn tcp_session(
     cfg: &GatewayConfig,
+    tls: Option<&tokio_rustls::TlsConnector>,
 ) -> Option<(
     mpsc::UnboundedSender<String>,
     mpsc::UnboundedReceiver<String>,
 )> {
-    let conn = tokio::time::timeout(Duration::from_secs(5), TcpStream::connect(&cfg.server)).await;
-    let Ok(Ok(stream)) = conn else {
-        return None;
+    let conn = crate::tls::connect(&cfg.server, tls);
+    let stream = match tokio::time::timeout(Duration::from_secs(5), conn).await {
+        Ok(Ok(s)) => s,
+        Ok(Err(e)) => {
+            tracing::warn!(gateway = %cfg.name, server = %cfg.server, "{e}");
+            return None;
+        }
+        Err(_) => {
+            tracing::warn!(gateway = %cfg.name, server = %cfg.server, "connect timed out");
+            return None;
+        }
     };
-    let _ = stream.set_nodelay(true);
-    let (rd, mut wr) = stream.into_split();
+    let (rd, mut wr) = tokio::io::split(stream);
     let mut lines = FramedRead::new(rd, LinesCodec::new_with_max_length(MAX_LINE));
     let hello = Up::Hello {
         hello: Hello::Gateway,
@@ -360,6 +396,7 @@ async fn tcp_session(
 async fn upstream_loop(
     cfg: GatewayConfig,
     mut uplink: Option<crate::mqtt::Uplink>,
+    tls: Option<tokio_rustls::TlsConnector>,
     journal: Arc<Mutex<Journal>>,
     stats: Arc<Mutex<GatewayStats>>,
     fresh: Arc<Notify>,
@@ -368,12 +405,13 @@ async fn upstream_loop(
     stopped: watch::Receiver<bool>,
 ) {
     let mut high_water = 0u64; // highest sequence number ever sent
+    let mut commands = Replays::default();
     let mut first = true;
     let mut backoff = Duration::from_millis(50);
     loop {
         let session = match &mut uplink {
             Some(u) => u.session().await,
-            None => tcp_session(&cfg).await,
+            None => tcp_session(&cfg, tls.as_ref()).await,
         };
         let Some((out, mut inbound)) = session else {
             if uplink.is_some() {
@@ -462,21 +500,34 @@ async fn upstream_loop(
                                 rewound = Some(after);
                             }
                         }
-                        Ok(Down::Command { id, addr, control }) => match cfg.allows(addr, &control) {
-                            Ok(()) => {
-                                if cmds.send((id, addr, control)).is_err() {
-                                    return; // the link task is gone
+                        Ok(Down::Command {
+                            id,
+                            addr,
+                            control,
+                            expires_ms,
+                            mac,
+                        }) => {
+                            let signed = Signed { id, addr, control, expires_ms, mac };
+                            let check = commands
+                                .check(&cfg, &signed, proto::unix_ms())
+                                .and_then(|()| cfg.allows(addr, &control));
+                            match check {
+                                Ok(()) => {
+                                    if cmds.send((id, addr, control)).is_err() {
+                                        return; // the link task is gone
+                                    }
+                                }
+                                Err(why) => {
+                                    tracing::warn!(gateway = %cfg.name, id, "command refused: {why}");
+                                    lock(&stats).commands_refused += 1;
+                                    let detail = format!("refused by the gateway: {why}");
+                                    let r = Up::CommandResult { id, ok: false, detail };
+                                    if out.send(proto::line(&r)).is_err() {
+                                        break 'conn;
+                                    }
                                 }
                             }
-                            Err(why) => {
-                                lock(&stats).commands_refused += 1;
-                                let detail = format!("refused by the gateway: {why}");
-                                let r = Up::CommandResult { id, ok: false, detail };
-                                if out.send(proto::line(&r)).is_err() {
-                                    break 'conn;
-                                }
-                            }
-                        },
+                        }
                         _ => break 'conn,
                     }
                 }
@@ -485,6 +536,63 @@ async fn upstream_loop(
                 return;
             }
         }
+    }
+}
+
+/// A command as it arrived, with its signature.
+pub struct Signed {
+    /// Command id.
+    pub id: i64,
+    /// Node address.
+    pub addr: u16,
+    /// The control frame.
+    pub control: Control,
+    /// Expiry, milliseconds since 1970.
+    pub expires_ms: u64,
+    /// The server's signature.
+    pub mac: String,
+}
+
+/// How far ahead of the gateway's clock a command's expiry may lie, milliseconds (the
+/// server signs for 30 s; more means a clock far off or a forged expiry).
+pub const MAX_AHEAD_MS: u64 = 5 * 60_000;
+
+/// The commands executed and not yet expired: a replay of one is refused.
+#[derive(Debug, Default)]
+pub struct Replays {
+    seen: std::collections::BTreeMap<i64, u64>,
+}
+
+impl Replays {
+    /// Whether a command may be executed at `now_ms`: signed by the server with this
+    /// gateway's secret ([`proto::command_mac`]), not expired, not seen before. Remembers it.
+    pub fn check(&mut self, cfg: &GatewayConfig, c: &Signed, now_ms: u64) -> Result<(), String> {
+        use subtle::ConstantTimeEq;
+        if c.mac.is_empty() {
+            return Err("unsigned command".into());
+        }
+        let want = proto::command_mac(
+            &cfg.token,
+            &cfg.name,
+            c.id,
+            c.addr,
+            &c.control,
+            c.expires_ms,
+        );
+        if !bool::from(want.as_bytes().ct_eq(c.mac.as_bytes())) {
+            return Err("bad signature".into());
+        }
+        if c.expires_ms < now_ms {
+            return Err(format!("expired {} ms ago", now_ms - c.expires_ms));
+        }
+        if c.expires_ms > now_ms + MAX_AHEAD_MS {
+            return Err("expiry too far ahead (clock off?)".into());
+        }
+        self.seen.retain(|_, exp| *exp >= now_ms);
+        if self.seen.insert(c.id, c.expires_ms).is_some() {
+            return Err(format!("command {} replayed", c.id));
+        }
+        Ok(())
     }
 }
 
@@ -529,4 +637,69 @@ pub fn open_serial(path: &str, baud: u32) -> Result<tokio::io::DuplexStream, Err
         }
     });
     Ok(ours)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frame::Agent;
+
+    #[test]
+    fn only_signed_fresh_commands_run_and_only_once() {
+        let cfg = GatewayConfig {
+            name: "gw1".into(),
+            ..GatewayConfig::new("", "a-secret-of-the-gateway", PathBuf::new())
+        };
+        let control = Control::Extinguish {
+            agent: Agent::Powder,
+        };
+        let now = 1_800_000_000_000;
+        let mac = |id, addr, exp| proto::command_mac(&cfg.token, "gw1", id, addr, &control, exp);
+        let cmd = |id, addr, exp, mac: &str| Signed {
+            id,
+            addr,
+            control,
+            expires_ms: exp,
+            mac: mac.into(),
+        };
+        let good = mac(7, 3, now + 30_000);
+        let mut r = Replays::default();
+        assert_eq!(r.check(&cfg, &cmd(7, 3, now + 30_000, &good), now), Ok(()));
+        let e = r
+            .check(&cfg, &cmd(7, 3, now + 30_000, &good), now)
+            .unwrap_err();
+        assert!(e.contains("replayed"), "{e}");
+        // another address, id or expiry under the same signature
+        for (id, addr, exp) in [
+            (7, 4, now + 30_000),
+            (8, 3, now + 30_000),
+            (7, 3, now + 60_000),
+        ] {
+            let c = cmd(id, addr, exp, &good);
+            assert_eq!(r.check(&cfg, &c, now).unwrap_err(), "bad signature");
+        }
+        assert_eq!(
+            r.check(&cfg, &cmd(9, 3, now, ""), now).unwrap_err(),
+            "unsigned command"
+        );
+        let old = mac(9, 3, now - 1);
+        assert!(
+            r.check(&cfg, &cmd(9, 3, now - 1, &old), now)
+                .unwrap_err()
+                .contains("expired")
+        );
+        let ahead = now + MAX_AHEAD_MS + 1;
+        let e = r
+            .check(&cfg, &cmd(10, 3, ahead, &mac(10, 3, ahead)), now)
+            .unwrap_err();
+        assert!(e.contains("too far ahead"), "{e}");
+        // once expired, an id is forgotten (the memory stays bounded)
+        let later = now + 31_000;
+        let fresh = mac(11, 3, later + 30_000);
+        assert_eq!(
+            r.check(&cfg, &cmd(11, 3, later + 30_000, &fresh), later),
+            Ok(())
+        );
+        assert_eq!(r.seen.keys().copied().collect::<Vec<_>>(), vec![11]);
+    }
 }

@@ -163,7 +163,8 @@ pub enum Down {
         #[serde(default)]
         epoch: u64,
     },
-    /// A control frame for the gateway to send.
+    /// A control frame for the gateway to send, signed by the server ([`command_mac`]); the
+    /// gateway executes it only with a valid signature, before it expires, once.
     Command {
         /// Command id (answer with it).
         id: i64,
@@ -171,6 +172,12 @@ pub enum Down {
         addr: u16,
         /// What to send.
         control: Control,
+        /// Until when it may be executed, milliseconds since 1970 (UTC).
+        #[serde(default)]
+        expires_ms: u64,
+        /// [`command_mac`] of the command with the gateway's secret, hexadecimal.
+        #[serde(default)]
+        mac: String,
     },
     /// A reading, to watchers.
     Reading {
@@ -330,6 +337,40 @@ pub fn node_state<'a>(
     best
 }
 
+/// The signature of a command to `gateway`: HMAC-SHA256 with the gateway's secret over the
+/// gateway's name, the command id, the address, the control frame and the expiry, in
+/// lower-case hexadecimal. Binding the name keeps a command for one gateway from being
+/// replayed to another that shares its secret.
+pub fn command_mac(
+    secret: &str,
+    gateway: &str,
+    id: i64,
+    addr: u16,
+    control: &Control,
+    expires_ms: u64,
+) -> String {
+    use hmac::{Hmac, Mac};
+    let mut m = <Hmac<sha2::Sha256> as Mac>::new_from_slice(secret.as_bytes())
+        .expect("HMAC takes keys of any length");
+    let control = serde_json::to_string(control).unwrap_or_default();
+    m.update(
+        format!("fire-wsn command\n{gateway}\n{id}\n{addr}\n{control}\n{expires_ms}").as_bytes(),
+    );
+    m.finalize()
+        .into_bytes()
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// Milliseconds since 1970 (UTC) now, by the system clock.
+pub fn unix_ms() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as u64)
+        .unwrap_or(0)
+}
+
 /// Parses a line to the server. A gateway's readings, the bulk of the traffic, are parsed
 /// straight into their vector (serde's internally tagged enums buffer the whole object first:
 /// 3× slower on a 1,000-reading line).
@@ -371,6 +412,31 @@ pub fn line<T: Serialize>(v: &T) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The vector is Python's `hmac.new(secret, message, hashlib.sha256).hexdigest()` over the
+    /// same message, computed once outside Rust.
+    #[test]
+    fn a_command_mac_is_hmac_sha256_of_the_documented_message() {
+        let control = Control::Extinguish {
+            agent: crate::frame::Agent::Powder,
+        };
+        assert_eq!(
+            serde_json::to_string(&control).unwrap(),
+            r#"{"control":"extinguish","agent":"powder"}"#
+        );
+        let mac = command_mac(
+            "a-secret-of-the-gateway",
+            "gw1",
+            42,
+            3,
+            &control,
+            1_800_000_000_000,
+        );
+        assert_eq!(
+            mac,
+            "1b57487312bc59e519238ac9f98bd3946c184653fad05eab6dc3da32ce5e2cad"
+        );
+    }
 
     #[test]
     fn the_fast_path_parses_what_the_enum_parses() {

@@ -1,12 +1,12 @@
 //! `fire-wsn`: server, gateway, simulator, clients, database statistics and a one-command demo.
 //!
 //! ```text
-//! fire-wsn server --listen ADDR --db FILE [--config FILE] [--gateway-token T] [--operator-token T] [--viewer-token T] [--http ADDR] [--site NAME] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]]
+//! fire-wsn server --listen ADDR --db FILE (--tls-cert F --tls-key F | --plaintext) [--config FILE] [--gateway-token T] [--operator-token T] [--viewer-token T] [--http ADDR] [--site NAME] [--sites A,B,..] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]]
 //! fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) [--token T] [--name N]
-//!                  [--mural-nodes A,B,..] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
+//!                  [--mural-nodes A,B,..] [--ca FILE | --plaintext] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
 //! fire-wsn sim SCENARIO [--speed X] [--serial DEV [--baud B]]
-//! fire-wsn client watch --server ADDR --token T [--json]
-//! fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR --token T
+//! fire-wsn client watch --server ADDR --token T (--ca FILE | --plaintext) [--json]
+//! fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR --token T (--ca FILE | --plaintext)
 //! fire-wsn db stats --db FILE [--json]
 //! fire-wsn demo [--scenario NAME] [--duration S] [--speed X] [--http ADDR] [--json]
 //! ```
@@ -31,11 +31,11 @@ use fire_wsn::server::{FileConfig, Server, ServerConfig};
 use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
 use fire_wsn::store::Store;
 
-const USAGE: &str = "usage: fire-wsn server --listen ADDR --db FILE [--config FILE] [--gateway-token T] [--operator-token T] [--viewer-token T] [--http ADDR] [--site NAME] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]]
-       fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) [--token T] [--name N] [--mural-nodes A,B,..] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
+const USAGE: &str = "usage: fire-wsn server --listen ADDR --db FILE (--tls-cert F --tls-key F | --plaintext) [--config FILE] [--gateway-token T] [--operator-token T] [--viewer-token T] [--http ADDR] [--site NAME] [--sites A,B,..] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]]
+       fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) [--token T] [--name N] [--mural-nodes A,B,..] [--ca FILE | --plaintext] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
        fire-wsn sim SCENARIO [--speed X] [--serial DEV [--baud B]]
-       fire-wsn client watch --server ADDR --token T [--json]
-       fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR --token T
+       fire-wsn client watch --server ADDR --token T (--ca FILE | --plaintext) [--json]
+       fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR --token T (--ca FILE | --plaintext)
        fire-wsn db stats --db FILE [--json]
        fire-wsn demo [--scenario NAME] [--duration S] [--speed X] [--http ADDR] [--json]
 scenarios: normal, butter-lamps, smouldering, flaming, sensor-fault, node-death, link-loss";
@@ -73,11 +73,27 @@ fn pretty(v: &impl serde::Serialize) -> Result<String, String> {
 }
 
 fn server_cmd(mut a: Args) -> Result<String, String> {
-    let listen = need(&mut a, "--listen")?;
-    let db = PathBuf::from(need(&mut a, "--db")?);
     let file = match a.take("--config")? {
         Some(p) => FileConfig::from_path(std::path::Path::new(&p)).map_err(|e| e.to_string())?,
         None => FileConfig::default(),
+    };
+    let own = file.server.clone();
+    let listen = a
+        .take("--listen")?
+        .or(own.listen)
+        .ok_or("--listen (or [server] listen) is required")?;
+    let db = a
+        .take("--db")?
+        .map(PathBuf::from)
+        .or(own.db)
+        .ok_or("--db (or [server] db) is required")?;
+    let cert = a.take("--tls-cert")?.map(PathBuf::from).or(own.tls_cert);
+    let key = a.take("--tls-key")?.map(PathBuf::from).or(own.tls_key);
+    let plaintext = a.flag("--plaintext") || own.plaintext;
+    let tls = match (cert, key) {
+        (Some(cert), Some(key)) => Some(fire_wsn::tls::TlsFiles { cert, key }),
+        (None, None) => None,
+        _ => return Err("--tls-cert and --tls-key go together".into()),
     };
     let mut tokens = file.tokens;
     for (flag, slot) in [
@@ -89,8 +105,15 @@ fn server_cmd(mut a: Args) -> Result<String, String> {
             *slot = Some(t);
         }
     }
-    let http = a.take("--http")?;
-    let site = a.take("--site")?.unwrap_or_else(|| "site".into());
+    let http = a.take("--http")?.or(own.http);
+    let site = a
+        .take("--site")?
+        .or(own.site)
+        .unwrap_or_else(|| "site".into());
+    let extra_sites: Vec<String> = a
+        .take("--sites")?
+        .map(|l| l.split(',').map(|s| s.trim().to_string()).collect())
+        .unwrap_or_default();
     let mqtt = mqtt_of(&mut a, "fire-wsn-server")?;
     a.done()?;
     let cfg = ServerConfig {
@@ -99,8 +122,15 @@ fn server_cmd(mut a: Args) -> Result<String, String> {
         site,
         mqtt,
         plan: file.plan,
-        sites: file.site.into_iter().map(|s| s.name).collect(),
+        sites: file
+            .site
+            .into_iter()
+            .map(|s| s.name)
+            .chain(extra_sites)
+            .collect(),
         gateways: file.gateway,
+        tls,
+        plaintext,
         ..ServerConfig::new(listen, db, tokens)
     };
     runtime()?.block_on(async move {
@@ -159,6 +189,8 @@ fn gateway_cmd(mut a: Args) -> Result<String, String> {
             .map_err(|_| "give the gateway's secret in FIRE_WSN_GATEWAY_SECRET (or --token)")?,
     };
     let name = a.take("--name")?.unwrap_or_else(|| "gateway".into());
+    let ca = a.take("--ca")?.map(PathBuf::from);
+    let plaintext = a.flag("--plaintext");
     let mural_nodes = match a.take("--mural-nodes")? {
         None => Default::default(),
         Some(list) => list
@@ -201,6 +233,8 @@ fn gateway_cmd(mut a: Args) -> Result<String, String> {
         mqtt,
         site,
         mural_nodes,
+        ca,
+        plaintext,
         ..GatewayConfig::new(server, token, spool)
     };
     runtime()?.block_on(async move {
@@ -321,12 +355,22 @@ fn client_cmd(mut a: Args) -> Result<String, String> {
     let verb = a.remove_first().ok_or("client watch or client command")?;
     let server = need(&mut a, "--server")?;
     let token = need(&mut a, "--token")?;
+    let tls = match (a.take("--ca")?, a.flag("--plaintext")) {
+        (Some(ca), false) => {
+            Some(fire_wsn::tls::connector(std::path::Path::new(&ca)).map_err(|e| e.to_string())?)
+        }
+        (None, true) => None,
+        (Some(_), true) => return Err("give --ca or --plaintext, not both".into()),
+        (None, false) => {
+            return Err("give --ca FILE to verify the server, or --plaintext".into());
+        }
+    };
     match verb.as_str() {
         "watch" => {
             let json = a.flag("--json");
             a.done()?;
             runtime()?.block_on(async move {
-                let mut c = Client::connect(&server, &token)
+                let mut c = Client::connect_with(&server, &token, tls.as_ref())
                     .await
                     .map_err(|e| e.to_string())?;
                 c.send(&Up::Status).await.map_err(|e| e.to_string())?;
@@ -349,7 +393,7 @@ fn client_cmd(mut a: Args) -> Result<String, String> {
             let words = a.into_inner();
             let cmd = parse_command(&words)?;
             runtime()?.block_on(async move {
-                let mut c = Client::connect(&server, &token)
+                let mut c = Client::connect_with(&server, &token, tls.as_ref())
                     .await
                     .map_err(|e| e.to_string())?;
                 c.command(cmd).await.map_err(|e| e.to_string())

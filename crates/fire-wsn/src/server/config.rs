@@ -117,11 +117,34 @@ impl std::fmt::Debug for GatewayIdentity {
     }
 }
 
-/// The server's configuration file (TOML): detection, supervision, mural zones, sites,
-/// gateways, tokens, plan.
+/// The `[server]` table: where it listens and stores, and its TLS (command-line flags
+/// override each).
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServerSection {
+    /// The TCP listener's address.
+    pub listen: Option<String>,
+    /// The dashboard's address.
+    pub http: Option<String>,
+    /// The own site's database file.
+    pub db: Option<PathBuf>,
+    /// The own site's name.
+    pub site: Option<String>,
+    /// The TLS certificate chain (PEM).
+    pub tls_cert: Option<PathBuf>,
+    /// The TLS private key (PEM).
+    pub tls_key: Option<PathBuf>,
+    /// Plain TCP instead of TLS (for a trusted network only).
+    pub plaintext: bool,
+}
+
+/// The server's configuration file (TOML): listeners, detection, supervision, mural zones,
+/// sites, gateways, tokens, plan.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FileConfig {
+    /// Listeners, database, TLS.
+    pub server: ServerSection,
     /// Detection and supervision.
     pub engine: EngineConfig,
     /// Tokens (command-line flags override them).
@@ -332,6 +355,15 @@ impl Credentials {
         }
     }
 
+    /// The secret a gateway called `name` signs with: its identity's, or the shared gateway
+    /// token for a name without one.
+    pub(crate) fn secret_of(&self, name: &str) -> Option<&str> {
+        match self.gateways.get(name) {
+            Some(g) => Some(&g.secret),
+            None => self.tokens.gateway.as_deref(),
+        }
+    }
+
     /// The provisioned node lists of `site`'s gateways.
     pub(crate) fn provisioned(&self, site: &str) -> BTreeMap<String, BTreeSet<u16>> {
         self.gateways
@@ -371,10 +403,17 @@ pub struct ServerConfig {
     pub gateways: Vec<GatewayIdentity>,
     /// Commits to fail, for fault-injection tests (default: none).
     pub faults: Faults,
+    /// TLS on the TCP listener (default: none).
+    pub tls: Option<crate::tls::TlsFiles>,
+    /// Serve plain TCP without TLS (default: false; then [`ServerConfig::tls`] is required).
+    /// For tests and a trusted network only: secrets then cross it in the clear.
+    pub plaintext: bool,
 }
 
 impl ServerConfig {
-    /// A configuration with defaults: improved detection, 180 s supervision, system clock.
+    /// A configuration with defaults: improved detection, 180 s supervision, system clock, no
+    /// TLS and not plaintext either (set one of [`ServerConfig::tls`] and
+    /// [`ServerConfig::plaintext`]).
     pub fn new(listen: impl Into<String>, db: impl Into<PathBuf>, tokens: Tokens) -> Self {
         Self {
             listen: listen.into(),
@@ -390,6 +429,8 @@ impl ServerConfig {
             sites: Vec::new(),
             gateways: Vec::new(),
             faults: Faults::default(),
+            tls: None,
+            plaintext: false,
         }
     }
 }

@@ -325,7 +325,7 @@ impl Shared {
             self.clock,
             &db,
             plan,
-            self.creds.provisioned(name),
+            self.creds.clone(),
             self.faults.clone(),
         )?;
         let (jobs, rx) = smpsc::channel();

@@ -82,6 +82,22 @@ impl Server {
                 "site name `{bad}`: use 1-64 of A-Z a-z 0-9 _ -"
             )));
         }
+        let tls = match (&cfg.tls, cfg.plaintext) {
+            (Some(files), false) => Some(crate::tls::acceptor(files)?),
+            (None, true) => None,
+            (Some(_), true) => {
+                return Err(Error::Config(
+                    "TLS files and plaintext both given: choose one".into(),
+                ));
+            }
+            (None, false) => {
+                return Err(Error::Config(
+                    "no TLS certificate: give tls_cert and tls_key, or plaintext = true for a \
+                     trusted network"
+                        .into(),
+                ));
+            }
+        };
         let creds = Credentials::new(cfg.tokens.clone(), &cfg.gateways, &cfg.site, &allowed)?;
         let shared = Arc::new(Shared::new(&cfg, creds, allowed));
         // validates the site name and the engine's configuration
@@ -144,7 +160,16 @@ impl Server {
                 }
             }
         });
-        tokio::spawn(tcp::serve(listener, shared.clone(), own, stopped.clone()));
+        if tls.is_none() {
+            tracing::warn!(%addr, "plain TCP: secrets and commands cross the network in the clear");
+        }
+        tokio::spawn(tcp::serve(
+            listener,
+            tls,
+            shared.clone(),
+            own,
+            stopped.clone(),
+        ));
         let http_addr = http.as_ref().map(|(_, a)| *a);
         if let Some((l, _)) = http {
             tokio::spawn(crate::web::serve(l, shared.clone(), stopped.clone()));

@@ -15,7 +15,6 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use tokio::io::AsyncWriteExt;
-use tokio::net::tcp::OwnedReadHalf;
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 use tokio_stream::StreamExt;
@@ -23,6 +22,10 @@ use tokio_util::codec::{FramedRead, LinesCodec};
 
 use super::hub::{Committed, Job, OUTBOX, Outbox, Shared, Site, ack_lines, gateway_job};
 use crate::proto::{self, Down, Hello, MAX_LINE, Role, Up};
+use crate::tls::BoxIo;
+
+/// A connection's lines in.
+type Lines = FramedRead<tokio::io::ReadHalf<BoxIo>, LinesCodec>;
 
 /// The longest line before the hello, bytes.
 pub const HELLO_LINE: usize = 4 << 10;
@@ -40,6 +43,7 @@ const DRAIN: Duration = Duration::from_secs(2);
 /// Accepts until `stop`: each connection within the caps gets its own task.
 pub(crate) async fn serve(
     listener: TcpListener,
+    tls: Option<tokio_rustls::TlsAcceptor>,
     sh: Arc<Shared>,
     own: Arc<Site>,
     mut stop: watch::Receiver<bool>,
@@ -62,14 +66,41 @@ pub(crate) async fn serve(
                     continue; // dropping the stream closes it
                 };
                 conn_id += 1;
-                let (sh, own) = (sh.clone(), own.clone());
+                let (sh, own, tls) = (sh.clone(), own.clone(), tls.clone());
                 let id = conn_id;
                 tokio::spawn(async move {
-                    connection(s, peer, sh, own, id).await;
+                    if let Some(io) = handshake(s, peer, tls).await {
+                        connection(io, peer, sh, own, id).await;
+                    }
                     drop(slot);
                 });
             }
             _ = stop.changed() => break,
+        }
+    }
+}
+
+/// The TLS handshake (within [`HELLO_TIMEOUT`]), or the plain stream.
+async fn handshake(
+    s: TcpStream,
+    peer: SocketAddr,
+    tls: Option<tokio_rustls::TlsAcceptor>,
+) -> Option<BoxIo> {
+    if let Err(e) = s.set_nodelay(true) {
+        tracing::debug!(%peer, "nodelay: {e}");
+    }
+    let Some(tls) = tls else {
+        return Some(Box::new(s));
+    };
+    match tokio::time::timeout(HELLO_TIMEOUT, tls.accept(s)).await {
+        Ok(Ok(t)) => Some(Box::new(t)),
+        Ok(Err(e)) => {
+            tracing::warn!(%peer, "TLS handshake failed: {e}");
+            None
+        }
+        Err(_) => {
+            tracing::warn!(%peer, "TLS handshake timed out");
+            None
         }
     }
 }
@@ -82,7 +113,7 @@ enum Peer {
 
 /// Reads and checks the hello; `Err` with the line to answer when refused.
 async fn hello(
-    lines: &mut FramedRead<OwnedReadHalf, LinesCodec>,
+    lines: &mut Lines,
     sh: &Shared,
     own: &Arc<Site>,
     peer: &SocketAddr,
@@ -127,17 +158,8 @@ async fn hello(
     }
 }
 
-async fn connection(
-    stream: TcpStream,
-    peer: SocketAddr,
-    sh: Arc<Shared>,
-    own: Arc<Site>,
-    conn: u64,
-) {
-    if let Err(e) = stream.set_nodelay(true) {
-        tracing::debug!(%peer, "nodelay: {e}");
-    }
-    let (rd, mut wr) = stream.into_split();
+async fn connection(stream: BoxIo, peer: SocketAddr, sh: Arc<Shared>, own: Arc<Site>, conn: u64) {
+    let (rd, mut wr) = tokio::io::split(stream);
     let mut lines = FramedRead::new(rd, LinesCodec::new_with_max_length(HELLO_LINE));
     let (tx, mut rx) = mpsc::channel::<String>(OUTBOX);
     let write_task = tokio::spawn(async move {
@@ -182,13 +204,7 @@ async fn say(tx: &Outbox, d: &Down) {
 }
 
 /// A gateway's lines: readings (acknowledged in order after their commit), pings, results.
-async fn gateway(
-    mut lines: FramedRead<OwnedReadHalf, LinesCodec>,
-    tx: Outbox,
-    site: &Site,
-    name: String,
-    conn: u64,
-) {
+async fn gateway(mut lines: Lines, tx: Outbox, site: &Site, name: String, conn: u64) {
     tracing::info!(site = %site.name, gateway = %name, "gateway connected");
     let attach = Job::Attach {
         gateway: name.clone(),
@@ -274,7 +290,7 @@ async fn gateway(
 
 /// A client's lines: watch, status, commands.
 async fn client(
-    mut lines: FramedRead<OwnedReadHalf, LinesCodec>,
+    mut lines: Lines,
     tx: Outbox,
     sh: &Shared,
     site: &Arc<Site>,

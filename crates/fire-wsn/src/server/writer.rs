@@ -15,7 +15,7 @@ use std::time::Duration;
 
 use tokio::sync::{broadcast, oneshot};
 
-use super::config::PlanNode;
+use super::config::{Credentials, PlanNode};
 use super::hub::{Acked, Committed, Job, Outbox, Published};
 use crate::Error;
 use crate::clock::Clock;
@@ -73,6 +73,10 @@ impl Live {
 /// nodes); a watcher further behind is dropped.
 const STREAM: usize = 8192;
 
+/// How long a gateway may execute a command after the server sent it, milliseconds (the
+/// gateways' clocks must be within this of the server's).
+const COMMAND_TTL_MS: u64 = 30_000;
+
 /// Commands sent to gateways and not yet answered that are remembered (with the gateways
 /// that may answer them); the oldest are forgotten past this.
 const AWAITED: usize = 10_000;
@@ -108,6 +112,8 @@ pub(crate) struct Writer {
     provisioned_to: HashMap<u16, String>,
     /// The gateway each node not provisioned was bound to when it first reported.
     bound: HashMap<u16, String>,
+    /// The gateways' secrets, to sign commands with.
+    creds: Credentials,
 }
 
 /// A command waiting for its gateway: who to answer, and the release it would confirm.
@@ -154,7 +160,7 @@ impl Writer {
         clock: Clock,
         db: &Path,
         plan: Vec<PlanNode>,
-        provisioned: BTreeMap<String, BTreeSet<u16>>,
+        creds: Credentials,
         faults: Faults,
     ) -> Result<(Writer, Store, broadcast::Sender<Arc<Published>>), Error> {
         let mut engine = Engine::new(engine)?;
@@ -169,6 +175,7 @@ impl Writer {
                 .push(r.t, r.record);
         }
         let (out, _) = broadcast::channel(STREAM);
+        let provisioned = creds.provisioned(name);
         let sounding = engine.book().sounding();
         let writer = Writer {
             engine,
@@ -189,6 +196,7 @@ impl Writer {
                 .collect(),
             provisioned,
             bound: store.bindings()?.into_iter().collect(),
+            creds,
         };
         Ok((writer, store, out))
     }
@@ -244,11 +252,23 @@ impl Writer {
             return None;
         }
         let id = self.log(b, role, peer, &text, "sent", "");
-        let line = proto::line(&Down::Command { id, addr, control });
+        let expires_ms = proto::unix_ms() + COMMAND_TTL_MS;
         let mut answering = HashSet::new();
         for (g, tx) in targets {
+            let Some(secret) = self.creds.secret_of(&g) else {
+                tracing::error!(site = %self.site, gateway = %g, "no secret to sign a command with");
+                continue;
+            };
+            let mac = proto::command_mac(secret, &g, id, addr, &control, expires_ms);
+            let line = proto::line(&Down::Command {
+                id,
+                addr,
+                control,
+                expires_ms,
+                mac,
+            });
             answering.insert(g.clone());
-            b.after.push(After::Send(g, tx, line.clone()));
+            b.after.push(After::Send(g, tx, line));
         }
         self.awaited.insert(id, answering);
         while self.awaited.len() > AWAITED {

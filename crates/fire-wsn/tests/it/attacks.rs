@@ -126,6 +126,7 @@ fn gateways_speak_only_for_themselves() {
         let server = Server::start(ServerConfig {
             gateways: identities(),
             clock: Clock::simulated(1.0),
+            plaintext: true,
             ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens)
         })
         .await
@@ -215,6 +216,7 @@ fn water_at_a_mural_is_refused_by_the_gateway_itself() {
                 name: "site".into(),
                 clock,
                 mural_nodes: b.mural_nodes().collect(),
+                plaintext: true,
                 ..GatewayConfig::new(addr, "secret", dir.join("spool"))
             },
             ours,
@@ -236,10 +238,15 @@ fn water_at_a_mural_is_refused_by_the_gateway_itself() {
         .unwrap();
         for (id, agent) in [(7, Agent::Water), (8, Agent::Powder)] {
             let control = Control::Extinguish { agent };
+            // signed with the gateway's secret: only the safety policy stands in the way
+            let expires_ms = proto::unix_ms() + 30_000;
+            let mac = proto::command_mac("secret", "site", id, mural, &control, expires_ms);
             let cmd = Down::Command {
                 id,
                 addr: mural,
                 control,
+                expires_ms,
+                mac,
             };
             wr.write_all(send(cmd).as_bytes()).await.unwrap();
         }
@@ -389,6 +396,7 @@ fn a_restarted_journal_numbering_is_stored_not_dropped() {
                     name: "site".into(),
                     clock,
                     poll_s: 0.5,
+                    plaintext: true,
                     ..GatewayConfig::new(addr.clone(), site::GATEWAY, dir.join("spool"))
                 },
                 ours,
@@ -526,5 +534,231 @@ fn a_watcher_that_never_reads_costs_bounded_memory() {
         growth < 16 << 10,
         "RSS grew {growth} KiB from 20,000 to 100,000 readings"
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The `p`-th percentile of `xs` (sorted in place), by the nearest rank.
+fn percentile(xs: &mut [f64], p: f64) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    let rank = ((p / 100.0) * xs.len() as f64).ceil() as usize;
+    xs[rank.clamp(1, xs.len()) - 1]
+}
+
+/// 500 unauthenticated connections send garbage and wrong secrets as fast as they can while
+/// readings and then a fire travel gateway → server → watcher: the readings' latency p99 and
+/// the alarm's latency stay within 100 ms, and the database does not grow by a row per
+/// attempt. It loads both cores for seconds, so it runs alone: `cargo xtask ci` runs it after
+/// the other tests (`cargo test -p fire-wsn --test it -- --ignored`).
+#[test]
+#[ignore = "loads the machine: run alone (cargo xtask ci does)"]
+fn a_flood_of_strangers_does_not_delay_the_alarm() {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+    let dir = scratch("flood");
+    let db = dir.join("fire.db");
+    let (server, addr) = site::spawn_server("127.0.0.1:0", &db, &["--viewer-token", site::VIEWER]);
+    let server = KillOnDrop(server);
+    let attempts = Arc::new(AtomicU64::new(0));
+    let (mut latencies, alarm) = rt().block_on(async {
+        let mut watcher = Client::connect(&addr, site::VIEWER).await.unwrap();
+        watcher.send(&Up::Watch).await.unwrap();
+        let (mut gw, w) = Raw::gateway(&addr, "site", site::GATEWAY).await;
+        assert!(matches!(w, Some(Down::Welcome { .. })), "{w:?}");
+        let stop = Arc::new(AtomicBool::new(false));
+        let mut flood = Vec::new();
+        for i in 0..500u32 {
+            let (addr, stop, attempts) = (addr.clone(), stop.clone(), attempts.clone());
+            flood.push(tokio::spawn(async move {
+                while !stop.load(Ordering::Relaxed) {
+                    let Ok(mut s) = TcpStream::connect(&addr).await else {
+                        tokio::time::sleep(Duration::from_millis(5)).await;
+                        continue;
+                    };
+                    attempts.fetch_add(1, Ordering::Relaxed);
+                    let line = if i % 2 == 0 {
+                        proto::line(&Up::Hello {
+                            hello: Hello::Client,
+                            token: format!("guess-{i}"),
+                            gateway: None,
+                        })
+                    } else {
+                        "\u{1}garbage{{{\n".to_string()
+                    };
+                    let _ = s.write_all(line.as_bytes()).await;
+                    let mut sink = Vec::new();
+                    let _ = tokio::time::timeout(Duration::from_secs(6), s.read_to_end(&mut sink))
+                        .await;
+                }
+            }));
+        }
+        tokio::time::sleep(Duration::from_secs(1)).await; // the flood at full strength
+        // readings one by one, each timed from its send to the watcher
+        let mut sent_at = std::collections::HashMap::new();
+        let mut latencies = Vec::new();
+        let mut alarm = None;
+        let mut fire_sent = None;
+        for seq in 1..=300u64 {
+            let hot = seq > 298; // the last two are a fire at node 5 (80 °C)
+            let r = Reading {
+                seq,
+                t: seq as f64 * 0.5,
+                record: record(5, if hot { 80.0 } else { 20.0 }),
+            };
+            sent_at.insert(seq, Instant::now());
+            if hot {
+                fire_sent = Some(Instant::now());
+            }
+            gw.send(&Up::Readings {
+                readings: vec![r],
+                epoch: 1,
+            })
+            .await;
+            let until = Instant::now() + Duration::from_millis(20);
+            while let Ok(Ok(Some(d))) = tokio::time::timeout_at(until.into(), watcher.recv()).await
+            {
+                match d {
+                    Down::Reading { reading, .. } => {
+                        if let Some(t0) = sent_at.remove(&reading.seq) {
+                            latencies.push(t0.elapsed().as_secs_f64() * 1e3);
+                        }
+                    }
+                    Down::Event { event } if event.class == Class::Alarm => {
+                        alarm = fire_sent.map(|t| t.elapsed().as_secs_f64() * 1e3);
+                    }
+                    _ => {}
+                }
+            }
+        }
+        let until = Instant::now() + Duration::from_secs(2);
+        while alarm.is_none() && Instant::now() < until {
+            if let Ok(Ok(Some(Down::Event { event }))) =
+                tokio::time::timeout(Duration::from_millis(100), watcher.recv()).await
+                && event.class == Class::Alarm
+            {
+                alarm = fire_sent.map(|t| t.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+        stop.store(true, Ordering::Relaxed);
+        for f in flood {
+            f.abort();
+        }
+        tokio::time::sleep(Duration::from_millis(1500)).await; // the last refusal flush
+        (latencies, alarm)
+    });
+    drop(server);
+    let attempts = attempts.load(Ordering::Relaxed);
+    let rows = Store::open_read_only(&db)
+        .unwrap()
+        .stats()
+        .unwrap()
+        .commands;
+    let n = latencies.len();
+    let (p50, p99) = (
+        percentile(&mut latencies, 50.0),
+        percentile(&mut latencies, 99.0),
+    );
+    let alarm = alarm.expect("the alarm reached the watcher");
+    println!(
+        "flood: {attempts} unauthenticated attempts by 500 tasks, {rows} command rows; \
+         readings gateway → watcher p50 {p50:.2} ms, p99 {p99:.2} ms ({n} samples); \
+         fire alarm {alarm:.2} ms after the reading that confirmed it was sent"
+    );
+    assert!(n >= 290, "{n} of 300 readings reached the watcher");
+    assert!(p99 <= 100.0, "p99 {p99} ms");
+    assert!(alarm <= 100.0, "alarm {alarm} ms");
+    assert!(attempts > 1000, "the flood ran: {attempts} attempts");
+    assert!(rows * 10 < attempts, "{rows} rows for {attempts} attempts");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// TLS on the server's listener: a gateway and a client that trust its CA are served; a
+/// gateway that trusts another CA, or meets a server that is not the real one (a plain
+/// listener on the address), sends neither its secret nor a reading; a plain client is
+/// turned away at the handshake.
+#[test]
+fn over_tls_only_the_real_server_gets_a_secret() {
+    let dir = scratch("tls");
+    let [ca, cert, key] = site::certificates(&dir, "real");
+    let other_ca = {
+        let d = dir.join("other");
+        std::fs::create_dir_all(&d).unwrap();
+        site::certificates(&d, "other")[0].clone()
+    };
+    rt().block_on(async {
+        let clock = Clock::simulated(20.0);
+        let server = Server::start(ServerConfig {
+            clock,
+            tls: Some(fire_wsn::tls::TlsFiles { cert, key }),
+            ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), site::tokens())
+        })
+        .await
+        .unwrap();
+        let addr = server.local_addr().to_string();
+        let start = |server: String, ca: &std::path::Path, spool: &str| {
+            let b = Building::monastery();
+            let coord = Coordinator::new(
+                Environment::new(b.clone(), Scenario::new(ScenarioKind::Normal, &b)),
+                Radio::default(),
+            );
+            let (ours, theirs) = tokio::io::duplex(1 << 16);
+            tokio::spawn(fire_wsn::sim::serve(coord, clock, theirs, 0));
+            Gateway::start(
+                GatewayConfig {
+                    name: "site".into(),
+                    clock,
+                    ca: Some(ca.to_path_buf()),
+                    ..GatewayConfig::new(server, site::GATEWAY, dir.join(spool))
+                },
+                ours,
+            )
+            .unwrap()
+        };
+        let good = start(addr.clone(), &ca, "spool-good");
+        let wrong = start(addr.clone(), &other_ca, "spool-wrong");
+        // a listener that is not the server: it sees a TLS ClientHello and nothing else
+        let fake = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let spoofed = start(fake.local_addr().unwrap().to_string(), &ca, "spool-spoofed");
+        let (mut s, _) = fake.accept().await.unwrap();
+        let mut seen = vec![0u8; 1 << 16];
+        let n = tokio::time::timeout(Duration::from_secs(5), s.read(&mut seen))
+            .await
+            .unwrap()
+            .unwrap();
+        drop(s); // the handshake cannot complete: no certificate
+        let seen = &seen[..n];
+        assert_eq!(seen.first(), Some(&0x16), "a TLS handshake record");
+        let secret = site::GATEWAY.as_bytes();
+        assert!(
+            !seen.windows(secret.len()).any(|w| w == secret),
+            "the secret leaked"
+        );
+        assert!(wait_for(|| good.stats().readings_acknowledged >= 57, 20.0).await);
+        // clients: with the CA served, without TLS refused
+        let tls = fire_wsn::tls::connector(&ca).unwrap();
+        let mut c = Client::connect_with(&addr, OPERATOR, Some(&tls))
+            .await
+            .unwrap();
+        c.send(&Up::Status).await.unwrap();
+        assert!(matches!(c.recv().await.unwrap(), Some(Down::Status { .. })));
+        assert!(
+            Client::connect(&addr, OPERATOR).await.is_err(),
+            "plain client served"
+        );
+        let other = fire_wsn::tls::connector(&other_ca).unwrap();
+        let e = Client::connect_with(&addr, OPERATOR, Some(&other))
+            .await
+            .unwrap_err();
+        assert!(e.to_string().contains("TLS"), "{e}");
+        for (name, g) in [("wrong CA", wrong), ("spoofed", spoofed)] {
+            let st = g.stop(Duration::from_millis(100)).await;
+            assert!(st.readings_produced > 0, "{name}");
+            assert_eq!(st.readings_acknowledged, 0, "{name}: {st:?}");
+        }
+        let st = good.stop(Duration::from_secs(20)).await;
+        assert_eq!(st.readings_acknowledged, st.readings_produced, "{st:?}");
+        server.shutdown().await.unwrap();
+    });
+    let store = Store::open_read_only(&dir.join("fire.db")).unwrap();
+    assert!(!store.sequences("site").unwrap().is_empty());
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -13,6 +13,8 @@ use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, Scenari
 use fire_wsn::store::Store;
 
 use crate::mosquitto::{self, Broker};
+#[cfg(feature = "mqtt-tls")]
+use crate::site::certificates;
 use crate::site::{GATEWAY, engine_for, scratch, tokens, wait_for};
 
 fn broker_or_skip() -> Option<std::path::PathBuf> {
@@ -81,6 +83,7 @@ fn three_sites_through_a_broker_that_is_killed_lose_no_acknowledged_reading() {
             mqtt: Some(MqttConfig::new(&broker.addr, "fire-wsn-server-test")),
             http: Some("127.0.0.1:0".into()),
             sites: vec!["lhasa".into(), "shigatse".into(), "gyantse".into()],
+            plaintext: true,
             ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens())
         })
         .await
@@ -192,64 +195,6 @@ fn three_sites_through_a_broker_that_is_killed_lose_no_acknowledged_reading() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// A CA and a broker certificate for 127.0.0.1 (openssl), in `dir`: (CA, certificate, key).
-#[cfg(feature = "mqtt-tls")]
-fn certificates(dir: &std::path::Path, name: &str) -> [std::path::PathBuf; 3] {
-    let run = |args: &[&str]| {
-        let out = std::process::Command::new("openssl")
-            .args(args)
-            .current_dir(dir)
-            .output()
-            .expect("openssl");
-        assert!(
-            out.status.success(),
-            "openssl {args:?}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    };
-    let (ca, ca_key) = (format!("{name}-ca.crt"), format!("{name}-ca.key"));
-    let subj = format!("/CN=fire-wsn test CA {name}");
-    run(&[
-        "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", &ca_key, "-out", &ca, "-days",
-        "2", "-subj", &subj,
-    ]);
-    run(&[
-        "req",
-        "-newkey",
-        "rsa:2048",
-        "-nodes",
-        "-keyout",
-        "broker.key",
-        "-out",
-        "broker.csr",
-        "-subj",
-        "/CN=127.0.0.1",
-    ]);
-    std::fs::write(
-        dir.join("ext.cnf"),
-        "subjectAltName=IP:127.0.0.1,DNS:localhost\nbasicConstraints=CA:FALSE\nextendedKeyUsage=serverAuth\n",
-    )
-    .unwrap();
-    run(&[
-        "x509",
-        "-req",
-        "-in",
-        "broker.csr",
-        "-CA",
-        &ca,
-        "-CAkey",
-        &ca_key,
-        "-CAcreateserial",
-        "-out",
-        "broker.crt",
-        "-days",
-        "2",
-        "-extfile",
-        "ext.cnf",
-    ]);
-    [dir.join(ca), dir.join("broker.crt"), dir.join("broker.key")]
-}
-
 #[cfg(feature = "mqtt-tls")]
 #[test]
 fn a_site_over_tls_is_stored_and_plain_or_wrongly_trusting_gateways_are_not() {
@@ -280,6 +225,7 @@ fn a_site_over_tls_is_stored_and_plain_or_wrongly_trusting_gateways_are_not() {
             site: "hq".into(),
             mqtt: Some(trusted("server-tls", Some(&ca))),
             sites: vec!["secure".into(), "plain".into(), "wrong".into()],
+            plaintext: true,
             ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens())
         })
         .await
@@ -304,6 +250,78 @@ fn a_site_over_tls_is_stored_and_plain_or_wrongly_trusting_gateways_are_not() {
             assert!(stored(&dir, site).is_empty(), "{site}");
         }
         server.shutdown().await.unwrap();
+    });
+    drop(broker);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Whoever may publish on a gateway's `down` topic still cannot command it: an unsigned
+/// command, one signed with another secret and a replay of a valid one are refused (the valve
+/// stays shut); the valid one runs once.
+#[test]
+fn forged_and_replayed_commands_on_the_broker_are_not_executed() {
+    use fire_wsn::frame::{Agent, Control};
+    use fire_wsn::proto::{self, Down};
+    use rumqttc::{AsyncClient, MqttOptions, QoS};
+    let Some(bin) = broker_or_skip() else { return };
+    let dir = scratch("mqtt-forged");
+    let broker = Broker::start(&bin, &dir.join("broker"));
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(async {
+        let clock = Clock::simulated(20.0);
+        let m = MqttConfig::new(&broker.addr, "gw-forged");
+        let (gw, sim) = gateway(m, "lhasa", ScenarioKind::Normal, clock, &dir);
+        let (host, port) = broker.addr.rsplit_once(':').unwrap();
+        let mut o = MqttOptions::new("intruder", host, port.parse().unwrap());
+        o.set_keep_alive(Duration::from_secs(5));
+        let (intruder, mut el) = AsyncClient::new(o, 16);
+        tokio::spawn(async move { while el.poll().await.is_ok() {} });
+        // the gateway is subscribed once its first readings went out
+        assert!(wait_for(|| gw.stats().readings_produced > 0, 10.0).await);
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let b = Building::monastery();
+        let (target, forged_at) = (b.nodes[3].addr, b.nodes[4].addr);
+        let control = Control::Extinguish {
+            agent: Agent::Powder,
+        };
+        let expires_ms = proto::unix_ms() + 30_000;
+        let command = |id, addr, mac: String| {
+            proto::line(&Down::Command {
+                id,
+                addr,
+                control,
+                expires_ms,
+                mac,
+            })
+        };
+        let valid = proto::command_mac(GATEWAY, "gw1", 1, target, &control, expires_ms);
+        let other = proto::command_mac("not-the-secret", "gw1", 2, forged_at, &control, expires_ms);
+        let down = fire_wsn::mqtt::gateway_topic("lhasa", "gw1", "down");
+        for line in [
+            command(3, forged_at, String::new()),
+            command(2, forged_at, other),
+            command(1, target, valid.clone()),
+            command(1, target, valid),
+        ] {
+            intruder
+                .publish(&down, QoS::AtLeastOnce, false, line)
+                .await
+                .unwrap();
+        }
+        assert!(
+            wait_for(|| gw.stats().commands_refused >= 3, 10.0).await,
+            "{:?}",
+            gw.stats()
+        );
+        let st = gw.stop(Duration::from_millis(100)).await;
+        assert_eq!((st.commands, st.commands_refused), (1, 3), "{st:?}");
+        let coord = sim.await.unwrap().unwrap();
+        assert_eq!(
+            coord.released(target),
+            Some(Agent::Powder),
+            "the signed one ran"
+        );
+        assert_eq!(coord.released(forged_at), None, "no forged command ran");
     });
     drop(broker);
     let _ = std::fs::remove_dir_all(&dir);

@@ -267,6 +267,16 @@ fn tokens_commands_and_speakers() {
         // silence every other alarm too, then the speakers stop
         op.command(Command::Alarm { on: false }).await.unwrap();
         let db = site.dir.join("fire.db");
+        // the reply does not wait for the gateways: wait for the speaker-off to be executed
+        let off_done = || {
+            Store::open_read_only(&db)
+                .and_then(|s| s.commands())
+                .is_ok_and(|cmds| {
+                    cmds.iter()
+                        .any(|c| c.1.contains("\"on\":false") && c.2 == "done")
+                })
+        };
+        assert!(wait_for(off_done, 10.0).await, "speaker off executed");
         let (_, coord, _) = site.stop().await;
         assert_eq!(coord.released(mural), Some(Agent::Powder));
         assert!(!coord.speaker(mural), "silenced");
@@ -348,6 +358,7 @@ fn a_killed_server_loses_no_acknowledged_reading() {
                 name: "site".into(),
                 clock,
                 poll_s: 0.5,
+                plaintext: true,
                 ..fire_wsn::gateway::GatewayConfig::new(addr.clone(), site::GATEWAY, dir.join("spool"))
             },
             ours,

@@ -60,6 +60,7 @@ impl Site {
         let mut cfg = ServerConfig {
             engine: engine_for(&b),
             clock,
+            plaintext: true,
             ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens())
         };
         server(&mut cfg);
@@ -71,6 +72,7 @@ impl Site {
             GatewayConfig {
                 name: "site".into(),
                 clock,
+                plaintext: true,
                 ..GatewayConfig::new(server.local_addr().to_string(), GATEWAY, dir.join("spool"))
             },
             ours,
@@ -109,7 +111,7 @@ pub fn spawn_server_with(
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_fire-wsn"))
         .args(["server", "--listen", listen, "--db"])
         .arg(db)
-        .args(["--gateway-token", gateway])
+        .args(["--gateway-token", gateway, "--plaintext"])
         .args(more)
         .stdout(std::process::Stdio::piped())
         .spawn()
@@ -141,4 +143,62 @@ pub async fn wait_for<F: Fn() -> bool>(f: F, secs: f64) -> bool {
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     f()
+}
+
+/// A CA and a server certificate for 127.0.0.1 and localhost (openssl), in `dir`: (CA,
+/// certificate, key).
+pub fn certificates(dir: &std::path::Path, name: &str) -> [std::path::PathBuf; 3] {
+    let run = |args: &[&str]| {
+        let out = std::process::Command::new("openssl")
+            .args(args)
+            .current_dir(dir)
+            .output()
+            .expect("openssl");
+        assert!(
+            out.status.success(),
+            "openssl {args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    let (ca, ca_key) = (format!("{name}-ca.crt"), format!("{name}-ca.key"));
+    let subj = format!("/CN=fire-wsn test CA {name}");
+    run(&[
+        "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", &ca_key, "-out", &ca, "-days",
+        "2", "-subj", &subj,
+    ]);
+    run(&[
+        "req",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "broker.key",
+        "-out",
+        "broker.csr",
+        "-subj",
+        "/CN=127.0.0.1",
+    ]);
+    std::fs::write(
+        dir.join("ext.cnf"),
+        "subjectAltName=IP:127.0.0.1,DNS:localhost\nbasicConstraints=CA:FALSE\nextendedKeyUsage=serverAuth\n",
+    )
+    .unwrap();
+    run(&[
+        "x509",
+        "-req",
+        "-in",
+        "broker.csr",
+        "-CA",
+        &ca,
+        "-CAkey",
+        &ca_key,
+        "-CAcreateserial",
+        "-out",
+        "broker.crt",
+        "-days",
+        "2",
+        "-extfile",
+        "ext.cnf",
+    ]);
+    [dir.join(ca), dir.join("broker.crt"), dir.join("broker.key")]
 }

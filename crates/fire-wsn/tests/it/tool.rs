@@ -37,7 +37,7 @@ fn bad_input_is_one_line_and_a_non_zero_exit() {
     ];
     // the dashboard, sites and MQTT
     let server: &[&str] = &["server", "--listen", "127.0.0.1:0", "--db", "/tmp/x.db"];
-    let server = [server, &["--gateway-token", "g"]].concat();
+    let server = [server, &["--gateway-token", "g", "--plaintext"]].concat();
     let gateway: &[&str] = &["gateway", "--sim", "normal", "--token", "t"];
     let more: [(&[&str], &[&str]); 8] = [
         (gateway, &[]),
@@ -120,6 +120,7 @@ fn server_gateway_client_and_db_as_processes() {
             &addr,
             "--token",
             "g",
+            "--plaintext",
             "--speed",
             "50",
             "--duration",
@@ -138,7 +139,15 @@ fn server_gateway_client_and_db_as_processes() {
     let (code, _, err) = run_captured(
         EXE,
         &[
-            "client", "command", "alarm", "on", "--server", &addr, "--token", VIEWER,
+            "client",
+            "command",
+            "alarm",
+            "on",
+            "--server",
+            &addr,
+            "--token",
+            VIEWER,
+            "--plaintext",
         ],
     )
     .unwrap();
@@ -147,7 +156,15 @@ fn server_gateway_client_and_db_as_processes() {
     let (code, out, err) = run_captured(
         EXE,
         &[
-            "client", "command", "alarm", "on", "--server", &addr, "--token", OPERATOR,
+            "client",
+            "command",
+            "alarm",
+            "on",
+            "--server",
+            &addr,
+            "--token",
+            OPERATOR,
+            "--plaintext",
         ],
     )
     .unwrap();
@@ -193,7 +210,7 @@ fn server_serves_the_dashboard_with_the_configured_plan() {
             "--viewer-token",
             VIEWER,
         ])
-        .args(["--http", "127.0.0.1:0", "--config"])
+        .args(["--http", "127.0.0.1:0", "--plaintext", "--config"])
         .arg(&config)
         .stdout(std::process::Stdio::piped())
         .spawn()
