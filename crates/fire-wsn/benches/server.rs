@@ -40,6 +40,7 @@ impl Gw {
             hello: Hello::Gateway,
             token: "g".into(),
             gateway: Some("bench".into()),
+            user: None,
         };
         wr.write_all(proto::line(&hello).as_bytes()).await.unwrap();
         let mut rd = BufReader::new(rd).lines();

@@ -34,6 +34,26 @@ impl Client {
         token: &str,
         tls: Option<&tokio_rustls::TlsConnector>,
     ) -> Result<Client, Error> {
+        Self::open(addr, None, token, tls).await
+    }
+
+    /// Connects as `user` with `password` (over TLS verified by `tls` when given); the role
+    /// is the user's at the server's own site.
+    pub async fn login(
+        addr: &str,
+        user: &str,
+        password: &str,
+        tls: Option<&tokio_rustls::TlsConnector>,
+    ) -> Result<Client, Error> {
+        Self::open(addr, Some(user), password, tls).await
+    }
+
+    async fn open(
+        addr: &str,
+        user: Option<&str>,
+        token: &str,
+        tls: Option<&tokio_rustls::TlsConnector>,
+    ) -> Result<Client, Error> {
         let s = crate::tls::connect(addr, tls).await?;
         let (rd, wr) = tokio::io::split(s);
         let mut c = Client {
@@ -45,6 +65,7 @@ impl Client {
             hello: Hello::Client,
             token: token.to_string(),
             gateway: None,
+            user: user.map(str::to_string),
         })
         .await?;
         match c.recv().await? {

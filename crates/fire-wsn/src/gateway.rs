@@ -363,6 +363,7 @@ async fn tcp_session(
         hello: Hello::Gateway,
         token: cfg.token.clone(),
         gateway: Some(cfg.name.clone()),
+        user: None,
     };
     wr.write_all(proto::line(&hello).as_bytes()).await.ok()?;
     match lines.next().await {

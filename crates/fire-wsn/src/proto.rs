@@ -101,6 +101,9 @@ pub enum Up {
         /// A gateway's name (its site), required for gateways.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         gateway: Option<String>,
+        /// A client's user name; `token` is then the user's password.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        user: Option<String>,
     },
     /// Readings from the gateway's journal, in sequence order.
     Readings {

@@ -3,23 +3,27 @@
 //! the binary, nothing comes from a CDN.
 //!
 //! # HTTP API
-//! Every `/api` call but `login` needs the `fire_wsn_token` cookie that `login` sets
-//! (`HttpOnly`, `SameSite=Strict`) or an `Authorization: Bearer TOKEN` header; operator and
-//! viewer tokens are accepted, a gateway token is not. `site` defaults to the server's own.
+//! Every `/api` call but `login` needs the `fire_wsn_session` cookie that `login` sets
+//! (`HttpOnly`, `SameSite=Strict`, `Secure` under TLS; a random server-side session id that
+//! expires after 12 h, or 30 min unused, and that `logout` revokes) or an
+//! `Authorization: Bearer TOKEN` header with an operator or viewer token (for scripts). A
+//! user sees and commands only the sites where they have a role. `site` defaults to the
+//! server's own. Request bodies are limited to 16 KiB.
 //!
 //! | method, path | body → answer |
 //! |---|---|
-//! | `POST /api/login` | `{"token": T}` → `{"role": "operator"}`, sets the cookie; 401 and logged if unknown |
-//! | `POST /api/logout` | clears the cookie |
-//! | `GET /api/whoami` | `{"role": R, "site": OWN}` |
-//! | `GET /api/sites` | `["site", …]` (open sites) |
+//! | `POST /api/login` | `{"user": U, "password": P}` or `{"token": T}` → `{"role", "site", "user", "roles"}`, sets the cookie; 401 and logged if refused |
+//! | `POST /api/logout` | revokes the session, clears the cookie |
+//! | `GET /api/whoami` | as login |
+//! | `GET /api/sites` | `["site", …]` (open sites where the user has a role) |
 //! | `GET /api/snapshot?site=S` | [`Snapshot`](crate::proto::Snapshot) (refused commands for operators only) |
 //! | `GET /api/history?site=S&node=N` | [`HistoryPoint`](crate::proto::HistoryPoint)s, one per [`HISTORY_STEP_S`](crate::server::HISTORY_STEP_S) |
 //! | `GET /api/stream?site=S` | server-sent events: `reading` and `event`, each a [`Down`] line |
 //! | `POST /api/command?site=S` | a [`Command`] → `{"ok", "id", "detail"}`; 403 for viewers (and logged), 409 if refused |
 //!
 //! A POST must be `application/json` (a cross-site form cannot send that without a CORS
-//! preflight, which the server never grants); with `SameSite=Strict` this is the CSRF defence.
+//! preflight, which the server never grants) and, if it carries an `Origin`, come from this
+//! server; with `SameSite=Strict` this is the CSRF defence.
 use std::convert::Infallible;
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -40,12 +44,15 @@ use tokio_stream::StreamExt;
 use tokio_stream::wrappers::BroadcastStream;
 
 use crate::proto::{Command, Down, Role};
-use crate::server::{Job, Shared, Site};
+use crate::server::{Job, SESSION_TTL, Shared, Site, Who};
+use crate::tls::BoxIo;
 
 const INDEX: &str = include_str!("../web/index.html");
 const APP_JS: &str = include_str!("../web/app.js");
 const APP_CSS: &str = include_str!("../web/app.css");
-const COOKIE: &str = "fire_wsn_token";
+const COOKIE: &str = "fire_wsn_session";
+/// The largest request body, bytes.
+const BODY_LIMIT: usize = 16 << 10;
 
 type Sh = Arc<Shared>;
 
@@ -60,17 +67,109 @@ impl IntoResponse for ApiError {
 
 type ApiResult<T> = Result<T, ApiError>;
 
-/// Serves the dashboard on `listener` until `stop` turns true.
-pub(crate) async fn serve(listener: TcpListener, sh: Sh, mut stop: watch::Receiver<bool>) {
+/// Serves the dashboard on `listener` (over TLS with `tls`) until `stop` turns true.
+pub(crate) async fn serve(
+    listener: TcpListener,
+    tls: Option<tokio_rustls::TlsAcceptor>,
+    sh: Sh,
+    mut stop: watch::Receiver<bool>,
+) {
     let app = router(sh);
-    let _ = axum::serve(
-        listener,
-        app.into_make_service_with_connect_info::<SocketAddr>(),
-    )
-    .with_graceful_shutdown(async move {
-        let _ = stop.wait_for(|s| *s).await;
-    })
-    .await;
+    let listener = match WebListener::new(listener, tls, stop.clone()) {
+        Ok(l) => l,
+        Err(e) => {
+            tracing::error!("dashboard listener: {e}");
+            return;
+        }
+    };
+    let served = axum::serve(listener, app.into_make_service_with_connect_info::<Peer>())
+        .with_graceful_shutdown(async move {
+            // a dropped sender also means stop
+            let _ = stop.wait_for(|s| *s).await;
+        })
+        .await;
+    if let Err(e) = served {
+        tracing::error!("dashboard: {e}");
+    }
+}
+
+/// The dashboard's listener: TCP, and TLS handshakes done beside the accept loop (within
+/// [`HELLO_TIMEOUT`](crate::server::HELLO_TIMEOUT)), so a slow handshake never holds up the
+/// next connection.
+struct WebListener {
+    ready: tokio::sync::mpsc::Receiver<(BoxIo, SocketAddr)>,
+    local: SocketAddr,
+}
+
+impl WebListener {
+    fn new(
+        l: TcpListener,
+        tls: Option<tokio_rustls::TlsAcceptor>,
+        mut stop: watch::Receiver<bool>,
+    ) -> std::io::Result<Self> {
+        let local = l.local_addr()?;
+        let (tx, ready) = tokio::sync::mpsc::channel::<(BoxIo, SocketAddr)>(64);
+        tokio::spawn(async move {
+            loop {
+                let (s, peer) = tokio::select! {
+                    a = l.accept() => match a {
+                        Ok(x) => x,
+                        Err(e) => {
+                            tracing::warn!("dashboard accept: {e}");
+                            tokio::time::sleep(Duration::from_millis(50)).await;
+                            continue;
+                        }
+                    },
+                    _ = stop.changed() => return,
+                };
+                let Some(tls) = tls.clone() else {
+                    if tx.send((Box::new(s), peer)).await.is_err() {
+                        return;
+                    }
+                    continue;
+                };
+                let tx = tx.clone();
+                tokio::spawn(async move {
+                    match tokio::time::timeout(crate::server::HELLO_TIMEOUT, tls.accept(s)).await {
+                        Ok(Ok(io)) => {
+                            // the server may be stopping
+                            let _ = tx.send((Box::new(io), peer)).await;
+                        }
+                        Ok(Err(e)) => tracing::warn!(%peer, "dashboard TLS handshake: {e}"),
+                        Err(_) => tracing::warn!(%peer, "dashboard TLS handshake timed out"),
+                    }
+                });
+            }
+        });
+        Ok(Self { ready, local })
+    }
+}
+
+impl axum::serve::Listener for WebListener {
+    type Io = BoxIo;
+    type Addr = SocketAddr;
+
+    async fn accept(&mut self) -> (BoxIo, SocketAddr) {
+        match self.ready.recv().await {
+            Some(x) => x,
+            // the accept loop ended (the server is stopping): no more connections
+            None => std::future::pending().await,
+        }
+    }
+
+    fn local_addr(&self) -> std::io::Result<SocketAddr> {
+        Ok(self.local)
+    }
+}
+
+/// A request's peer address.
+#[derive(Debug, Clone, Copy)]
+struct Peer(SocketAddr);
+
+impl axum::extract::connect_info::Connected<axum::serve::IncomingStream<'_, WebListener>> for Peer {
+    fn connect_info(s: axum::serve::IncomingStream<'_, WebListener>) -> Self {
+        Peer(*s.remote_addr())
+    }
 }
 
 fn router(sh: Sh) -> Router {
@@ -95,6 +194,7 @@ fn router(sh: Sh) -> Router {
         .route("/api/history", get(history))
         .route("/api/stream", get(stream))
         .route("/api/command", post(command))
+        .layer(axum::extract::DefaultBodyLimit::max(BODY_LIMIT))
         .with_state(sh)
 }
 
@@ -120,32 +220,84 @@ fn asset(body: &'static str, kind: &'static str) -> Response {
     r
 }
 
-/// The token of a request: the cookie, else a bearer header.
-fn token(headers: &HeaderMap) -> Option<String> {
-    let cookie = headers
+/// A cookie's value in a request.
+fn cookie(headers: &HeaderMap, name: &str) -> Option<String> {
+    headers
         .get_all(header::COOKIE)
         .iter()
         .filter_map(|v| v.to_str().ok())
         .flat_map(|v| v.split(';'))
         .filter_map(|kv| kv.trim().split_once('='))
-        .find(|(k, _)| *k == COOKIE)
-        .map(|(_, v)| v.to_string());
-    cookie.or_else(|| {
-        headers
-            .get(header::AUTHORIZATION)?
-            .to_str()
-            .ok()?
-            .strip_prefix("Bearer ")
-            .map(str::to_string)
-    })
+        .find(|(k, _)| *k == name)
+        .map(|(_, v)| v.to_string())
 }
 
-/// The client role of a request (operator or viewer), else 401.
-fn role(sh: &Shared, headers: &HeaderMap) -> ApiResult<Role> {
-    match token(headers).and_then(|t| sh.creds.tokens.role(&t)) {
-        Some(r @ (Role::Operator | Role::Viewer)) => Ok(r),
+/// A bearer token of a request.
+fn bearer(headers: &HeaderMap) -> Option<String> {
+    headers
+        .get(header::AUTHORIZATION)?
+        .to_str()
+        .ok()?
+        .strip_prefix("Bearer ")
+        .map(str::to_string)
+}
+
+/// Who is behind a request: its session, else a role token in a bearer header; else 401.
+fn who(sh: &Shared, headers: &HeaderMap) -> ApiResult<Who> {
+    if let Some(w) = cookie(headers, COOKIE).and_then(|id| sh.sessions.get(&id)) {
+        return Ok(w);
+    }
+    match bearer(headers).and_then(|t| sh.creds.tokens.role(&t)) {
+        Some(r @ (Role::Operator | Role::Viewer)) => Ok(Who::Token(r)),
         _ => Err(ApiError(StatusCode::UNAUTHORIZED, "log in first".into())),
     }
+}
+
+/// Who is behind a request and their role at `site`; 403 without one.
+fn role_at(sh: &Shared, headers: &HeaderMap, site: &str) -> ApiResult<(Who, Role)> {
+    let w = who(sh, headers)?;
+    match w.role_at(site) {
+        Some(r) => Ok((w, r)),
+        None => Err(ApiError(
+            StatusCode::FORBIDDEN,
+            format!("no role at site `{site}`"),
+        )),
+    }
+}
+
+/// Refuses a request whose `Origin` is not this server (a page elsewhere driving the
+/// browser); requests without one (scripts, same-origin GETs) pass.
+fn same_origin(headers: &HeaderMap) -> ApiResult<()> {
+    let Some(origin) = headers.get(header::ORIGIN).and_then(|o| o.to_str().ok()) else {
+        return Ok(());
+    };
+    let host = headers.get(header::HOST).and_then(|h| h.to_str().ok());
+    let origin_host = origin.split_once("://").map(|(_, h)| h);
+    if host.is_some() && origin_host == host {
+        Ok(())
+    } else {
+        Err(ApiError(
+            StatusCode::FORBIDDEN,
+            format!("origin `{origin}` is not this server"),
+        ))
+    }
+}
+
+/// What login and whoami answer: the role at the own site (or the first site with one), the
+/// user and every site's role.
+fn identity(sh: &Shared, w: &Who) -> serde_json::Value {
+    let sites: Vec<String> = sh.allowed.iter().cloned().collect();
+    let roles: serde_json::Map<String, serde_json::Value> = sites
+        .iter()
+        .filter_map(|s| w.role_at(s).map(|r| (s.clone(), json!(r))))
+        .collect();
+    let site = if w.role_at(&sh.own_site).is_some() {
+        Some(sh.own_site.clone())
+    } else {
+        roles.keys().next().cloned()
+    };
+    let role = site.as_deref().and_then(|s| w.role_at(s));
+    json!({ "role": role, "site": site, "user": w.user(), "roles": roles })
 }
 
 #[derive(Deserialize)]
@@ -153,10 +305,19 @@ struct SiteQuery {
     site: Option<String>,
 }
 
-fn site_of(sh: &Shared, q: &SiteQuery) -> ApiResult<Arc<Site>> {
-    let name = q.site.as_deref().unwrap_or(&sh.own_site);
-    sh.existing(name)
-        .ok_or_else(|| ApiError(StatusCode::NOT_FOUND, format!("no site `{name}`")))
+/// The site a request names (default the own site), after checking the requester's role
+/// there: who, their role, the site (403 without a role, 404 if it is not open).
+fn site_for(
+    sh: &Shared,
+    headers: &HeaderMap,
+    site: Option<&str>,
+) -> ApiResult<(Who, Role, Arc<Site>)> {
+    let name = site.unwrap_or(&sh.own_site);
+    let (w, r) = role_at(sh, headers, name)?;
+    let s = sh
+        .existing(name)
+        .ok_or_else(|| ApiError(StatusCode::NOT_FOUND, format!("no site `{name}`")))?;
+    Ok((w, r, s))
 }
 
 fn stopping() -> ApiError {
@@ -167,56 +328,79 @@ fn stopping() -> ApiError {
 }
 
 #[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
 struct Login {
-    token: String,
+    /// A user name (then `password`), or none (then `token`).
+    #[serde(default)]
+    user: Option<String>,
+    #[serde(default)]
+    password: Option<String>,
+    #[serde(default)]
+    token: Option<String>,
 }
 
 async fn login(
     State(sh): State<Sh>,
-    ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    ConnectInfo(Peer(peer)): ConnectInfo<Peer>,
+    headers: HeaderMap,
     Json(l): Json<Login>,
 ) -> ApiResult<Response> {
-    match sh.creds.tokens.role(&l.token) {
-        Some(r @ (Role::Operator | Role::Viewer)) => {
+    same_origin(&headers)?;
+    let secret = l.password.or(l.token).unwrap_or_default();
+    match sh.authenticate(l.user.as_deref(), &secret).await {
+        Some(w) => {
+            let body = identity(&sh, &w);
+            tracing::info!(peer = %peer, who = %w.label("http"), "dashboard login");
+            let id = sh.sessions.create(w);
+            let secure = if sh.https { "; Secure" } else { "" };
             let cookie = format!(
-                "{COOKIE}={}; Path=/; HttpOnly; SameSite=Strict; Max-Age=43200",
-                l.token
+                "{COOKIE}={id}; Path=/; HttpOnly; SameSite=Strict; Max-Age={}{secure}",
+                SESSION_TTL.as_secs()
             );
-            let mut resp = Json(json!({ "role": r, "site": sh.own_site })).into_response();
+            let mut resp = Json(body).into_response();
             let v = HeaderValue::from_str(&cookie)
-                .map_err(|_| ApiError(StatusCode::BAD_REQUEST, "token not printable".into()))?;
+                .map_err(|_| ApiError(StatusCode::INTERNAL_SERVER_ERROR, "cookie".into()))?;
             resp.headers_mut().insert(header::SET_COOKIE, v);
             Ok(resp)
         }
-        other => {
-            let why = match other {
-                None => "unknown token".to_string(),
-                Some(r) => format!("a {r:?} token cannot log in to the dashboard"),
+        None => {
+            let why = match l.user {
+                Some(_) => "unknown user or wrong password",
+                None => "unknown token",
             };
-            sh.refusal(&sh.own_site, &peer.ip().to_string(), "http login", &why);
+            sh.refusal(&sh.own_site, &peer.ip().to_string(), "http login", why);
             tokio::time::sleep(sh.hello_failed(peer.ip())).await;
-            Err(ApiError(StatusCode::UNAUTHORIZED, why))
+            Err(ApiError(StatusCode::UNAUTHORIZED, why.into()))
         }
     }
 }
 
-async fn logout() -> Response {
+async fn logout(State(sh): State<Sh>, headers: HeaderMap) -> ApiResult<Response> {
+    same_origin(&headers)?;
+    if let Some(id) = cookie(&headers, COOKIE) {
+        sh.sessions.revoke(&id);
+    }
     let mut r = Json(json!({})).into_response();
     r.headers_mut().insert(
         header::SET_COOKIE,
-        HeaderValue::from_static("fire_wsn_token=; Path=/; HttpOnly; SameSite=Strict; Max-Age=0"),
+        HeaderValue::from_static("fire_wsn_session=; Path=/; HttpOnly; SameSite=Strict; Max-Age=0"),
     );
-    r
+    Ok(r)
 }
 
 async fn whoami(State(sh): State<Sh>, headers: HeaderMap) -> ApiResult<Response> {
-    let r = role(&sh, &headers)?;
-    Ok(Json(json!({ "role": r, "site": sh.own_site })).into_response())
+    let w = who(&sh, &headers)?;
+    Ok(Json(identity(&sh, &w)).into_response())
 }
 
 async fn sites(State(sh): State<Sh>, headers: HeaderMap) -> ApiResult<Response> {
-    role(&sh, &headers)?;
-    let names: Vec<String> = sh.all().iter().map(|s| s.name.clone()).collect();
+    let w = who(&sh, &headers)?;
+    let names: Vec<String> = sh
+        .all()
+        .iter()
+        .map(|s| s.name.clone())
+        .filter(|s| w.role_at(s).is_some())
+        .collect();
     Ok(Json(names).into_response())
 }
 
@@ -225,8 +409,8 @@ async fn snapshot(
     headers: HeaderMap,
     Query(q): Query<SiteQuery>,
 ) -> ApiResult<Response> {
-    let operator = role(&sh, &headers)? == Role::Operator;
-    let site = site_of(&sh, &q)?;
+    let (_, r, site) = site_for(&sh, &headers, q.site.as_deref())?;
+    let operator = r == Role::Operator;
     let snap = site
         .ask(|reply| Job::Snapshot { operator, reply })
         .await
@@ -245,8 +429,7 @@ async fn history(
     headers: HeaderMap,
     Query(q): Query<HistoryQuery>,
 ) -> ApiResult<Response> {
-    role(&sh, &headers)?;
-    let site = site_of(&sh, &SiteQuery { site: q.site })?;
+    let (_, _, site) = site_for(&sh, &headers, q.site.as_deref())?;
     let node = q.node;
     let h = site
         .ask(|reply| Job::History { node, reply })
@@ -267,8 +450,7 @@ async fn stream(
     headers: HeaderMap,
     Query(q): Query<SiteQuery>,
 ) -> ApiResult<Response> {
-    role(&sh, &headers)?;
-    let site = site_of(&sh, &q)?;
+    let (_, _, site) = site_for(&sh, &headers, q.site.as_deref())?;
     let events = BroadcastStream::new(site.out.subscribe()).map(|m| {
         Ok::<_, Infallible>(match m {
             Ok(m) => {
@@ -286,15 +468,17 @@ async fn stream(
 
 async fn command(
     State(sh): State<Sh>,
-    ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    ConnectInfo(Peer(peer)): ConnectInfo<Peer>,
     headers: HeaderMap,
     Query(q): Query<SiteQuery>,
     Json(c): Json<Command>,
 ) -> ApiResult<Response> {
-    let r = role(&sh, &headers)?;
-    let site = site_of(&sh, &q)?;
+    same_origin(&headers)?;
+    let (w, r, site) = site_for(&sh, &headers, q.site.as_deref())?;
     // viewers' commands go to the site too: it refuses and logs them
-    let d = sh.command(&site, r, &format!("http {peer}"), c).await;
+    let d = sh
+        .command(&site, r, &w.label(&format!("http {peer}")), c)
+        .await;
     let Down::Result { ok, id, detail } = d else {
         return Err(ApiError(
             StatusCode::INTERNAL_SERVER_ERROR,
@@ -318,16 +502,28 @@ mod tests {
     use super::*;
 
     #[test]
-    fn tokens_come_from_the_cookie_then_the_bearer_header() {
+    fn cookies_and_bearer_tokens_are_read_and_foreign_origins_refused() {
         let mut h = HeaderMap::new();
-        assert_eq!(token(&h), None);
+        assert_eq!(bearer(&h), None);
         h.insert(header::AUTHORIZATION, HeaderValue::from_static("Bearer b"));
-        assert_eq!(token(&h).as_deref(), Some("b"));
+        assert_eq!(bearer(&h).as_deref(), Some("b"));
         h.insert(
             header::COOKIE,
-            HeaderValue::from_static("x=1; fire_wsn_token=c; y=2"),
+            HeaderValue::from_static("x=1; fire_wsn_session=c; y=2"),
         );
-        assert_eq!(token(&h).as_deref(), Some("c"));
+        assert_eq!(cookie(&h, COOKIE).as_deref(), Some("c"));
+        assert!(same_origin(&h).is_ok(), "no Origin: a script");
+        h.insert(header::HOST, HeaderValue::from_static("panel:8080"));
+        h.insert(
+            header::ORIGIN,
+            HeaderValue::from_static("http://panel:8080"),
+        );
+        assert!(same_origin(&h).is_ok());
+        h.insert(
+            header::ORIGIN,
+            HeaderValue::from_static("http://evil.example"),
+        );
+        assert!(same_origin(&h).is_err());
     }
 
     #[test]

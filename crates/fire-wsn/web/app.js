@@ -330,8 +330,9 @@ function stream() {
   es.addEventListener('lagged', scheduleReload);
 }
 
-async function start(role, own) {
-  S.role = role;
+async function start(role, own, roles) {
+  S.roles = roles || {};
+  S.role = S.roles[own] || role;
   $('#login').hidden = true;
   $('#app').hidden = false;
   $('#logout').hidden = false;
@@ -340,6 +341,8 @@ async function start(role, own) {
   try { sites = await api('/api/sites'); } catch (_) { /* keep the own site */ }
   const want = new URLSearchParams(location.hash.slice(1)).get('site');
   S.site = sites.includes(want) ? want : (sites.includes(own) ? own : sites[0]);
+  S.role = S.roles[S.site] || S.role;
+  $('#who').textContent = S.role;
   const sel = $('#site');
   sel.replaceChildren(...sites.map((s) => el('option', { value: s }, s)));
   sel.value = S.site;
@@ -362,9 +365,12 @@ $('#loginform').addEventListener('submit', async (ev) => {
   ev.preventDefault();
   audio(); // a user gesture: sound may play from now on
   try {
-    const r = await api('/api/login', { token: $('#token').value });
+    const user = $('#user').value.trim();
+    const secret = $('#token').value;
+    const body = user ? { user, password: secret } : { token: secret };
+    const r = await api('/api/login', body);
     $('#token').value = '';
-    start(r.role, r.site);
+    start(r.role, r.site, r.roles);
   } catch (e) {
     $('#loginerr').textContent = e.status === 401 ? `Refused: ${e.message}` : e.message;
   }
@@ -379,10 +385,12 @@ $('#sound').addEventListener('click', () => audio());
 
 $('#site').addEventListener('change', (ev) => {
   S.site = ev.target.value;
+  S.role = (S.roles && S.roles[S.site]) || S.role; // a user's role is per site
+  $('#who').textContent = S.role;
   S.sel = null;
   location.hash = `site=${encodeURIComponent(S.site)}`;
   reload();
   stream();
 });
 
-api('/api/whoami').then((r) => start(r.role, r.site), () => showLogin());
+api('/api/whoami').then((r) => start(r.role, r.site, r.roles), () => showLogin());

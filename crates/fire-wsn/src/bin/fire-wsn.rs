@@ -5,14 +5,15 @@
 //! fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) [--token T] [--name N]
 //!                  [--mural-nodes A,B,..] [--ca FILE | --plaintext] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
 //! fire-wsn sim SCENARIO [--speed X] [--serial DEV [--baud B]]
-//! fire-wsn client watch --server ADDR --token T (--ca FILE | --plaintext) [--json]
-//! fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR --token T (--ca FILE | --plaintext)
+//! fire-wsn client watch --server ADDR (--user U | --token T) (--ca FILE | --plaintext) [--json]
+//! fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR (--user U | --token T) (--ca FILE | --plaintext)
 //! fire-wsn db stats --db FILE [--json]
+//! fire-wsn hash-password   (a password on stdin → its Argon2id PHC string)
 //! fire-wsn demo [--scenario NAME] [--duration S] [--speed X] [--http ADDR] [--json]
 //! ```
 //! MQTT passwords come from the `FIRE_WSN_MQTT_PASSWORD` environment variable, a gateway's
 //! secret from `FIRE_WSN_GATEWAY_SECRET` when `--token` is not given (the command line is
-//! visible to other users). Logs go to stderr, their level from `RUST_LOG` (default `warn`).
+//! visible to other users), a user's password from `FIRE_WSN_PASSWORD`. Logs go to stderr, their level from `RUST_LOG` (default `warn`).
 //! Bad input: one line on stderr, exit 1.
 use std::io::Write;
 use std::path::PathBuf;
@@ -34,9 +35,10 @@ use fire_wsn::store::Store;
 const USAGE: &str = "usage: fire-wsn server --listen ADDR --db FILE (--tls-cert F --tls-key F | --plaintext) [--config FILE] [--gateway-token T] [--operator-token T] [--viewer-token T] [--http ADDR] [--site NAME] [--sites A,B,..] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]]
        fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) [--token T] [--name N] [--mural-nodes A,B,..] [--ca FILE | --plaintext] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
        fire-wsn sim SCENARIO [--speed X] [--serial DEV [--baud B]]
-       fire-wsn client watch --server ADDR --token T (--ca FILE | --plaintext) [--json]
-       fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR --token T (--ca FILE | --plaintext)
+       fire-wsn client watch --server ADDR (--user U | --token T) (--ca FILE | --plaintext) [--json]
+       fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR (--user U | --token T) (--ca FILE | --plaintext)
        fire-wsn db stats --db FILE [--json]
+       fire-wsn hash-password   (a password on stdin → its Argon2id PHC string)
        fire-wsn demo [--scenario NAME] [--duration S] [--speed X] [--http ADDR] [--json]
 scenarios: normal, butter-lamps, smouldering, flaming, sensor-fault, node-death, link-loss";
 
@@ -129,6 +131,7 @@ fn server_cmd(mut a: Args) -> Result<String, String> {
             .chain(extra_sites)
             .collect(),
         gateways: file.gateway,
+        users: file.user,
         tls,
         plaintext,
         ..ServerConfig::new(listen, db, tokens)
@@ -354,7 +357,16 @@ fn parse_command(words: &[String]) -> Result<Command, String> {
 fn client_cmd(mut a: Args) -> Result<String, String> {
     let verb = a.remove_first().ok_or("client watch or client command")?;
     let server = need(&mut a, "--server")?;
-    let token = need(&mut a, "--token")?;
+    let user = a.take("--user")?;
+    let token = match (&user, a.take("--token")?) {
+        (Some(_), Some(_)) => return Err("give --user or --token, not both".into()),
+        (Some(_), None) => std::env::var("FIRE_WSN_PASSWORD")
+            .map_err(|_| "--user needs the password in FIRE_WSN_PASSWORD")?,
+        (None, Some(t)) => t,
+        (None, None) => {
+            return Err("give --user NAME (password in FIRE_WSN_PASSWORD) or --token T".into());
+        }
+    };
     let tls = match (a.take("--ca")?, a.flag("--plaintext")) {
         (Some(ca), false) => {
             Some(fire_wsn::tls::connector(std::path::Path::new(&ca)).map_err(|e| e.to_string())?)
@@ -370,9 +382,7 @@ fn client_cmd(mut a: Args) -> Result<String, String> {
             let json = a.flag("--json");
             a.done()?;
             runtime()?.block_on(async move {
-                let mut c = Client::connect_with(&server, &token, tls.as_ref())
-                    .await
-                    .map_err(|e| e.to_string())?;
+                let mut c = connect(&server, user.as_deref(), &token, tls.as_ref()).await?;
                 c.send(&Up::Status).await.map_err(|e| e.to_string())?;
                 c.send(&Up::Watch).await.map_err(|e| e.to_string())?;
                 let mut out = std::io::stdout();
@@ -393,14 +403,40 @@ fn client_cmd(mut a: Args) -> Result<String, String> {
             let words = a.into_inner();
             let cmd = parse_command(&words)?;
             runtime()?.block_on(async move {
-                let mut c = Client::connect_with(&server, &token, tls.as_ref())
-                    .await
-                    .map_err(|e| e.to_string())?;
+                let mut c = connect(&server, user.as_deref(), &token, tls.as_ref()).await?;
                 c.command(cmd).await.map_err(|e| e.to_string())
             })
         }
         o => Err(format!("client {o}: expected watch or command")),
     }
+}
+
+/// A client connection as `user` (password `secret`) or with the token `secret`.
+async fn connect(
+    server: &str,
+    user: Option<&str>,
+    secret: &str,
+    tls: Option<&tokio_rustls::TlsConnector>,
+) -> Result<Client, String> {
+    match user {
+        Some(u) => Client::login(server, u, secret, tls).await,
+        None => Client::connect_with(server, secret, tls).await,
+    }
+    .map_err(|e| e.to_string())
+}
+
+/// `fire-wsn hash-password`: one line from stdin, its Argon2id PHC string on stdout.
+fn hash_password_cmd(a: Args) -> Result<String, String> {
+    a.done()?;
+    let mut line = String::new();
+    std::io::stdin()
+        .read_line(&mut line)
+        .map_err(|e| format!("read the password from stdin: {e}"))?;
+    let pw = line.trim_end_matches(['\n', '\r']);
+    if pw.is_empty() {
+        return Err("an empty password".into());
+    }
+    fire_wsn::server::hash_password(pw).map_err(|e| e.to_string())
 }
 
 fn node_name(n: Option<u16>) -> String {
@@ -570,6 +606,7 @@ fn main() -> ExitCode {
             ("client", client_cmd),
             ("db", db_cmd),
             ("demo", demo_cmd),
+            ("hash-password", hash_password_cmd),
         ],
     )
 }

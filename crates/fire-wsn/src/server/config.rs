@@ -155,6 +155,8 @@ pub struct FileConfig {
     pub site: Vec<SiteEntry>,
     /// Gateways' identities (`[[gateway]]` tables).
     pub gateway: Vec<GatewayIdentity>,
+    /// People (`[[user]]` tables).
+    pub user: Vec<super::users::User>,
 }
 
 /// A node's place on a site's floor plan.
@@ -195,7 +197,8 @@ impl FileConfig {
         let secrets = [&t.gateway, &t.operator, &t.viewer]
             .iter()
             .any(|x| x.is_some())
-            || c.gateway.iter().any(|g| g.secret.is_some());
+            || c.gateway.iter().any(|g| g.secret.is_some())
+            || !c.user.is_empty();
         if secrets {
             check_private(path)?;
         }
@@ -405,6 +408,8 @@ pub struct ServerConfig {
     pub faults: Faults,
     /// TLS on the TCP listener (default: none).
     pub tls: Option<crate::tls::TlsFiles>,
+    /// People with passwords and roles per site (default: none).
+    pub users: Vec<super::users::User>,
     /// Serve plain TCP without TLS (default: false; then [`ServerConfig::tls`] is required).
     /// For tests and a trusted network only: secrets then cross it in the clear.
     pub plaintext: bool,
@@ -431,6 +436,7 @@ impl ServerConfig {
             faults: Faults::default(),
             tls: None,
             plaintext: false,
+            users: Vec::new(),
         }
     }
 }

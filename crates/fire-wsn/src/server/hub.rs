@@ -11,6 +11,7 @@ use tokio::sync::{broadcast, mpsc, oneshot};
 
 use super::config::{Credentials, PlanNode, ServerConfig, valid_site};
 use super::tcp::Connections;
+use super::users::{Sessions, Users, Who};
 use super::writer::Writer;
 use crate::Error;
 use crate::clock::Clock;
@@ -168,9 +169,16 @@ const BACKOFF_FIRST: Duration = Duration::from_millis(100);
 /// The longest back-off.
 const BACKOFF_MAX: Duration = Duration::from_secs(5);
 
+/// Password checks at once.
+const VERIFYING: usize = 2;
+
 /// What every listener (TCP, HTTP, MQTT) shares.
 pub(crate) struct Shared {
     pub(crate) creds: Credentials,
+    pub(crate) users: Users,
+    pub(crate) sessions: Sessions,
+    /// Password checks running at once (each costs tens of milliseconds of a core).
+    verifying: tokio::sync::Semaphore,
     pub(crate) connections: Arc<Connections>,
     refusals: std::sync::Mutex<Refusals>,
     failures: std::sync::Mutex<HashMap<IpAddr, (u32, Instant)>>,
@@ -184,12 +192,22 @@ pub(crate) struct Shared {
     pub(crate) db: PathBuf,
     pub(crate) plan: Vec<PlanNode>,
     pub(crate) faults: Faults,
+    /// Whether the dashboard is served over TLS (its cookie is then `Secure`).
+    pub(crate) https: bool,
 }
 
 impl Shared {
-    pub(crate) fn new(cfg: &ServerConfig, creds: Credentials, allowed: BTreeSet<String>) -> Self {
+    pub(crate) fn new(
+        cfg: &ServerConfig,
+        creds: Credentials,
+        users: Users,
+        allowed: BTreeSet<String>,
+    ) -> Self {
         Self {
             creds,
+            users,
+            sessions: Sessions::default(),
+            verifying: tokio::sync::Semaphore::new(VERIFYING),
             connections: Arc::default(),
             refusals: Default::default(),
             failures: Default::default(),
@@ -202,7 +220,29 @@ impl Shared {
             db: cfg.db.clone(),
             plan: cfg.plan.clone(),
             faults: cfg.faults.clone(),
+            https: cfg.tls.is_some(),
         }
+    }
+
+    /// Who `user` is, if `password` is theirs; a role token when `user` is `None` and
+    /// `password` is one. Password checks run off the async threads, [`VERIFYING`] at a time.
+    pub(crate) async fn authenticate(
+        self: &Arc<Self>,
+        user: Option<&str>,
+        password: &str,
+    ) -> Option<Who> {
+        let Some(user) = user else {
+            return match self.creds.tokens.role(password) {
+                Some(r @ (Role::Operator | Role::Viewer)) => Some(Who::Token(r)),
+                _ => None,
+            };
+        };
+        let _permit = self.verifying.acquire().await.ok()?;
+        let (sh, user, password) = (self.clone(), user.to_string(), password.to_string());
+        tokio::task::spawn_blocking(move || sh.users.authenticate(&user, &password))
+            .await
+            .ok()
+            .flatten()
     }
 
     /// Notes a refused hello, login or publication of `peer` on `site`, to be logged with the next flush

@@ -40,6 +40,7 @@ use crate::Error;
 mod config;
 mod hub;
 mod tcp;
+mod users;
 mod writer;
 
 pub use config::{
@@ -47,6 +48,8 @@ pub use config::{
 };
 pub(crate) use hub::{Committed, Job, OUTBOX, Published, Shared, Site, ack_lines, gateway_job};
 pub use tcp::{CONNECTIONS, CONNECTIONS_PER_PEER, HELLO_LINE, HELLO_TIMEOUT};
+pub(crate) use users::Who;
+pub use users::{SESSION_IDLE, SESSION_TTL, SiteRole, User, hash_password};
 pub use writer::{HISTORY_POINTS, HISTORY_STEP_S};
 
 use config::Credentials;
@@ -99,7 +102,8 @@ impl Server {
             }
         };
         let creds = Credentials::new(cfg.tokens.clone(), &cfg.gateways, &cfg.site, &allowed)?;
-        let shared = Arc::new(Shared::new(&cfg, creds, allowed));
+        let users = users::Users::new(&cfg.users, &allowed)?;
+        let shared = Arc::new(Shared::new(&cfg, creds, users, allowed));
         // validates the site name and the engine's configuration
         let own = shared.site(&cfg.site)?;
         let bind = |addr: String| async move {
@@ -165,14 +169,14 @@ impl Server {
         }
         tokio::spawn(tcp::serve(
             listener,
-            tls,
+            tls.clone(),
             shared.clone(),
             own,
             stopped.clone(),
         ));
         let http_addr = http.as_ref().map(|(_, a)| *a);
         if let Some((l, _)) = http {
-            tokio::spawn(crate::web::serve(l, shared.clone(), stopped.clone()));
+            tokio::spawn(crate::web::serve(l, tls, shared.clone(), stopped.clone()));
         }
         if let Some(m) = &cfg.mqtt {
             crate::mqtt::serve(m.clone(), shared.clone(), stopped.clone())?;

@@ -21,6 +21,7 @@ use tokio_stream::StreamExt;
 use tokio_util::codec::{FramedRead, LinesCodec};
 
 use super::hub::{Committed, Job, OUTBOX, Outbox, Shared, Site, ack_lines, gateway_job};
+use super::users::Who;
 use crate::proto::{self, Down, Hello, MAX_LINE, Role, Up};
 use crate::tls::BoxIo;
 
@@ -108,13 +109,13 @@ async fn handshake(
 /// What the hello established.
 enum Peer {
     Gateway { name: String, site: Arc<Site> },
-    Client(Role),
+    Client(Who, Role),
 }
 
 /// Reads and checks the hello; `Err` with the line to answer when refused.
 async fn hello(
     lines: &mut Lines,
-    sh: &Shared,
+    sh: &Arc<Shared>,
     own: &Arc<Site>,
     peer: &SocketAddr,
 ) -> Result<Peer, String> {
@@ -124,12 +125,13 @@ async fn hello(
         Ok(None) => return Err("no hello".into()),
         Err(_) => return Err(format!("no hello within {} s", HELLO_TIMEOUT.as_secs())),
     };
-    let (hello, token, gateway) = match serde_json::from_str::<Up>(&line) {
+    let (hello, token, gateway, user) = match serde_json::from_str::<Up>(&line) {
         Ok(Up::Hello {
             hello,
             token,
             gateway,
-        }) => (hello, token, gateway),
+            user,
+        }) => (hello, token, gateway, user),
         Ok(_) => return Err("the first line must be a hello".into()),
         Err(e) => return Err(format!("bad hello: {e}")),
     };
@@ -150,9 +152,15 @@ async fn hello(
                 Err(why) => refuse(format!("gateway {name}: {why}")),
             }
         }
-        Hello::Client => match sh.creds.tokens.role(&token) {
-            Some(r @ (Role::Operator | Role::Viewer)) => Ok(Peer::Client(r)),
-            Some(r) => refuse(format!("the token's role {r:?} does not match the hello")),
+        Hello::Client => match sh.authenticate(user.as_deref(), &token).await {
+            Some(who) => match who.role_at(&own.name) {
+                Some(r) => Ok(Peer::Client(who, r)),
+                None => refuse(format!("no role at site {}", own.name)),
+            },
+            None if user.is_some() => refuse("unknown user or wrong password".into()),
+            None if sh.creds.tokens.role(&token) == Some(Role::Gateway) => {
+                refuse("the token's role Gateway does not match the hello".into())
+            }
             None => refuse("unknown token".into()),
         },
     }
@@ -184,14 +192,17 @@ async fn connection(stream: BoxIo, peer: SocketAddr, sh: Arc<Shared>, own: Arc<S
     sh.hello_succeeded(peer.ip());
     let (role, limit) = match &who {
         Peer::Gateway { .. } => (Role::Gateway, MAX_LINE),
-        Peer::Client(r) => (*r, CLIENT_LINE),
+        Peer::Client(_, r) => (*r, CLIENT_LINE),
     };
     // past the hello, the line limit of the role (the buffered bytes carry over)
     *lines.decoder_mut() = LinesCodec::new_with_max_length(limit);
     say(&tx, &Down::Welcome { role }).await;
     match who {
         Peer::Gateway { name, site } => gateway(lines, tx.clone(), &site, name, conn).await,
-        Peer::Client(role) => client(lines, tx.clone(), &sh, &own, role, peer).await,
+        Peer::Client(who, role) => {
+            let label = who.label(&peer.to_string());
+            client(lines, tx.clone(), &sh, &own, role, label).await
+        }
     }
     close(tx, write_task).await;
 }
@@ -295,9 +306,8 @@ async fn client(
     sh: &Shared,
     site: &Arc<Site>,
     role: Role,
-    peer: SocketAddr,
+    peer: String,
 ) {
-    let peer = peer.to_string();
     let (lag_tx, mut lagged) = mpsc::channel::<String>(1);
     let mut watching: Option<tokio::task::JoinHandle<()>> = None;
     loop {

@@ -60,6 +60,7 @@ impl Raw {
             hello: Hello::Gateway,
             token: secret.into(),
             gateway: Some(name.into()),
+            user: None,
         })
         .await;
         let answer = r.recv().await;
@@ -447,6 +448,7 @@ fn a_stranger_may_send_only_a_short_line() {
             hello: Hello::Client,
             token: "x".repeat(HELLO_LINE),
             gateway: None,
+            user: None,
         };
         let mut s = TcpStream::connect(site.addr()).await.unwrap();
         s.write_all(proto::line(&hello).as_bytes()).await.unwrap();
@@ -496,6 +498,7 @@ fn a_watcher_that_never_reads_costs_bounded_memory() {
                 hello: Hello::Client,
                 token: site::VIEWER.into(),
                 gateway: None,
+                user: None,
             })
             .await;
         stalled.send(&Up::Watch).await;
@@ -580,6 +583,7 @@ fn a_flood_of_strangers_does_not_delay_the_alarm() {
                             hello: Hello::Client,
                             token: format!("guess-{i}"),
                             gateway: None,
+                            user: None,
                         })
                     } else {
                         "\u{1}garbage{{{\n".to_string()
@@ -688,6 +692,7 @@ fn over_tls_only_the_real_server_gets_a_secret() {
         let clock = Clock::simulated(20.0);
         let server = Server::start(ServerConfig {
             clock,
+            http: Some("127.0.0.1:0".into()),
             tls: Some(fire_wsn::tls::TlsFiles { cert, key }),
             ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), site::tokens())
         })
@@ -749,6 +754,33 @@ fn over_tls_only_the_real_server_gets_a_secret() {
             .await
             .unwrap_err();
         assert!(e.to_string().contains("TLS"), "{e}");
+        // the dashboard is HTTPS with the same certificate: its session cookie is Secure
+        let http = server.http_addr().unwrap().to_string();
+        let mut io = fire_wsn::tls::connect(&http, Some(&tls)).await.unwrap();
+        let body = format!(r#"{{"token":"{OPERATOR}"}}"#);
+        let req = format!(
+            "POST /api/login HTTP/1.1\r\nHost: {http}\r\nConnection: close\r\n\
+             Content-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+            body.len()
+        );
+        io.write_all(req.as_bytes()).await.unwrap();
+        let mut answer = String::new();
+        io.read_to_string(&mut answer).await.unwrap();
+        assert!(answer.starts_with("HTTP/1.1 200"), "{answer}");
+        let cookie = answer
+            .lines()
+            .find(|l| l.to_lowercase().starts_with("set-cookie"))
+            .unwrap();
+        assert!(cookie.contains("; Secure"), "{cookie}");
+        let mut plain = TcpStream::connect(&http).await.unwrap();
+        plain
+            .write_all(b"GET /api/sites HTTP/1.1\r\nHost: x\r\n\r\n")
+            .await
+            .unwrap();
+        let mut raw = Vec::new();
+        let _ = tokio::time::timeout(Duration::from_secs(10), plain.read_to_end(&mut raw)).await;
+        let st = raw.starts_with(b"HTTP/");
+        assert!(!st, "plain HTTP answered on the HTTPS port");
         for (name, g) in [("wrong CA", wrong), ("spoofed", spoofed)] {
             let st = g.stop(Duration::from_millis(100)).await;
             assert!(st.readings_produced > 0, "{name}");
@@ -761,4 +793,191 @@ fn over_tls_only_the_real_server_gets_a_secret() {
     let store = Store::open_read_only(&dir.join("fire.db")).unwrap();
     assert!(!store.sequences("site").unwrap().is_empty());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// One HTTP/1.1 request on a fresh connection: status, headers (lower-case names), body.
+async fn request(
+    addr: &str,
+    method: &str,
+    path: &str,
+    headers: &[(&str, &str)],
+    body: Option<&str>,
+) -> (u16, Vec<(String, String)>, String) {
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    let mut req = format!("{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n");
+    for (k, v) in headers {
+        req.push_str(&format!("{k}: {v}\r\n"));
+    }
+    let body = body.unwrap_or("");
+    if !body.is_empty() {
+        req.push_str("Content-Type: application/json\r\n");
+    }
+    req.push_str(&format!("Content-Length: {}\r\n\r\n{body}", body.len()));
+    s.write_all(req.as_bytes()).await.unwrap();
+    let mut raw = Vec::new();
+    tokio::time::timeout(Duration::from_secs(10), s.read_to_end(&mut raw))
+        .await
+        .unwrap()
+        .unwrap();
+    let text = String::from_utf8_lossy(&raw).to_string();
+    let (head, body) = text.split_once("\r\n\r\n").unwrap();
+    let mut lines = head.lines();
+    let status = lines
+        .next()
+        .unwrap()
+        .split(' ')
+        .nth(1)
+        .unwrap()
+        .parse()
+        .unwrap();
+    let headers = lines
+        .filter_map(|l| l.split_once(": "))
+        .map(|(k, v)| (k.to_lowercase(), v.to_string()))
+        .collect();
+    (status, headers, body.to_string())
+}
+
+/// Users with Argon2id passwords and a role per site: over TCP and HTTP a viewer, an operator
+/// of another site, an unknown user, a wrong password and a revoked session command nothing;
+/// the operator's command is logged with their name; a request from another origin is refused.
+#[test]
+fn people_command_only_where_they_have_a_role() {
+    use fire_wsn::proto::Command;
+    use fire_wsn::server::{SiteRole, User, hash_password};
+    let dir = scratch("people");
+    let user = |name: &str, pw: &str, roles: &[(&str, SiteRole)]| User {
+        name: name.into(),
+        password_hash: hash_password(pw).unwrap(),
+        roles: roles.iter().map(|(s, r)| (s.to_string(), *r)).collect(),
+    };
+    rt().block_on(async {
+        let server = Server::start(ServerConfig {
+            plaintext: true,
+            http: Some("127.0.0.1:0".into()),
+            sites: vec!["annex".into()],
+            gateways: identities(),
+            users: vec![
+                user("alice", "alice-pw", &[("hq", SiteRole::Operator)]),
+                user(
+                    "bob",
+                    "bob-pw",
+                    &[("hq", SiteRole::Viewer), ("annex", SiteRole::Operator)],
+                ),
+            ],
+            site: "hq".into(),
+            ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), Tokens::default())
+        })
+        .await
+        .unwrap();
+        let addr = server.local_addr().to_string();
+        let http = server.http_addr().unwrap().to_string();
+        // TCP
+        let mut alice = Client::login(&addr, "alice", "alice-pw", None)
+            .await
+            .unwrap();
+        assert_eq!(alice.role(), fire_wsn::proto::Role::Operator);
+        alice.command(Command::Alarm { on: true }).await.unwrap();
+        let mut bob = Client::login(&addr, "bob", "bob-pw", None).await.unwrap();
+        let e = bob.command(Command::Alarm { on: false }).await.unwrap_err();
+        assert!(e.to_string().contains("viewer role cannot command"), "{e}");
+        for (u, pw) in [("alice", "bob-pw"), ("mallory", "alice-pw")] {
+            let e = Client::login(&addr, u, pw, None).await.unwrap_err();
+            assert!(
+                e.to_string().contains("unknown user or wrong password"),
+                "{e}"
+            );
+        }
+        // HTTP: a session per login, roles per site
+        let login = |u: &str, pw: &str| format!(r#"{{"user":"{u}","password":"{pw}"}}"#);
+        let (st, h, body) = request(
+            &http,
+            "POST",
+            "/api/login",
+            &[],
+            Some(&login("alice", "alice-pw")),
+        )
+        .await;
+        assert_eq!(st, 200, "{body}");
+        let set = &h.iter().find(|(k, _)| k == "set-cookie").unwrap().1;
+        assert!(
+            set.contains("HttpOnly") && set.contains("SameSite=Strict"),
+            "{set}"
+        );
+        let session = set.split(';').next().unwrap().to_string();
+        assert!(
+            !session.contains("alice-pw") && session.len() > 64,
+            "{session}"
+        );
+        let cookie = [("Cookie", session.as_str())];
+        let off = r#"{"cmd":"alarm","on":false}"#;
+        let (st, _, body) =
+            request(&http, "POST", "/api/command?site=hq", &cookie, Some(off)).await;
+        assert_eq!(st, 200, "{body}");
+        let (st, _, body) =
+            request(&http, "POST", "/api/command?site=annex", &cookie, Some(off)).await;
+        assert_eq!(st, 403, "an operator of another site: {body}");
+        let foreign = [
+            ("Cookie", session.as_str()),
+            ("Origin", "http://evil.example"),
+        ];
+        let (st, _, body) =
+            request(&http, "POST", "/api/command?site=hq", &foreign, Some(off)).await;
+        assert_eq!(st, 403, "another origin: {body}");
+        let (st, _, body) = request(&http, "GET", "/api/sites", &cookie, None).await;
+        assert_eq!((st, body.as_str()), (200, r#"["hq"]"#), "only her sites");
+        let (st, _, _) = request(&http, "POST", "/api/logout", &cookie, Some("{}")).await;
+        assert_eq!(st, 200);
+        let (st, _, _) = request(&http, "POST", "/api/command?site=hq", &cookie, Some(off)).await;
+        assert_eq!(st, 401, "a revoked session");
+        let (st, _, _) = request(
+            &http,
+            "POST",
+            "/api/login",
+            &[],
+            Some(&login("bob", "nope")),
+        )
+        .await;
+        assert_eq!(st, 401);
+        let (st, h, _) = request(
+            &http,
+            "POST",
+            "/api/login",
+            &[],
+            Some(&login("bob", "bob-pw")),
+        )
+        .await;
+        assert_eq!(st, 200);
+        let set = &h.iter().find(|(k, _)| k == "set-cookie").unwrap().1;
+        let bob_cookie = [("Cookie", set.split(';').next().unwrap())];
+        let (st, _, body) = request(
+            &http,
+            "POST",
+            "/api/command?site=hq",
+            &bob_cookie,
+            Some(off),
+        )
+        .await;
+        assert_eq!(st, 403, "a viewer at hq: {body}");
+        let big = format!(r#"{{"user":"{}","password":"x"}}"#, "a".repeat(20 << 10));
+        let (st, _, _) = request(&http, "POST", "/api/login", &[], Some(&big)).await;
+        assert_eq!(st, 413, "the body limit");
+        drop((alice, bob));
+        server.shutdown().await.unwrap();
+    });
+    // the audit log names the person behind each command
+    assert!(store_peer_has(&dir, "alice (", "done"));
+    assert!(store_peer_has(&dir, "bob (", "refused"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Whether some logged command of `status` has a peer that names `who`.
+fn store_peer_has(dir: &std::path::Path, who: &str, status: &str) -> bool {
+    let c = rusqlite::Connection::open(dir.join("fire.db")).unwrap();
+    c.query_row(
+        "SELECT COUNT(*) FROM commands WHERE peer LIKE ?1 AND status = ?2",
+        [format!("%{who}%"), status.to_string()],
+        |r| r.get::<_, i64>(0),
+    )
+    .unwrap()
+        > 0
 }
