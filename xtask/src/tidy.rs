@@ -123,6 +123,13 @@ pub fn check(root: &Path) -> Vec<String> {
         if !root.join("docs").join(format!("{name}.md")).is_file() {
             errs.push(format!("{name}: has no docs/{name}.md"));
         }
+        // No circle of imports among a crate's modules: each module can be read, tested and
+        // moved with only what it imports.
+        if let Some(c) = import_circle(&dir.join("src"))
+            && !CIRCLES_PENDING.contains(&name.as_str())
+        {
+            errs.push(format!("{name}: an import circle: {}", c.join(" → ")));
+        }
         let arch = read(&root.join("ARCHITECTURE.md"));
         if !arch.contains(&format!("crates/{name}")) {
             errs.push(format!(
@@ -159,6 +166,199 @@ pub fn check(root: &Path) -> Vec<String> {
     }
     errs
 }
+
+/// A crate's modules by path (`a::b`; the root is `crate`), each with its file: every `.rs`
+/// under `src/` but `bin/`, `main.rs` and files of inline-declared modules.
+fn modules(src: &Path) -> std::collections::BTreeMap<String, std::path::PathBuf> {
+    let mut out = std::collections::BTreeMap::new();
+    for p in crate::util::files_below(src) {
+        let Ok(rel) = p.strip_prefix(src) else {
+            continue;
+        };
+        if p.extension().is_none_or(|x| x != "rs") || rel.starts_with("bin") {
+            continue;
+        }
+        let mut parts: Vec<String> = rel
+            .with_extension("")
+            .components()
+            .map(|c| c.as_os_str().to_string_lossy().into_owned())
+            .collect();
+        if parts.last().is_some_and(|l| l == "mod") {
+            parts.pop();
+        }
+        let name = match parts.as_slice() {
+            [one] if one == "lib" || one == "main" => "crate".to_string(),
+            _ => parts.join("::"),
+        };
+        out.insert(name, p);
+    }
+    out
+}
+
+/// The modules that `module`'s code (not its comments, not its tests: nothing after the
+/// first `#[cfg(test)]`) names through `crate::`, `super::` or `self::` paths, or declares
+/// with `mod`; the root and the module itself left out.
+fn imports(
+    module: &str,
+    text: &str,
+    known: &std::collections::BTreeMap<String, std::path::PathBuf>,
+) -> std::collections::BTreeSet<String> {
+    let parent = |m: &str| {
+        m.rsplit_once("::")
+            .map_or("crate".to_string(), |(p, _)| p.to_string())
+    };
+    let join = |base: &str, rest: &str| {
+        if base == "crate" {
+            rest.to_string()
+        } else {
+            format!("{base}::{rest}")
+        }
+    };
+    // the longest known module that `path` (segments after a base) starts with
+    let resolve = |base: &str, path: &[&str]| -> Option<String> {
+        let mut best = None;
+        for k in 1..=path.len() {
+            let cand = join(base, &path[..k].join("::"));
+            if known.contains_key(&cand) {
+                best = Some(cand);
+            }
+        }
+        best
+    };
+    let mut out = std::collections::BTreeSet::new();
+    for line in text.lines() {
+        let t = line.trim_start();
+        if t.starts_with("#[cfg(test)]") {
+            break;
+        }
+        if t.starts_with("//") {
+            continue;
+        }
+        if let Some(rest) = t
+            .strip_prefix("mod ")
+            .or_else(|| t.strip_prefix("pub mod "))
+            .or_else(|| t.strip_prefix("pub(crate) mod "))
+        {
+            let name = rest.trim_end_matches(';').trim();
+            if rest.ends_with(';') {
+                out.insert(join(module, name));
+            }
+        }
+        for (i, _) in line.match_indices("::") {
+            let before = &line[..i];
+            let start = before
+                .rfind(|c: char| !(c.is_alphanumeric() || c == '_' || c == ':'))
+                .map_or(0, |j| j + 1);
+            let head: Vec<&str> = before[start..].split("::").collect();
+            if head.iter().any(|h| h.is_empty()) {
+                continue; // the middle of a longer path: its start is handled
+            }
+            let mut base = match head.first().copied() {
+                Some("crate") => "crate".to_string(),
+                Some("super") => parent(module),
+                Some("self") => module.to_string(),
+                _ => continue,
+            };
+            for h in &head[1..] {
+                match *h {
+                    "super" => base = parent(&base),
+                    _ => base = join(&base, h),
+                }
+            }
+            // the segments after this `::`, and one level of `{a::b, c}`
+            let tail = &line[i + 2..];
+            let segs = |s: &str| -> Vec<String> {
+                s.split("::")
+                    .map(|x| {
+                        x.chars()
+                            .take_while(|c| c.is_alphanumeric() || *c == '_')
+                            .collect::<String>()
+                    })
+                    .take_while(|x| {
+                        !x.is_empty() && x.chars().next().is_some_and(|c| c.is_lowercase())
+                    })
+                    .collect()
+            };
+            let mut paths = vec![segs(tail)];
+            if let Some(group) = tail.strip_prefix('{') {
+                let inner = group.split('}').next().unwrap_or("");
+                paths.extend(inner.split(',').map(|x| segs(x.trim())));
+            }
+            for p in paths {
+                let p: Vec<&str> = p.iter().map(String::as_str).collect();
+                let target = if known.contains_key(&base) || base == "crate" {
+                    resolve(&base, &p).or_else(|| (base != "crate").then(|| base.clone()))
+                } else {
+                    None
+                };
+                if let Some(t) = target {
+                    out.insert(t);
+                }
+            }
+        }
+    }
+    out.remove("crate");
+    out.remove(module);
+    out
+}
+
+/// A circle of imports among a crate's modules, if there is one (as the list of modules).
+fn import_circle(src: &Path) -> Option<Vec<String>> {
+    use std::collections::BTreeMap;
+    let known = modules(src);
+    let graph: BTreeMap<String, Vec<String>> = known
+        .iter()
+        .map(|(m, p)| {
+            (
+                m.clone(),
+                imports(m, &read(p), &known).into_iter().collect(),
+            )
+        })
+        .collect();
+    // depth-first search with the path on the stack: 0 unseen, 1 on the path, 2 done
+    fn visit(
+        m: &str,
+        graph: &BTreeMap<String, Vec<String>>,
+        state: &mut BTreeMap<String, u8>,
+        path: &mut Vec<String>,
+    ) -> Option<Vec<String>> {
+        state.insert(m.to_string(), 1);
+        path.push(m.to_string());
+        for n in graph.get(m).into_iter().flatten() {
+            match state.get(n).copied().unwrap_or(0) {
+                1 => {
+                    let from = path.iter().position(|x| x == n).unwrap_or(0);
+                    let mut c = path[from..].to_vec();
+                    c.push(n.clone());
+                    return Some(c);
+                }
+                0 => {
+                    if let Some(c) = visit(n, graph, state, path) {
+                        return Some(c);
+                    }
+                }
+                _ => {}
+            }
+        }
+        path.pop();
+        state.insert(m.to_string(), 2);
+        None
+    }
+    let mut state = BTreeMap::new();
+    for m in graph.keys() {
+        if state.get(m).copied().unwrap_or(0) == 0
+            && let Some(c) = visit(m, &graph, &mut state, &mut Vec::new())
+        {
+            return Some(c);
+        }
+    }
+    None
+}
+
+/// Crates whose import circles are known and not yet untangled: median-denoise's `simd`
+/// dispatch and the `paper` kernels import each other (issue 26 moves the kernels into
+/// `paper/` and leaves `simd/` the dispatch and the CPU token).
+const CIRCLES_PENDING: &[&str] = &["median-denoise"];
 
 /// The one module that may allow `unsafe`: median-denoise's `simd` (the runtime dispatch of
 /// its row kernels to their AVX2 and AVX-512 builds, a measured 1.5× and 1.3×, one call
@@ -222,7 +422,28 @@ mod tests {
     #[test]
     fn each_invariant_fires() {
         type Break = fn(&Path);
-        let cases: [(&str, Break, &str); 10] = [
+        let cases: [(&str, Break, &str); 12] = [
+            (
+                "circle",
+                |r| {
+                    let src = r.join("crates/alpha/src");
+                    fs::write(src.join("lib.rs"), "mod a;\nmod b;\n").unwrap();
+                    fs::write(src.join("a.rs"), "use crate::b::B;\npub struct A;\n").unwrap();
+                    fs::write(src.join("b.rs"), "pub struct B(crate::a::A);\n").unwrap();
+                },
+                "import circle: a → b → a",
+            ),
+            (
+                "circle-through-parent",
+                |r| {
+                    let src = r.join("crates/alpha/src");
+                    fs::create_dir_all(src.join("m")).unwrap();
+                    fs::write(src.join("lib.rs"), "mod m;\n").unwrap();
+                    fs::write(src.join("m/mod.rs"), "mod k;\npub struct T;\n").unwrap();
+                    fs::write(src.join("m/k.rs"), "use super::{T};\n").unwrap();
+                },
+                "import circle: m → m::k → m",
+            ),
             (
                 "nocore",
                 |r| {

@@ -33,13 +33,17 @@ struct Gw {
 
 impl Gw {
     async fn connect(addr: &str) -> Gw {
+        Self::named(addr, "bench").await
+    }
+
+    async fn named(addr: &str, name: &str) -> Gw {
         let s = TcpStream::connect(addr).await.unwrap();
         s.set_nodelay(true).unwrap();
         let (rd, mut wr) = s.into_split();
         let hello = Up::Hello {
             hello: Hello::Gateway,
             token: "g".into(),
-            gateway: Some("bench".into()),
+            gateway: Some(name.into()),
             user: None,
         };
         wr.write_all(proto::line(&hello).as_bytes()).await.unwrap();
@@ -181,10 +185,53 @@ fn bench(c: &mut Criterion) {
     );
     println!("alarm latency over 1000 alarms: p50 {p50:.2} ms, p99 {p99:.2} ms, max {max:.2} ms");
     let mut notes = vec![
-        serde_json::json!({"what": "alarm latency p50 (reading written → watcher has the event), 1000 alarms", "value": format!("{p50:.2} ms")}),
-        serde_json::json!({"what": "alarm latency p99", "value": format!("{p99:.2} ms")}),
-        serde_json::json!({"what": "alarm latency max", "value": format!("{max:.2} ms")}),
+        serde_json::json!({"what": "alarm latency p50 (reading written → watcher has the event), 1000 alarms, idle", "value": format!("{p50:.2} ms")}),
+        serde_json::json!({"what": "alarm latency p99, idle", "value": format!("{p99:.2} ms")}),
+        serde_json::json!({"what": "alarm latency max, idle", "value": format!("{max:.2} ms")}),
     ];
+    // the same under ingest load: another gateway's 1,000-node site sending a poll's batch
+    // every 100 ms (10,000 readings/s, twenty times a 1,000-node site polled every 2 s), each
+    // awaited until acknowledged
+    let load_records: Vec<Record> = records
+        .iter()
+        .enumerate()
+        .map(|(i, r)| Record {
+            node: 20_000 + i as u16,
+            ..*r
+        })
+        .collect();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let loaded = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let load = {
+        let (addr, stop, loaded) = (addr.clone(), stop.clone(), loaded.clone());
+        rt.spawn(async move {
+            let mut lg = Gw::named(&addr, "load").await;
+            let mut tick = tokio::time::interval(Duration::from_millis(100));
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                tick.tick().await;
+                let line = lg.batch(&load_records, now());
+                let top = lg.seq;
+                lg.wr.write_all(line.as_bytes()).await.unwrap();
+                lg.until_ack(top).await;
+                loaded.fetch_add(1000, std::sync::atomic::Ordering::Relaxed);
+            }
+        })
+    };
+    let started = Instant::now();
+    let mut under: Vec<f64> = (0..300)
+        .map(|_| one_alarm(&mut gw).as_secs_f64() * 1e3)
+        .collect();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    rt.block_on(load).unwrap();
+    let rate =
+        loaded.load(std::sync::atomic::Ordering::Relaxed) as f64 / started.elapsed().as_secs_f64();
+    under.sort_by(f64::total_cmp);
+    let (l50, l99) = (quantile(&under, 0.5), quantile(&under, 0.99));
+    println!(
+        "alarm latency under ingest load ({rate:.0} readings/s stored): p50 {l50:.2} ms, p99 {l99:.2} ms"
+    );
+    notes.push(serde_json::json!({"what": format!("alarm latency p50 under ingest load ({rate:.0} readings/s from a second 1,000-node gateway), 300 alarms"), "value": format!("{l50:.2} ms")}));
+    notes.push(serde_json::json!({"what": "alarm latency p99 under ingest load", "value": format!("{l99:.2} ms")}));
     mqtt(c, &rt, &dir, &records, &mut notes);
     let extra = serde_json::json!({ "notes": notes });
     // cargo runs benches in the package's folder; the workspace's target is two levels up

@@ -33,7 +33,21 @@ use serde::{Deserialize, Serialize};
 
 use crate::Error;
 use crate::frame::{Agent, Record};
-use crate::sim::Truth;
+
+/// Measured levels at a sensor (a reading's values, a baseline, or the simulator's truth).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Levels {
+    /// °C.
+    pub temperature_c: f64,
+    /// %.
+    pub humidity_pct: f64,
+    /// ppm.
+    pub co_ppm: f64,
+    /// %/m.
+    pub smoke_pct_m: f64,
+    /// 0-254.
+    pub flame: f64,
+}
 
 /// What an event is about.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -247,7 +261,7 @@ impl Default for Rules {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Deltas {
     /// The values.
-    pub now: Truth,
+    pub now: Levels,
     /// Rise of temperature, K.
     pub d_temperature: f64,
     /// Rise of CO, ppm.
@@ -262,7 +276,7 @@ pub struct Deltas {
 
 impl Deltas {
     /// `now` against `base`, with a slope.
-    pub fn between(now: &Truth, base: &Truth, slope_k_per_min: f64) -> Self {
+    pub fn between(now: &Levels, base: &Levels, slope_k_per_min: f64) -> Self {
         Self {
             now: *now,
             d_temperature: now.temperature_c - base.temperature_c,
@@ -380,7 +394,7 @@ impl Thresholds {
     }
 
     /// Every parameter's value over its threshold.
-    pub fn scores(&self, v: &Truth) -> [(Kind, f64); 4] {
+    pub fn scores(&self, v: &Levels) -> [(Kind, f64); 4] {
         [
             (
                 Kind::ThresholdTemperature,
@@ -474,7 +488,7 @@ const BASELINE_MAX_FREEZE_S: f64 = 900.0;
 
 #[derive(Debug, Clone, Default)]
 struct Track {
-    baseline: Option<Truth>,
+    baseline: Option<Levels>,
     frozen_since: Option<f64>,
     last_t: f64,
     temps: VecDeque<(f64, f64)>,
@@ -488,8 +502,8 @@ pub struct Detector {
     tracks: HashMap<u16, Track>,
 }
 
-fn values(r: &Record) -> Truth {
-    Truth {
+fn values(r: &Record) -> Levels {
+    Levels {
         temperature_c: r.temperature_c.unwrap_or(f64::NAN),
         humidity_pct: r.humidity_pct.unwrap_or(f64::NAN),
         co_ppm: r.co_ppm.unwrap_or(f64::NAN),

@@ -30,6 +30,7 @@ use crate::clock::Clock;
 use crate::frame::{BROADCAST, Control, Frame, FrameCodec, Record, Status};
 use crate::journal::Journal;
 use crate::proto::{self, Down, Hello, MAX_LINE, Up};
+use crate::sync::lock;
 
 /// What a gateway needs.
 #[derive(Debug, Clone)]
@@ -133,10 +134,6 @@ pub struct Gateway {
     journal: Arc<Mutex<Journal>>,
     stop: watch::Sender<bool>,
     tasks: Vec<tokio::task::JoinHandle<()>>,
-}
-
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
 impl Gateway {

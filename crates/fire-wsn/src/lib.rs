@@ -57,8 +57,8 @@ pub mod proto;
 pub mod server;
 pub mod sim;
 pub mod store;
+mod sync;
 pub mod tls;
 pub mod tree;
-pub mod web;
 
 pub use error::Error;

@@ -311,6 +311,15 @@ pub struct Snapshot {
     pub gateways: Vec<String>,
 }
 
+/// Whether `name` can name a site: 1-64 of `A-Z a-z 0-9 _ -` (it becomes part of MQTT topics
+/// and of a file name).
+pub fn valid_site(name: &str) -> bool {
+    (1..=64).contains(&name.len())
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+}
+
 /// The state of `node` (reporting through `gateway`) given the open events.
 pub fn node_state<'a>(
     node: u16,

@@ -338,20 +338,9 @@ impl Scenario {
     }
 }
 
-/// Noise-free sensor values.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Truth {
-    /// °C.
-    pub temperature_c: f64,
-    /// %.
-    pub humidity_pct: f64,
-    /// ppm.
-    pub co_ppm: f64,
-    /// %/m.
-    pub smoke_pct_m: f64,
-    /// 0-254.
-    pub flame: f64,
-}
+/// The true levels at a sensor: detection's [`Levels`](crate::detect::Levels) (the simulator
+/// produces what detection measures; detection knows nothing of the simulator).
+pub type Truth = crate::detect::Levels;
 
 /// The sensor world of one scenario on one building.
 #[derive(Debug, Clone)]

@@ -50,8 +50,21 @@ CREATE TABLE IF NOT EXISTS commands (
     command TEXT NOT NULL, status TEXT NOT NULL, detail TEXT NOT NULL);
 ";
 
+/// One gateway's share of the readings.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct GatewayCount {
+    /// The gateway.
+    pub gateway: String,
+    /// Readings stored from it.
+    pub readings: u64,
+    /// Journal epochs they came in (more than one: its numbering restarted).
+    pub epochs: u64,
+    /// Nodes bound to it.
+    pub nodes: u64,
+}
+
 /// Row counts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct Stats {
     /// Readings stored.
     pub readings: u64,
@@ -65,6 +78,8 @@ pub struct Stats {
     pub commands: u64,
     /// Of which refused.
     pub refused: u64,
+    /// Per gateway, by name.
+    pub gateways: Vec<GatewayCount>,
 }
 
 fn name<T: Serialize>(v: &T) -> String {
@@ -579,7 +594,29 @@ impl Store {
             events: count("SELECT COUNT(*) FROM events")?,
             commands: count("SELECT COUNT(*) FROM commands")?,
             refused: count("SELECT COUNT(*) FROM commands WHERE status = 'refused'")?,
+            gateways: self.gateway_counts()?,
         })
+    }
+
+    /// Readings, epochs and nodes per gateway.
+    fn gateway_counts(&self) -> Result<Vec<GatewayCount>, Error> {
+        let mut st = self.conn.prepare(
+            "SELECT g, SUM(readings), SUM(epochs), SUM(nodes) FROM (
+                 SELECT gateway AS g, COUNT(*) AS readings, COUNT(DISTINCT epoch) AS epochs,
+                        0 AS nodes FROM readings GROUP BY gateway
+                 UNION ALL
+                 SELECT gateway, 0, 0, COUNT(*) FROM nodes GROUP BY gateway)
+             GROUP BY g ORDER BY g",
+        )?;
+        let rows = st.query_map([], |r| {
+            Ok(GatewayCount {
+                gateway: r.get(0)?,
+                readings: r.get::<_, i64>(1)? as u64,
+                epochs: r.get::<_, i64>(2)? as u64,
+                nodes: r.get::<_, i64>(3)? as u64,
+            })
+        })?;
+        Ok(rows.collect::<Result<_, _>>()?)
     }
 }
 

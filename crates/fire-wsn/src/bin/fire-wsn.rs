@@ -508,10 +508,17 @@ fn db_cmd(mut a: Args) -> Result<String, String> {
     if json {
         return pretty(&st);
     }
-    Ok(format!(
+    let mut out = format!(
         "readings {} alarms {} troubles {} events {} commands {} (refused {})",
         st.readings, st.alarms, st.troubles, st.events, st.commands, st.refused
-    ))
+    );
+    for g in &st.gateways {
+        out.push_str(&format!(
+            "\n  gateway {}: readings {} epochs {} nodes {}",
+            g.gateway, g.readings, g.epochs, g.nodes
+        ));
+    }
+    Ok(out)
 }
 
 fn demo_cmd(mut a: Args) -> Result<String, String> {

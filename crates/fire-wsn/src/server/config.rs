@@ -10,6 +10,7 @@ use crate::Error;
 use crate::clock::Clock;
 use crate::detect::EngineConfig;
 use crate::proto::Role;
+pub use crate::proto::valid_site;
 use crate::store::Faults;
 
 /// Whether two secrets are equal, in time independent of where they differ.
@@ -175,15 +176,6 @@ pub struct PlanNode {
     pub x: f64,
     /// Position north, metres.
     pub y: f64,
-}
-
-/// Whether `name` can name a site: 1-64 of `A-Z a-z 0-9 _ -` (it becomes part of MQTT topics
-/// and of a file name).
-pub fn valid_site(name: &str) -> bool {
-    (1..=64).contains(&name.len())
-        && name
-            .bytes()
-            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
 }
 
 impl FileConfig {

@@ -7,137 +7,18 @@ use std::sync::Arc;
 use std::sync::mpsc as smpsc;
 use std::time::{Duration, Instant};
 
-use tokio::sync::{broadcast, mpsc, oneshot};
+use tokio::sync::{broadcast, oneshot};
 
 use super::config::{Credentials, PlanNode, ServerConfig, valid_site};
-use super::tcp::Connections;
+use super::jobs::{Job, Published};
 use super::users::{Sessions, Users, Who};
 use super::writer::Writer;
 use crate::Error;
 use crate::clock::Clock;
-use crate::detect::{EngineConfig, Event};
-use crate::proto::{self, Command, Down, Reading, Role, Snapshot, Up};
+use crate::detect::EngineConfig;
+use crate::proto::{Command, Down, Role};
 use crate::store::Faults;
-
-/// Lines queued to one connection (or one gateway's MQTT topic) at most; a watcher that falls
-/// this far behind is told it lagged and dropped, so a peer that stops reading costs a bounded
-/// amount of memory.
-pub(crate) const OUTBOX: usize = 1024;
-
-/// The queue of lines to one connection.
-pub(crate) type Outbox = mpsc::Sender<String>;
-
-/// A committed batch of a gateway: its contiguous mark in its journal epoch (every reading up
-/// to it is stored) and whether readings above it are missing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) struct Acked {
-    pub(crate) epoch: u64,
-    pub(crate) seq: u64,
-    pub(crate) gap: bool,
-}
-
-/// A batch's outcome: committed, or why nothing was.
-pub(crate) type Committed = Result<Acked, String>;
-
-/// The lines that answer a committed batch: the ack of the contiguous mark, and a resend
-/// request if readings are missing above it (lost on the way, e.g. by a broker).
-pub(crate) fn ack_lines(a: Acked) -> impl Iterator<Item = String> {
-    let (seq, epoch) = (a.seq, a.epoch);
-    let resend = a
-        .gap
-        .then(|| proto::line(&Down::Resend { after: seq, epoch }));
-    std::iter::once(proto::line(&Down::Ack { seq, epoch })).chain(resend)
-}
-
-/// The job of a gateway's line and, for readings, the receiver of their commit (one mapping
-/// for every transport); a line a gateway may not send comes back as `Err`.
-pub(crate) fn gateway_job(
-    gateway: &str,
-    up: Up,
-) -> Result<(Job, Option<oneshot::Receiver<Committed>>), Up> {
-    match up {
-        Up::Readings { readings, epoch } => {
-            let (reply, commit) = oneshot::channel();
-            let gateway = gateway.to_string();
-            let job = Job::Readings {
-                gateway,
-                epoch,
-                readings,
-                reply,
-            };
-            Ok((job, Some(commit)))
-        }
-        Up::Ping => Ok((Job::Ping(gateway.to_string()), None)),
-        Up::CommandResult { id, ok, detail } => {
-            let gateway = gateway.to_string();
-            Ok((
-                Job::Result {
-                    gateway,
-                    id,
-                    ok,
-                    detail,
-                },
-                None,
-            ))
-        }
-        other => Err(other),
-    }
-}
-
-/// What a site's database thread does, in arrival order.
-pub(crate) enum Job {
-    Readings {
-        gateway: String,
-        epoch: u64,
-        readings: Vec<Reading>,
-        reply: oneshot::Sender<Committed>,
-    },
-    Ping(String),
-    Attach {
-        gateway: String,
-        conn: u64,
-        tx: Outbox,
-    },
-    Detach {
-        gateway: String,
-        conn: u64,
-    },
-    Result {
-        gateway: String,
-        id: i64,
-        ok: bool,
-        detail: String,
-    },
-    Command {
-        role: Role,
-        peer: String,
-        command: Command,
-        reply: oneshot::Sender<Down>,
-    },
-    Refused {
-        peer: String,
-        what: String,
-        why: String,
-    },
-    Status(oneshot::Sender<Vec<Event>>),
-    Snapshot {
-        operator: bool,
-        reply: oneshot::Sender<Snapshot>,
-    },
-    History {
-        node: u16,
-        reply: oneshot::Sender<Vec<proto::HistoryPoint>>,
-    },
-    Tick,
-    Stop,
-}
-
-/// A message to a site's watchers, once serialised: its line (TCP watchers, the dashboard's
-/// stream) and the message itself (the MQTT relay).
-pub(crate) struct Published {
-    pub(crate) line: String,
-    pub(crate) down: Down,
-}
+use crate::sync::lock;
 
 /// One site: its database thread's job queue and its live stream (lines of [`Down`]).
 pub(crate) struct Site {
@@ -156,6 +37,10 @@ impl Site {
     }
 }
 
+/// Connections open at once, in all.
+pub const CONNECTIONS: usize = 1024;
+/// Connections open at once from one address.
+pub const CONNECTIONS_PER_PEER: usize = 64;
 /// Refusals waiting to be logged, by (site, peer address, what, why): their count.
 type Refusals = BTreeMap<(String, String, String, String), u64>;
 /// Distinct refusals kept between two flushes; past it they are counted under one key.
@@ -445,6 +330,43 @@ impl Shared {
     }
 }
 
-pub(crate) fn lock<T>(m: &std::sync::Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|p| p.into_inner())
+/// How many TCP connections each address has open.
+#[derive(Default)]
+pub(crate) struct Connections {
+    open: std::sync::Mutex<std::collections::HashMap<IpAddr, usize>>,
+}
+
+/// A connection's place within the caps; given back when dropped.
+pub(crate) struct Slot {
+    ip: IpAddr,
+    of: Arc<Connections>,
+}
+
+impl Drop for Slot {
+    fn drop(&mut self) {
+        let mut open = lock(&self.of.open);
+        if let Some(n) = open.get_mut(&self.ip) {
+            *n -= 1;
+            if *n == 0 {
+                open.remove(&self.ip);
+            }
+        }
+    }
+}
+
+impl Connections {
+    /// Counts a connection from `ip`, or `None` over either cap.
+    pub(crate) fn admit(self: &Arc<Self>, ip: IpAddr) -> Option<Slot> {
+        let mut open = lock(&self.open);
+        let total: usize = open.values().sum();
+        let mine = open.get(&ip).copied().unwrap_or(0);
+        if total >= CONNECTIONS || mine >= CONNECTIONS_PER_PEER {
+            return None;
+        }
+        *open.entry(ip).or_insert(0) += 1;
+        Some(Slot {
+            ip,
+            of: self.clone(),
+        })
+    }
 }

@@ -17,7 +17,7 @@
 //! # Rooms
 //! [`hub`](self) (sites, jobs, what the front ends share; no transport), the database thread
 //! (`writer`), the configuration (`config`), the TCP front end (`tcp`); the dashboard
-//! ([`crate::web`]) and the broker ([`crate::mqtt`]) are front ends on the hub too.
+//! (`web`, [`web`](self::web)) and the broker (`broker`) are front ends on the hub too.
 //!
 //! # Sites
 //! One server can watch many sites (buildings). Each site has its own database, detection
@@ -26,7 +26,7 @@
 //! serves the server's own site ([`ServerConfig::site`]) to clients, and each gateway's site
 //! to it; other sites must be configured ([`ServerConfig::sites`]) and are opened on their
 //! first message, their databases beside the own site's (`fire.db` → `fire-<site>.db`). A
-//! site that is not configured is never opened. The web dashboard ([`crate::web`]) shows any
+//! site that is not configured is never opened. The web dashboard ([`web`](self::web)) shows any
 //! of them.
 use std::collections::BTreeSet;
 use std::net::SocketAddr;
@@ -37,18 +37,22 @@ use tokio::sync::watch;
 
 use crate::Error;
 
+mod broker;
 mod config;
 mod hub;
+mod jobs;
 mod tcp;
 mod users;
+pub mod web;
 mod writer;
 
 pub use config::{
     FileConfig, GatewayIdentity, PlanNode, ServerConfig, SiteEntry, Tokens, valid_site,
 };
-pub(crate) use hub::{Committed, Job, OUTBOX, Published, Shared, Site, ack_lines, gateway_job};
-pub use tcp::{CONNECTIONS, CONNECTIONS_PER_PEER, HELLO_LINE, HELLO_TIMEOUT};
-pub(crate) use users::Who;
+use hub::Shared;
+pub use hub::{CONNECTIONS, CONNECTIONS_PER_PEER};
+use jobs::Job;
+pub use tcp::{HELLO_LINE, HELLO_TIMEOUT};
 pub use users::{SESSION_IDLE, SESSION_TTL, SiteRole, User, hash_password};
 pub use writer::{HISTORY_POINTS, HISTORY_STEP_S};
 
@@ -176,10 +180,10 @@ impl Server {
         ));
         let http_addr = http.as_ref().map(|(_, a)| *a);
         if let Some((l, _)) = http {
-            tokio::spawn(crate::web::serve(l, tls, shared.clone(), stopped.clone()));
+            tokio::spawn(web::serve(l, tls, shared.clone(), stopped.clone()));
         }
         if let Some(m) = &cfg.mqtt {
-            crate::mqtt::serve(m.clone(), shared.clone(), stopped.clone())?;
+            broker::serve(m.clone(), shared.clone(), stopped.clone())?;
         }
         Ok(Server {
             addr,

@@ -1,8 +1,8 @@
 //! The TCP front end: a hello, then a gateway's or a client's lines.
 //!
 //! Before the hello a peer is a stranger and is given little: a line of at most
-//! [`HELLO_LINE`] bytes, [`HELLO_TIMEOUT`] to send it, one of [`CONNECTIONS_PER_PEER`]
-//! connections from its address and of [`CONNECTIONS`] in all (past either the connection is
+//! [`HELLO_LINE`] bytes, [`HELLO_TIMEOUT`] to send it, one of [`CONNECTIONS_PER_PEER`](super::CONNECTIONS_PER_PEER)
+//! connections from its address and of [`CONNECTIONS`](super::CONNECTIONS) in all (past either the connection is
 //! closed at once). A failed hello is answered only after a back-off that doubles with the
 //! address's recent failures ([`Shared::hello_failed`]), and it is logged in batches, so a
 //! flood of wrong secrets neither grows the database by a row per attempt nor reaches the
@@ -10,7 +10,7 @@
 //!
 //! Every connection's output goes through a queue of [`OUTBOX`] lines: a watcher that stops
 //! reading is told it lagged and dropped, so it costs at most that much memory.
-use std::net::{IpAddr, SocketAddr};
+use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -20,7 +20,8 @@ use tokio::sync::{broadcast, mpsc, oneshot, watch};
 use tokio_stream::StreamExt;
 use tokio_util::codec::{FramedRead, LinesCodec};
 
-use super::hub::{Committed, Job, OUTBOX, Outbox, Shared, Site, ack_lines, gateway_job};
+use super::hub::{Shared, Site};
+use super::jobs::{Committed, Job, OUTBOX, Outbox, Published, ack_lines, gateway_job};
 use super::users::Who;
 use crate::proto::{self, Down, Hello, MAX_LINE, Role, Up};
 use crate::tls::BoxIo;
@@ -34,10 +35,6 @@ pub const HELLO_LINE: usize = 4 << 10;
 const CLIENT_LINE: usize = 64 << 10;
 /// How long a new connection has to say hello.
 pub const HELLO_TIMEOUT: Duration = Duration::from_secs(5);
-/// Connections open at once, in all.
-pub const CONNECTIONS: usize = 1024;
-/// Connections open at once from one address.
-pub const CONNECTIONS_PER_PEER: usize = 64;
 /// How long a connection's output may take to drain when it closes.
 const DRAIN: Duration = Duration::from_secs(2);
 
@@ -376,7 +373,7 @@ async fn client(
 /// Forwards a site's stream to one watcher's queue; tells `lagged` why it stopped when the
 /// watcher falls [`OUTBOX`] lines behind (or the site's stream ran past it).
 async fn watch_site(
-    mut sub: broadcast::Receiver<Arc<super::hub::Published>>,
+    mut sub: broadcast::Receiver<Arc<Published>>,
     out: Outbox,
     lagged: mpsc::Sender<String>,
 ) {
@@ -410,46 +407,5 @@ async fn close(tx: Outbox, mut write_task: tokio::task::JoinHandle<()>) {
     drop(tx);
     if tokio::time::timeout(DRAIN, &mut write_task).await.is_err() {
         write_task.abort();
-    }
-}
-
-/// How many connections each address has open.
-#[derive(Default)]
-pub(crate) struct Connections {
-    open: std::sync::Mutex<std::collections::HashMap<IpAddr, usize>>,
-}
-
-/// A connection's place within the caps; given back when dropped.
-pub(crate) struct Slot {
-    ip: IpAddr,
-    of: Arc<Connections>,
-}
-
-impl Drop for Slot {
-    fn drop(&mut self) {
-        let mut open = super::hub::lock(&self.of.open);
-        if let Some(n) = open.get_mut(&self.ip) {
-            *n -= 1;
-            if *n == 0 {
-                open.remove(&self.ip);
-            }
-        }
-    }
-}
-
-impl Connections {
-    /// Counts a connection from `ip`, or `None` over either cap.
-    pub(crate) fn admit(self: &Arc<Self>, ip: IpAddr) -> Option<Slot> {
-        let mut open = super::hub::lock(&self.open);
-        let total: usize = open.values().sum();
-        let mine = open.get(&ip).copied().unwrap_or(0);
-        if total >= CONNECTIONS || mine >= CONNECTIONS_PER_PEER {
-            return None;
-        }
-        *open.entry(ip).or_insert(0) += 1;
-        Some(Slot {
-            ip,
-            of: self.clone(),
-        })
     }
 }

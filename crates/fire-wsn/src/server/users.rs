@@ -9,9 +9,9 @@ use argon2::password_hash::{PasswordHash, PasswordHasher, PasswordVerifier, Salt
 use argon2::{Algorithm, Argon2};
 use serde::{Deserialize, Serialize};
 
-use super::hub::lock;
 use crate::Error;
 use crate::proto::Role;
+use crate::sync::lock;
 
 /// A user's role at one site.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]

@@ -16,7 +16,7 @@ use std::time::Duration;
 use tokio::sync::{broadcast, oneshot};
 
 use super::config::{Credentials, PlanNode};
-use super::hub::{Acked, Committed, Job, Outbox, Published};
+use super::jobs::{Acked, Committed, Job, Outbox, Published};
 use crate::Error;
 use crate::clock::Clock;
 use crate::detect::{Engine, EngineConfig, Event, EventState};

@@ -47,10 +47,16 @@ impl Broker {
         // started as root, Mosquitto switches to user `mosquitto`, which cannot read the test's
         // key files or write its persistence directory: stay the user we are
         let user = std::env::var("USER").unwrap_or_else(|_| "root".into());
+        // anonymous clients unless the extra lines say otherwise
+        let anonymous = if listener.contains("allow_anonymous") {
+            ""
+        } else {
+            "allow_anonymous true\n"
+        };
         std::fs::write(
             &conf,
             format!(
-                "user {user}\nlistener {port} 127.0.0.1\n{listener}allow_anonymous true\npersistence true\n\
+                "user {user}\nlistener {port} 127.0.0.1\n{listener}{anonymous}persistence true\n\
                  persistence_location {}/\nautosave_interval 1\nmax_queued_messages 1000000\n\
                  max_inflight_messages 100\nset_tcp_nodelay true\nlog_dest none\n",
                 dir.display()

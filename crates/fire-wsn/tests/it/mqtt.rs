@@ -326,3 +326,121 @@ fn forged_and_replayed_commands_on_the_broker_are_not_executed() {
     drop(broker);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The shipped ACL (`deploy/mosquitto.acl`) with per-gateway broker users: gateway gw1's
+/// readings are stored; another gateway's user can neither publish readings on gw1's `up` nor
+/// read gw1's `down`; an anonymous client is refused by the broker.
+#[test]
+fn the_shipped_acl_lets_a_gateway_write_only_its_own_topics() {
+    use fire_wsn::proto::{self, Reading, Up};
+    use rumqttc::{AsyncClient, MqttOptions, QoS};
+    let Some(bin) = broker_or_skip() else { return };
+    let dir = scratch("mqtt-acl");
+    let passwd = dir.join("passwd");
+    for (i, user) in ["fire-server", "lhasa-gw1", "lhasa-gw2"].iter().enumerate() {
+        let mut c = std::process::Command::new("mosquitto_passwd");
+        if i == 0 {
+            c.arg("-c");
+        }
+        let st = c
+            .args(["-b"])
+            .arg(&passwd)
+            .args([user.to_string(), format!("pw-{user}")])
+            .status()
+            .expect("mosquitto_passwd");
+        assert!(st.success());
+    }
+    let acl = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/mosquitto.acl");
+    let extra = format!(
+        "allow_anonymous false\npassword_file {}\nacl_file {}\n",
+        passwd.display(),
+        acl.display()
+    );
+    let broker = Broker::start_with(&bin, &dir.join("broker"), &extra);
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(async {
+        let clock = Clock::simulated(20.0);
+        let as_user = |id: &str, user: &str| MqttConfig {
+            credentials: Some((user.into(), format!("pw-{user}"))),
+            ..MqttConfig::new(&broker.addr, id)
+        };
+        let server = Server::start(ServerConfig {
+            clock,
+            site: "hq".into(),
+            sites: vec!["lhasa".into()],
+            mqtt: Some(as_user("server-acl", "fire-server")),
+            plaintext: true,
+            ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens())
+        })
+        .await
+        .unwrap();
+        let (gw, _sim) = gateway(
+            as_user("gw1-acl", "lhasa-gw1"),
+            "lhasa",
+            ScenarioKind::Normal,
+            clock,
+            &dir,
+        );
+        assert!(
+            wait_for(|| gw.stats().readings_acknowledged >= 57, 20.0).await,
+            "gw1 through the ACL: {:?}",
+            gw.stats()
+        );
+        // gw2's user on gw1's topics
+        let (host, port) = broker.addr.rsplit_once(':').unwrap();
+        let mut o = MqttOptions::new("gw2-acl", host, port.parse().unwrap());
+        o.set_credentials("lhasa-gw2", "pw-lhasa-gw2");
+        let (other, mut el) = AsyncClient::new(o, 16);
+        let (seen_tx, mut seen) = tokio::sync::mpsc::unbounded_channel();
+        tokio::spawn(async move {
+            while let Ok(ev) = el.poll().await {
+                if let rumqttc::Event::Incoming(rumqttc::Packet::Publish(p)) = ev {
+                    let _ = seen_tx.send(p.topic);
+                }
+            }
+        });
+        let down = fire_wsn::mqtt::gateway_topic("lhasa", "gw1", "down");
+        other.subscribe(&down, QoS::AtLeastOnce).await.unwrap();
+        let forged = Up::Readings {
+            readings: vec![Reading {
+                seq: 1_000_000_000,
+                t: 1.0,
+                record: fire_wsn::frame::Record {
+                    node: 1,
+                    temperature_c: Some(90.0),
+                    humidity_pct: None,
+                    co_ppm: None,
+                    smoke_pct_m: None,
+                    flame: None,
+                    battery_pct: None,
+                },
+            }],
+            epoch: 0,
+        };
+        let up = fire_wsn::mqtt::gateway_topic("lhasa", "gw1", "up");
+        other
+            .publish(&up, QoS::AtLeastOnce, false, proto::line(&forged))
+            .await
+            .unwrap();
+        // an anonymous client is turned away
+        let mut a = MqttOptions::new("anonymous-acl", host, port.parse().unwrap());
+        a.set_keep_alive(Duration::from_secs(5));
+        let (_anon, mut ael) = AsyncClient::new(a, 4);
+        let refused = tokio::time::timeout(Duration::from_secs(5), ael.poll()).await;
+        assert!(matches!(refused, Ok(Err(_))), "{refused:?}");
+        // gw1 keeps being served (its acks arrive on its `down`), gw2 sees none of them
+        let before = gw.stats().readings_acknowledged;
+        assert!(wait_for(|| gw.stats().readings_acknowledged > before + 19, 20.0).await);
+        assert!(seen.try_recv().is_err(), "gw2 read gw1's down topic");
+        gw.stop(Duration::from_secs(10)).await;
+        server.shutdown().await.unwrap();
+    });
+    let seqs = stored(&dir, "lhasa");
+    assert!(!seqs.is_empty());
+    assert!(
+        !seqs.contains(&1_000_000_000),
+        "the forged reading was stored"
+    );
+    drop(broker);
+    let _ = std::fs::remove_dir_all(&dir);
+}

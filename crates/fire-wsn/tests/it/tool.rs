@@ -180,6 +180,8 @@ fn server_gateway_client_and_db_as_processes() {
     assert_eq!(s["readings"].as_u64(), Some(produced));
     assert_eq!(s["alarms"].as_u64(), Some(1), "the manual alarm");
     assert!(s["commands"].as_u64().unwrap() >= 2);
+    assert_eq!(s["gateways"][0]["gateway"], "gateway", "{s}");
+    assert_eq!(s["gateways"][0]["readings"].as_u64(), Some(produced), "{s}");
     server.kill().unwrap();
     server.wait().unwrap();
 }

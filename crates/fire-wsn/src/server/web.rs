@@ -17,7 +17,7 @@
 //! | `GET /api/whoami` | as login |
 //! | `GET /api/sites` | `["site", …]` (open sites where the user has a role) |
 //! | `GET /api/snapshot?site=S` | [`Snapshot`](crate::proto::Snapshot) (refused commands for operators only) |
-//! | `GET /api/history?site=S&node=N` | [`HistoryPoint`](crate::proto::HistoryPoint)s, one per [`HISTORY_STEP_S`](crate::server::HISTORY_STEP_S) |
+//! | `GET /api/history?site=S&node=N` | [`HistoryPoint`](crate::proto::HistoryPoint)s, one per [`HISTORY_STEP_S`](super::HISTORY_STEP_S) |
 //! | `GET /api/stream?site=S` | server-sent events: `reading` and `event`, each a [`Down`] line |
 //! | `POST /api/command?site=S` | a [`Command`] → `{"ok", "id", "detail"}`; 403 for viewers (and logged), 409 if refused |
 //!
@@ -43,13 +43,15 @@ use tokio::sync::watch;
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::BroadcastStream;
 
+use super::hub::{Shared, Site};
+use super::jobs::Job;
+use super::users::{SESSION_TTL, Who};
 use crate::proto::{Command, Down, Role};
-use crate::server::{Job, SESSION_TTL, Shared, Site, Who};
 use crate::tls::BoxIo;
 
-const INDEX: &str = include_str!("../web/index.html");
-const APP_JS: &str = include_str!("../web/app.js");
-const APP_CSS: &str = include_str!("../web/app.css");
+const INDEX: &str = include_str!("../../web/index.html");
+const APP_JS: &str = include_str!("../../web/app.js");
+const APP_CSS: &str = include_str!("../../web/app.css");
 const COOKIE: &str = "fire_wsn_session";
 /// The largest request body, bytes.
 const BODY_LIMIT: usize = 16 << 10;
@@ -94,7 +96,7 @@ pub(crate) async fn serve(
 }
 
 /// The dashboard's listener: TCP, and TLS handshakes done beside the accept loop (within
-/// [`HELLO_TIMEOUT`](crate::server::HELLO_TIMEOUT)), so a slow handshake never holds up the
+/// [`HELLO_TIMEOUT`](super::tcp::HELLO_TIMEOUT)), so a slow handshake never holds up the
 /// next connection.
 struct WebListener {
     ready: tokio::sync::mpsc::Receiver<(BoxIo, SocketAddr)>,
@@ -130,7 +132,7 @@ impl WebListener {
                 };
                 let tx = tx.clone();
                 tokio::spawn(async move {
-                    match tokio::time::timeout(crate::server::HELLO_TIMEOUT, tls.accept(s)).await {
+                    match tokio::time::timeout(super::tcp::HELLO_TIMEOUT, tls.accept(s)).await {
                         Ok(Ok(io)) => {
                             // the server may be stopping
                             let _ = tx.send((Box::new(io), peer)).await;
