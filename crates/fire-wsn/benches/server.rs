@@ -283,6 +283,7 @@ fn mqtt(
         .block_on(Server::start(ServerConfig {
             site: "own".into(),
             mqtt: Some(MqttConfig::new(&broker.addr, "bench-server")),
+            sites: ["a", "b", "c", "d"].map(String::from).to_vec(),
             plaintext: true,
             ..ServerConfig::new("127.0.0.1:0", dir.join("mqtt.db"), tokens)
         }))

@@ -15,7 +15,7 @@
 //! - [`sim`]: the simulated building, sensors, scenarios, radio, coordinator;
 //! - [`detect`]: paper thresholds, multi-criteria rules, events and supervision;
 //! - [`proto`]: the server's JSON-lines protocol; [`client`]: a client of it;
-//! - [`web`]: the operators' dashboard; [`mqtt`]: many sites through a broker; [`tls`]: TLS
+//! - [`server::web`]: the operators' dashboard; [`mqtt`]: many sites through a broker; [`tls`]: TLS
 //!   on the server's listener and in its peers;
 //! - [`demo`]: everything on loopback with one simulated clock.
 //!

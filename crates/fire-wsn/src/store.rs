@@ -669,4 +669,36 @@ mod tests {
         .unwrap();
         let _ = std::fs::remove_dir_all(&dir);
     }
+
+    #[test]
+    fn a_database_of_the_first_schema_moves_into_epoch_0() {
+        let dir = std::env::temp_dir().join(format!("fire-wsn-migrate-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("old.db");
+        {
+            let c = Connection::open(&path).unwrap();
+            c.execute_batch(
+                "CREATE TABLE readings (
+                    gateway TEXT NOT NULL, seq INTEGER NOT NULL, node INTEGER NOT NULL,
+                    t REAL NOT NULL, temperature REAL, humidity REAL, co REAL, smoke REAL,
+                    flame INTEGER, battery INTEGER, PRIMARY KEY (gateway, seq)) WITHOUT ROWID;
+                 CREATE TABLE marks (gateway TEXT PRIMARY KEY, contiguous INTEGER NOT NULL);
+                 INSERT INTO readings VALUES ('g', 1, 5, 1.0, 20.0, NULL, NULL, NULL, NULL, NULL);
+                 INSERT INTO readings VALUES ('g', 2, 5, 2.0, 21.0, NULL, NULL, NULL, NULL, NULL);
+                 INSERT INTO marks VALUES ('g', 2);",
+            )
+            .unwrap();
+        }
+        let s = Store::open(&path).unwrap();
+        assert_eq!(s.sequences("g").unwrap(), vec![1, 2]);
+        let m = s.read(|c| Store::mark(c, "g", 0)).unwrap();
+        assert_eq!(m.contiguous, 2);
+        assert_eq!(s.stats().unwrap().gateways[0].epochs, 1);
+        drop(s);
+        // opening again changes nothing
+        let s = Store::open(&path).unwrap();
+        assert_eq!(s.sequences("g").unwrap(), vec![1, 2]);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

@@ -1,19 +1,21 @@
 //! `fire-wsn`: server, gateway, simulator, clients, database statistics and a one-command demo.
 //!
 //! ```text
-//! fire-wsn server --listen ADDR --db FILE (--tls-cert F --tls-key F | --plaintext) [--config FILE] [--gateway-token T] [--operator-token T] [--viewer-token T] [--http ADDR] [--site NAME] [--sites A,B,..] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]]
-//! fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) [--token T] [--name N]
+//! fire-wsn server --listen ADDR --db FILE (--tls-cert F --tls-key F | --plaintext) [--config FILE] [--http ADDR] [--site NAME] [--sites A,B,..] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]]
+//! fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) [--name N]
 //!                  [--mural-nodes A,B,..] [--ca FILE | --plaintext] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
 //! fire-wsn sim SCENARIO [--speed X] [--serial DEV [--baud B]]
-//! fire-wsn client watch --server ADDR (--user U | --token T) (--ca FILE | --plaintext) [--json]
-//! fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR (--user U | --token T) (--ca FILE | --plaintext)
+//! fire-wsn client watch --server ADDR [--user U] (--ca FILE | --plaintext) [--json]
+//! fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR [--user U] (--ca FILE | --plaintext)
 //! fire-wsn db stats --db FILE [--json]
 //! fire-wsn hash-password   (a password on stdin → its Argon2id PHC string)
 //! fire-wsn demo [--scenario NAME] [--duration S] [--speed X] [--http ADDR] [--json]
 //! ```
-//! MQTT passwords come from the `FIRE_WSN_MQTT_PASSWORD` environment variable, a gateway's
-//! secret from `FIRE_WSN_GATEWAY_SECRET` when `--token` is not given (the command line is
-//! visible to other users), a user's password from `FIRE_WSN_PASSWORD`. Logs go to stderr, their level from `RUST_LOG` (default `warn`).
+//! Secrets never go on the command line (other users see it in `ps`): the server's role tokens
+//! come from its config file or `FIRE_WSN_GATEWAY_TOKEN`, `FIRE_WSN_OPERATOR_TOKEN`,
+//! `FIRE_WSN_VIEWER_TOKEN`; a gateway's secret from `FIRE_WSN_GATEWAY_SECRET`; a client's
+//! password from `FIRE_WSN_PASSWORD` (with `--user`), else its token from `FIRE_WSN_TOKEN`;
+//! MQTT passwords from `FIRE_WSN_MQTT_PASSWORD`. Logs go to stderr, their level from `RUST_LOG` (default `warn`).
 //! Bad input: one line on stderr, exit 1.
 use std::io::Write;
 use std::path::PathBuf;
@@ -32,11 +34,11 @@ use fire_wsn::server::{FileConfig, Server, ServerConfig};
 use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
 use fire_wsn::store::Store;
 
-const USAGE: &str = "usage: fire-wsn server --listen ADDR --db FILE (--tls-cert F --tls-key F | --plaintext) [--config FILE] [--gateway-token T] [--operator-token T] [--viewer-token T] [--http ADDR] [--site NAME] [--sites A,B,..] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]]
-       fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) [--token T] [--name N] [--mural-nodes A,B,..] [--ca FILE | --plaintext] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
+const USAGE: &str = "usage: fire-wsn server --listen ADDR --db FILE (--tls-cert F --tls-key F | --plaintext) [--config FILE] [--http ADDR] [--site NAME] [--sites A,B,..] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]]
+       fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) [--name N] [--mural-nodes A,B,..] [--ca FILE | --plaintext] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
        fire-wsn sim SCENARIO [--speed X] [--serial DEV [--baud B]]
-       fire-wsn client watch --server ADDR (--user U | --token T) (--ca FILE | --plaintext) [--json]
-       fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR (--user U | --token T) (--ca FILE | --plaintext)
+       fire-wsn client watch --server ADDR [--user U] (--ca FILE | --plaintext) [--json]
+       fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR [--user U] (--ca FILE | --plaintext)
        fire-wsn db stats --db FILE [--json]
        fire-wsn hash-password   (a password on stdin → its Argon2id PHC string)
        fire-wsn demo [--scenario NAME] [--duration S] [--speed X] [--http ADDR] [--json]
@@ -97,13 +99,14 @@ fn server_cmd(mut a: Args) -> Result<String, String> {
         (None, None) => None,
         _ => return Err("--tls-cert and --tls-key go together".into()),
     };
+    // secrets come from the file or the environment, never the command line (`ps` shows it)
     let mut tokens = file.tokens;
-    for (flag, slot) in [
-        ("--gateway-token", &mut tokens.gateway),
-        ("--operator-token", &mut tokens.operator),
-        ("--viewer-token", &mut tokens.viewer),
+    for (var, slot) in [
+        ("FIRE_WSN_GATEWAY_TOKEN", &mut tokens.gateway),
+        ("FIRE_WSN_OPERATOR_TOKEN", &mut tokens.operator),
+        ("FIRE_WSN_VIEWER_TOKEN", &mut tokens.viewer),
     ] {
-        if let Some(t) = a.take(flag)? {
+        if let Ok(t) = std::env::var(var) {
             *slot = Some(t);
         }
     }
@@ -186,11 +189,8 @@ fn gateway_cmd(mut a: Args) -> Result<String, String> {
     let sim = a.take("--sim")?;
     let baud = baud(&mut a)?;
     let server = a.take("--server")?;
-    let token = match a.take("--token")? {
-        Some(t) => t,
-        None => std::env::var("FIRE_WSN_GATEWAY_SECRET")
-            .map_err(|_| "give the gateway's secret in FIRE_WSN_GATEWAY_SECRET (or --token)")?,
-    };
+    let token = std::env::var("FIRE_WSN_GATEWAY_SECRET")
+        .map_err(|_| "give the gateway's secret in FIRE_WSN_GATEWAY_SECRET")?;
     let name = a.take("--name")?.unwrap_or_else(|| "gateway".into());
     let ca = a.take("--ca")?.map(PathBuf::from);
     let plaintext = a.flag("--plaintext");
@@ -358,14 +358,12 @@ fn client_cmd(mut a: Args) -> Result<String, String> {
     let verb = a.remove_first().ok_or("client watch or client command")?;
     let server = need(&mut a, "--server")?;
     let user = a.take("--user")?;
-    let token = match (&user, a.take("--token")?) {
-        (Some(_), Some(_)) => return Err("give --user or --token, not both".into()),
-        (Some(_), None) => std::env::var("FIRE_WSN_PASSWORD")
+    let token = match &user {
+        Some(_) => std::env::var("FIRE_WSN_PASSWORD")
             .map_err(|_| "--user needs the password in FIRE_WSN_PASSWORD")?,
-        (None, Some(t)) => t,
-        (None, None) => {
-            return Err("give --user NAME (password in FIRE_WSN_PASSWORD) or --token T".into());
-        }
+        None => std::env::var("FIRE_WSN_TOKEN").map_err(|_| {
+            "give --user NAME (password in FIRE_WSN_PASSWORD) or a role token in FIRE_WSN_TOKEN"
+        })?,
     };
     let tls = match (a.take("--ca")?, a.flag("--plaintext")) {
         (Some(ca), false) => {

@@ -5,7 +5,7 @@
 //! | topic | from → to | QoS, retained | payload |
 //! |---|---|---|---|
 //! | `site/<site>/gateway/<gw>/up` | gateway → server | 1 | one [`Up`](crate::proto::Up) line: readings, ping, command result |
-//! | `site/<site>/gateway/<gw>/down` | server → gateway | 1 | one [`Down`] line: ack, command |
+//! | `site/<site>/gateway/<gw>/down` | server → gateway | 1 | one [`Down`](crate::proto::Down) line: ack, command |
 //! | `site/<site>/gateway/<gw>/status` | gateway → all | 1, retained | `online`; `offline` (also the last will) |
 //! | `site/<site>/node/<addr>/reading` | server → all | 0, retained | the node's latest [`Reading`](crate::proto::Reading) |
 //! | `site/<site>/events` | server → all | 1 | each new or changed [`Event`](crate::detect::Event) |

@@ -2,9 +2,9 @@
 //! detection, supervision, commands.
 //!
 //! # Design
-//! One thread owns the database and the [`Engine`]; connections hand it jobs. It takes every
+//! One thread owns the database and the [`Engine`](crate::detect::Engine); connections hand it jobs. It takes every
 //! job waiting, runs them in one transaction (group commit) and only after the commit answers:
-//! a gateway's batch is acknowledged ([`Down::Ack`]) once it is on disk, events and readings go
+//! a gateway's batch is acknowledged ([`Down::Ack`](crate::proto::Down::Ack)) once it is on disk, events and readings go
 //! out to watchers once stored. A gateway that loses its connection resends everything not
 //! acknowledged; the readings table's key (gateway, sequence number) stores each reading once.
 //!
@@ -15,9 +15,10 @@
 //! connection only; before the hello, a line may hold at most [`HELLO_LINE`] bytes.
 //!
 //! # Rooms
-//! [`hub`](self) (sites, jobs, what the front ends share; no transport), the database thread
-//! (`writer`), the configuration (`config`), the TCP front end (`tcp`); the dashboard
-//! (`web`, [`web`](self::web)) and the broker (`broker`) are front ends on the hub too.
+//! `hub` (sites, caps, back-off, what the front ends share; no transport), `jobs` (what the
+//! front ends and a site's database thread exchange), `writer` (that thread), `config`,
+//! `users` (people and sessions); the front ends `tcp`, [`web`] (the dashboard) and `broker`
+//! (MQTT), which depend only on the hub and the jobs.
 //!
 //! # Sites
 //! One server can watch many sites (buildings). Each site has its own database, detection
@@ -26,7 +27,7 @@
 //! serves the server's own site ([`ServerConfig::site`]) to clients, and each gateway's site
 //! to it; other sites must be configured ([`ServerConfig::sites`]) and are opened on their
 //! first message, their databases beside the own site's (`fire.db` → `fire-<site>.db`). A
-//! site that is not configured is never opened. The web dashboard ([`web`](self::web)) shows any
+//! site that is not configured is never opened. The web dashboard ([`web`]) shows any
 //! of them.
 use std::collections::BTreeSet;
 use std::net::SocketAddr;

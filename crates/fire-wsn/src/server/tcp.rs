@@ -182,7 +182,7 @@ async fn connection(stream: BoxIo, peer: SocketAddr, sh: Arc<Shared>, own: Arc<S
             if why.starts_with("refused") {
                 tokio::time::sleep(sh.hello_failed(peer.ip())).await;
             }
-            say(&tx, &Down::Error { error: why }).await;
+            fail(&tx, why).await;
             return close(tx, write_task).await;
         }
     };
@@ -202,6 +202,17 @@ async fn connection(stream: BoxIo, peer: SocketAddr, sh: Arc<Shared>, own: Arc<S
         }
     }
     close(tx, write_task).await;
+}
+
+/// Queues an error line, the last before the connection closes.
+async fn fail(tx: &Outbox, error: String) {
+    say(tx, &Down::Error { error }).await;
+}
+
+/// The message of a line read, or why it is not one.
+fn parse(item: Result<String, tokio_util::codec::LinesCodecError>) -> Result<Up, String> {
+    let line = item.map_err(|e| e.to_string())?;
+    proto::parse_up(&line).map_err(|e| e.to_string())
 }
 
 /// Queues a line (waiting while the queue is full; nothing if the connection is closing).
@@ -236,20 +247,11 @@ async fn gateway(mut lines: Lines, tx: Outbox, site: &Site, name: String, conn: 
         }
     });
     while let Some(item) = lines.next().await {
-        let msg = match item
-            .map_err(|e| e.to_string())
-            .and_then(|l| proto::parse_up(&l).map_err(|e| e.to_string()))
-        {
+        let msg = match parse(item) {
             Ok(m) => m,
             Err(e) => {
                 tracing::warn!(site = %site.name, gateway = %name, "bad line: {e}");
-                say(
-                    &tx,
-                    &Down::Error {
-                        error: format!("bad line: {e}"),
-                    },
-                )
-                .await;
+                fail(&tx, format!("bad line: {e}")).await;
                 break;
             }
         };
@@ -268,13 +270,7 @@ async fn gateway(mut lines: Lines, tx: Outbox, site: &Site, name: String, conn: 
             Err(other) => {
                 let what = serde_json::to_string(&other).unwrap_or_default();
                 tracing::warn!(site = %site.name, gateway = %name, %what, "not a gateway line");
-                say(
-                    &tx,
-                    &Down::Error {
-                        error: format!("a gateway cannot send {what}"),
-                    },
-                )
-                .await;
+                fail(&tx, format!("a gateway cannot send {what}")).await;
                 break;
             }
         }
@@ -318,19 +314,10 @@ async fn client(
             }
         };
         let Some(item) = item else { break };
-        let msg = match item
-            .map_err(|e| e.to_string())
-            .and_then(|l| proto::parse_up(&l).map_err(|e| e.to_string()))
-        {
+        let msg = match parse(item) {
             Ok(m) => m,
             Err(e) => {
-                say(
-                    &tx,
-                    &Down::Error {
-                        error: format!("bad line: {e}"),
-                    },
-                )
-                .await;
+                fail(&tx, format!("bad line: {e}")).await;
                 break;
             }
         };
@@ -354,13 +341,7 @@ async fn client(
             }
             m => {
                 let what = serde_json::to_string(&m).unwrap_or_default();
-                say(
-                    &tx,
-                    &Down::Error {
-                        error: format!("a {role:?} connection cannot send {what}"),
-                    },
-                )
-                .await;
+                fail(&tx, format!("a {role:?} connection cannot send {what}")).await;
                 break;
             }
         }

@@ -14,15 +14,7 @@ use fire_wsn::store::{Faults, Store};
 use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
 use tokio::net::TcpStream;
 
-use crate::site::{self, OPERATOR, Site, scratch, wait_for};
-
-fn rt() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap()
-}
+use crate::site::{self, OPERATOR, Site, rt, scratch, wait_for};
 
 /// A raw protocol connection: lines out, lines in.
 struct Raw {
@@ -487,7 +479,7 @@ fn rss_kib(pid: u32) -> u64 {
 fn a_watcher_that_never_reads_costs_bounded_memory() {
     let dir = scratch("stalled-watcher");
     let db = dir.join("fire.db");
-    let (server, addr) = site::spawn_server("127.0.0.1:0", &db, &["--viewer-token", site::VIEWER]);
+    let (server, addr) = site::spawn_server("127.0.0.1:0", &db, &[]);
     let server = KillOnDrop(server);
     let pid = server.0.id();
     let rss = rt().block_on(async {
@@ -559,7 +551,7 @@ fn a_flood_of_strangers_does_not_delay_the_alarm() {
     use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
     let dir = scratch("flood");
     let db = dir.join("fire.db");
-    let (server, addr) = site::spawn_server("127.0.0.1:0", &db, &["--viewer-token", site::VIEWER]);
+    let (server, addr) = site::spawn_server("127.0.0.1:0", &db, &[]);
     let server = KillOnDrop(server);
     let attempts = Arc::new(AtomicU64::new(0));
     let (mut latencies, alarm) = rt().block_on(async {

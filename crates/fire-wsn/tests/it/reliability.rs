@@ -11,7 +11,7 @@ use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, Scenari
 use fire_wsn::store::Store;
 use tokio::io::AsyncWriteExt;
 
-use crate::site::{self, OPERATOR, Site, VIEWER, wait_for};
+use crate::site::{self, OPERATOR, Site, VIEWER, rt, wait_for};
 
 fn run_virtual(c: &mut Coordinator, e: &mut Engine, from: f64, to: f64) -> Vec<Event> {
     demo::virtual_run(c, e, from, to, 2.0)
@@ -150,14 +150,6 @@ fn a_sensor_fault_is_a_trouble_not_an_alarm() {
     assert_eq!(faults[0].node, Some(origin));
     assert!(faults[0].raised_at >= 60.0 && faults[0].raised_at <= 64.0);
     assert!(ev.iter().all(|x| x.class != Class::Alarm));
-}
-
-fn rt() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap()
 }
 
 /// Through the whole chain on loopback (gateway, TCP, server, SQLite): both fires alarm at
@@ -344,7 +336,7 @@ fn a_malformed_line_drops_only_its_connection() {
 fn a_killed_server_loses_no_acknowledged_reading() {
     let dir = site::scratch("sigkill");
     let db = dir.join("fire.db");
-    let spawn = |listen: &str| site::spawn_server(listen, &db, &["--operator-token", OPERATOR]);
+    let spawn = |listen: &str| site::spawn_server(listen, &db, &[]);
     let (mut server, addr) = spawn("127.0.0.1:0");
     rt().block_on(async {
         let b = Building::monastery();

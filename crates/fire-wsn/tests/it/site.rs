@@ -20,6 +20,15 @@ pub fn tokens() -> Tokens {
     }
 }
 
+/// The tests' runtime: two workers, as the machine has two cores.
+pub fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
 /// A fresh directory under the system's temporary directory.
 pub fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("fire-wsn-it-{name}-{}", std::process::id()));
@@ -99,8 +108,9 @@ impl Site {
     }
 }
 
-/// Starts `fire-wsn server` as a process on `listen` with the gateway token `gateway` and
-/// `more` flags; the child and the address it printed.
+/// Starts `fire-wsn server` as a process on `listen` with the gateway token `gateway` (the
+/// tests' operator and viewer tokens too, all from the environment) and `more` flags; the
+/// child and the address it printed.
 pub fn spawn_server_with(
     listen: &str,
     db: &std::path::Path,
@@ -111,7 +121,10 @@ pub fn spawn_server_with(
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_fire-wsn"))
         .args(["server", "--listen", listen, "--db"])
         .arg(db)
-        .args(["--gateway-token", gateway, "--plaintext"])
+        .arg("--plaintext")
+        .env("FIRE_WSN_GATEWAY_TOKEN", gateway)
+        .env("FIRE_WSN_OPERATOR_TOKEN", OPERATOR)
+        .env("FIRE_WSN_VIEWER_TOKEN", VIEWER)
         .args(more)
         .stdout(std::process::Stdio::piped())
         .spawn()

@@ -1,5 +1,24 @@
 //! The command-line tool: its verbs end to end, and one-line errors with a non-zero exit.
-use core_math::cli::run_captured;
+/// Runs the tool with `args` and environment `env`: exit code, stdout, stderr.
+fn run_captured(exe: &str, args: &[&str]) -> std::io::Result<(i32, String, String)> {
+    run_env(exe, args, &[])
+}
+
+fn run_env(
+    exe: &str,
+    args: &[&str],
+    env: &[(&str, &str)],
+) -> std::io::Result<(i32, String, String)> {
+    let out = std::process::Command::new(exe)
+        .args(args)
+        .envs(env.iter().copied())
+        .output()?;
+    Ok((
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    ))
+}
 use serde_json::Value;
 
 use crate::site::{self, OPERATOR, VIEWER};
@@ -13,32 +32,15 @@ fn bad_input_is_one_line_and_a_non_zero_exit() {
         &["demo", "--duration", "-3"],
         &["db", "stats", "--db", "/nonexistent/fire.db"],
         &["server", "--listen", "127.0.0.1:0", "--db", "/tmp/x.db"],
-        &["gateway", "--server", "127.0.0.1:1", "--token", "t"],
-        &[
-            "client",
-            "command",
-            "launch",
-            "--server",
-            "127.0.0.1:1",
-            "--token",
-            "t",
-        ],
-        &[
-            "client",
-            "command",
-            "ack",
-            "x",
-            "--server",
-            "127.0.0.1:1",
-            "--token",
-            "t",
-        ],
+        &["gateway", "--server", "127.0.0.1:1"],
+        &["client", "command", "launch", "--server", "127.0.0.1:1"],
+        &["client", "command", "ack", "x", "--server", "127.0.0.1:1"],
         &["sim", "meteor"],
     ];
     // the dashboard, sites and MQTT
     let server: &[&str] = &["server", "--listen", "127.0.0.1:0", "--db", "/tmp/x.db"];
-    let server = [server, &["--gateway-token", "g", "--plaintext"]].concat();
-    let gateway: &[&str] = &["gateway", "--sim", "normal", "--token", "t"];
+    let server = [server, &["--plaintext"]].concat();
+    let gateway: &[&str] = &["gateway", "--sim", "normal"];
     let more: [(&[&str], &[&str]); 8] = [
         (gateway, &[]),
         (
@@ -63,10 +65,53 @@ fn bad_input_is_one_line_and_a_non_zero_exit() {
     ];
     let more: Vec<Vec<&str>> = more.iter().map(|(a, b)| [*a, *b].concat()).collect();
     for args in cases.iter().copied().chain(more.iter().map(Vec::as_slice)) {
-        let (code, out, err) = run_captured(EXE, args).unwrap();
+        // the secrets there, so that each case fails on what it means to test
+        let env = [
+            ("FIRE_WSN_GATEWAY_TOKEN", "g"),
+            ("FIRE_WSN_GATEWAY_SECRET", "g"),
+            ("FIRE_WSN_TOKEN", "t"),
+        ];
+        let (code, out, err) = run_env(EXE, args, &env).unwrap();
         assert_eq!(code, 1, "{args:?}: {out} {err}");
         assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
         assert!(err.starts_with("fire-wsn: "), "{err}");
+    }
+    // a secret on the command line is an unknown flag, not a secret
+    let env = [
+        ("FIRE_WSN_GATEWAY_TOKEN", "g"),
+        ("FIRE_WSN_GATEWAY_SECRET", "g"),
+    ];
+    for (args, flag) in [
+        (
+            &[
+                "gateway",
+                "--sim",
+                "normal",
+                "--plaintext",
+                "--server",
+                "x:1",
+                "--token",
+                "t",
+            ][..],
+            "--token",
+        ),
+        (
+            &[
+                "server",
+                "--listen",
+                "x:1",
+                "--db",
+                "/tmp/x.db",
+                "--plaintext",
+                "--gateway-token",
+                "g",
+            ][..],
+            "--gateway-token",
+        ),
+    ] {
+        let (code, _, err) = run_env(EXE, args, &env).unwrap();
+        assert_eq!(code, 1, "{args:?}: {err}");
+        assert!(err.contains(flag), "{err}");
     }
     let (code, _, err) = run_captured(EXE, &["explode"]).unwrap();
     assert_eq!(code, 2, "{err}");
@@ -103,14 +148,9 @@ fn demo_prints_alarms_with_latency() {
 fn server_gateway_client_and_db_as_processes() {
     let dir = site::scratch("tool");
     let db = dir.join("fire.db");
-    let (mut server, addr) = site::spawn_server_with(
-        "127.0.0.1:0",
-        &db,
-        "g",
-        &["--operator-token", OPERATOR, "--viewer-token", VIEWER],
-    );
+    let (mut server, addr) = site::spawn_server_with("127.0.0.1:0", &db, "g", &[]);
     let spool = dir.join("spool");
-    let (code, out, err) = run_captured(
+    let (code, out, err) = run_env(
         EXE,
         &[
             "gateway",
@@ -118,8 +158,6 @@ fn server_gateway_client_and_db_as_processes() {
             "normal",
             "--server",
             &addr,
-            "--token",
-            "g",
             "--plaintext",
             "--speed",
             "50",
@@ -129,6 +167,7 @@ fn server_gateway_client_and_db_as_processes() {
             "--spool",
             spool.to_str().unwrap(),
         ],
+        &[("FIRE_WSN_GATEWAY_SECRET", "g")],
     )
     .unwrap();
     assert_eq!(code, 0, "{err}");
@@ -136,38 +175,22 @@ fn server_gateway_client_and_db_as_processes() {
     let produced = g["readings_produced"].as_u64().unwrap();
     assert!(produced >= 19 * 20, "{g}");
     assert_eq!(g["readings_acknowledged"].as_u64(), Some(produced));
-    let (code, _, err) = run_captured(
-        EXE,
-        &[
+    let alarm_on = |token: &str| {
+        let args = [
             "client",
             "command",
             "alarm",
             "on",
             "--server",
             &addr,
-            "--token",
-            VIEWER,
             "--plaintext",
-        ],
-    )
-    .unwrap();
+        ];
+        run_env(EXE, &args, &[("FIRE_WSN_TOKEN", token)]).unwrap()
+    };
+    let (code, _, err) = alarm_on(VIEWER);
     assert_eq!(code, 1, "viewer refused");
     assert!(err.contains("cannot command"), "{err}");
-    let (code, out, err) = run_captured(
-        EXE,
-        &[
-            "client",
-            "command",
-            "alarm",
-            "on",
-            "--server",
-            &addr,
-            "--token",
-            OPERATOR,
-            "--plaintext",
-        ],
-    )
-    .unwrap();
+    let (code, out, err) = alarm_on(OPERATOR);
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("alarm on"));
     let (code, out, err) = run_captured(
@@ -204,14 +227,9 @@ fn server_serves_the_dashboard_with_the_configured_plan() {
     let mut child = std::process::Command::new(EXE)
         .args(["server", "--listen", "127.0.0.1:0", "--db"])
         .arg(dir.join("fire.db"))
-        .args([
-            "--gateway-token",
-            "g",
-            "--operator-token",
-            OPERATOR,
-            "--viewer-token",
-            VIEWER,
-        ])
+        .env("FIRE_WSN_GATEWAY_TOKEN", "g")
+        .env("FIRE_WSN_OPERATOR_TOKEN", OPERATOR)
+        .env("FIRE_WSN_VIEWER_TOKEN", VIEWER)
         .args(["--http", "127.0.0.1:0", "--plaintext", "--config"])
         .arg(&config)
         .stdout(std::process::Stdio::piped())
