@@ -246,6 +246,23 @@ pub struct NodeView {
     pub t: Option<f64>,
     /// Its latest reading.
     pub record: Option<Record>,
+    /// How it belongs to its gateway: provisioned (in the gateway's node list) or bound when
+    /// it first reported through it (an operator should confirm that binding).
+    #[serde(default)]
+    pub binding: Binding,
+}
+
+/// How a node belongs to its gateway.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Binding {
+    /// Not heard from yet.
+    #[default]
+    None,
+    /// In its gateway's configured node list.
+    Provisioned,
+    /// Bound to the first gateway that reported it.
+    FirstReport,
 }
 
 /// One point of a node's history (what the dashboard's charts draw): 32 bytes, so 12 h at

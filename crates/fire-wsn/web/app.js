@@ -233,7 +233,8 @@ function renderDetail() {
   if (!n) { d.hidden = true; return; }
   d.hidden = false;
   $('#dtitle').textContent = `${n.name || 'node ' + n.node} · node ${n.node} · ${STATES[n.state]}`;
-  $('#dvalues').textContent = `${values(n.record)} · at ${fmtTime(n.t)} · gateway ${n.gateway || '–'}`;
+  const bound = n.binding === 'first_report' ? ' (bound at its first report: confirm)' : '';
+  $('#dvalues').textContent = `${values(n.record)} · at ${fmtTime(n.t)} · gateway ${n.gateway || '–'}${bound}`;
   const h = S.hist;
   $('#charts').replaceChildren(
     chart('Temperature', '°C', h.map((p) => [p.t, p.temperature_c])),

@@ -598,6 +598,7 @@ impl Writer {
             state: proto::NodeState::Normal,
             t: None,
             record: None,
+            binding: proto::Binding::None,
         };
         for p in &self.plan {
             let v = nodes.entry(p.node).or_insert_with(|| view(p.node));
@@ -609,6 +610,11 @@ impl Writer {
             v.gateway.clone_from(&l.gateway);
             v.t = l.record.map(|_| l.t);
             v.record = l.record;
+            v.binding = if self.provisioned_to.contains_key(n) {
+                proto::Binding::Provisioned
+            } else {
+                proto::Binding::FirstReport
+            };
         }
         for v in nodes.values_mut() {
             v.state = node_state(v.node, &v.gateway, &events);

@@ -917,6 +917,30 @@ fn people_command_only_where_they_have_a_role() {
         assert_eq!(st, 403, "another origin: {body}");
         let (st, _, body) = request(&http, "GET", "/api/sites", &cookie, None).await;
         assert_eq!((st, body.as_str()), (200, r#"["hq"]"#), "only her sites");
+        // the snapshot tells provisioned nodes from those bound at their first report
+        let (mut east, _) = Raw::gateway(&addr, "east", EAST).await;
+        east.send(&readings(1, 1, 1.0, &[1])).await;
+        assert!(matches!(east.recv().await, Some(Down::Ack { .. })));
+        let (mut west, _) = Raw::gateway(&addr, "west", WEST).await;
+        west.send(&readings(1, 1, 1.0, &[7])).await;
+        assert!(matches!(west.recv().await, Some(Down::Ack { .. })));
+        let (st, _, body) = request(&http, "GET", "/api/snapshot?site=hq", &cookie, None).await;
+        assert_eq!(st, 200, "{body}");
+        let snap: serde_json::Value = serde_json::from_str(&body).unwrap();
+        let binding = |n: u64| {
+            snap["nodes"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|v| v["node"] == n)
+                .map(|v| v["binding"].clone())
+        };
+        assert_eq!(binding(1), Some(serde_json::json!("provisioned")), "{snap}");
+        assert_eq!(
+            binding(7),
+            Some(serde_json::json!("first_report")),
+            "{snap}"
+        );
         let (st, _, _) = request(&http, "POST", "/api/logout", &cookie, Some("{}")).await;
         assert_eq!(st, 200);
         let (st, _, _) = request(&http, "POST", "/api/command?site=hq", &cookie, Some(off)).await;
