@@ -53,7 +53,7 @@ pub use config::{
 use hub::Shared;
 pub use hub::{CONNECTIONS, CONNECTIONS_PER_PEER};
 use jobs::Job;
-pub use tcp::{HELLO_LINE, HELLO_TIMEOUT};
+pub use tcp::{HELLO_LINE, HELLO_TIMEOUT, IN_FLIGHT};
 pub use users::{SESSION_IDLE, SESSION_TTL, SiteRole, User, hash_password};
 pub use writer::{HISTORY_POINTS, HISTORY_STEP_S};
 

@@ -35,6 +35,9 @@ pub const HELLO_LINE: usize = 4 << 10;
 const CLIENT_LINE: usize = 64 << 10;
 /// How long a new connection has to say hello.
 pub const HELLO_TIMEOUT: Duration = Duration::from_secs(5);
+/// Batches of readings a gateway connection may have waiting for their commit (each at most
+/// `MAX_LINE` bytes); past it the server reads no more from it until one commits.
+pub const IN_FLIGHT: usize = 16;
 /// How long a connection's output may take to drain when it closes.
 const DRAIN: Duration = Duration::from_secs(2);
 
@@ -233,8 +236,9 @@ async fn gateway(mut lines: Lines, tx: Outbox, site: &Site, name: String, conn: 
     if site.jobs.send(attach).is_err() {
         return;
     }
-    // acknowledgements in order, without blocking the reader (bounded: the reader waits)
-    let (ack_tx, mut ack_rx) = mpsc::channel::<oneshot::Receiver<Committed>>(OUTBOX);
+    // acknowledgements in order, without blocking the reader; past IN_FLIGHT batches waiting
+    // for their commit the reader waits, so a gateway queues at most that many jobs
+    let (ack_tx, mut ack_rx) = mpsc::channel::<oneshot::Receiver<Committed>>(IN_FLIGHT);
     let acker_out = tx.clone();
     let acker = tokio::spawn(async move {
         while let Some(r) = ack_rx.recv().await {

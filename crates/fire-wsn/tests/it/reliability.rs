@@ -265,15 +265,25 @@ fn tokens_commands_and_speakers() {
                 .and_then(|s| s.commands())
                 .is_ok_and(|cmds| {
                     cmds.iter()
-                        .any(|c| c.1.contains("\"on\":false") && c.2 == "done")
+                        .any(|c| c.1.contains("\"speaker\",\"on\":false") && c.2 == "done")
                 })
         };
         assert!(wait_for(off_done, 10.0).await, "speaker off executed");
         let (_, coord, _) = site.stop().await;
         assert_eq!(coord.released(mural), Some(Agent::Powder));
-        assert!(!coord.speaker(mural), "silenced");
         let store = Store::open_read_only(&db).unwrap();
         let cmds = store.commands().unwrap();
+        // the speakers follow the last speaker command executed: off after the silence, or on
+        // again if the still-burning fire raised a new alarm since (it resounds)
+        let last = cmds
+            .iter()
+            .rfind(|c| c.1.contains("\"speaker\"") && c.2 == "done")
+            .unwrap();
+        assert_eq!(
+            coord.speaker(mural),
+            last.1.contains("\"on\":true"),
+            "{cmds:#?}"
+        );
         let refused: Vec<_> = cmds.iter().filter(|c| c.2 == "refused").collect();
         // viewer ack, two unknown tokens, gateway token as client, water at a mural
         assert_eq!(refused.len(), 5, "{cmds:#?}");
