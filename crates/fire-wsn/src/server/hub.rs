@@ -26,6 +26,8 @@ pub(crate) struct Site {
     pub(crate) jobs: smpsc::Sender<Job>,
     pub(crate) out: broadcast::Sender<Arc<Published>>,
     writer: std::sync::Mutex<Option<std::thread::JoinHandle<Result<(), Error>>>>,
+    /// Tells the database thread the server is stopping.
+    stopping: Arc<std::sync::atomic::AtomicBool>,
 }
 
 impl Site {
@@ -254,6 +256,7 @@ impl Shared {
             self.faults.clone(),
         )?;
         let (jobs, rx) = smpsc::channel();
+        let stopping = writer.stop_flag();
         let writer = std::thread::Builder::new()
             .name(format!("fire-wsn-db-{name}"))
             .spawn(move || writer.run(store, rx))
@@ -263,6 +266,7 @@ impl Shared {
             jobs,
             out,
             writer: std::sync::Mutex::new(Some(writer)),
+            stopping,
         });
         sites.insert(name.to_string(), site.clone());
         Ok(site)
@@ -312,6 +316,7 @@ impl Shared {
     pub(crate) fn stop_all(&self) -> Result<(), Error> {
         let sites = std::mem::take(&mut *lock(&self.sites));
         for s in sites.values() {
+            s.stopping.store(true, std::sync::atomic::Ordering::SeqCst);
             if s.jobs.send(Job::Stop).is_err() {
                 tracing::error!(site = %s.name, "database thread already gone");
             }

@@ -85,7 +85,7 @@ const AWAITED: usize = 10_000;
 const RETRY_FIRST: Duration = Duration::from_millis(10);
 /// The longest wait between two tries of a commit.
 const RETRY_MAX: Duration = Duration::from_millis(500);
-/// Tries of the last commit when the server is stopping (it then gives up with the error;
+/// Tries of a failing commit once the server is stopping (it then gives up with the error;
 /// nothing of that batch was acknowledged, so the gateways send it again to the next server).
 const STOP_TRIES: u32 = 20;
 
@@ -114,6 +114,8 @@ pub(crate) struct Writer {
     bound: HashMap<u16, String>,
     /// The gateways' secrets, to sign commands with.
     creds: Credentials,
+    /// Set when the server stops (a failing commit then gives up after [`STOP_TRIES`]).
+    stop: Arc<std::sync::atomic::AtomicBool>,
 }
 
 /// A command waiting for its gateway: who to answer, and the release it would confirm.
@@ -197,8 +199,14 @@ impl Writer {
             provisioned,
             bound: store.bindings()?.into_iter().collect(),
             creds,
+            stop: Arc::default(),
         };
         Ok((writer, store, out))
+    }
+
+    /// The flag that tells this thread the server is stopping.
+    pub(crate) fn stop_flag(&self) -> Arc<std::sync::atomic::AtomicBool> {
+        self.stop.clone()
     }
 
     fn publish(&self, down: Down) {
@@ -385,9 +393,12 @@ impl Writer {
         let known = self.marks.get(gateway).is_some_and(|(e, _)| *e == epoch);
         if !known {
             let site = self.site.clone();
-            let m = persist(&site, "read a gateway's mark", None, || {
-                store.read(|c| Store::mark(c, gateway, epoch))
-            })
+            let m = persist(
+                &site,
+                "read a gateway's mark",
+                |_| false,
+                || store.read(|c| Store::mark(c, gateway, epoch)),
+            )
             .unwrap_or_default();
             if let Some((old, _)) = self.marks.get(gateway) {
                 tracing::info!(site = %self.site, %gateway, old, new = epoch, "gateway journal epoch changed");
@@ -660,9 +671,15 @@ impl Writer {
             }
             self.speaker(&mut b);
             if !b.writes.is_empty() {
-                let stopping = (!running).then_some(STOP_TRIES);
+                // a stop (in this batch, or asked for while the store is failing) bounds the
+                // retries: the server can always shut down
+                let stop = &self.stop;
+                let give_up = |failed| {
+                    (!running || stop.load(std::sync::atomic::Ordering::SeqCst))
+                        && failed >= STOP_TRIES
+                };
                 let writes = &b.writes;
-                persist(&self.site, "commit", stopping, || store.apply(writes))?;
+                persist(&self.site, "commit", give_up, || store.apply(writes))?;
             }
             self.deliver(b.after);
         }
@@ -701,11 +718,11 @@ impl Writer {
 }
 
 /// Runs `f` until it succeeds, waiting [`RETRY_FIRST`] doubling to [`RETRY_MAX`] between tries
-/// and logging each failure; with `tries`, gives up after that many with the last error.
+/// and logging each failure; gives up with the last error once `give_up(failures)` says so.
 fn persist<T>(
     site: &str,
     what: &str,
-    tries: Option<u32>,
+    give_up: impl Fn(u32) -> bool,
     mut f: impl FnMut() -> Result<T, Error>,
 ) -> Result<T, Error> {
     let mut wait = RETRY_FIRST;
@@ -721,7 +738,7 @@ fn persist<T>(
             Err(e) => {
                 failed += 1;
                 tracing::error!(%site, what, failed, "database: {e}; trying again");
-                if tries.is_some_and(|n| failed >= n) {
+                if give_up(failed) {
                     return Err(e);
                 }
                 std::thread::sleep(wait);

@@ -997,3 +997,37 @@ fn store_peer_has(dir: &std::path::Path, who: &str, status: &str) -> bool {
     .unwrap()
         > 0
 }
+
+/// A store that fails every commit does not hold the server up for ever: once it is told to
+/// stop, the database thread gives up (nothing of the failed batch was acknowledged) and
+/// shutdown returns the store's error.
+#[test]
+fn a_server_with_a_broken_store_still_shuts_down() {
+    let faults = Faults::default();
+    rt().block_on(async {
+        let f = faults.clone();
+        let site =
+            Site::start_with("broken-store", ScenarioKind::Normal, 20.0, |c| c.faults = f).await;
+        assert!(wait_for(|| site.gateway.stats().readings_acknowledged > 0, 10.0).await);
+        faults.fail_next(u32::MAX);
+        let acked = site.gateway.stats().readings_acknowledged;
+        tokio::time::sleep(Duration::from_secs(2)).await;
+        let later = site.gateway.stats();
+        assert!(later.readings_produced > 0);
+        assert!(
+            later.readings_acknowledged <= acked + 19,
+            "acknowledged while every commit fails: {acked} → {later:?}"
+        );
+        let Site {
+            server, gateway, ..
+        } = site;
+        gateway.stop(Duration::from_millis(100)).await;
+        let started = Instant::now();
+        let r = tokio::time::timeout(Duration::from_secs(30), server.shutdown())
+            .await
+            .expect("shutdown returned");
+        assert!(r.is_err(), "the store's error is reported");
+        assert!(r.unwrap_err().to_string().contains("injected"));
+        println!("shutdown with a broken store took {:?}", started.elapsed());
+    });
+}
