@@ -48,6 +48,17 @@ impl Client {
         Self::open(addr, Some(user), password, tls).await
     }
 
+    /// [`Client::login`] as `user` with the password `secret`, or, without a user,
+    /// [`Client::connect_with`] the role token `secret`.
+    pub async fn connect_as(
+        addr: &str,
+        user: Option<&str>,
+        secret: &str,
+        tls: Option<&tokio_rustls::TlsConnector>,
+    ) -> Result<Client, Error> {
+        Self::open(addr, user, secret, tls).await
+    }
+
     async fn open(
         addr: &str,
         user: Option<&str>,

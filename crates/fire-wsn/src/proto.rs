@@ -385,11 +385,12 @@ pub fn command_mac(
     m.update(
         format!("fire-wsn command\n{gateway}\n{id}\n{addr}\n{control}\n{expires_ms}").as_bytes(),
     );
-    m.finalize()
-        .into_bytes()
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
+    hex(&m.finalize().into_bytes())
+}
+
+/// Lower-case hexadecimal of `bytes`.
+pub(crate) fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// Milliseconds since 1970 (UTC) now, by the system clock.

@@ -380,7 +380,9 @@ fn client_cmd(mut a: Args) -> Result<String, String> {
             let json = a.flag("--json");
             a.done()?;
             runtime()?.block_on(async move {
-                let mut c = connect(&server, user.as_deref(), &token, tls.as_ref()).await?;
+                let mut c = Client::connect_as(&server, user.as_deref(), &token, tls.as_ref())
+                    .await
+                    .map_err(|e| e.to_string())?;
                 c.send(&Up::Status).await.map_err(|e| e.to_string())?;
                 c.send(&Up::Watch).await.map_err(|e| e.to_string())?;
                 let mut out = std::io::stdout();
@@ -401,26 +403,14 @@ fn client_cmd(mut a: Args) -> Result<String, String> {
             let words = a.into_inner();
             let cmd = parse_command(&words)?;
             runtime()?.block_on(async move {
-                let mut c = connect(&server, user.as_deref(), &token, tls.as_ref()).await?;
+                let mut c = Client::connect_as(&server, user.as_deref(), &token, tls.as_ref())
+                    .await
+                    .map_err(|e| e.to_string())?;
                 c.command(cmd).await.map_err(|e| e.to_string())
             })
         }
         o => Err(format!("client {o}: expected watch or command")),
     }
-}
-
-/// A client connection as `user` (password `secret`) or with the token `secret`.
-async fn connect(
-    server: &str,
-    user: Option<&str>,
-    secret: &str,
-    tls: Option<&tokio_rustls::TlsConnector>,
-) -> Result<Client, String> {
-    match user {
-        Some(u) => Client::login(server, u, secret, tls).await,
-        None => Client::connect_with(server, secret, tls).await,
-    }
-    .map_err(|e| e.to_string())
 }
 
 /// `fire-wsn hash-password`: one line from stdin, its Argon2id PHC string on stdout.

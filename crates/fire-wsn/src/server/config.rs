@@ -320,6 +320,14 @@ impl Credentials {
         Ok(Self { tokens, gateways })
     }
 
+    /// Who a client token is: an operator or viewer token (a gateway token is not a client).
+    pub(crate) fn client(&self, token: &str) -> Option<super::users::Who> {
+        match self.tokens.role(token) {
+            Some(r @ (Role::Operator | Role::Viewer)) => Some(super::users::Who::Token(r)),
+            _ => None,
+        }
+    }
+
     /// The site a gateway called `name` presenting `secret` reports to: its identity's, or
     /// (for a name with no identity and the shared token) `own_site`.
     pub(crate) fn gateway(

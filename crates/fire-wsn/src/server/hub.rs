@@ -119,10 +119,7 @@ impl Shared {
         password: &str,
     ) -> Option<Who> {
         let Some(user) = user else {
-            return match self.creds.tokens.role(password) {
-                Some(r @ (Role::Operator | Role::Viewer)) => Some(Who::Token(r)),
-                _ => None,
-            };
+            return self.creds.client(password);
         };
         let _permit = self.verifying.acquire().await.ok()?;
         let (sh, user, password) = (self.clone(), user.to_string(), password.to_string());

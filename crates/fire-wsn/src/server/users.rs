@@ -10,7 +10,7 @@ use argon2::{Algorithm, Argon2};
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
-use crate::proto::Role;
+use crate::proto::{Role, hex};
 use crate::sync::lock;
 
 /// A user's role at one site.
@@ -175,10 +175,6 @@ impl Users {
             _ => None,
         }
     }
-}
-
-fn hex(b: &[u8]) -> String {
-    b.iter().map(|x| format!("{x:02x}")).collect()
 }
 
 /// How long a dashboard session lives at most.

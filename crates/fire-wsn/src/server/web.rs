@@ -249,10 +249,9 @@ fn who(sh: &Shared, headers: &HeaderMap) -> ApiResult<Who> {
     if let Some(w) = cookie(headers, COOKIE).and_then(|id| sh.sessions.get(&id)) {
         return Ok(w);
     }
-    match bearer(headers).and_then(|t| sh.creds.tokens.role(&t)) {
-        Some(r @ (Role::Operator | Role::Viewer)) => Ok(Who::Token(r)),
-        _ => Err(ApiError(StatusCode::UNAUTHORIZED, "log in first".into())),
-    }
+    bearer(headers)
+        .and_then(|t| sh.creds.client(&t))
+        .ok_or_else(|| ApiError(StatusCode::UNAUTHORIZED, "log in first".into()))
 }
 
 /// Who is behind a request and their role at `site`; 403 without one.
