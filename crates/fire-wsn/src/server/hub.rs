@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use tokio::sync::{broadcast, oneshot};
 
-use super::config::{Credentials, PlanNode, ServerConfig, valid_site};
+use super::config::{Credentials, PlanNode, ServerConfig};
 use super::jobs::{Job, Published};
 use super::users::{Sessions, Users, Who};
 use super::writer::Writer;
@@ -228,11 +228,7 @@ impl Shared {
         if let Some(s) = sites.get(name) {
             return Ok(s.clone());
         }
-        if !valid_site(name) {
-            return Err(Error::Config(format!(
-                "site name `{name}`: use 1-64 of A-Z a-z 0-9 _ -"
-            )));
-        }
+        // `Server::start` validated every allowed name
         if !self.allowed.contains(name) {
             return Err(Error::Refused(format!("site `{name}` is not configured")));
         }
