@@ -500,4 +500,25 @@ operator = "o"
         assert_eq!(ok.role(""), None);
         assert_eq!(ok.role("a"), Some(Role::Gateway));
     }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_config_file_with_secrets_must_be_private() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = std::env::temp_dir().join(format!("fire-wsn-cfgmode-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("fire.toml");
+        let mode = |m| std::fs::set_permissions(&path, std::fs::Permissions::from_mode(m)).unwrap();
+        std::fs::write(&path, "[tokens]\noperator = \"op-secret\"\n").unwrap();
+        mode(0o644);
+        let e = FileConfig::from_path(&path).unwrap_err().to_string();
+        assert!(e.contains("holds secrets but its mode is 644"), "{e}");
+        mode(0o600);
+        assert!(FileConfig::from_path(&path).is_ok());
+        // without secrets any mode will do
+        std::fs::write(&path, "[[site]]\nname = \"annex\"\n").unwrap();
+        mode(0o644);
+        assert!(FileConfig::from_path(&path).is_ok());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
