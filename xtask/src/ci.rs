@@ -73,11 +73,22 @@ pub fn run(args: &[String]) -> Result<(), String> {
             .args(["doc", "--workspace", "--no-deps"])
             .env("RUSTDOCFLAGS", "-D warnings"),
     )?;
+    // Every crate packages as crates.io would take it (nothing read from outside its folder,
+    // the metadata complete) and builds from its package alone; no publishing. The packaged
+    // crates build without the workspace's profiles: unoptimised and without debug info is the
+    // quickest build that proves they compile.
+    run_cmd(
+        cargo()
+            .args(["package", "--workspace", "--exclude", "xtask", "--allow-dirty"])
+            .env("CARGO_PROFILE_DEV_DEBUG", "0"),
+    )?;
     // The controllers must build for a microcontroller: core-math and ld-thermal's firmware
     // without `std`.
     for krate in ["core-math", "ld-thermal"] {
         run_cmd(cargo().args(["check", "-p", krate, "--no-default-features"]))?;
     }
+    println!("==> cli");
+    crate::clicheck::run(&[])?;
     println!("==> regress");
     crate::regress::run(&[], false)?;
     println!(

@@ -7,6 +7,7 @@
 mod bench;
 mod cases;
 mod ci;
+mod clicheck;
 mod experiments;
 mod plot;
 mod regress;
@@ -30,6 +31,8 @@ Verbs:
                                 peers installed into target/peer-venv), side by side; ratio
                                 table written to docs/results/bench.md; --native builds our
                                 side with -C target-cpu=native (target/native, own section)
+  cli                           every tool and verb: --help, --version, exit 2 on usage errors,
+                                no panic on a non-UTF-8 or empty argument
   ci                            fmt check, clippy -D warnings, tests, docs -D warnings, no_std
                                 check of core-math, regress (the tidy test runs with the tests)
 
@@ -51,6 +54,7 @@ fn main() -> ExitCode {
         "regress" => regress::run_cli(rest),
         "bench" => bench::run(rest),
         "ci" => ci::run(rest),
+        "cli" => clicheck::run(rest),
         other => Err(format!("unknown verb `{other}`; see `cargo xtask --help`")),
     };
     match result {

@@ -3,6 +3,20 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
+/// The bundled font (`xtask/fonts/`, DejaVu Sans: its licence beside it), so that the plots
+/// need no system fontconfig.
+const SANS: &[u8] = include_bytes!("../fonts/DejaVuSans.ttf");
+
+/// Registers [`SANS`] as plotters' "sans-serif", once.
+fn register_font() -> Result<(), String> {
+    static DONE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    DONE.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, SANS)
+            .map_err(|_| "the bundled font does not parse".to_string())
+    })
+    .clone()
+}
+
 /// One named series of (x, y) points.
 pub struct Series {
     /// Legend label.
@@ -20,6 +34,7 @@ pub fn line_chart(
     series: &[Series],
     log_y: bool,
 ) -> Result<(), String> {
+    register_font()?;
     let (w, h) = (900u32, 560u32);
     let mut buf = vec![255u8; (w * h * 3) as usize];
     // A log axis is drawn as log10(y) on a linear axis, labelled with 10^v.

@@ -120,6 +120,7 @@ pub fn check(root: &Path) -> Vec<String> {
         if !dir.join("README.md").is_file() {
             errs.push(format!("{name}: has no README.md"));
         }
+        errs.extend(publishable(root, &name, &dir, &manifest));
         if !root.join("docs").join(format!("{name}.md")).is_file() {
             errs.push(format!("{name}: has no docs/{name}.md"));
         }
@@ -165,6 +166,139 @@ pub fn check(root: &Path) -> Vec<String> {
         }
     }
     errs
+}
+
+/// What `cargo package` and crates.io need of a crate, and what keeps the package whole: its
+/// metadata, the licence files, a README whose links work outside this repository, no file
+/// outside the package read at build, test or doc time, every feature documented, nothing
+/// under a committed `target/`.
+fn publishable(root: &Path, name: &str, dir: &Path, manifest: &str) -> Vec<String> {
+    let mut errs = Vec::new();
+    let secs = sections(manifest);
+    let package: Vec<String> = secs
+        .iter()
+        .find(|(s, _)| s == "package")
+        .map(|(_, l)| l.clone())
+        .unwrap_or_default();
+    let key = |k: &str| {
+        package
+            .iter()
+            .find(|l| {
+                l.split('=').next().is_some_and(|x| {
+                    let x = x.trim();
+                    x == k || x.strip_suffix(".workspace") == Some(k)
+                })
+            })
+            .cloned()
+    };
+    for k in [
+        "description",
+        "keywords",
+        "categories",
+        "documentation",
+        "readme",
+        "include",
+        "license",
+    ] {
+        if key(k).is_none() {
+            errs.push(format!("{name}: Cargo.toml [package] has no `{k}`"));
+        }
+    }
+    if key("repository").is_some_and(|l| l.contains("example.invalid"))
+        || read(&root.join("Cargo.toml")).contains("example.invalid")
+    {
+        errs.push(format!(
+            "{name}: an invented repository URL (example.invalid)"
+        ));
+    }
+    if !secs.iter().any(|(s, l)| {
+        s == "package.metadata.docs.rs"
+            && l.iter().any(|l| l.replace(' ', "") == "all-features=true")
+    }) {
+        errs.push(format!(
+            "{name}: no [package.metadata.docs.rs] with all-features = true"
+        ));
+    }
+    for lic in ["LICENSE-MIT", "LICENSE-APACHE"] {
+        let here = std::fs::read(dir.join(lic)).ok();
+        if here.is_none() || here != std::fs::read(root.join(lic)).ok() {
+            errs.push(format!("{name}: {lic} missing or not the root's"));
+        }
+    }
+    // links in the README must work on crates.io: absolute or in-page only
+    let readme = read(&dir.join("README.md"));
+    for (i, line) in readme.lines().enumerate() {
+        for (j, _) in line.match_indices("](") {
+            let target = &line[j + 2..];
+            if !(target.starts_with("http") || target.starts_with('#')) {
+                errs.push(format!(
+                    "{name}/README.md:{}: a relative link (broken on crates.io): {}",
+                    i + 1,
+                    target.split(')').next().unwrap_or("")
+                ));
+            }
+        }
+    }
+    // every optional feature is documented in the crate docs
+    let lib = read(&dir.join("src/lib.rs"));
+    if let Some((_, feats)) = secs.iter().find(|(s, _)| s == "features") {
+        for f in feats.iter().filter_map(|l| dep_name(l)) {
+            if f != "default" && !lib.contains(&format!("//! - `{f}`")) {
+                errs.push(format!(
+                    "{name}: feature `{f}` is not documented in src/lib.rs (a `//! - `{f}`` line)"
+                ));
+            }
+        }
+    }
+    for p in crate::util::files_below(dir) {
+        let rel = p.strip_prefix(dir).unwrap_or(&p);
+        if rel.components().any(|c| c.as_os_str() == "target") {
+            errs.push(format!(
+                "{name}: {} is under a target/ folder (build output is never committed)",
+                rel.display()
+            ));
+            continue;
+        }
+        if p.extension().is_none_or(|x| x != "rs") {
+            continue;
+        }
+        let text = read(&p);
+        let here = p.parent().unwrap_or(dir);
+        for (i, line) in text.lines().enumerate() {
+            for mac in ["include_str!(\"", "include_bytes!(\""] {
+                for (j, _) in line.match_indices(mac) {
+                    let arg = line[j + mac.len()..].split('"').next().unwrap_or("");
+                    if !stays_inside(here, arg, dir) {
+                        errs.push(format!(
+                            "{}:{}: `{mac}{arg}\")` reads outside the package",
+                            p.display(),
+                            i + 1
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    errs
+}
+
+/// Whether `rel`, taken from folder `from`, names a path inside `package` (lexically).
+fn stays_inside(from: &Path, rel: &str, package: &Path) -> bool {
+    let mut parts: Vec<std::ffi::OsString> = from
+        .components()
+        .map(|c| c.as_os_str().to_os_string())
+        .collect();
+    for seg in rel.split('/') {
+        match seg {
+            "" | "." => {}
+            ".." => {
+                parts.pop();
+            }
+            s => parts.push(s.into()),
+        }
+    }
+    let p: std::path::PathBuf = parts.iter().collect();
+    p.starts_with(package)
 }
 
 /// A crate's modules by path (`a::b`; the root is `crate`), each with its file: every `.rs`
@@ -398,19 +532,30 @@ mod tests {
             "crates/core-math crates/alpha",
         )
         .unwrap();
+        fs::write(root.join("LICENSE-MIT"), "MIT").unwrap();
+        fs::write(root.join("LICENSE-APACHE"), "Apache").unwrap();
+        for c in ["core-math", "alpha"] {
+            let d = root.join("crates").join(c);
+            fs::write(d.join("LICENSE-MIT"), "MIT").unwrap();
+            fs::write(d.join("LICENSE-APACHE"), "Apache").unwrap();
+            fs::write(d.join("src/lib.rs"), "//! - `extra`: more\npub fn f() {}\n").unwrap();
+        }
         fs::write(
             root.join("crates/core-math/Cargo.toml"),
-            "[package]\nname = \"core-math\"\n[dependencies]\nnalgebra = { workspace = true }\n[lints]\nworkspace = true\n",
+            format!("[package]\nname = \"core-math\"\n{PUBLISHABLE}[dependencies]\nnalgebra = {{ workspace = true }}\n[lints]\nworkspace = true\n{DOCS_RS}"),
         )
         .unwrap();
         fs::write(
             root.join("crates/alpha/Cargo.toml"),
-            "[package]\nname = \"alpha\"\n[dependencies]\ncore-math.workspace = true\n[lints]\nworkspace = true\n",
+            format!("[package]\nname = \"alpha\"\n{PUBLISHABLE}[features]\nextra = []\n[dependencies]\ncore-math.workspace = true\n[lints]\nworkspace = true\n{DOCS_RS}"),
         )
         .unwrap();
-        fs::write(root.join("crates/alpha/src/lib.rs"), "pub fn f() {}\n").unwrap();
         root
     }
+
+    /// The `[package]` keys every crate must have, as a test tree's manifests write them.
+    const PUBLISHABLE: &str = "description = \"d\"\nkeywords = []\ncategories = []\ndocumentation = \"https://docs.rs/x\"\nreadme = \"README.md\"\ninclude = [\"src/**\"]\nlicense = \"MIT OR Apache-2.0\"\n";
+    const DOCS_RS: &str = "[package.metadata.docs.rs]\nall-features = true\n";
 
     #[test]
     fn a_good_tree_passes() {
@@ -422,7 +567,71 @@ mod tests {
     #[test]
     fn each_invariant_fires() {
         type Break = fn(&Path);
-        let cases: [(&str, Break, &str); 12] = [
+        let cases: [(&str, Break, &str); 19] = [
+            (
+                "licence",
+                |r| fs::write(r.join("crates/alpha/LICENSE-MIT"), "other").unwrap(),
+                "LICENSE-MIT missing or not the root's",
+            ),
+            (
+                "metadata",
+                |r| {
+                    let m = r.join("crates/alpha/Cargo.toml");
+                    let t = fs::read_to_string(&m)
+                        .unwrap()
+                        .replace("keywords = []\n", "");
+                    fs::write(m, t).unwrap()
+                },
+                "has no `keywords`",
+            ),
+            (
+                "docs-rs",
+                |r| {
+                    let m = r.join("crates/alpha/Cargo.toml");
+                    let t = fs::read_to_string(&m).unwrap().replace(DOCS_RS, "");
+                    fs::write(m, t).unwrap()
+                },
+                "no [package.metadata.docs.rs]",
+            ),
+            (
+                "relative-link",
+                |r| {
+                    fs::write(
+                        r.join("crates/alpha/README.md"),
+                        "See [x](../../docs/alpha.md).",
+                    )
+                    .unwrap()
+                },
+                "a relative link",
+            ),
+            (
+                "feature-doc",
+                |r| fs::write(r.join("crates/alpha/src/lib.rs"), "pub fn f() {}\n").unwrap(),
+                "feature `extra` is not documented",
+            ),
+            (
+                "include-outside",
+                |r| {
+                    fs::write(
+                        r.join("crates/alpha/src/lib.rs"),
+                        concat!(
+                            "//! - `extra`: more\n",
+                            "pub const S: &str = include_str",
+                            "!(\"../../../testdata/x\");\n"
+                        ),
+                    )
+                    .unwrap()
+                },
+                "reads outside the package",
+            ),
+            (
+                "committed-target",
+                |r| {
+                    fs::create_dir_all(r.join("crates/alpha/target/criterion")).unwrap();
+                    fs::write(r.join("crates/alpha/target/criterion/a.json"), "{}").unwrap();
+                },
+                "under a target/ folder",
+            ),
             (
                 "circle",
                 |r| {

@@ -34,15 +34,59 @@ pub fn crate_names(root: &Path) -> Vec<String> {
     v
 }
 
-/// Runs a command in the root, echoing it, failing on a non-zero exit.
+/// How long one step may run before it is stopped: a stuck browser, broker or solver fails
+/// the step within minutes instead of hanging CI (`XTASK_STEP_TIMEOUT` seconds overrides it).
+pub fn step_timeout() -> std::time::Duration {
+    let secs = std::env::var("XTASK_STEP_TIMEOUT")
+        .ok()
+        .and_then(|s| s.parse::<u64>().ok())
+        .unwrap_or(30 * 60);
+    std::time::Duration::from_secs(secs)
+}
+
+/// Runs a command in the root, echoing it, failing on a non-zero exit or after
+/// [`step_timeout`] (then its whole process group is killed: test binaries, browsers, brokers).
 pub fn run_cmd(cmd: &mut Command) -> Result<(), String> {
+    run_cmd_within(cmd, step_timeout())
+}
+
+/// [`run_cmd`] with an explicit deadline.
+pub fn run_cmd_within(cmd: &mut Command, limit: std::time::Duration) -> Result<(), String> {
+    use std::os::unix::process::CommandExt;
     let shown = format!("{cmd:?}").replace('"', "");
     println!("==> {shown}");
     let t = Instant::now();
-    let status = cmd
+    // Its own process group, so that a timeout stops everything it started; at a terminal it
+    // stays in ours, so that Ctrl-C still reaches it (a timeout then stops the command itself).
+    let group = !std::io::IsTerminal::is_terminal(&std::io::stdin());
+    if group {
+        cmd.process_group(0);
+    }
+    let mut child = cmd
         .current_dir(root())
-        .status()
+        .spawn()
         .map_err(|e| format!("cannot start {shown}: {e}"))?;
+    let status = loop {
+        match child.try_wait() {
+            Ok(Some(st)) => break st,
+            Ok(None) if t.elapsed() > limit => {
+                // the group: cargo, the test binaries it started, and their children
+                if group {
+                    let _ = Command::new("kill")
+                        .args(["-KILL", &format!("-{}", child.id())])
+                        .status();
+                }
+                let _ = child.kill();
+                let _ = child.wait();
+                return Err(format!(
+                    "`{shown}` still running after {} s: stopped (XTASK_STEP_TIMEOUT)",
+                    limit.as_secs()
+                ));
+            }
+            Ok(None) => std::thread::sleep(std::time::Duration::from_millis(100)),
+            Err(e) => return Err(format!("{shown}: {e}")),
+        }
+    };
     println!("    ({:.1} s)", t.elapsed().as_secs_f64());
     if status.success() {
         Ok(())
@@ -88,4 +132,35 @@ pub fn files_below(dir: &Path) -> Vec<PathBuf> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_step_past_its_deadline_is_stopped() {
+        let t = Instant::now();
+        let e = run_cmd_within(
+            Command::new("sh").args(["-c", "sleep 30 & sleep 30"]),
+            std::time::Duration::from_millis(300),
+        )
+        .unwrap_err();
+        assert!(e.contains("still running after"), "{e}");
+        assert!(t.elapsed().as_secs() < 10);
+        assert!(
+            run_cmd_within(
+                &mut Command::new("true"),
+                std::time::Duration::from_secs(30)
+            )
+            .is_ok()
+        );
+        assert!(
+            run_cmd_within(
+                &mut Command::new("false"),
+                std::time::Duration::from_secs(30)
+            )
+            .is_err()
+        );
+    }
 }

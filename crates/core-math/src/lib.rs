@@ -13,7 +13,6 @@
 //! | [`pid`] | discrete PID/PI, positional and incremental, `no_std` | tof-ais, ld-thermal |
 //! | [`rng`] | seeded SplitMix64 and Box-Muller normals for reproducible simulations | pose-calib, ld-thermal, tof-ais, median-denoise |
 //! | [`validate`] | the parameter-guard pattern every crate follows | every crate |
-//! | [`cli`] | the flag parsing and `main` the command-line tools share | every tool |
 //!
 //! ## The central design choice
 //!
@@ -30,11 +29,16 @@
 //! let e = euler_zyx_from_matrix(&r);
 //! assert!(geodesic_angle(&r, &matrix_from_euler_zyx(e.yaw, e.pitch, e.roll)) < 1e-12);
 //! ```
+//!
+//! ## Features
+//!
+//! - `std` (default): everything; without it only [`pid`] and [`validate`] remain, `no_std`
+//!   and allocation-free for a microcontroller.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![deny(missing_docs)]
+#![cfg_attr(docsrs, feature(doc_cfg))]
 
 #[cfg(feature = "std")]
-pub mod cli;
 mod error;
 pub mod pid;
 pub mod validate;

@@ -11,10 +11,7 @@ use ev_aggregator::report::hour_demand;
 use ev_aggregator::scenario::Scenario;
 
 fn load(name: &str) -> Scenario {
-    let p = format!(
-        "{}/../../testdata/ev-aggregator/{name}.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
+    let p = format!("{}/scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
     Scenario::from_path(std::path::Path::new(&p)).expect("shipped scenario")
 }
 

@@ -13,13 +13,22 @@
 //!
 //! ```
 //! use ev_aggregator::{bilevel::{HourProblem, Method}, scenario::Scenario};
-//! let s = Scenario::from_toml(include_str!("../../../testdata/ev-aggregator/case3.toml"))?;
+//! let s = Scenario::from_toml(include_str!("../scenarios/case3.toml"))?;
 //! let p = HourProblem::of(&s, s.hour)?;
 //! let r = p.solve(Method::Enumerate)?;
 //! assert!(r.profit_dr >= r.profit_no_dr);
 //! # Ok::<(), ev_aggregator::Error>(())
 //! ```
+//!
+//! ## Features
+//!
+//! - `cli` (default): the `ev-aggregator` command-line tool (clap); turn default features off
+//!   to depend on the library alone.
+//! - `highs`: HiGHS as the MILP backend (built from source: needs cmake and libclang); the
+//!   day's MILP needs it, the hour's KKT MILP runs on the pure-Rust microlp without it.
+//! - `peers`: the benchmark's in-crate HiGHS rows (`cargo xtask bench`); implies `highs`.
 #![deny(missing_docs)]
+#![cfg_attr(docsrs, feature(doc_cfg))]
 
 pub mod bilevel;
 pub mod day;

@@ -42,7 +42,14 @@
 //! let (t, _kind) = first.unwrap();
 //! assert!(t > s.start_s && t < s.start_s + 20.0);
 //! ```
+//!
+//! ## Features
+//!
+//! - `cli` (default): the `fire-wsn` command-line tool (clap).
+//! - `serial` (default): a real serial port for the gateway (`serialport` without libudev).
+//! - `mqtt-tls`: MQTT over TLS to the broker (rustls with ring; `--mqtt-ca FILE`).
 #![deny(missing_docs)]
+#![cfg_attr(docsrs, feature(doc_cfg))]
 
 pub mod client;
 pub mod clock;

@@ -9,8 +9,15 @@
 //! The control step ([`firmware`]) is `no_std`, allocation-free and `f32`, ready for the MCU;
 //! everything else (component physics, the plant, the closed-loop simulation, tuning) wraps it
 //! on the host, so the code that is tuned and tested is the code that ships.
+//!
+//! ## Features
+//!
+//! - `std` (default): the component physics, the plant, the simulation and tuning; without
+//!   it only the integer component paths and the control step ([`firmware`]) remain, `no_std`.
+//! - `cli` (default): the `ld-thermal` command-line tool (clap); implies `std`.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![deny(missing_docs)]
+#![cfg_attr(docsrs, feature(doc_cfg))]
 
 #[cfg(feature = "std")]
 pub mod components;

@@ -36,7 +36,14 @@
 //! assert!(err(&out.image) > err(&noisy) + 20.0);
 //! assert_eq!(out.mask.dimensions(), truth.dimensions());
 //! ```
+//!
+//! ## Features
+//!
+//! - `cli` (default): the `median-denoise` command-line tool (clap); turn default features
+//!   off to depend on the library alone.
+//! - `peers`: the Rust peers of `cargo xtask bench median-denoise` (imageproc's median).
 #![deny(missing_docs)]
+#![cfg_attr(docsrs, feature(doc_cfg))]
 
 #[macro_use]
 mod dynamic;

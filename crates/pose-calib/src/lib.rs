@@ -28,7 +28,13 @@
 //! let e = euler_zyx_from_matrix(&r);
 //! assert!((e.yaw - 0.5).abs() < 1e-12);
 //! ```
+//!
+//! ## Features
+//!
+//! - `cli` (default): the `pose-calib` command-line tool (clap); turn default features off to
+//!   depend on the library alone.
 #![deny(missing_docs)]
+#![cfg_attr(docsrs, feature(doc_cfg))]
 
 mod error;
 pub mod frames;

@@ -31,18 +31,18 @@ pub fn meter_name(m: Meter) -> &'static str {
     }
 }
 
-/// The mirror scene (`testdata/tof-ais/mirror.json`): a dark rough-brick box 0.7 m away left
+/// The mirror scene (`crates/tof-ais/scenes/mirror.json`): a dark rough-brick box 0.7 m away left
 /// of centre (the object of interest), a mirror-like panel at 2 m filling the right half, a
 /// gypsum wall at 2.6 m.
 pub fn mirror_scene() -> Scene {
-    serde_json::from_str(include_str!("../../../testdata/tof-ais/mirror.json"))
+    serde_json::from_str(include_str!("../scenes/mirror.json"))
         .expect("the shipped mirror scene parses")
 }
 
-/// The bright-near scene (`testdata/tof-ais/bright-near.json`): a white plastic sphere 0.75 m
+/// The bright-near scene (`crates/tof-ais/scenes/bright-near.json`): a white plastic sphere 0.75 m
 /// away (the object of interest) before a dark brick wall at 2.5 m.
 pub fn bright_near_scene() -> Scene {
-    serde_json::from_str(include_str!("../../../testdata/tof-ais/bright-near.json"))
+    serde_json::from_str(include_str!("../scenes/bright-near.json"))
         .expect("the shipped scene parses")
 }
 

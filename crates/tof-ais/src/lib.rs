@@ -20,7 +20,13 @@
 //! let std = summary(&frames).depth_std_m.unwrap();
 //! assert!(std > 0.005 && std < 0.03, "{std}"); // ≈ 16 mm: Lange-Seitz at 2 m
 //! ```
+//!
+//! ## Features
+//!
+//! - `cli` (default): the `tof-ais` command-line tool (clap); turn default features off to
+//!   depend on the library alone.
 #![deny(missing_docs)]
+#![cfg_attr(docsrs, feature(doc_cfg))]
 
 pub mod ais;
 pub mod driver;

@@ -25,7 +25,13 @@
 //! assert_eq!(out.image.width, 64);
 //! # Ok::<(), underwater_enhance::Error>(())
 //! ```
+//!
+//! ## Features
+//!
+//! - `cli` (default): the `underwater-enhance` command-line tool (clap); turn default
+//!   features off to depend on the library alone.
 #![deny(missing_docs)]
+#![cfg_attr(docsrs, feature(doc_cfg))]
 
 pub mod color;
 pub mod dcp;

@@ -12,7 +12,7 @@ use crate::util::root;
 
 /// A shipped scenario.
 pub fn scenario(name: &str) -> Result<Scenario, String> {
-    let p = root().join(format!("testdata/ev-aggregator/{name}.toml"));
+    let p = root().join(format!("crates/ev-aggregator/scenarios/{name}.toml"));
     Scenario::from_path(&p).map_err(|e| format!("{}: {e}", p.display()))
 }
 
@@ -49,7 +49,7 @@ pub fn run(out: &Path) -> Result<String, String> {
     let e = |x: ev_aggregator::Error| x.to_string();
     let mut md = String::from(
         "# ev-aggregator: reproduction\n\nWritten by `cargo xtask reproduce ev-aggregator` from the scenarios in \
-         `testdata/ev-aggregator/` (case1-4: Table 4's cases at 18:00; day: Table 5). Every value the paper does not \
+         `crates/ev-aggregator/scenarios/` (case1-4: Table 4's cases at 18:00; day: Table 5). Every value the paper does not \
          give is an assumption stated in the scenario files and in `docs/ev-aggregator.md`.\n\n",
     );
 

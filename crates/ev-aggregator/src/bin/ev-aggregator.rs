@@ -4,74 +4,150 @@
 //! ev-aggregator solve SCENARIO [--hour H | --day] [--method enumerate|milp|slr] [--json]
 //! ev-aggregator curve SCENARIO [--hour H] [--json]
 //! ev-aggregator export SCENARIO [--hour H | --day] (--mps | --lp) OUT
+//! ev-aggregator completions SHELL
 //! ```
-//! SCENARIO is TOML or JSON (`.json`). The hour defaults to the scenario's `hour`; `--day`
-//! solves 24 hours (`slr` by default, or `milp`). Bad input: one line on stderr, exit 1.
+//! SCENARIO is TOML or JSON (by the `.json` extension; `-` reads standard input, JSON if it
+//! starts with `{`). OUT `-` writes standard output. The hour defaults to the scenario's
+//! `hour`; `--day` solves 24 hours (`slr` by default, or `milp`). Exit codes: 0, 1 for bad
+//! input (one line on stderr), 2 for a usage error.
+use std::io::Write;
 use std::process::ExitCode;
 
-use core_math::cli::{self, Args};
+use anyhow::{Context, Result, bail};
+use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
 use ev_aggregator::bilevel::{HourProblem, Method};
 use ev_aggregator::day::{DayProblem, Formulation, SlrParams};
 use ev_aggregator::model::Backend;
 use ev_aggregator::scenario::{HOURS, Scenario};
+use patharg::{InputArg, OutputArg};
 use serde_json::json;
 
-const USAGE: &str =
-    "usage: ev-aggregator solve SCENARIO [--hour H | --day] [--method enumerate|milp|slr] [--json]
-       ev-aggregator curve SCENARIO [--hour H] [--json]
-       ev-aggregator export SCENARIO [--hour H | --day] (--mps | --lp) OUT";
-
-fn scenario(a: &mut Args) -> Result<Scenario, String> {
-    let path = a
-        .remove_first()
-        .filter(|p| !p.starts_with('-'))
-        .ok_or("give a SCENARIO file (TOML or JSON)")?;
-    Scenario::from_path(std::path::Path::new(&path)).map_err(|e| format!("{path}: {e}"))
+/// An EV aggregator's incentive and purchase in the real-time market: one hour (exact
+/// enumeration or the paper's KKT MILP) or a whole day (surrogate Lagrangian relaxation or one
+/// MILP).
+#[derive(Parser)]
+#[command(name = "ev-aggregator", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    verb: Verb,
 }
 
-fn hour(a: &mut Args, s: &Scenario) -> Result<usize, String> {
-    match a.num("--hour")? {
-        None => Ok(s.hour),
-        Some(h) if h >= 0.0 && h.fract() == 0.0 && h < HOURS as f64 => Ok(h as usize),
-        Some(h) => Err(format!("--hour {h}: expected a whole hour in 0..{HOURS}")),
-    }
+/// The hour or the day to solve.
+#[derive(clap::Args)]
+struct When {
+    /// The hour (0-23; default: the scenario's `hour`).
+    #[arg(long, value_parser = clap::value_parser!(u8).range(0..HOURS as i64), conflicts_with = "day")]
+    hour: Option<u8>,
+    /// All 24 hours, coupled through the taxis' batteries.
+    #[arg(long)]
+    day: bool,
 }
 
-fn hour_problem(s: &Scenario, h: usize) -> Result<HourProblem, String> {
-    HourProblem::of(s, h).map_err(|e| e.to_string())
+#[derive(Clone, Copy, ValueEnum)]
+enum Solver {
+    /// Every step of the report curve (exact; the hour's default).
+    Enumerate,
+    /// The KKT big-M MILP (an hour), or the day as one MILP (needs feature `highs`).
+    Milp,
+    /// Surrogate Lagrangian relaxation (the day's default).
+    Slr,
 }
 
-fn pretty(v: &impl serde::Serialize) -> Result<String, String> {
-    serde_json::to_string_pretty(v).map_err(|e| e.to_string())
+#[derive(Subcommand)]
+enum Verb {
+    /// Solve the hour's or the day's incentive and purchase.
+    Solve {
+        /// The scenario (TOML, or JSON by extension); `-` reads standard input.
+        scenario: InputArg,
+        #[command(flatten)]
+        when: When,
+        /// The solver (default: enumerate for an hour, slr for the day).
+        #[arg(long, value_enum)]
+        method: Option<Solver>,
+        /// Print the whole result as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print the hour's incentive curve: load, price and profit at every step.
+    Curve {
+        /// The scenario (TOML, or JSON by extension); `-` reads standard input.
+        scenario: InputArg,
+        /// The hour (0-23; default: the scenario's `hour`).
+        #[arg(long, value_parser = clap::value_parser!(u8).range(0..HOURS as i64))]
+        hour: Option<u8>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write the hour's KKT MILP or the day's MILP for another solver.
+    Export {
+        /// The scenario (TOML, or JSON by extension); `-` reads standard input.
+        scenario: InputArg,
+        #[command(flatten)]
+        when: When,
+        /// Free MPS.
+        #[arg(long, required_unless_present = "lp", conflicts_with = "lp")]
+        mps: bool,
+        /// CPLEX LP.
+        #[arg(long)]
+        lp: bool,
+        /// The model file; `-` writes standard output.
+        out: OutputArg,
+    },
+    /// Print a shell completion script.
+    Completions {
+        /// bash, zsh, fish, elvish or powershell.
+        shell: clap_complete::Shell,
+    },
 }
 
-fn solve_cmd(mut a: Args) -> Result<String, String> {
-    let s = scenario(&mut a)?;
-    let day = a.flag("--day");
-    let method = a.take("--method")?;
-    let as_json = a.flag("--json");
-    let h = hour(&mut a, &s)?;
-    a.done()?;
-    if day {
-        let p = DayProblem::new(&s).map_err(|e| e.to_string())?;
-        let r = match method.as_deref() {
-            None | Some("slr") => p.solve_slr(&SlrParams::default()),
-            Some("milp") if cfg!(feature = "highs") => p
-                .solve_milp(
-                    Formulation::default(),
-                    Backend::best_available(),
-                    Some(600.0),
-                )
-                .map_err(|e| e.to_string())?,
-            Some("milp") => {
-                return Err(
-                    "--day --method milp needs the `highs` feature (microlp does not \
-                            prove a day's MILP in minutes: see docs/ev-aggregator.md); use \
-                            --method slr, or `ev-aggregator export --day --mps` for another solver"
-                        .into(),
-                );
+fn scenario(input: &InputArg) -> Result<Scenario> {
+    let s = match input {
+        InputArg::Path(p) => Scenario::from_path(p)?,
+        InputArg::Stdin => {
+            let text = input
+                .read_to_string()
+                .context("cannot read standard input")?;
+            if text.trim_start().starts_with('{') {
+                Scenario::from_json(&text)?
+            } else {
+                Scenario::from_toml(&text)?
             }
-            Some(o) => return Err(format!("--method {o}: for --day use slr or milp")),
+        }
+    };
+    Ok(s)
+}
+
+fn hour(h: Option<u8>, s: &Scenario) -> usize {
+    h.map_or(s.hour, usize::from)
+}
+
+fn pretty(v: &impl serde::Serialize) -> Result<String> {
+    Ok(serde_json::to_string_pretty(v)?)
+}
+
+fn solve_cmd(
+    input: &InputArg,
+    when: &When,
+    method: Option<Solver>,
+    as_json: bool,
+) -> Result<String> {
+    let s = scenario(input)?;
+    if when.day {
+        let p = DayProblem::new(&s)?;
+        let r = match method {
+            None | Some(Solver::Slr) => p.solve_slr(&SlrParams::default()),
+            Some(Solver::Milp) if cfg!(feature = "highs") => p.solve_milp(
+                Formulation::default(),
+                Backend::best_available(),
+                Some(600.0),
+            )?,
+            Some(Solver::Milp) => bail!(
+                "--day --method milp needs the `highs` feature (microlp does not prove a day's \
+                 MILP in minutes: see docs/ev-aggregator.md); use --method slr, or \
+                 `ev-aggregator export --day --mps` for another solver"
+            ),
+            Some(Solver::Enumerate) => bail!("--method enumerate: for --day use slr or milp"),
         };
         if as_json {
             return pretty(&r);
@@ -88,8 +164,12 @@ fn solve_cmd(mut a: Args) -> Result<String, String> {
             r.seconds
         ));
     }
-    let m: Method = method.as_deref().unwrap_or("enumerate").parse()?;
-    let r = hour_problem(&s, h)?.solve(m).map_err(|e| e.to_string())?;
+    let m = match method {
+        None | Some(Solver::Enumerate) => Method::Enumerate,
+        Some(Solver::Milp) => Method::KktMilp,
+        Some(Solver::Slr) => bail!("--method slr solves a day: add --day"),
+    };
+    let r = HourProblem::of(&s, hour(when.hour, &s))?.solve(m)?;
     if as_json {
         return pretty(&r);
     }
@@ -107,12 +187,10 @@ fn solve_cmd(mut a: Args) -> Result<String, String> {
     ))
 }
 
-fn curve_cmd(mut a: Args) -> Result<String, String> {
-    let s = scenario(&mut a)?;
-    let as_json = a.flag("--json");
-    let h = hour(&mut a, &s)?;
-    a.done()?;
-    let p = hour_problem(&s, h)?;
+fn curve_cmd(input: &InputArg, h: Option<u8>, as_json: bool) -> Result<String> {
+    let s = scenario(input)?;
+    let h = hour(h, &s);
+    let p = HourProblem::of(&s, h)?;
     let rows: Vec<_> = p
         .steps
         .iter()
@@ -144,54 +222,81 @@ fn curve_cmd(mut a: Args) -> Result<String, String> {
             r["profit"]
         );
     }
-    Ok(out.trim_end().to_string())
+    Ok(out)
 }
 
-fn export_cmd(mut a: Args) -> Result<String, String> {
-    let s = scenario(&mut a)?;
-    let day = a.flag("--day");
-    let (mps, lp) = (a.flag("--mps"), a.flag("--lp"));
-    let h = hour(&mut a, &s)?;
-    let out = a.remove_first().ok_or("give the OUT file")?;
-    a.done()?;
-    let model = if day {
-        DayProblem::new(&s)
-            .map_err(|e| e.to_string())?
-            .milp_model(Formulation::Kkt)
-            .0
+fn export_cmd(input: &InputArg, when: &When, lp: bool, out: &OutputArg) -> Result<String> {
+    let s = scenario(input)?;
+    let h = hour(when.hour, &s);
+    let (model, name) = if when.day {
+        let m = DayProblem::new(&s)?.milp_model(Formulation::Kkt).0;
+        (m, format!("{}_day", s.name))
     } else {
-        hour_problem(&s, h)?
-            .kkt_model()
-            .map_err(|e| e.to_string())?
-            .model
+        (
+            HourProblem::of(&s, h)?.kkt_model()?.model,
+            format!("{}_h{h}", s.name),
+        )
     };
-    let name = if day {
-        format!("{}_day", s.name)
+    let text = if lp {
+        model.to_lp(&name)
     } else {
-        format!("{}_h{h}", s.name)
+        model.to_mps(&name)
     };
-    let text = match (mps, lp) {
-        (true, false) => model.to_mps(&name),
-        (false, true) => model.to_lp(&name),
-        _ => return Err("give exactly one of --mps and --lp".into()),
-    };
-    std::fs::write(&out, text).map_err(|e| format!("cannot write {out}: {e}"))?;
-    Ok(format!(
-        "wrote {out}: {} variables ({} integer), {} rows",
-        model.vars.len(),
-        model.integers(),
-        model.rows.len()
-    ))
+    out.create()
+        .and_then(|mut f| f.write_all(text.as_bytes()))
+        .with_context(|| format!("cannot write {out}"))?;
+    Ok(if out.is_stdout() {
+        String::new()
+    } else {
+        format!(
+            "wrote {out}: {} variables ({} integer), {} rows",
+            model.vars.len(),
+            model.integers(),
+            model.rows.len()
+        )
+    })
+}
+
+fn run(cli: Cli) -> Result<String> {
+    match cli.verb {
+        Verb::Solve {
+            scenario,
+            when,
+            method,
+            json,
+        } => solve_cmd(&scenario, &when, method, json),
+        Verb::Curve {
+            scenario,
+            hour,
+            json,
+        } => curve_cmd(&scenario, hour, json),
+        Verb::Export {
+            scenario,
+            when,
+            mps: _,
+            lp,
+            out,
+        } => export_cmd(&scenario, &when, lp, &out),
+        Verb::Completions { shell } => {
+            let mut out = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "ev-aggregator", &mut out);
+            Ok(String::from_utf8(out)?)
+        }
+    }
 }
 
 fn main() -> ExitCode {
-    cli::run(
-        "ev-aggregator",
-        USAGE,
-        &[
-            ("solve", solve_cmd),
-            ("curve", curve_cmd),
-            ("export", export_cmd),
-        ],
-    )
+    match run(Cli::parse()) {
+        Ok(s) => {
+            let s = s.trim_end();
+            if !s.is_empty() {
+                println!("{s}");
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("ev-aggregator: {}", format!("{e:#}").replace('\n', " "));
+            ExitCode::FAILURE
+        }
+    }
 }

@@ -8,10 +8,7 @@ use ev_aggregator::scenario::Scenario;
 use proptest::prelude::*;
 
 fn case(name: &str) -> Scenario {
-    let p = format!(
-        "{}/../../testdata/ev-aggregator/{name}.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
+    let p = format!("{}/scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
     Scenario::from_path(std::path::Path::new(&p)).unwrap()
 }
 
@@ -254,7 +251,7 @@ fn day_with_demand_response_earns_more_and_slr_closes_the_gap() {
 #[test]
 fn bad_scenarios_name_the_field_or_hour() {
     let base = std::fs::read_to_string(format!(
-        "{}/../../testdata/ev-aggregator/case3.toml",
+        "{}/scenarios/case3.toml",
         env!("CARGO_MANIFEST_DIR")
     ))
     .unwrap();
@@ -272,15 +269,20 @@ fn bad_scenarios_name_the_field_or_hour() {
 }
 
 mod tool {
-    use core_math::cli::run_captured;
+    /// Runs the tool; its exit code, stdout and stderr.
+    fn run_captured(exe: &str, args: &[&str]) -> std::io::Result<(i32, String, String)> {
+        let out = std::process::Command::new(exe).args(args).output()?;
+        Ok((
+            out.status.code().unwrap_or(-1),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        ))
+    }
 
     const EXE: &str = env!("CARGO_BIN_EXE_ev-aggregator");
 
     fn path(name: &str) -> String {
-        format!(
-            "{}/../../testdata/ev-aggregator/{name}",
-            env!("CARGO_MANIFEST_DIR")
-        )
+        format!("{}/scenarios/{name}", env!("CARGO_MANIFEST_DIR"))
     }
 
     #[test]
@@ -356,16 +358,25 @@ mod tool {
             .replace("soc_floor = 0.2", "soc_floor = 2.0");
         std::fs::write(&bad, text).unwrap();
         let (bad, case3) = (bad.to_str().unwrap().to_string(), path("case3.toml"));
+        // bad input: exit 1 and one line naming it
         for args in [
             vec!["solve", bad.as_str()],
             vec!["solve", "/nonexistent.toml"],
+            vec!["solve", case3.as_str(), "--day", "--method", "enumerate"],
+        ] {
+            let (code, _, err) = run_captured(EXE, &args).unwrap();
+            assert_eq!(code, 1, "{args:?}");
+            assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        }
+        // usage errors: exit 2 with clap's usage
+        for args in [
             vec!["solve", case3.as_str(), "--hour", "24"],
             vec!["solve", case3.as_str(), "--method", "simplex"],
             vec!["export", case3.as_str(), "--hour", "18", "/tmp/x.mps"],
         ] {
             let (code, _, err) = run_captured(EXE, &args).unwrap();
-            assert_ne!(code, 0, "{args:?}");
-            assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+            assert_eq!(code, 2, "{args:?}");
+            assert!(err.starts_with("error:"), "{args:?}: {err}");
         }
     }
 }

@@ -10,19 +10,20 @@
 //! fire-wsn db stats --db FILE [--json]
 //! fire-wsn hash-password   (a password on stdin → its Argon2id PHC string)
 //! fire-wsn demo [--scenario NAME] [--duration S] [--speed X] [--http ADDR] [--json]
+//! fire-wsn completions SHELL
 //! ```
 //! Secrets never go on the command line (other users see it in `ps`): the server's role tokens
 //! come from its config file or `FIRE_WSN_GATEWAY_TOKEN`, `FIRE_WSN_OPERATOR_TOKEN`,
 //! `FIRE_WSN_VIEWER_TOKEN`; a gateway's secret from `FIRE_WSN_GATEWAY_SECRET`; a client's
 //! password from `FIRE_WSN_PASSWORD` (with `--user`), else its token from `FIRE_WSN_TOKEN`;
 //! MQTT passwords from `FIRE_WSN_MQTT_PASSWORD`. Logs go to stderr, their level from `RUST_LOG` (default `warn`).
-//! Bad input: one line on stderr, exit 1.
+//! Exit codes: 0, 1 for bad input (one line on stderr), 2 for a usage error.
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use core_math::cli::{self, Args};
+use clap::{CommandFactory, Parser, Subcommand};
 use fire_wsn::client::Client;
 use fire_wsn::clock::Clock;
 use fire_wsn::demo::{self, DemoOptions};
@@ -34,15 +35,241 @@ use fire_wsn::server::{FileConfig, Server, ServerConfig};
 use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
 use fire_wsn::store::Store;
 
-const USAGE: &str = "usage: fire-wsn server --listen ADDR --db FILE (--tls-cert F --tls-key F | --plaintext) [--config FILE] [--http ADDR] [--site NAME] [--sites A,B,..] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]]
-       fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) [--name N] [--mural-nodes A,B,..] [--ca FILE | --plaintext] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
-       fire-wsn sim SCENARIO [--speed X] [--serial DEV [--baud B]]
-       fire-wsn client watch --server ADDR [--user U] (--ca FILE | --plaintext) [--json]
-       fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR [--user U] (--ca FILE | --plaintext)
-       fire-wsn db stats --db FILE [--json]
-       fire-wsn hash-password   (a password on stdin → its Argon2id PHC string)
-       fire-wsn demo [--scenario NAME] [--duration S] [--speed X] [--http ADDR] [--json]
-scenarios: normal, butter-lamps, smouldering, flaming, sensor-fault, node-death, link-loss";
+/// Fire monitoring for heritage buildings: the server, a gateway on a serial coordinator (or
+/// the simulator), clients, database statistics and a one-command demo. Secrets come from the
+/// environment or the server's config file, never the command line.
+#[derive(Parser)]
+#[command(name = "fire-wsn", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    verb: Verb,
+}
+
+/// A positive number (seconds, a speed factor).
+fn positive(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("`{s}`: expected a positive number")),
+    }
+}
+
+/// A comma-separated list of node addresses.
+fn nodes(s: &str) -> Result<Vec<u16>, String> {
+    s.split(',')
+        .map(|n| {
+            n.trim()
+                .parse::<u16>()
+                .map_err(|_| format!("`{n}` is not a node address (0-65535)"))
+        })
+        .collect()
+}
+
+/// `--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]`; the password comes from
+/// `FIRE_WSN_MQTT_PASSWORD`.
+#[derive(clap::Args)]
+struct MqttArgs {
+    /// The MQTT broker, HOST:PORT.
+    #[arg(long)]
+    mqtt: Option<String>,
+    /// The MQTT client id.
+    #[arg(long, requires = "mqtt")]
+    mqtt_id: Option<String>,
+    /// The MQTT user (password in FIRE_WSN_MQTT_PASSWORD).
+    #[arg(long, requires = "mqtt")]
+    mqtt_user: Option<String>,
+    /// The CA certificate that verifies the broker (feature `mqtt-tls`).
+    #[arg(long, requires = "mqtt")]
+    mqtt_ca: Option<PathBuf>,
+}
+
+/// How a client verifies the server: `--ca FILE` or `--plaintext`.
+#[derive(clap::Args)]
+struct ClientLink {
+    /// The server, HOST:PORT.
+    #[arg(long)]
+    server: String,
+    /// Log in as this user (password in FIRE_WSN_PASSWORD); else a role token in
+    /// FIRE_WSN_TOKEN.
+    #[arg(long)]
+    user: Option<String>,
+    /// The CA certificate that verifies the server.
+    #[arg(
+        long,
+        required_unless_present = "plaintext",
+        conflicts_with = "plaintext"
+    )]
+    ca: Option<PathBuf>,
+    /// No TLS (a test network only).
+    #[arg(long)]
+    plaintext: bool,
+}
+
+#[derive(Subcommand)]
+enum ClientVerb {
+    /// Print the open events, then every reading and event as it arrives.
+    Watch {
+        #[command(flatten)]
+        link: ClientLink,
+        /// One JSON object per line.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Send one command: alarm on|off, ack ID, silence ID, reset ID, extinguish water|powder
+    /// NODE.
+    Command {
+        #[command(flatten)]
+        link: ClientLink,
+        /// The command's words.
+        #[arg(required = true, num_args = 1..)]
+        words: Vec<String>,
+    },
+}
+
+#[derive(Subcommand)]
+enum DbVerb {
+    /// Counts of readings, alarms, troubles, events and commands, per gateway.
+    Stats {
+        /// The server's SQLite database (opened read-only).
+        #[arg(long)]
+        db: PathBuf,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum Verb {
+    /// Run the server: gateways and clients over TLS, the dashboard, the database.
+    Server {
+        /// The address gateways and clients connect to (or [server] listen).
+        #[arg(long)]
+        listen: Option<String>,
+        /// The SQLite database (or [server] db).
+        #[arg(long)]
+        db: Option<PathBuf>,
+        /// The TLS certificate chain (PEM).
+        #[arg(long, requires = "tls_key")]
+        tls_cert: Option<PathBuf>,
+        /// The TLS private key (PEM).
+        #[arg(long, requires = "tls_cert")]
+        tls_key: Option<PathBuf>,
+        /// No TLS (a test network only).
+        #[arg(long)]
+        plaintext: bool,
+        /// The config file (TOML, mode 0600: it may hold tokens and password hashes).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Serve the dashboard on this address.
+        #[arg(long)]
+        http: Option<String>,
+        /// The default site's name.
+        #[arg(long)]
+        site: Option<String>,
+        /// More sites, comma-separated.
+        #[arg(long, value_delimiter = ',')]
+        sites: Vec<String>,
+        #[command(flatten)]
+        mqtt: MqttArgs,
+    },
+    /// Run a gateway: a serial coordinator (or the simulator) to the server or the broker.
+    Gateway {
+        /// The coordinator's serial device.
+        #[arg(long, conflicts_with = "sim", required_unless_present = "sim")]
+        serial: Option<String>,
+        /// The serial rate.
+        #[arg(long, default_value_t = 115_200, value_parser = clap::value_parser!(u32).range(1..=4_000_000))]
+        baud: u32,
+        /// Simulate the building instead: normal, butter-lamps, smouldering, flaming,
+        /// sensor-fault, node-death or link-loss.
+        #[arg(long)]
+        sim: Option<ScenarioKind>,
+        /// The server, HOST:PORT (or --mqtt).
+        #[arg(long, conflicts_with = "mqtt", required_unless_present = "mqtt")]
+        server: Option<String>,
+        /// The gateway's name.
+        #[arg(long, default_value = "gateway")]
+        name: String,
+        /// The site (over MQTT).
+        #[arg(long, default_value = "site")]
+        site: String,
+        /// Nodes above murals: water is never released there.
+        #[arg(long, value_parser = nodes)]
+        mural_nodes: Option<Vec<u16>>,
+        /// The CA certificate that verifies the server.
+        #[arg(long, conflicts_with = "plaintext")]
+        ca: Option<PathBuf>,
+        /// No TLS (a test network only).
+        #[arg(long)]
+        plaintext: bool,
+        /// The journal of unacknowledged readings.
+        #[arg(long, default_value = "fire-wsn-spool")]
+        spool: PathBuf,
+        /// The simulated clock's speed.
+        #[arg(long, default_value = "1", value_parser = positive, allow_negative_numbers = true)]
+        speed: f64,
+        /// Stop after this many seconds.
+        #[arg(long, value_parser = positive, allow_negative_numbers = true)]
+        duration: Option<f64>,
+        /// The poll period, s.
+        #[arg(long, default_value = "2", value_parser = positive, allow_negative_numbers = true)]
+        poll: f64,
+        /// Print the final counts as JSON.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        mqtt: MqttArgs,
+    },
+    /// Simulate the building's coordinator on stdin/stdout or a serial port.
+    Sim {
+        /// normal, butter-lamps, smouldering, flaming, sensor-fault, node-death or link-loss.
+        scenario: ScenarioKind,
+        /// The simulated clock's speed.
+        #[arg(long, default_value = "1", value_parser = positive, allow_negative_numbers = true)]
+        speed: f64,
+        /// Serve on this serial device instead of stdin/stdout.
+        #[arg(long)]
+        serial: Option<String>,
+        /// The serial rate.
+        #[arg(long, default_value_t = 115_200, value_parser = clap::value_parser!(u32).range(1..=4_000_000))]
+        baud: u32,
+    },
+    /// Watch the server or send it a command.
+    Client {
+        #[command(subcommand)]
+        verb: ClientVerb,
+    },
+    /// The database.
+    Db {
+        #[command(subcommand)]
+        verb: DbVerb,
+    },
+    /// Read a password on stdin; print its Argon2id PHC string (for [[user]] in the config).
+    HashPassword,
+    /// The whole system in one process: simulator, gateway, server (and dashboard).
+    Demo {
+        /// normal, butter-lamps, smouldering, flaming, sensor-fault, node-death or link-loss.
+        #[arg(long, default_value = "flaming")]
+        scenario: ScenarioKind,
+        /// Simulated seconds to run.
+        #[arg(long, value_parser = positive, allow_negative_numbers = true)]
+        duration: Option<f64>,
+        /// The simulated clock's speed.
+        #[arg(long, value_parser = positive, allow_negative_numbers = true)]
+        speed: Option<f64>,
+        /// Serve the dashboard on this address (runs until Ctrl-C without --duration).
+        #[arg(long)]
+        http: Option<String>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print a shell completion script.
+    Completions {
+        /// bash, zsh, fish, elvish or powershell.
+        shell: clap_complete::Shell,
+    },
+}
 
 fn runtime() -> Result<tokio::runtime::Runtime, String> {
     tokio::runtime::Builder::new_multi_thread()
@@ -52,48 +279,38 @@ fn runtime() -> Result<tokio::runtime::Runtime, String> {
         .map_err(|e| e.to_string())
 }
 
-fn need(a: &mut Args, flag: &str) -> Result<String, String> {
-    a.take(flag)?.ok_or_else(|| format!("{flag} is required"))
-}
-
-fn positive(a: &mut Args, flag: &str, default: f64) -> Result<f64, String> {
-    match a.num(flag)? {
-        None => Ok(default),
-        Some(v) if v.is_finite() && v > 0.0 => Ok(v),
-        Some(v) => Err(format!("{flag} {v}: must be a positive number")),
-    }
-}
-
-fn baud(a: &mut Args) -> Result<u32, String> {
-    match a.num("--baud")? {
-        None => Ok(115_200),
-        Some(v) if (1.0..=4e6).contains(&v) && v.fract() == 0.0 => Ok(v as u32),
-        Some(v) => Err(format!("--baud {v}: expected a whole rate in 1-4000000")),
-    }
-}
-
 fn pretty(v: &impl serde::Serialize) -> Result<String, String> {
     serde_json::to_string_pretty(v).map_err(|e| e.to_string())
 }
 
-fn server_cmd(mut a: Args) -> Result<String, String> {
-    let file = match a.take("--config")? {
-        Some(p) => FileConfig::from_path(std::path::Path::new(&p)).map_err(|e| e.to_string())?,
+/// The server verb's arguments.
+struct ServerArgs {
+    listen: Option<String>,
+    db: Option<PathBuf>,
+    tls_cert: Option<PathBuf>,
+    tls_key: Option<PathBuf>,
+    plaintext: bool,
+    config: Option<PathBuf>,
+    http: Option<String>,
+    site: Option<String>,
+    sites: Vec<String>,
+    mqtt: MqttArgs,
+}
+
+fn server_cmd(a: ServerArgs) -> Result<String, String> {
+    let file = match &a.config {
+        Some(p) => FileConfig::from_path(p).map_err(|e| e.to_string())?,
         None => FileConfig::default(),
     };
     let own = file.server.clone();
     let listen = a
-        .take("--listen")?
+        .listen
         .or(own.listen)
         .ok_or("--listen (or [server] listen) is required")?;
-    let db = a
-        .take("--db")?
-        .map(PathBuf::from)
-        .or(own.db)
-        .ok_or("--db (or [server] db) is required")?;
-    let cert = a.take("--tls-cert")?.map(PathBuf::from).or(own.tls_cert);
-    let key = a.take("--tls-key")?.map(PathBuf::from).or(own.tls_key);
-    let plaintext = a.flag("--plaintext") || own.plaintext;
+    let db = a.db.or(own.db).ok_or("--db (or [server] db) is required")?;
+    let cert = a.tls_cert.or(own.tls_cert);
+    let key = a.tls_key.or(own.tls_key);
+    let plaintext = a.plaintext || own.plaintext;
     let tls = match (cert, key) {
         (Some(cert), Some(key)) => Some(fire_wsn::tls::TlsFiles { cert, key }),
         (None, None) => None,
@@ -110,17 +327,10 @@ fn server_cmd(mut a: Args) -> Result<String, String> {
             *slot = Some(t);
         }
     }
-    let http = a.take("--http")?.or(own.http);
-    let site = a
-        .take("--site")?
-        .or(own.site)
-        .unwrap_or_else(|| "site".into());
-    let extra_sites: Vec<String> = a
-        .take("--sites")?
-        .map(|l| l.split(',').map(|s| s.trim().to_string()).collect())
-        .unwrap_or_default();
-    let mqtt = mqtt_of(&mut a, "fire-wsn-server")?;
-    a.done()?;
+    let http = a.http.or(own.http);
+    let site = a.site.or(own.site).unwrap_or_else(|| "site".into());
+    let extra_sites: Vec<String> = a.sites.iter().map(|s| s.trim().to_string()).collect();
+    let mqtt = mqtt_of(a.mqtt, "fire-wsn-server")?;
     let cfg = ServerConfig {
         engine: file.engine,
         http,
@@ -154,18 +364,18 @@ fn server_cmd(mut a: Args) -> Result<String, String> {
 
 /// `--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]`, the password from the
 /// environment.
-fn mqtt_of(a: &mut Args, default_id: &str) -> Result<Option<MqttConfig>, String> {
-    let id = a.take("--mqtt-id")?;
-    let user = a.take("--mqtt-user")?;
-    let ca = a.take("--mqtt-ca")?;
-    let Some(broker) = a.take("--mqtt")? else {
-        if id.is_some() || user.is_some() || ca.is_some() {
-            return Err("--mqtt-id, --mqtt-user and --mqtt-ca need --mqtt HOST:PORT".into());
-        }
+fn mqtt_of(a: MqttArgs, default_id: &str) -> Result<Option<MqttConfig>, String> {
+    let MqttArgs {
+        mqtt,
+        mqtt_id: id,
+        mqtt_user: user,
+        mqtt_ca: ca,
+    } = a;
+    let Some(broker) = mqtt else {
         return Ok(None);
     };
     let mut m = MqttConfig::new(broker, id.unwrap_or_else(|| default_id.to_string()));
-    m.ca = ca.map(PathBuf::from);
+    m.ca = ca;
     if let Some(u) = user {
         let p = std::env::var("FIRE_WSN_MQTT_PASSWORD")
             .map_err(|_| "--mqtt-user needs FIRE_WSN_MQTT_PASSWORD in the environment")?;
@@ -174,56 +384,52 @@ fn mqtt_of(a: &mut Args, default_id: &str) -> Result<Option<MqttConfig>, String>
     Ok(Some(m))
 }
 
-fn scenario_of(name: &str) -> Result<ScenarioKind, String> {
-    name.parse::<ScenarioKind>().map_err(|e| e.to_string())
-}
-
 fn coordinator(kind: ScenarioKind) -> Coordinator {
     let b = Building::monastery();
     let s = Scenario::new(kind, &b);
     Coordinator::new(Environment::new(b, s), Radio::default())
 }
 
-fn gateway_cmd(mut a: Args) -> Result<String, String> {
-    let serial = a.take("--serial")?;
-    let sim = a.take("--sim")?;
-    let baud = baud(&mut a)?;
-    let server = a.take("--server")?;
+/// The gateway verb's arguments.
+struct GatewayArgs {
+    serial: Option<String>,
+    baud: u32,
+    sim: Option<ScenarioKind>,
+    server: Option<String>,
+    name: String,
+    site: String,
+    mural_nodes: Option<Vec<u16>>,
+    ca: Option<PathBuf>,
+    plaintext: bool,
+    spool: PathBuf,
+    speed: f64,
+    duration: Option<f64>,
+    poll: f64,
+    json: bool,
+    mqtt: MqttArgs,
+}
+
+fn gateway_cmd(a: GatewayArgs) -> Result<String, String> {
+    let GatewayArgs {
+        serial,
+        baud,
+        sim,
+        name,
+        site,
+        ca,
+        plaintext,
+        spool,
+        speed,
+        duration,
+        poll,
+        json,
+        ..
+    } = a;
     let token = std::env::var("FIRE_WSN_GATEWAY_SECRET")
         .map_err(|_| "give the gateway's secret in FIRE_WSN_GATEWAY_SECRET")?;
-    let name = a.take("--name")?.unwrap_or_else(|| "gateway".into());
-    let ca = a.take("--ca")?.map(PathBuf::from);
-    let plaintext = a.flag("--plaintext");
-    let mural_nodes = match a.take("--mural-nodes")? {
-        None => Default::default(),
-        Some(list) => list
-            .split(',')
-            .map(|n| {
-                n.trim()
-                    .parse::<u16>()
-                    .map_err(|_| format!("--mural-nodes: `{n}` is not a node address (0-65535)"))
-            })
-            .collect::<Result<_, _>>()?,
-    };
-    let site = a.take("--site")?.unwrap_or_else(|| "site".into());
-    let mqtt = mqtt_of(&mut a, &format!("fire-wsn-gateway-{site}-{name}"))?;
-    let server = match (server, &mqtt) {
-        (Some(_), Some(_)) => return Err("give --server or --mqtt, not both".into()),
-        (None, None) => return Err("give --server ADDR or --mqtt HOST:PORT".into()),
-        (s, _) => s.unwrap_or_default(),
-    };
-    let spool = PathBuf::from(
-        a.take("--spool")?
-            .unwrap_or_else(|| "fire-wsn-spool".into()),
-    );
-    let speed = positive(&mut a, "--speed", 1.0)?;
-    let duration = a.num("--duration")?;
-    let poll = positive(&mut a, "--poll", 2.0)?;
-    let json = a.flag("--json");
-    a.done()?;
-    if let Some(d) = duration.filter(|d| !(d.is_finite() && *d > 0.0)) {
-        return Err(format!("--duration {d}: must be a positive number"));
-    }
+    let mural_nodes = a.mural_nodes.unwrap_or_default().into_iter().collect();
+    let mqtt = mqtt_of(a.mqtt, &format!("fire-wsn-gateway-{site}-{name}"))?;
+    let server = a.server.unwrap_or_default();
     let clock = if sim.is_some() {
         Clock::simulated(speed)
     } else {
@@ -242,15 +448,13 @@ fn gateway_cmd(mut a: Args) -> Result<String, String> {
     };
     runtime()?.block_on(async move {
         let gw = match (serial, sim) {
-            (Some(_), Some(_)) => return Err("give --serial or --sim, not both".into()),
-            (None, None) => return Err("give --serial DEV or --sim SCENARIO".into()),
-            (None, Some(s)) => {
-                let kind = scenario_of(&s)?;
+            (_, Some(kind)) => {
                 let (ours, theirs) = tokio::io::duplex(1 << 16);
                 tokio::spawn(fire_wsn::sim::serve(coordinator(kind), clock, theirs, 0));
                 Gateway::start(cfg, ours).map_err(|e| e.to_string())?
             }
             (Some(dev), None) => serial_gateway(cfg, &dev, baud)?,
+            (None, None) => return Err("give --serial DEV or --sim SCENARIO".into()),
         };
         match duration {
             Some(d) => clock.sleep(d).await,
@@ -286,16 +490,12 @@ fn serial_gateway(_: GatewayConfig, dev: &str, _: u32) -> Result<Gateway, String
     ))
 }
 
-fn sim_cmd(mut a: Args) -> Result<String, String> {
-    let name = a
-        .remove_first()
-        .filter(|s| !s.starts_with('-'))
-        .ok_or("give a SCENARIO")?;
-    let kind = scenario_of(&name)?;
-    let speed = positive(&mut a, "--speed", 1.0)?;
-    let serial = a.take("--serial")?;
-    let baud = baud(&mut a)?;
-    a.done()?;
+fn sim_cmd(
+    kind: ScenarioKind,
+    speed: f64,
+    serial: Option<String>,
+    baud: u32,
+) -> Result<String, String> {
     let clock = Clock::simulated(speed);
     runtime()?.block_on(async move {
         let coord = coordinator(kind);
@@ -354,68 +554,56 @@ fn parse_command(words: &[String]) -> Result<Command, String> {
     })
 }
 
-fn client_cmd(mut a: Args) -> Result<String, String> {
-    let verb = a.remove_first().ok_or("client watch or client command")?;
-    let server = need(&mut a, "--server")?;
-    let user = a.take("--user")?;
-    let token = match &user {
+/// Connects as `link` says: TLS verified by its CA (or plaintext), a user's password or a
+/// role token from the environment.
+async fn connect(link: &ClientLink) -> Result<Client, String> {
+    let token = match &link.user {
         Some(_) => std::env::var("FIRE_WSN_PASSWORD")
             .map_err(|_| "--user needs the password in FIRE_WSN_PASSWORD")?,
         None => std::env::var("FIRE_WSN_TOKEN").map_err(|_| {
             "give --user NAME (password in FIRE_WSN_PASSWORD) or a role token in FIRE_WSN_TOKEN"
         })?,
     };
-    let tls = match (a.take("--ca")?, a.flag("--plaintext")) {
-        (Some(ca), false) => {
-            Some(fire_wsn::tls::connector(std::path::Path::new(&ca)).map_err(|e| e.to_string())?)
-        }
-        (None, true) => None,
-        (Some(_), true) => return Err("give --ca or --plaintext, not both".into()),
-        (None, false) => {
-            return Err("give --ca FILE to verify the server, or --plaintext".into());
-        }
+    let tls = match &link.ca {
+        Some(ca) => Some(fire_wsn::tls::connector(ca).map_err(|e| e.to_string())?),
+        None => None,
     };
-    match verb.as_str() {
-        "watch" => {
-            let json = a.flag("--json");
-            a.done()?;
-            runtime()?.block_on(async move {
-                let mut c = Client::connect_as(&server, user.as_deref(), &token, tls.as_ref())
-                    .await
-                    .map_err(|e| e.to_string())?;
-                c.send(&Up::Status).await.map_err(|e| e.to_string())?;
-                c.send(&Up::Watch).await.map_err(|e| e.to_string())?;
-                let mut out = std::io::stdout();
-                while let Some(d) = c.recv().await.map_err(|e| e.to_string())? {
-                    let line = if json {
-                        serde_json::to_string(&d).map_err(|e| e.to_string())?
-                    } else {
-                        human(&d)
-                    };
-                    if writeln!(out, "{line}").and_then(|_| out.flush()).is_err() {
-                        break;
-                    }
+    Client::connect_as(&link.server, link.user.as_deref(), &token, tls.as_ref())
+        .await
+        .map_err(|e| e.to_string())
+}
+
+fn client_cmd(verb: ClientVerb) -> Result<String, String> {
+    match verb {
+        ClientVerb::Watch { link, json } => runtime()?.block_on(async move {
+            let mut c = connect(&link).await?;
+            c.send(&Up::Status).await.map_err(|e| e.to_string())?;
+            c.send(&Up::Watch).await.map_err(|e| e.to_string())?;
+            let mut out = std::io::stdout();
+            while let Some(d) = c.recv().await.map_err(|e| e.to_string())? {
+                let line = if json {
+                    serde_json::to_string(&d).map_err(|e| e.to_string())?
+                } else {
+                    human(&d)
+                };
+                if writeln!(out, "{line}").and_then(|_| out.flush()).is_err() {
+                    break;
                 }
-                Ok("server closed the connection".into())
-            })
-        }
-        "command" => {
-            let words = a.into_inner();
+            }
+            Ok("server closed the connection".into())
+        }),
+        ClientVerb::Command { link, words } => {
             let cmd = parse_command(&words)?;
             runtime()?.block_on(async move {
-                let mut c = Client::connect_as(&server, user.as_deref(), &token, tls.as_ref())
-                    .await
-                    .map_err(|e| e.to_string())?;
+                let mut c = connect(&link).await?;
                 c.command(cmd).await.map_err(|e| e.to_string())
             })
         }
-        o => Err(format!("client {o}: expected watch or command")),
     }
 }
 
 /// `fire-wsn hash-password`: one line from stdin, its Argon2id PHC string on stdout.
-fn hash_password_cmd(a: Args) -> Result<String, String> {
-    a.done()?;
+fn hash_password_cmd() -> Result<String, String> {
     let mut line = String::new();
     std::io::stdin()
         .read_line(&mut line)
@@ -482,14 +670,8 @@ fn human(d: &Down) -> String {
     }
 }
 
-fn db_cmd(mut a: Args) -> Result<String, String> {
-    match a.remove_first().as_deref() {
-        Some("stats") => {}
-        other => return Err(format!("db {}: expected stats", other.unwrap_or(""))),
-    }
-    let db = PathBuf::from(need(&mut a, "--db")?);
-    let json = a.flag("--json");
-    a.done()?;
+fn db_cmd(verb: DbVerb) -> Result<String, String> {
+    let DbVerb::Stats { db, json } = verb;
     let st = Store::open_read_only(&db)
         .and_then(|s| s.stats())
         .map_err(|e| e.to_string())?;
@@ -509,21 +691,22 @@ fn db_cmd(mut a: Args) -> Result<String, String> {
     Ok(out)
 }
 
-fn demo_cmd(mut a: Args) -> Result<String, String> {
-    let kind = scenario_of(&a.take("--scenario")?.unwrap_or_else(|| "flaming".into()))?;
+fn demo_cmd(
+    kind: ScenarioKind,
+    given: Option<f64>,
+    speed: Option<f64>,
+    http: Option<String>,
+    json: bool,
+) -> Result<String, String> {
     let mut o = DemoOptions::new(kind);
-    let given = a.num("--duration")?;
     if let Some(d) = given {
-        if !(d.is_finite() && d > 0.0) {
-            return Err(format!("--duration {d}: must be a positive number"));
-        }
         o.duration_s = d;
     }
-    o.speed = positive(&mut a, "--speed", o.speed)?;
-    o.http = a.take("--http")?;
+    if let Some(v) = speed {
+        o.speed = v;
+    }
+    o.http = http;
     let until_stopped = o.http.is_some() && given.is_none();
-    let json = a.flag("--json");
-    a.done()?;
     let duration = o.duration_s;
     let r = runtime()?
         .block_on(async move {
@@ -591,17 +774,96 @@ fn main() -> ExitCode {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
         )
         .init();
-    cli::run(
-        "fire-wsn",
-        USAGE,
-        &[
-            ("server", server_cmd),
-            ("gateway", gateway_cmd),
-            ("sim", sim_cmd),
-            ("client", client_cmd),
-            ("db", db_cmd),
-            ("demo", demo_cmd),
-            ("hash-password", hash_password_cmd),
-        ],
-    )
+    let out = match Cli::parse().verb {
+        Verb::Server {
+            listen,
+            db,
+            tls_cert,
+            tls_key,
+            plaintext,
+            config,
+            http,
+            site,
+            sites,
+            mqtt,
+        } => server_cmd(ServerArgs {
+            listen,
+            db,
+            tls_cert,
+            tls_key,
+            plaintext,
+            config,
+            http,
+            site,
+            sites,
+            mqtt,
+        }),
+        Verb::Gateway {
+            serial,
+            baud,
+            sim,
+            server,
+            name,
+            site,
+            mural_nodes,
+            ca,
+            plaintext,
+            spool,
+            speed,
+            duration,
+            poll,
+            json,
+            mqtt,
+        } => gateway_cmd(GatewayArgs {
+            serial,
+            baud,
+            sim,
+            server,
+            name,
+            site,
+            mural_nodes,
+            ca,
+            plaintext,
+            spool,
+            speed,
+            duration,
+            poll,
+            json,
+            mqtt,
+        }),
+        Verb::Sim {
+            scenario,
+            speed,
+            serial,
+            baud,
+        } => sim_cmd(scenario, speed, serial, baud),
+        Verb::Client { verb } => client_cmd(verb),
+        Verb::Db { verb } => db_cmd(verb),
+        Verb::HashPassword => hash_password_cmd(),
+        Verb::Demo {
+            scenario,
+            duration,
+            speed,
+            http,
+            json,
+        } => demo_cmd(scenario, duration, speed, http, json),
+        Verb::Completions { shell } => {
+            let mut out = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "fire-wsn", &mut out);
+            Ok(String::from_utf8_lossy(&out).into_owned())
+        }
+    };
+    match out {
+        Ok(s) => {
+            let s = s.trim_end();
+            if !s.is_empty() {
+                println!("{s}");
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("fire-wsn: {}", e.replace('\n', " "));
+            ExitCode::FAILURE
+        }
+    }
 }

@@ -58,8 +58,10 @@ impl Broker {
             format!(
                 "user {user}\nlistener {port} 127.0.0.1\n{listener}{anonymous}persistence true\n\
                  persistence_location {}/\nautosave_interval 1\nmax_queued_messages 1000000\n\
-                 max_inflight_messages 100\nset_tcp_nodelay true\nlog_dest none\n",
-                dir.display()
+                 max_inflight_messages 100\nset_tcp_nodelay true\nlog_dest file {}\n\
+                 log_type error\nlog_type warning\nlog_type notice\n",
+                dir.display(),
+                dir.join("mosquitto.log").display()
             ),
         )
         .unwrap();
@@ -94,11 +96,16 @@ impl Broker {
         self.child = Some(child);
         let until = Instant::now() + Duration::from_secs(10);
         while std::net::TcpStream::connect(&self.addr).is_err() {
-            assert!(
-                Instant::now() < until,
-                "mosquitto did not listen on {}",
-                self.addr
-            );
+            if Instant::now() >= until {
+                // its log says why (a bad certificate, a port taken, a permission)
+                let log = self.conf.with_file_name("mosquitto.log");
+                panic!(
+                    "mosquitto did not listen on {} within 10 s; {}:\n{}",
+                    self.addr,
+                    log.display(),
+                    std::fs::read_to_string(&log).unwrap_or_default()
+                );
+            }
             std::thread::sleep(Duration::from_millis(20));
         }
     }

@@ -116,8 +116,11 @@ impl Driver {
             .local_addr()
             .unwrap()
             .port();
+        std::fs::create_dir_all(&profiles).unwrap();
+        let log = profiles.join("chromedriver.log");
         let child = Command::new(driver)
             .arg(format!("--port={port}"))
+            .arg(format!("--log-path={}", log.display()))
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -137,7 +140,13 @@ impl Driver {
             }
             std::thread::sleep(Duration::from_millis(100));
         }
-        panic!("chromedriver did not start on {}", d.addr);
+        // its log says why (a missing library, a Chromium it cannot find)
+        panic!(
+            "chromedriver did not start on {} within 20 s; {}:\n{}",
+            d.addr,
+            log.display(),
+            std::fs::read_to_string(&log).unwrap_or_default()
+        );
     }
 
     /// A new browser window of `w` × `h` CSS pixels.

@@ -28,25 +28,31 @@ const EXE: &str = env!("CARGO_BIN_EXE_fire-wsn");
 #[test]
 fn bad_input_is_one_line_and_a_non_zero_exit() {
     let cases: &[&[&str]] = &[
-        &["demo", "--scenario", "volcano"],
-        &["demo", "--duration", "-3"],
         &["db", "stats", "--db", "/nonexistent/fire.db"],
         &["server", "--listen", "127.0.0.1:0", "--db", "/tmp/x.db"],
-        &["gateway", "--server", "127.0.0.1:1"],
-        &["client", "command", "launch", "--server", "127.0.0.1:1"],
-        &["client", "command", "ack", "x", "--server", "127.0.0.1:1"],
-        &["sim", "meteor"],
+        &[
+            "client",
+            "command",
+            "launch",
+            "--server",
+            "127.0.0.1:1",
+            "--plaintext",
+        ],
+        &[
+            "client",
+            "command",
+            "ack",
+            "x",
+            "--server",
+            "127.0.0.1:1",
+            "--plaintext",
+        ],
     ];
     // the dashboard, sites and MQTT
     let server: &[&str] = &["server", "--listen", "127.0.0.1:0", "--db", "/tmp/x.db"];
     let server = [server, &["--plaintext"]].concat();
     let gateway: &[&str] = &["gateway", "--sim", "normal"];
-    let more: [(&[&str], &[&str]); 8] = [
-        (gateway, &[]),
-        (
-            gateway,
-            &["--server", "127.0.0.1:1", "--mqtt", "127.0.0.1:1883"],
-        ),
+    let more: [(&[&str], &[&str]); 5] = [
         (gateway, &["--mqtt", "localhost"]),
         (gateway, &["--mqtt", "127.0.0.1:1883", "--site", "a/b"]),
         // no TLS in this build, or no such file
@@ -60,27 +66,50 @@ fn bad_input_is_one_line_and_a_non_zero_exit() {
             ],
         ),
         (&server, &["--site", "no spaces"]),
-        (&server, &["--mqtt-id", "x"]),
         (&server, &["--http", "nowhere"]),
     ];
     let more: Vec<Vec<&str>> = more.iter().map(|(a, b)| [*a, *b].concat()).collect();
+    // the secrets there, so that each case fails on what it means to test
+    let env = [
+        ("FIRE_WSN_GATEWAY_TOKEN", "g"),
+        ("FIRE_WSN_GATEWAY_SECRET", "g"),
+        ("FIRE_WSN_TOKEN", "t"),
+    ];
     for args in cases.iter().copied().chain(more.iter().map(Vec::as_slice)) {
-        // the secrets there, so that each case fails on what it means to test
-        let env = [
-            ("FIRE_WSN_GATEWAY_TOKEN", "g"),
-            ("FIRE_WSN_GATEWAY_SECRET", "g"),
-            ("FIRE_WSN_TOKEN", "t"),
-        ];
         let (code, out, err) = run_env(EXE, args, &env).unwrap();
         assert_eq!(code, 1, "{args:?}: {out} {err}");
         assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
         assert!(err.starts_with("fire-wsn: "), "{err}");
     }
-    // a secret on the command line is an unknown flag, not a secret
-    let env = [
-        ("FIRE_WSN_GATEWAY_TOKEN", "g"),
-        ("FIRE_WSN_GATEWAY_SECRET", "g"),
+    // usage errors: exit 2 with clap's message naming the argument
+    let usage: [(&[&str], &str); 9] = [
+        (&["demo", "--scenario", "volcano"], "volcano"),
+        (&["demo", "--duration", "-3"], "--duration"),
+        (&["gateway", "--server", "127.0.0.1:1"], "--serial"),
+        (&["sim", "meteor"], "meteor"),
+        (gateway, "--server"),
+        (
+            &[
+                "gateway",
+                "--sim",
+                "normal",
+                "--server",
+                "127.0.0.1:1",
+                "--mqtt",
+                "127.0.0.1:1883",
+            ],
+            "cannot be used with",
+        ),
+        (&[&server[..], &["--mqtt-id", "x"]].concat(), "--mqtt"),
+        (&["client", "watch", "--server", "x:1"], "--ca"),
+        (&["explode"], "explode"),
     ];
+    for (args, needle) in usage {
+        let (code, _, err) = run_env(EXE, args, &env).unwrap();
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {needle} not in {err}");
+    }
+    // a secret on the command line is an unknown flag, not a secret
     for (args, flag) in [
         (
             &[
@@ -110,11 +139,9 @@ fn bad_input_is_one_line_and_a_non_zero_exit() {
         ),
     ] {
         let (code, _, err) = run_env(EXE, args, &env).unwrap();
-        assert_eq!(code, 1, "{args:?}: {err}");
+        assert_eq!(code, 2, "{args:?}: {err}");
         assert!(err.contains(flag), "{err}");
     }
-    let (code, _, err) = run_captured(EXE, &["explode"]).unwrap();
-    assert_eq!(code, 2, "{err}");
 }
 
 #[test]

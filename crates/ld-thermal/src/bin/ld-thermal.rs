@@ -5,84 +5,173 @@
 //!     [--controller pid|incremental|onoff|p|paper] [--gains auto|KP,TI,TD] [--tune simc|relay]
 //!     [--seed N] [--csv TRACE.csv] [--json]
 //! ld-thermal tune [--method simc|relay] [--ambient C] [--setpoint C] [--json]
+//! ld-thermal completions SHELL
 //! ```
-//! Bad input: a one-line reason on stderr, exit 1 (2 for usage).
+//! Exit codes: 0, 1 for bad input (one line on stderr), 2 for a usage error.
+use std::io::Write;
 use std::process::ExitCode;
 
-use core_math::cli::{self, Args};
+use anyhow::{Context, Result, bail};
+use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
 use ld_thermal::plant::PlantParams;
 use ld_thermal::sim::{ControllerKind, Gains, SimConfig, simulate};
 use ld_thermal::tune::{self, Method};
+use patharg::OutputArg;
 use serde_json::json;
 
-const USAGE: &str =
-    "usage: ld-thermal simulate --setpoint C [--ambient C] [--initial C] [--duration S]
-         [--controller pid|incremental|onoff|p|paper] [--gains auto|KP,TI,TD] [--tune simc|relay]
-         [--seed N] [--csv TRACE.csv] [--json]
-       ld-thermal tune [--method simc|relay] [--ambient C] [--setpoint C] [--json]
-KP in drive per kelvin (drive 1 = full PWM), TI and TD in seconds (TI = inf: no integral).";
+/// Laser-diode TEC temperature control: simulate the loop, tune its PID.
+#[derive(Parser)]
+#[command(name = "ld-thermal", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    verb: Verb,
+}
 
-fn parse_gains(s: &str) -> Result<Gains, String> {
+/// How to tune the PID.
+#[derive(Clone, Copy, ValueEnum)]
+enum Tuning {
+    /// SIMC rules on a first-order-plus-dead-time fit of an open-loop step.
+    Simc,
+    /// Åström-Hägglund relay feedback.
+    Relay,
+}
+
+impl From<Tuning> for Method {
+    fn from(t: Tuning) -> Self {
+        match t {
+            Tuning::Simc => Method::Simc,
+            Tuning::Relay => Method::Relay,
+        }
+    }
+}
+
+#[derive(Subcommand)]
+enum Verb {
+    /// Simulate the closed loop from a start temperature to a setpoint.
+    Simulate {
+        /// Setpoint, °C.
+        #[arg(long, allow_negative_numbers = true)]
+        setpoint: f64,
+        /// Ambient (and heat-sink) temperature, °C.
+        #[arg(long, default_value_t = 25.0, allow_negative_numbers = true)]
+        ambient: f64,
+        /// Start temperature of the diode, °C (default: the ambient).
+        #[arg(long, allow_negative_numbers = true)]
+        initial: Option<f64>,
+        /// Simulated time, s.
+        #[arg(long, default_value_t = 300.0, allow_negative_numbers = true)]
+        duration: f64,
+        /// pid, incremental, onoff, p or paper.
+        #[arg(long, default_value = "pid")]
+        controller: ControllerKind,
+        /// `auto` (tuned by --tune) or KP,TI,TD: KP in drive per kelvin (drive 1 = full PWM),
+        /// TI and TD in seconds (TI = inf: no integral).
+        #[arg(long, default_value = "auto", value_parser = parse_gains)]
+        gains: GainsArg,
+        /// The tuning behind `--gains auto`.
+        #[arg(long = "tune", value_enum, default_value = "simc")]
+        tuning: Tuning,
+        /// The measurement-noise seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Write the trace as CSV (`-`: standard output).
+        #[arg(long)]
+        csv: Option<OutputArg>,
+        /// Print JSON (the metrics and the trace).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Tune the PID on the default plant.
+    Tune {
+        /// The tuning method.
+        #[arg(long, value_enum, default_value = "simc")]
+        method: Tuning,
+        /// Ambient temperature, °C.
+        #[arg(long, default_value_t = 25.0, allow_negative_numbers = true)]
+        ambient: f64,
+        /// Setpoint for the relay experiment, °C (default: the ambient).
+        #[arg(long, allow_negative_numbers = true)]
+        setpoint: Option<f64>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print a shell completion script.
+    Completions {
+        /// bash, zsh, fish, elvish or powershell.
+        shell: clap_complete::Shell,
+    },
+}
+
+/// `--gains`: tuned automatically, or given.
+#[derive(Clone, Copy)]
+enum GainsArg {
+    Auto,
+    Given(Gains),
+}
+
+fn parse_gains(s: &str) -> Result<GainsArg, String> {
+    if s == "auto" {
+        return Ok(GainsArg::Auto);
+    }
     let parts: Vec<&str> = s.split(',').collect();
     let [kp, ti, td] = parts[..] else {
-        return Err(format!("--gains `{s}`: expected auto or KP,TI,TD"));
+        return Err(format!("`{s}`: expected auto or KP,TI,TD"));
     };
     let f = |name: &str, v: &str| {
         v.trim()
             .parse::<f64>()
-            .map_err(|_| format!("--gains: {name} `{v}` is not a number"))
+            .map_err(|_| format!("{name} `{v}` is not a number"))
     };
     let ti = if ti.trim() == "inf" {
         None
     } else {
         Some(f("TI", ti)?)
     };
-    Ok(Gains {
+    Ok(GainsArg::Given(Gains {
         kp: f("KP", kp)?,
         ti,
         td: f("TD", td)?,
-    })
+    }))
 }
 
-fn method(s: Option<String>) -> Result<Method, String> {
-    match s.as_deref() {
-        None | Some("simc") => Ok(Method::Simc),
-        Some("relay") => Ok(Method::Relay),
-        Some(o) => Err(format!("unknown tuning method `{o}` (simc, relay)")),
-    }
+/// The simulate verb's arguments.
+struct SimArgs {
+    setpoint: f64,
+    ambient: f64,
+    initial: f64,
+    duration: f64,
+    controller: ControllerKind,
+    gains: GainsArg,
+    tuning: Tuning,
+    seed: u64,
+    csv: Option<OutputArg>,
+    json: bool,
 }
 
-fn simulate_cmd(mut a: Args) -> Result<String, String> {
-    let setpoint = a.num("--setpoint")?.ok_or("simulate needs --setpoint C")?;
-    let ambient = a.num("--ambient")?.unwrap_or(25.0);
-    let initial = a.num("--initial")?.unwrap_or(ambient);
-    let duration = a.num("--duration")?.unwrap_or(300.0);
-    let controller: ControllerKind = a
-        .take("--controller")?
-        .map_or(Ok(ControllerKind::Pid), |c| c.parse())?;
-    let gains_arg = a.take("--gains")?.unwrap_or_else(|| "auto".into());
-    let tune_method = method(a.take("--tune")?)?;
-    let seed = a.num("--seed")?.unwrap_or(1.0);
-    let csv = a.take("--csv")?;
-    let as_json = a.flag("--json");
-    a.done()?;
-    if !(seed >= 0.0 && seed.fract() == 0.0) {
-        return Err(format!("--seed `{seed}` must be a non-negative integer"));
-    }
+fn simulate_cmd(a: SimArgs) -> Result<String> {
+    let SimArgs {
+        setpoint,
+        ambient,
+        initial,
+        duration,
+        controller,
+        seed,
+        ..
+    } = a;
     let plant = PlantParams::default();
-    let gains = if gains_arg == "auto" {
-        tune::auto_gains(&plant, ambient, setpoint, tune_method).map_err(|e| e.to_string())?
-    } else {
-        parse_gains(&gains_arg)?
+    let gains = match a.gains {
+        GainsArg::Auto => tune::auto_gains(&plant, ambient, setpoint, a.tuning.into())?,
+        GainsArg::Given(g) => g,
     };
     let mut cfg = SimConfig::new(setpoint, gains);
     cfg.ambient_c = ambient;
     cfg.initial_c = initial;
     cfg.duration_s = duration;
     cfg.controller = controller;
-    cfg.seed = seed as u64;
-    let res = simulate(&cfg).map_err(|e| e.to_string())?;
-    if let Some(path) = csv {
+    cfg.seed = seed;
+    let res = simulate(&cfg)?;
+    if let Some(out) = &a.csv {
         let mut s = String::from("t_s,diode_c,measured_c,sink_c,drive,current_a\n");
         for p in &res.trace {
             s.push_str(&format!(
@@ -90,10 +179,15 @@ fn simulate_cmd(mut a: Args) -> Result<String, String> {
                 p.t_s, p.diode_c, p.measured_c, p.sink_c, p.drive, p.current_a
             ));
         }
-        std::fs::write(&path, s).map_err(|e| format!("cannot write {path}: {e}"))?;
+        out.create()
+            .and_then(|mut f| f.write_all(s.as_bytes()))
+            .with_context(|| format!("cannot write {out}"))?;
+        if out.is_stdout() {
+            return Ok(String::new());
+        }
     }
     let m = res.metrics;
-    if as_json {
+    if a.json {
         let v = json!({
             "setpoint_c": setpoint, "ambient_c": ambient, "initial_c": initial, "duration_s": duration,
             "controller": controller, "gains": gains,
@@ -104,7 +198,7 @@ fn simulate_cmd(mut a: Args) -> Result<String, String> {
             "final_c": m.final_c,
             "trace": res.trace,
         });
-        serde_json::to_string_pretty(&v).map_err(|e| e.to_string())
+        Ok(serde_json::to_string_pretty(&v)?)
     } else {
         Ok(format!(
             "setpoint {setpoint} °C from {initial} °C at ambient {ambient} °C, {controller:?}, gains K = {:.4}/K, Ti = {}, Td = {:.3} s\n\
@@ -123,38 +217,79 @@ fn simulate_cmd(mut a: Args) -> Result<String, String> {
     }
 }
 
-fn tune_cmd(mut a: Args) -> Result<String, String> {
-    let m = method(a.take("--method")?)?;
-    let ambient = a.num("--ambient")?.unwrap_or(25.0);
-    let setpoint = a.num("--setpoint")?.unwrap_or(ambient);
-    let as_json = a.flag("--json");
-    a.done()?;
+fn tune_cmd(m: Tuning, ambient: f64, setpoint: f64, as_json: bool) -> Result<String> {
     if !ambient.is_finite() || !setpoint.is_finite() {
-        return Err("ambient and setpoint must be finite".into());
+        bail!("ambient {ambient} and setpoint {setpoint} must be finite");
     }
     let plant = PlantParams::default();
     let v = match m {
-        Method::Simc => {
-            let (model, g) = tune::simc_auto(&plant, ambient).map_err(|e| e.to_string())?;
+        Tuning::Simc => {
+            let (model, g) = tune::simc_auto(&plant, ambient)?;
             json!({"method": "simc", "model": model, "gains": g})
         }
-        Method::Relay => {
-            let r =
-                tune::relay(&plant, ambient, setpoint, 0.1, 0.005).map_err(|e| e.to_string())?;
+        Tuning::Relay => {
+            let r = tune::relay(&plant, ambient, setpoint, 0.1, 0.005)?;
             json!({"method": "relay", "relay": r, "gains": tune::relay_gains(&r)})
         }
     };
-    if as_json {
-        serde_json::to_string_pretty(&v).map_err(|e| e.to_string())
+    Ok(if as_json {
+        serde_json::to_string_pretty(&v)?
     } else {
-        Ok(format!("{v}"))
+        format!("{v}")
+    })
+}
+
+fn run(cli: Cli) -> Result<String> {
+    match cli.verb {
+        Verb::Simulate {
+            setpoint,
+            ambient,
+            initial,
+            duration,
+            controller,
+            gains,
+            tuning,
+            seed,
+            csv,
+            json,
+        } => simulate_cmd(SimArgs {
+            setpoint,
+            ambient,
+            initial: initial.unwrap_or(ambient),
+            duration,
+            controller,
+            gains,
+            tuning,
+            seed,
+            csv,
+            json,
+        }),
+        Verb::Tune {
+            method,
+            ambient,
+            setpoint,
+            json,
+        } => tune_cmd(method, ambient, setpoint.unwrap_or(ambient), json),
+        Verb::Completions { shell } => {
+            let mut out = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "ld-thermal", &mut out);
+            Ok(String::from_utf8(out)?)
+        }
     }
 }
 
 fn main() -> ExitCode {
-    cli::run(
-        "ld-thermal",
-        USAGE,
-        &[("simulate", simulate_cmd), ("tune", tune_cmd)],
-    )
+    match run(Cli::parse()) {
+        Ok(s) => {
+            let s = s.trim_end();
+            if !s.is_empty() {
+                println!("{s}");
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("ld-thermal: {}", format!("{e:#}").replace('\n', " "));
+            ExitCode::FAILURE
+        }
+    }
 }

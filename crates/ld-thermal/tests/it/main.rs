@@ -75,7 +75,15 @@ fn baselines_are_worse() {
 }
 
 fn cli(args: &[&str]) -> (i32, String, String) {
-    core_math::cli::run_captured(env!("CARGO_BIN_EXE_ld-thermal"), args).unwrap()
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ld-thermal"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 #[test]
@@ -148,13 +156,25 @@ fn tune_prints_model_and_gains() {
 
 #[test]
 fn bad_input_gives_one_line_and_non_zero_exit() {
+    // bad values: exit 1, one line naming the value
     for (args, needle) in [
         (vec!["simulate", "--setpoint", "90"], "reachable range"),
         (
             vec!["simulate", "--setpoint", "25", "--duration", "-5"],
             "duration",
         ),
-        (vec!["simulate", "--setpoint", "abc"], "not a number"),
+    ] {
+        let (code, out, err) = cli(&args);
+        assert_eq!(code, 1, "{args:?}: {out}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains(needle), "{needle} not in {err}");
+    }
+    // usage errors: exit 2, clap's message naming the argument
+    for (args, needle) in [
+        (
+            vec!["simulate", "--setpoint", "abc"],
+            "invalid float literal",
+        ),
         (vec!["simulate"], "--setpoint"),
         (
             vec!["simulate", "--setpoint", "25", "--controller", "fuzzy"],
@@ -164,15 +184,14 @@ fn bad_input_gives_one_line_and_non_zero_exit() {
             vec!["simulate", "--setpoint", "25", "--gains", "1,2"],
             "KP,TI,TD",
         ),
-        (vec!["tune", "--method", "magic"], "unknown tuning method"),
+        (vec!["tune", "--method", "magic"], "invalid value 'magic'"),
         (
             vec!["simulate", "--setpoint", "25", "--bogus"],
             "unexpected argument",
         ),
     ] {
         let (code, out, err) = cli(&args);
-        assert_eq!(code, 1, "{args:?}: {out}");
-        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert_eq!(code, 2, "{args:?}: {out}");
         assert!(err.contains(needle), "{needle} not in {err}");
     }
     assert_eq!(cli(&[]).0, 2);

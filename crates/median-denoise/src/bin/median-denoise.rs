@@ -4,70 +4,149 @@
 //! median-denoise denoise IN OUT [--method M] [--mask MASK.png]
 //! median-denoise noise IN OUT --density D [--seed S] [--salt-ratio R] [--mask MASK.png]
 //! median-denoise eval --clean CLEAN (--noisy NOISY | --density D [--seed S]) [--method M] [--json]
+//! median-denoise completions SHELL
 //! ```
 //! Methods: improved (default), paper, median3, median5, median7, amf, dba, mdbutmf. Images:
 //! 8/16-bit gray or colour PNG, TIFF, JPEG; the output keeps the input's depth and layout.
-//! Bad input: one line on stderr, exit 1 (2 for usage).
+//! `-` reads an image from standard input or writes PNG to standard output. Exit codes: 0, 1
+//! for bad input (one line on stderr), 2 for a usage error.
+use std::io::{Read, Write};
 use std::process::ExitCode;
 
-use core_math::cli::{self, Args};
+use anyhow::Result;
+use clap::{CommandFactory, Parser, Subcommand};
 use image::{DynamicImage, GrayImage, ImageBuffer, Pixel};
 use median_denoise::eval::{Scores, score, score_input, timed};
 use median_denoise::noise::{SaltPepper, apply_dynamic};
 use median_denoise::{Method, Sample, denoise_dynamic};
 use serde_json::json;
 
-const USAGE: &str = "usage: median-denoise denoise IN OUT [--method M] [--mask MASK.png]
-       median-denoise noise IN OUT --density D [--seed S] [--salt-ratio R] [--mask MASK.png]
-       median-denoise eval --clean CLEAN (--noisy NOISY | --density D [--seed S]) [--method M] [--json]
-methods: improved (default), paper, median3, median5, median7, amf, dba, mdbutmf";
+/// Salt-and-pepper denoising: the improved adaptive median filter (the paper), the classic
+/// baselines, and a better default, on 8/16-bit gray and colour images.
+#[derive(Parser)]
+#[command(name = "median-denoise", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    verb: Verb,
+}
 
+/// `--density`, `--seed`, `--salt-ratio`: the impulse noise to add.
+#[derive(clap::Args)]
+struct NoiseArgs {
+    /// The fraction of pixels hit, in [0, 1].
+    #[arg(long, allow_negative_numbers = true)]
+    density: Option<f64>,
+    /// The noise seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// The fraction of the hits that are salt (MAX) rather than pepper (0), in [0, 1].
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
+    salt_ratio: f64,
+}
+
+#[derive(Subcommand)]
+enum Verb {
+    /// Remove impulse noise: IN to OUT (same depth and layout).
+    Denoise {
+        /// The noisy image (`-`: standard input).
+        input: String,
+        /// The denoised image (`-`: PNG on standard output).
+        output: String,
+        /// improved (default), paper, median3, median5, median7, amf, dba or mdbutmf.
+        #[arg(long, default_value = "improved")]
+        method: Method,
+        /// Also write the pixels treated as noise (white) to MASK.png.
+        #[arg(long)]
+        mask: Option<String>,
+    },
+    /// Add salt-and-pepper noise.
+    Noise {
+        /// The clean image (`-`: standard input).
+        input: String,
+        /// The noisy image (`-`: PNG on standard output).
+        output: String,
+        #[command(flatten)]
+        noise: NoiseArgs,
+        /// Also write the pixels hit (white) to MASK.png.
+        #[arg(long)]
+        mask: Option<String>,
+    },
+    /// Score every method (or one) on a clean image and its noisy version.
+    Eval {
+        /// The clean image.
+        #[arg(long)]
+        clean: String,
+        /// The noisy image (or --density to make one).
+        #[arg(long, conflicts_with = "density", required_unless_present = "density")]
+        noisy: Option<String>,
+        #[command(flatten)]
+        noise: NoiseArgs,
+        /// Score only this method.
+        #[arg(long)]
+        method: Option<Method>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print a shell completion script.
+    Completions {
+        /// bash, zsh, fish, elvish or powershell.
+        shell: clap_complete::Shell,
+    },
+}
+
+/// Reads an image; `-` is standard input (its format guessed from its bytes).
 fn open(path: &str) -> Result<DynamicImage, String> {
-    let img = image::open(path).map_err(|e| format!("cannot read {path}: {e}"))?;
+    let img = if path == "-" {
+        let mut bytes = Vec::new();
+        std::io::stdin()
+            .read_to_end(&mut bytes)
+            .map_err(|e| format!("cannot read standard input: {e}"))?;
+        image::load_from_memory(&bytes).map_err(|e| format!("cannot read standard input: {e}"))?
+    } else {
+        image::open(path).map_err(|e| format!("cannot read {path}: {e}"))?
+    };
     if img.width() == 0 || img.height() == 0 {
         return Err(format!("{path}: the image is empty"));
     }
     Ok(img)
 }
 
+/// Writes an image; `-` is PNG on standard output.
 fn save(img: &DynamicImage, path: &str) -> Result<(), String> {
+    if path == "-" {
+        let mut bytes = std::io::Cursor::new(Vec::new());
+        img.write_to(&mut bytes, image::ImageFormat::Png)
+            .map_err(|e| format!("cannot encode PNG: {e}"))?;
+        return std::io::stdout()
+            .write_all(bytes.get_ref())
+            .map_err(|e| format!("cannot write standard output: {e}"));
+    }
     img.save(path)
         .map_err(|e| format!("cannot write {path}: {e}"))
 }
 
 fn save_mask(mask: &GrayImage, path: Option<String>) -> Result<(), String> {
     match path {
-        Some(p) => mask.save(&p).map_err(|e| format!("cannot write {p}: {e}")),
+        Some(p) => save(&DynamicImage::ImageLuma8(mask.clone()), &p),
         None => Ok(()),
     }
 }
 
-fn two_paths(a: &mut Args) -> Result<(String, String), String> {
-    let i = a.remove_first().ok_or("missing IN")?;
-    let o = a.remove_first().ok_or("missing OUT")?;
-    if i.starts_with('-') || o.starts_with('-') {
-        return Err("IN and OUT come before the flags".into());
+fn denoise_cmd(i: &str, o: &str, m: Method, mask: Option<String>) -> Result<String, String> {
+    if o == "-" && mask.as_deref() == Some("-") {
+        return Err("only one of OUT and --mask can be standard output".into());
     }
-    Ok((i, o))
-}
-
-fn method(a: &mut Args) -> Result<Option<Method>, String> {
-    a.take("--method")?
-        .map(|m| m.parse::<Method>().map_err(|e| e.to_string()))
-        .transpose()
-}
-
-fn denoise_cmd(mut a: Args) -> Result<String, String> {
-    let m = method(&mut a)?.unwrap_or_default();
-    let mask = a.take("--mask")?;
-    let (i, o) = two_paths(&mut a)?;
-    a.done()?;
-    let img = open(&i)?;
+    let img = open(i)?;
     let t = std::time::Instant::now();
     let d = denoise_dynamic(&img, &m).map_err(|e| e.to_string())?;
     let ms = t.elapsed().as_secs_f64() * 1e3;
-    save(&d.image, &o)?;
+    let quiet = o == "-" || mask.as_deref() == Some("-");
+    save(&d.image, o)?;
     save_mask(&d.mask, mask)?;
+    if quiet {
+        return Ok(String::new());
+    }
     let flagged = d.mask.as_raw().iter().filter(|&&b| b != 0).count();
     Ok(format!(
         "{o}: {} × {}, method {}, {flagged} pixels treated as noise ({:.2} %), {ms:.1} ms",
@@ -78,38 +157,37 @@ fn denoise_cmd(mut a: Args) -> Result<String, String> {
     ))
 }
 
-fn noise_params(a: &mut Args) -> Result<Option<SaltPepper>, String> {
-    let Some(d) = a.num("--density")? else {
+fn noise_params(a: &NoiseArgs) -> Result<Option<SaltPepper>, String> {
+    let Some(d) = a.density else {
         return Ok(None);
     };
-    let seed = a.num("--seed")?.unwrap_or(1.0);
-    let ratio = a.num("--salt-ratio")?.unwrap_or(0.5);
-    for (name, v) in [("--density", d), ("--salt-ratio", ratio)] {
+    for (name, v) in [("--density", d), ("--salt-ratio", a.salt_ratio)] {
         if !(0.0..=1.0).contains(&v) {
             return Err(format!("{name} {v} must lie in [0, 1]"));
         }
     }
-    if !(seed >= 0.0 && seed.fract() == 0.0 && seed < 2f64.powi(53)) {
-        return Err(format!("--seed {seed} must be a non-negative integer"));
-    }
     Ok(Some(SaltPepper {
         density: d,
-        salt_ratio: ratio,
-        seed: seed as u64,
+        salt_ratio: a.salt_ratio,
+        seed: a.seed,
     }))
 }
 
-fn noise_cmd(mut a: Args) -> Result<String, String> {
-    let p = noise_params(&mut a)?.ok_or("--density D is required")?;
-    let mask = a.take("--mask")?;
-    let (i, o) = two_paths(&mut a)?;
-    a.done()?;
-    let img = open(&i)?;
+fn noise_cmd(i: &str, o: &str, n: &NoiseArgs, mask: Option<String>) -> Result<String, String> {
+    let p = noise_params(n)?.ok_or("--density D is required")?;
+    if o == "-" && mask.as_deref() == Some("-") {
+        return Err("only one of OUT and --mask can be standard output".into());
+    }
+    let img = open(i)?;
     let (noisy, m) = apply_dynamic(&img, &p).map_err(|e| e.to_string())?;
-    save(&noisy, &o)?;
+    let quiet = o == "-" || mask.as_deref() == Some("-");
+    save(&noisy, o)?;
     save_mask(&m, mask)?;
+    if quiet {
+        return Ok(String::new());
+    }
     let hit = m.as_raw().iter().filter(|&&b| b != 0).count();
-    let lossy = std::path::Path::new(&o)
+    let lossy = std::path::Path::new(o)
         .extension()
         .and_then(|e| e.to_str())
         .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "jpg" | "jpeg"));
@@ -173,20 +251,22 @@ where
     Ok(rows)
 }
 
-fn eval_cmd(mut a: Args) -> Result<String, String> {
-    let clean_path = a.take("--clean")?.ok_or("--clean CLEAN is required")?;
-    let noisy_path = a.take("--noisy")?;
-    let noise = noise_params(&mut a)?;
-    let methods = match method(&mut a)? {
+fn eval_cmd(
+    clean_path: &str,
+    noisy_path: Option<String>,
+    n: &NoiseArgs,
+    method: Option<Method>,
+    as_json: bool,
+) -> Result<String, String> {
+    let noise = noise_params(n)?;
+    let methods = match method {
         Some(m) => vec![m],
         None => Method::all(),
     };
-    let as_json = a.flag("--json");
-    a.done()?;
-    if noisy_path.is_some() && noise.is_some() {
-        return Err("give either --noisy or --density, not both".into());
+    if clean_path == "-" && noisy_path.as_deref() == Some("-") {
+        return Err("only one of --clean and --noisy can be standard input".into());
     }
-    let clean = open(&clean_path)?;
+    let clean = open(clean_path)?;
     let noisy = noisy_path.as_deref().map(open).transpose()?;
     let rows = match &clean {
         DynamicImage::ImageLuma8(c) => eval_typed(c, noisy.map(|n| n.to_luma8()), noise, &methods)?,
@@ -230,14 +310,48 @@ fn eval_cmd(mut a: Args) -> Result<String, String> {
     Ok(out.trim_end().to_string())
 }
 
+fn run(cli: Cli) -> Result<String> {
+    let out = match cli.verb {
+        Verb::Denoise {
+            input,
+            output,
+            method,
+            mask,
+        } => denoise_cmd(&input, &output, method, mask),
+        Verb::Noise {
+            input,
+            output,
+            noise,
+            mask,
+        } => noise_cmd(&input, &output, &noise, mask),
+        Verb::Eval {
+            clean,
+            noisy,
+            noise,
+            method,
+            json,
+        } => eval_cmd(&clean, noisy, &noise, method, json),
+        Verb::Completions { shell } => {
+            let mut out = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "median-denoise", &mut out);
+            Ok(String::from_utf8_lossy(&out).into_owned())
+        }
+    };
+    out.map_err(anyhow::Error::msg)
+}
+
 fn main() -> ExitCode {
-    cli::run(
-        "median-denoise",
-        USAGE,
-        &[
-            ("denoise", denoise_cmd),
-            ("noise", noise_cmd),
-            ("eval", eval_cmd),
-        ],
-    )
+    match run(Cli::parse()) {
+        Ok(s) => {
+            let s = s.trim_end();
+            if !s.is_empty() {
+                println!("{s}");
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("median-denoise: {}", format!("{e:#}").replace('\n', " "));
+            ExitCode::FAILURE
+        }
+    }
 }

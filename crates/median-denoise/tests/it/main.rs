@@ -558,12 +558,26 @@ fn command_line_tool() {
     for bad in [
         vec!["denoise", "/nonexistent.png", "/tmp/x.png"],
         vec!["noise", &s(&clean), "/tmp/x.png", "--density", "2"],
-        vec!["denoise", &s(&noisy), &s(&out), "--method", "mean"],
-        vec!["eval", "--clean", &s(&clean)],
+        vec!["noise", &s(&clean), "/tmp/x.png", "--density", "-0.1"],
     ] {
         let r = run(&bad);
         assert_eq!(r.status.code(), Some(1), "{bad:?}");
         assert_eq!(String::from_utf8_lossy(&r.stderr).lines().count(), 1);
+    }
+    // usage errors: exit 2, clap naming the argument
+    for (bad, needle) in [
+        (
+            vec!["denoise", &s(&noisy), &s(&out), "--method", "mean"],
+            "mean",
+        ),
+        (vec!["eval", "--clean", &s(&clean)], "--noisy"),
+    ] {
+        let r = run(&bad);
+        assert_eq!(r.status.code(), Some(2), "{bad:?}");
+        assert!(
+            String::from_utf8_lossy(&r.stderr).contains(needle),
+            "{bad:?}"
+        );
     }
     std::fs::remove_dir_all(&dir).ok();
 }

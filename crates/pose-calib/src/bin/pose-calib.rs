@@ -3,82 +3,96 @@
 //! ```text
 //! pose-calib solve FILE.json [--method rodrigues|kabsch|horn|default]   (FILE `-` = stdin)
 //! pose-calib calibrate-base FILE.json
+//! pose-calib completions SHELL
 //! ```
-//! `solve` takes one request object or an array of them (then prints an array). Bad input:
-//! a one-line reason on stderr and exit code 1 (2 for a usage error).
-use std::io::Read;
+//! `solve` takes one request object or an array of them (then prints an array). Exit codes:
+//! 0, 1 for bad input (one line on stderr), 2 for a usage error.
 use std::process::ExitCode;
 
-use core_math::cli;
+use anyhow::{Context, Result};
+use clap::{CommandFactory, Parser, Subcommand};
+use patharg::InputArg;
 use pose_calib::io::{CalibrateRequest, SolveRequest, run_calibrate, run_solve};
 use pose_calib::solve::Method;
 
-const USAGE: &str = "usage: pose-calib solve FILE.json [--method rodrigues|kabsch|horn|default]
-       pose-calib calibrate-base FILE.json
-FILE may be `-` for standard input. See docs/pose-calib.md for the JSON fields.";
-
-fn read_input(path: &str) -> Result<String, String> {
-    if path == "-" {
-        let mut s = String::new();
-        std::io::stdin()
-            .read_to_string(&mut s)
-            .map_err(|e| format!("cannot read standard input: {e}"))?;
-        Ok(s)
-    } else {
-        std::fs::read_to_string(path).map_err(|e| format!("cannot read {path}: {e}"))
-    }
+/// Robot tool orientation from laser-tracker points: JSON in, JSON out (see the crate's
+/// docs/pose-calib.md for the fields).
+#[derive(Parser)]
+#[command(name = "pose-calib", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    verb: Verb,
 }
 
-fn solve_cmd(args: &[String]) -> Result<String, String> {
-    let mut file = None;
-    let mut method = None;
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        match a.as_str() {
-            "--method" => {
-                let v = it.next().ok_or("--method needs a value")?;
-                method = Some(v.parse::<Method>()?);
-            }
-            f if file.is_none() && (f == "-" || !f.starts_with('-')) => file = Some(f.to_string()),
-            other => return Err(format!("unexpected argument `{other}`")),
-        }
-    }
-    let file = file.ok_or("solve needs a FILE (or - for stdin)")?;
-    let text = read_input(&file)?;
-    let v: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| format!("{file}: invalid JSON: {e}"))?;
-    let out = if let serde_json::Value::Array(items) = v {
-        let mut res = Vec::with_capacity(items.len());
-        for (i, item) in items.into_iter().enumerate() {
-            let req: SolveRequest =
-                serde_json::from_value(item).map_err(|e| format!("item {i}: {e}"))?;
-            res.push(run_solve(&req, method).map_err(|e| format!("item {i}: {e}"))?);
-        }
-        serde_json::to_string_pretty(&res)
-    } else {
-        let req: SolveRequest = serde_json::from_value(v).map_err(|e| format!("{file}: {e}"))?;
-        serde_json::to_string_pretty(&run_solve(&req, method).map_err(|e| e.to_string())?)
-    };
-    out.map_err(|e| e.to_string())
+#[derive(Subcommand)]
+enum Verb {
+    /// Solve one request object, or an array of them (prints an array).
+    Solve {
+        /// The request JSON; `-` reads standard input.
+        file: InputArg,
+        /// rodrigues (the paper), kabsch, horn, or default (exact at every angle).
+        #[arg(long)]
+        method: Option<Method>,
+    },
+    /// Calibrate the base frame (`R_B^L`, `t_B^L`) from tool-centre positions.
+    CalibrateBase {
+        /// The request JSON; `-` reads standard input.
+        file: InputArg,
+    },
+    /// Print a shell completion script.
+    Completions {
+        /// bash, zsh, fish, elvish or powershell.
+        shell: clap_complete::Shell,
+    },
 }
 
-fn calibrate_cmd(args: &[String]) -> Result<String, String> {
-    let [file] = args else {
-        return Err("calibrate-base needs exactly one FILE".into());
-    };
-    let text = read_input(file)?;
-    let req: CalibrateRequest = serde_json::from_str(&text).map_err(|e| format!("{file}: {e}"))?;
-    serde_json::to_string_pretty(&run_calibrate(&req).map_err(|e| e.to_string())?)
-        .map_err(|e| e.to_string())
+fn read(file: &InputArg) -> Result<String> {
+    file.read_to_string()
+        .with_context(|| format!("cannot read {file}"))
+}
+
+fn run(cli: Cli) -> Result<String> {
+    match cli.verb {
+        Verb::Solve { file, method } => {
+            let v: serde_json::Value = serde_json::from_str(&read(&file)?)
+                .with_context(|| format!("{file}: invalid JSON"))?;
+            let out = if let serde_json::Value::Array(items) = v {
+                let mut res = Vec::with_capacity(items.len());
+                for (i, item) in items.into_iter().enumerate() {
+                    let req: SolveRequest =
+                        serde_json::from_value(item).with_context(|| format!("item {i}"))?;
+                    res.push(run_solve(&req, method).with_context(|| format!("item {i}"))?);
+                }
+                serde_json::to_string_pretty(&res)?
+            } else {
+                let req: SolveRequest =
+                    serde_json::from_value(v).with_context(|| format!("{file}"))?;
+                serde_json::to_string_pretty(&run_solve(&req, method)?)?
+            };
+            Ok(out)
+        }
+        Verb::CalibrateBase { file } => {
+            let req: CalibrateRequest =
+                serde_json::from_str(&read(&file)?).with_context(|| format!("{file}"))?;
+            Ok(serde_json::to_string_pretty(&run_calibrate(&req)?)?)
+        }
+        Verb::Completions { shell } => {
+            let mut out = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "pose-calib", &mut out);
+            Ok(String::from_utf8(out)?)
+        }
+    }
 }
 
 fn main() -> ExitCode {
-    cli::run(
-        "pose-calib",
-        USAGE,
-        &[
-            ("solve", |a| solve_cmd(&a.into_inner())),
-            ("calibrate-base", |a| calibrate_cmd(&a.into_inner())),
-        ],
-    )
+    match run(Cli::parse()) {
+        Ok(s) => {
+            println!("{}", s.trim_end());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("pose-calib: {}", format!("{e:#}").replace('\n', " "));
+            ExitCode::FAILURE
+        }
+    }
 }

@@ -143,7 +143,7 @@ fn bad_input_gives_one_line_and_non_zero_exit() {
         assert!(err.contains(needle), "{needle} not in {err}");
     }
     let (code, _, err) = run(&["solve", "-", "--method", "magic"], Some("{}"));
-    assert_eq!(code, 1);
+    assert_eq!(code, 2);
     assert!(err.contains("unknown method"));
     let (code, _, _) = run(&["frobnicate"], None);
     assert_eq!(code, 2);

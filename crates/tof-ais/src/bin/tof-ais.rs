@@ -4,80 +4,145 @@
 //! tof-ais simulate (SCENE.json | --target MATERIAL --distance M) [--frames N] [--ais on|off]
 //!     [--meter paper|near|average|center|saturation-aware] [--power P] [--seed N] [--json]
 //! tof-ais meter --depth DEPTH.png --amplitude AMP.png [--meter ...] [--json]
+//! tof-ais completions SHELL
 //! ```
 //! `--power` is a fraction in (0, 1] or a percentage (> 1, e.g. 51): the fixed power with
 //! `--ais off`, the start with `--ais on`; default the driver's power-on 51 %.
 //! Real frames: 16-bit gray PNGs of equal size; depth in millimetres (0 = invalid), amplitude
-//! in sensor LSB (65535 = saturated). Bad input: one line on stderr, exit 1 (2 for usage).
+//! in sensor LSB (65535 = saturated). Exit codes: 0, 1 for bad input (one line on stderr), 2
+//! for a usage error.
+use std::io::Read;
 use std::process::ExitCode;
 
-use core_math::cli::{self, Args};
+use anyhow::{Context, Result, bail};
+use clap::{CommandFactory, Parser, Subcommand};
+use patharg::InputArg;
 use serde_json::json;
 use tof_ais::meter::{Meter, MeterContext};
 use tof_ais::scene::{Camera, Scene};
 use tof_ais::sensor::{Frame, PixelStatus, Sensor};
 use tof_ais::sim::{Prepared, RunConfig, run, summary};
 
-const USAGE: &str = "usage: tof-ais simulate (SCENE.json | --target MATERIAL --distance M) [--frames N] [--ais on|off]
-           [--meter paper|near|average|center|saturation-aware] [--power P] [--seed N] [--json]
-       tof-ais meter --depth DEPTH.png --amplitude AMP.png [--meter ...] [--json]
-materials: gypsum, plastic, metal, rough_brick, smooth_brick, mirror";
+/// Automatic illumination for a continuous-wave time-of-flight camera: simulate the loop on a
+/// scene, or meter real frames.
+#[derive(Parser)]
+#[command(name = "tof-ais", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    verb: Verb,
+}
 
-fn simulate_cmd(mut a: Args) -> Result<String, String> {
-    let target = a.take("--target")?;
-    let distance = a.num("--distance")?;
-    let frames = a.num("--frames")?.unwrap_or(60.0);
-    let ais = match a.take("--ais")?.as_deref() {
-        None | Some("on") => true,
-        Some("off") => false,
-        Some(o) => return Err(format!("--ais `{o}`: expected on or off")),
+#[derive(Subcommand)]
+enum Verb {
+    /// Simulate the camera with (or without) automatic illumination.
+    Simulate {
+        /// The scene JSON (`-`: standard input); or --target with --distance.
+        #[arg(required_unless_present = "target", conflicts_with = "target")]
+        scene: Option<InputArg>,
+        /// A flat wall of this material: gypsum, plastic, metal, rough_brick, smooth_brick,
+        /// mirror.
+        #[arg(long, requires = "distance")]
+        target: Option<String>,
+        /// The flat wall's distance, m.
+        #[arg(long, requires = "target", allow_negative_numbers = true)]
+        distance: Option<f64>,
+        /// Frames to simulate.
+        #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+        frames: u32,
+        /// Automatic illumination on or off.
+        #[arg(long, default_value = "on", value_parser = ["on", "off"])]
+        ais: String,
+        /// paper, near, average, center or saturation-aware.
+        #[arg(long, default_value = "saturation-aware")]
+        meter: Meter,
+        /// Laser power: a fraction in (0, 1] or a percentage (> 1, e.g. 51): the fixed power
+        /// with `--ais off`, the start with `--ais on`.
+        #[arg(long, default_value_t = 0.51, allow_negative_numbers = true)]
+        power: f64,
+        /// The noise seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Print JSON (every frame and the summary).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Meter a real frame: 16-bit gray PNGs of equal size, depth in millimetres (0 = invalid),
+    /// amplitude in sensor LSB (65535 = saturated).
+    Meter {
+        /// The depth PNG (`-`: standard input).
+        #[arg(long)]
+        depth: InputArg,
+        /// The amplitude PNG (`-`: standard input).
+        #[arg(long)]
+        amplitude: InputArg,
+        /// paper, near, average, center or saturation-aware.
+        #[arg(long, default_value = "saturation-aware")]
+        meter: Meter,
+        /// The meter's target reading, LSB.
+        #[arg(long, default_value_t = 400.0, allow_negative_numbers = true)]
+        target: f64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print a shell completion script.
+    Completions {
+        /// bash, zsh, fish, elvish or powershell.
+        shell: clap_complete::Shell,
+    },
+}
+
+/// The simulate verb's arguments.
+struct SimArgs {
+    scene: Option<InputArg>,
+    target: Option<String>,
+    distance: Option<f64>,
+    frames: u32,
+    ais: bool,
+    meter: Meter,
+    power: f64,
+    seed: u64,
+    json: bool,
+}
+
+fn simulate_cmd(a: SimArgs) -> Result<String> {
+    let SimArgs {
+        ais, meter, seed, ..
+    } = a;
+    let power = if a.power > 1.0 {
+        a.power / 100.0
+    } else {
+        a.power
     };
-    let meter: Meter = a
-        .take("--meter")?
-        .map_or(Ok(Meter::SaturationAware), |m| m.parse())?;
-    let power = a
-        .num("--power")?
-        .map(|p| if p > 1.0 { p / 100.0 } else { p })
-        .unwrap_or(0.51);
-    let seed = a.num("--seed")?.unwrap_or(1.0);
-    let as_json = a.flag("--json");
-    let scene = match (a.first().map(str::to_string), target, distance) {
-        (Some(f), None, None) if !f.starts_with('-') => {
-            a.remove_first();
-            let text = std::fs::read_to_string(&f).map_err(|e| format!("cannot read {f}: {e}"))?;
-            serde_json::from_str::<Scene>(&text).map_err(|e| format!("{f}: {e}"))?
+    let scene = match (&a.scene, a.target, a.distance) {
+        (Some(f), _, _) => {
+            let text = f
+                .read_to_string()
+                .with_context(|| format!("cannot read {f}"))?;
+            serde_json::from_str::<Scene>(&text).with_context(|| format!("{f}"))?
         }
-        (_, Some(m), Some(d)) => {
+        (None, Some(m), Some(d)) => {
             if !(d.is_finite() && d > 0.0) {
-                return Err(format!("--distance {d} must be > 0"));
+                bail!("--distance {d} must be > 0");
             }
             Scene::flat(&m, d)
         }
-        _ => return Err("give a SCENE.json or both --target MATERIAL and --distance M".into()),
+        _ => bail!("give a SCENE.json or both --target MATERIAL and --distance M"),
     };
-    a.done()?;
-    if !(frames >= 1.0 && frames.fract() == 0.0 && frames <= 100_000.0) {
-        return Err(format!(
-            "--frames {frames} must be a whole number in 1..=100000"
-        ));
-    }
-    if !(seed >= 0.0 && seed.fract() == 0.0) {
-        return Err(format!("--seed {seed} must be a non-negative integer"));
-    }
-    let p = Prepared::new(scene, Camera::default()).map_err(|e| e.to_string())?;
+    let p = Prepared::new(scene, Camera::default())?;
     let cfg = RunConfig {
-        frames: frames as usize,
+        frames: a.frames as usize,
         ais,
         meter,
         power,
-        seed: seed as u64,
+        seed,
         ..RunConfig::default()
     };
-    let r = run(std::slice::from_ref(&p), &[0], &cfg).map_err(|e| e.to_string())?;
+    let r = run(std::slice::from_ref(&p), &[0], &cfg)?;
     let s = summary(&r);
     let v = json!({ "ais": ais, "meter": meter, "frames": r, "summary": s });
-    if as_json {
-        serde_json::to_string_pretty(&v).map_err(|e| e.to_string())
+    if a.json {
+        Ok(serde_json::to_string_pretty(&v)?)
     } else {
         let std = s
             .depth_std_m
@@ -94,38 +159,50 @@ fn simulate_cmd(mut a: Args) -> Result<String, String> {
     }
 }
 
-fn load16(path: &str) -> Result<image::ImageBuffer<image::Luma<u16>, Vec<u16>>, String> {
-    let img = image::open(path).map_err(|e| format!("cannot read {path}: {e}"))?;
+fn load16(input: &InputArg) -> Result<image::ImageBuffer<image::Luma<u16>, Vec<u16>>> {
+    let img = match input {
+        InputArg::Path(p) => image::open(p),
+        InputArg::Stdin => {
+            let mut bytes = Vec::new();
+            std::io::stdin()
+                .read_to_end(&mut bytes)
+                .context("cannot read standard input")?;
+            image::load_from_memory(&bytes)
+        }
+    }
+    .with_context(|| format!("cannot read {input}"))?;
     match img {
         image::DynamicImage::ImageLuma16(b) => Ok(b),
-        other => Err(format!(
-            "{path}: expected a 16-bit gray PNG, got {:?}",
+        other => bail!(
+            "{input}: expected a 16-bit gray PNG, got {:?}",
             other.color()
-        )),
+        ),
     }
 }
 
-fn meter_cmd(mut a: Args) -> Result<String, String> {
-    let depth = a.take("--depth")?.ok_or("meter needs --depth DEPTH.png")?;
-    let amp = a
-        .take("--amplitude")?
-        .ok_or("meter needs --amplitude AMP.png")?;
-    let meter: Meter = a
-        .take("--meter")?
-        .map_or(Ok(Meter::SaturationAware), |m| m.parse())?;
-    let target = a.num("--target")?.unwrap_or(400.0);
-    let as_json = a.flag("--json");
-    a.done()?;
-    let (d, am) = (load16(&depth)?, load16(&amp)?);
+fn meter_cmd(
+    depth: &InputArg,
+    amp: &InputArg,
+    meter: Meter,
+    target: f64,
+    as_json: bool,
+) -> Result<String> {
+    if depth.is_stdin() && amp.is_stdin() {
+        bail!("only one of --depth and --amplitude can be standard input");
+    }
+    let (d, am) = (load16(depth)?, load16(amp)?);
     if d.dimensions() != am.dimensions() {
-        return Err(format!(
+        bail!(
             "depth is {:?} but amplitude is {:?}",
             d.dimensions(),
             am.dimensions()
-        ));
+        );
     }
     if d.width() == 0 || d.height() == 0 {
-        return Err("empty image".into());
+        bail!("empty image");
+    }
+    if !(target.is_finite() && target > 0.0) {
+        bail!("--target {target} must be a positive number of LSB");
     }
     let mut f = Frame {
         width: d.width() as usize,
@@ -167,16 +244,59 @@ fn meter_cmd(mut a: Args) -> Result<String, String> {
         / n;
     let v = json!({"meter": meter, "reading_lsb": reading, "valid_fraction": valid, "saturated_fraction": sat});
     if as_json {
-        serde_json::to_string_pretty(&v).map_err(|e| e.to_string())
+        Ok(serde_json::to_string_pretty(&v)?)
     } else {
         Ok(format!("{reading:.2}"))
     }
 }
 
+fn run_cli(cli: Cli) -> Result<String> {
+    match cli.verb {
+        Verb::Simulate {
+            scene,
+            target,
+            distance,
+            frames,
+            ais,
+            meter,
+            power,
+            seed,
+            json,
+        } => simulate_cmd(SimArgs {
+            scene,
+            target,
+            distance,
+            frames,
+            ais: ais == "on",
+            meter,
+            power,
+            seed,
+            json,
+        }),
+        Verb::Meter {
+            depth,
+            amplitude,
+            meter,
+            target,
+            json,
+        } => meter_cmd(&depth, &amplitude, meter, target, json),
+        Verb::Completions { shell } => {
+            let mut out = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "tof-ais", &mut out);
+            Ok(String::from_utf8(out)?)
+        }
+    }
+}
+
 fn main() -> ExitCode {
-    cli::run(
-        "tof-ais",
-        USAGE,
-        &[("simulate", simulate_cmd), ("meter", meter_cmd)],
-    )
+    match run_cli(Cli::parse()) {
+        Ok(s) => {
+            println!("{}", s.trim_end());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("tof-ais: {}", format!("{e:#}").replace('\n', " "));
+            ExitCode::FAILURE
+        }
+    }
 }

@@ -4,14 +4,19 @@ use serde_json::Value;
 use tof_ais::meter::Meter;
 
 fn cli(args: &[&str]) -> (i32, String, String) {
-    core_math::cli::run_captured(env!("CARGO_BIN_EXE_tof-ais"), args).unwrap()
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_tof-ais"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
-fn testdata(name: &str) -> String {
-    format!(
-        "{}/../../testdata/tof-ais/{name}",
-        env!("CARGO_MANIFEST_DIR")
-    )
+fn scene(name: &str) -> String {
+    format!("{}/scenes/{name}", env!("CARGO_MANIFEST_DIR"))
 }
 
 #[test]
@@ -74,7 +79,7 @@ fn simulate_prints_per_frame_fields_and_a_summary() {
     assert!(frames[11]["power"].as_f64().unwrap() > frames[0]["power"].as_f64().unwrap());
     let (code, out, _) = cli(&[
         "simulate",
-        &testdata("mirror.json"),
+        &scene("mirror.json"),
         "--ais",
         "off",
         "--power",
@@ -89,7 +94,7 @@ fn simulate_prints_per_frame_fields_and_a_summary() {
     let v: Value = serde_json::from_str(&out).unwrap();
     assert!((v["frames"][2]["power"].as_f64().unwrap() - 0.7).abs() < 0.002);
     assert_eq!(v["meter"], "near");
-    let (code, _, err) = cli(&["simulate", &testdata("desk.json"), "--frames", "4"]);
+    let (code, _, err) = cli(&["simulate", &scene("desk.json"), "--frames", "4"]);
     assert_eq!(code, 0, "{err}");
 }
 
@@ -150,6 +155,7 @@ fn meter_reads_real_frames() {
 
 #[test]
 fn bad_input_gives_one_line_and_non_zero_exit() {
+    // bad values: exit 1, one line naming the value
     for (args, needle) in [
         (
             vec!["simulate", "--target", "unobtainium", "--distance", "1"],
@@ -159,8 +165,26 @@ fn bad_input_gives_one_line_and_non_zero_exit() {
             vec!["simulate", "--target", "gypsum", "--distance", "-1"],
             "--distance",
         ),
-        (vec!["simulate", "--target", "gypsum"], "SCENE.json"),
         (vec!["simulate", "/nonexistent.json"], "cannot read"),
+        (
+            vec![
+                "meter",
+                "--depth",
+                "/nonexistent.png",
+                "--amplitude",
+                "/nonexistent.png",
+            ],
+            "cannot read",
+        ),
+    ] {
+        let (code, out, err) = cli(&args);
+        assert_eq!(code, 1, "{args:?}: {out}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains(needle), "{needle} not in {err}");
+    }
+    // usage errors: exit 2, clap's message naming the argument
+    for (args, needle) in [
+        (vec!["simulate", "--target", "gypsum"], "--distance"),
         (
             vec![
                 "simulate",
@@ -197,20 +221,9 @@ fn bad_input_gives_one_line_and_non_zero_exit() {
             ],
             "--ais",
         ),
-        (
-            vec![
-                "meter",
-                "--depth",
-                "/nonexistent.png",
-                "--amplitude",
-                "/nonexistent.png",
-            ],
-            "cannot read",
-        ),
     ] {
         let (code, out, err) = cli(&args);
-        assert_eq!(code, 1, "{args:?}: {out}");
-        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert_eq!(code, 2, "{args:?}: {out}");
         assert!(err.contains(needle), "{needle} not in {err}");
     }
     assert_eq!(cli(&[]).0, 2);

@@ -8,30 +8,105 @@
 //!     one enhancer kept across the frames (maps to DIR/<frame>/)
 //! underwater-enhance synth CLEAN DEPTH OUT --water TYPE [--depth-scale M] [--background-depth M]
 //! underwater-enhance metrics IMG [--reference REF] [--json]
+//! underwater-enhance completions SHELL
 //! ```
 //! DEPTH: a 16-bit PNG in millimetres (0 = unknown: taken as the farthest known depth) or a
 //! 32-bit float TIFF in metres; `--depth-scale` multiplies it (default 1). Images are 8-bit
-//! RGB. Bad input: one line on stderr, exit 1.
+//! RGB; `-` reads an image from standard input or writes PNG to standard output. Exit codes:
+//! 0, 1 for bad input (one line on stderr), 2 for a usage error.
 use std::borrow::Cow;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use core_math::cli::{self, Args};
+use anyhow::Result;
+use clap::{CommandFactory, Parser, Subcommand};
 use image::{DynamicImage, GenericImageView};
 use serde_json::json;
 use underwater_enhance::planes::Rgb;
 use underwater_enhance::wb::{WhiteBalance, white_balance_in_place};
 use underwater_enhance::{color, dcp, formation, hazelines, improved, paper, quality};
 
-const USAGE: &str = "usage: underwater-enhance enhance IN OUT [--method tuned|paper|dcp|udcp|hazelines|per-channel] [--maps DIR]
-                          [--white-balance none|gray-world|shades-of-gray|white-patch]
-                          [--background segment|dark-channel|R,G,B]   (tuned and paper)
-         (IN and OUT images, or directories of frames)
-       underwater-enhance synth CLEAN DEPTH OUT --water TYPE [--depth-scale M] [--background-depth M]
-       underwater-enhance metrics IMG [--reference REF] [--json]
-water types: I, IA, IB, II, III, 1C, 3C, 5C, 7C, 9C";
+/// Underwater image enhancement and its ground truth: synthesise underwater images through
+/// the Jerlov water types, enhance them (the paper's pipeline and the classic baselines), score
+/// them.
+#[derive(Parser)]
+#[command(name = "underwater-enhance", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    verb: Verb,
+}
 
+#[derive(Subcommand)]
+enum Verb {
+    /// Enhance an image, or every PNG/JPEG/TIFF frame of a directory (by name) into another,
+    /// one enhancer kept across the frames.
+    Enhance {
+        /// The image or directory (`-`: an image on standard input).
+        input: String,
+        /// The output image or directory (`-`: PNG on standard output).
+        output: String,
+        /// tuned (default), paper, dcp, udcp, hazelines or per-channel.
+        #[arg(long, default_value = "tuned",
+              value_parser = ["tuned", "paper", "dcp", "udcp", "hazelines", "per-channel"])]
+        method: String,
+        /// Write the intermediate maps into DIR (DIR/<frame>/ for a directory).
+        #[arg(long)]
+        maps: Option<PathBuf>,
+        /// none, gray-world, shades-of-gray or white-patch (default: the method's own).
+        #[arg(long, value_parser = ["none", "gray-world", "shades-of-gray", "white-patch"])]
+        white_balance: Option<String>,
+        /// The background light (tuned and paper): segment, dark-channel or R,G,B.
+        #[arg(long)]
+        background: Option<String>,
+    },
+    /// Render a clean image and its depth map through a Jerlov water type.
+    Synth {
+        /// The clean 8-bit RGB image (`-`: standard input).
+        clean: String,
+        /// The depth map: 16-bit PNG in millimetres (0 = unknown: the farthest known depth) or a
+        /// 32-bit float TIFF in metres.
+        depth: String,
+        /// The underwater image (`-`: PNG on standard output).
+        out: String,
+        /// I, IA, IB, II, III, 1C, 3C, 5C, 7C or 9C.
+        #[arg(long)]
+        water: String,
+        /// Multiplies the depth map.
+        #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+        depth_scale: f64,
+        /// The depth of the background light, m.
+        #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
+        background_depth: f64,
+    },
+    /// Score an image: UIQM and UCIQE, and PSNR, SSIM and CIEDE2000 against a reference.
+    Metrics {
+        /// The image (`-`: standard input).
+        img: String,
+        /// The reference image.
+        #[arg(long)]
+        reference: Option<String>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print a shell completion script.
+    Completions {
+        /// bash, zsh, fish, elvish or powershell.
+        shell: clap_complete::Shell,
+    },
+}
+
+/// Reads an image; `-` is standard input (its format guessed from its bytes).
 fn open(path: &str) -> Result<DynamicImage, String> {
+    if path == "-" {
+        let mut bytes = Vec::new();
+        std::io::stdin()
+            .read_to_end(&mut bytes)
+            .map_err(|e| format!("cannot read standard input: {e}"))?;
+        return image::load_from_memory(&bytes)
+            .map_err(|e| format!("cannot read standard input: {e}"));
+    }
     image::open(path).map_err(|e| format!("cannot read {path}: {e}"))
 }
 
@@ -39,9 +114,18 @@ fn colour(path: &str) -> Result<Rgb, String> {
     Rgb::from_dynamic(&open(path)?, path).map_err(|e| e.to_string())
 }
 
+/// Writes an image; `-` is PNG on standard output.
 fn save(img: &Rgb, path: &str) -> Result<(), String> {
-    img.to_image()
-        .save(path)
+    let img = img.to_image();
+    if path == "-" {
+        let mut bytes = std::io::Cursor::new(Vec::new());
+        img.write_to(&mut bytes, image::ImageFormat::Png)
+            .map_err(|e| format!("cannot encode PNG: {e}"))?;
+        return std::io::stdout()
+            .write_all(bytes.get_ref())
+            .map_err(|e| format!("cannot write standard output: {e}"));
+    }
+    img.save(path)
         .map_err(|e| format!("cannot write {path}: {e}"))
 }
 
@@ -54,12 +138,6 @@ fn save_map(v: &[f32], w: usize, h: usize, path: &std::path::Path) -> Result<(),
         .ok_or("map size")?
         .save(path)
         .map_err(|e| format!("cannot write {}: {e}", path.display()))
-}
-
-fn positional(a: &mut Args, what: &str) -> Result<String, String> {
-    a.remove_first()
-        .filter(|s| !s.starts_with('-'))
-        .ok_or_else(|| format!("give {what}"))
 }
 
 /// A 0/1 map of a mask (the bright area).
@@ -244,10 +322,15 @@ fn frames(dir: &Path) -> Result<Vec<PathBuf>, String> {
     Ok(v)
 }
 
-fn enhance_cmd(mut a: Args) -> Result<String, String> {
-    let method = a.take("--method")?.unwrap_or_else(|| "tuned".into());
-    let maps = a.take("--maps")?;
-    let balance = match a.take("--white-balance")?.as_deref() {
+fn enhance_cmd(
+    input: String,
+    output: String,
+    method: String,
+    maps: Option<PathBuf>,
+    white_balance: Option<String>,
+    background: Option<String>,
+) -> Result<String, String> {
+    let balance = match white_balance.as_deref() {
         None => None,
         Some("none") => Some(None),
         Some("gray-world") => Some(Some(WhiteBalance::GrayWorld)),
@@ -259,7 +342,7 @@ fn enhance_cmd(mut a: Args) -> Result<String, String> {
             ));
         }
     };
-    let background = match a.take("--background")?.as_deref() {
+    let background = match background.as_deref() {
         None => None,
         Some("segment") => Some(paper::Background::BrightestSegment),
         Some("dark-channel") => Some(paper::Background::DarkChannel),
@@ -280,13 +363,10 @@ fn enhance_cmd(mut a: Args) -> Result<String, String> {
             Some(paper::Background::Given([r, g, b]))
         }
     };
-    let input = positional(&mut a, "IN")?;
-    let output = positional(&mut a, "OUT")?;
-    a.done()?;
     let mut session = Session::new(method, balance, background)?;
-    let maps = maps.map(PathBuf::from);
-    if !Path::new(&input).is_dir() {
-        return session.file(&input, &output, maps.as_deref());
+    if input == "-" || !Path::new(&input).is_dir() {
+        let line = session.file(&input, &output, maps.as_deref())?;
+        return Ok(if output == "-" { String::new() } else { line });
     }
     // a directory of frames: each frame to OUT under its own name, its maps to MAPS/<stem>/,
     // one enhancer for the whole sequence
@@ -344,23 +424,34 @@ fn depth(path: &str, w: usize, h: usize, scale: f32) -> Result<Vec<f32>, String>
     d.map_err(|e| format!("{path}: {e}"))
 }
 
-fn synth_cmd(mut a: Args) -> Result<String, String> {
-    let water = a.take("--water")?.ok_or("give --water TYPE")?;
-    let scale = a.num("--depth-scale")?.unwrap_or(1.0);
-    let bdepth = a.num("--background-depth")?.unwrap_or(2.0);
-    let clean_path = positional(&mut a, "CLEAN")?;
-    let depth_path = positional(&mut a, "DEPTH")?;
-    let out = positional(&mut a, "OUT")?;
-    a.done()?;
+fn synth_cmd(
+    clean_path: &str,
+    depth_path: &str,
+    out: &str,
+    water: &str,
+    scale: f64,
+    bdepth: f64,
+) -> Result<String, String> {
+    if clean_path == "-" && depth_path == "-" {
+        return Err("only one of CLEAN and DEPTH can be standard input".into());
+    }
     if !(scale.is_finite() && scale > 0.0) {
         return Err(format!("--depth-scale {scale} must be > 0"));
     }
-    let water = formation::water(&water).map_err(|e| e.to_string())?;
-    let clean = colour(&clean_path)?;
-    let d = depth(&depth_path, clean.width, clean.height, scale as f32)?;
+    if !bdepth.is_finite() {
+        return Err(format!(
+            "--background-depth {bdepth} must be a number of metres"
+        ));
+    }
+    let water = formation::water(water).map_err(|e| e.to_string())?;
+    let clean = colour(clean_path)?;
+    let d = depth(depth_path, clean.width, clean.height, scale as f32)?;
     let (img, m) =
         formation::render(&clean, &d, &water, bdepth as f32).map_err(|e| e.to_string())?;
-    save(&img, &out)?;
+    save(&img, out)?;
+    if out == "-" {
+        return Ok(String::new());
+    }
     Ok(format!(
         "wrote {out} (water {}, depth {:.2}-{:.2} m, background light {:.3} {:.3} {:.3})",
         water.name,
@@ -372,12 +463,8 @@ fn synth_cmd(mut a: Args) -> Result<String, String> {
     ))
 }
 
-fn metrics_cmd(mut a: Args) -> Result<String, String> {
-    let reference = a.take("--reference")?;
-    let as_json = a.flag("--json");
-    let path = positional(&mut a, "IMG")?;
-    a.done()?;
-    let x = colour(&path)?;
+fn metrics_cmd(path: &str, reference: Option<String>, as_json: bool) -> Result<String, String> {
+    let x = colour(path)?;
     let (m, c) = (quality::uiqm(&x), quality::uciqe(&x));
     let mut v = json!({"uiqm": m.uiqm, "uicm": m.uicm, "uism": m.uism, "uiconm": m.uiconm,
         "uciqe": c.uciqe});
@@ -406,14 +493,53 @@ fn metrics_cmd(mut a: Args) -> Result<String, String> {
     }
 }
 
+fn run(cli: Cli) -> Result<String> {
+    let out = match cli.verb {
+        Verb::Enhance {
+            input,
+            output,
+            method,
+            maps,
+            white_balance,
+            background,
+        } => enhance_cmd(input, output, method, maps, white_balance, background),
+        Verb::Synth {
+            clean,
+            depth,
+            out,
+            water,
+            depth_scale,
+            background_depth,
+        } => synth_cmd(&clean, &depth, &out, &water, depth_scale, background_depth),
+        Verb::Metrics {
+            img,
+            reference,
+            json,
+        } => metrics_cmd(&img, reference, json),
+        Verb::Completions { shell } => {
+            let mut out = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "underwater-enhance", &mut out);
+            Ok(String::from_utf8_lossy(&out).into_owned())
+        }
+    };
+    out.map_err(anyhow::Error::msg)
+}
+
 fn main() -> ExitCode {
-    cli::run(
-        "underwater-enhance",
-        USAGE,
-        &[
-            ("enhance", enhance_cmd),
-            ("synth", synth_cmd),
-            ("metrics", metrics_cmd),
-        ],
-    )
+    match run(Cli::parse()) {
+        Ok(s) => {
+            let s = s.trim_end();
+            if !s.is_empty() {
+                println!("{s}");
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!(
+                "underwater-enhance: {}",
+                format!("{e:#}").replace('\n', " ")
+            );
+            ExitCode::FAILURE
+        }
+    }
 }

@@ -106,7 +106,15 @@ fn white_balance_neutralises_a_cast() {
 }
 
 mod tool {
-    use core_math::cli::run_captured;
+    /// Runs the tool; its exit code, stdout and stderr.
+    fn run_captured(exe: &str, args: &[&str]) -> std::io::Result<(i32, String, String)> {
+        let out = std::process::Command::new(exe).args(args).output()?;
+        Ok((
+            out.status.code().unwrap_or(-1),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        ))
+    }
 
     const EXE: &str = env!("CARGO_BIN_EXE_underwater-enhance");
 
@@ -276,14 +284,6 @@ mod tool {
                 "--water",
                 "II",
             ],
-            vec!["enhance", small.as_str(), out.as_str(), "--method", "magic"],
-            vec![
-                "enhance",
-                small.as_str(),
-                out.as_str(),
-                "--white-balance",
-                "purple",
-            ],
             vec![
                 "enhance",
                 small.as_str(),
@@ -316,8 +316,15 @@ mod tool {
             ],
         ] {
             let (code, _, err) = run_captured(EXE, &args).unwrap();
-            assert_ne!(code, 0, "{args:?}");
+            assert_eq!(code, 1, "{args:?}");
             assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        }
+        // a value outside the documented choices is a usage error: exit 2, naming it
+        for (flag, value) in [("--method", "magic"), ("--white-balance", "purple")] {
+            let args = ["enhance", small.as_str(), out.as_str(), flag, value];
+            let (code, _, err) = run_captured(EXE, &args).unwrap();
+            assert_eq!(code, 2, "{args:?}");
+            assert!(err.contains(value), "{args:?}: {err}");
         }
     }
 }
