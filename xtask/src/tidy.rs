@@ -242,7 +242,11 @@ fn publishable(root: &Path, name: &str, dir: &Path, manifest: &str) -> Vec<Strin
     // every optional feature is documented in the crate docs
     let lib = read(&dir.join("src/lib.rs"));
     if let Some((_, feats)) = secs.iter().find(|(s, _)| s == "features") {
-        for f in feats.iter().filter_map(|l| dep_name(l)) {
+        for f in feats
+            .iter()
+            .filter(|l| l.contains('='))
+            .filter_map(|l| dep_name(l))
+        {
             if f != "default" && !lib.contains(&format!("//! - `{f}`")) {
                 errs.push(format!(
                     "{name}: feature `{f}` is not documented in src/lib.rs (a `//! - `{f}`` line)"
@@ -263,6 +267,28 @@ fn publishable(root: &Path, name: &str, dir: &Path, manifest: &str) -> Vec<Strin
             continue;
         }
         let text = read(&p);
+        // testdata/ belongs to xtask's fixtures: a crate's test reads the files it names
+        if text.contains("testdata") && text.contains(concat!("read_", "dir(")) {
+            errs.push(format!(
+                "{}: lists a folder and names testdata/ (only xtask reads testdata wholesale)",
+                p.display()
+            ));
+        }
+        // one error style: every crate's error enum can grow without breaking its users
+        let lines: Vec<&str> = text.lines().collect();
+        for (i, l) in lines.iter().enumerate() {
+            if l.trim_start().starts_with("pub enum Error")
+                && !lines[i.saturating_sub(4)..i]
+                    .iter()
+                    .any(|x| x.trim() == "#[non_exhaustive]")
+            {
+                errs.push(format!(
+                    "{}:{}: `pub enum Error` without #[non_exhaustive]",
+                    p.display(),
+                    i + 1
+                ));
+            }
+        }
         let here = p.parent().unwrap_or(dir);
         for (i, line) in text.lines().enumerate() {
             for mac in ["include_str!(\"", "include_bytes!(\""] {
@@ -567,7 +593,7 @@ mod tests {
     #[test]
     fn each_invariant_fires() {
         type Break = fn(&Path);
-        let cases: [(&str, Break, &str); 19] = [
+        let cases: [(&str, Break, &str); 21] = [
             (
                 "licence",
                 |r| fs::write(r.join("crates/alpha/LICENSE-MIT"), "other").unwrap(),
@@ -623,6 +649,32 @@ mod tests {
                     .unwrap()
                 },
                 "reads outside the package",
+            ),
+            (
+                "exhaustive-error",
+                |r| {
+                    fs::write(
+                        r.join("crates/alpha/src/lib.rs"),
+                        "//! - `extra`: more\n#[derive(Debug)]\npub enum Error {\n    A,\n}\n",
+                    )
+                    .unwrap()
+                },
+                "without #[non_exhaustive]",
+            ),
+            (
+                "testdata-wholesale",
+                |r| {
+                    fs::create_dir_all(r.join("crates/alpha/tests")).unwrap();
+                    fs::write(
+                        r.join("crates/alpha/tests/t.rs"),
+                        concat!(
+                            "fn f() { std::fs::read_",
+                            "dir(\"../../testdata/alpha\"); }\n"
+                        ),
+                    )
+                    .unwrap()
+                },
+                "only xtask reads testdata wholesale",
             ),
             (
                 "committed-target",

@@ -50,48 +50,41 @@ pub fn run_cmd(cmd: &mut Command) -> Result<(), String> {
     run_cmd_within(cmd, step_timeout())
 }
 
-/// [`run_cmd`] with an explicit deadline.
+/// [`run_cmd`] with an explicit deadline, kept by coreutils' `timeout`: it runs the command in
+/// its own process group and, past the deadline, stops the whole group (TERM, then KILL 30 s
+/// later). At a terminal it runs in the foreground, so that Ctrl-C still reaches the command
+/// (a timeout then stops the command itself only).
 pub fn run_cmd_within(cmd: &mut Command, limit: std::time::Duration) -> Result<(), String> {
-    use std::os::unix::process::CommandExt;
     let shown = format!("{cmd:?}").replace('"', "");
     println!("==> {shown}");
     let t = Instant::now();
-    // Its own process group, so that a timeout stops everything it started; at a terminal it
-    // stays in ours, so that Ctrl-C still reaches it (a timeout then stops the command itself).
-    let group = !std::io::IsTerminal::is_terminal(&std::io::stdin());
-    if group {
-        cmd.process_group(0);
+    let mut timed = Command::new("timeout");
+    if std::io::IsTerminal::is_terminal(&std::io::stdin()) {
+        timed.arg("--foreground");
     }
-    let mut child = cmd
-        .current_dir(root())
-        .spawn()
+    timed
+        .arg("--kill-after=30")
+        .arg(format!("{:.3}", limit.as_secs_f64()))
+        .arg(cmd.get_program())
+        .args(cmd.get_args());
+    for (k, v) in cmd.get_envs() {
+        match v {
+            Some(v) => timed.env(k, v),
+            None => timed.env_remove(k),
+        };
+    }
+    let status = timed
+        .current_dir(cmd.get_current_dir().map_or_else(root, Path::to_path_buf))
+        .status()
         .map_err(|e| format!("cannot start {shown}: {e}"))?;
-    let status = loop {
-        match child.try_wait() {
-            Ok(Some(st)) => break st,
-            Ok(None) if t.elapsed() > limit => {
-                // the group: cargo, the test binaries it started, and their children
-                if group {
-                    let _ = Command::new("kill")
-                        .args(["-KILL", &format!("-{}", child.id())])
-                        .status();
-                }
-                let _ = child.kill();
-                let _ = child.wait();
-                return Err(format!(
-                    "`{shown}` still running after {} s: stopped (XTASK_STEP_TIMEOUT)",
-                    limit.as_secs()
-                ));
-            }
-            Ok(None) => std::thread::sleep(std::time::Duration::from_millis(100)),
-            Err(e) => return Err(format!("{shown}: {e}")),
-        }
-    };
     println!("    ({:.1} s)", t.elapsed().as_secs_f64());
-    if status.success() {
-        Ok(())
-    } else {
-        Err(format!("`{shown}` failed with {status}"))
+    match status.code() {
+        Some(0) => Ok(()),
+        Some(124) | Some(137) => Err(format!(
+            "`{shown}` still running after {} s: stopped (XTASK_STEP_TIMEOUT)",
+            limit.as_secs()
+        )),
+        _ => Err(format!("`{shown}` failed with {status}")),
     }
 }
 
@@ -141,13 +134,26 @@ mod tests {
     #[test]
     fn a_step_past_its_deadline_is_stopped() {
         let t = Instant::now();
+        let pidfile = std::env::temp_dir().join(format!("xtask-timeout-{}", std::process::id()));
+        let script = format!("sleep 30 & echo $! > {}; sleep 30", pidfile.display());
         let e = run_cmd_within(
-            Command::new("sh").args(["-c", "sleep 30 & sleep 30"]),
-            std::time::Duration::from_millis(300),
+            Command::new("sh").args(["-c", &script]),
+            std::time::Duration::from_millis(500),
         )
         .unwrap_err();
         assert!(e.contains("still running after"), "{e}");
         assert!(t.elapsed().as_secs() < 10);
+        // the command's own child went with it
+        let pid = std::fs::read_to_string(&pidfile).unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        // gone, or a zombie left for init to reap
+        let stat =
+            std::fs::read_to_string(format!("/proc/{}/stat", pid.trim())).unwrap_or_default();
+        let alive = stat
+            .rsplit_once(") ")
+            .is_some_and(|(_, rest)| !rest.starts_with('Z'));
+        assert!(!alive, "the background child {pid} survived the timeout");
+        std::fs::remove_file(pidfile).unwrap();
         assert!(
             run_cmd_within(
                 &mut Command::new("true"),

@@ -288,6 +288,15 @@ impl<T: Real> PidParams<T> {
     }
 }
 
+impl<T: Real> crate::validate::ParamGuard for PidParams<T> {
+    type Checked = ValidPidParams<T>;
+    type Error = Error;
+    /// [`PidParams::check`].
+    fn check(self) -> Result<ValidPidParams<T>, Error> {
+        PidParams::check(self)
+    }
+}
+
 /// Validated PID parameters with the discrete coefficients precomputed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ValidPidParams<T> {

@@ -3,39 +3,50 @@
 //!
 //! A parameter struct is built with documented defaults, then validated once into a type that
 //! can only hold valid values; algorithms take the checked type, so they never re-validate and
-//! never see a bad value.
+//! never see a bad value. The checked type's field is private to the module that validates:
+//! [`ParamGuard::check`] is the only way to make one (there is no unchecked constructor).
 //!
 //! ```
-//! use core_math::validate::{ParamGuard, require_positive};
-//! struct Params { radius: f64 }
-//! struct Checked(Params);
-//! impl ParamGuard for Params {
-//!     type Checked = Checked;
-//!     type Error = core_math::Error;
-//!     fn check_ref(&self) -> Result<(), Self::Error> {
-//!         require_positive("radius", self.radius)
+//! use core_math::validate::ParamGuard;
+//! mod blur {
+//!     use core_math::validate::{ParamGuard, require_positive};
+//!     #[derive(Clone)]
+//!     pub struct Params { pub radius: f64 }
+//!     /// Only `check` can make one: its field is private to this module.
+//!     pub struct Checked(Params);
+//!     impl Checked {
+//!         pub fn radius(&self) -> f64 { self.0.radius }
 //!     }
-//!     fn check_unwrap(self) -> Checked { Checked(self) }
+//!     impl ParamGuard for Params {
+//!         type Checked = Checked;
+//!         type Error = core_math::Error;
+//!         fn check(self) -> Result<Checked, Self::Error> {
+//!             require_positive("radius", self.radius)?;
+//!             Ok(Checked(self))
+//!         }
+//!     }
 //! }
-//! assert!(Params { radius: -1.0 }.check().is_err());
-//! assert!(Params { radius: 2.0 }.check().is_ok());
+//! assert!(blur::Params { radius: -1.0 }.check().is_err());
+//! assert!(blur::Params { radius: -1.0 }.check_ref().is_err());
+//! assert_eq!(blur::Params { radius: 2.0 }.check().unwrap().radius(), 2.0);
 //! ```
 use crate::Error;
 
-/// A set of parameters that can be validated into [`ParamGuard::Checked`].
+/// A set of parameters that can be validated into [`ParamGuard::Checked`], a type only this
+/// validation makes.
 pub trait ParamGuard: Sized {
     /// The validated form.
     type Checked;
-    /// The error a rejection yields.
+    /// The error a rejection yields (naming the parameter and its value).
     type Error;
-    /// Validates without consuming.
-    fn check_ref(&self) -> Result<(), Self::Error>;
-    /// Wraps `self` as checked without validating; only [`ParamGuard::check`] calls it.
-    fn check_unwrap(self) -> Self::Checked;
     /// Validates and converts.
-    fn check(self) -> Result<Self::Checked, Self::Error> {
-        self.check_ref()?;
-        Ok(self.check_unwrap())
+    fn check(self) -> Result<Self::Checked, Self::Error>;
+    /// Validates a copy, keeping `self` (for a caller that goes on editing the parameters).
+    fn check_ref(&self) -> Result<(), Self::Error>
+    where
+        Self: Clone,
+    {
+        self.clone().check().map(drop)
     }
 }
 

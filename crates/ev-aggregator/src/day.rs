@@ -169,7 +169,7 @@ impl DayProblem {
             let (v, u) = best_schedule(&fleet, *e0, &gains).ok_or_else(|| Error::InvalidValue {
                 field: format!("taxi {j} soc"),
                 value: e0 / fleet.battery_kwh,
-                why: "cannot keep the taxi within [soc_floor, 1] over the day",
+                reason: "cannot keep the taxi within [soc_floor, 1] over the day",
             })?;
             selfish.push((u, -v));
         }

@@ -2,16 +2,17 @@
 
 /// Everything that can go wrong, with the offending field, hour or value.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum Error {
     /// A scenario value outside its domain.
-    #[error("{field}: {value} {why}")]
+    #[error("{field}: {value} {reason}")]
     InvalidValue {
         /// Where in the scenario (e.g. `taxis.list[3].soc`).
         field: String,
         /// The value found.
         value: f64,
         /// What it must be.
-        why: &'static str,
+        reason: &'static str,
     },
     /// A scenario that is structurally wrong (missing, mis-sized or unknown fields).
     #[error("scenario: {0}")]
@@ -51,10 +52,10 @@ pub enum Error {
 
 /// `field`'s value `v`, rejected for `check`'s reason (core-math's predicates).
 fn field(field: impl Into<String>, v: f64, check: Result<(), &'static str>) -> Result<(), Error> {
-    check.map_err(|why| Error::InvalidValue {
+    check.map_err(|reason| Error::InvalidValue {
         field: field.into(),
         value: v,
-        why,
+        reason,
     })
 }
 

@@ -272,7 +272,7 @@ impl Scenario {
                 return Err(Error::InvalidValue {
                     field: f("q_min_mw"),
                     value: g.q_min_mw,
-                    why: "exceeds q_max_mw",
+                    reason: "exceeds q_max_mw",
                 });
             }
         }
@@ -320,7 +320,7 @@ impl Scenario {
                 return Err(Error::InvalidValue {
                     field: "private_evs.sample.class2 (sum of shares)".into(),
                     value: sum,
-                    why: "must be 1",
+                    reason: "must be 1",
                 });
             }
         }
@@ -334,7 +334,7 @@ impl Scenario {
                 return Err(Error::InvalidValue {
                     field: f("class"),
                     value: f64::from(e.class),
-                    why: "must be 1 or 2",
+                    reason: "must be 1 or 2",
                 });
             }
         }

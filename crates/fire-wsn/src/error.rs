@@ -2,6 +2,7 @@
 
 /// Everything that can go wrong, with the offending value.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum Error {
     /// A configuration or parameter value outside its domain.
     #[error("{0}")]
@@ -13,6 +14,7 @@ pub enum Error {
     #[error("refused: {0}")]
     Refused(String),
     /// The database.
+    #[cfg(feature = "server")]
     #[error("database: {0}")]
     Db(#[from] rusqlite::Error),
     /// Files and sockets.

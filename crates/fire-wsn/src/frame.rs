@@ -36,7 +36,9 @@
 //! Table 4's layout belongs to it) and a part byte (bit 7: more parts follow; bits 0-6: part
 //! index), then up to [`RECORDS_PER_FRAME`] records of [`RECORD_LEN`] bytes ([`Record`]).
 //! Multi-byte fields are big endian.
-use bytes::{Buf, BufMut, BytesMut};
+#[cfg(feature = "net")]
+use bytes::BytesMut;
+use bytes::{Buf, BufMut};
 use serde::{Deserialize, Serialize};
 
 /// Start of frame.
@@ -772,11 +774,13 @@ impl Decoder {
 /// The decoder and encoder as a `tokio-util` codec. Items are `Result<Frame, FrameError>`:
 /// a bad frame is reported and the stream goes on (an `Err` of the codec itself would end a
 /// `FramedRead`); only I/O errors end it.
+#[cfg(feature = "net")]
 #[derive(Debug, Clone, Default)]
 pub struct FrameCodec {
     decoder: Decoder,
 }
 
+#[cfg(feature = "net")]
 impl FrameCodec {
     /// A fresh codec.
     pub fn new() -> Self {
@@ -788,6 +792,7 @@ impl FrameCodec {
     }
 }
 
+#[cfg(feature = "net")]
 impl tokio_util::codec::Decoder for FrameCodec {
     type Item = Result<Frame, FrameError>;
     type Error = std::io::Error;
@@ -803,6 +808,7 @@ impl tokio_util::codec::Decoder for FrameCodec {
     }
 }
 
+#[cfg(feature = "net")]
 impl tokio_util::codec::Encoder<Frame> for FrameCodec {
     type Error = std::io::Error;
 

@@ -52,6 +52,7 @@ pub struct GatewayConfig {
     /// Readings per line to the server (default 1000).
     pub batch: usize,
     /// Send through this MQTT broker instead of a TCP connection to `server` (default: TCP).
+    #[cfg(feature = "mqtt")]
     pub mqtt: Option<crate::mqtt::MqttConfig>,
     /// The site, in MQTT topics (default `site`).
     pub site: String,
@@ -78,6 +79,7 @@ impl GatewayConfig {
             clock: Clock::system(),
             answer_timeout_s: 2.0,
             batch: 1000,
+            #[cfg(feature = "mqtt")]
             mqtt: None,
             site: "site".into(),
             mural_nodes: Default::default(),
@@ -151,25 +153,33 @@ impl Gateway {
         if cfg.name.is_empty() || cfg.token.is_empty() {
             return Err(Error::Config("a gateway needs a name and a token".into()));
         }
-        let (uplink, tls) = match (&cfg.mqtt, &cfg.ca, cfg.plaintext) {
-            (Some(m), _, _) => (
-                Some(crate::mqtt::Uplink::start(m, &cfg.site, &cfg.name)?),
-                None,
-            ),
-            (None, Some(ca), false) => (None, Some(crate::tls::connector(ca)?)),
-            (None, None, true) => (None, None),
-            (None, Some(_), true) => {
-                return Err(Error::Config(
-                    "a CA and plaintext both given: choose one".into(),
-                ));
-            }
-            (None, None, false) => {
-                return Err(Error::Config(
-                    "no CA to verify the server with: give one, or plaintext for a trusted \
-                     network"
-                        .into(),
-                ));
-            }
+        #[cfg(feature = "mqtt")]
+        let route = match &cfg.mqtt {
+            Some(m) => Some(Route::Mqtt(crate::mqtt::Uplink::start(
+                m, &cfg.site, &cfg.name,
+            )?)),
+            None => None,
+        };
+        #[cfg(not(feature = "mqtt"))]
+        let route = None;
+        let route = match route {
+            Some(r) => r,
+            None => Route::Tcp(match (&cfg.ca, cfg.plaintext) {
+                (Some(ca), false) => Some(crate::tls::connector(ca)?),
+                (None, true) => None,
+                (Some(_), true) => {
+                    return Err(Error::Config(
+                        "a CA and plaintext both given: choose one".into(),
+                    ));
+                }
+                (None, false) => {
+                    return Err(Error::Config(
+                        "no CA to verify the server with: give one, or plaintext for a \
+                         trusted network"
+                            .into(),
+                    ));
+                }
+            }),
         };
         let journal = Arc::new(Mutex::new(Journal::open(&cfg.spool)?));
         let stats = Arc::new(Mutex::new(GatewayStats::default()));
@@ -189,8 +199,7 @@ impl Gateway {
         ));
         let up_task = tokio::spawn(upstream_loop(
             cfg,
-            uplink,
-            tls,
+            route,
             journal.clone(),
             stats.clone(),
             fresh,
@@ -390,11 +399,19 @@ async fn tcp_session(
     Some((out_tx, in_rx))
 }
 
+/// Where a gateway's lines go.
+enum Route {
+    /// A TCP connection to the server (over TLS with a connector).
+    Tcp(Option<tokio_rustls::TlsConnector>),
+    /// The MQTT broker.
+    #[cfg(feature = "mqtt")]
+    Mqtt(crate::mqtt::Uplink),
+}
+
 #[allow(clippy::too_many_arguments)]
 async fn upstream_loop(
     cfg: GatewayConfig,
-    mut uplink: Option<crate::mqtt::Uplink>,
-    tls: Option<tokio_rustls::TlsConnector>,
+    mut route: Route,
     journal: Arc<Mutex<Journal>>,
     stats: Arc<Mutex<GatewayStats>>,
     fresh: Arc<Notify>,
@@ -407,12 +424,13 @@ async fn upstream_loop(
     let mut first = true;
     let mut backoff = Duration::from_millis(50);
     loop {
-        let session = match &mut uplink {
-            Some(u) => u.session().await,
-            None => tcp_session(&cfg, tls.as_ref()).await,
+        let session = match &mut route {
+            #[cfg(feature = "mqtt")]
+            Route::Mqtt(u) => u.session().await,
+            Route::Tcp(tls) => tcp_session(&cfg, tls.as_ref()).await,
         };
         let Some((out, mut inbound)) = session else {
-            if uplink.is_some() {
+            if !matches!(route, Route::Tcp(_)) {
                 return; // the MQTT client is gone
             }
             tokio::time::sleep(backoff).await;

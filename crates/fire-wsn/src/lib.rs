@@ -45,26 +45,50 @@
 //!
 //! ## Features
 //!
-//! - `cli` (default): the `fire-wsn` command-line tool (clap).
-//! - `serial` (default): a real serial port for the gateway (`serialport` without libudev).
+//! With no feature the crate is [`frame`], [`detect`], [`tree`] and [`sim`]'s building: the
+//! frames and the detection without tokio, SQLite, axum or MQTT.
+//!
+//! - `net`: what the gateway, the server and the client share: tokio, [`proto`], [`tls`],
+//!   [`clock`], [`journal`], the frame codec and [`sim::serve`].
+//! - `gateway`: [`gateway`] (implies `net`).
+//! - `server`: [`server`], [`store`] (SQLite) and [`client`] (implies `net`); with `gateway`
+//!   also [`demo`].
+//! - `web`: the server's dashboard, [`server::web`] (axum; implies `server`).
+//! - `mqtt`: many sites through a broker (rumqttc): [`mqtt`], the gateway's uplink with
+//!   `gateway`, the server's subscriber with `server`.
 //! - `mqtt-tls`: MQTT over TLS to the broker (rustls with ring; `--mqtt-ca FILE`).
+//! - `serial` (default): a real serial port for the gateway (`serialport` without libudev;
+//!   implies `gateway`).
+//! - `cli` (default): the `fire-wsn` command-line tool (clap): `gateway`, `server`, `web` and
+//!   `mqtt`.
 #![deny(missing_docs)]
 #![cfg_attr(docsrs, feature(doc_cfg))]
 
+#[cfg(feature = "server")]
 pub mod client;
+#[cfg(feature = "net")]
 pub mod clock;
+#[cfg(all(feature = "server", feature = "gateway"))]
 pub mod demo;
 pub mod detect;
 mod error;
 pub mod frame;
+#[cfg(feature = "gateway")]
 pub mod gateway;
+#[cfg(feature = "net")]
 pub mod journal;
+#[cfg(all(feature = "mqtt", any(feature = "gateway", feature = "server")))]
 pub mod mqtt;
+#[cfg(feature = "net")]
 pub mod proto;
+#[cfg(feature = "server")]
 pub mod server;
 pub mod sim;
+#[cfg(feature = "server")]
 pub mod store;
+#[cfg(any(feature = "gateway", feature = "server"))]
 mod sync;
+#[cfg(feature = "net")]
 pub mod tls;
 pub mod tree;
 

@@ -11,14 +11,20 @@ use std::str::FromStr;
 
 use core_math::rng::{Normal, SplitMix64};
 use serde::{Deserialize, Serialize};
+#[cfg(feature = "net")]
 use tokio::io::{AsyncRead, AsyncWrite, AsyncWriteExt};
+#[cfg(feature = "net")]
 use tokio_stream::StreamExt;
+#[cfg(feature = "net")]
 use tokio_util::codec::FramedRead;
 
 use crate::Error;
+#[cfg(feature = "net")]
 use crate::clock::Clock;
 use crate::detect::{Deltas, Rules};
-use crate::frame::{Agent, BROADCAST, Control, Frame, FrameCodec, NodeThresholds, Record, Status};
+#[cfg(feature = "net")]
+use crate::frame::FrameCodec;
+use crate::frame::{Agent, BROADCAST, Control, Frame, NodeThresholds, Record, Status};
 use crate::tree::{Role, Tree, TreeParams};
 
 /// A sensing node of the building.
@@ -753,6 +759,7 @@ impl Coordinator {
 /// skipped. With `garbage`, every answer is preceded by that many random bytes (line
 /// noise, for the decoder's resynchronisation). Returns the coordinator (its nodes' state)
 /// when the stream closes or breaks.
+#[cfg(feature = "net")]
 pub async fn serve<S>(
     mut coord: Coordinator,
     clock: Clock,

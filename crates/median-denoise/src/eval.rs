@@ -3,7 +3,6 @@ use std::time::Instant;
 
 use core_math::metrics;
 use image::{GrayImage, ImageBuffer, Pixel};
-use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::sample::Sample;
@@ -12,7 +11,8 @@ use crate::{Denoised, Method, denoise_image};
 type Img<P> = ImageBuffer<P, Vec<<P as Pixel>::Subpixel>>;
 
 /// Quality of one result.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Scores {
     /// PSNR in dB with the type's peak (255 or 65535).
     pub psnr: f64,

@@ -2,7 +2,6 @@
 //! saturated regions, an adaptive-window estimate from the noise-free neighbours, and a few
 //! refinement sweeps over the flagged pixels only.
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::plane::{BAND, LANES, Plane, any_set, flag, row_and_ahead, segments, set_positions};
@@ -14,8 +13,9 @@ use crate::sort::{block_sort8, lanes_sort8_blocks, median_small};
 /// smallest window holding `min_clean` of them, then `sweeps` refinement sweeps in which each
 /// flagged pixel takes a statistic of its 8 neighbours' current values (Jacobi: all flagged
 /// pixels at once).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum Rule {
     /// [`Rule::Median`] when the image's impulse fraction (outside solid saturated regions) is
     /// at most `switch_density`, else [`Rule::Smooth`] (the measured best of the two on each
@@ -33,8 +33,9 @@ pub enum Rule {
 ///
 /// Defaults: `keep_saturated = true`, `max_radius = 6`, `min_clean = 1`, `rule = Auto`,
 /// `switch_density = 0.3`, `sweeps = 2`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default))]
 pub struct ImprovedParams {
     /// Keep 0/MAX pixels that belong to a solid saturated (or black) region.
     pub keep_saturated: bool,

@@ -41,6 +41,7 @@
 //!
 //! - `cli` (default): the `median-denoise` command-line tool (clap); turn default features
 //!   off to depend on the library alone.
+//! - `serde` (with `cli`): `Serialize`/`Deserialize` on the parameter and result types.
 //! - `peers`: the Rust peers of `cargo xtask bench median-denoise` (imageproc's median).
 #![deny(missing_docs)]
 #![cfg_attr(docsrs, feature(doc_cfg))]
@@ -62,7 +63,6 @@ pub mod synth;
 use std::str::FromStr;
 
 use image::{DynamicImage, GrayImage, ImageBuffer, Luma, Pixel};
-use serde::{Deserialize, Serialize};
 
 pub use error::{Error, Result};
 pub use improved::ImprovedParams;
@@ -75,8 +75,9 @@ use plane::Plane;
 pub type Gray<T> = ImageBuffer<Luma<T>, Vec<T>>;
 
 /// A denoising method.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum Method {
     /// Our filter (the default).
     Improved(ImprovedParams),

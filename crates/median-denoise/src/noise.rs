@@ -10,7 +10,8 @@ type Img<P> = ImageBuffer<P, Vec<<P as Pixel>::Subpixel>>;
 
 /// Salt-and-pepper noise: each sample is, independently with probability `density`, replaced
 /// by salt ([`Sample::MAX`]) with probability `salt_ratio`, else by pepper (0).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct SaltPepper {
     /// Probability that a sample is hit, in `[0, 1]`.
     pub density: f64,

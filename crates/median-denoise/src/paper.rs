@@ -1,7 +1,6 @@
 //! The paper's improved adaptive median filter, with every open decision made (see
 //! [`PaperParams`] and `docs/median-denoise.md`).
 use core_math::window::{max_filter_rows, min_filter_rows};
-use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::plane::{
@@ -21,8 +20,9 @@ use crate::sort::{med3, med5, med7, sort_lower, sort3, sort5, sort8};
 /// Defaults: `r1 = 0.5`, `r2 = 0.8`, `exclude_flagged = true` (the best of the sweep over both
 /// readings that `cargo xtask reproduce median-denoise` reruns: mean PSNR over camera, coins
 /// and brick at 5-90 % noise), `density_window = 5`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default))]
 pub struct PaperParams {
     /// Eq. (8): local noise density up to which the 3 × 3 window is used.
     pub r1: f64,

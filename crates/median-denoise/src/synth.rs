@@ -7,14 +7,14 @@
 //! fringe pattern (clipped at 0 and 255). [`centre_error`]: grey-centroid per column.
 use core_math::rng::SplitMix64;
 use image::{GrayImage, Luma};
-use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
 /// Parameters of [`stripes`]. Defaults: 512 × 512, 6 lines, σ = 2.2 px, peak 600 (cores
 /// saturated over about ±2.6 px), background 35 ± 30 with 3 LSB grain, seed 1.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default))]
 pub struct StripeParams {
     /// Width in pixels.
     pub width: u32,

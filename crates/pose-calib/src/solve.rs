@@ -123,6 +123,15 @@ impl SolveParams {
     }
 }
 
+impl core_math::validate::ParamGuard for SolveParams {
+    type Checked = ValidSolveParams;
+    type Error = Error;
+    /// [`SolveParams::check`].
+    fn check(self) -> Result<ValidSolveParams, Error> {
+        SolveParams::check(self)
+    }
+}
+
 /// Validated [`SolveParams`] (`Default` is the validated default).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ValidSolveParams(SolveParams);

@@ -14,14 +14,14 @@
 //! r = 60, ε = 1e-4, here with the fast filter at s = 4).
 use core_math::window::min_filter_rows;
 use rayon::prelude::*;
-use serde::Serialize;
 
 use crate::error::{Error, in_range, positive};
 use crate::guided::fast_guided_filter_into;
 use crate::planes::Rgb;
 
 /// Parameters of the dark-channel methods (defaults in [`DcpParams::default`]).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct DcpParams {
     /// Patch radius (7: a 15 × 15 patch).
     pub patch_radius: usize,

@@ -17,7 +17,8 @@ use crate::error::{Error, in_range, positive};
 use crate::planes::Rgb;
 
 /// A water type: per-metre transmission ratio `N` for R, G, B.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct Water {
     /// Jerlov class.
     pub name: &'static str,
@@ -90,10 +91,10 @@ pub fn fill_depth(mut metres: Vec<f32>, scale: f32) -> Result<Vec<f32>, Error> {
         .filter(|v| v.is_finite() && *v > 0.0)
         .fold(0.0f32, f32::max);
     if far == 0.0 {
-        return Err(Error::Param {
+        return Err(Error::InvalidParameter {
             name: "depth",
             value: 0.0,
-            why: "has no valid (positive, finite) pixel",
+            reason: "has no valid (positive, finite) pixel",
         });
     }
     for v in &mut metres {
@@ -135,12 +136,13 @@ pub fn render(
     background_depth_m: f32,
 ) -> Result<(Rgb, Medium), Error> {
     if depth_m.len() != clean.len() {
-        return Err(Error::Size(
-            clean.width as u32,
-            clean.height as u32,
-            depth_m.len() as u32,
-            1,
-        ));
+        return Err(Error::Length {
+            what: "depth map",
+            width: clean.width,
+            height: clean.height,
+            expected: clean.len(),
+            got: depth_m.len(),
+        });
     }
     in_range(
         "background_depth_m",
@@ -149,10 +151,10 @@ pub fn render(
         100.0,
     )?;
     if let Some(&d) = depth_m.iter().find(|d| !(d.is_finite() && **d >= 0.0)) {
-        return Err(Error::Param {
+        return Err(Error::InvalidParameter {
             name: "depth",
             value: f64::from(d),
-            why: "must be finite and non-negative (metres)",
+            reason: "must be finite and non-negative (metres)",
         });
     }
     let b = background_light(water, background_depth_m);

@@ -12,13 +12,16 @@ use crate::error::{Error, positive};
 use crate::planes::box_downsample;
 
 fn check(guide: &[f32], p: &[f32], w: usize, h: usize, eps: f32) -> Result<(), Error> {
-    if guide.len() != w * h || p.len() != w * h || w == 0 || h == 0 {
-        return Err(Error::Size(
-            w as u32,
-            h as u32,
-            guide.len() as u32,
-            p.len() as u32,
-        ));
+    for (what, got) in [("guide", guide.len()), ("input", p.len())] {
+        if got != w * h || w == 0 || h == 0 {
+            return Err(Error::Length {
+                what,
+                width: w,
+                height: h,
+                expected: w * h,
+                got,
+            });
+        }
     }
     positive("eps", f64::from(eps))?;
     Ok(())

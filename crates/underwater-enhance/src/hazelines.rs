@@ -18,7 +18,6 @@
 //! The background light comes from He's rule ([`crate::dcp::estimate_background`]) unless
 //! one is given: the paper finds it from the largest smooth region; both pick the brightest
 //! haze-only area.
-use serde::Serialize;
 
 use crate::dcp::{DcpParams, dark_channel, estimate_background, recover_with, refine};
 use crate::error::Error;
@@ -27,7 +26,8 @@ use crate::planes::Rgb;
 use crate::wb::{WhiteBalance, illuminant};
 
 /// Parameters (defaults in [`HazeLinesParams::default`]).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct HazeLinesParams {
     /// Points on the sphere (500, as in the paper).
     pub points: usize,
@@ -211,10 +211,10 @@ impl HazeLines {
     /// Builds the table for `p.points` points (validated: 10-65535).
     pub fn new(p: &HazeLinesParams) -> Result<Self, Error> {
         if p.points < 10 || p.points > u16::MAX as usize {
-            return Err(Error::Param {
+            return Err(Error::InvalidParameter {
                 name: "points",
                 value: p.points as f64,
-                why: "must be 10-65535",
+                reason: "must be 10-65535",
             });
         }
         Ok(Self {
@@ -237,10 +237,10 @@ impl HazeLines {
         p: &HazeLinesParams,
     ) -> Result<&'static Water, Error> {
         if p.waters.is_empty() || p.choose_scale == 0 {
-            return Err(Error::Param {
+            return Err(Error::InvalidParameter {
                 name: "choose_scale",
                 value: p.choose_scale as f64,
-                why: "need at least one water type and a scale ≥ 1",
+                reason: "need at least one water type and a scale ≥ 1",
             });
         }
         let small = img.downsample(p.choose_scale);

@@ -9,7 +9,6 @@
 //! haze-lines in the water type's attenuation space ([`crate::hazelines`]), and each channel is
 //! recovered with its own `t_c = t_B^{β_c/β_B}`. The water type is chosen by gray world among
 //! the Jerlov classes.
-use serde::Serialize;
 
 use crate::error::Error;
 use crate::hazelines::{HazeLines, HazeLinesParams, restore};
@@ -19,7 +18,8 @@ use crate::slic::Segments;
 use crate::wb::white_balance;
 
 /// Parameters (defaults: the paper pipeline's and haze-lines' defaults).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct ImprovedParams {
     /// Superpixels, stepwise quantile, white balance, guided filter, `t0`.
     pub paper: PaperParams,

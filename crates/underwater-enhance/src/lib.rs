@@ -30,6 +30,7 @@
 //!
 //! - `cli` (default): the `underwater-enhance` command-line tool (clap); turn default
 //!   features off to depend on the library alone.
+//! - `serde` (with `cli`): `Serialize` on the parameter and result types.
 #![deny(missing_docs)]
 #![cfg_attr(docsrs, feature(doc_cfg))]
 

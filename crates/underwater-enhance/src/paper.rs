@@ -24,7 +24,6 @@
 //! most 80 % of the image ([`PaperParams::floor_gate`]) (`docs/underwater-enhance.md`,
 //! Reproduction).
 use rayon::prelude::*;
-use serde::Serialize;
 
 use crate::dcp::{
     DcpParams, dark_channel_into, estimate_background, refine_and_recover_into, transmission_into,
@@ -35,7 +34,8 @@ use crate::slic::{Segments, SlicParams, lab_planes, slic_lab};
 use crate::wb::{WhiteBalance, white_balance_in_place};
 
 /// Parameters (defaults in [`PaperParams::default`]).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct PaperParams {
     /// Superpixels.
     pub slic: SlicParams,
@@ -59,7 +59,8 @@ pub struct PaperParams {
 }
 
 /// How the pipeline finds the background light.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub enum Background {
     /// The brightest superpixel of at least half the median size, per-channel median of its
     /// pixels (the paper's "red block").
@@ -653,7 +654,7 @@ mod tests {
             },
         ] {
             assert!(
-                matches!(enhance(&img, &bad), Err(Error::Param { .. })),
+                matches!(enhance(&img, &bad), Err(Error::InvalidParameter { .. })),
                 "{bad:?}"
             );
         }

@@ -62,10 +62,10 @@ impl Rgb {
     /// to 8-bit RGB). `name` labels the error for a grayscale image.
     pub fn from_dynamic(img: &image::DynamicImage, name: &str) -> Result<Self, Error> {
         if !img.color().has_color() {
-            return Err(Error::NotColour(
-                name.to_string(),
-                format!("{:?}", img.color()),
-            ));
+            return Err(Error::NotColour {
+                image: name.to_string(),
+                color: format!("{:?}", img.color()),
+            });
         }
         Ok(Self::from_image(&img.to_rgb8()))
     }

@@ -29,13 +29,13 @@
 //! own 8-bit path uses lookup tables, so a few pixels differ by one level. Measured on the
 //! four images: UIQM and its terms agree to the last digit; UCIQE within 2.9e-3 (its
 //! luminance contrast within 1.1e-2, its chroma spread and saturation within 6e-4).
-use serde::Serialize;
 
 use crate::color::srgb_to_lab;
 use crate::planes::Rgb;
 
 /// UIQM and its three terms.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct Uiqm {
     /// The colourfulness term.
     pub uicm: f64,
@@ -48,7 +48,8 @@ pub struct Uiqm {
 }
 
 /// UCIQE and its three terms.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct Uciqe {
     /// Chroma spread σ_c.
     pub var_chr: f64,

@@ -8,14 +8,14 @@
 //! and components smaller than `S²/4` pixels join an adjacent segment (Achanta's
 //! post-processing), so every returned segment is 4-connected.
 use rayon::prelude::*;
-use serde::Serialize;
 
 use crate::color::srgb_to_lab;
 use crate::error::{Error, positive};
 use crate::planes::Rgb;
 
 /// SLIC parameters (defaults in [`SlicParams::default`]).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct SlicParams {
     /// Desired number of segments `K` (default 200).
     pub segments: usize,
@@ -179,10 +179,10 @@ pub fn slic_lab(
     p: &SlicParams,
 ) -> Result<Segments, Error> {
     if p.segments == 0 || p.segments > w * h {
-        return Err(Error::Param {
+        return Err(Error::InvalidParameter {
             name: "segments",
             value: p.segments as f64,
-            why: "must be in 1..=pixels",
+            reason: "must be in 1..=pixels",
         });
     }
     positive("compactness", f64::from(p.compactness))?;

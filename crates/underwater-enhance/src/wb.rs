@@ -5,12 +5,12 @@
 //! shades of gray (Finlayson & Trezzi 2004): the Minkowski `p`-mean (p = 6 by default);
 //! white patch: the channel's 99th percentile (a robust maximum).
 use rayon::prelude::*;
-use serde::Serialize;
 
 use crate::planes::Rgb;
 
 /// A white-balance method.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub enum WhiteBalance {
     /// Channel means.
     GrayWorld,

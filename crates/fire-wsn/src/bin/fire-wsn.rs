@@ -141,85 +141,9 @@ enum DbVerb {
 #[derive(Subcommand)]
 enum Verb {
     /// Run the server: gateways and clients over TLS, the dashboard, the database.
-    Server {
-        /// The address gateways and clients connect to (or [server] listen).
-        #[arg(long)]
-        listen: Option<String>,
-        /// The SQLite database (or [server] db).
-        #[arg(long)]
-        db: Option<PathBuf>,
-        /// The TLS certificate chain (PEM).
-        #[arg(long, requires = "tls_key")]
-        tls_cert: Option<PathBuf>,
-        /// The TLS private key (PEM).
-        #[arg(long, requires = "tls_cert")]
-        tls_key: Option<PathBuf>,
-        /// No TLS (a test network only).
-        #[arg(long)]
-        plaintext: bool,
-        /// The config file (TOML, mode 0600: it may hold tokens and password hashes).
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Serve the dashboard on this address.
-        #[arg(long)]
-        http: Option<String>,
-        /// The default site's name.
-        #[arg(long)]
-        site: Option<String>,
-        /// More sites, comma-separated.
-        #[arg(long, value_delimiter = ',')]
-        sites: Vec<String>,
-        #[command(flatten)]
-        mqtt: MqttArgs,
-    },
+    Server(ServerArgs),
     /// Run a gateway: a serial coordinator (or the simulator) to the server or the broker.
-    Gateway {
-        /// The coordinator's serial device.
-        #[arg(long, conflicts_with = "sim", required_unless_present = "sim")]
-        serial: Option<String>,
-        /// The serial rate.
-        #[arg(long, default_value_t = 115_200, value_parser = clap::value_parser!(u32).range(1..=4_000_000))]
-        baud: u32,
-        /// Simulate the building instead: normal, butter-lamps, smouldering, flaming,
-        /// sensor-fault, node-death or link-loss.
-        #[arg(long)]
-        sim: Option<ScenarioKind>,
-        /// The server, HOST:PORT (or --mqtt).
-        #[arg(long, conflicts_with = "mqtt", required_unless_present = "mqtt")]
-        server: Option<String>,
-        /// The gateway's name.
-        #[arg(long, default_value = "gateway")]
-        name: String,
-        /// The site (over MQTT).
-        #[arg(long, default_value = "site")]
-        site: String,
-        /// Nodes above murals: water is never released there.
-        #[arg(long, value_parser = nodes)]
-        mural_nodes: Option<Vec<u16>>,
-        /// The CA certificate that verifies the server.
-        #[arg(long, conflicts_with = "plaintext")]
-        ca: Option<PathBuf>,
-        /// No TLS (a test network only).
-        #[arg(long)]
-        plaintext: bool,
-        /// The journal of unacknowledged readings.
-        #[arg(long, default_value = "fire-wsn-spool")]
-        spool: PathBuf,
-        /// The simulated clock's speed.
-        #[arg(long, default_value = "1", value_parser = positive, allow_negative_numbers = true)]
-        speed: f64,
-        /// Stop after this many seconds.
-        #[arg(long, value_parser = positive, allow_negative_numbers = true)]
-        duration: Option<f64>,
-        /// The poll period, s.
-        #[arg(long, default_value = "2", value_parser = positive, allow_negative_numbers = true)]
-        poll: f64,
-        /// Print the final counts as JSON.
-        #[arg(long)]
-        json: bool,
-        #[command(flatten)]
-        mqtt: MqttArgs,
-    },
+    Gateway(GatewayArgs),
     /// Simulate the building's coordinator on stdin/stdout or a serial port.
     Sim {
         /// normal, butter-lamps, smouldering, flaming, sensor-fault, node-death or link-loss.
@@ -284,16 +208,36 @@ fn pretty(v: &impl serde::Serialize) -> Result<String, String> {
 }
 
 /// The server verb's arguments.
+#[derive(clap::Args)]
 struct ServerArgs {
+    /// The address gateways and clients connect to (or [server] listen).
+    #[arg(long)]
     listen: Option<String>,
+    /// The SQLite database (or [server] db).
+    #[arg(long)]
     db: Option<PathBuf>,
+    /// The TLS certificate chain (PEM).
+    #[arg(long, requires = "tls_key")]
     tls_cert: Option<PathBuf>,
+    /// The TLS private key (PEM).
+    #[arg(long, requires = "tls_cert")]
     tls_key: Option<PathBuf>,
+    /// No TLS (a test network only).
+    #[arg(long)]
     plaintext: bool,
+    /// The config file (TOML, mode 0600: it may hold tokens and password hashes).
+    #[arg(long)]
     config: Option<PathBuf>,
+    /// Serve the dashboard on this address.
+    #[arg(long)]
     http: Option<String>,
+    /// The default site's name.
+    #[arg(long)]
     site: Option<String>,
+    /// More sites, comma-separated.
+    #[arg(long, value_delimiter = ',')]
     sites: Vec<String>,
+    #[command(flatten)]
     mqtt: MqttArgs,
 }
 
@@ -391,21 +335,52 @@ fn coordinator(kind: ScenarioKind) -> Coordinator {
 }
 
 /// The gateway verb's arguments.
+#[derive(clap::Args)]
 struct GatewayArgs {
+    /// The coordinator's serial device.
+    #[arg(long, conflicts_with = "sim", required_unless_present = "sim")]
     serial: Option<String>,
+    /// The serial rate.
+    #[arg(long, default_value_t = 115_200, value_parser = clap::value_parser!(u32).range(1..=4_000_000))]
     baud: u32,
+    /// Simulate the building instead: normal, butter-lamps, smouldering, flaming,
+    /// sensor-fault, node-death or link-loss.
+    #[arg(long)]
     sim: Option<ScenarioKind>,
+    /// The server, HOST:PORT (or --mqtt).
+    #[arg(long, conflicts_with = "mqtt", required_unless_present = "mqtt")]
     server: Option<String>,
+    /// The gateway's name.
+    #[arg(long, default_value = "gateway")]
     name: String,
+    /// The site (over MQTT).
+    #[arg(long, default_value = "site")]
     site: String,
+    /// Nodes above murals: water is never released there.
+    #[arg(long, value_parser = nodes)]
     mural_nodes: Option<Vec<u16>>,
+    /// The CA certificate that verifies the server.
+    #[arg(long, conflicts_with = "plaintext")]
     ca: Option<PathBuf>,
+    /// No TLS (a test network only).
+    #[arg(long)]
     plaintext: bool,
+    /// The journal of unacknowledged readings.
+    #[arg(long, default_value = "fire-wsn-spool")]
     spool: PathBuf,
+    /// The simulated clock's speed.
+    #[arg(long, default_value = "1", value_parser = positive, allow_negative_numbers = true)]
     speed: f64,
+    /// Stop after this many seconds.
+    #[arg(long, value_parser = positive, allow_negative_numbers = true)]
     duration: Option<f64>,
+    /// The poll period, s.
+    #[arg(long, default_value = "2", value_parser = positive, allow_negative_numbers = true)]
     poll: f64,
+    /// Print the final counts as JSON.
+    #[arg(long)]
     json: bool,
+    #[command(flatten)]
     mqtt: MqttArgs,
 }
 
@@ -775,62 +750,8 @@ fn main() -> ExitCode {
         )
         .init();
     let out = match Cli::parse().verb {
-        Verb::Server {
-            listen,
-            db,
-            tls_cert,
-            tls_key,
-            plaintext,
-            config,
-            http,
-            site,
-            sites,
-            mqtt,
-        } => server_cmd(ServerArgs {
-            listen,
-            db,
-            tls_cert,
-            tls_key,
-            plaintext,
-            config,
-            http,
-            site,
-            sites,
-            mqtt,
-        }),
-        Verb::Gateway {
-            serial,
-            baud,
-            sim,
-            server,
-            name,
-            site,
-            mural_nodes,
-            ca,
-            plaintext,
-            spool,
-            speed,
-            duration,
-            poll,
-            json,
-            mqtt,
-        } => gateway_cmd(GatewayArgs {
-            serial,
-            baud,
-            sim,
-            server,
-            name,
-            site,
-            mural_nodes,
-            ca,
-            plaintext,
-            spool,
-            speed,
-            duration,
-            poll,
-            json,
-            mqtt,
-        }),
+        Verb::Server(a) => server_cmd(a),
+        Verb::Gateway(a) => gateway_cmd(a),
         Verb::Sim {
             scenario,
             speed,

@@ -115,6 +115,7 @@ pub fn events_topic(site: &str) -> String {
 }
 
 /// (site, gateway, leaf) of a gateway topic.
+#[cfg(feature = "server")]
 pub(crate) fn parse_topic(t: &str) -> Option<(&str, &str, &str)> {
     let mut p = t.split('/');
     match (p.next(), p.next(), p.next(), p.next(), p.next(), p.next()) {

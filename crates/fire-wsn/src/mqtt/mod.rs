@@ -29,8 +29,11 @@
 //! (`server/broker.rs`), so the gateway imports nothing of the server.
 
 mod config;
+#[cfg(feature = "gateway")]
 mod uplink;
 
+#[cfg(feature = "server")]
 pub(crate) use config::parse_topic;
 pub use config::{MqttConfig, events_topic, gateway_topic, node_topic};
+#[cfg(feature = "gateway")]
 pub(crate) use uplink::Uplink;

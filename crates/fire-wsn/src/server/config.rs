@@ -349,6 +349,7 @@ impl Credentials {
     /// Whether a gateway called `name` may report to `site` over the broker (whose ACL
     /// authenticated it): one configured there, or any name when the site has no configured
     /// gateway and a shared gateway token exists.
+    #[cfg_attr(not(feature = "mqtt"), allow(dead_code))] // read by the MQTT subscriber
     pub(crate) fn broker_gateway(&self, site: &str, name: &str) -> bool {
         match self.gateways.get(name) {
             Some(g) => g.site == site,
@@ -397,6 +398,7 @@ pub struct ServerConfig {
     /// Where the web dashboard listens (default: no dashboard).
     pub http: Option<String>,
     /// The MQTT broker to take sites from (default: none).
+    #[cfg(feature = "mqtt")]
     pub mqtt: Option<crate::mqtt::MqttConfig>,
     /// Floor-plan positions (default: none; the dashboard then lists nodes only).
     pub plan: Vec<PlanNode>,
@@ -429,6 +431,7 @@ impl ServerConfig {
             command_timeout_s: 10.0,
             site: "site".into(),
             http: None,
+            #[cfg(feature = "mqtt")]
             mqtt: None,
             plan: Vec::new(),
             sites: Vec::new(),

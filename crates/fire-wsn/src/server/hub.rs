@@ -63,6 +63,7 @@ const VERIFYING: usize = 2;
 pub(crate) struct Shared {
     pub(crate) creds: Credentials,
     pub(crate) users: Users,
+    #[cfg_attr(not(feature = "web"), allow(dead_code))] // the dashboard's; read by `web`
     pub(crate) sessions: Sessions,
     /// Password checks running at once (each costs tens of milliseconds of a core).
     verifying: tokio::sync::Semaphore,
@@ -80,6 +81,7 @@ pub(crate) struct Shared {
     pub(crate) plan: Vec<PlanNode>,
     pub(crate) faults: Faults,
     /// Whether the dashboard is served over TLS (its cookie is then `Secure`).
+    #[cfg_attr(not(feature = "web"), allow(dead_code))] // the dashboard's; read by `web`
     pub(crate) https: bool,
 }
 
@@ -293,6 +295,7 @@ impl Shared {
     }
 
     /// Logs a refused hello or command on `site`.
+    #[cfg_attr(not(feature = "mqtt"), allow(dead_code))] // read by the MQTT subscriber
     pub(crate) fn refused(&self, site: &Site, peer: &str, what: String, why: String) {
         tracing::warn!(site = %site.name, %peer, %what, %why, "refused");
         let job = Job::Refused {

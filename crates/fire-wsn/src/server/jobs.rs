@@ -106,10 +106,12 @@ pub(crate) enum Job {
         why: String,
     },
     Status(oneshot::Sender<Vec<Event>>),
+    #[cfg_attr(not(feature = "web"), allow(dead_code))] // the dashboard's; read by `web`
     Snapshot {
         operator: bool,
         reply: oneshot::Sender<Snapshot>,
     },
+    #[cfg_attr(not(feature = "web"), allow(dead_code))] // the dashboard's; read by `web`
     History {
         node: u16,
         reply: oneshot::Sender<Vec<proto::HistoryPoint>>,
@@ -122,5 +124,6 @@ pub(crate) enum Job {
 /// stream) and the message itself (the MQTT relay).
 pub(crate) struct Published {
     pub(crate) line: String,
+    #[cfg_attr(not(feature = "mqtt"), allow(dead_code))] // read by the MQTT subscriber
     pub(crate) down: Down,
 }

@@ -38,12 +38,14 @@ use tokio::sync::watch;
 
 use crate::Error;
 
+#[cfg(feature = "mqtt")]
 mod broker;
 mod config;
 mod hub;
 mod jobs;
 mod tcp;
 mod users;
+#[cfg(feature = "web")]
 pub mod web;
 mod writer;
 
@@ -107,6 +109,12 @@ impl Server {
             }
         };
         let creds = Credentials::new(cfg.tokens.clone(), &cfg.gateways, &cfg.site, &allowed)?;
+        #[cfg(not(feature = "web"))]
+        if let Some(h) = &cfg.http {
+            return Err(Error::Config(format!(
+                "a dashboard on {h}: this build has none (feature `web`)"
+            )));
+        }
         let users = users::Users::new(&cfg.users, &allowed)?;
         let shared = Arc::new(Shared::new(&cfg, creds, users, allowed));
         // validates the site name and the engine's configuration
@@ -147,7 +155,6 @@ impl Server {
             sites = ?shared.allowed,
             gateways = cfg.gateways.len(),
             http = ?http.as_ref().map(|(_, a)| *a),
-            mqtt = ?cfg.mqtt.as_ref().map(|m| &m.broker),
             "server started"
         );
         let (stop, stopped) = watch::channel(false);
@@ -180,10 +187,13 @@ impl Server {
             stopped.clone(),
         ));
         let http_addr = http.as_ref().map(|(_, a)| *a);
+        #[cfg(feature = "web")]
         if let Some((l, _)) = http {
             tokio::spawn(web::serve(l, tls, shared.clone(), stopped.clone()));
         }
+        #[cfg(feature = "mqtt")]
         if let Some(m) = &cfg.mqtt {
+            tracing::info!(broker = %m.broker, "sites from the MQTT broker");
             broker::serve(m.clone(), shared.clone(), stopped.clone())?;
         }
         Ok(Server {

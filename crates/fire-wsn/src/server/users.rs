@@ -104,6 +104,7 @@ impl Who {
     }
 
     /// The user's name (tokens have none).
+    #[cfg_attr(not(feature = "web"), allow(dead_code))] // the dashboard's; read by `web`
     pub(crate) fn user(&self) -> Option<&str> {
         match self {
             Who::Token(_) => None,
@@ -182,8 +183,10 @@ pub const SESSION_TTL: Duration = Duration::from_secs(12 * 3600);
 /// How long a dashboard session may go unused.
 pub const SESSION_IDLE: Duration = Duration::from_secs(30 * 60);
 /// Sessions kept at most; past it the one unused longest is dropped.
+#[cfg_attr(not(feature = "web"), allow(dead_code))] // the dashboard's; read by `web`
 const SESSIONS: usize = 10_000;
 
+#[cfg_attr(not(feature = "web"), allow(dead_code))] // the dashboard's; read by `web`
 struct Session {
     who: Who,
     created: Instant,
@@ -193,10 +196,12 @@ struct Session {
 /// The dashboard's sessions: random ids (256 bits from the OS) mapped to who logged in; the
 /// cookie holds only the id, so logging out (or expiry) revokes it for good.
 #[derive(Default)]
+#[cfg_attr(not(feature = "web"), allow(dead_code))] // the dashboard's; read by `web`
 pub(crate) struct Sessions {
     map: std::sync::Mutex<HashMap<String, Session>>,
 }
 
+#[cfg_attr(not(feature = "web"), allow(dead_code))] // the dashboard's; read by `web`
 impl Sessions {
     /// A new session for `who`; its id.
     pub(crate) fn create(&self, who: Who) -> String {
@@ -241,6 +246,7 @@ impl Sessions {
     }
 }
 
+#[cfg_attr(not(feature = "web"), allow(dead_code))] // the dashboard's; read by `web`
 fn live(s: &Session, now: Instant) -> bool {
     now.duration_since(s.created) < SESSION_TTL && now.duration_since(s.used) < SESSION_IDLE
 }

@@ -48,39 +48,7 @@ impl From<Tuning> for Method {
 #[derive(Subcommand)]
 enum Verb {
     /// Simulate the closed loop from a start temperature to a setpoint.
-    Simulate {
-        /// Setpoint, °C.
-        #[arg(long, allow_negative_numbers = true)]
-        setpoint: f64,
-        /// Ambient (and heat-sink) temperature, °C.
-        #[arg(long, default_value_t = 25.0, allow_negative_numbers = true)]
-        ambient: f64,
-        /// Start temperature of the diode, °C (default: the ambient).
-        #[arg(long, allow_negative_numbers = true)]
-        initial: Option<f64>,
-        /// Simulated time, s.
-        #[arg(long, default_value_t = 300.0, allow_negative_numbers = true)]
-        duration: f64,
-        /// pid, incremental, onoff, p or paper.
-        #[arg(long, default_value = "pid")]
-        controller: ControllerKind,
-        /// `auto` (tuned by --tune) or KP,TI,TD: KP in drive per kelvin (drive 1 = full PWM),
-        /// TI and TD in seconds (TI = inf: no integral).
-        #[arg(long, default_value = "auto", value_parser = parse_gains)]
-        gains: GainsArg,
-        /// The tuning behind `--gains auto`.
-        #[arg(long = "tune", value_enum, default_value = "simc")]
-        tuning: Tuning,
-        /// The measurement-noise seed.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Write the trace as CSV (`-`: standard output).
-        #[arg(long)]
-        csv: Option<OutputArg>,
-        /// Print JSON (the metrics and the trace).
-        #[arg(long)]
-        json: bool,
-    },
+    Simulate(SimArgs),
     /// Tune the PID on the default plant.
     Tune {
         /// The tuning method.
@@ -136,16 +104,38 @@ fn parse_gains(s: &str) -> Result<GainsArg, String> {
 }
 
 /// The simulate verb's arguments.
+#[derive(clap::Args)]
 struct SimArgs {
+    /// Setpoint, °C.
+    #[arg(long, allow_negative_numbers = true)]
     setpoint: f64,
+    /// Ambient (and heat-sink) temperature, °C.
+    #[arg(long, default_value_t = 25.0, allow_negative_numbers = true)]
     ambient: f64,
-    initial: f64,
+    /// Start temperature of the diode, °C (default: the ambient).
+    #[arg(long, allow_negative_numbers = true)]
+    initial: Option<f64>,
+    /// Simulated time, s.
+    #[arg(long, default_value_t = 300.0, allow_negative_numbers = true)]
     duration: f64,
+    /// pid, incremental, onoff, p or paper.
+    #[arg(long, default_value = "pid")]
     controller: ControllerKind,
+    /// `auto` (tuned by --tune) or KP,TI,TD: KP in drive per kelvin (drive 1 = full PWM),
+    /// TI and TD in seconds (TI = inf: no integral).
+    #[arg(long, default_value = "auto", value_parser = parse_gains)]
     gains: GainsArg,
+    /// The tuning behind `--gains auto`.
+    #[arg(long = "tune", value_enum, default_value = "simc")]
     tuning: Tuning,
+    /// The measurement-noise seed.
+    #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Write the trace as CSV (`-`: standard output).
+    #[arg(long)]
     csv: Option<OutputArg>,
+    /// Print JSON (the metrics and the trace).
+    #[arg(long)]
     json: bool,
 }
 
@@ -153,12 +143,12 @@ fn simulate_cmd(a: SimArgs) -> Result<String> {
     let SimArgs {
         setpoint,
         ambient,
-        initial,
         duration,
         controller,
         seed,
         ..
     } = a;
+    let initial = a.initial.unwrap_or(ambient);
     let plant = PlantParams::default();
     let gains = match a.gains {
         GainsArg::Auto => tune::auto_gains(&plant, ambient, setpoint, a.tuning.into())?,
@@ -241,29 +231,7 @@ fn tune_cmd(m: Tuning, ambient: f64, setpoint: f64, as_json: bool) -> Result<Str
 
 fn run(cli: Cli) -> Result<String> {
     match cli.verb {
-        Verb::Simulate {
-            setpoint,
-            ambient,
-            initial,
-            duration,
-            controller,
-            gains,
-            tuning,
-            seed,
-            csv,
-            json,
-        } => simulate_cmd(SimArgs {
-            setpoint,
-            ambient,
-            initial: initial.unwrap_or(ambient),
-            duration,
-            controller,
-            gains,
-            tuning,
-            seed,
-            csv,
-            json,
-        }),
+        Verb::Simulate(a) => simulate_cmd(a),
         Verb::Tune {
             method,
             ambient,

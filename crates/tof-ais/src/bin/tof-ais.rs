@@ -35,37 +35,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Verb {
     /// Simulate the camera with (or without) automatic illumination.
-    Simulate {
-        /// The scene JSON (`-`: standard input); or --target with --distance.
-        #[arg(required_unless_present = "target", conflicts_with = "target")]
-        scene: Option<InputArg>,
-        /// A flat wall of this material: gypsum, plastic, metal, rough_brick, smooth_brick,
-        /// mirror.
-        #[arg(long, requires = "distance")]
-        target: Option<String>,
-        /// The flat wall's distance, m.
-        #[arg(long, requires = "target", allow_negative_numbers = true)]
-        distance: Option<f64>,
-        /// Frames to simulate.
-        #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u32).range(1..=100_000))]
-        frames: u32,
-        /// Automatic illumination on or off.
-        #[arg(long, default_value = "on", value_parser = ["on", "off"])]
-        ais: String,
-        /// paper, near, average, center or saturation-aware.
-        #[arg(long, default_value = "saturation-aware")]
-        meter: Meter,
-        /// Laser power: a fraction in (0, 1] or a percentage (> 1, e.g. 51): the fixed power
-        /// with `--ais off`, the start with `--ais on`.
-        #[arg(long, default_value_t = 0.51, allow_negative_numbers = true)]
-        power: f64,
-        /// The noise seed.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Print JSON (every frame and the summary).
-        #[arg(long)]
-        json: bool,
-    },
+    Simulate(SimArgs),
     /// Meter a real frame: 16-bit gray PNGs of equal size, depth in millimetres (0 = invalid),
     /// amplitude in sensor LSB (65535 = saturated).
     Meter {
@@ -93,22 +63,42 @@ enum Verb {
 }
 
 /// The simulate verb's arguments.
+#[derive(clap::Args)]
 struct SimArgs {
+    /// The scene JSON (`-`: standard input); or --target with --distance.
+    #[arg(required_unless_present = "target", conflicts_with = "target")]
     scene: Option<InputArg>,
+    /// A flat wall of this material: gypsum, plastic, metal, rough_brick, smooth_brick,
+    /// mirror.
+    #[arg(long, requires = "distance")]
     target: Option<String>,
+    /// The flat wall's distance, m.
+    #[arg(long, requires = "target", allow_negative_numbers = true)]
     distance: Option<f64>,
+    /// Frames to simulate.
+    #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     frames: u32,
-    ais: bool,
+    /// Automatic illumination on or off.
+    #[arg(long, default_value = "on", value_parser = ["on", "off"])]
+    ais: String,
+    /// paper, near, average, center or saturation-aware.
+    #[arg(long, default_value = "saturation-aware")]
     meter: Meter,
+    /// Laser power: a fraction in (0, 1] or a percentage (> 1, e.g. 51): the fixed power
+    /// with `--ais off`, the start with `--ais on`.
+    #[arg(long, default_value_t = 0.51, allow_negative_numbers = true)]
     power: f64,
+    /// The noise seed.
+    #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Print JSON (every frame and the summary).
+    #[arg(long)]
     json: bool,
 }
 
 fn simulate_cmd(a: SimArgs) -> Result<String> {
-    let SimArgs {
-        ais, meter, seed, ..
-    } = a;
+    let SimArgs { meter, seed, .. } = a;
+    let ais = a.ais == "on";
     let power = if a.power > 1.0 {
         a.power / 100.0
     } else {
@@ -252,27 +242,7 @@ fn meter_cmd(
 
 fn run_cli(cli: Cli) -> Result<String> {
     match cli.verb {
-        Verb::Simulate {
-            scene,
-            target,
-            distance,
-            frames,
-            ais,
-            meter,
-            power,
-            seed,
-            json,
-        } => simulate_cmd(SimArgs {
-            scene,
-            target,
-            distance,
-            frames,
-            ais: ais == "on",
-            meter,
-            power,
-            seed,
-            json,
-        }),
+        Verb::Simulate(a) => simulate_cmd(a),
         Verb::Meter {
             depth,
             amplitude,
