@@ -3,6 +3,9 @@ use std::time::Instant;
 
 use crate::util::{cargo, run_cmd};
 
+/// The features that turn on optional backends, tested in their own run.
+const OPTIONAL_BACKENDS: &str = "ev-aggregator/highs,fire-wsn/mqtt-tls";
+
 /// The property tests' seed in CI (any fixed value; changing it explores other cases).
 const PROPTEST_SEED: u64 = 20261218;
 
@@ -32,36 +35,30 @@ pub fn run(args: &[String]) -> Result<(), String> {
         "warnings",
     ]))?;
     test(&["test", "--workspace"])?;
-    // ev-aggregator's day MILP through HiGHS: feature `highs` builds HiGHS from source (cmake
-    // and libclang, which `.ci/run` installs); its tests check the MILP against an exact
-    // dynamic programme and SLR's bracket
+    // The optional backends, in one run with the workspace's feature set plus theirs (a
+    // `-p CRATE --features F` run would rebuild every dependency under other features):
+    // ev-aggregator's day MILP through HiGHS (`highs` builds HiGHS from source with cmake and
+    // libclang, which `.ci/run` installs; checked against an exact dynamic programme and
+    // SLR's bracket), fire-wsn's MQTT over TLS (`mqtt-tls`, against a Mosquitto TLS listener
+    // with certificates made by openssl) and its plain MQTT test again with it
     test(&[
         "test",
-        "-p",
-        "ev-aggregator",
+        "--workspace",
         "--features",
-        "highs",
+        OPTIONAL_BACKENDS,
         "--test",
         "it",
-    ])?;
-    // fire-wsn's MQTT over TLS (feature `mqtt-tls`: rustls with ring) against a Mosquitto TLS
-    // listener with certificates made by openssl, and the plain MQTT test again with it
-    test(&[
-        "test",
-        "-p",
-        "fire-wsn",
-        "--features",
-        "mqtt-tls",
-        "--test",
-        "it",
-        "mqtt",
+        "--",
+        "milp",
+        "slr_profit",
+        "mqtt::",
     ])?;
     // fire-wsn's flood test loads both cores: alone, after the others, so that neither its
-    // latency figures nor the other tests' timings suffer from the overlap
+    // latency figures nor the other tests' timings suffer from the overlap (the workspace's
+    // features: nothing is rebuilt)
     test(&[
         "test",
-        "-p",
-        "fire-wsn",
+        "--workspace",
         "--test",
         "it",
         "--",

@@ -275,7 +275,16 @@ fn forged_and_replayed_commands_on_the_broker_are_not_executed() {
         let mut o = MqttOptions::new("intruder", host, port.parse().unwrap());
         o.set_keep_alive(Duration::from_secs(5));
         let (intruder, mut el) = AsyncClient::new(o, 16);
-        tokio::spawn(async move { while el.poll().await.is_ok() {} });
+        // the intruder's event loop: a failed poll (a connection the broker has not accepted
+        // yet) is retried, as a real client would, so that its publishes are not dropped
+        tokio::spawn(async move {
+            loop {
+                if let Err(e) = el.poll().await {
+                    eprintln!("intruder's MQTT connection: {e}; retrying");
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                }
+            }
+        });
         // the gateway is subscribed once its first readings went out
         assert!(wait_for(|| gw.stats().readings_produced > 0, 10.0).await);
         tokio::time::sleep(Duration::from_millis(500)).await;
