@@ -38,7 +38,6 @@
 #![deny(missing_docs)]
 #![cfg_attr(docsrs, feature(doc_cfg))]
 
-#[cfg(feature = "std")]
 mod error;
 pub mod pid;
 pub mod validate;
