@@ -6,9 +6,9 @@
 //! empty, every run has a deadline).
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use crate::util::{cargo, root, run_cmd};
+use crate::util::{cargo, root, run_cmd, timed_out, within};
 
 /// How long one run of a tool may take before it counts as hanging.
 const DEADLINE: Duration = Duration::from_secs(20);
@@ -56,31 +56,18 @@ fn run_tool(
     exe: &Path,
     args: &[&std::ffi::OsStr],
 ) -> Result<(Option<i32>, String, String), String> {
-    let mut child = Command::new(exe)
-        .args(args)
+    let mut tool = Command::new(exe);
+    tool.args(args);
+    let out = within(&tool, DEADLINE, false)
         .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
+        .output()
         .map_err(|e| format!("cannot start {}: {e}", exe.display()))?;
-    let t = Instant::now();
-    loop {
-        match child.try_wait() {
-            Ok(Some(_)) => break,
-            Ok(None) if t.elapsed() > DEADLINE => {
-                let _ = child.kill();
-                break;
-            }
-            Ok(None) => std::thread::sleep(Duration::from_millis(10)),
-            Err(e) => return Err(format!("{}: {e}", exe.display())),
-        }
-    }
-    let out = child
-        .wait_with_output()
-        .map_err(|e| format!("{}: {e}", exe.display()))?;
-    let late = t.elapsed() > DEADLINE;
     Ok((
-        if late { None } else { out.status.code() },
+        if timed_out(out.status) {
+            None
+        } else {
+            out.status.code()
+        },
         String::from_utf8_lossy(&out.stdout).into_owned(),
         String::from_utf8_lossy(&out.stderr).into_owned(),
     ))

@@ -526,6 +526,101 @@ const CIRCLES_PENDING: &[&str] = &["median-denoise"];
 /// only that check makes).
 const UNSAFE_ALLOWED: &str = "crates/median-denoise/src/simd";
 
+/// The README's table of each crate's dependencies without default features
+/// (`| `crate` | a, b, c | N |`): crate → (direct dependencies, crates in the whole tree).
+fn readme_deps(readme: &str) -> Vec<(String, Vec<String>, usize)> {
+    readme
+        .lines()
+        .skip_while(|l| !l.starts_with("## Minimal dependencies"))
+        .filter_map(|l| {
+            let cells: Vec<&str> = l
+                .trim()
+                .trim_matches('|')
+                .split('|')
+                .map(str::trim)
+                .collect();
+            let [name, deps, total] = cells[..] else {
+                return None;
+            };
+            let name = name.strip_prefix('`')?.strip_suffix('`')?;
+            let mut deps: Vec<String> = deps
+                .split(',')
+                .map(|d| d.trim().to_string())
+                .filter(|d| !d.is_empty() && d != "–")
+                .collect();
+            deps.sort();
+            Some((name.to_string(), deps, total.parse().ok()?))
+        })
+        .collect()
+}
+
+/// Each crate's dependencies with no default features (`cargo tree -e normal
+/// --no-default-features`) must be the README's: a new dependency of the library core is a
+/// decision written down, not an accident of a feature. Run by the test below.
+fn minimal_deps() -> Result<(), String> {
+    let root = crate::util::root();
+    let listed = readme_deps(&std::fs::read_to_string(root.join("README.md")).unwrap_or_default());
+    let tree = |krate: &str, depth: Option<&str>| -> Result<Vec<String>, String> {
+        let mut c = crate::util::cargo();
+        c.args([
+            "tree",
+            "-q",
+            "-e",
+            "normal",
+            "--no-default-features",
+            "-p",
+            krate,
+        ]);
+        c.args(["--prefix", "none", "--format", "{p}"]);
+        if let Some(d) = depth {
+            c.args(["--depth", d]);
+        }
+        let out = c
+            .current_dir(&root)
+            .output()
+            .map_err(|e| format!("cargo tree: {e}"))?;
+        if !out.status.success() {
+            return Err(format!(
+                "cargo tree -p {krate}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            ));
+        }
+        let mut v: Vec<String> = String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .filter_map(|l| l.split_whitespace().next().map(str::to_string))
+            .collect();
+        v.sort();
+        v.dedup();
+        Ok(v)
+    };
+    let mut errs = Vec::new();
+    for krate in crate::util::crate_names(&root) {
+        let Some((_, want, want_total)) = listed.iter().find(|(n, _, _)| *n == krate) else {
+            errs.push(format!(
+                "{krate}: not in the README's \"Minimal dependencies\" table"
+            ));
+            continue;
+        };
+        let direct: Vec<String> = tree(&krate, Some("1"))?
+            .into_iter()
+            .filter(|d| *d != krate)
+            .collect();
+        let total = tree(&krate, None)?.len();
+        if direct != *want || total != *want_total {
+            errs.push(format!(
+                "{krate}: without default features it depends on {} ({total} crates in the tree); the README lists {} ({want_total})",
+                direct.join(", "),
+                want.join(", ")
+            ));
+        }
+    }
+    if errs.is_empty() {
+        Ok(())
+    } else {
+        Err(errs.join("\n"))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -800,5 +895,22 @@ mod tests {
             );
             fs::remove_dir_all(root).unwrap();
         }
+    }
+
+    #[test]
+    fn the_readme_lists_each_crates_minimal_dependencies() {
+        minimal_deps().unwrap();
+    }
+
+    #[test]
+    fn the_readme_table_parses() {
+        let t = "x\n## Minimal dependencies\n\n| crate | direct | tree |\n|---|---|---|\n| `a` | z, y | 9 |\n| `b` | – | 1 |\n";
+        assert_eq!(
+            readme_deps(t),
+            vec![
+                ("a".to_string(), vec!["y".to_string(), "z".to_string()], 9),
+                ("b".to_string(), vec![], 1)
+            ]
+        );
     }
 }

@@ -50,16 +50,13 @@ pub fn run_cmd(cmd: &mut Command) -> Result<(), String> {
     run_cmd_within(cmd, step_timeout())
 }
 
-/// [`run_cmd`] with an explicit deadline, kept by coreutils' `timeout`: it runs the command in
-/// its own process group and, past the deadline, stops the whole group (TERM, then KILL 30 s
-/// later). At a terminal it runs in the foreground, so that Ctrl-C still reaches the command
-/// (a timeout then stops the command itself only).
-pub fn run_cmd_within(cmd: &mut Command, limit: std::time::Duration) -> Result<(), String> {
-    let shown = format!("{cmd:?}").replace('"', "");
-    println!("==> {shown}");
-    let t = Instant::now();
+/// `cmd` under coreutils' `timeout`: it runs the command in its own process group and, past
+/// `limit`, stops the whole group (TERM, then KILL 30 s later); the exit status then says so
+/// ([`timed_out`]). With `foreground` it stays in the caller's group instead, so that Ctrl-C
+/// at a terminal still reaches it (a timeout then stops the command itself only).
+pub fn within(cmd: &Command, limit: std::time::Duration, foreground: bool) -> Command {
     let mut timed = Command::new("timeout");
-    if std::io::IsTerminal::is_terminal(&std::io::stdin()) {
+    if foreground {
         timed.arg("--foreground");
     }
     timed
@@ -73,18 +70,39 @@ pub fn run_cmd_within(cmd: &mut Command, limit: std::time::Duration) -> Result<(
             None => timed.env_remove(k),
         };
     }
-    let status = timed
-        .current_dir(cmd.get_current_dir().map_or_else(root, Path::to_path_buf))
+    if let Some(d) = cmd.get_current_dir() {
+        timed.current_dir(d);
+    }
+    timed
+}
+
+/// Whether a command run through [`within`] was stopped at its deadline.
+pub fn timed_out(status: std::process::ExitStatus) -> bool {
+    matches!(status.code(), Some(124) | Some(137))
+}
+
+/// [`run_cmd`] with an explicit deadline (through [`within`]; in the foreground at a terminal).
+pub fn run_cmd_within(cmd: &mut Command, limit: std::time::Duration) -> Result<(), String> {
+    let shown = format!("{cmd:?}").replace('"', "");
+    println!("==> {shown}");
+    let t = Instant::now();
+    if cmd.get_current_dir().is_none() {
+        cmd.current_dir(root());
+    }
+    let foreground = std::io::IsTerminal::is_terminal(&std::io::stdin());
+    let status = within(cmd, limit, foreground)
         .status()
         .map_err(|e| format!("cannot start {shown}: {e}"))?;
     println!("    ({:.1} s)", t.elapsed().as_secs_f64());
-    match status.code() {
-        Some(0) => Ok(()),
-        Some(124) | Some(137) => Err(format!(
+    if status.success() {
+        Ok(())
+    } else if timed_out(status) {
+        Err(format!(
             "`{shown}` still running after {} s: stopped (XTASK_STEP_TIMEOUT)",
             limit.as_secs()
-        )),
-        _ => Err(format!("`{shown}` failed with {status}")),
+        ))
+    } else {
+        Err(format!("`{shown}` failed with {status}"))
     }
 }
 
