@@ -48,7 +48,7 @@ struct Cli {
 /// A positive number (seconds, a speed factor).
 fn positive(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        Ok(v) if core_math::validate::positive(v).is_ok() => Ok(v),
         _ => Err(format!("`{s}`: expected a positive number")),
     }
 }

@@ -208,7 +208,10 @@ fn simulate_cmd(a: SimArgs) -> Result<String> {
 }
 
 fn tune_cmd(m: Tuning, ambient: f64, setpoint: f64, as_json: bool) -> Result<String> {
-    if !ambient.is_finite() || !setpoint.is_finite() {
+    if [ambient, setpoint]
+        .into_iter()
+        .any(|v| core_math::validate::finite(v).is_err())
+    {
         bail!("ambient {ambient} and setpoint {setpoint} must be finite");
     }
     let plant = PlantParams::default();

@@ -162,7 +162,7 @@ fn noise_params(a: &NoiseArgs) -> Result<Option<SaltPepper>, String> {
         return Ok(None);
     };
     for (name, v) in [("--density", d), ("--salt-ratio", a.salt_ratio)] {
-        if !(0.0..=1.0).contains(&v) {
+        if core_math::validate::in_range(v, 0.0, 1.0).is_err() {
             return Err(format!("{name} {v} must lie in [0, 1]"));
         }
     }

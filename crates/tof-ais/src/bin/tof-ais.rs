@@ -191,7 +191,7 @@ fn meter_cmd(
     if d.width() == 0 || d.height() == 0 {
         bail!("empty image");
     }
-    if !(target.is_finite() && target > 0.0) {
+    if core_math::validate::positive(target).is_err() {
         bail!("--target {target} must be a positive number of LSB");
     }
     let mut f = Frame {

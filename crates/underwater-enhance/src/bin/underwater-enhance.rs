@@ -438,7 +438,7 @@ fn synth_cmd(
     if !(scale.is_finite() && scale > 0.0) {
         return Err(format!("--depth-scale {scale} must be > 0"));
     }
-    if !bdepth.is_finite() {
+    if core_math::validate::finite(bdepth).is_err() {
         return Err(format!(
             "--background-depth {bdepth} must be a number of metres"
         ));
