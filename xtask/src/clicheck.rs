@@ -4,7 +4,7 @@
 //! included): `--help` and `--version` exit 0; an unknown flag exits 2; a non-UTF-8 argument
 //! and an empty string exit 1 or 2, never a panic; nothing waits forever (standard input is
 //! empty, every run has a deadline).
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -20,9 +20,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
     }
     // the build `cargo test --workspace` makes (same features: after `ci`'s tests, nothing to do)
     run_cmd(cargo().args(["test", "--workspace", "--no-run"]))?;
-    let target = std::env::var_os("CARGO_TARGET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join("target"));
+    let target = crate::util::target_dir();
     let mut errs = Vec::new();
     let tools = tools(&root());
     for t in &tools {

@@ -11,6 +11,7 @@ mod clicheck;
 mod experiments;
 mod plot;
 mod regress;
+mod report;
 mod reproduce;
 #[cfg(test)]
 mod tidy;
@@ -22,8 +23,9 @@ const HELP: &str = "\
 cargo xtask <VERB> [ARGS]
 
 Verbs:
-  reproduce [CRATE...]          run each paper's experiments on the shipped data; tables beside
-                                the paper's numbers, written to docs/results/<crate>.md (+ PNG)
+  reproduce [--full] [CRATE...] run each paper's experiments on the shipped data; tables beside
+                                the paper's numbers, written to docs/results/<crate>.md, the
+                                numbers to <crate>.json (+ PNG); --full adds the long sweeps
   regress [--bless] [CRATE...]  recompute every case under testdata/<crate>/<case>/ and compare
                                 with its recorded expectation within the case's tolerance;
                                 --bless rewrites our own expectations (never a peer's)

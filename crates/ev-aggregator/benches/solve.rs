@@ -6,7 +6,7 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use ev_aggregator::bilevel::{HourProblem, Method};
-use ev_aggregator::day::{DayProblem, Formulation, SlrParams};
+use ev_aggregator::day::{DayProblem, Formulation, Slr};
 use ev_aggregator::report::hour_demand;
 use ev_aggregator::scenario::Scenario;
 
@@ -31,7 +31,7 @@ fn export_for_peer(case3: &HourProblem, day: &DayProblem) {
     )
     .expect("write");
     let h = case3.solve(Method::Enumerate).expect("solves");
-    let d = day.solve_slr(&SlrParams::default());
+    let d = day.solve_slr(&Slr::default());
     let ours = serde_json::json!({"hour": h.profit_dr, "day": d.profit_dr, "day_bound": d.bound});
     std::fs::write(dir.join("ours.json"), ours.to_string()).expect("write");
 }
@@ -87,7 +87,7 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("day");
     g.sample_size(10);
     g.bench_function("slr/day", |b| {
-        b.iter(|| black_box(day.solve_slr(&SlrParams::default())))
+        b.iter(|| black_box(day.solve_slr(&Slr::default())))
     });
     #[cfg(feature = "highs")]
     for (name, form) in [

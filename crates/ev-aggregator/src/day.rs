@@ -32,6 +32,7 @@
 //! paper's "greater than 1 %" is a typo) or after `max_iterations`.
 use std::time::Instant;
 
+use core_math::validate::ParamGuard;
 use serde::Serialize;
 
 pub use crate::bilevel::Formulation;
@@ -55,7 +56,8 @@ pub enum DayMethod {
     Slr,
 }
 
-/// SLR settings (defaults in [`SlrParams::default`]).
+/// SLR settings (defaults in [`SlrParams::default`]); [`ParamGuard::check`] validates them
+/// into the [`Slr`] that [`DayProblem::solve_slr`] takes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SlrParams {
     /// Stop below this relative gap (default 0.01).
@@ -76,6 +78,44 @@ impl Default for SlrParams {
             m: 20.0,
             r: 0.1,
         }
+    }
+}
+
+impl ParamGuard for SlrParams {
+    type Checked = Slr;
+    type Error = Error;
+    /// `tolerance` finite and > 0, `max_iterations` ≥ 1, `m` > 1, `0 < r < 1`.
+    fn check(self) -> Result<Slr, Error> {
+        let bad = |field: &str, value: f64, reason: &'static str| Error::InvalidValue {
+            field: format!("slr.{field}"),
+            value,
+            reason,
+        };
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+            return Err(bad("tolerance", self.tolerance, "must be finite and > 0"));
+        }
+        if self.max_iterations == 0 {
+            return Err(bad("max_iterations", 0.0, "must be at least 1"));
+        }
+        if !(self.m.is_finite() && self.m > 1.0) {
+            return Err(bad("m", self.m, "must be finite and > 1"));
+        }
+        if !(self.r > 0.0 && self.r < 1.0) {
+            return Err(bad("r", self.r, "must lie in (0, 1)"));
+        }
+        Ok(Slr(self))
+    }
+}
+
+/// Validated SLR settings: only [`SlrParams::check`] (through [`ParamGuard`]) makes one
+/// (`Slr::default()` is the checked default: a unit test checks the defaults pass).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Slr(SlrParams);
+
+impl Slr {
+    /// The settings.
+    pub fn params(&self) -> &SlrParams {
+        &self.0
     }
 }
 
@@ -318,7 +358,8 @@ impl DayProblem {
     }
 
     /// Solves by surrogate Lagrangian relaxation.
-    pub fn solve_slr(&self, params: &SlrParams) -> DayResult {
+    pub fn solve_slr(&self, slr: &Slr) -> DayResult {
+        let params = slr.params();
         let t0 = Instant::now();
         let n_taxis = self.taxis.len();
         let p_mwh = self.fleet.charge_kw / 1000.0;
@@ -569,6 +610,44 @@ pub fn best_schedule(f: &TaxiFleet, e0: f64, gains: &[f64; HOURS]) -> Option<(f6
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn slr_defaults_are_valid_and_bad_settings_are_named() {
+        assert_eq!(SlrParams::default().check().unwrap(), Slr::default());
+        for (p, field) in [
+            (
+                SlrParams {
+                    tolerance: 0.0,
+                    ..SlrParams::default()
+                },
+                "slr.tolerance",
+            ),
+            (
+                SlrParams {
+                    max_iterations: 0,
+                    ..SlrParams::default()
+                },
+                "slr.max_iterations",
+            ),
+            (
+                SlrParams {
+                    m: 1.0,
+                    ..SlrParams::default()
+                },
+                "slr.m",
+            ),
+            (
+                SlrParams {
+                    r: f64::NAN,
+                    ..SlrParams::default()
+                },
+                "slr.r",
+            ),
+        ] {
+            let e = p.check().unwrap_err().to_string();
+            assert!(e.starts_with(field), "{e}");
+        }
+    }
     use crate::scenario::Hourly;
 
     fn fleet() -> TaxiFleet {

@@ -8,8 +8,7 @@ use serde::Serialize;
 
 use crate::Error;
 use crate::clock::Clock;
-use crate::detect::{Class, Engine, EngineConfig, Event, Method, Rules};
-use crate::frame::{BROADCAST, Frame};
+use crate::detect::{Class, EngineConfig, Method, Rules};
 use crate::gateway::{Gateway, GatewayConfig, GatewayStats};
 use crate::server::{PlanNode, Server, ServerConfig, Tokens};
 use crate::sim::{Building, Coordinator, Environment, Radio, RadioStats, Scenario, ScenarioKind};
@@ -107,65 +106,6 @@ pub struct DemoReport {
     pub gateway: GatewayStats,
     /// The radio's counters.
     pub radio: RadioStats,
-}
-
-/// A scenario on the default building for [`virtual_run`]: its coordinator (origin by node
-/// name, `None` for the scenario's default; noise seed `seed`) and an engine running
-/// `detection` with the building's mural nodes.
-pub fn virtual_world(
-    kind: ScenarioKind,
-    origin: Option<&str>,
-    seed: u64,
-    detection: Method,
-) -> Result<(Coordinator, Engine), Error> {
-    let b = Building::monastery();
-    let mut s = Scenario::new(kind, &b);
-    if let Some(name) = origin {
-        s.origin = b
-            .nodes
-            .iter()
-            .find(|n| n.name == name)
-            .ok_or_else(|| Error::Config(format!("no node named `{name}`")))?
-            .addr;
-    }
-    s.seed = seed;
-    let mut cfg = EngineConfig {
-        detection,
-        ..EngineConfig::default()
-    };
-    cfg.mural_nodes.extend(b.mural_nodes());
-    let engine = Engine::new(cfg)?;
-    Ok((
-        Coordinator::new(Environment::new(b, s), Radio::default()),
-        engine,
-    ))
-}
-
-/// Polls every node of `coord`'s building every `poll_s` seconds from `from` to `to` in
-/// virtual time (no network, no clock), feeding `engine` and supervising once a second; every
-/// event raised. A day of a building runs in about a second.
-pub fn virtual_run(
-    coord: &mut Coordinator,
-    engine: &mut Engine,
-    from: f64,
-    to: f64,
-    poll_s: f64,
-) -> Vec<Event> {
-    let mut out = Vec::new();
-    let mut t = from;
-    let mut next_tick = from;
-    while t < to {
-        let (frames, _) = coord.handle(&Frame::Query { addr: BROADCAST }, t);
-        for r in frames.iter().flat_map(Frame::records) {
-            out.extend(engine.observe(r, t, t));
-        }
-        t += poll_s;
-        while next_tick < t.min(to) {
-            out.extend(engine.supervise(next_tick));
-            next_tick += 1.0;
-        }
-    }
-    out
 }
 
 /// A running demo: the building, its gateway and the server.

@@ -2,6 +2,7 @@
 //! (`cargo xtask bench ld-thermal`).
 use std::hint::black_box;
 
+use core_math::validate::ParamGuard;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use ld_thermal::sim::{Gains, SimConfig, simulate};
 
@@ -20,15 +21,20 @@ fn loops(c: &mut Criterion) {
     cfg.duration_s = 3600.0;
     cfg.control_period_s = 0.001;
     cfg.trace_interval_s = 1.0;
+    let sim = cfg.check().unwrap();
     g.throughput(Throughput::Elements(3_600_000));
     g.bench_function("one_hour_at_1khz", |b| {
-        b.iter(|| simulate(black_box(&cfg)).unwrap())
+        b.iter(|| simulate(black_box(&sim)).unwrap())
     });
     g.finish();
 
     let mut g = c.benchmark_group("firmware");
     g.throughput(Throughput::Elements(1));
-    let (mut fw, _) = SimConfig::new(30.0, gains()).firmware().unwrap();
+    let (mut fw, _) = SimConfig::new(30.0, gains())
+        .check()
+        .unwrap()
+        .firmware()
+        .unwrap();
     let mut code = 2040.0f32;
     g.bench_function("control_step", |b| {
         b.iter(|| {

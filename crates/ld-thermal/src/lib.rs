@@ -23,8 +23,6 @@
 pub mod components;
 #[cfg(feature = "std")]
 mod error;
-#[cfg(feature = "std")]
-pub mod experiments;
 pub mod firmware;
 #[cfg(feature = "std")]
 pub mod plant;

@@ -77,6 +77,43 @@ impl PlantState {
 }
 
 impl PlantParams {
+    /// Every value finite; heat capacities, thermal resistances, the supply, the sensor's time
+    /// constant and the TEC's coefficients > 0; dead time in [0, 1); diode heat ≥ 0. Every
+    /// entry point that takes a plant ([`crate::sim::SimConfig`]'s check, [`crate::tune`])
+    /// calls it: a bad plant is an error naming the field, never a silently wrong run.
+    pub fn validate(&self) -> Result<(), crate::Error> {
+        use core_math::validate::{non_negative, positive};
+        type Rule = fn(f64) -> Result<(), &'static str>;
+        let rules: [(&'static str, f64, Rule); 11] = [
+            ("plant.tec.s", self.tec.s, positive),
+            ("plant.tec.r", self.tec.r, positive),
+            ("plant.tec.k", self.tec.k, positive),
+            ("plant.tec.i_max", self.tec.i_max, positive),
+            ("plant.supply_v", self.supply_v, positive),
+            ("plant.c_mount", self.c_mount, positive),
+            ("plant.r_mount_ambient", self.r_mount_ambient, positive),
+            ("plant.c_sink", self.c_sink, positive),
+            ("plant.r_sink_ambient", self.r_sink_ambient, positive),
+            ("plant.sensor_tau", self.sensor_tau, positive),
+            ("plant.ld_heat_w", self.ld_heat_w, non_negative),
+        ];
+        for (name, value, rule) in rules {
+            rule(value).map_err(|reason| crate::Error::InvalidParameter {
+                name,
+                value,
+                reason,
+            })?;
+        }
+        if !(0.0..1.0).contains(&self.dead_fraction) {
+            return Err(crate::Error::InvalidParameter {
+                name: "plant.dead_fraction",
+                value: self.dead_fraction,
+                reason: "must lie in [0, 1)",
+            });
+        }
+        Ok(())
+    }
+
     /// The bridge voltage for a drive in [−1, 1] (positive heats the mount).
     pub fn drive_voltage(&self, drive: f64) -> f64 {
         let d = drive.clamp(-1.0, 1.0);

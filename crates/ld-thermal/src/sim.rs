@@ -3,6 +3,7 @@
 //! the DAC setpoint → ADC with noise and oversampling) between them.
 use core_math::pid::{AntiWindup, PidParams};
 use core_math::rng::FastNormal;
+use core_math::validate::ParamGuard;
 
 use crate::Error;
 use crate::components::{Adc, Bridge, Dac, Thermistor};
@@ -57,7 +58,8 @@ pub struct Gains {
     pub td: f64,
 }
 
-/// Everything a run needs (defaults in [`SimConfig::new`]).
+/// Everything a run needs (defaults in [`SimConfig::new`]); [`ParamGuard::check`] validates
+/// it into the [`Simulation`] that [`simulate`] runs.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct SimConfig {
     /// Setpoint, °C.
@@ -128,9 +130,10 @@ impl SimConfig {
         }
     }
 
-    /// Checks the configuration, including that the setpoint is reachable in steady state
-    /// with at most 90 % drive at this ambient.
-    pub fn check(&self) -> Result<(), Error> {
+    /// Checks the configuration, including the plant and that the setpoint is reachable in
+    /// steady state with at most 90 % drive at this ambient.
+    fn validate(&self) -> Result<(), Error> {
+        self.plant.validate()?;
         let finite = |name: &'static str, v: f64| {
             if v.is_finite() {
                 Ok(())
@@ -206,7 +209,7 @@ impl SimConfig {
     }
 
     /// The firmware for this configuration (calibration at the setpoint, controller, PWM).
-    pub fn firmware(&self) -> Result<(Firmware, f64), Error> {
+    fn firmware(&self) -> Result<(Firmware, f64), Error> {
         let dac_code = self
             .dac
             .code_for(self.bridge.output_at(&self.thermistor, self.setpoint_c));
@@ -312,9 +315,36 @@ pub struct SimResult {
     pub trace: Vec<TracePoint>,
 }
 
+impl ParamGuard for SimConfig {
+    type Checked = Simulation;
+    type Error = Error;
+    /// Every value finite and in range, the plant valid, the setpoint reachable.
+    fn check(self) -> Result<Simulation, Error> {
+        self.validate()?;
+        Ok(Simulation(self))
+    }
+}
+
+/// A validated [`SimConfig`]: only its [`ParamGuard::check`] makes one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Simulation(SimConfig);
+
+impl Simulation {
+    /// The configuration.
+    pub fn config(&self) -> &SimConfig {
+        &self.0
+    }
+
+    /// The firmware this run flashes (calibration at the setpoint, controller, PWM) and the
+    /// setpoint DAC's voltage.
+    pub fn firmware(&self) -> Result<(Firmware, f64), Error> {
+        self.0.firmware()
+    }
+}
+
 /// Runs the closed loop.
-pub fn simulate(cfg: &SimConfig) -> Result<SimResult, Error> {
-    cfg.check()?;
+pub fn simulate(sim: &Simulation) -> Result<SimResult, Error> {
+    let cfg = sim.config();
     let (mut fw, u_dac) = cfg.firmware()?;
     let mut rng = FastNormal::new(cfg.seed);
     let mut s = PlantState::uniform(cfg.initial_c);

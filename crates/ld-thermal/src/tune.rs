@@ -43,8 +43,9 @@ fn unit_step(t: f64, tau1: f64, tau2: f64, theta: f64) -> f64 {
 }
 
 /// The step experiment: from the steady state at zero drive, a drive step of `du` held for
-/// `duration_s`, sampled every `sample_s`. Returns (t, ΔT) pairs of the measured temperature.
-pub fn step_response(
+/// `duration_s`, sampled every `sample_s`. Returns (t, ΔT) pairs of the measured temperature
+/// (the plant validated by the caller).
+fn step_response(
     plant: &PlantParams,
     ambient: f64,
     du: f64,
@@ -152,6 +153,7 @@ pub fn fit_model(data: &[(f64, f64)], du: f64) -> Result<Model, Error> {
 /// [`fit_model`]. 40 s captures the mount's response through the TEC (τ₁ ≈ 10 s) and the
 /// thermistor lag (τ₂ ≈ 1 s); the heat sink's slow drift (τ ≈ 200 s) is left to the integral.
 pub fn identify(plant: &PlantParams, ambient: f64) -> Result<Model, Error> {
+    plant.validate()?;
     let du = 0.1;
     let data = step_response(plant, ambient, du, 40.0, 0.1, 7e-4, 7);
     fit_model(&data, du)
@@ -198,6 +200,7 @@ pub fn relay(
     d: f64,
     hysteresis: f64,
 ) -> Result<RelayResult, Error> {
+    plant.validate()?;
     // bias by bisection on the steady state
     let (mut lo, mut hi) = (-1.0, 1.0);
     for _ in 0..50 {

@@ -6,14 +6,13 @@ use core_math::rng::FastNormal;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use tof_ais::ais::{Ais, AisParams};
 use tof_ais::driver::{IlluminationDriver, SimulatedDriver};
-use tof_ais::experiments::mirror_scene;
 use tof_ais::meter::Meter;
-use tof_ais::scene::Camera;
+use tof_ais::scene::{Camera, Scene};
 use tof_ais::sensor::{Frame, RenderCache, Sensor, render_cached, render_into};
 use tof_ais::sim::Prepared;
 
 fn frames(c: &mut Criterion) {
-    let p = Prepared::new(mirror_scene(), Camera::default()).unwrap();
+    let p = Prepared::new(Scene::mirror(), Camera::default()).unwrap();
     let s = Sensor::default();
     let cache = RenderCache::new(&s, &p.geometry, 320);
     let mut g = c.benchmark_group("frame");

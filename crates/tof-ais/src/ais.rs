@@ -40,6 +40,26 @@ impl Default for AisParams {
     }
 }
 
+impl AisParams {
+    /// Every gain, the target and the step limit finite and > 0 (the error names the first
+    /// that is not).
+    pub(crate) fn validate(&self) -> Result<(), Error> {
+        for (name, value) in [
+            ("target", self.target),
+            ("kp", self.kp),
+            ("ki", self.ki),
+            ("max_step", self.max_step),
+        ] {
+            core_math::validate::positive(value).map_err(|reason| Error::InvalidParameter {
+                name,
+                value,
+                reason,
+            })?;
+        }
+        Ok(())
+    }
+}
+
 /// The running loop.
 #[derive(Debug, Clone)]
 pub struct Ais {
@@ -59,20 +79,7 @@ impl Ais {
         range: (f64, f64),
         saturation_amplitude: f64,
     ) -> Result<Self, Error> {
-        for (name, v) in [
-            ("target", params.target),
-            ("kp", params.kp),
-            ("ki", params.ki),
-            ("max_step", params.max_step),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(Error::InvalidParameter {
-                    name,
-                    value: v,
-                    reason: "must be finite and > 0",
-                });
-            }
-        }
+        params.validate()?;
         if !(range.0 > 0.0 && range.0 < range.1) {
             return Err(Error::InvalidParameter {
                 name: "range",
@@ -90,13 +97,15 @@ impl Ais {
         Ok(Self {
             pid: Pid::new(prm),
             meter,
-            ctx: MeterContext {
-                target: params.target,
-                saturation_amplitude,
-            },
+            ctx: MeterContext::new(params.target, saturation_amplitude)?,
             target: params.target,
             started: false,
         })
+    }
+
+    /// What the loop meters with: its target and the sensor's clip level.
+    pub fn context(&self) -> &MeterContext {
+        &self.ctx
     }
 
     /// Meters `frame`, updates the power through `driver`; returns (reading, applied power).

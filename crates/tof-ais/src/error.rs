@@ -5,6 +5,9 @@ pub enum Error {
     /// A material name that is not known.
     #[error("unknown material `{0}` (gypsum, plastic, metal, rough_brick, smooth_brick, mirror)")]
     UnknownMaterial(String),
+    /// A meter name that is not known.
+    #[error("unknown meter `{0}` (paper, near, average, center, saturation-aware)")]
+    UnknownMeter(String),
     /// A scene that cannot be rendered.
     #[error("invalid scene: {0}")]
     InvalidScene(String),

@@ -13,10 +13,11 @@
 //!
 //! ```
 //! use tof_ais::scene::{Camera, Scene};
+//! use core_math::validate::ParamGuard;
 //! use tof_ais::sim::{Prepared, RunConfig, run, summary};
 //! let cam = Camera { width: 80, height: 60, ..Camera::default() };
 //! let scene = Prepared::new(Scene::flat("gypsum", 2.0), cam).unwrap();
-//! let frames = run(&[scene], &[0], &RunConfig::default()).unwrap();
+//! let frames = run(&[scene], &[0], &RunConfig::default().check().unwrap()).unwrap();
 //! let std = summary(&frames).depth_std_m.unwrap();
 //! assert!(std > 0.005 && std < 0.03, "{std}"); // ≈ 16 mm: Lange-Seitz at 2 m
 //! ```
@@ -31,7 +32,6 @@
 pub mod ais;
 pub mod driver;
 mod error;
-pub mod experiments;
 pub mod meter;
 pub mod scene;
 pub mod sensor;

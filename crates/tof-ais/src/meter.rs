@@ -46,28 +46,54 @@ pub enum Meter {
 }
 
 impl std::str::FromStr for Meter {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "paper" => Ok(Self::PaperDwam),
-            "near" => Ok(Self::NearDwam),
-            "average" => Ok(Self::Average),
-            "center" => Ok(Self::CenterWeighted),
-            "saturation-aware" => Ok(Self::SaturationAware),
-            o => Err(format!(
-                "unknown meter `{o}` (paper, near, average, center, saturation-aware)"
-            )),
-        }
+    type Err = crate::Error;
+    fn from_str(s: &str) -> Result<Self, crate::Error> {
+        Meter::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| crate::Error::UnknownMeter(s.to_string()))
     }
 }
 
-/// What a meter needs besides the frame: the loop's target and the sample offset.
+/// What a meter needs besides the frame: the loop's target and the amplitude at which a
+/// sample clips. Only [`MeterContext::new`] makes one, so both are finite and positive.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MeterContext {
+    target: f64,
+    saturation_amplitude: f64,
+}
+
+impl MeterContext {
+    /// The loop's target reading (LSB) and the amplitude at which a correlation sample
+    /// saturates (LSB); each must be finite and > 0.
+    pub fn new(target: f64, saturation_amplitude: f64) -> Result<Self, crate::Error> {
+        for (name, value) in [
+            ("target", target),
+            ("saturation_amplitude", saturation_amplitude),
+        ] {
+            core_math::validate::positive(value).map_err(|reason| {
+                crate::Error::InvalidParameter {
+                    name,
+                    value,
+                    reason,
+                }
+            })?;
+        }
+        Ok(Self {
+            target,
+            saturation_amplitude,
+        })
+    }
+
     /// The loop's target reading, LSB.
-    pub target: f64,
+    pub fn target(&self) -> f64 {
+        self.target
+    }
+
     /// Amplitude at which a correlation sample saturates, LSB.
-    pub saturation_amplitude: f64,
+    pub fn saturation_amplitude(&self) -> f64 {
+        self.saturation_amplitude
+    }
 }
 
 /// Depths below this (m) are clamped when weighting: closer than any ToF camera focuses, and a
@@ -86,6 +112,26 @@ fn weight_depth(frame: &Frame, i: usize, fallback: f32) -> f32 {
 }
 
 impl Meter {
+    /// Every meter, the paper's first and ours last.
+    pub const ALL: [Meter; 5] = [
+        Meter::PaperDwam,
+        Meter::NearDwam,
+        Meter::Average,
+        Meter::CenterWeighted,
+        Meter::SaturationAware,
+    ];
+
+    /// The meter's name on the command line and in scene files (its serde name).
+    pub fn name(self) -> &'static str {
+        match self {
+            Meter::PaperDwam => "paper",
+            Meter::NearDwam => "near",
+            Meter::Average => "average",
+            Meter::CenterWeighted => "center",
+            Meter::SaturationAware => "saturation-aware",
+        }
+    }
+
     /// The reading of a frame, LSB (0 when no pixel qualifies).
     pub fn read(&self, frame: &Frame, ctx: &MeterContext) -> f64 {
         let n = frame.depth.len();
@@ -259,6 +305,20 @@ mod tests {
         target: 500.0,
         saturation_amplitude: 2000.0,
     };
+
+    #[test]
+    fn a_context_needs_a_positive_target_and_clip_level() {
+        assert_eq!(MeterContext::new(500.0, 2000.0).unwrap(), CTX);
+        for (t, a, name) in [
+            (0.0, 1.0, "target"),
+            (1.0, f64::NAN, "saturation_amplitude"),
+        ] {
+            match MeterContext::new(t, a) {
+                Err(crate::Error::InvalidParameter { name: n, .. }) => assert_eq!(n, name),
+                other => panic!("{other:?}"),
+            }
+        }
+    }
 
     #[test]
     fn meters_on_a_hand_computed_frame() {

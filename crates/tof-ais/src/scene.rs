@@ -180,6 +180,21 @@ impl Scene {
         }
     }
 
+    /// The shipped mirror scene (`scenes/mirror.json`): a dark rough-brick box 0.7 m away
+    /// left of centre (the object of interest), a mirror-like panel at 2 m filling the right
+    /// half, a gypsum wall at 2.6 m. It defeats meters that average the whole frame.
+    pub fn mirror() -> Self {
+        serde_json::from_str(include_str!("../scenes/mirror.json"))
+            .expect("the shipped mirror scene parses (a unit test checks it)")
+    }
+
+    /// The shipped bright-near scene (`scenes/bright-near.json`): a white plastic sphere
+    /// 0.75 m away (the object of interest) before a dark brick wall at 2.5 m.
+    pub fn bright_near() -> Self {
+        serde_json::from_str(include_str!("../scenes/bright-near.json"))
+            .expect("the shipped bright-near scene parses (a unit test checks it)")
+    }
+
     /// Checks materials, geometry and the target index.
     pub fn check(&self) -> Result<(), Error> {
         if self.objects.is_empty() {
@@ -359,6 +374,13 @@ mod tests {
         assert!(hit_sphere > 100);
         let none = g.iter().filter(|p| p.object == u16::MAX).count();
         assert!(none > 0);
+    }
+
+    #[test]
+    fn the_shipped_scenes_parse_and_check() {
+        for s in [Scene::mirror(), Scene::bright_near()] {
+            s.check().unwrap();
+        }
     }
 
     #[test]

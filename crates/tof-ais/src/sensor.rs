@@ -535,7 +535,7 @@ mod tests {
             height: 29,
             ..Camera::default()
         };
-        let g = cast(&crate::experiments::mirror_scene(), &cam).unwrap();
+        let g = cast(&crate::scene::Scene::mirror(), &cam).unwrap();
         let s = Sensor::default();
         let cache = RenderCache::new(&s, &g, 37);
         let mut reused = render_cached(&s, &cache, 0.1, 60.0, &mut FastNormal::new(1));

@@ -1,6 +1,7 @@
 //! Closed-loop runs of the simulated camera, and the accuracy measures.
 use core_math::rng::FastNormal;
 use core_math::stats::{Ddof, Welford};
+use core_math::validate::ParamGuard;
 
 use crate::Error;
 use crate::ais::{Ais, AisParams};
@@ -113,7 +114,8 @@ pub fn temporal_std(
     core_math::stats::mean(&stds)
 }
 
-/// A run's configuration.
+/// A run's configuration (defaults in [`RunConfig::default`]); [`ParamGuard::check`] validates
+/// it into the [`Run`] that [`run`] takes.
 #[derive(Debug, Clone)]
 pub struct RunConfig {
     /// Frames to simulate.
@@ -148,6 +150,41 @@ impl Default for RunConfig {
     }
 }
 
+impl ParamGuard for RunConfig {
+    type Checked = Run;
+    type Error = Error;
+    /// `frames` ≥ 1, `power` in (0, 1], the loop's target, gains and step finite and > 0.
+    fn check(self) -> Result<Run, Error> {
+        if !(self.power.is_finite() && self.power > 0.0 && self.power <= 1.0) {
+            return Err(Error::InvalidParameter {
+                name: "power",
+                value: self.power,
+                reason: "must be in (0, 1]",
+            });
+        }
+        if self.frames == 0 {
+            return Err(Error::InvalidParameter {
+                name: "frames",
+                value: 0.0,
+                reason: "must be at least 1",
+            });
+        }
+        self.params.validate()?;
+        Ok(Run(self))
+    }
+}
+
+/// A validated [`RunConfig`]: only its [`ParamGuard::check`] makes one.
+#[derive(Debug, Clone)]
+pub struct Run(RunConfig);
+
+impl Run {
+    /// The configuration.
+    pub fn config(&self) -> &RunConfig {
+        &self.0
+    }
+}
+
 /// One frame of a run.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct FrameReport {
@@ -164,30 +201,13 @@ pub struct FrameReport {
 
 /// Runs the camera (and the loop) over `scenes`: scene `k` is shown from frame
 /// `switch[k]` on (`switch[0] = 0`), for step responses.
-pub fn run(
-    scenes: &[Prepared],
-    switch: &[usize],
-    cfg: &RunConfig,
-) -> Result<Vec<FrameReport>, Error> {
+pub fn run(scenes: &[Prepared], switch: &[usize], run: &Run) -> Result<Vec<FrameReport>, Error> {
+    let cfg = run.config();
     if scenes.is_empty() || switch.len() != scenes.len() || switch[0] != 0 {
         return Err(Error::InvalidParameter {
             name: "scenes",
             value: scenes.len() as f64,
             reason: "one switch frame per scene, the first at 0",
-        });
-    }
-    if !(cfg.power.is_finite() && cfg.power > 0.0 && cfg.power <= 1.0) {
-        return Err(Error::InvalidParameter {
-            name: "power",
-            value: cfg.power,
-            reason: "must be in (0, 1]",
-        });
-    }
-    if cfg.frames == 0 {
-        return Err(Error::InvalidParameter {
-            name: "frames",
-            value: 0.0,
-            reason: "must be at least 1",
         });
     }
     let mut driver = SimulatedDriver::new(cfg.power);
@@ -222,11 +242,7 @@ pub fn run(
                 Err(never) => match never {},
             }
         } else {
-            let ctx = crate::meter::MeterContext {
-                target: cfg.params.target,
-                saturation_amplitude: sat_amp,
-            };
-            (cfg.meter.read(&frame, &ctx), power)
+            (cfg.meter.read(&frame, ais.context()), power)
         };
         out.push(FrameReport {
             frame: k,
@@ -285,6 +301,41 @@ pub fn frames_to_settle(frames: &[FrameReport], from: usize, band: f64) -> Optio
     }
 }
 
+/// Every meter of `meters` on one scene: (meter, summary of the last half of 40 frames on the
+/// object of interest, saturated fraction of the whole frame at the final power).
+pub fn compare_meters(scene: Scene, meters: &[Meter]) -> Result<Vec<(Meter, Summary, f64)>, Error> {
+    let p = Prepared::new(scene, Camera::default())?;
+    let mut out = Vec::new();
+    for &m in meters {
+        let checked = RunConfig {
+            meter: m,
+            frames: 40,
+            ..RunConfig::default()
+        }
+        .check()?;
+        let r = run(std::slice::from_ref(&p), &[0], &checked)?;
+        let cfg = checked.config();
+        let last = r.last().map_or(cfg.power, |f| f.power);
+        let mut rng = FastNormal::new(77);
+        let f = crate::sensor::render(
+            &cfg.sensor,
+            &p.geometry,
+            p.camera.width,
+            last,
+            p.scene.ambient_lsb,
+            &mut rng,
+        );
+        let sat = f
+            .status
+            .iter()
+            .filter(|s| **s == PixelStatus::Saturated)
+            .count() as f64
+            / f.status.len() as f64;
+        out.push((m, summary(&r), sat));
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -306,9 +357,11 @@ mod tests {
             frames: 80,
             meter: Meter::Average,
             ..RunConfig::default()
-        };
+        }
+        .check()
+        .unwrap();
         let r = run(&[near, far], &[0, 40], &cfg).unwrap();
-        let target = cfg.params.target;
+        let target = cfg.config().params.target;
         let s1 = frames_to_settle(&r[..40], 0, 0.02).unwrap();
         let s2 = frames_to_settle(&r, 40, 0.02).unwrap();
         // the reading ends on the target
@@ -331,7 +384,9 @@ mod tests {
                 ais: false,
                 frames: 20,
                 ..RunConfig::default()
-            },
+            }
+            .check()
+            .unwrap(),
         )
         .unwrap();
         let on = run(
@@ -340,7 +395,9 @@ mod tests {
             &RunConfig {
                 frames: 40,
                 ..RunConfig::default()
-            },
+            }
+            .check()
+            .unwrap(),
         )
         .unwrap();
         let (a, b) = (

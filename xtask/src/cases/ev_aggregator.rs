@@ -53,7 +53,7 @@ pub fn hour_solve(input: &Value) -> Result<Value, String> {
 pub fn day_slr(input: &Value) -> Result<Value, String> {
     let n = input["scenario"].as_str().ok_or("input.scenario: a name")?;
     let d = ev_aggregator::day::DayProblem::new(&scenario(n)?).map_err(|e| e.to_string())?;
-    let r = d.solve_slr(&ev_aggregator::day::SlrParams::default());
+    let r = d.solve_slr(&ev_aggregator::day::Slr::default());
     Ok(json!({
         "profit_no_dr": r.profit_no_dr,
         "profit_dr": r.profit_dr,

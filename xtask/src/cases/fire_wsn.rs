@@ -1,8 +1,8 @@
 //! fire-wsn case kinds.
-use fire_wsn::demo::{virtual_run, virtual_world};
 use fire_wsn::detect::Method;
 use fire_wsn::frame::{Decoder, Frame};
 use fire_wsn::sim::ScenarioKind;
+use fire_wsn::sim::{virtual_run, virtual_world};
 use serde_json::{Value, json};
 
 /// Frames (JSON) to their bytes (hex), checked to decode back to themselves: the wire format

@@ -1,4 +1,5 @@
 //! ld-thermal case kinds.
+use core_math::validate::ParamGuard;
 use ld_thermal::sim::{ControllerKind, Gains, SimConfig, simulate};
 use serde_json::{Value, json};
 
@@ -21,7 +22,7 @@ pub fn closed_loop(input: &Value) -> Result<Value, String> {
         "paper" => ControllerKind::Paper,
         o => return Err(format!("unknown controller {o}")),
     };
-    let r = simulate(&cfg).map_err(|e| e.to_string())?;
+    let r = simulate(&cfg.check().map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
     let every10: Vec<f64> = r.trace.iter().step_by(10).map(|p| p.diode_c).collect();
     Ok(json!({ "metrics": r.metrics, "diode_c_every_10s": every10 }))
 }

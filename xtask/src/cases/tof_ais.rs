@@ -1,4 +1,5 @@
 //! tof-ais case kinds.
+use core_math::validate::ParamGuard;
 use serde_json::{Value, json};
 use tof_ais::scene::{Camera, Scene};
 use tof_ais::sim::{Prepared, RunConfig, run};
@@ -9,7 +10,8 @@ pub fn closed_loop(input: &Value) -> Result<Value, String> {
     let meter = input["meter"]
         .as_str()
         .unwrap_or("saturation-aware")
-        .parse()?;
+        .parse()
+        .map_err(|e: tof_ais::Error| e.to_string())?;
     let cam = Camera {
         width: 80,
         height: 60,
@@ -24,7 +26,9 @@ pub fn closed_loop(input: &Value) -> Result<Value, String> {
             meter,
             frames,
             ..RunConfig::default()
-        },
+        }
+        .check()
+        .map_err(|e| e.to_string())?,
     )
     .map_err(|e| e.to_string())?;
     Ok(json!({

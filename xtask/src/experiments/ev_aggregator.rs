@@ -3,11 +3,13 @@ use std::path::Path;
 use std::time::Instant;
 
 use ev_aggregator::bilevel::{HourProblem, HourResult, Method};
-use ev_aggregator::day::{DayProblem, SlrParams};
+use ev_aggregator::day::{DayProblem, Slr};
 use ev_aggregator::report::step_at;
 use ev_aggregator::scenario::Scenario;
 
 use crate::plot::{Series, line_chart};
+use crate::report::{Cell, Report, Table, group, int, noted, num, percent, text, versus};
+use crate::reproduce::Scope;
 use crate::util::root;
 
 /// A shipped scenario.
@@ -44,35 +46,45 @@ const TABLE4: [[f64; 9]; 4] = [
     ],
 ];
 
-/// Runs the experiments and returns the Markdown report.
-pub fn run(out: &Path) -> Result<String, String> {
+/// Runs the experiments.
+pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
     let e = |x: ev_aggregator::Error| x.to_string();
-    let mut md = String::from(
-        "# ev-aggregator: reproduction\n\nWritten by `cargo xtask reproduce ev-aggregator` from the scenarios in \
+    let mut r = Report::new("ev-aggregator", "ev-aggregator: reproduction");
+    r.text(
+        "Written by `cargo xtask reproduce ev-aggregator` from the scenarios in \
          `crates/ev-aggregator/scenarios/` (case1-4: Table 4's cases at 18:00; day: Table 5). Every value the paper does not \
-         give is an assumption stated in the scenario files and in `docs/ev-aggregator.md`.\n\n",
+         give is an assumption stated in the scenario files and in `docs/ev-aggregator.md`.",
     );
 
     // Table 3
     let s3 = scenario("case3")?;
     let p3 = hour_problem(&s3)?;
-    md.push_str(
-        "## Table 3: incentive → charging load (case 3, 160 taxis, 250 private EVs)\n\n\
-         Our curve has one step per distinct report; the load at the paper's incentives is read off it.\n\n\
-         | incentive (USD/MWh) | paper load (kW) | our load (kW) | our taxis responding | our private EVs responding |\n|---|---|---|---|---|\n",
+    r.heading("Table 3: incentive → charging load (case 3, 160 taxis, 250 private EVs)");
+    r.text("Our curve has one step per distinct report; the load at the paper's incentives is read off it.");
+    let mut t = Table::new(
+        "table3",
+        [
+            "incentive (USD/MWh)",
+            "paper load (kW)",
+            "our load (kW)",
+            "our taxis responding",
+            "our private EVs responding",
+        ],
     );
     for (a, paper) in TABLE3 {
         let st = step_at(&p3.steps, a).ok_or("empty curve")?;
-        md.push_str(&format!(
-            "| {a:.2} | {paper:.1} | {:.1} | {} | {} |\n",
-            st.load_kw(),
-            st.taxis_responding,
-            st.private_responding
-        ));
+        t.row([
+            num(a, 2),
+            num(paper, 1),
+            num(st.load_kw(), 1),
+            int(st.taxis_responding),
+            int(st.private_responding),
+        ]);
     }
-    md.push_str(&format!(
-        "\nOur curve has {} steps from {:.1} kW (no incentive) down to {:.1} kW (every responder out; {} of {} taxis \
-         must charge now and never respond, as do the class-1 EVs).\n\n",
+    r.table(t);
+    r.text(format!(
+        "Our curve has {} steps from {:.1} kW (no incentive) down to {:.1} kW (every responder out; {} of {} taxis \
+         must charge now and never respond, as do the class-1 EVs).",
         p3.steps.len(),
         p3.steps[0].load_kw(),
         p3.steps.last().map_or(0.0, |s| s.load_kw()),
@@ -83,10 +95,12 @@ pub fn run(out: &Path) -> Result<String, String> {
         s3.taxis().len()
     ));
     // the assumption behind the taxi reports: the revenue profile's amplitude, fitted to Table 3
-    md.push_str(
+    r.text(
         "Fit of the taxi revenue profile's amplitude (R_t = 20 USD + a × shape_t, shape from the scenario) to Table 3: \
-         root of the summed squared load differences at the paper's eight incentives.\n\n| a (USD) | misfit (kW) |\n|---|---|\n",
+         root of the summed squared load differences at the paper's eight incentives. The shipped a = 1.5 is \
+         fitted to Table 3.",
     );
+    let mut t = Table::new("table3-fit", ["a (USD)", "misfit (kW)"]);
     let shape: Vec<f64> = (0..24)
         .map(|h| (s3.taxis.revenue_usd.at(h) - 20.0) / 1.5)
         .collect();
@@ -101,12 +115,14 @@ pub fn run(out: &Path) -> Result<String, String> {
             .sum::<Option<f64>>()
             .ok_or("empty curve")?
             .sqrt();
-        md.push_str(&format!(
-            "| {a:.1}{} | {misfit:.0} |\n",
-            if a == 1.5 { " (shipped)" } else { "" }
-        ));
+        let a_cell = if a == 1.5 {
+            noted(num(a, 1), "shipped")
+        } else {
+            num(a, 1)
+        };
+        t.row([a_cell, num(misfit, 0)]);
     }
-    md.push('\n');
+    r.table(t);
     let outcomes = p3.outcomes();
     let curve: Vec<(f64, f64)> = outcomes
         .iter()
@@ -142,13 +158,24 @@ pub fn run(out: &Path) -> Result<String, String> {
         ],
         false,
     )?;
-    md.push_str("![incentive curve](ev-aggregator-curve.png)\n\n");
+    r.figure("ev-aggregator-curve.png", "incentive curve");
 
     // Table 4
-    md.push_str(
-        "## Table 4: the four cases, without / with demand response (ours | paper)\n\n\
-         | case | price (USD/MWh) | incentive (USD/MWh) | taxi load (kW) | private load (kW) | profit (USD) | enumerate = MILP | time enumerate / MILP |\n|---|---|---|---|---|---|---|---|\n",
+    r.heading("Table 4: the four cases, without / with demand response (ours | paper)");
+    let mut t = Table::new(
+        "table4",
+        [
+            "case",
+            "price (USD/MWh)",
+            "incentive (USD/MWh)",
+            "taxi load (kW)",
+            "private load (kW)",
+            "profit (USD)",
+            "enumerate = MILP",
+            "time enumerate (µs) / MILP (ms)",
+        ],
     );
+    let pair = |a: f64, b: f64, d: u8| group([num(a, d), num(b, d)]);
     let mut results: Vec<HourResult> = Vec::new();
     for (k, paper) in TABLE4.iter().enumerate() {
         let s = scenario(&format!("case{}", k + 1))?;
@@ -160,36 +187,36 @@ pub fn run(out: &Path) -> Result<String, String> {
         let b = p.solve(Method::KktMilp).map_err(e)?;
         let tb = t0.elapsed().as_secs_f64();
         let same = (a.profit_dr - b.profit_dr).abs() < 1e-6 * a.profit_dr.abs().max(1.0);
-        md.push_str(&format!(
-            "| {} | {:.2} / {:.2} \\| {:.2} / {:.2} | {:.2} \\| {:.2} | {:.0} / {:.0} \\| {:.0} / {:.0} | {:.1} / {:.1} \\| {:.1} / {:.1} | {:.2} / {:.2} \\| {:.1} / {:.1} | {} ({} binaries) | {:.1} µs / {:.1} ms |\n",
-            k + 1,
-            a.price_no_dr,
-            a.price_dr,
-            paper[0],
-            paper[1],
-            a.incentive_usd_per_mwh,
-            paper[2],
-            a.taxi_load_kw_no_dr,
-            a.taxi_load_kw_dr,
-            paper[3],
-            paper[4],
-            a.private_load_kw_no_dr,
-            a.private_load_kw_dr,
-            paper[5],
-            paper[6],
-            a.profit_no_dr,
-            a.profit_dr,
-            paper[7],
-            paper[8],
-            if same { "yes" } else { "**NO**" },
-            b.binaries,
-            ta * 1e6,
-            tb * 1e3
-        ));
+        t.row([
+            int(k + 1),
+            versus(
+                pair(a.price_no_dr, a.price_dr, 2),
+                pair(paper[0], paper[1], 2),
+            ),
+            versus(num(a.incentive_usd_per_mwh, 2), num(paper[2], 2)),
+            versus(
+                pair(a.taxi_load_kw_no_dr, a.taxi_load_kw_dr, 0),
+                pair(paper[3], paper[4], 0),
+            ),
+            versus(
+                pair(a.private_load_kw_no_dr, a.private_load_kw_dr, 1),
+                pair(paper[5], paper[6], 1),
+            ),
+            versus(
+                pair(a.profit_no_dr, a.profit_dr, 2),
+                pair(paper[7], paper[8], 1),
+            ),
+            noted(
+                text(if same { "yes" } else { "**NO**" }),
+                format!("{} binaries", b.binaries),
+            ),
+            pair(ta * 1e6, tb * 1e3, 1),
+        ]);
         results.push(a);
     }
-    md.push_str(
-        "\nWhat matches and why the rest cannot:\n\n\
+    r.table(t);
+    r.text(
+        "What matches and why the rest cannot:\n\n\
          - **Without demand response** the price is a bid, and with D = 85 MW at 18:00 (our assumption: the paper's \
          reference [14] is not given) each case's wind bid sets it: 30 / 35.14 / 50.57 / 64.79 USD/MWh, the paper's \
          no-DR prices. Our no-DR profits follow from eq. 6 with our fleet's loads; the paper's own row obeys \
@@ -204,75 +231,100 @@ pub fn run(out: &Path) -> Result<String, String> {
          - **Incentives**: ours sit at the first step of our curve that takes the load below G1's 90 MW step (the \
          price falls from the wind bid to 35 USD/MWh and nothing further down the curve pays for itself); the \
          paper's larger incentives buy reductions (1680-1920 kW of taxis) that its prices, not being bids, cannot \
-         be checked against. The direction of every claim holds (next section).\n\n",
+         be checked against. The direction of every claim holds (next section).",
     );
-    md.push_str("## The paper's qualitative claims\n\n");
+    r.heading("The paper's qualitative claims");
     let r1 = &results[0];
-    md.push_str(&format!(
+    let mut claims = format!(
         "- No incentive when the wholesale price is low (case 1): incentive {:.2} USD/MWh, profit {:.2} = {:.2} USD: **{}**.\n",
         r1.incentive_usd_per_mwh,
         r1.profit_no_dr,
         r1.profit_dr,
-        if r1.incentive_usd_per_mwh == 0.0 { "holds" } else { "fails" }
-    ));
-    for (k, r) in results.iter().enumerate().skip(1) {
-        md.push_str(&format!(
+        if r1.incentive_usd_per_mwh == 0.0 {
+            "holds"
+        } else {
+            "fails"
+        }
+    );
+    for (k, x) in results.iter().enumerate().skip(1) {
+        claims.push_str(&format!(
             "- Case {}: {}: price {:.2} → {:.2} USD/MWh, profit {:.2} → {:.2} USD.\n",
             k + 1,
-            if r.incentive_usd_per_mwh > 0.0 && r.profit_dr > r.profit_no_dr {
+            if x.incentive_usd_per_mwh > 0.0 && x.profit_dr > x.profit_no_dr {
                 "an incentive raises the profit (holds)"
-            } else if r.incentive_usd_per_mwh == 0.0 {
+            } else if x.incentive_usd_per_mwh == 0.0 {
                 "no incentive pays: the load cannot be moved below a step for less than it saves"
             } else {
                 "**fails**"
             },
-            r.price_no_dr,
-            r.price_dr,
-            r.profit_no_dr,
-            r.profit_dr
+            x.price_no_dr,
+            x.price_dr,
+            x.profit_no_dr,
+            x.profit_dr
         ));
     }
+    r.text(claims);
 
     // Table 5
-    let day = DayProblem::new(&scenario("day")?).map_err(e)?;
-    let r = day.solve_slr(&SlrParams::default());
-    md.push_str(&format!(
-        "\n## Table 5: the day (160 taxis from 0:00, case 3's market, D = 92 MW × IEEE RTS-79)\n\n\
-         | | paper | ours |\n|---|---|---|\n\
-         | profit without demand response (USD) | 351.5 | {:.2} |\n\
-         | profit with incentive demand response (USD) | 426.8 | {:.2} |\n\
-         | gain | +21.4 % | {:+.1} % |\n\n\
-         Ours by surrogate Lagrangian relaxation: dual bound {:.2} USD, gap {:.3} % (stop below 1 %), {} iterations, \
+    let d = scenario("day")?;
+    let day = DayProblem::new(&d).map_err(e)?;
+    let slr = day.solve_slr(&Slr::default());
+    r.heading("Table 5: the day (160 taxis from 0:00, case 3's market, D = 92 MW × IEEE RTS-79)");
+    let mut t = Table::new("table5", ["", "paper", "ours"]);
+    t.row([
+        text("profit without demand response (USD)"),
+        num(351.5, 1),
+        num(slr.profit_no_dr, 2),
+    ]);
+    t.row([
+        text("profit with incentive demand response (USD)"),
+        num(426.8, 1),
+        num(slr.profit_dr, 2),
+    ]);
+    t.row([
+        text("gain"),
+        Cell::Percent {
+            value: 0.214,
+            decimals: 1,
+        },
+        percent(slr.profit_dr / slr.profit_no_dr - 1.0, 1),
+    ]);
+    r.table(t);
+    r.text(format!(
+        "Ours by surrogate Lagrangian relaxation: dual bound {:.2} USD, gap {:.3} % (stop below 1 %), {} iterations, \
          {:.0} ms; paid {:.2} USD to taxis for shifting their charging and {:.2} USD to private EVs. The day's MILP \
          (big-M KKT, {} binaries), solved by HiGHS in `cargo xtask bench ev-aggregator`, gives the proven optimum \
          (see `docs/ev-aggregator.md`; `cargo test -p ev-aggregator --features highs` checks it lies in SLR's \
-         bracket). The paper's absolute values depend on its unpublished other load and revenue data.\n\n\
-         | hour | D (MW) | taxis charging no DR / DR | price no DR / DR | incentive | profit no DR / DR (USD) |\n|---|---|---|---|---|---|\n",
-        r.profit_no_dr,
-        r.profit_dr,
-        100.0 * (r.profit_dr / r.profit_no_dr - 1.0),
-        r.bound,
-        100.0 * r.gap,
-        r.iterations,
-        r.seconds * 1e3,
-        r.taxi_compensation_usd,
-        r.private_incentive_usd,
+         bracket). The paper's absolute values depend on its unpublished other load and revenue data.",
+        slr.bound,
+        100.0 * slr.gap,
+        slr.iterations,
+        slr.seconds * 1e3,
+        slr.taxi_compensation_usd,
+        slr.private_incentive_usd,
         day.milp_model(ev_aggregator::day::Formulation::Kkt).0.integers()
     ));
-    let d = scenario("day")?;
-    for h in &r.hours {
-        md.push_str(&format!(
-            "| {} | {:.2} | {} / {} | {:.2} / {:.2} | {:.2} | {:.2} / {:.2} |\n",
-            h.hour,
-            d.other_load_mw.at(h.hour),
-            h.taxis_charging_no_dr,
-            h.taxis_charging_dr,
-            h.price_no_dr,
-            h.price_dr,
-            h.incentive_usd_per_mwh,
-            h.profit_no_dr,
-            h.profit_dr
-        ));
+    let mut t = Table::new(
+        "table5-hours",
+        [
+            "hour",
+            "D (MW)",
+            "taxis charging no DR / DR",
+            "price no DR / DR",
+            "incentive",
+            "profit no DR / DR (USD)",
+        ],
+    );
+    for h in &slr.hours {
+        t.row([
+            int(h.hour),
+            num(d.other_load_mw.at(h.hour), 2),
+            group([int(h.taxis_charging_no_dr), int(h.taxis_charging_dr)]),
+            pair(h.price_no_dr, h.price_dr, 2),
+            num(h.incentive_usd_per_mwh, 2),
+            pair(h.profit_no_dr, h.profit_dr, 2),
+        ]);
     }
-    Ok(md)
+    r.table(t);
+    Ok(r)
 }

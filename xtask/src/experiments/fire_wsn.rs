@@ -1,12 +1,13 @@
 //! fire-wsn: the paper reports no numbers (a laboratory demonstration), so the reproduction
 //! measures what its users need: time to alarm, nuisance alarms from butter lamps, supervision,
 //! and the whole chain on loopback, for the paper's thresholds beside our rules.
-use std::fmt::Write as _;
 use std::path::Path;
 
-use fire_wsn::demo::{self, DemoOptions, virtual_run};
 use fire_wsn::detect::{Class, Engine, Event, Kind, Method, Rules, Thresholds};
-use fire_wsn::sim::{Coordinator, ScenarioKind};
+use fire_wsn::sim::{Coordinator, ScenarioKind, virtual_run, virtual_world};
+
+use crate::report::{Cell, Report, Table, group, int, noted, num, of, text};
+use crate::reproduce::Scope;
 
 const ORIGINS: [&str; 4] = [
     "scripture hall, shelf 1",
@@ -22,52 +23,62 @@ fn world(
     seed: u64,
     method: Method,
 ) -> Result<(Coordinator, Engine), String> {
-    demo::virtual_world(kind, origin, seed, method).map_err(|e| e.to_string())
+    virtual_world(kind, origin, seed, method).map_err(|e| e.to_string())
 }
 
-fn stats(v: &[f64]) -> String {
+/// min / median / max, or "never".
+fn stats(v: &[f64]) -> Cell {
     if v.is_empty() {
-        return "never".into();
+        return text("never");
     }
     let mut s = v.to_vec();
     s.sort_by(f64::total_cmp);
-    format!(
-        "{:.1} / {:.1} / {:.1}",
-        s[0],
-        s[s.len() / 2],
-        s[s.len() - 1]
-    )
+    group([s[0], s[s.len() / 2], s[s.len() - 1]].map(|x| num(x, 1)))
 }
 
 fn alarms(ev: &[Event]) -> usize {
     ev.iter().filter(|e| e.class == Class::Alarm).count()
 }
 
-/// Runs the experiments and returns the Markdown report.
-pub fn run(out: &Path) -> Result<String, String> {
+/// Runs the experiments.
+pub fn run(_out: &Path, scope: Scope) -> Result<Report, String> {
     let paper = Method::Paper(Thresholds::default());
     let ours = Method::Improved(Rules::default());
-    let mut md = String::from("# fire-wsn: reproduction\n\n");
-    md.push_str(
+    let mut r = Report::new("fire-wsn", "fire-wsn: reproduction");
+    r.text(
         "Written by `cargo xtask reproduce fire-wsn`. The paper's evaluation is a laboratory \
          demonstration without figures (sec. 5: the app shows the readings, alarms when a \
          parameter passes its threshold, and the speaker follows the button), so there is no \
          table to match; these are the measurements its users need, on the simulated default \
          building (`Building::monastery()`: 19 nodes, depth 3, butter lamps at 5 nodes, murals \
          at 8) polled every 2 s. The paper's method is `Method::Paper` (thresholds T 57 °C, \
-         CO 50 ppm, smoke 5 %/m, flame 100); ours is `Method::Improved` (docs/fire-wsn.md).\n\n",
+         CO 50 ppm, smoke 5 %/m, flame 100); ours is `Method::Improved` (docs/fire-wsn.md).",
     );
 
     // A: time to alarm
-    md.push_str(
-        "## Time to the first alarm at the fire's node\n\nVirtual time (detection only, no \
+    r.heading("Time to the first alarm at the fire's node");
+    r.text(
+        "Virtual time (detection only, no \
          network), 4 origins (a shelf, the lamp altar, a mural, the deepest node) × 5 noise \
          seeds. Seconds after ignition, min / median / max; for ours also after the moment the \
          fire became detectable (the noise-free values meet a rule). A nuisance alarm that latched \
          before ignition (the paper's flame threshold at the lamp altar) is not counted as the \
-         fire's alarm: the time is to the first alarm raised after ignition.\n\n\
-         | fire | paper: after ignition (s) | ours: after ignition (s) | ours: after detectable (s) |\n|---|---|---|---|\n",
+         fire's alarm: the time is to the first alarm raised after ignition.",
     );
+    let mut t = Table::new(
+        "time-to-alarm",
+        [
+            "fire",
+            "paper: after ignition (s)",
+            "paper: alarmed",
+            "paper: nuisance alarm before ignition",
+            "ours: after ignition (s)",
+            "ours: alarmed",
+            "ours: nuisance alarm before ignition",
+            "ours: after detectable (s)",
+        ],
+    );
+    let runs = ORIGINS.len() * SEEDS.count();
     for kind in [ScenarioKind::Flaming, ScenarioKind::Smouldering] {
         let mut p = Vec::new();
         let mut o = Vec::new();
@@ -102,25 +113,31 @@ pub fn run(out: &Path) -> Result<String, String> {
                 }
             }
         }
-        writeln!(
-            md,
-            "| {} | {} ({} of 20 alarmed; {} with a nuisance alarm before ignition) | {} ({} of 20; {} before) | {} |",
-            kind.name(),
+        t.row([
+            text(kind.name()),
             stats(&p),
-            p.len(),
-            before[0],
+            of(p.len(), runs),
+            of(before[0], runs),
             stats(&o),
-            o.len(),
-            before[1],
-            stats(&od)
-        )
-        .ok();
+            of(o.len(), runs),
+            of(before[1], runs),
+            stats(&od),
+        ]);
     }
+    r.table(t);
 
     // B: nuisance
-    md.push_str(
-        "\n## Nuisance alarms in 24 simulated hours\n\nEvery node, 2 s polls (43,200 polls × 19 \
-         nodes), seed 3.\n\n| scenario | paper: alarms | paper: nodes alarmed | ours: alarms | ours: pre-alarms |\n|---|---|---|---|---|\n",
+    r.heading("Nuisance alarms in 24 simulated hours");
+    r.text("Every node, 2 s polls (43,200 polls × 19 nodes), seed 3.");
+    let mut t = Table::new(
+        "nuisance",
+        [
+            "scenario",
+            "paper: alarms",
+            "paper: nodes alarmed",
+            "ours: alarms",
+            "ours: pre-alarms",
+        ],
     );
     for kind in [ScenarioKind::Normal, ScenarioKind::ButterLamps] {
         let (mut c, mut e) = world(kind, None, 3, paper)?;
@@ -132,26 +149,26 @@ pub fn run(out: &Path) -> Result<String, String> {
             .collect();
         let (mut c, mut e) = world(kind, None, 3, ours)?;
         let oe = virtual_run(&mut c, &mut e, 0.0, 86_400.0, 2.0);
-        writeln!(
-            md,
-            "| {} | {} | {} | {} | {} |",
-            kind.name(),
-            alarms(&pe),
-            nodes.len(),
-            alarms(&oe),
-            oe.iter().filter(|x| x.class == Class::PreAlarm).count()
-        )
-        .ok();
+        t.row([
+            text(kind.name()),
+            int(alarms(&pe)),
+            int(nodes.len()),
+            int(alarms(&oe)),
+            int(oe.iter().filter(|x| x.class == Class::PreAlarm).count()),
+        ]);
     }
-    md.push_str(
-        "\nThe paper's alarms are one per (node, parameter) and latch until reset, so the count \
+    r.table(t);
+    r.text(
+        "The paper's alarms are one per (node, parameter) and latch until reset, so the count \
          is the number of distinct alarms an operator would have to clear, not the number of \
-         threshold crossings.\n",
+         threshold crossings.",
     );
 
     // C: supervision
-    md.push_str(
-        "\n## Supervision (ours; the paper has none)\n\n| scenario | trouble | nodes | seconds after the fault |\n|---|---|---|---|\n",
+    r.heading("Supervision (ours; the paper has none)");
+    let mut t = Table::new(
+        "supervision",
+        ["scenario", "trouble", "nodes", "seconds after the fault"],
     );
     for (kind, k) in [
         (ScenarioKind::NodeDeath, Kind::NodeLost),
@@ -161,74 +178,115 @@ pub fn run(out: &Path) -> Result<String, String> {
         let (mut c, mut e) = world(kind, None, 1, ours)?;
         let s = c.environment().scenario;
         let ev = virtual_run(&mut c, &mut e, 0.0, 600.0, 2.0);
-        let t: Vec<&Event> = ev.iter().filter(|x| x.kind == k).collect();
-        let after: Vec<f64> = t.iter().map(|x| x.raised_at - s.start_s).collect();
-        writeln!(
-            md,
-            "| {} | {} | {} | {} |",
-            kind.name(),
-            k.name(),
-            t.len(),
-            stats(&after)
-        )
-        .ok();
+        let troubles: Vec<&Event> = ev.iter().filter(|x| x.kind == k).collect();
+        let after: Vec<f64> = troubles.iter().map(|x| x.raised_at - s.start_s).collect();
+        t.row([
+            text(kind.name()),
+            text(k.name()),
+            int(troubles.len()),
+            stats(&after),
+        ]);
     }
+    r.table(t);
 
     // D: end to end
-    md.push_str(
-        "\n## The whole chain on loopback\n\n`fire-wsn demo --scenario NAME --duration 600 \
-         --speed 100`: the coordinator behind an in-process serial link (8 bytes of line noise \
-         before every answer), the gateway's spool, TCP, the server's SQLite; simulated clock at \
-         100× real time, so 1 ms of real transport is 0.1 simulated s.\n\n\
-         | scenario | first alarm at the origin | latency from detectable (s) | troubles | readings produced / acknowledged / stored |\n|---|---|---|---|---|\n",
-    );
-    let rt = tokio_runtime()?;
-    for kind in ScenarioKind::ALL {
-        let mut o = DemoOptions::new(kind);
-        o.duration_s = 600.0;
-        o.speed = 100.0;
-        o.garbage = 8;
-        let r = rt.block_on(demo::run(o)).map_err(|e| e.to_string())?;
-        let first = r.alarms.iter().find(|a| a.node == Some(r.origin));
-        let troubles: Vec<String> = r
-            .troubles
-            .iter()
-            .map(|t| {
-                format!(
-                    "{} @{} +{:.0} s",
-                    t.kind,
-                    t.node.map_or("-".into(), |n| n.to_string()),
-                    t.after_start_s
-                )
-            })
-            .collect();
-        writeln!(
-            md,
-            "| {} | {} | {} | {} | {} / {} / {} |",
-            kind.name(),
-            first.map_or("none".into(), |a| a.kind.clone()),
-            first
-                .and_then(|a| a.latency_s)
-                .map_or("-".into(), |l| format!("{l:.2}")),
-            if troubles.is_empty() {
-                "none".into()
-            } else {
-                troubles.join(", ")
-            },
-            r.gateway.readings_produced,
-            r.gateway.readings_acknowledged,
-            r.readings
-        )
-        .ok();
+    r.heading("The whole chain on loopback");
+    if scope.full {
+        loopback(&mut r)?;
+    } else {
+        r.text(
+            "`fire-wsn demo` per scenario (the coordinator behind a serial link with line noise, the \
+             gateway's spool, TCP, the server's SQLite) runs with `cargo xtask reproduce --full fire-wsn`; \
+             this run leaves it out (it builds the server).",
+        );
     }
-    std::fs::write(out.join("fire-wsn.md"), &md).map_err(|e| e.to_string())?;
-    Ok(md)
+    Ok(r)
 }
 
-fn tokio_runtime() -> Result<tokio::runtime::Runtime, String> {
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .map_err(|e| e.to_string())
+/// The demo of every scenario through the `fire-wsn` tool (`--full`): the server, gateway and
+/// SQLite stay out of xtask's own build.
+fn loopback(r: &mut Report) -> Result<(), String> {
+    use crate::util::{cargo, run_cmd, target_dir, timed_out, within};
+    r.text(
+        "`fire-wsn demo --scenario NAME --duration 600 --speed 100 --garbage 8 --json`: the \
+         coordinator behind an in-process serial link (8 bytes of line noise before every answer), \
+         the gateway's spool, TCP, the server's SQLite; simulated clock at 100× real time, so 1 ms \
+         of real transport is 0.1 simulated s.",
+    );
+    run_cmd(cargo().args(["build", "-p", "fire-wsn", "--bin", "fire-wsn"]))?;
+    let exe = target_dir().join("debug/fire-wsn");
+    let mut t = Table::new(
+        "loopback",
+        [
+            "scenario",
+            "first alarm at the origin",
+            "latency from detectable (s)",
+            "troubles",
+            "readings produced / acknowledged / stored",
+        ],
+    );
+    for kind in ScenarioKind::ALL {
+        let mut demo = std::process::Command::new(&exe);
+        demo.args(["demo", "--scenario", kind.name(), "--duration", "600"])
+            .args(["--speed", "100", "--garbage", "8", "--json"]);
+        let o = within(&demo, std::time::Duration::from_secs(300), false)
+            .output()
+            .map_err(|e| format!("{}: {e}", exe.display()))?;
+        if !o.status.success() {
+            return Err(format!(
+                "fire-wsn demo --scenario {} {}: {}",
+                kind.name(),
+                if timed_out(o.status) {
+                    "timed out"
+                } else {
+                    "failed"
+                },
+                String::from_utf8_lossy(&o.stderr).trim()
+            ));
+        }
+        let d: serde_json::Value =
+            serde_json::from_slice(&o.stdout).map_err(|e| format!("fire-wsn demo --json: {e}"))?;
+        let origin = d["origin"].as_u64();
+        let first = d["alarms"]
+            .as_array()
+            .and_then(|a| a.iter().find(|a| a["node"].as_u64() == origin));
+        let troubles: Vec<Cell> = d["troubles"]
+            .as_array()
+            .map(|v| {
+                v.iter()
+                    .map(|t| {
+                        noted(
+                            num(t["after_start_s"].as_f64().unwrap_or(f64::NAN), 0),
+                            format!(
+                                "{} at node {}",
+                                t["kind"].as_str().unwrap_or("?"),
+                                t["node"].as_u64().map_or("-".into(), |n| n.to_string())
+                            ),
+                        )
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        let count = |v: &serde_json::Value| int(v.as_u64().unwrap_or(0) as usize);
+        t.row([
+            text(kind.name()),
+            first.map_or(text("none"), |a| text(a["kind"].as_str().unwrap_or("?"))),
+            first
+                .and_then(|a| a["latency_s"].as_f64())
+                .map_or(Cell::Missing, |l| num(l, 2)),
+            if troubles.is_empty() {
+                text("none")
+            } else {
+                Cell::Group(troubles)
+            },
+            group([
+                count(&d["gateway"]["readings_produced"]),
+                count(&d["gateway"]["readings_acknowledged"]),
+                count(&d["readings"]),
+            ]),
+        ]);
+    }
+    r.table(t);
+    r.text("A trouble is shown as the seconds after the fault's start (kind at node).");
+    Ok(())
 }

@@ -1,12 +1,60 @@
 //! ld-thermal: Tables 1 and 2, Fig. 4 and the wavelength drift on the simulated plant.
+//!
+//! Set-up (assumptions, the paper states none of them): the default plant
+//! ([`PlantParams::default`]), ambient 25 °C for Table 1 and Table 2 (the paper starts Table 2
+//! "from about 25 °C"), 27 °C for Fig. 4 ("ambient about 5 °C above the 22 °C setpoint") with a
+//! ±0.5 °C ambient wave of period 10 min as the disturbance, start at ambient, gains by
+//! `--gains auto` (SIMC), realistic noise and quantisation (defaults).
 use std::path::Path;
 
-use ld_thermal::experiments::{self as ex, CONTROLLERS, PAPER_TABLE1, PAPER_TABLE2};
+use core_math::lstsq::Lstsq;
+use core_math::validate::ParamGuard;
 use ld_thermal::plant::PlantParams;
-use ld_thermal::sim::ControllerKind;
-use ld_thermal::tune;
+use ld_thermal::sim::{ControllerKind, Gains, Metrics, SimConfig, TracePoint, simulate};
+use ld_thermal::tune::simc_auto;
+use nalgebra::{DMatrix, DVector};
 
 use crate::plot::{Series, line_chart};
+use crate::report::{Cell, Report, Table, num, signed};
+use crate::reproduce::Scope;
+
+/// Table 1's setpoints, °C.
+const TABLE1_SETPOINTS: [f64; 6] = [22.0, 25.0, 28.0, 30.3, 33.7, 38.5];
+
+/// The paper's Table 1, own method: (setpoint, measured after 5 min, error) °C.
+const PAPER_TABLE1: [(f64, f64, f64); 6] = [
+    (22.0, 21.99, 0.01),
+    (25.0, 25.0, 0.0),
+    (28.0, 28.02, -0.02),
+    (30.3, 30.27, 0.03),
+    (33.7, 33.7, 0.0),
+    (38.5, 38.51, -0.01),
+];
+
+/// The paper's Table 2, own method: readings every 10 s, 10-180 s, °C (setpoint 20 °C).
+const PAPER_TABLE2: [f64; 18] = [
+    24.45, 22.93, 20.03, 20.02, 19.97, 19.99, 20.01, 20.00, 20.02, 20.01, 20.02, 20.00, 19.98,
+    19.98, 20.00, 20.03, 20.01, 20.02,
+];
+
+/// The paper's peak wavelengths: (current mA, temperature °C, wavelength nm).
+const PAPER_WAVELENGTHS: [(f64, f64, f64); 6] = [
+    (30.0, 18.0, 1451.60),
+    (30.0, 22.0, 1451.98),
+    (50.0, 18.0, 1451.64),
+    (50.0, 22.0, 1452.04),
+    (70.0, 18.0, 1451.77),
+    (70.0, 22.0, 1452.15),
+];
+
+/// The controllers compared.
+const CONTROLLERS: [ControllerKind; 5] = [
+    ControllerKind::Pid,
+    ControllerKind::Incremental,
+    ControllerKind::Paper,
+    ControllerKind::P,
+    ControllerKind::OnOff,
+];
 
 fn name(c: ControllerKind) -> &'static str {
     match c {
@@ -18,112 +66,177 @@ fn name(c: ControllerKind) -> &'static str {
     }
 }
 
-/// Runs the experiments and returns the Markdown report.
-pub fn run(out: &Path) -> Result<String, String> {
+/// One Table 1 cell: the run's metrics and the temperature at 300 s.
+struct Table1Row {
+    controller: ControllerKind,
+    setpoint_c: f64,
+    at_300s_c: f64,
+    metrics: Metrics,
+}
+
+/// Table 1 for every controller with gains `g` (300 s runs, ambient 25 °C).
+fn table1(g: Gains) -> Result<Vec<Table1Row>, ld_thermal::Error> {
+    let mut rows = Vec::new();
+    for c in CONTROLLERS {
+        for sp in TABLE1_SETPOINTS {
+            let mut cfg = SimConfig::new(sp, g);
+            cfg.controller = c;
+            cfg.duration_s = 300.0;
+            let r = simulate(&cfg.check()?)?;
+            rows.push(Table1Row {
+                controller: c,
+                setpoint_c: sp,
+                at_300s_c: r.metrics.final_c,
+                metrics: r.metrics,
+            });
+        }
+    }
+    Ok(rows)
+}
+
+/// Table 2 with gains `g`: setpoint 20 °C from 25 °C; readings every 10 s to 180 s, per
+/// controller.
+fn table2(g: Gains) -> Result<Vec<(ControllerKind, Vec<f64>)>, ld_thermal::Error> {
+    let mut out = Vec::new();
+    for c in CONTROLLERS {
+        let mut cfg = SimConfig::new(20.0, g);
+        cfg.controller = c;
+        cfg.duration_s = 180.001;
+        let r = simulate(&cfg.check()?)?;
+        let readings = (1..=18)
+            .map(|k| r.trace[(k * 10).min(r.trace.len() - 1)].diode_c)
+            .collect();
+        out.push((c, readings));
+    }
+    Ok(out)
+}
+
+/// Fig. 4: 15 minutes at 22 °C with ambient 27 °C ± 0.5 °C (10 min period).
+fn figure4() -> Result<(Vec<TracePoint>, Metrics), ld_thermal::Error> {
+    let g = simc_auto(&PlantParams::default(), 27.0)?.1;
+    let mut cfg = SimConfig::new(22.0, g);
+    cfg.ambient_c = 27.0;
+    cfg.initial_c = 27.0;
+    cfg.duration_s = 900.0;
+    cfg.ambient_wave = Some((0.5, 600.0));
+    let r = simulate(&cfg.check()?)?;
+    Ok((r.trace, r.metrics))
+}
+
+/// Least-squares fit `λ = λ₀ + a·(T − 20 °C) + b·(I − 50 mA)` to the paper's six points:
+/// `(λ₀ nm, a nm/°C, b nm/mA, RMS residual nm)`.
+fn wavelength_fit() -> Result<(f64, f64, f64, f64), String> {
+    let a = DMatrix::from_fn(6, 3, |i, j| match j {
+        0 => 1.0,
+        1 => PAPER_WAVELENGTHS[i].1 - 20.0,
+        _ => PAPER_WAVELENGTHS[i].0 - 50.0,
+    });
+    let b = DVector::from_fn(6, |i, _| PAPER_WAVELENGTHS[i].2);
+    let s = Lstsq::svd().solve(&a, &b).map_err(|e| e.to_string())?;
+    Ok((s.x[0], s.x[1], s.x[2], s.residual_norm / 6f64.sqrt()))
+}
+
+/// Runs the experiments.
+pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
     let e = |x: ld_thermal::Error| x.to_string();
-    let (model, g) = tune::simc_auto(&PlantParams::default(), 25.0).map_err(e)?;
-    let mut md = String::from("# ld-thermal: reproduction\n\n");
-    md.push_str(&format!(
+    let (model, g) = simc_auto(&PlantParams::default(), 25.0).map_err(e)?;
+    let mut r = Report::new("ld-thermal", "ld-thermal: reproduction");
+    r.text(format!(
         "Written by `cargo xtask reproduce ld-thermal`. Simulated plant (`PlantParams::default()`: \
          TEC1-12706 on a 5 V PWM H-bridge, 10 J/K mount, 150 J/K sink, thermistor τ = 1 s, 60 mW \
          diode heat), 10 kΩ B3950 thermistor in the paper's bridge (R1 = R2 = 10 kΩ, R3 = 4.9 kΩ, \
          AD620 G = 2.98), AD5541 setpoint, 12-bit ADC with 0.5 LSB noise and 16× oversampling, \
          PWM 400 counts at 20 kHz dithered over the 10 ms control period. Ambient 25 °C, start at \
-         ambient. Gains by `--gains auto` (step identification + SIMC): model k = {:.2} K/drive, \
+         ambient (Fig. 4: 27 °C). Gains by `--gains auto` (step identification + SIMC): model k = {:.2} K/drive, \
          τ₁ = {:.2} s, τ₂ = {:.2} s, θ = {:.2} s → K = {:.4} /K, Ti = {:.3} s, Td = {:.3} s, the same \
-         for every controller (P uses K; on-off ±0.02 °C hysteresis).\n\n",
-        model.gain_k_per_drive, model.tau_s, model.tau2_s, model.dead_time_s, g.kp, g.ti.unwrap_or(f64::INFINITY), g.td
+         for every controller (P uses K; on-off ±0.02 °C hysteresis).",
+        model.gain_k_per_drive,
+        model.tau_s,
+        model.tau2_s,
+        model.dead_time_s,
+        g.kp,
+        g.ti.unwrap_or(f64::INFINITY),
+        g.td
     ));
 
     // Table 1
-    let t1 = ex::table1(g).map_err(e)?;
-    md.push_str("## Table 1: temperature 5 minutes after start\n\n| setpoint (°C) | paper: measured (°C) | paper: error (°C) |");
+    let t1 = table1(g).map_err(e)?;
+    let cell = |c: ControllerKind, sp: f64| {
+        t1.iter()
+            .find(|r| r.controller == c && r.setpoint_c == sp)
+            .ok_or("missing row")
+    };
+    r.heading("Table 1: temperature 5 minutes after start");
+    let mut cols = vec![
+        "setpoint (°C)".to_string(),
+        "paper: measured (°C)".into(),
+        "paper: error (°C)".into(),
+    ];
     for c in CONTROLLERS {
-        md.push_str(&format!(" {} (°C) | error (°C) |", name(c)));
+        cols.push(format!("{} (°C)", name(c)));
+        cols.push("error (°C)".into());
     }
-    md.push_str("\n|---|---|---|");
-    for _ in CONTROLLERS {
-        md.push_str("---|---|");
-    }
-    md.push('\n');
+    let mut t = Table::new("table1", cols);
     for (sp, meas, err) in PAPER_TABLE1 {
-        md.push_str(&format!("| {sp} | {meas} | {err} |"));
+        let mut row = vec![num(sp, 1), num(meas, 2), num(err, 2)];
         for c in CONTROLLERS {
-            let r = t1
-                .iter()
-                .find(|r| r.controller == c && r.setpoint_c == sp)
-                .ok_or("missing row")?;
-            md.push_str(&format!(" {:.4} | {:+.4} |", r.at_300s_c, sp - r.at_300s_c));
+            let x = cell(c, sp)?;
+            row.extend([num(x.at_300s_c, 4), signed(sp - x.at_300s_c, 4)]);
         }
-        md.push('\n');
+        t.row(row);
     }
-    md.push_str("\nSettling (±0.03 °C) and mean |error| over the last 60 s per controller:\n\n| setpoint (°C) |");
+    r.table(t);
+    r.text("Settling (±0.03 °C) and mean |error| over the last 60 s per controller:");
+    let mut cols = vec!["setpoint (°C)".to_string()];
     for c in CONTROLLERS {
-        md.push_str(&format!(" {} settle (s) | mean err (°C) |", name(c)));
+        cols.push(format!("{} settle (s)", name(c)));
+        cols.push("mean err (°C)".into());
     }
-    md.push_str("\n|---|");
-    for _ in CONTROLLERS {
-        md.push_str("---|---|");
-    }
-    md.push('\n');
-    for sp in ex::TABLE1_SETPOINTS {
-        md.push_str(&format!("| {sp} |"));
+    let mut t = Table::new("table1-settling", cols);
+    for sp in TABLE1_SETPOINTS {
+        let mut row = vec![num(sp, 1)];
         for c in CONTROLLERS {
-            let r = t1
-                .iter()
-                .find(|r| r.controller == c && r.setpoint_c == sp)
-                .ok_or("missing row")?;
-            let s = r
-                .metrics
-                .settling_time_s
-                .map_or("never".to_string(), |t| format!("{t:.1}"));
-            md.push_str(&format!(" {s} | {:.5} |", r.metrics.steady_state_error_c));
+            let m = &cell(c, sp)?.metrics;
+            row.push(
+                m.settling_time_s
+                    .map_or(Cell::Text("never".into()), |t| num(t, 1)),
+            );
+            row.push(num(m.steady_state_error_c, 5));
         }
-        md.push('\n');
+        t.row(row);
     }
+    r.table(t);
 
     // Table 2
-    let t2 = ex::table2(g).map_err(e)?;
-    md.push_str(
-        "\n## Table 2: setpoint 20 °C from 25 °C, readings every 10 s\n\n| t (s) | paper (°C) |",
-    );
-    for (c, _, _) in &t2 {
-        md.push_str(&format!(" {} (°C) |", name(*c)));
-    }
-    md.push_str("\n|---|---|");
-    for _ in &t2 {
-        md.push_str("---|");
-    }
-    md.push('\n');
+    let t2 = table2(g).map_err(e)?;
+    r.heading("Table 2: setpoint 20 °C from 25 °C, readings every 10 s");
+    let mut cols = vec!["t (s)".to_string(), "paper (°C)".into()];
+    cols.extend(t2.iter().map(|(c, _)| format!("{} (°C)", name(*c))));
+    let mut t = Table::new("table2", cols);
     for (k, p) in PAPER_TABLE2.iter().enumerate() {
-        md.push_str(&format!("| {} | {p:.2} |", 10 * (k + 1)));
-        for (_, r, _) in &t2 {
-            md.push_str(&format!(" {:.3} |", r[k]));
-        }
-        md.push('\n');
+        let mut row = vec![crate::report::int(10 * (k + 1)), num(*p, 2)];
+        row.extend(t2.iter().map(|(_, v)| num(v[k], 3)));
+        t.row(row);
     }
+    r.table(t);
+    let from_25 = |v: &[f64]| -> Vec<(f64, f64)> {
+        std::iter::once((0.0, 25.0))
+            .chain(
+                v.iter()
+                    .enumerate()
+                    .map(|(k, v)| (10.0 * (k + 1) as f64, *v)),
+            )
+            .collect()
+    };
     let series: Vec<Series> = t2
         .iter()
-        .map(|(c, r, _)| Series {
+        .map(|(c, v)| Series {
             name: name(*c).into(),
-            points: std::iter::once((0.0, 25.0))
-                .chain(
-                    r.iter()
-                        .enumerate()
-                        .map(|(k, v)| (10.0 * (k + 1) as f64, *v)),
-                )
-                .collect(),
+            points: from_25(v),
         })
         .chain(std::iter::once(Series {
             name: "paper".into(),
-            points: std::iter::once((0.0, 25.0))
-                .chain(
-                    PAPER_TABLE2
-                        .iter()
-                        .enumerate()
-                        .map(|(k, v)| (10.0 * (k + 1) as f64, *v)),
-                )
-                .collect(),
+            points: from_25(&PAPER_TABLE2),
         }))
         .collect();
     line_chart(
@@ -134,14 +247,10 @@ pub fn run(out: &Path) -> Result<String, String> {
         &series,
         false,
     )?;
-    md.push_str("\n![Table 2](ld-thermal-table2.png)\n");
+    r.figure("ld-thermal-table2.png", "Table 2");
 
     // Fig. 4
-    let (trace, m4) = ex::figure4().map_err(e)?;
-    let pts: Vec<(f64, f64)> = trace
-        .iter()
-        .map(|p| (p.t_s / 60.0, (p.diode_c - 22.0) * 1000.0))
-        .collect();
+    let (trace, m4) = figure4().map_err(e)?;
     let settle = m4.settling_time_s.unwrap_or(f64::NAN);
     let hold: Vec<f64> = trace
         .iter()
@@ -158,34 +267,84 @@ pub fn run(out: &Path) -> Result<String, String> {
         "T − 22 °C (mK)",
         &[Series {
             name: "diode temperature error".into(),
-            points: pts.into_iter().filter(|p| p.0 > 0.5).collect(),
+            points: trace
+                .iter()
+                .map(|p| (p.t_s / 60.0, (p.diode_c - 22.0) * 1000.0))
+                .filter(|p| p.0 > 0.5)
+                .collect(),
         }],
         false,
     )?;
-    md.push_str(&format!(
-        "\n## Fig. 4: 15-minute hold at 22 °C, ambient 27 °C ± 0.5 °C (10 min period)\n\n\
-         Settles (±0.03 °C) after {settle:.1} s (paper: 0.5 min); afterwards max |error| = {:.2} mK, \
-         standard deviation {:.2} mK (paper: within ±30 mK). The plot starts at 30 s.\n\n![Fig. 4](ld-thermal-fig4.png)\n",
-        hold_max * 1000.0,
-        hold_std * 1000.0
-    ));
+    r.heading("Fig. 4: 15-minute hold at 22 °C, ambient 27 °C ± 0.5 °C (10 min period)");
+    let mut t = Table::new("fig4", ["measure", "ours", "paper"]);
+    t.row([
+        Cell::Text("settling time ±0.03 °C (s)".into()),
+        num(settle, 1),
+        num(30.0, 0),
+    ]);
+    t.row([
+        Cell::Text("max |error| after settling (mK)".into()),
+        num(hold_max * 1000.0, 2),
+        Cell::Text("within ±30".into()),
+    ]);
+    t.row([
+        Cell::Text("standard deviation after settling (mK)".into()),
+        num(hold_std * 1000.0, 2),
+        Cell::Missing,
+    ]);
+    r.table(t);
+    r.text("The paper's settling time is its \"0.5 min\". The plot starts at 30 s.");
+    r.figure("ld-thermal-fig4.png", "Fig. 4");
 
     // wavelength
-    let (l0, a, b, rms) = ex::wavelength_fit().map_err(e)?;
+    let (l0, a, b, rms) = wavelength_fit()?;
     let worst = t1
         .iter()
         .filter(|r| r.controller == ControllerKind::Pid)
         .map(|r| r.metrics.steady_state_error_c)
         .fold(0.0, f64::max);
-    md.push_str(&format!(
-        "\n## Wavelength\n\nLeast squares on the paper's six peaks (30/50/70 mA at 18 and 22 °C): \
-         λ = {l0:.4} nm + {a:.4} nm/°C·(T − 20 °C) + {b:.5} nm/mA·(I − 50 mA), RMS residual {rms:.4} nm. \
-         The temperature coefficient {a:.4} nm/°C confirms the errata (the introduction's 0.9 nm/°C \
-         is a typo). Our worst mean |error| in Table 1 ({:.2} mK) implies a wavelength error of \
-         {:.2} pm; the paper's ±0.03 °C implies ±{:.1} pm.\n",
-        worst * 1000.0,
-        worst * a * 1000.0,
-        0.03 * a * 1000.0
+    r.heading("Wavelength");
+    let mut t = Table::new("wavelength-fit", ["coefficient", "value"]);
+    for (what, v, d) in [
+        ("λ₀ at 20 °C, 50 mA (nm)", l0, 4),
+        ("temperature coefficient a (nm/°C)", a, 4),
+        ("current coefficient b (nm/mA)", b, 5),
+        ("RMS residual (nm)", rms, 4),
+        (
+            "wavelength error at our worst Table 1 mean |error| (pm)",
+            worst * a * 1000.0,
+            2,
+        ),
+        (
+            "wavelength error at the paper's ±0.03 °C (pm)",
+            0.03 * a * 1000.0,
+            1,
+        ),
+    ] {
+        t.row([Cell::Text(what.into()), num(v, d)]);
+    }
+    r.text(
+        "Least squares on the paper's six peaks (30/50/70 mA at 18 and 22 °C): \
+         λ = λ₀ + a·(T − 20 °C) + b·(I − 50 mA).",
+    );
+    r.table(t);
+    r.text(format!(
+        "The temperature coefficient {a:.4} nm/°C confirms the errata (the introduction's 0.9 nm/°C \
+         is a typo). Our worst mean |error| in Table 1 is {:.2} mK.",
+        worst * 1000.0
     ));
-    Ok(md)
+    Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wavelength_coefficient_is_the_errata_value() {
+        let (l0, a, b, rms) = wavelength_fit().unwrap();
+        // per current: 0.095, 0.100, 0.095 nm/°C → mean 0.0967
+        assert!((a - 0.29 / 3.0).abs() < 1e-9, "{a}");
+        assert!((l0 - 1451.863333).abs() < 1e-5 && b > 0.0 && rms < 0.03);
+    }
 }

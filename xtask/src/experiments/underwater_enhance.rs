@@ -1,11 +1,13 @@
 //! underwater-enhance: every method on synthetic renders with ground truth, per water type,
 //! and a figure like the paper's Fig. 3 (input, haze-lines, DCP, UDCP, paper, tuned, ground truth).
 use std::path::Path;
-use std::time::Instant;
 
+use rayon::prelude::*;
 use underwater_enhance::planes::Rgb;
 use underwater_enhance::{color, dcp, formation, hazelines, improved, paper, quality};
 
+use crate::report::{Cell, Report, Table, group, noted, num, of, signed, text};
+use crate::reproduce::{Progress, Scope};
 use crate::util::root;
 
 /// A scene: clean image and depth (m).
@@ -198,24 +200,81 @@ fn strip(images: &[&Rgb], path: &Path) -> Result<(), String> {
         .map_err(|e| format!("{}: {e}", path.display()))
 }
 
-/// Runs the experiments and returns the Markdown report.
-pub fn run(out: &Path) -> Result<String, String> {
+/// One render's outputs and their full-reference scores.
+struct Scored {
+    hazy: Rgb,
+    dcp: Rgb,
+    udcp: Rgb,
+    hazelines: hazelines::HazeLinesResult,
+    per_channel: improved::ImprovedResult,
+    /// Each pipeline variant's output, in the variants' order.
+    runs: Vec<Rgb>,
+    /// PSNR, SSIM, mean CIEDE2000 of: input, DCP, UDCP, haze-lines, per channel, then every
+    /// variant.
+    scored: Vec<(f64, f64, f64)>,
+}
+
+/// Renders `s` in water `w`, runs every method and scores each output against the clean image.
+fn render_and_score(
+    s: &Scene,
+    w: &formation::Water,
+    p: &dcp::DcpParams,
+    variants: &[(String, paper::PaperParams)],
+) -> Result<Scored, String> {
     let e = |x: underwater_enhance::Error| x.to_string();
+    let (hazy, _) = formation::render(&s.clean, &s.depth, w, 2.0).map_err(e)?;
+    let d = dcp::dcp(&hazy, p).map_err(e)?.image;
+    let u = dcp::udcp(&hazy, p).map_err(e)?.image;
+    let hl = hazelines::hazelines(&hazy, &hazelines::HazeLinesParams::default()).map_err(e)?;
+    let runs = variants
+        .iter()
+        .map(|(_, v)| paper::enhance(&hazy, v).map(|o| o.image))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(e)?;
+    let imp = improved::enhance(&hazy, &improved::ImprovedParams::default()).map_err(e)?;
+    let score = |x: &Rgb| -> Result<(f64, f64, f64), String> {
+        Ok((
+            psnr(x, &s.clean)?,
+            ssim(x, &s.clean)?,
+            color::mean_ciede2000(x, &s.clean),
+        ))
+    };
+    let mut outputs: Vec<&Rgb> = vec![&hazy, &d, &u, &hl.image, &imp.image];
+    outputs.extend(runs.iter());
+    let scored = outputs
+        .par_iter()
+        .map(|x| score(x))
+        .collect::<Result<Vec<_>, String>>()?;
+    Ok(Scored {
+        hazy,
+        dcp: d,
+        udcp: u,
+        hazelines: hl,
+        per_channel: imp,
+        runs,
+        scored,
+    })
+}
+
+/// Runs the experiments.
+pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
     let scenes = scenes()?;
-    let mut md = String::from(
-        "# underwater-enhance: reproduction\n\nWritten by `cargo xtask reproduce underwater-enhance`. Renders: \
+    let mut rep = Report::new("underwater-enhance", "underwater-enhance: reproduction");
+    let mut intro = String::from(
+        "Written by `cargo xtask reproduce underwater-enhance`. Renders: \
          `I = J·t + B·(1 − t)`, `t_c = N_c^d`, `B_c = N_c^2` (background light after 2 m of water), Jerlov ratios of \
          UWCNN's Table 1. Scenes:\n\n",
     );
     for s in &scenes {
-        md.push_str(&format!(
+        intro.push_str(&format!(
             "- `{}` ({}×{}): depth {}\n",
             s.name, s.clean.width, s.clean.height, s.depth_note
         ));
     }
-    md.push_str(
-        "\nPer render: PSNR (dB, peak 255) / SSIM / mean CIEDE2000 against the clean image; time of the method \
-         (ms, one run, debug-profile dependencies: see `cargo xtask bench` for speed).\n",
+    rep.text(intro);
+    rep.text(
+        "Per render: PSNR (dB, peak 255) / SSIM / mean CIEDE2000 against the clean image \
+         (speed: `cargo xtask bench underwater-enhance`).",
     );
     let p = dcp::DcpParams::default();
     // the pipeline's settings, by measurement: each variant on every render, tuning and
@@ -287,6 +346,12 @@ pub fn run(out: &Path) -> Result<String, String> {
             with(Some(WhiteBalance::WhitePatch(0.99)), o, he, g),
         ),
     ];
+    // the default run scores the tuned and the paper's settings; `--full` every variant
+    let all_variants = variants.len();
+    let variants: Vec<(String, paper::PaperParams)> = variants
+        .into_iter()
+        .filter(|(_, v)| scope.full || *v == tuned || *v == paper_settings)
+        .collect();
     let find = |q: &paper::PaperParams| variants.iter().position(|(_, v)| v == q);
     let (i_tuned, i_paper) = (
         find(&tuned).ok_or("the tuned settings are a variant")?,
@@ -307,51 +372,36 @@ pub fn run(out: &Path) -> Result<String, String> {
         .map(|s| quality::uiqm(&s.clean).uiqm)
         .collect();
     let (mut clean_above, mut ours_above_where_clean) = (0usize, 0usize);
+    let mut progress = Progress::new("renders", formation::JERLOV.len() * scenes.len());
     for w in formation::JERLOV {
-        md.push_str(&format!(
-            "\n## Water {}\n\n| scene | input | DCP | UDCP | haze-lines (water chosen) | paper pipeline | tuned (default) | per channel (water chosen) | tuned ms | per-channel ms |\n|---|---|---|---|---|---|---|---|---|---|\n",
-            w.name
-        ));
-        for (n_scene, s) in scenes.iter().enumerate() {
-            let (hazy, _) = formation::render(&s.clean, &s.depth, &w, 2.0).map_err(e)?;
-            // PSNR, SSIM, mean CIEDE2000 against the clean image
-            let score = |x: &Rgb| -> Result<(f64, f64, f64), String> {
-                Ok((
-                    psnr(x, &s.clean)?,
-                    ssim(x, &s.clean)?,
-                    color::mean_ciede2000(x, &s.clean),
-                ))
-            };
-            let cell = |x: (f64, f64, f64)| format!("{:.2} / {:.3} / {:.2}", x.0, x.1, x.2);
-            let d = dcp::dcp(&hazy, &p).map_err(e)?;
-            let u = dcp::udcp(&hazy, &p).map_err(e)?;
-            let hl =
-                hazelines::hazelines(&hazy, &hazelines::HazeLinesParams::default()).map_err(e)?;
-            // every variant of the pipeline (the default timed)
-            let mut ms = 0.0;
-            let mut runs = Vec::with_capacity(variants.len());
-            for (k, (_, v)) in variants.iter().enumerate() {
-                let t0 = Instant::now();
-                runs.push(paper::enhance(&hazy, v).map_err(e)?.image);
-                if k == i_tuned {
-                    ms = t0.elapsed().as_secs_f64() * 1e3;
-                }
-            }
-            let (pap, ours) = (&runs[i_paper], &runs[i_tuned]);
-            let t1 = Instant::now();
-            let imp = improved::enhance(&hazy, &improved::ImprovedParams::default()).map_err(e)?;
-            let ms_imp = t1.elapsed().as_secs_f64() * 1e3;
-            let (si, sd, su, sh, sm) = (
-                score(&hazy)?,
-                score(&d.image)?,
-                score(&u.image)?,
-                score(&hl.image)?,
-                score(&imp.image)?,
-            );
+        rep.heading(format!("Water {}", w.name));
+        let mut tab = Table::new(
+            format!("water-{}", w.name),
+            [
+                "scene",
+                "input",
+                "DCP",
+                "UDCP",
+                "haze-lines (water chosen)",
+                "paper pipeline",
+                "tuned (default)",
+                "per channel (water chosen)",
+            ],
+        );
+        // every scene of this water at once (methods and scores; speed is `cargo xtask bench`'s)
+        let results = scenes
+            .par_iter()
+            .map(|s| render_and_score(s, &w, &p, &variants))
+            .collect::<Result<Vec<_>, String>>()?;
+        for (n_scene, (s, r)) in scenes.iter().zip(&results).enumerate() {
+            let cell = |x: (f64, f64, f64)| group([num(x.0, 2), num(x.1, 3), num(x.2, 2)]);
+            let scored = &r.scored;
+            let (si, sd, su, sh, sm) = (scored[0], scored[1], scored[2], scored[3], scored[4]);
+            let (hazy, hl, imp) = (&r.hazy, &r.hazelines, &r.per_channel);
+            let (pap, ours) = (&r.runs[i_paper], &r.runs[i_tuned]);
             let group = usize::from(s.held_out);
-            let mut variant_scores = Vec::with_capacity(runs.len());
-            for (img, st) in runs.iter().zip(stats.iter_mut()) {
-                let sc = score(img)?;
+            let variant_scores = &scored[5..];
+            for (&sc, st) in variant_scores.iter().zip(stats.iter_mut()) {
                 let x = &mut st[group];
                 x.0 += usize::from(sc.0 > sd.0 && sc.0 > su.0);
                 x.1 += 1;
@@ -359,15 +409,15 @@ pub fn run(out: &Path) -> Result<String, String> {
                 x.3 += sc.0 - si.0;
                 x.4 += sc.1;
                 x.5 += sc.2;
-                variant_scores.push(sc);
             }
             let (sp, so) = (variant_scores[i_paper], variant_scores[i_tuned]);
+            let no_reference: Vec<(f64, f64)> =
+                [hazy, &r.dcp, &r.udcp, &hl.image, pap, ours, &imp.image]
+                    .par_iter()
+                    .map(|img| (quality::uiqm(img).uiqm, quality::uciqe(img).uciqe))
+                    .collect();
             let mut scores = [(0.0f64, 0.0f64); 7];
-            for (k, img) in [&hazy, &d.image, &u.image, &hl.image, pap, ours, &imp.image]
-                .into_iter()
-                .enumerate()
-            {
-                let (q, c) = (quality::uiqm(img).uiqm, quality::uciqe(img).uciqe);
+            for (k, &(q, c)) in no_reference.iter().enumerate() {
                 nr[group][k].0 += q;
                 nr[group][k].1 += c;
                 scores[k] = (q, c);
@@ -385,27 +435,26 @@ pub fn run(out: &Path) -> Result<String, String> {
             wins_imp.0 += usize::from(sm.0 > sd.0 && sm.0 > su.0 && sm.0 > sh.0);
             wins_imp.1 += sm.0 - si.0;
             wins_imp.2 += sh.0 - si.0;
-            md.push_str(&format!(
-                "| {} | {} | {} | {} | {} ({}) | {} | {} | {} ({}) | {ms:.0} | {ms_imp:.0} |\n",
-                s.name,
+            tab.row([
+                text(s.name),
                 cell(si),
                 cell(sd),
                 cell(su),
-                cell(sh),
-                hl.water,
+                noted(cell(sh), hl.water.to_string()),
                 cell(sp),
                 cell(so),
-                cell(sm),
-                imp.water
-            ));
+                noted(cell(sm), imp.water.to_string()),
+            ]);
+            progress.step();
             if w.name == "3C" {
                 let f = format!("underwater-enhance-fig3-{}.png", s.name);
                 strip(
-                    &[&hazy, &hl.image, &d.image, &u.image, pap, ours, &s.clean],
+                    &[hazy, &hl.image, &r.dcp, &r.udcp, pap, ours, &s.clean],
                     &out.join(&f),
                 )?;
             }
         }
+        rep.table(tab);
     }
     let names = |held: bool| {
         scenes
@@ -424,10 +473,14 @@ pub fn run(out: &Path) -> Result<String, String> {
     );
     let (tg, pg) = (&stats[i_tuned], &stats[i_paper]);
     let renders = tg[0].1 + tg[1].1;
-    md.push_str(
-        "\n## No-reference measures (mean over every render)\n\nUIQM (FUnIE-GAN's reference) and UCIQE \
-         (JOU-UIP's port of the authors' code), definitions in `docs/underwater-enhance.md`; and on how many \
-         renders each method scores above the input.\n\n| method | UIQM | UCIQE | UIQM > input | UCIQE > input |\n|---|---|---|---|---|\n",
+    rep.heading("No-reference measures (mean over every render)");
+    rep.text(
+        "UIQM (FUnIE-GAN's reference) and UCIQE (JOU-UIP's port of the authors' code), definitions \
+         in `docs/underwater-enhance.md`; and on how many renders each method scores above the input.",
+    );
+    let mut tab = Table::new(
+        "no-reference",
+        ["method", "UIQM", "UCIQE", "UIQM > input", "UCIQE > input"],
     );
     for (k, name) in [
         "input",
@@ -444,57 +497,70 @@ pub fn run(out: &Path) -> Result<String, String> {
         let n = renders as f64;
         let (a, b) = (nr[0][k], nr[1][k]);
         let all = (a.0 + b.0, a.1 + b.1, a.2 + b.2, a.3 + b.3);
-        md.push_str(&format!(
-            "| {name} | {:.3} | {:.4} | {} | {} |\n",
-            all.0 / n,
-            all.1 / n,
+        let above = |c: usize| {
             if k == 0 {
-                "-".to_string()
+                Cell::Missing
             } else {
-                format!("{} of {}", all.2, renders)
-            },
-            if k == 0 {
-                "-".to_string()
-            } else {
-                format!("{} of {}", all.3, renders)
-            },
-        ));
+                of(c, renders)
+            }
+        };
+        tab.row([
+            text(*name),
+            num(all.0 / n, 3),
+            num(all.1 / n, 4),
+            above(all.2),
+            above(all.3),
+        ]);
     }
-    md.push_str(&format!(
-        "\nThe clean image itself scores a UIQM above the input's on {clean_above} of {renders} renders; on those the \
+    rep.table(tab);
+    rep.text(format!(
+        "The clean image itself scores a UIQM above the input's on {clean_above} of {renders} renders; on those the \
          tuned pipeline is above the input on {ours_above_where_clean}. On the others a faithful restoration has to score \
-         below the input.\n"
+         below the input."
     ));
-    md.push_str(
-        "\n## Settings of the paper pipeline\n\nEach variant on every render: background light (He's rule on the dark channel, or the \
+    rep.heading("Settings of the paper pipeline");
+    rep.text(format!(
+        "Each variant on every render: background light (He's rule on the dark channel, or the \
          brightest superpixel), the stepwise floor's gate (the floor applies when the bright area covers at most this fraction), \
          white balance, ω; per group: renders above DCP and UDCP, the smallest margin over the better of the two (dB), mean PSNR \
-         gain over the input, mean SSIM, mean CIEDE2000. The first row is the default (`PaperParams::tuned`).\n\n| variant | tuning: wins / min margin / gain / SSIM / ΔE00 | \
-         held out: wins / min margin / gain / SSIM / ΔE00 |\n|---|---|---|\n",
+         gain over the input, mean SSIM, mean CIEDE2000. The first row is the default (`PaperParams::tuned`).{}",
+        if scope.full {
+            String::new()
+        } else {
+            format!(
+                " This run scores {} of the {all_variants} variants (the default and the paper's settings); \
+                 `cargo xtask reproduce --full underwater-enhance` scores them all.",
+                variants.len()
+            )
+        }
+    ));
+    let mut tab = Table::new(
+        "settings",
+        [
+            "variant",
+            "tuning: wins / min margin / gain / SSIM / ΔE00",
+            "held out: wins / min margin / gain / SSIM / ΔE00",
+        ],
     );
     let stat_cell = |x: &(usize, usize, f64, f64, f64, f64)| {
         let n = x.1.max(1) as f64;
-        format!(
-            "{} of {} / {:+.2} / {:+.2} / {:.3} / {:.2}",
-            x.0,
-            x.1,
-            x.2,
-            x.3 / n,
-            x.4 / n,
-            x.5 / n
-        )
+        group([
+            of(x.0, x.1),
+            signed(x.2, 2),
+            signed(x.3 / n, 2),
+            num(x.4 / n, 3),
+            num(x.5 / n, 2),
+        ])
     };
     for ((name, _), g) in variants.iter().zip(&stats) {
-        md.push_str(&format!(
-            "| {name} | {} | {} |\n",
-            stat_cell(&g[0]),
-            stat_cell(&g[1])
-        ));
+        tab.row([text(name.clone()), stat_cell(&g[0]), stat_cell(&g[1])]);
     }
-    md.push_str(&format!(
-        "\n## Summary\n\nThe tuned pipeline (the default) has a higher PSNR than both DCP and UDCP on {} of {} renders and gains \
+    rep.table(tab);
+    rep.heading("Summary");
+    rep.text(format!(
+        "The tuned pipeline (the default) has a higher PSNR than both DCP and UDCP on {} of {} renders and gains \
          {:+.2} dB over the input on average; with the paper's settings, {} of {} and {:+.2} dB. Ours (per channel) has a higher PSNR than DCP, UDCP and haze-lines on {} \
-         of {} renders and gains {:+.2} dB over the input on average (haze-lines {:+.2} dB).\n\n{}\n\n## Fig. 3 (water 3C): input, haze-lines, DCP, UDCP, paper pipeline, tuned, ground truth\n\n",
+         of {} renders and gains {:+.2} dB over the input on average (haze-lines {:+.2} dB).\n\n{}",
         tg[0].0 + tg[1].0,
         renders,
         (tg[0].3 + tg[1].3) / renders as f64,
@@ -517,11 +583,11 @@ pub fn run(out: &Path) -> Result<String, String> {
             .collect::<Vec<_>>()
             .join("\n")
     ));
+    rep.heading(
+        "Fig. 3 (water 3C): input, haze-lines, DCP, UDCP, paper pipeline, tuned, ground truth",
+    );
     for s in &scenes {
-        md.push_str(&format!(
-            "![{0}](underwater-enhance-fig3-{0}.png)\n\n",
-            s.name
-        ));
+        rep.figure(format!("underwater-enhance-fig3-{}.png", s.name), s.name);
     }
-    Ok(md)
+    Ok(rep)
 }

@@ -16,7 +16,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
 use ev_aggregator::bilevel::{HourProblem, Method};
-use ev_aggregator::day::{DayProblem, Formulation, SlrParams};
+use ev_aggregator::day::{DayProblem, Formulation, Slr};
 use ev_aggregator::model::Backend;
 use ev_aggregator::scenario::{HOURS, Scenario};
 use patharg::{InputArg, OutputArg};
@@ -136,7 +136,7 @@ fn solve_cmd(
     if when.day {
         let p = DayProblem::new(&s)?;
         let r = match method {
-            None | Some(Solver::Slr) => p.solve_slr(&SlrParams::default()),
+            None | Some(Solver::Slr) => p.solve_slr(&Slr::default()),
             Some(Solver::Milp) if cfg!(feature = "highs") => p.solve_milp(
                 Formulation::default(),
                 Backend::best_available(),

@@ -1,7 +1,8 @@
 //! Integration tests: the solvers agree (enumeration certifies the MILP), SLR's bounds
 //! bracket the day's optimum, the paper's qualitative claims, the tool.
+use core_math::validate::ParamGuard;
 use ev_aggregator::bilevel::{HourProblem, Method};
-use ev_aggregator::day::{DayProblem, Formulation, SlrParams};
+use ev_aggregator::day::{DayProblem, Formulation, Slr, SlrParams};
 #[cfg(feature = "highs")]
 use ev_aggregator::model::Backend;
 use ev_aggregator::scenario::Scenario;
@@ -171,10 +172,14 @@ fn slr_profit_le_exact_optimum_le_slr_bound() {
     let s = small_day(3, 12);
     let p = DayProblem::new(&s).unwrap();
     let opt = joint_dp(&p, &s.taxis);
-    let slr = p.solve_slr(&SlrParams {
-        tolerance: 1e-4,
-        ..SlrParams::default()
-    });
+    let slr = p.solve_slr(
+        &SlrParams {
+            tolerance: 1e-4,
+            ..SlrParams::default()
+        }
+        .check()
+        .unwrap(),
+    );
     assert!(
         slr.profit_dr <= opt + 1e-6,
         "SLR feasible {} > optimum {opt}",
@@ -218,7 +223,7 @@ fn slr_profit_le_exact_optimum_le_slr_bound() {
 #[test]
 fn day_milp_optimum_inside_the_slr_bracket() {
     let p = DayProblem::new(&case("day")).unwrap();
-    let slr = p.solve_slr(&SlrParams::default());
+    let slr = p.solve_slr(&Slr::default());
     let kkt = p
         .solve_milp(Formulation::Kkt, Backend::Highs, Some(300.0))
         .unwrap();
@@ -237,7 +242,7 @@ fn day_milp_optimum_inside_the_slr_bracket() {
 #[test]
 fn day_with_demand_response_earns_more_and_slr_closes_the_gap() {
     let p = DayProblem::new(&case("day")).unwrap();
-    let r = p.solve_slr(&SlrParams::default());
+    let r = p.solve_slr(&Slr::default());
     assert!(r.gap < 0.01, "gap {}", r.gap);
     assert!(
         r.profit_dr > r.profit_no_dr * 1.05,

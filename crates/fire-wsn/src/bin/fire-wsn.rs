@@ -184,6 +184,9 @@ enum Verb {
         /// Serve the dashboard on this address (runs until Ctrl-C without --duration).
         #[arg(long)]
         http: Option<String>,
+        /// Bytes of line noise before every coordinator answer (the gateway must resync).
+        #[arg(long, default_value_t = 0)]
+        garbage: usize,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -671,9 +674,11 @@ fn demo_cmd(
     given: Option<f64>,
     speed: Option<f64>,
     http: Option<String>,
+    garbage: usize,
     json: bool,
 ) -> Result<String, String> {
     let mut o = DemoOptions::new(kind);
+    o.garbage = garbage;
     if let Some(d) = given {
         o.duration_s = d;
     }
@@ -766,8 +771,9 @@ fn main() -> ExitCode {
             duration,
             speed,
             http,
+            garbage,
             json,
-        } => demo_cmd(scenario, duration, speed, http, json),
+        } => demo_cmd(scenario, duration, speed, http, garbage, json),
         Verb::Completions { shell } => {
             let mut out = Vec::new();
             clap_complete::generate(shell, &mut Cli::command(), "fire-wsn", &mut out);

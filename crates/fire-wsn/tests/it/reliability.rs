@@ -14,11 +14,11 @@ use tokio::io::AsyncWriteExt;
 use crate::site::{self, OPERATOR, Site, VIEWER, rt, wait_for};
 
 fn run_virtual(c: &mut Coordinator, e: &mut Engine, from: f64, to: f64) -> Vec<Event> {
-    demo::virtual_run(c, e, from, to, 2.0)
+    fire_wsn::sim::virtual_run(c, e, from, to, 2.0)
 }
 
 fn world(kind: ScenarioKind, origin: Option<&str>, seed: u64) -> (Coordinator, Engine) {
-    demo::virtual_world(kind, origin, seed, Method::default()).unwrap()
+    fire_wsn::sim::virtual_world(kind, origin, seed, Method::default()).unwrap()
 }
 
 /// Both fires, at four origins (plain shelf, lamp altar, mural, the deepest node), five seeds:

@@ -13,6 +13,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
+use core_math::validate::ParamGuard;
 use ld_thermal::plant::PlantParams;
 use ld_thermal::sim::{ControllerKind, Gains, SimConfig, simulate};
 use ld_thermal::tune::{self, Method};
@@ -160,7 +161,7 @@ fn simulate_cmd(a: SimArgs) -> Result<String> {
     cfg.duration_s = duration;
     cfg.controller = controller;
     cfg.seed = seed;
-    let res = simulate(&cfg)?;
+    let res = simulate(&cfg.check()?)?;
     if let Some(out) = &a.csv {
         let mut s = String::from("t_s,diode_c,measured_c,sink_c,drive,current_a\n");
         for p in &res.trace {

@@ -1,9 +1,12 @@
 //! The targets as tests on the simulation (not timed), and the command-line tool end to end.
 
-use ld_thermal::experiments::{TABLE1_SETPOINTS, gains};
+use core_math::validate::ParamGuard;
 use ld_thermal::plant::PlantParams;
 use ld_thermal::sim::{ControllerKind, SimConfig, simulate};
-use ld_thermal::tune::{Method, auto_gains};
+use ld_thermal::tune::{Method, auto_gains, simc_auto};
+
+/// The paper's Table 1 setpoints, °C.
+const TABLE1_SETPOINTS: [f64; 6] = [22.0, 25.0, 28.0, 30.3, 33.7, 38.5];
 use serde_json::Value;
 
 /// Settles within ±0.03 °C in ≤ 30 s, mean |error| over the last 60 s ≤ 0.005 °C, overshoot
@@ -14,7 +17,7 @@ fn meets_targets(setpoint: f64, initial: f64, ambient: f64, method: Method) {
     cfg.initial_c = initial;
     cfg.ambient_c = ambient;
     cfg.duration_s = 180.0;
-    let m = simulate(&cfg).unwrap().metrics;
+    let m = simulate(&cfg.check().unwrap()).unwrap().metrics;
     let settle = m.settling_time_s.expect("never settled");
     assert!(
         settle <= 30.0,
@@ -54,11 +57,11 @@ fn relay_tuning_meets_the_targets_too() {
 
 #[test]
 fn baselines_are_worse() {
-    let g = gains(25.0).unwrap();
+    let g = simc_auto(&PlantParams::default(), 25.0).unwrap().1;
     let run = |c: ControllerKind| {
         let mut cfg = SimConfig::new(30.3, g);
         cfg.controller = c;
-        simulate(&cfg).unwrap().metrics
+        simulate(&cfg.check().unwrap()).unwrap().metrics
     };
     let pid = run(ControllerKind::Pid);
     let p = run(ControllerKind::P);

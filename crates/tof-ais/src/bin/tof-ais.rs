@@ -16,6 +16,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::{CommandFactory, Parser, Subcommand};
+use core_math::validate::ParamGuard;
 use patharg::InputArg;
 use serde_json::json;
 use tof_ais::meter::{Meter, MeterContext};
@@ -127,7 +128,8 @@ fn simulate_cmd(a: SimArgs) -> Result<String> {
         power,
         seed,
         ..RunConfig::default()
-    };
+    }
+    .check()?;
     let r = run(std::slice::from_ref(&p), &[0], &cfg)?;
     let s = summary(&r);
     let v = json!({ "ais": ais, "meter": meter, "frames": r, "summary": s });
@@ -214,10 +216,7 @@ fn meter_cmd(
         f.amplitude.push(f32::from(*av));
         f.status.push(st);
     }
-    let ctx = MeterContext {
-        target,
-        saturation_amplitude: sensor.saturation_amplitude(60.0),
-    };
+    let ctx = MeterContext::new(target, sensor.saturation_amplitude(60.0))?;
     let reading = meter.read(&f, &ctx);
     let n = f.status.len() as f64;
     let valid = f

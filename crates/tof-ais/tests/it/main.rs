@@ -21,12 +21,13 @@ fn scene(name: &str) -> String {
 
 #[test]
 fn saturation_aware_meter_is_the_only_one_right_in_both_traps() {
-    use tof_ais::experiments::{METERS, bright_near_scene, mirror_scene, per_meter};
+    use tof_ais::scene::Scene;
+    use tof_ais::sim::compare_meters;
     let std = |r: &[(Meter, tof_ais::sim::Summary, f64)], m: Meter| {
         r.iter().find(|x| x.0 == m).unwrap().1
     };
     // mirror: the dark near box gets the best precision (ties allowed), unsaturated
-    let r = per_meter(mirror_scene(), &METERS).unwrap();
+    let r = compare_meters(Scene::mirror(), &Meter::ALL).unwrap();
     let ours = std(&r, Meter::SaturationAware);
     let best = r
         .iter()
@@ -41,7 +42,7 @@ fn saturation_aware_meter_is_the_only_one_right_in_both_traps() {
         );
     }
     // bright near sphere: averaging meters saturate it, ours does not
-    let r = per_meter(bright_near_scene(), &METERS).unwrap();
+    let r = compare_meters(Scene::bright_near(), &Meter::ALL).unwrap();
     assert_eq!(std(&r, Meter::SaturationAware).saturated_fraction, 0.0);
     assert!(std(&r, Meter::SaturationAware).valid_fraction > 0.99);
     for m in [Meter::Average, Meter::PaperDwam, Meter::CenterWeighted] {
