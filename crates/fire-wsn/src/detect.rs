@@ -291,8 +291,11 @@ impl Deltas {
 /// core-math's `positive` over named values; the first failure names `{prefix}{name}`.
 fn all_positive(prefix: &str, values: &[(&str, f64)]) -> Result<(), Error> {
     for &(name, v) in values {
-        core_math::validate::positive(v)
-            .map_err(|why| Error::Config(format!("{prefix}{name} = {v}: {why}")))?;
+        core_math::validate::positive(v).map_err(|reason| Error::InvalidParameter {
+            name: format!("{prefix}{name}"),
+            value: v,
+            reason,
+        })?;
     }
     Ok(())
 }
@@ -322,16 +325,18 @@ impl Rules {
         ];
         all_positive("rules.", &pos)?;
         if !(self.pre_alarm > 0.0 && self.pre_alarm < 1.0) {
-            return Err(Error::Config(format!(
-                "rules.pre_alarm = {}: must be in (0, 1)",
-                self.pre_alarm
-            )));
+            return Err(Error::InvalidParameter {
+                name: "rules.pre_alarm".into(),
+                value: self.pre_alarm,
+                reason: "must be in (0, 1)",
+            });
         }
         if !(1..=10).contains(&self.confirm) {
-            return Err(Error::Config(format!(
-                "rules.confirm = {}: must be 1-10",
-                self.confirm
-            )));
+            return Err(Error::InvalidParameter {
+                name: "rules.confirm".into(),
+                value: f64::from(self.confirm),
+                reason: "must be 1-10",
+            });
         }
         Ok(self)
     }
@@ -471,10 +476,11 @@ impl EngineConfig {
             ],
         )?;
         if self.low_battery_pct > 100 {
-            return Err(Error::Config(format!(
-                "low_battery_pct = {}: must be 0-100",
-                self.low_battery_pct
-            )));
+            return Err(Error::InvalidParameter {
+                name: "low_battery_pct".into(),
+                value: f64::from(self.low_battery_pct),
+                reason: "must be 0-100",
+            });
         }
         Ok(self)
     }
@@ -698,10 +704,7 @@ impl Book {
 
     /// Moves event `id` to `to` (acknowledge, silence or reset); the changed event.
     pub fn transition(&mut self, id: i64, to: EventState, t: f64) -> Result<Event, Error> {
-        let e = self
-            .open
-            .get_mut(&id)
-            .ok_or_else(|| Error::Refused(format!("no open event {id}")))?;
+        let e = self.open.get_mut(&id).ok_or(Error::NoOpenEvent { id })?;
         let allowed = matches!(
             (e.state, to),
             (EventState::Active, EventState::Acknowledged)
@@ -712,10 +715,11 @@ impl Book {
                 | (_, EventState::Cleared)
         );
         if !allowed {
-            return Err(Error::Refused(format!(
-                "event {id} is {:?}, cannot become {to:?}",
-                e.state
-            )));
+            return Err(Error::Transition {
+                id,
+                from: e.state,
+                to,
+            });
         }
         e.state = to;
         e.updated_at = t;
@@ -1042,11 +1046,21 @@ mod tests {
         let id = heat[0].id;
         assert!(e.book().sounding());
         e.transition(id, EventState::Acknowledged, 41.0).unwrap();
-        assert!(e.transition(id, EventState::Acknowledged, 41.0).is_err());
+        assert!(matches!(
+            e.transition(id, EventState::Acknowledged, 41.0),
+            Err(Error::Transition {
+                from: EventState::Acknowledged,
+                to: EventState::Acknowledged,
+                ..
+            })
+        ));
         e.transition(id, EventState::Silenced, 42.0).unwrap();
         assert!(!e.book().sounding() || e.book().open().any(|x| x.kind != Kind::Heat));
         e.transition(id, EventState::Cleared, 43.0).unwrap();
-        assert!(e.transition(id, EventState::Cleared, 43.0).is_err());
+        assert!(matches!(
+            e.transition(id, EventState::Cleared, 43.0),
+            Err(Error::NoOpenEvent { id: i }) if i == id
+        ));
         // still hot: re-raised after confirmation, with a new id
         let again: Vec<Event> = (22..25)
             .flat_map(|i| {

@@ -89,21 +89,57 @@ impl GatewayConfig {
     }
 
     /// Whether the safety policy lets `control` go to `addr`; why not.
-    pub fn allows(&self, addr: u16, control: &Control) -> Result<(), String> {
+    pub fn allows(&self, addr: u16, control: &Control) -> Result<(), Refusal> {
         match control {
             Control::Extinguish {
                 agent: crate::frame::Agent::Water,
-            } if self.mural_nodes.contains(&addr) => {
-                Err(format!("water at node {addr}, a mural zone"))
-            }
+            } if self.mural_nodes.contains(&addr) => Err(Refusal::WaterOnMural { node: addr }),
             Control::Extinguish {
                 agent: crate::frame::Agent::Water,
-            } if addr == BROADCAST && !self.mural_nodes.is_empty() => {
-                Err("water to every node, mural zones among them".into())
-            }
+            } if addr == BROADCAST && !self.mural_nodes.is_empty() => Err(Refusal::WaterEverywhere),
             _ => Ok(()),
         }
     }
+}
+
+/// Why the gateway refuses a command from the server (it is never sent to the coordinator;
+/// the server is told why).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Refusal {
+    /// The command carries no signature.
+    #[error("unsigned command")]
+    Unsigned,
+    /// Its signature is not the server's for this gateway, id, address, control and expiry.
+    #[error("bad signature")]
+    BadSignature,
+    /// Its expiry has passed.
+    #[error("expired {ago_ms} ms ago")]
+    Expired {
+        /// How long ago, ms.
+        ago_ms: u64,
+    },
+    /// Its expiry lies more than [`MAX_AHEAD_MS`] ahead of the gateway's clock.
+    #[error("expiry too far ahead (clock off?)")]
+    TooFarAhead {
+        /// How far, ms.
+        ahead_ms: u64,
+    },
+    /// The same command again before its expiry.
+    #[error("command {id} replayed")]
+    Replayed {
+        /// The command.
+        id: i64,
+    },
+    /// Water at a node that guards a mural.
+    #[error("water at node {node}, a mural zone")]
+    WaterOnMural {
+        /// The node.
+        node: u16,
+    },
+    /// Water broadcast to every node while some guard murals.
+    #[error("water to every node, mural zones among them")]
+    WaterEverywhere,
 }
 
 /// Counters.
@@ -145,13 +181,14 @@ impl Gateway {
         S: AsyncRead + AsyncWrite + Send + 'static,
     {
         if !(cfg.poll_s.is_finite() && cfg.poll_s > 0.0) {
-            return Err(Error::Config(format!(
-                "poll interval {} s: must be > 0",
-                cfg.poll_s
-            )));
+            return Err(Error::InvalidParameter {
+                name: "poll_s".into(),
+                value: cfg.poll_s,
+                reason: "must be finite and > 0",
+            });
         }
         if cfg.name.is_empty() || cfg.token.is_empty() {
-            return Err(Error::Config("a gateway needs a name and a token".into()));
+            return Err(Error::Inconsistent("a gateway needs a name and a token"));
         }
         #[cfg(feature = "mqtt")]
         let route = match &cfg.mqtt {
@@ -168,15 +205,14 @@ impl Gateway {
                 (Some(ca), false) => Some(crate::tls::connector(ca)?),
                 (None, true) => None,
                 (Some(_), true) => {
-                    return Err(Error::Config(
-                        "a CA and plaintext both given: choose one".into(),
+                    return Err(Error::Inconsistent(
+                        "a CA and plaintext both given: choose one",
                     ));
                 }
                 (None, false) => {
-                    return Err(Error::Config(
+                    return Err(Error::Inconsistent(
                         "no CA to verify the server with: give one, or plaintext for a \
-                         trusted network"
-                            .into(),
+                         trusted network",
                     ));
                 }
             }),
@@ -582,10 +618,10 @@ pub struct Replays {
 impl Replays {
     /// Whether a command may be executed at `now_ms`: signed by the server with this
     /// gateway's secret ([`proto::command_mac`]), not expired, not seen before. Remembers it.
-    pub fn check(&mut self, cfg: &GatewayConfig, c: &Signed, now_ms: u64) -> Result<(), String> {
+    pub fn check(&mut self, cfg: &GatewayConfig, c: &Signed, now_ms: u64) -> Result<(), Refusal> {
         use subtle::ConstantTimeEq;
         if c.mac.is_empty() {
-            return Err("unsigned command".into());
+            return Err(Refusal::Unsigned);
         }
         let want = proto::command_mac(
             &cfg.token,
@@ -596,19 +632,31 @@ impl Replays {
             c.expires_ms,
         );
         if !bool::from(want.as_bytes().ct_eq(c.mac.as_bytes())) {
-            return Err("bad signature".into());
+            return Err(Refusal::BadSignature);
         }
         if c.expires_ms < now_ms {
-            return Err(format!("expired {} ms ago", now_ms - c.expires_ms));
+            return Err(Refusal::Expired {
+                ago_ms: now_ms - c.expires_ms,
+            });
         }
         if c.expires_ms > now_ms + MAX_AHEAD_MS {
-            return Err("expiry too far ahead (clock off?)".into());
+            return Err(Refusal::TooFarAhead {
+                ahead_ms: c.expires_ms - now_ms,
+            });
         }
         self.seen.retain(|_, exp| *exp >= now_ms);
         if self.seen.insert(c.id, c.expires_ms).is_some() {
-            return Err(format!("command {} replayed", c.id));
+            return Err(Refusal::Replayed { id: c.id });
         }
         Ok(())
+    }
+}
+
+#[cfg(feature = "serial")]
+fn serial_error(path: &str, e: serialport::Error) -> Error {
+    Error::Device {
+        what: format!("serial port {path}"),
+        reason: e.to_string(),
     }
 }
 
@@ -619,10 +667,8 @@ pub fn open_serial(path: &str, baud: u32) -> Result<tokio::io::DuplexStream, Err
     let port = serialport::new(path, baud)
         .timeout(Duration::from_millis(50))
         .open()
-        .map_err(|e| Error::Config(format!("serial port {path}: {e}")))?;
-    let mut reader = port
-        .try_clone()
-        .map_err(|e| Error::Config(format!("serial port {path}: {e}")))?;
+        .map_err(|e| serial_error(path, e))?;
+    let mut reader = port.try_clone().map_err(|e| serial_error(path, e))?;
     let mut writer = port;
     let (ours, theirs) = tokio::io::duplex(1 << 16);
     let (mut trd, mut twr) = tokio::io::split(theirs);
@@ -684,7 +730,8 @@ mod tests {
         let e = r
             .check(&cfg, &cmd(7, 3, now + 30_000, &good), now)
             .unwrap_err();
-        assert!(e.contains("replayed"), "{e}");
+        assert_eq!(e, Refusal::Replayed { id: 7 });
+        assert_eq!(e.to_string(), "command 7 replayed");
         // another address, id or expiry under the same signature
         for (id, addr, exp) in [
             (7, 4, now + 30_000),
@@ -692,23 +739,27 @@ mod tests {
             (7, 3, now + 60_000),
         ] {
             let c = cmd(id, addr, exp, &good);
-            assert_eq!(r.check(&cfg, &c, now).unwrap_err(), "bad signature");
+            assert_eq!(r.check(&cfg, &c, now).unwrap_err(), Refusal::BadSignature);
         }
         assert_eq!(
             r.check(&cfg, &cmd(9, 3, now, ""), now).unwrap_err(),
-            "unsigned command"
+            Refusal::Unsigned
         );
         let old = mac(9, 3, now - 1);
-        assert!(
-            r.check(&cfg, &cmd(9, 3, now - 1, &old), now)
-                .unwrap_err()
-                .contains("expired")
+        assert_eq!(
+            r.check(&cfg, &cmd(9, 3, now - 1, &old), now).unwrap_err(),
+            Refusal::Expired { ago_ms: 1 }
         );
         let ahead = now + MAX_AHEAD_MS + 1;
         let e = r
             .check(&cfg, &cmd(10, 3, ahead, &mac(10, 3, ahead)), now)
             .unwrap_err();
-        assert!(e.contains("too far ahead"), "{e}");
+        assert_eq!(
+            e,
+            Refusal::TooFarAhead {
+                ahead_ms: MAX_AHEAD_MS + 1
+            }
+        );
         // once expired, an id is forgotten (the memory stays bounded)
         let later = now + 31_000;
         let fresh = mac(11, 3, later + 30_000);

@@ -46,7 +46,7 @@ pub struct Journal {
 fn lines<'a>(rs: impl IntoIterator<Item = &'a Reading>) -> Result<String, Error> {
     let mut buf = String::new();
     for r in rs {
-        buf.push_str(&serde_json::to_string(r).map_err(|e| Error::Protocol(e.to_string()))?);
+        buf.push_str(&serde_json::to_string(r)?);
         buf.push('\n');
     }
     Ok(buf)
@@ -80,12 +80,9 @@ fn sync_dir(_: &Path) -> Result<(), Error> {
 /// A number from one of the spool's files; `None` if the file does not exist.
 fn read_number(path: &Path) -> Result<Option<u64>, Error> {
     match std::fs::read_to_string(path) {
-        Ok(s) => s.trim().parse::<u64>().map(Some).map_err(|_| {
-            Error::Config(format!(
-                "{}: `{}` is not a number",
-                path.display(),
-                s.trim()
-            ))
+        Ok(s) => s.trim().parse::<u64>().map(Some).map_err(|_| Error::File {
+            path: path.to_path_buf(),
+            reason: format!("`{}` is not a number", s.trim()),
         }),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
         Err(e) => Err(Error::io(path.display().to_string())(e)),

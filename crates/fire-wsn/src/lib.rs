@@ -92,4 +92,4 @@ mod sync;
 pub mod tls;
 pub mod tree;
 
-pub use error::Error;
+pub use error::{Error, NAME_RULE};

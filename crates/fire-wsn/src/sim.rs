@@ -197,7 +197,11 @@ impl Building {
         let mut parents = std::collections::VecDeque::from([0u16]);
         while nodes.len() < n {
             let Some(&p) = parents.front() else {
-                return Err(Error::Config(format!("{n} nodes do not fit the tree")));
+                return Err(Error::InvalidParameter {
+                    name: "nodes".into(),
+                    value: n as f64,
+                    reason: "do not fit the tree",
+                });
             };
             let (role, addr) = match tree.join(p, Role::Router) {
                 Ok(a) => (Role::Router, a),
@@ -295,11 +299,10 @@ impl FromStr for ScenarioKind {
         Self::ALL
             .into_iter()
             .find(|k| k.name() == s)
-            .ok_or_else(|| {
-                Error::Config(format!(
-                    "unknown scenario `{s}` (one of: {})",
-                    Self::ALL.map(|k| k.name()).join(", ")
-                ))
+            .ok_or_else(|| Error::Unknown {
+                what: "scenario",
+                name: s.to_string(),
+                by: format!("scenarios ({})", Self::ALL.map(|k| k.name()).join(", ")),
             })
     }
 }
@@ -807,7 +810,11 @@ pub fn virtual_world(
             .nodes
             .iter()
             .find(|n| n.name == name)
-            .ok_or_else(|| Error::Config(format!("no node named `{name}`")))?
+            .ok_or_else(|| Error::Unknown {
+                what: "node named",
+                name: name.to_string(),
+                by: "the building".into(),
+            })?
             .addr;
     }
     s.seed = seed;
@@ -876,7 +883,13 @@ mod tests {
     fn large_sites_hold_a_thousand_nodes() {
         let b = Building::large(1000).unwrap();
         assert_eq!(b.nodes.len(), 1000);
-        assert!(Building::large(40_000).is_err());
+        assert!(matches!(
+            Building::large(40_000),
+            Err(Error::InvalidParameter {
+                value: 40_000.0,
+                ..
+            })
+        ));
     }
 
     #[test]
@@ -884,7 +897,9 @@ mod tests {
         for k in ScenarioKind::ALL {
             assert_eq!(k.name().parse::<ScenarioKind>().unwrap(), k);
         }
-        assert!("fire".parse::<ScenarioKind>().is_err());
+        let e = "fire".parse::<ScenarioKind>().unwrap_err();
+        assert!(matches!(&e, Error::Unknown { what: "scenario", name, .. } if name == "fire"));
+        assert!(e.to_string().contains("smouldering"), "{e}");
     }
 
     #[test]

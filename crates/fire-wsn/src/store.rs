@@ -232,10 +232,10 @@ impl Store {
     /// Opens an existing database read-only (for statistics while a server runs).
     pub fn open_read_only(path: &Path) -> Result<Self, Error> {
         if !path.exists() {
-            return Err(Error::Config(format!(
-                "{}: no such database",
-                path.display()
-            )));
+            return Err(Error::File {
+                path: path.to_path_buf(),
+                reason: "no such database".into(),
+            });
         }
         let conn = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY)?;
         conn.busy_timeout(std::time::Duration::from_secs(5))?;
@@ -356,7 +356,7 @@ impl Store {
 
     /// Writes an event's current state.
     pub fn put_event(c: &Connection, e: &Event) -> Result<(), Error> {
-        let json = serde_json::to_string(e).map_err(|x| Error::Protocol(x.to_string()))?;
+        let json = serde_json::to_string(e)?;
         c.prepare_cached(
             "INSERT INTO events (id, node, kind, class, state, raised_at, updated_at, json)
              VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)
@@ -451,7 +451,7 @@ impl Store {
         let mut out = Vec::new();
         for j in rows {
             let j = j?;
-            out.push(serde_json::from_str(&j).map_err(|e| Error::Protocol(format!("{e}: {j}")))?);
+            out.push(serde_json::from_str(&j)?);
         }
         Ok(out)
     }

@@ -36,24 +36,31 @@ fn provider() -> Arc<rustls::crypto::CryptoProvider> {
     Arc::new(rustls::crypto::ring::default_provider())
 }
 
+/// A file that is not the certificate or key it should be.
+fn file_error(path: &Path, reason: impl std::fmt::Display) -> Error {
+    Error::File {
+        path: path.to_path_buf(),
+        reason: reason.to_string(),
+    }
+}
+
+/// rustls refusing a configuration (`what`: the certificate or setting).
 fn tls_error(what: String) -> impl FnOnce(rustls::Error) -> Error {
-    move |e| Error::Config(format!("{what}: {e}"))
+    move |e| Error::Device {
+        what,
+        reason: e.to_string(),
+    }
 }
 
 /// A TLS acceptor for `files`.
 pub fn acceptor(files: &TlsFiles) -> Result<tokio_rustls::TlsAcceptor, Error> {
-    let bad = |p: &Path, e: rustls::pki_types::pem::Error| {
-        Error::Config(format!("TLS file {}: {e}", p.display()))
-    };
+    let bad = |p: &Path, e: rustls::pki_types::pem::Error| file_error(p, e);
     let chain: Vec<CertificateDer<'static>> = CertificateDer::pem_file_iter(&files.cert)
         .map_err(|e| bad(&files.cert, e))?
         .collect::<Result<_, _>>()
         .map_err(|e| bad(&files.cert, e))?;
     if chain.is_empty() {
-        return Err(Error::Config(format!(
-            "TLS certificate {}: no certificate in it",
-            files.cert.display()
-        )));
+        return Err(file_error(&files.cert, "no certificate in it"));
     }
     let key = PrivateKeyDer::from_pem_file(&files.key).map_err(|e| bad(&files.key, e))?;
     let cfg = rustls::ServerConfig::builder_with_provider(provider())
@@ -68,19 +75,15 @@ pub fn acceptor(files: &TlsFiles) -> Result<tokio_rustls::TlsAcceptor, Error> {
 /// A TLS connector that trusts the certificates in `ca` (PEM) only.
 pub fn connector(ca: &Path) -> Result<tokio_rustls::TlsConnector, Error> {
     let mut roots = rustls::RootCertStore::empty();
-    let certs = CertificateDer::pem_file_iter(ca)
-        .map_err(|e| Error::Config(format!("CA certificate {}: {e}", ca.display())))?;
+    let certs = CertificateDer::pem_file_iter(ca).map_err(|e| file_error(ca, e))?;
     for c in certs {
-        let c = c.map_err(|e| Error::Config(format!("CA certificate {}: {e}", ca.display())))?;
+        let c = c.map_err(|e| file_error(ca, e))?;
         roots
             .add(c)
             .map_err(tls_error(format!("CA certificate {}", ca.display())))?;
     }
     if roots.is_empty() {
-        return Err(Error::Config(format!(
-            "CA certificate {}: no certificate in it",
-            ca.display()
-        )));
+        return Err(file_error(ca, "no certificate in it"));
     }
     let cfg = rustls::ClientConfig::builder_with_provider(provider())
         .with_safe_default_protocol_versions()
@@ -106,8 +109,10 @@ pub async fn connect(addr: &str, tls: Option<&tokio_rustls::TlsConnector>) -> Re
         .map_or(addr, |(h, _)| h)
         .trim_start_matches('[')
         .trim_end_matches(']');
-    let name = ServerName::try_from(host.to_string())
-        .map_err(|_| Error::Config(format!("`{host}` is not a host name or address")))?;
+    let name = ServerName::try_from(host.to_string()).map_err(|_| Error::Device {
+        what: format!("`{host}`"),
+        reason: "not a host name or address".into(),
+    })?;
     let t = tls
         .connect(name, s)
         .await

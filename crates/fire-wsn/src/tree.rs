@@ -40,17 +40,28 @@ impl Default for TreeParams {
 impl TreeParams {
     /// Checks `1 ≤ Rm ≤ Cm`, `Lm ≥ 1` and that the address space fits 16 bits.
     pub fn validated(self) -> Result<Self, Error> {
-        let bad = |why: &str| Error::Config(format!("tree {self:?}: {why}"));
-        if self.cm == 0 || self.rm == 0 || self.rm > self.cm {
-            return Err(bad("need 1 ≤ Rm ≤ Cm"));
+        let bad = |name: &str, value: u32, reason| Error::InvalidParameter {
+            name: format!("tree.{name}"),
+            value: f64::from(value),
+            reason,
+        };
+        if self.cm == 0 {
+            return Err(bad("cm", self.cm, "need 1 ≤ Rm ≤ Cm"));
+        }
+        if self.rm == 0 || self.rm > self.cm {
+            return Err(bad("rm", self.rm, "need 1 ≤ Rm ≤ Cm"));
         }
         if self.lm == 0 || self.lm > 15 {
-            return Err(bad("need 1 ≤ Lm ≤ 15"));
+            return Err(bad("lm", self.lm, "need 1 ≤ Lm ≤ 15"));
         }
         // the coordinator's block is 1 + Rm·Cskip(0) + (Cm − Rm) addresses
         let total = 1 + u64::from(self.rm) * self.cskip_u64(0) + u64::from(self.cm - self.rm);
         if total > 0xFFF0 {
-            return Err(bad(&format!("needs {total} addresses, more than 16 bits")));
+            return Err(Error::InvalidParameter {
+                name: "tree (addresses it needs)".into(),
+                value: total as f64,
+                reason: "more than 16 bits of addresses",
+            });
         }
         Ok(self)
     }
@@ -147,7 +158,11 @@ impl Tree {
         self.nodes
             .iter()
             .position(|n| n.addr == addr)
-            .ok_or_else(|| Error::Config(format!("no node with address {addr:#06x}")))
+            .ok_or_else(|| Error::Unknown {
+                what: "node",
+                name: format!("{addr:#06x}"),
+                by: "tree".into(),
+            })
     }
 
     /// Joins a child of `parent`; its address.
@@ -155,11 +170,10 @@ impl Tree {
         let i = self.index(parent)?;
         let p = &self.nodes[i];
         let TreeParams { cm, rm, lm } = self.params;
-        let full = |what: &str| {
-            Error::Config(format!(
-                "parent {parent:#06x} (depth {}) cannot take another {what}",
-                p.depth
-            ))
+        let full = |what| Error::TreeFull {
+            parent,
+            depth: p.depth,
+            what,
         };
         if p.role == Role::EndDevice || p.depth >= lm {
             return Err(full("child"));
@@ -170,7 +184,7 @@ impl Tree {
                 u32::from(p.addr) + 1 + p.routers * skip
             }
             Role::EndDevice if p.ends < cm - rm => u32::from(p.addr) + rm * skip + p.ends + 1,
-            Role::Coordinator => return Err(Error::Config("only one coordinator".into())),
+            Role::Coordinator => return Err(Error::Inconsistent("a tree has one coordinator")),
             Role::Router => return Err(full("router")),
             Role::EndDevice => return Err(full("end device")),
         };
@@ -266,11 +280,23 @@ mod tests {
         assert_eq!(t.join(32, Role::Router).unwrap(), 33);
         assert_eq!(t.join(32, Role::EndDevice).unwrap(), 32 + 4 * 7 + 1);
         assert_eq!(t.join(33, Role::EndDevice).unwrap(), 33 + 4 + 1);
-        assert!(t.join(0, Role::Coordinator).is_err());
-        assert!(
-            t.join(125, Role::EndDevice).is_err(),
-            "end devices have no children"
-        );
+        assert!(matches!(
+            t.join(0, Role::Coordinator),
+            Err(Error::Inconsistent(_))
+        ));
+        // end devices have no children
+        assert!(matches!(
+            t.join(125, Role::EndDevice),
+            Err(Error::TreeFull {
+                parent: 125,
+                what: "child",
+                ..
+            })
+        ));
+        assert!(matches!(
+            t.join(999, Role::Router),
+            Err(Error::Unknown { what: "node", .. })
+        ));
     }
 
     /// Fills trees completely: every address is unique, inside its parent's block, and tree

@@ -35,7 +35,10 @@ impl MqttConfig {
     }
 
     pub(crate) fn options(&self) -> Result<MqttOptions, Error> {
-        let bad = || Error::Config(format!("MQTT broker `{}`: expected HOST:PORT", self.broker));
+        let bad = || Error::Device {
+            what: format!("MQTT broker `{}`", self.broker),
+            reason: "expected HOST:PORT and a client id".into(),
+        };
         let (host, port) = self.broker.rsplit_once(':').ok_or_else(bad)?;
         let port: u16 = port.parse().map_err(|_| bad())?;
         if host.is_empty() || self.client_id.is_empty() {
@@ -93,10 +96,10 @@ fn tls(o: &mut MqttOptions, ca: &std::path::Path) -> Result<(), Error> {
 
 #[cfg(not(feature = "mqtt-tls"))]
 fn tls(_: &mut MqttOptions, ca: &std::path::Path) -> Result<(), Error> {
-    Err(Error::Config(format!(
-        "MQTT over TLS (CA {}): this build has no TLS (feature `mqtt-tls`)",
-        ca.display()
-    )))
+    Err(Error::Unsupported {
+        what: format!("MQTT over TLS (CA {})", ca.display()),
+        feature: "mqtt-tls",
+    })
 }
 
 /// `site/<site>/gateway/<gw>/<leaf>`.

@@ -27,11 +27,13 @@ impl Drop for Uplink {
 impl Uplink {
     /// Starts the client of gateway `gateway` at `site` (names as [`valid_site`] wants).
     pub(crate) fn start(cfg: &MqttConfig, site: &str, gateway: &str) -> Result<Uplink, Error> {
-        for n in [site, gateway] {
+        for (what, n) in [("MQTT site", site), ("MQTT gateway", gateway)] {
             if !valid_site(n) {
-                return Err(Error::Config(format!(
-                    "`{n}`: MQTT site and gateway names are 1-64 of A-Z a-z 0-9 _ -"
-                )));
+                return Err(Error::InvalidName {
+                    what,
+                    name: n.to_string(),
+                    rule: crate::NAME_RULE,
+                });
             }
         }
         let mut opts = cfg.options()?;

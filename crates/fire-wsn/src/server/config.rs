@@ -53,21 +53,24 @@ impl Tokens {
     fn validated(self, identities: usize) -> Result<Self, Error> {
         let all = [&self.gateway, &self.operator, &self.viewer];
         if identities == 0 && all.iter().all(|t| t.is_none()) {
-            return Err(Error::Config(
+            return Err(Error::Inconsistent(
                 "no tokens and no gateways: give a gateway identity or token (and an operator \
-                 token to command)"
-                    .into(),
+                 token to command)",
             ));
         }
         let given: Vec<&String> = all.iter().filter_map(|t| t.as_ref()).collect();
         if given.iter().any(|t| t.is_empty()) {
-            return Err(Error::Config("empty token".into()));
+            return Err(Error::Secret {
+                owner: "a role's token".into(),
+                reason: "empty".into(),
+            });
         }
         for (i, a) in given.iter().enumerate() {
             if given[..i].contains(a) {
-                return Err(Error::Config(
-                    "two roles share a token: each role needs its own".into(),
-                ));
+                return Err(Error::Secret {
+                    owner: "two roles".into(),
+                    reason: "share a token: each role needs its own".into(),
+                });
             }
         }
         Ok(self)
@@ -183,8 +186,10 @@ impl FileConfig {
     /// readable by other users.
     pub fn from_path(path: &std::path::Path) -> Result<Self, Error> {
         let s = std::fs::read_to_string(path).map_err(Error::io(path.display().to_string()))?;
-        let c: Self =
-            toml::from_str(&s).map_err(|e| Error::Config(format!("{}: {e}", path.display())))?;
+        let c: Self = toml::from_str(&s).map_err(|e| Error::File {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
         let t = &c.tokens;
         let secrets = [&t.gateway, &t.operator, &t.viewer]
             .iter()
@@ -207,12 +212,14 @@ fn check_private(path: &std::path::Path) -> Result<(), Error> {
         .permissions()
         .mode();
     if mode & 0o077 != 0 {
-        return Err(Error::Config(format!(
-            "{}: holds secrets but its mode is {:o}: make it readable by its owner only \
-             (chmod 600), or take the secrets from the environment",
-            path.display(),
-            mode & 0o777
-        )));
+        return Err(Error::Secret {
+            owner: path.display().to_string(),
+            reason: format!(
+                "holds secrets but its mode is {:o}: make it readable by its owner only \
+                 (chmod 600), or take the secrets from the environment",
+                mode & 0o777
+            ),
+        });
     }
     Ok(())
 }
@@ -257,34 +264,39 @@ impl Credentials {
         for g in identities {
             let name = &g.name;
             if !valid_site(name) {
-                return Err(Error::Config(format!(
-                    "gateway name `{name}`: use 1-64 of A-Z a-z 0-9 _ -"
-                )));
+                return Err(Error::InvalidName {
+                    what: "gateway",
+                    name: name.clone(),
+                    rule: crate::NAME_RULE,
+                });
             }
             let site = g.site.clone().unwrap_or_else(|| own_site.to_string());
             if !sites.contains(&site) {
-                return Err(Error::Config(format!(
-                    "gateway `{name}`: site `{site}` is not configured (add a [[site]])"
-                )));
+                return Err(Error::Unknown {
+                    what: "configured site (add a [[site]])",
+                    name: site,
+                    by: format!("gateway `{name}`"),
+                });
             }
+            let owner = || format!("gateway `{name}`");
             let secret = match (&g.secret, &g.secret_env) {
                 (Some(s), None) => s.clone(),
-                (None, Some(v)) => std::env::var(v).map_err(|_| {
-                    Error::Config(format!(
-                        "gateway `{name}`: environment variable `{v}` (secret_env) is not set"
-                    ))
+                (None, Some(v)) => std::env::var(v).map_err(|_| Error::Secret {
+                    owner: owner(),
+                    reason: format!("environment variable `{v}` (secret_env) is not set"),
                 })?,
                 _ => {
-                    return Err(Error::Config(format!(
-                        "gateway `{name}`: give exactly one of `secret` and `secret_env`"
-                    )));
+                    return Err(Error::Secret {
+                        owner: owner(),
+                        reason: "give exactly one of `secret` and `secret_env`".into(),
+                    });
                 }
             };
             if secret.len() < 16 {
-                return Err(Error::Config(format!(
-                    "gateway `{name}`: its secret has {} bytes; use at least 16",
-                    secret.len()
-                )));
+                return Err(Error::Secret {
+                    owner: owner(),
+                    reason: format!("its secret has {} bytes; use at least 16", secret.len()),
+                });
             }
             let clash = gateways
                 .values()
@@ -293,17 +305,20 @@ impl Credentials {
                     .iter()
                     .any(|t| t.as_deref().is_some_and(|t| same_secret(t, &secret)));
             if clash {
-                return Err(Error::Config(format!(
-                    "gateway `{name}`: its secret is used elsewhere: each gateway needs its own"
-                )));
+                return Err(Error::Secret {
+                    owner: owner(),
+                    reason: "its secret is used elsewhere: each gateway needs its own".into(),
+                });
             }
             let nodes: Option<BTreeSet<u16>> =
                 g.nodes.as_ref().map(|n| n.iter().copied().collect());
             for &n in nodes.iter().flatten() {
                 if let Some(other) = provisioned.insert((site.clone(), n), name.clone()) {
-                    return Err(Error::Config(format!(
-                        "node {n} of site `{site}` is provisioned to both `{other}` and `{name}`"
-                    )));
+                    return Err(Error::Duplicate {
+                        what: "node",
+                        name: format!("{n} of site `{site}`"),
+                        detail: format!(": provisioned to both `{other}` and `{name}`"),
+                    });
                 }
             }
             let gw = Gateway {
@@ -312,9 +327,11 @@ impl Credentials {
                 nodes,
             };
             if gateways.insert(name.clone(), gw).is_some() {
-                return Err(Error::Config(format!(
-                    "gateway `{name}` is configured twice"
-                )));
+                return Err(Error::Duplicate {
+                    what: "gateway",
+                    name: name.clone(),
+                    detail: String::new(),
+                });
             }
         }
         Ok(Self { tokens, gateways })
@@ -492,9 +509,15 @@ operator = "o"
             operator: Some(o.into()),
             viewer: None,
         };
-        assert!(t("a", "a").validated(0).is_err());
-        assert!(t("", "b").validated(0).is_err());
-        assert!(Tokens::default().validated(0).is_err());
+        assert!(matches!(
+            t("a", "a").validated(0),
+            Err(Error::Secret { .. })
+        ));
+        assert!(matches!(t("", "b").validated(0), Err(Error::Secret { .. })));
+        assert!(matches!(
+            Tokens::default().validated(0),
+            Err(Error::Inconsistent(_))
+        ));
         assert!(
             Tokens::default().validated(1).is_ok(),
             "identities instead of a token"

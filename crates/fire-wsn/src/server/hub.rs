@@ -232,7 +232,11 @@ impl Shared {
         }
         // `Server::start` validated every allowed name
         if !self.allowed.contains(name) {
-            return Err(Error::Refused(format!("site `{name}` is not configured")));
+            return Err(Error::Unknown {
+                what: "configured site",
+                name: name.to_string(),
+                by: "a gateway or client".into(),
+            });
         }
         let plan = self
             .plan
@@ -323,7 +327,7 @@ impl Shared {
                 match w.join() {
                     Ok(Ok(())) => {}
                     Ok(Err(e)) => res = Err(e),
-                    Err(_) => res = Err(Error::Protocol("database thread panicked".into())),
+                    Err(_) => res = Err(Error::Panicked("database thread")),
                 }
             }
         }

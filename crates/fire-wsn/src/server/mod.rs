@@ -80,40 +80,43 @@ impl Server {
     /// configured) and starts serving.
     pub async fn start(cfg: ServerConfig) -> Result<Server, Error> {
         if !(cfg.command_timeout_s.is_finite() && cfg.command_timeout_s > 0.0) {
-            return Err(Error::Config(format!(
-                "command timeout {} s: must be > 0",
-                cfg.command_timeout_s
-            )));
+            return Err(Error::InvalidParameter {
+                name: "command_timeout_s".into(),
+                value: cfg.command_timeout_s,
+                reason: "must be finite and > 0",
+            });
         }
         let mut allowed: BTreeSet<String> = cfg.sites.iter().cloned().collect();
         allowed.insert(cfg.site.clone());
         if let Some(bad) = allowed.iter().find(|s| !valid_site(s)) {
-            return Err(Error::Config(format!(
-                "site name `{bad}`: use 1-64 of A-Z a-z 0-9 _ -"
-            )));
+            return Err(Error::InvalidName {
+                what: "site",
+                name: bad.clone(),
+                rule: crate::NAME_RULE,
+            });
         }
         let tls = match (&cfg.tls, cfg.plaintext) {
             (Some(files), false) => Some(crate::tls::acceptor(files)?),
             (None, true) => None,
             (Some(_), true) => {
-                return Err(Error::Config(
-                    "TLS files and plaintext both given: choose one".into(),
+                return Err(Error::Inconsistent(
+                    "TLS files and plaintext both given: choose one",
                 ));
             }
             (None, false) => {
-                return Err(Error::Config(
+                return Err(Error::Inconsistent(
                     "no TLS certificate: give tls_cert and tls_key, or plaintext = true for a \
-                     trusted network"
-                        .into(),
+                     trusted network",
                 ));
             }
         };
         let creds = Credentials::new(cfg.tokens.clone(), &cfg.gateways, &cfg.site, &allowed)?;
         #[cfg(not(feature = "web"))]
         if let Some(h) = &cfg.http {
-            return Err(Error::Config(format!(
-                "a dashboard on {h}: this build has none (feature `web`)"
-            )));
+            return Err(Error::Unsupported {
+                what: format!("a dashboard on {h}"),
+                feature: "web",
+            });
         }
         let users = users::Users::new(&cfg.users, &allowed)?;
         let shared = Arc::new(Shared::new(&cfg, creds, users, allowed));
@@ -227,6 +230,6 @@ impl Server {
         let sh = self.shared.clone();
         tokio::task::spawn_blocking(move || sh.stop_all())
             .await
-            .map_err(|e| Error::Protocol(e.to_string()))?
+            .map_err(|_| Error::Panicked("shutdown task"))?
     }
 }

@@ -64,7 +64,10 @@ pub fn hash_password(password: &str) -> Result<String, Error> {
     Argon2::default()
         .hash_password(password.as_bytes(), &salt)
         .map(|h| h.to_string())
-        .map_err(|e| Error::Config(format!("hash the password: {e}")))
+        .map_err(|e| Error::Secret {
+            owner: "the password".into(),
+            reason: format!("cannot hash it: {e}"),
+        })
 }
 
 fn valid_user(name: &str) -> bool {
@@ -127,29 +130,40 @@ impl Users {
         for u in users {
             let name = &u.name;
             if !valid_user(name) {
-                return Err(Error::Config(format!(
-                    "user name `{name}`: use 1-64 of A-Z a-z 0-9 _ - ."
-                )));
+                return Err(Error::InvalidName {
+                    what: "user",
+                    name: name.clone(),
+                    rule: "1-64 of A-Z a-z 0-9 _ - .",
+                });
             }
-            let h = PasswordHash::new(&u.password_hash).map_err(|e| {
-                Error::Config(format!(
-                    "user `{name}`: password_hash is not a PHC string: {e}"
-                ))
+            let owner = || format!("user `{name}`");
+            let h = PasswordHash::new(&u.password_hash).map_err(|e| Error::Secret {
+                owner: owner(),
+                reason: format!("password_hash is not a PHC string: {e}"),
             })?;
             if h.algorithm != Algorithm::Argon2id.ident() {
-                return Err(Error::Config(format!(
-                    "user `{name}`: password_hash uses `{}`; use Argon2id (fire-wsn hash-password)",
-                    h.algorithm
-                )));
+                return Err(Error::Secret {
+                    owner: owner(),
+                    reason: format!(
+                        "password_hash uses `{}`; use Argon2id (fire-wsn hash-password)",
+                        h.algorithm
+                    ),
+                });
             }
             if let Some(s) = u.roles.keys().find(|s| !sites.contains(*s)) {
-                return Err(Error::Config(format!(
-                    "user `{name}`: a role at site `{s}`, which is not configured"
-                )));
+                return Err(Error::Unknown {
+                    what: "configured site",
+                    name: s.clone(),
+                    by: format!("user `{name}`'s roles"),
+                });
             }
             let entry = (u.password_hash.clone(), Arc::new(u.roles.clone()));
             if by_name.insert(name.clone(), entry).is_some() {
-                return Err(Error::Config(format!("user `{name}` is configured twice")));
+                return Err(Error::Duplicate {
+                    what: "user",
+                    name: name.clone(),
+                    detail: String::new(),
+                });
             }
         }
         let mut pw = [0u8; 16];
