@@ -457,6 +457,15 @@ impl Default for EngineConfig {
     }
 }
 
+impl core_math::validate::ParamGuard for EngineConfig {
+    type Checked = Engine;
+    type Error = Error;
+    /// Every value in range ([`EngineConfig::validated`]): the engine that runs it.
+    fn check(self) -> Result<Engine, Error> {
+        Engine::new(self)
+    }
+}
+
 impl EngineConfig {
     /// Checks every value.
     pub fn validated(self) -> Result<Self, Error> {

@@ -62,6 +62,7 @@ pub mod synth;
 
 use std::str::FromStr;
 
+use core_math::validate::ParamGuard;
 use image::{DynamicImage, GrayImage, ImageBuffer, Luma, Pixel};
 
 pub use error::{Error, Result};
@@ -154,6 +155,38 @@ impl Method {
     }
 }
 
+impl ParamGuard for Method {
+    type Checked = Filter;
+    type Error = Error;
+    /// The method's parameters in range (window sides odd and ≤ 15, `r1 ≤ r2` in [0, 1], …).
+    fn check(self) -> Result<Filter> {
+        self.validate()?;
+        Ok(Filter(self))
+    }
+}
+
+/// A validated [`Method`]: only [`ParamGuard::check`] makes one. [`Denoiser`] and the free
+/// functions ([`denoise`], [`denoise_image`], [`denoise_dynamic`]) run through it.
+///
+/// ```
+/// use core_math::validate::ParamGuard;
+/// use median_denoise::{Error, Method};
+///
+/// let bad = Method::Median { size: 4 }.check();
+/// assert!(matches!(bad, Err(Error::InvalidParameter { name: "size", value: 4.0, .. })));
+/// assert_eq!(Method::default().check()?.method(), &Method::default());
+/// # Ok::<(), Error>(())
+/// ```
+#[derive(Clone, Debug, PartialEq)]
+pub struct Filter(Method);
+
+impl Filter {
+    /// The method.
+    pub fn method(&self) -> &Method {
+        &self.0
+    }
+}
+
 impl FromStr for Method {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
@@ -187,11 +220,11 @@ pub struct Denoised<I> {
 /// baselines replace them.
 fn run_plane<T: Sample>(
     p: Plane<T>,
-    method: &Method,
+    filter: &Filter,
     out: &mut Vec<T>,
     mask: &mut Vec<u8>,
 ) -> Result<()> {
-    match method {
+    match filter.method() {
         Method::Improved(q) => return improved::filter(p, q, out, mask),
         Method::Paper(q) => return paper::filter(p, q, out, mask),
         Method::Median { size } => {
@@ -243,7 +276,7 @@ pub fn denoise<T: Sample>(img: &Gray<T>, method: &Method) -> Result<Denoised<Gra
 /// ```
 #[derive(Debug)]
 pub struct Denoiser<T: Sample> {
-    method: Method,
+    filter: Filter,
     result: Denoised<Gray<T>>,
 }
 
@@ -252,9 +285,8 @@ impl<T: Sample> Denoiser<T> {
     ///
     /// Errors: invalid parameters.
     pub fn new(method: Method) -> Result<Self> {
-        method.validate()?;
         Ok(Self {
-            method,
+            filter: method.check()?,
             result: Self::empty(),
         })
     }
@@ -268,7 +300,7 @@ impl<T: Sample> Denoiser<T> {
 
     /// The method.
     pub fn method(&self) -> &Method {
-        &self.method
+        self.filter.method()
     }
 
     /// Denoises one frame (any size; a new size resizes the kept buffers).
@@ -280,7 +312,7 @@ impl<T: Sample> Denoiser<T> {
         let prev = std::mem::replace(&mut self.result, Self::empty());
         let (mut out, mut mask) = (prev.image.into_raw(), prev.mask.into_raw());
         let p = Plane::new(img.as_raw(), w as usize, h as usize);
-        run_plane(p, &self.method, &mut out, &mut mask)?;
+        run_plane(p, &self.filter, &mut out, &mut mask)?;
         self.result = Denoised {
             image: buffer(w, h, out)?,
             mask: mask_image(w, h, mask)?,
@@ -302,7 +334,7 @@ where
     P: Pixel,
     P::Subpixel: Sample,
 {
-    method.validate()?;
+    let filter = method.clone().check()?;
     let (w, h) = img.dimensions();
     error::non_empty(w, h)?;
     let (wu, hu) = (w as usize, h as usize);
@@ -310,14 +342,14 @@ where
     let raw = img.as_raw();
     let (mut out, mut mask) = (Vec::new(), Vec::new());
     if c == 1 {
-        run_plane(Plane::new(raw, wu, hu), method, &mut out, &mut mask)?;
+        run_plane(Plane::new(raw, wu, hu), &filter, &mut out, &mut mask)?;
     } else {
         out = raw.clone();
         mask = vec![0u8; wu * hu];
         let (mut o, mut m) = (Vec::new(), Vec::new());
         for ch in 0..c {
             let plane: Vec<P::Subpixel> = raw.iter().skip(ch).step_by(c).copied().collect();
-            run_plane(Plane::new(&plane, wu, hu), method, &mut o, &mut m)?;
+            run_plane(Plane::new(&plane, wu, hu), &filter, &mut o, &mut m)?;
             for (i, &v) in o.iter().enumerate() {
                 out[i * c + ch] = v;
             }

@@ -64,7 +64,7 @@ fn bench(c: &mut Criterion) {
                 b.iter(|| pool.install(|| paper::enhance(&img, &tuned).unwrap()))
             });
             // a stream of frames: the enhancer keeps its planes between calls
-            let mut stream = paper::Enhancer::new(tuned);
+            let mut stream = paper::Enhancer::new(tuned).unwrap();
             g.bench_function(format!("tuned/stream/{t}"), |b| {
                 b.iter(|| pool.install(|| stream.enhance(&img).unwrap().background))
             });

@@ -15,6 +15,8 @@
 use core_math::window::min_filter_rows;
 use rayon::prelude::*;
 
+use core_math::validate::ParamGuard;
+
 use crate::error::{Error, in_range, positive};
 use crate::guided::fast_guided_filter_into;
 use crate::planes::Rgb;
@@ -51,11 +53,21 @@ impl Default for DcpParams {
 }
 
 impl DcpParams {
-    /// Checks every parameter against `img`.
+    /// Checks every parameter, then the image against the patch.
     pub fn validate(&self, img: &Rgb) -> Result<(), Error> {
+        self.check_values()?;
+        self.fits(img)
+    }
+
+    /// The parameters' own ranges: ω in [0, 1], `t0` in [0.001, 1], ε > 0.
+    fn check_values(&self) -> Result<(), Error> {
         in_range("omega", f64::from(self.omega), 0.0, 1.0)?;
         in_range("t0", f64::from(self.t0), 1e-3, 1.0)?;
-        positive("guided_eps", f64::from(self.guided_eps))?;
+        positive("guided_eps", f64::from(self.guided_eps))
+    }
+
+    /// Whether `img` is at least one patch wide and high.
+    pub(crate) fn fits(&self, img: &Rgb) -> Result<(), Error> {
         let patch = 2 * self.patch_radius + 1;
         if img.width < patch || img.height < patch {
             return Err(Error::TooSmall {
@@ -65,6 +77,28 @@ impl DcpParams {
             });
         }
         Ok(())
+    }
+}
+
+impl ParamGuard for DcpParams {
+    type Checked = Dcp;
+    type Error = Error;
+    /// The parameters' ranges (the image's size is checked against the patch per image).
+    fn check(self) -> Result<Dcp, Error> {
+        self.check_values()?;
+        Ok(Dcp(self))
+    }
+}
+
+/// Validated [`DcpParams`]: only [`ParamGuard::check`] makes one; [`dcp`] and [`udcp`] run
+/// through it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Dcp(DcpParams);
+
+impl Dcp {
+    /// The parameters.
+    pub fn params(&self) -> &DcpParams {
+        &self.0
     }
 }
 
@@ -260,7 +294,9 @@ pub struct Enhanced {
 }
 
 fn dark_channel_method(img: &Rgb, p: &DcpParams, channels: &[usize]) -> Result<Enhanced, Error> {
-    p.validate(img)?;
+    let checked = p.check()?;
+    let p = checked.params();
+    p.fits(img)?;
     let dark = dark_channel(img, channels, p.patch_radius);
     let background = estimate_background(img, &dark);
     let raw = transmission(img, background, channels, p.patch_radius, p.omega);

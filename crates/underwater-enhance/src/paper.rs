@@ -28,6 +28,8 @@ use rayon::prelude::*;
 use crate::dcp::{
     DcpParams, dark_channel_into, estimate_background, refine_and_recover_into, transmission_into,
 };
+use core_math::validate::ParamGuard;
+
 use crate::error::{Error, in_range};
 use crate::planes::Rgb;
 use crate::slic::{Segments, SlicParams, lab_planes, slic_lab};
@@ -99,7 +101,13 @@ impl PaperParams {
 
     /// Checks every parameter against `img` (its size against the patch).
     pub fn validate(&self, img: &Rgb) -> Result<(), Error> {
-        self.dcp.validate(img)?;
+        self.check_values()?;
+        self.dcp.fits(img)
+    }
+
+    /// The parameters' own ranges.
+    fn check_values(&self) -> Result<(), Error> {
+        self.dcp.check()?;
         in_range("step_quantile", f64::from(self.step_quantile), 0.0, 1.0)?;
         in_range("floor_gate", f64::from(self.floor_gate), 0.0, 1.0)?;
         if let Background::Given(b) = self.background {
@@ -332,10 +340,32 @@ pub fn superpixels_into(img: &Rgb, p: &PaperParams, out: &mut Segments) -> Resul
     Ok(light)
 }
 
+impl ParamGuard for PaperParams {
+    type Checked = Paper;
+    type Error = Error;
+    /// The parameters' ranges (the image's size is checked against the patch per frame).
+    fn check(self) -> Result<Paper, Error> {
+        self.check_values()?;
+        Ok(Paper(self))
+    }
+}
+
+/// Validated [`PaperParams`]: only [`ParamGuard::check`] makes one; [`enhance`] and
+/// [`Enhancer`] run through it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Paper(PaperParams);
+
+impl Paper {
+    /// The parameters.
+    pub fn params(&self) -> &PaperParams {
+        &self.0
+    }
+}
+
 /// The whole pipeline (one frame; [`Enhancer`] for a stream of frames).
 pub fn enhance(img: &Rgb, p: &PaperParams) -> Result<PaperResult, Error> {
     let mut r = PaperResult::empty();
-    run(img, p, &mut r, &mut Scratch::default())?;
+    run(img, &p.check()?, &mut r, &mut Scratch::default())?;
     Ok(r)
 }
 
@@ -405,8 +435,9 @@ pub(crate) fn regions_into(
 }
 
 /// The pipeline into `r`, every full-size plane (maps, output, scratch) reused.
-fn run(img: &Rgb, p: &PaperParams, r: &mut PaperResult, s: &mut Scratch) -> Result<(), Error> {
-    p.validate(img)?;
+fn run(img: &Rgb, p: &Paper, r: &mut PaperResult, s: &mut Scratch) -> Result<(), Error> {
+    let p = p.params();
+    p.dcp.fits(img)?;
     // the DCP map's plane serves as the dark channel's until the transmission overwrites it
     let regions = regions_into(
         img,
@@ -462,7 +493,7 @@ fn run(img: &Rgb, p: &PaperParams, r: &mut PaperResult, s: &mut Scratch) -> Resu
 /// ```
 /// use underwater_enhance::paper::{Enhancer, PaperParams, enhance};
 /// use underwater_enhance::planes::Rgb;
-/// let mut e = Enhancer::new(PaperParams::tuned());
+/// let mut e = Enhancer::new(PaperParams::tuned())?;
 /// for k in 0..3 {
 ///     let frame = Rgb::filled(64, 48, [0.2, 0.5 + 0.1 * k as f32, 0.6]);
 ///     let out = e.enhance(&frame)?;
@@ -472,24 +503,27 @@ fn run(img: &Rgb, p: &PaperParams, r: &mut PaperResult, s: &mut Scratch) -> Resu
 /// ```
 #[derive(Debug)]
 pub struct Enhancer {
-    params: PaperParams,
+    params: Paper,
     result: PaperResult,
     scratch: Scratch,
 }
 
 impl Enhancer {
-    /// An enhancer with `params` (checked against each frame's size when it comes).
-    pub fn new(params: PaperParams) -> Self {
-        Self {
-            params,
+    /// An enhancer with `params`, validated now (each frame's size against the patch when it
+    /// comes).
+    ///
+    /// Errors: a parameter out of range.
+    pub fn new(params: PaperParams) -> Result<Self, Error> {
+        Ok(Self {
+            params: params.check()?,
             result: PaperResult::empty(),
             scratch: Scratch::default(),
-        }
+        })
     }
 
     /// The parameters.
     pub fn params(&self) -> &PaperParams {
-        &self.params
+        self.params.params()
     }
 
     /// Enhances `img`; the result and its maps live in the enhancer until the next call.
@@ -535,7 +569,7 @@ mod tests {
     #[test]
     fn the_enhancer_equals_one_call_per_frame_whatever_the_sizes() {
         let mut u = core_math::rng::SplitMix64::new(11);
-        let mut e = Enhancer::new(PaperParams::default());
+        let mut e = Enhancer::new(PaperParams::default()).unwrap();
         // larger, smaller, same: the kept planes shrink and grow without stale values
         for (w, h) in [(64usize, 48usize), (40, 31), (40, 31), (70, 52)] {
             let mut img = Rgb::filled(w, h, [0.0; 3]);

@@ -24,6 +24,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::{CommandFactory, Parser, Subcommand};
+use core_math::validate::ParamGuard;
 use fire_wsn::client::Client;
 use fire_wsn::clock::Clock;
 use fire_wsn::demo::{self, DemoOptions};
@@ -242,9 +243,14 @@ struct ServerArgs {
     sites: Vec<String>,
     #[command(flatten)]
     mqtt: MqttArgs,
+    /// Check the configuration (names, TLS files, secrets, users, engine) and exit without
+    /// opening a socket or the database.
+    #[arg(long)]
+    check: bool,
 }
 
 fn server_cmd(a: ServerArgs) -> Result<String, String> {
+    let check_only = a.check;
     let file = match &a.config {
         Some(p) => FileConfig::from_path(p).map_err(|e| e.to_string())?,
         None => FileConfig::default(),
@@ -296,8 +302,21 @@ fn server_cmd(a: ServerArgs) -> Result<String, String> {
         plaintext,
         ..ServerConfig::new(listen, db, tokens)
     };
+    let checked = cfg.check().map_err(|e| e.to_string())?;
+    if check_only {
+        let c = checked.config();
+        return Ok(format!(
+            "configuration valid: site {}, {} more sites, {} gateway identities, {} users",
+            c.site,
+            c.sites.len(),
+            c.gateways.len(),
+            c.users.len()
+        ));
+    }
     runtime()?.block_on(async move {
-        let server = Server::start(cfg).await.map_err(|e| e.to_string())?;
+        let server = Server::start_checked(checked)
+            .await
+            .map_err(|e| e.to_string())?;
         println!("fire-wsn server listening on {}", server.local_addr());
         if let Some(h) = server.http_addr() {
             println!("dashboard on http://{h}/");

@@ -60,6 +60,7 @@ pub use users::{SESSION_IDLE, SESSION_TTL, SiteRole, User, hash_password};
 pub use writer::{HISTORY_POINTS, HISTORY_STEP_S};
 
 use config::Credentials;
+use core_math::validate::ParamGuard;
 
 /// A running server.
 pub struct Server {
@@ -75,10 +76,15 @@ impl std::fmt::Debug for Server {
     }
 }
 
-impl Server {
-    /// Opens the own site's database, restores open events, binds (TCP, and HTTP and MQTT if
-    /// configured) and starts serving.
-    pub async fn start(cfg: ServerConfig) -> Result<Server, Error> {
+impl ParamGuard for ServerConfig {
+    type Checked = CheckedServer;
+    type Error = Error;
+    /// Everything that can be checked before a socket or a database is opened: the command
+    /// timeout, the site names, TLS (certificate and key read and parsed) or plaintext, the
+    /// tokens and gateway identities (secrets resolved from the file or the environment), the
+    /// users, the detection engine's settings.
+    fn check(self) -> Result<CheckedServer, Error> {
+        let cfg = self;
         if !(cfg.command_timeout_s.is_finite() && cfg.command_timeout_s > 0.0) {
             return Err(Error::InvalidParameter {
                 name: "command_timeout_s".into(),
@@ -111,6 +117,7 @@ impl Server {
             }
         };
         let creds = Credentials::new(cfg.tokens.clone(), &cfg.gateways, &cfg.site, &allowed)?;
+        cfg.engine.clone().validated()?;
         #[cfg(not(feature = "web"))]
         if let Some(h) = &cfg.http {
             return Err(Error::Unsupported {
@@ -119,6 +126,58 @@ impl Server {
             });
         }
         let users = users::Users::new(&cfg.users, &allowed)?;
+        Ok(CheckedServer {
+            cfg,
+            tls,
+            creds,
+            users,
+            allowed,
+        })
+    }
+}
+
+/// A [`ServerConfig`] that passed [`ParamGuard::check`] (only it makes one): what
+/// [`Server::start_checked`] runs. `fire-wsn server --check` stops here.
+pub struct CheckedServer {
+    cfg: ServerConfig,
+    tls: Option<tokio_rustls::TlsAcceptor>,
+    creds: Credentials,
+    users: users::Users,
+    allowed: BTreeSet<String>,
+}
+
+impl CheckedServer {
+    /// The configuration.
+    pub fn config(&self) -> &ServerConfig {
+        &self.cfg
+    }
+}
+
+impl std::fmt::Debug for CheckedServer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CheckedServer")
+            .field("site", &self.cfg.site)
+            .field("sites", &self.allowed)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Server {
+    /// Checks `cfg` ([`ParamGuard::check`]), opens the own site's database, restores open
+    /// events, binds (TCP, and HTTP and MQTT if configured) and starts serving.
+    pub async fn start(cfg: ServerConfig) -> Result<Server, Error> {
+        Self::start_checked(cfg.check()?).await
+    }
+
+    /// [`Server::start`] for a configuration already checked.
+    pub async fn start_checked(checked: CheckedServer) -> Result<Server, Error> {
+        let CheckedServer {
+            cfg,
+            tls,
+            creds,
+            users,
+            allowed,
+        } = checked;
         let shared = Arc::new(Shared::new(&cfg, creds, users, allowed));
         // validates the site name and the engine's configuration
         let own = shared.site(&cfg.site)?;

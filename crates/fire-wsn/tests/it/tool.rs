@@ -314,3 +314,49 @@ fn server_serves_the_dashboard_with_the_configured_plan() {
     child.wait().unwrap();
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn server_check_validates_without_opening_the_database_or_a_socket() {
+    let dir = std::env::temp_dir().join(format!("fire-wsn-check-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let db = dir.join("fire.db");
+    let db = db.to_str().unwrap();
+    let env = [
+        ("FIRE_WSN_GATEWAY_TOKEN", "gateway-token"),
+        ("FIRE_WSN_OPERATOR_TOKEN", OPERATOR),
+    ];
+    // a port that is taken: --check must not try to bind it
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let listen = taken.local_addr().unwrap().to_string();
+    let base = [
+        "server",
+        "--check",
+        "--plaintext",
+        "--listen",
+        &listen,
+        "--db",
+        db,
+    ];
+    let (code, out, err) = run_env(EXE, &base, &env).unwrap();
+    assert_eq!(code, 0, "{out} {err}");
+    assert!(out.contains("configuration valid: site "), "{out}");
+    assert!(
+        !std::path::Path::new(db).exists(),
+        "--check created the database"
+    );
+    // each a typed error on one line, exit 1
+    for (extra, want) in [
+        (&["--site", "no spaces"][..], "site name `no spaces`"),
+        (&["--sites", "a,a b"][..], "site name `a b`"),
+    ] {
+        let args = [&base[..], extra].concat();
+        let (code, out, err) = run_env(EXE, &args, &env).unwrap();
+        assert_eq!(code, 1, "{args:?}: {out} {err}");
+        assert!(
+            err.contains(want) && err.trim().lines().count() == 1,
+            "{err}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

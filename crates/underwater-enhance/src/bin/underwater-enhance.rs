@@ -173,7 +173,7 @@ impl Session {
                 if let Some(b) = background {
                     q.background = b;
                 }
-                Some(paper::Enhancer::new(q))
+                Some(paper::Enhancer::new(q).map_err(|e| e.to_string())?)
             }
             "dcp" | "udcp" | "hazelines" | "per-channel" if background.is_some() => {
                 return Err(format!(
