@@ -48,14 +48,29 @@ const TABLE4: [[f64; 9]; 4] = [
 
 /// Runs the experiments.
 pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
-    let e = |x: ev_aggregator::Error| x.to_string();
     let mut r = Report::new("ev-aggregator", "ev-aggregator: reproduction");
     r.text(
         "Written by `cargo xtask reproduce ev-aggregator` from the scenarios in \
          `crates/ev-aggregator/scenarios/` (case1-4: Table 4's cases at 18:00; day: Table 5). Every value the paper does not \
          give is an assumption stated in the scenario files and in `docs/ev-aggregator.md`.",
     );
+    table3(&mut r, out)?;
+    table4(&mut r)?;
+    table5(&mut r)?;
+    Ok(r)
+}
 
+fn err(x: ev_aggregator::Error) -> String {
+    x.to_string()
+}
+
+/// Without and with demand response in one cell: `a / b`.
+fn pair(a: f64, b: f64, decimals: u8) -> Cell {
+    group([num(a, decimals), num(b, decimals)])
+}
+
+/// Table 3: the incentive curve of case 3, the fit of the revenue amplitude, the figure.
+fn table3(r: &mut Report, out: &Path) -> Result<(), String> {
     // Table 3
     let s3 = scenario("case3")?;
     let p3 = hour_problem(&s3)?;
@@ -159,7 +174,11 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
         false,
     )?;
     r.figure("ev-aggregator-curve.png", "incentive curve");
+    Ok(())
+}
 
+/// Table 4: the four cases by enumeration and by the MILP, and the paper's claims.
+fn table4(r: &mut Report) -> Result<(), String> {
     // Table 4
     r.heading("Table 4: the four cases, without / with demand response (ours | paper)");
     let mut t = Table::new(
@@ -175,16 +194,15 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
             "time enumerate (µs) / MILP (ms)",
         ],
     );
-    let pair = |a: f64, b: f64, d: u8| group([num(a, d), num(b, d)]);
     let mut results: Vec<HourResult> = Vec::new();
     for (k, paper) in TABLE4.iter().enumerate() {
         let s = scenario(&format!("case{}", k + 1))?;
         let p = hour_problem(&s)?;
         let t0 = Instant::now();
-        let a = p.solve(Method::Enumerate).map_err(e)?;
+        let a = p.solve(Method::Enumerate).map_err(err)?;
         let ta = t0.elapsed().as_secs_f64();
         let t0 = Instant::now();
-        let b = p.solve(Method::KktMilp).map_err(e)?;
+        let b = p.solve(Method::KktMilp).map_err(err)?;
         let tb = t0.elapsed().as_secs_f64();
         let same = (a.profit_dr - b.profit_dr).abs() < 1e-6 * a.profit_dr.abs().max(1.0);
         t.row([
@@ -264,10 +282,14 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
         ));
     }
     r.text(claims);
+    Ok(())
+}
 
+/// Table 5: the day by surrogate Lagrangian relaxation, hour by hour.
+fn table5(r: &mut Report) -> Result<(), String> {
     // Table 5
     let d = scenario("day")?;
-    let day = DayProblem::new(&d).map_err(e)?;
+    let day = DayProblem::new(&d).map_err(err)?;
     let slr = day.solve_slr(&Slr::default());
     r.heading("Table 5: the day (160 taxis from 0:00, case 3's market, D = 92 MW × IEEE RTS-79)");
     let mut t = Table::new("table5", ["", "paper", "ours"]);
@@ -326,5 +348,5 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
         ]);
     }
     r.table(t);
-    Ok(r)
+    Ok(())
 }

@@ -54,7 +54,25 @@ pub fn run(_out: &Path, scope: Scope) -> Result<Report, String> {
          at 8) polled every 2 s. The paper's method is `Method::Paper` (thresholds T 57 °C, \
          CO 50 ppm, smoke 5 %/m, flame 100); ours is `Method::Improved` (docs/fire-wsn.md).",
     );
+    time_to_alarm(&mut r, paper, ours)?;
+    nuisance(&mut r, paper, ours)?;
+    supervision(&mut r, ours)?;
+    // D: end to end
+    r.heading("The whole chain on loopback");
+    if scope.full {
+        loopback(&mut r)?;
+    } else {
+        r.text(
+            "`fire-wsn demo` per scenario (the coordinator behind a serial link with line noise, the \
+             gateway's spool, TCP, the server's SQLite) runs with `cargo xtask reproduce --full fire-wsn`; \
+             this run leaves it out (it builds the server).",
+        );
+    }
+    Ok(r)
+}
 
+/// Time to the first alarm at the fire's node, paper against ours.
+fn time_to_alarm(r: &mut Report, paper: Method, ours: Method) -> Result<(), String> {
     // A: time to alarm
     r.heading("Time to the first alarm at the fire's node");
     r.text(
@@ -125,7 +143,11 @@ pub fn run(_out: &Path, scope: Scope) -> Result<Report, String> {
         ]);
     }
     r.table(t);
+    Ok(())
+}
 
+/// Nuisance alarms in a simulated day, with and without butter lamps.
+fn nuisance(r: &mut Report, paper: Method, ours: Method) -> Result<(), String> {
     // B: nuisance
     r.heading("Nuisance alarms in 24 simulated hours");
     r.text("Every node, 2 s polls (43,200 polls × 19 nodes), seed 3.");
@@ -163,7 +185,11 @@ pub fn run(_out: &Path, scope: Scope) -> Result<Report, String> {
          is the number of distinct alarms an operator would have to clear, not the number of \
          threshold crossings.",
     );
+    Ok(())
+}
 
+/// Supervision: how soon a dead node, a cut link and a failed sensor are troubles.
+fn supervision(r: &mut Report, ours: Method) -> Result<(), String> {
     // C: supervision
     r.heading("Supervision (ours; the paper has none)");
     let mut t = Table::new(
@@ -188,19 +214,7 @@ pub fn run(_out: &Path, scope: Scope) -> Result<Report, String> {
         ]);
     }
     r.table(t);
-
-    // D: end to end
-    r.heading("The whole chain on loopback");
-    if scope.full {
-        loopback(&mut r)?;
-    } else {
-        r.text(
-            "`fire-wsn demo` per scenario (the coordinator behind a serial link with line noise, the \
-             gateway's spool, TCP, the server's SQLite) runs with `cargo xtask reproduce --full fire-wsn`; \
-             this run leaves it out (it builds the server).",
-        );
-    }
-    Ok(r)
+    Ok(())
 }
 
 /// The demo of every scenario through the `fire-wsn` tool (`--full`): the server, gateway and

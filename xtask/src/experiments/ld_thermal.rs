@@ -138,8 +138,7 @@ fn wavelength_fit() -> Result<(f64, f64, f64, f64), String> {
 
 /// Runs the experiments.
 pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
-    let e = |x: ld_thermal::Error| x.to_string();
-    let (model, g) = simc_auto(&PlantParams::default(), 25.0).map_err(e)?;
+    let (model, g) = simc_auto(&PlantParams::default(), 25.0).map_err(err)?;
     let mut r = Report::new("ld-thermal", "ld-thermal: reproduction");
     r.text(format!(
         "Written by `cargo xtask reproduce ld-thermal`. Simulated plant (`PlantParams::default()`: \
@@ -158,9 +157,21 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
         g.ti.unwrap_or(f64::INFINITY),
         g.td
     ));
+    let t1 = table1(g).map_err(err)?;
+    table1_section(&mut r, &t1)?;
+    table2_section(&mut r, out, g)?;
+    fig4_section(&mut r, out)?;
+    wavelength_section(&mut r, &t1)?;
+    Ok(r)
+}
 
+fn err(x: ld_thermal::Error) -> String {
+    x.to_string()
+}
+
+/// Table 1 beside ours, and each run's settling and steady error.
+fn table1_section(r: &mut Report, t1: &[Table1Row]) -> Result<(), String> {
     // Table 1
-    let t1 = table1(g).map_err(e)?;
     let cell = |c: ControllerKind, sp: f64| {
         t1.iter()
             .find(|r| r.controller == c && r.setpoint_c == sp)
@@ -206,9 +217,13 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
         t.row(row);
     }
     r.table(t);
+    Ok(())
+}
 
+/// Table 2: the cooling step, every controller beside the paper's readings.
+fn table2_section(r: &mut Report, out: &Path, g: Gains) -> Result<(), String> {
     // Table 2
-    let t2 = table2(g).map_err(e)?;
+    let t2 = table2(g).map_err(err)?;
     r.heading("Table 2: setpoint 20 °C from 25 °C, readings every 10 s");
     let mut cols = vec!["t (s)".to_string(), "paper (°C)".into()];
     cols.extend(t2.iter().map(|(c, _)| format!("{} (°C)", name(*c))));
@@ -248,9 +263,13 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
         false,
     )?;
     r.figure("ld-thermal-table2.png", "Table 2");
+    Ok(())
+}
 
+/// Fig. 4: the 15-minute hold under an ambient wave.
+fn fig4_section(r: &mut Report, out: &Path) -> Result<(), String> {
     // Fig. 4
-    let (trace, m4) = figure4().map_err(e)?;
+    let (trace, m4) = figure4().map_err(err)?;
     let settle = m4.settling_time_s.unwrap_or(f64::NAN);
     let hold: Vec<f64> = trace
         .iter()
@@ -295,7 +314,11 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
     r.table(t);
     r.text("The paper's settling time is its \"0.5 min\". The plot starts at 30 s.");
     r.figure("ld-thermal-fig4.png", "Fig. 4");
+    Ok(())
+}
 
+/// The wavelength fit to the paper's peaks, and what our error means in picometres.
+fn wavelength_section(r: &mut Report, t1: &[Table1Row]) -> Result<(), String> {
     // wavelength
     let (l0, a, b, rms) = wavelength_fit()?;
     let worst = t1
@@ -333,7 +356,7 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
          is a typo). Our worst mean |error| in Table 1 is {:.2} mK.",
         worst * 1000.0
     ));
-    Ok(r)
+    Ok(())
 }
 
 #[cfg(test)]

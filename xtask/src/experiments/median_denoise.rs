@@ -100,7 +100,6 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
          seeded (SplitMix64, seed 1000 + 100·image + density index). PSNR with peak 255 unless marked eq. 14.",
     );
 
-    // ---- every method, image, density
     let mut rows: Vec<Row> = Vec::new();
     let mut inputs: Vec<(&'static str, f64, Scores, GrayImage)> = Vec::new();
     let mut progress = Progress::new(
@@ -130,13 +129,52 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
             progress.step();
         }
     }
-    let find = |im: &str, d: f64, m: &str| {
-        rows.iter()
-            .find(|r| r.image == im && r.density == d && r.method == m)
+    let x = Scored {
+        imgs: &imgs,
+        methods: &methods,
+        names: &names,
+        rows: &rows,
+        inputs: &inputs,
     };
-    let input = |im: &str, d: f64| inputs.iter().find(|r| r.0 == im && r.1 == d);
+    table1(&mut rep, &x)?;
+    sweep_section(&mut rep, &x, scope)?;
+    psnr_tables(&mut rep, &x)?;
+    improved_margin(&mut rep, &x)?;
+    detection(&mut rep, &x)?;
+    saturated(&mut rep, &x)?;
+    stripe_centres(&mut rep, &x)?;
+    figures(&mut rep, &x, out)?;
+    csv(&mut rep, &x, out)?;
+    Ok(rep)
+}
 
-    // ---- Table I
+/// Every method's output and scores on every image and density, shared by the sections.
+struct Scored<'a> {
+    imgs: &'a [TestImage],
+    methods: &'a [Method],
+    names: &'a [String],
+    rows: &'a [Row],
+    inputs: &'a [(&'static str, f64, Scores, GrayImage)],
+}
+
+impl Scored<'_> {
+    /// The row of image `im`, density `d`, method `m`.
+    fn find(&self, im: &str, d: f64, m: &str) -> Option<&Row> {
+        self.rows
+            .iter()
+            .find(|r| r.image == im && r.density == d && r.method == m)
+    }
+
+    /// The noisy input of image `im` at density `d`.
+    fn input(&self, im: &str, d: f64) -> Option<&(&'static str, f64, Scores, GrayImage)> {
+        self.inputs.iter().find(|r| r.0 == im && r.1 == d)
+    }
+}
+
+/// Table I beside ours (camera stands in for Lena), and why the printed values cannot be matched.
+fn table1(rep: &mut Report, x: &Scored) -> Result<(), String> {
+    let find = |im: &str, d: f64, m: &str| x.find(im, d, m);
+    let input = |im: &str, d: f64| x.input(im, d);
     rep.heading("Table I beside ours");
     rep.text(
         "The paper's Lena is not redistributable; `camera` (512 × 512) stands in. NMSE = eq. 13, \
@@ -214,11 +252,15 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
          with standard PSNR/SSIM on the same data; the ranking the paper claims (proposed > 3 × 3 > adaptive > 5 × 5) \
          can be checked in the tables below.",
     );
+    Ok(())
+}
 
-    // ---- r1/r2 sweep
+/// The r1/r2 sweep that chose `PaperParams::default()` (`--full`), or what it chose.
+fn sweep_section(rep: &mut Report, x: &Scored, scope: Scope) -> Result<(), String> {
+    let Scored { imgs, .. } = *x;
     rep.heading("The r1, r2 sweep (eq. 8)");
     if scope.full {
-        sweep(&mut rep, &imgs)?;
+        sweep(rep, imgs)?;
     } else {
         let def = PaperParams::default();
         rep.text(format!(
@@ -229,11 +271,22 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
             def.r1, def.r2, def.exclude_flagged
         ));
     }
+    Ok(())
+}
 
-    // ---- the big tables
+/// PSNR / SSIM of every method on every image and density.
+fn psnr_tables(rep: &mut Report, x: &Scored) -> Result<(), String> {
+    let Scored {
+        imgs,
+        methods,
+        names,
+        ..
+    } = *x;
+    let find = |im: &str, d: f64, m: &str| x.find(im, d, m);
+    let input = |im: &str, d: f64| x.input(im, d);
     rep.heading("PSNR / SSIM of every method");
     rep.text("Cells: PSNR (dB) / SSIM. Bold: best of the row.");
-    for t in &imgs {
+    for t in imgs {
         rep.blocks.push(crate::report::Block::Heading {
             level: 3,
             text: t.name.to_string(),
@@ -255,7 +308,7 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
                     num(inp.map_or(f64::NAN, |s| s.ssim), 3),
                 ]),
             ];
-            for m in &methods {
+            for m in methods {
                 let r = find(t.name, d, &m.name()).ok_or("a missing score")?;
                 let cell = group([num(r.s.psnr, 2), num(r.s.ssim, 3)]);
                 row.push(if r.s.psnr == top { best(cell) } else { cell });
@@ -264,8 +317,13 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
         }
         rep.table(tab);
     }
+    Ok(())
+}
 
-    // ---- Improved vs the best other method, 10-90 %
+/// `improved` against the best other method at 10-90 %.
+fn improved_margin(rep: &mut Report, x: &Scored) -> Result<(), String> {
+    let Scored { imgs, rows, .. } = *x;
+    let find = |im: &str, d: f64, m: &str| x.find(im, d, m);
     rep.heading("`improved` against the best other method at 10-90 %");
     rep.text(
         "Margin = improved − max(other methods), PSNR (dB) and SSIM. A negative margin would be a \
@@ -276,7 +334,7 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
     cols.extend(high.iter().map(|&d| fmt_pct(d)));
     let mut tab = Table::new("improved-margin", cols);
     let mut losses = Vec::new();
-    for t in &imgs {
+    for t in imgs {
         let mut row = vec![text(t.name)];
         for &d in &high {
             let ours = find(t.name, d, "improved").map(|r| r.s);
@@ -306,8 +364,13 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
     } else {
         format!("**Losses**: {}.", losses.join(", "))
     });
+    Ok(())
+}
 
-    // ---- detection and time
+/// Detection precision / recall and time on camera.
+fn detection(rep: &mut Report, x: &Scored) -> Result<(), String> {
+    let Scored { methods, names, .. } = *x;
+    let find = |im: &str, d: f64, m: &str| x.find(im, d, m);
     rep.heading("Detection precision / recall and time (camera)");
     rep.text(
         "Against the true noise mask. The standard median filters every pixel (precision = \
@@ -318,7 +381,7 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
     let mut tab = Table::new("detection", cols);
     for &d in &DENSITIES {
         let mut row = vec![pct(d)];
-        for m in &methods {
+        for m in methods {
             let r = find("camera", d, &m.name()).ok_or("a missing score")?;
             row.push(noted(
                 group([num(r.s.precision, 3), num(r.s.recall, 3)]),
@@ -329,8 +392,18 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
     }
     rep.table(tab);
     rep.text("Cells: precision / recall (time).");
+    Ok(())
+}
 
-    // ---- saturated pixels
+/// Saturated pixels kept at 0 and 255 (stripes, fringes).
+fn saturated(rep: &mut Report, x: &Scored) -> Result<(), String> {
+    let Scored {
+        imgs,
+        methods,
+        names,
+        ..
+    } = *x;
+    let find = |im: &str, d: f64, m: &str| x.find(im, d, m);
     rep.heading("Real saturated pixels (stripes, fringes)");
     rep.text(
         "Share of the clean image's 255 pixels that are 255 after filtering / share of its 0 \
@@ -351,7 +424,7 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
         let mut tab = Table::new(format!("saturated-{name}"), cols);
         for &d in DENSITIES.iter().filter(|&&d| d >= 0.1) {
             let mut row = vec![pct(d)];
-            for m in &methods {
+            for m in methods {
                 let r = find(name, d, &m.name()).ok_or("a missing score")?;
                 let kept = |v: u8, n: usize| {
                     t.img
@@ -368,8 +441,19 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
         }
         rep.table(tab);
     }
+    Ok(())
+}
 
-    // ---- stripe centres
+/// The stripe-centre error after each method.
+fn stripe_centres(rep: &mut Report, x: &Scored) -> Result<(), String> {
+    let Scored {
+        imgs,
+        methods,
+        names,
+        ..
+    } = *x;
+    let find = |im: &str, d: f64, m: &str| x.find(im, d, m);
+    let input = |im: &str, d: f64| x.input(im, d);
     if let Some((t, s)) = imgs
         .iter()
         .find(|t| t.name == "stripes")
@@ -392,7 +476,7 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
         for &d in &DENSITIES {
             let noisy = input("stripes", d).ok_or("a missing input")?;
             let mut row = vec![pct(d), cell(synth::centre_error(&noisy.3, s))];
-            for m in &methods {
+            for m in methods {
                 let r = find("stripes", d, &m.name()).ok_or("a missing score")?;
                 row.push(cell(synth::centre_error(&r.out, s)));
             }
@@ -400,8 +484,19 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
         }
         rep.table(tab);
     }
+    Ok(())
+}
 
-    // ---- figures
+/// PSNR-against-density plots and the crops.
+fn figures(rep: &mut Report, x: &Scored, out: &Path) -> Result<(), String> {
+    let Scored {
+        imgs,
+        methods,
+        names,
+        ..
+    } = *x;
+    let find = |im: &str, d: f64, m: &str| x.find(im, d, m);
+    let input = |im: &str, d: f64| x.input(im, d);
     for name in ["camera", "stripes"] {
         let series: Vec<Series> = methods
             .iter()
@@ -428,7 +523,7 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
         let t = imgs.iter().find(|t| t.name == name).ok_or("image")?;
         let noisy = &input(name, d).ok_or("input")?.3;
         let mut tiles: Vec<(&str, &GrayImage)> = vec![("clean", &t.img), ("noisy", noisy)];
-        for m in &names {
+        for m in names {
             tiles.push((m.as_str(), &find(name, d, m).ok_or("row")?.out));
         }
         // clean, noisy and the eight methods: two rows of five
@@ -453,18 +548,22 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
             label(&tiles[5..]),
         ));
     }
+    Ok(())
+}
 
-    // ---- every score as CSV
+/// Every score as CSV beside the report.
+fn csv(rep: &mut Report, x: &Scored, out: &Path) -> Result<(), String> {
+    let Scored { rows, inputs, .. } = *x;
     let mut csv =
         String::from("image,density,method,psnr,psnr_eq14,nmse,ssim,precision,recall,ms\n");
-    for r in &inputs {
+    for r in inputs {
         let _ = writeln!(
             csv,
             "{},{},noisy,{},{},{},{},,,",
             r.0, r.1, r.2.psnr, r.2.psnr_paper, r.2.nmse, r.2.ssim
         );
     }
-    for r in &rows {
+    for r in rows {
         let _ = writeln!(
             csv,
             "{},{},{},{},{},{},{},{},{},{:.2}",
@@ -482,7 +581,7 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
     }
     std::fs::write(out.join("median-denoise-scores.csv"), csv).map_err(|x| x.to_string())?;
     rep.text("Every score (PSNR, eq. 14, NMSE, SSIM, precision, recall, ms) of every image, density and method: [`median-denoise-scores.csv`](median-denoise-scores.csv).");
-    Ok(rep)
+    Ok(())
 }
 
 /// The r1/r2 sweep that chose `PaperParams::default()` (`--full`).

@@ -13,7 +13,6 @@ const TRIALS: usize = 1000;
 
 /// Runs the experiment.
 pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
-    let e = |x: pose_calib::Error| x.to_string();
     let mut r = Report::new("pose-calib", "pose-calib: reproduction of Table I");
     r.text(format!(
         "Written by `cargo xtask reproduce pose-calib`. Simulation: the paper's `T_B^L` projected onto \
@@ -23,7 +22,18 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
          7.5 µm + 3 µm/m, radial 5 µm + 0.15 µm/m) on every coordinate of both measurements; \
          {TRIALS} Monte Carlo trials per pose and method (seeded)."
     ));
-    let rows = sim::table_one(TRIALS).map_err(e)?;
+    table1(&mut r)?;
+    error_vs_angle(&mut r, out)?;
+    Ok(r)
+}
+
+fn err(x: pose_calib::Error) -> String {
+    x.to_string()
+}
+
+/// Table I by simulation beside the paper's columns, and what point noise explains.
+fn table1(r: &mut Report) -> Result<(), String> {
+    let rows = sim::table_one(TRIALS).map_err(err)?;
     let mut t = Table::new(
         "table1",
         [
@@ -80,7 +90,7 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
         &frames::mat3(&PAPER_BASE_IN_TRACKER),
         frames::DEFAULT_ROTATION_TOLERANCE,
     )
-    .map_err(e)?;
+    .map_err(err)?;
     r.text(format!(
         "Rows 3, 5, 7 and 10 lie within 10° of pitch = 90°, where yaw and roll are individually \
          ill-conditioned: compare rotations by the geodesic column, not by Euler components.\n\n\
@@ -96,14 +106,18 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
         printed.report.max_orthogonality_error,
         printed.report.projection_distance
     ));
+    Ok(())
+}
 
+/// RMS rotation error against the rotation angle, per method.
+fn error_vs_angle(r: &mut Report, out: &Path) -> Result<(), String> {
     let angles: Vec<f64> = (0..=17)
         .map(|k| k as f64 * 10.0)
         .chain([175.0, 179.0, 179.9, 180.0])
         .collect();
     let methods = [Method::Rodrigues, Method::Kabsch, Method::Refined];
     let sigma = 0.02;
-    let curves = sim::error_vs_angle(&angles, sigma, TRIALS, &methods).map_err(e)?;
+    let curves = sim::error_vs_angle(&angles, sigma, TRIALS, &methods).map_err(err)?;
     let series: Vec<Series> = methods
         .iter()
         .zip(&curves)
@@ -150,5 +164,5 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
          180° (the algebraic residual weights errors by sec²(θ/2)) and breaks at 180°, where its \
          system is rank deficient; the default method equals Kabsch at every angle.",
     );
-    Ok(r)
+    Ok(())
 }

@@ -126,7 +126,6 @@ fn step_response(meter: Meter) -> Result<Step, Error> {
 
 /// Runs the experiments.
 pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
-    let e = |x: Error| x.to_string();
     let s = Sensor::default();
     let mut r = Report::new("tof-ais", "tof-ais: reproduction");
     r.text(format!(
@@ -140,10 +139,31 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
         s.kappa,
         s.read_noise_lsb
     ));
+    fig2a(&mut r, out, &s)?;
+    fig2b(&mut r, out)?;
+    ais_on_off(&mut r, out)?;
+    step(&mut r, out)?;
+    traps(&mut r)?;
+    Ok(r)
+}
 
+/// The position of `m` in [`Meter::ALL`].
+fn index_of(m: Meter) -> Result<usize, String> {
+    Meter::ALL
+        .iter()
+        .position(|x| *x == m)
+        .ok_or_else(|| format!("{} is not in Meter::ALL", m.name()))
+}
+
+fn err(x: Error) -> String {
+    x.to_string()
+}
+
+/// Fig. 2(a): depth STD against distance at a fixed power.
+fn fig2a(r: &mut Report, out: &Path, s: &Sensor) -> Result<(), String> {
     // Fig. 2(a)
     let dists: Vec<f64> = (1..=12).map(|k| 0.25 * k as f64 + 0.25).collect();
-    let a = std_vs_distance(&dists, 0.51).map_err(e)?;
+    let a = std_vs_distance(&dists, 0.51).map_err(err)?;
     r.heading("Fig. 2(a): gypsum filling the view, fixed power 51 %");
     let mut t = Table::new(
         "fig2a",
@@ -183,11 +203,15 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
         false,
     )?;
     r.figure("tof-ais-fig2a.png", "Fig. 2(a)");
+    Ok(())
+}
 
+/// Fig. 2(b): depth STD against power for five materials.
+fn fig2b(r: &mut Report, out: &Path) -> Result<(), String> {
     // Fig. 2(b)
     let powers: Vec<f64> = (0..=13).map(|k| 0.48 + 0.04 * k as f64).collect();
     let mats = ["gypsum", "plastic", "metal", "rough_brick", "smooth_brick"];
-    let b = std_vs_power(&mats, &powers, 1.5).map_err(e)?;
+    let b = std_vs_power(&mats, &powers, 1.5).map_err(err)?;
     r.heading("Fig. 2(b): materials at 1.5 m vs power");
     let mut cols = vec!["power (%)".to_string()];
     cols.extend(b.iter().map(|(m, _)| format!("{m} (mm)")));
@@ -218,10 +242,14 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
         "Smooth, specular materials (metal, plastic, smooth brick) image worse off-axis than their \
          albedo suggests: most of their light leaves in the mirror direction, as the paper observes.",
     );
+    Ok(())
+}
 
+/// AIS on (every meter) against off, 0.5-3 m.
+fn ais_on_off(r: &mut Report, out: &Path) -> Result<(), String> {
     // AIS on vs off
     let dists: Vec<f64> = (0..=10).map(|k| 0.5 + 0.25 * k as f64).collect();
-    let c = ais_vs_distance("rough_brick", &dists).map_err(e)?;
+    let c = ais_vs_distance("rough_brick", &dists).map_err(err)?;
     r.heading("AIS on vs off: rough brick filling the view, 0.5-3 m");
     r.text("Depth STD (mm), mean over the last 20 of 40 frames; off = the power-on 51 %.");
     let mut cols = vec!["distance (m)".to_string(), "AIS off".into()];
@@ -252,14 +280,7 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
         true,
     )?;
     r.figure("tof-ais-ais-vs-distance.png", "AIS on vs off");
-    let ours = Meter::ALL
-        .iter()
-        .position(|m| *m == Meter::SaturationAware)
-        .ok_or("no saturation-aware meter")?;
-    let avg = Meter::ALL
-        .iter()
-        .position(|m| *m == Meter::Average)
-        .ok_or("no average meter")?;
+    let (ours, avg) = (index_of(Meter::SaturationAware)?, index_of(Meter::Average)?);
     let (d3, off3, on3) = c.last().ok_or("no distances")?;
     r.text(format!(
         "On a uniform target the mean-based meters agree: they lower the power where the target \
@@ -274,7 +295,11 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
         c[0].2[avg] * 1e3,
         c[0].0
     ));
+    Ok(())
+}
 
+/// The loop's step response per meter.
+fn step(r: &mut Report, out: &Path) -> Result<(), String> {
     // step response
     r.heading("Step response: gypsum 1.3 m → 1.5 m at frame 30");
     r.text("Frames until the power stays within ±2 % of its final value.");
@@ -284,7 +309,7 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
     );
     let mut series = Vec::new();
     for m in Meter::ALL {
-        let step = step_response(m).map_err(e)?;
+        let step = step_response(m).map_err(err)?;
         let f = |v: Option<usize>| v.map_or(Cell::Text("never".into()), int);
         t.row([
             Cell::Text(m.name().into()),
@@ -313,7 +338,11 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
         false,
     )?;
     r.figure("tof-ais-step.png", "Step response");
+    Ok(())
+}
 
+/// The two scenes that trap frame-wide meters.
+fn traps(r: &mut Report) -> Result<(), String> {
     // the two traps
     let mut traps = Vec::new();
     for (name, scene, what) in [
@@ -328,7 +357,7 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
             "white plastic sphere at 0.75 m (object of interest), dark brick wall at 2.5 m",
         ),
     ] {
-        let res = compare_meters(scene, &Meter::ALL).map_err(e)?;
+        let res = compare_meters(scene, &Meter::ALL).map_err(err)?;
         r.heading(format!("Scene `{name}`: {what}"));
         let mut t = Table::new(
             format!("scene-{name}"),
@@ -354,6 +383,7 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
         r.table(t);
         traps.push(res);
     }
+    let ours = index_of(Meter::SaturationAware)?;
     let (m, b) = (&traps[0], &traps[1]);
     let std = |r: &[(Meter, Summary, f64)], k: usize| r[k].1.depth_std_m.unwrap_or(f64::NAN);
     let worst = (0..Meter::ALL.len())
@@ -373,5 +403,5 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
         percent(sat, 0).render(),
         percent(b[ours].1.saturated_fraction, 1).render()
     ));
-    Ok(r)
+    Ok(())
 }

@@ -276,7 +276,6 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
         "Per render: PSNR (dB, peak 255) / SSIM / mean CIEDE2000 against the clean image \
          (speed: `cargo xtask bench underwater-enhance`).",
     );
-    let p = dcp::DcpParams::default();
     // the pipeline's settings, by measurement: each variant on every render, tuning and
     // held-out scenes apart (the settings were chosen on the tuning scenes); the first is the
     // default (`PaperParams::tuned`), one is the paper's settings (`PaperParams::default`)
@@ -357,6 +356,42 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
         find(&tuned).ok_or("the tuned settings are a variant")?,
         find(&paper_settings).ok_or("the paper's settings are a variant")?,
     );
+    let t = waters(&mut rep, out, &scenes, &variants, (i_tuned, i_paper))?;
+    no_reference(&mut rep, &t, i_tuned)?;
+    settings(&mut rep, &t, &variants, all_variants, scope)?;
+    summary(&mut rep, &t, &scenes, (i_tuned, i_paper))?;
+    fig3(&mut rep, &scenes)?;
+    Ok(rep)
+}
+
+/// One variant's tally in one group: wins over DCP and UDCP, renders, smallest margin over
+/// the better of the two, Σ gain over the input, Σ SSIM, Σ ΔE00.
+type Tally = (usize, usize, f64, f64, f64, f64);
+
+/// What every render adds up to, per group (tuning [0], held out [1]).
+struct Totals {
+    /// Per variant and group.
+    stats: Vec<[Tally; 2]>,
+    /// Per group and method (input, DCP, UDCP, haze-lines, paper, tuned, per-channel): ΣUIQM,
+    /// ΣUCIQE, renders above the input's UIQM, above its UCIQE.
+    nr: [[(f64, f64, usize, usize); 7]; 2],
+    /// Per channel: renders above DCP, UDCP and haze-lines, Σ gain, haze-lines' Σ gain.
+    wins_imp: (usize, f64, f64),
+    /// Renders where the clean image's UIQM is above the input's, and the tuned one's too.
+    clean_above: usize,
+    ours_above_where_clean: usize,
+}
+
+/// One table per water type: every scene rendered, every method scored (Fig. 3's strips for
+/// water 3C); the totals the later sections report.
+fn waters(
+    rep: &mut Report,
+    out: &Path,
+    scenes: &[Scene],
+    variants: &[(String, paper::PaperParams)],
+    (i_tuned, i_paper): (usize, usize),
+) -> Result<Totals, String> {
+    let p = dcp::DcpParams::default();
     // per variant and group (tuning [0], held out [1]): wins over DCP and UDCP, renders,
     // smallest margin over the better of the two, Σ gain over the input, Σ SSIM, Σ ΔE00
     let mut stats =
@@ -372,7 +407,10 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
         .map(|s| quality::uiqm(&s.clean).uiqm)
         .collect();
     let (mut clean_above, mut ours_above_where_clean) = (0usize, 0usize);
-    let mut progress = Progress::new("renders", formation::JERLOV.len() * scenes.len());
+    let mut progress = Progress::new(
+        format!("water types ({} scenes each)", scenes.len()),
+        formation::JERLOV.len(),
+    );
     for w in formation::JERLOV {
         rep.heading(format!("Water {}", w.name));
         let mut tab = Table::new(
@@ -391,7 +429,7 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
         // every scene of this water at once (methods and scores; speed is `cargo xtask bench`'s)
         let results = scenes
             .par_iter()
-            .map(|s| render_and_score(s, &w, &p, &variants))
+            .map(|s| render_and_score(s, &w, &p, variants))
             .collect::<Result<Vec<_>, String>>()?;
         for (n_scene, (s, r)) in scenes.iter().zip(&results).enumerate() {
             let cell = |x: (f64, f64, f64)| group([num(x.0, 2), num(x.1, 3), num(x.2, 2)]);
@@ -445,7 +483,6 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
                 cell(so),
                 noted(cell(sm), imp.water.to_string()),
             ]);
-            progress.step();
             if w.name == "3C" {
                 let f = format!("underwater-enhance-fig3-{}.png", s.name);
                 strip(
@@ -455,23 +492,21 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
             }
         }
         rep.table(tab);
+        progress.step();
     }
-    let names = |held: bool| {
-        scenes
-            .iter()
-            .filter(|s| s.held_out == held)
-            .map(|s| s.name)
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    let (tuning_names, held_names) = (
-        format!("Tuning scenes ({})", names(false)),
-        format!(
-            "Held-out scenes ({}: added after every setting was fixed)",
-            names(true)
-        ),
-    );
-    let (tg, pg) = (&stats[i_tuned], &stats[i_paper]);
+    Ok(Totals {
+        stats,
+        nr,
+        wins_imp,
+        clean_above,
+        ours_above_where_clean,
+    })
+}
+
+/// UIQM and UCIQE of every method over every render.
+fn no_reference(rep: &mut Report, t: &Totals, i_tuned: usize) -> Result<(), String> {
+    let (nr, tg) = (&t.nr, &t.stats[i_tuned]);
+    let (clean_above, ours_above_where_clean) = (t.clean_above, t.ours_above_where_clean);
     let renders = tg[0].1 + tg[1].1;
     rep.heading("No-reference measures (mean over every render)");
     rep.text(
@@ -518,6 +553,18 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
          tuned pipeline is above the input on {ours_above_where_clean}. On the others a faithful restoration has to score \
          below the input."
     ));
+    Ok(())
+}
+
+/// Each setting variant of the paper pipeline on every render, tuning and held-out scenes apart.
+fn settings(
+    rep: &mut Report,
+    t: &Totals,
+    variants: &[(String, paper::PaperParams)],
+    all_variants: usize,
+    scope: Scope,
+) -> Result<(), String> {
+    let stats = &t.stats;
     rep.heading("Settings of the paper pipeline");
     rep.text(format!(
         "Each variant on every render: background light (He's rule on the dark channel, or the \
@@ -542,7 +589,7 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
             "held out: wins / min margin / gain / SSIM / ΔE00",
         ],
     );
-    let stat_cell = |x: &(usize, usize, f64, f64, f64, f64)| {
+    let stat_cell = |x: &Tally| {
         let n = x.1.max(1) as f64;
         group([
             of(x.0, x.1),
@@ -552,10 +599,38 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
             num(x.5 / n, 2),
         ])
     };
-    for ((name, _), g) in variants.iter().zip(&stats) {
+    for ((name, _), g) in variants.iter().zip(stats) {
         tab.row([text(name.clone()), stat_cell(&g[0]), stat_cell(&g[1])]);
     }
     rep.table(tab);
+    Ok(())
+}
+
+/// The tuned pipeline and the per-channel method against DCP and UDCP, per group.
+fn summary(
+    rep: &mut Report,
+    t: &Totals,
+    scenes: &[Scene],
+    (i_tuned, i_paper): (usize, usize),
+) -> Result<(), String> {
+    let (nr, wins_imp) = (&t.nr, t.wins_imp);
+    let (tg, pg) = (&t.stats[i_tuned], &t.stats[i_paper]);
+    let renders = tg[0].1 + tg[1].1;
+    let names = |held: bool| {
+        scenes
+            .iter()
+            .filter(|s| s.held_out == held)
+            .map(|s| s.name)
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let (tuning_names, held_names) = (
+        format!("Tuning scenes ({})", names(false)),
+        format!(
+            "Held-out scenes ({}: added after every setting was fixed)",
+            names(true)
+        ),
+    );
     rep.heading("Summary");
     rep.text(format!(
         "The tuned pipeline (the default) has a higher PSNR than both DCP and UDCP on {} of {} renders and gains \
@@ -583,11 +658,16 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
             .collect::<Vec<_>>()
             .join("\n")
     ));
+    Ok(())
+}
+
+/// Fig. 3: the strips of water 3C, one per scene.
+fn fig3(rep: &mut Report, scenes: &[Scene]) -> Result<(), String> {
     rep.heading(
         "Fig. 3 (water 3C): input, haze-lines, DCP, UDCP, paper pipeline, tuned, ground truth",
     );
-    for s in &scenes {
+    for s in scenes {
         rep.figure(format!("underwater-enhance-fig3-{}.png", s.name), s.name);
     }
-    Ok(rep)
+    Ok(())
 }
