@@ -126,9 +126,7 @@ pub fn check(root: &Path) -> Vec<String> {
         }
         // No circle of imports among a crate's modules: each module can be read, tested and
         // moved with only what it imports.
-        if let Some(c) = import_circle(&dir.join("src"))
-            && !CIRCLES_PENDING.contains(&name.as_str())
-        {
+        if let Some(c) = import_circle(&dir.join("src")) {
             errs.push(format!("{name}: an import circle: {}", c.join(" → ")));
         }
         let arch = read(&root.join("ARCHITECTURE.md"));
@@ -146,7 +144,7 @@ pub fn check(root: &Path) -> Vec<String> {
         concat!("unimplemented", "!("),
         concat!("dbg", "!("),
     ];
-    let unsafe_ok = root.join(UNSAFE_ALLOWED);
+    let unsafe_ok: Vec<std::path::PathBuf> = UNSAFE_ALLOWED.iter().map(|f| root.join(f)).collect();
     for p in crate::util::files_below(&root.join("crates")) {
         if p.extension().is_some_and(|x| x == "rs") {
             for (i, line) in read(&p).lines().enumerate() {
@@ -155,11 +153,12 @@ pub fn check(root: &Path) -> Vec<String> {
                         errs.push(format!("{}:{}: `{b}` left in", p.display(), i + 1));
                     }
                 }
-                if line.contains(concat!("allow(", "unsafe_code)")) && !p.starts_with(&unsafe_ok) {
+                if line.contains(concat!("allow(", "unsafe_code)")) && !unsafe_ok.contains(&p) {
                     errs.push(format!(
-                        "{}:{}: allows unsafe code (only {UNSAFE_ALLOWED}/ may)",
+                        "{}:{}: allows unsafe code (only {} may)",
                         p.display(),
-                        i + 1
+                        i + 1,
+                        UNSAFE_ALLOWED.join(", ")
                     ));
                 }
             }
@@ -515,16 +514,14 @@ fn import_circle(src: &Path) -> Option<Vec<String>> {
     None
 }
 
-/// Crates whose import circles are known and not yet untangled: median-denoise's `simd`
-/// dispatch and the `paper` kernels import each other (issue 26 moves the kernels into
-/// `paper/` and leaves `simd/` the dispatch and the CPU token).
-const CIRCLES_PENDING: &[&str] = &["median-denoise"];
-
-/// The one module that may allow `unsafe`: median-denoise's `simd` (the runtime dispatch of
-/// its row kernels to their AVX2 and AVX-512 builds, a measured 1.5× and 1.3×, one call
-/// after the CPU check; and the paper method's AVX-512 intrinsic kernels, behind a token
-/// only that check makes).
-const UNSAFE_ALLOWED: &str = "crates/median-denoise/src/simd";
+/// The files that may allow `unsafe`, each for one reason: median-denoise's dispatch
+/// (`simd/mod.rs`: its row kernels' AVX2 and AVX-512 builds, a measured 1.5× and 1.3×, called
+/// after the CPU check, and the token of that check) and the paper method's AVX-512
+/// intrinsic kernels (`paper/avx512.rs`, callable only with that token).
+const UNSAFE_ALLOWED: &[&str] = &[
+    "crates/median-denoise/src/simd/mod.rs",
+    "crates/median-denoise/src/paper/avx512.rs",
+];
 
 /// The README's table of each crate's dependencies without default features
 /// (`| `crate` | a, b, c | N |`): crate → (direct dependencies, crates in the whole tree).

@@ -10,16 +10,17 @@
 //! (`#[target_feature(enable = ...)]`) and the widest the CPU has is chosen at run time.
 //!
 //! Where the compiler does not find the instructions that make a step fast, the paper
-//! method's steps are also written with AVX-512 intrinsics ([`avx512`]: the detector's exact
-//! test, the 3 × 3 and 5 × 5 line medians and their weighted medians on compacted pixels),
-//! run in the AVX-512 instance when the CPU also has VBMI2.
+//! method's steps are also written with AVX-512 intrinsics (`paper/avx512.rs`, with the
+//! method: the detector's exact test, the 3 × 3 and 5 × 5 line medians and their weighted
+//! medians on compacted pixels), run in the AVX-512 instance when the CPU also has VBMI2;
+//! this module makes the token they take ([`avx512()`]).
 //!
-//! This module holds the crate's only `unsafe`: the calls of those instances, each sound
-//! because it is made only after `is_x86_feature_detected!` returned true for every feature
-//! it was compiled with; the intrinsic kernels, callable only with the token [`avx512()`]
-//! makes after the same check, every access masked to lengths their wrappers assert;
-//! [`bytes`], a slice seen as the `u8` it is; and [`prefetch`], a cache hint that reads no
-//! value. All instances compute the same function of the same safe code, only the column
+//! This module and `paper/avx512.rs` hold the crate's only `unsafe`: here the calls of those
+//! instances, each sound because it is made only after `is_x86_feature_detected!` returned
+//! true for every feature it was compiled with; [`bytes`], a slice seen as the `u8` it is; and
+//! [`prefetch`], a cache hint that reads no value; there the intrinsic kernels, callable only
+//! with the token [`avx512()`] makes after the same check, every access masked to lengths
+//! their wrappers assert. All instances compute the same function of the same safe code, only the column
 //! block width differs, and the intrinsic kernels the same values as the safe code beside
 //! their callers; the tests compare each against the naive references and each other
 //! ([`for_each_level`]).
@@ -27,8 +28,11 @@
 
 use crate::sort::BLOCK;
 
+/// Proof that the CPU runs AVX-512 F, BW, VL, DQ and VBMI2: only [`avx512()`] makes one, and
+/// the paper method's intrinsic kernels (`paper/avx512.rs`) take it.
 #[cfg(target_arch = "x86_64")]
-pub(crate) mod avx512;
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Avx512(());
 
 /// A row kernel instantiated for a column block width `B` of the sorting network: the same
 /// safe code for every width. `run` must be `#[inline(always)]` so that its body is compiled
@@ -151,15 +155,15 @@ pub(crate) fn run<K: Kernel>(k: K) -> K::Out {
     }
 }
 
-/// The token of the intrinsic kernels ([`avx512`]) when the AVX-512 instance runs ([`level`];
+/// The token of the intrinsic kernels (`paper/avx512.rs`) when the AVX-512 instance runs ([`level`];
 /// in tests, when [`for_each_level`] has not capped it) and the CPU also has VBMI2; `None`
 /// otherwise (an AVX-512 CPU without VBMI2, such as Skylake-SP, runs the safe code in the
 /// AVX-512 instance).
 #[cfg(target_arch = "x86_64")]
 #[inline]
-pub(crate) fn avx512() -> Option<avx512::Avx512> {
+pub(crate) fn avx512() -> Option<Avx512> {
     (level() == Level::Avx512 && std::arch::is_x86_feature_detected!("avx512vbmi2"))
-        .then_some(avx512::Avx512(()))
+        .then_some(Avx512(()))
 }
 
 /// `s` as bytes when `T` is `u8` (the intrinsic kernels take bytes; the filters are generic

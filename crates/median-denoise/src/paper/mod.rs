@@ -9,10 +9,13 @@ use crate::plane::{
 };
 use crate::sample::{Sample, floor_div_f32};
 #[cfg(target_arch = "x86_64")]
-use crate::simd::{
-    avx512::{LinesRow, StageRow},
-    bytes, bytes_mut,
-};
+use crate::simd::{bytes, bytes_mut};
+#[cfg(target_arch = "x86_64")]
+use avx512::{LinesRow, StageRow};
+
+#[cfg(target_arch = "x86_64")]
+mod avx512;
+mod directions;
 use crate::sort::{med3, med5, med7, sort_lower, sort3, sort5, sort8};
 
 /// Parameters of [`crate::Method::Paper`].
@@ -109,23 +112,8 @@ pub(crate) fn detect<T: Sample>(p: Plane<T>, mask: &mut Vec<u8>) -> Result<()> {
             }
             return Ok(());
         }
-        let mut sums = RowSums::new(w);
-        for ly in 0..rows {
-            let y = y0 + ly;
-            let (out, out_ahead) = row_and_ahead(chunk, w, ly, 2);
-            crate::simd::run(SecondStageRow {
-                sums: &mut sums,
-                p: &p,
-                y,
-                out,
-                out_ahead,
-            });
-            // the pixels whose window is clipped at the sides, from the per-column
-            // statistics the row kernel leaves
-            for x in [0, 1, w - 2, w - 1] {
-                out[x] = flag(sums.clipped(&p, x, y));
-            }
-        }
+        // one instance of the row kernel (and one CPU token) for the whole band
+        crate::simd::run(SecondStageBand { p: &p, y0, chunk });
         Ok(())
     })
 }
@@ -261,18 +249,20 @@ impl<T: Sample> RowSums<T> {
     /// (per window: the extremes of its five columns', and the counts of the columns whose
     /// extreme is the window's); the exact integer test of [`second_stage`] in `i32` (for
     /// 8-bit samples `|k·y − Σ|² ≤ 6375²` and `k·Σy² ≤ 25 · 25 · 255²`), or with the
-    /// intrinsic kernels in 16-bit lanes ([`crate::simd::avx512::second_stage`]);
+    /// intrinsic kernels in 16-bit lanes ([`avx512::second_stage`]);
     /// noncandidates stay 0. The input row it reads first two rows from now, and `out_ahead`
     /// (the mask row it writes then), are prefetched.
     #[inline(always)]
-    fn second_stage_row(&mut self, p: &Plane<T>, y: usize, out: &mut [u8], out_ahead: &[u8]) {
+    fn second_stage_row(
+        &mut self,
+        p: &Plane<T>,
+        y: usize,
+        out: &mut [u8],
+        out_ahead: &[u8],
+        token: Token,
+    ) {
         let w = p.w;
         let row = |yy: usize| &p.d[yy * w..yy * w + w];
-        // the intrinsic kernel spreads its prefetches over the row
-        #[cfg(target_arch = "x86_64")]
-        let token = crate::simd::avx512();
-        #[cfg(not(target_arch = "x86_64"))]
-        let token: Option<()> = None;
         let ahead = if y + 4 < p.h { row(y + 4) } else { &[] };
         if token.is_none() {
             crate::simd::prefetch(ahead);
@@ -316,7 +306,7 @@ impl<T: Sample> RowSums<T> {
                 samples: samples as i16,
                 ahead: [ahead, out_ahead],
             };
-            return crate::simd::avx512::second_stage(t, &r, &mut out[2..w - 2]);
+            return avx512::second_stage(t, &r, &mut out[2..w - 2]);
         }
         // the window's extremes: the extremes of its five columns'; its counts: those of the
         // columns whose extreme is the window's (one pass, the five columns as shifted rows)
@@ -368,20 +358,42 @@ impl<T: Sample> RowSums<T> {
 /// and byte counts vectorise twice as wide with AVX2, four times with AVX-512). One call per
 /// row, not per band: with the band's row loop inside the kernel the frame ran about 10 %
 /// slower (1 thread, 10 %, alternating builds, both orders).
-struct SecondStageRow<'a, T> {
-    sums: &'a mut RowSums<T>,
+struct SecondStageBand<'a, T> {
     p: &'a Plane<'a, T>,
-    y: usize,
-    out: &'a mut [u8],
-    out_ahead: &'a [u8],
+    /// The band's first row.
+    y0: usize,
+    /// Its mask rows.
+    chunk: &'a mut [u8],
 }
 
-impl<T: Sample> crate::simd::Kernel for SecondStageRow<'_, T> {
+/// The intrinsic kernels' token (the CPU checked once per band), or none.
+#[cfg(target_arch = "x86_64")]
+type Token = Option<crate::simd::Avx512>;
+#[cfg(not(target_arch = "x86_64"))]
+type Token = Option<()>;
+
+impl<T: Sample> crate::simd::Kernel for SecondStageBand<'_, T> {
     type Out = ();
     #[inline(always)]
     fn run<const B: usize>(self) {
-        self.sums
-            .second_stage_row(self.p, self.y, self.out, self.out_ahead);
+        let Self { p, y0, chunk } = self;
+        let w = p.w;
+        // the intrinsic kernel spreads its prefetches over the row
+        #[cfg(target_arch = "x86_64")]
+        let token = crate::simd::avx512();
+        #[cfg(not(target_arch = "x86_64"))]
+        let token: Token = None;
+        let mut sums = RowSums::new(w);
+        for ly in 0..chunk.len() / w {
+            let y = y0 + ly;
+            let (out, out_ahead) = row_and_ahead(chunk, w, ly, 2);
+            sums.second_stage_row(p, y, out, out_ahead, token);
+            // the pixels whose window is clipped at the sides, from the per-column
+            // statistics the row kernel leaves
+            for x in [0, 1, w - 2, w - 1] {
+                out[x] = flag(sums.clipped(p, x, y));
+            }
+        }
     }
 }
 
@@ -428,10 +440,7 @@ fn exact_test<T: Sample>(
     a * a > k * s2 - s * s
 }
 
-/// The four lines of eq. (9) through `(x, y)`, half-length `l`: 0° `(x+i, y)`, 45° `(x+i,
-/// y−i)` (up and to the right, `f(m−l, n+l)`), 90° `(x, y+i)`, 135° `(x+i, y+i)`; coordinates
-/// clamped into the image.
-pub(crate) const DIRECTIONS: [(isize, isize); 4] = [(1, 0), (1, -1), (0, 1), (1, 1)];
+pub(crate) use directions::DIRECTIONS;
 
 /// The directional median of one line (eq. 10). With `mask`, flagged samples are skipped
 /// (`None` when all are flagged).
@@ -843,7 +852,7 @@ impl<T: Sample> Shared<'_, T> {
 
     /// With the intrinsic kernels ([`crate::simd::avx512`], 8-bit samples): the 3 × 3 and
     /// 5 × 5 cases of the row kernels on the columns `mg .. w − mg` of row `y` (density
-    /// counts `count`) by [`crate::simd::avx512::lines_row`]: `orow` is written whole (the
+    /// counts `count`) by [`avx512::lines_row`]: `orow` is written whole (the
     /// input row with the estimates), and `rest` (the row's flags without the pixels done);
     /// then whether a flagged pixel there needs the 7 × 7 window, and whether any flag is
     /// left there. `None` without them (both untouched; the segments do every case).
@@ -876,13 +885,7 @@ impl<T: Sample> Shared<'_, T> {
                 below: self.n,
                 ahead: [ahead(d, y, w), ahead(self.m, y, w), out_ahead],
             };
-            return Some(crate::simd::avx512::lines_row(
-                t,
-                &r,
-                mg..w - mg,
-                orow,
-                rest,
-            ));
+            return Some(avx512::lines_row(t, &r, mg..w - mg, orow, rest));
         }
         #[cfg(not(target_arch = "x86_64"))]
         let _ = (y, mg, count, orow, rest, out_ahead);

@@ -3,15 +3,17 @@
 //! into 32-bit sums (`vpmaddwd`) with the results packed back into pixel order, and the
 //! compaction of a row's flagged pixels (`vpcompressb`, `vpexpandb`) so that 32-bit work runs
 //! on them alone. Each computes exactly what the safe code beside its caller computes (the
-//! tests run both, [`super::for_each_level`]).
+//! tests run both, [`crate::simd::for_each_level`]).
 //!
-//! They need AVX-512 F, BW, VL, DQ and VBMI2; a [`Avx512`] token, which only
-//! [`super::avx512`] makes after detecting all five, is the proof a caller passes.
+//! They need AVX-512 F, BW, VL, DQ and VBMI2; an [`Avx512`] token, which only
+//! [`crate::simd::avx512`] makes after detecting all five, is the proof a caller passes. This
+//! file is the paper method's own unsafe code (the tidy test allows it here and in the
+//! dispatch, `simd/mod.rs`, only).
+#![allow(unsafe_code)]
+
 use std::arch::x86_64::*;
 
-/// Proof that the CPU runs AVX-512 F, BW, VL, DQ and VBMI2 (made by [`super::avx512`] only).
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Avx512(pub(super) ());
+use crate::simd::Avx512;
 
 /// One row of the paper detector's second stage: for each interior pixel `i`, its value and
 /// the statistics of the five columns `i .. i + 5` of its 5 × 5 window.
@@ -221,7 +223,7 @@ unsafe fn lines_row_impl(
     let below = r.below.map(|b| _mm512_set1_epi8(b as i8));
     // each line's samples but the centre, (row − y + 2, column offset), in the order of
     // `DIRECTIONS`: for the 3 × 3 window the two at ±1, for the 5 × 5 the four at ±1, ±2
-    const DIRS: [(isize, isize); 4] = crate::paper::DIRECTIONS;
+    const DIRS: [(isize, isize); 4] = super::directions::DIRECTIONS;
     let at = |(dx, dy): (isize, isize), i: isize| ((2 + i * dy) as usize, i * dx);
     let (mut longer, mut kept) = (false, false);
     let (out, left) = (orow.as_mut_ptr(), rest.as_mut_ptr());
@@ -370,6 +372,6 @@ fn weighted16(m: [__m512i; 4]) -> __m512i {
 #[inline(always)]
 fn ahead(row: &[u8], x: usize) {
     if let Some(line) = row.get(x..x + 1) {
-        super::prefetch(line);
+        crate::simd::prefetch(line);
     }
 }
