@@ -368,7 +368,7 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
 /// the better of the two, Σ gain over the input, Σ SSIM, Σ ΔE00.
 type Tally = (usize, usize, f64, f64, f64, f64);
 
-/// What every render adds up to, per group (tuning [0], held out [1]).
+/// What every render adds up to, per group (tuning `[0]`, held out `[1]`).
 struct Totals {
     /// Per variant and group.
     stats: Vec<[Tally; 2]>,
