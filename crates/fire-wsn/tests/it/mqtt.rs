@@ -106,6 +106,13 @@ fn three_sites_through_a_broker_that_is_killed_lose_no_acknowledged_reading() {
             wait_for(all_arrived, 20.0).await,
             "every site's readings reach its database"
         );
+        // the intruder has polled and published too (its first poll may come after the
+        // other sites' readings arrived)
+        assert!(
+            wait_for(|| intruder.stats().readings_produced > 0, 20.0).await,
+            "the intruder's gateway produced no reading: {:?}",
+            intruder.stats()
+        );
         let st = intruder.stop(Duration::from_millis(100)).await;
         assert!(
             st.readings_produced > 0 && st.readings_acknowledged == 0,
