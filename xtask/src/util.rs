@@ -111,6 +111,11 @@ pub fn cargo() -> Command {
     Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
 }
 
+/// An error as the one-line message the verbs report (for `map_err` on any crate's error).
+pub fn err(e: impl std::fmt::Display) -> String {
+    e.to_string()
+}
+
 /// Cargo's target folder (`CARGO_TARGET_DIR` or `target/` in the root).
 pub fn target_dir() -> PathBuf {
     std::env::var_os("CARGO_TARGET_DIR")

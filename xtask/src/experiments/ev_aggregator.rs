@@ -10,7 +10,7 @@ use ev_aggregator::scenario::Scenario;
 use crate::plot::{Series, line_chart};
 use crate::report::{Cell, Report, Table, group, int, noted, num, percent, text, versus};
 use crate::reproduce::Scope;
-use crate::util::root;
+use crate::util::{err, root};
 
 /// A shipped scenario.
 pub fn scenario(name: &str) -> Result<Scenario, String> {
@@ -58,10 +58,6 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
     table4(&mut r)?;
     table5(&mut r)?;
     Ok(r)
-}
-
-fn err(x: ev_aggregator::Error) -> String {
-    x.to_string()
 }
 
 /// Without and with demand response in one cell: `a / b`.

@@ -17,6 +17,7 @@ use nalgebra::{DMatrix, DVector};
 use crate::plot::{Series, line_chart};
 use crate::report::{Cell, Report, Table, num, signed};
 use crate::reproduce::Scope;
+use crate::util::err;
 
 /// Table 1's setpoints, °C.
 const TABLE1_SETPOINTS: [f64; 6] = [22.0, 25.0, 28.0, 30.3, 33.7, 38.5];
@@ -163,10 +164,6 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
     fig4_section(&mut r, out)?;
     wavelength_section(&mut r, &t1)?;
     Ok(r)
-}
-
-fn err(x: ld_thermal::Error) -> String {
-    x.to_string()
 }
 
 /// Table 1 beside ours, and each run's settling and steady error.

@@ -12,7 +12,7 @@ use median_denoise::{Method, PaperParams};
 use crate::plot::{Series, line_chart};
 use crate::report::{Cell, Report, Table, best, group, noted, num, percent, sci, signed, text};
 use crate::reproduce::{Progress, Scope};
-use crate::util::gray_test_image;
+use crate::util::{err, gray_test_image};
 
 /// The densities of the evaluation.
 const DENSITIES: [f64; 9] = [0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9];
@@ -85,7 +85,6 @@ fn pct(d: f64) -> Cell {
 
 /// Runs the experiments.
 pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
-    let e = |x: median_denoise::Error| x.to_string();
     let imgs = images()?;
     let methods = Method::all();
     let names: Vec<String> = methods.iter().map(Method::name).collect();
@@ -108,16 +107,16 @@ pub fn run(out: &Path, scope: Scope) -> Result<Report, String> {
     );
     for (i, t) in imgs.iter().enumerate() {
         for (j, &d) in DENSITIES.iter().enumerate() {
-            let (noisy, truth) = salt_and_pepper(&t.img, d, seed(i, j)).map_err(e)?;
+            let (noisy, truth) = salt_and_pepper(&t.img, d, seed(i, j)).map_err(err)?;
             inputs.push((
                 t.name,
                 d,
-                score_input(&t.img, &noisy, &truth).map_err(e)?,
+                score_input(&t.img, &noisy, &truth).map_err(err)?,
                 noisy.clone(),
             ));
             for m in &methods {
-                let (o, ms) = timed(&noisy, m).map_err(e)?;
-                let s = score(&t.img, &o, &truth, ms).map_err(e)?;
+                let (o, ms) = timed(&noisy, m).map_err(err)?;
+                let s = score(&t.img, &o, &truth, ms).map_err(err)?;
                 rows.push(Row {
                     image: t.name,
                     density: d,
@@ -173,8 +172,6 @@ impl Scored<'_> {
 
 /// Table I beside ours (camera stands in for Lena), and why the printed values cannot be matched.
 fn table1(rep: &mut Report, x: &Scored) -> Result<(), String> {
-    let find = |im: &str, d: f64, m: &str| x.find(im, d, m);
-    let input = |im: &str, d: f64| x.input(im, d);
     rep.heading("Table I beside ours");
     rep.text(
         "The paper's Lena is not redistributable; `camera` (512 × 512) stands in. NMSE = eq. 13, \
@@ -220,11 +217,12 @@ fn table1(rep: &mut Report, x: &Scored) -> Result<(), String> {
         let mut row = vec![text(label), text(format!("ours (`{ours}`)"))];
         row.extend(
             t1.iter()
-                .map(|&d| sci(find("camera", d, ours).map_or(f64::NAN, |r| r.s.nmse), 3)),
+                .map(|&d| sci(x.find("camera", d, ours).map_or(f64::NAN, |r| r.s.nmse), 3)),
         );
         row.extend(t1.iter().map(|&d| {
             num(
-                find("camera", d, ours).map_or(f64::NAN, |r| r.s.psnr_paper),
+                x.find("camera", d, ours)
+                    .map_or(f64::NAN, |r| r.s.psnr_paper),
                 2,
             )
         }));
@@ -233,11 +231,11 @@ fn table1(rep: &mut Report, x: &Scored) -> Result<(), String> {
     let mut row = vec![text("noisy input"), text("ours")];
     row.extend(
         t1.iter()
-            .map(|&d| sci(input("camera", d).map_or(f64::NAN, |r| r.2.nmse), 3)),
+            .map(|&d| sci(x.input("camera", d).map_or(f64::NAN, |r| r.2.nmse), 3)),
     );
     row.extend(
         t1.iter()
-            .map(|&d| num(input("camera", d).map_or(f64::NAN, |r| r.2.psnr_paper), 2)),
+            .map(|&d| num(x.input("camera", d).map_or(f64::NAN, |r| r.2.psnr_paper), 2)),
     );
     t.row(row);
     rep.table(t);
@@ -282,8 +280,6 @@ fn psnr_tables(rep: &mut Report, x: &Scored) -> Result<(), String> {
         names,
         ..
     } = *x;
-    let find = |im: &str, d: f64, m: &str| x.find(im, d, m);
-    let input = |im: &str, d: f64| x.input(im, d);
     rep.heading("PSNR / SSIM of every method");
     rep.text("Cells: PSNR (dB) / SSIM. Bold: best of the row.");
     for t in imgs {
@@ -297,10 +293,10 @@ fn psnr_tables(rep: &mut Report, x: &Scored) -> Result<(), String> {
         for &d in &DENSITIES {
             let top = methods
                 .iter()
-                .filter_map(|m| find(t.name, d, &m.name()))
+                .filter_map(|m| x.find(t.name, d, &m.name()))
                 .map(|r| r.s.psnr)
                 .fold(f64::NEG_INFINITY, f64::max);
-            let inp = input(t.name, d).map(|r| r.2);
+            let inp = x.input(t.name, d).map(|r| r.2);
             let mut row = vec![
                 pct(d),
                 group([
@@ -309,7 +305,7 @@ fn psnr_tables(rep: &mut Report, x: &Scored) -> Result<(), String> {
                 ]),
             ];
             for m in methods {
-                let r = find(t.name, d, &m.name()).ok_or("a missing score")?;
+                let r = x.find(t.name, d, &m.name()).ok_or("a missing score")?;
                 let cell = group([num(r.s.psnr, 2), num(r.s.ssim, 3)]);
                 row.push(if r.s.psnr == top { best(cell) } else { cell });
             }
@@ -323,7 +319,6 @@ fn psnr_tables(rep: &mut Report, x: &Scored) -> Result<(), String> {
 /// `improved` against the best other method at 10-90 %.
 fn improved_margin(rep: &mut Report, x: &Scored) -> Result<(), String> {
     let Scored { imgs, rows, .. } = *x;
-    let find = |im: &str, d: f64, m: &str| x.find(im, d, m);
     rep.heading("`improved` against the best other method at 10-90 %");
     rep.text(
         "Margin = improved − max(other methods), PSNR (dB) and SSIM. A negative margin would be a \
@@ -337,7 +332,7 @@ fn improved_margin(rep: &mut Report, x: &Scored) -> Result<(), String> {
     for t in imgs {
         let mut row = vec![text(t.name)];
         for &d in &high {
-            let ours = find(t.name, d, "improved").map(|r| r.s);
+            let ours = x.find(t.name, d, "improved").map(|r| r.s);
             let others: Vec<&Row> = rows
                 .iter()
                 .filter(|r| r.image == t.name && r.density == d && r.method != "improved")
@@ -370,7 +365,6 @@ fn improved_margin(rep: &mut Report, x: &Scored) -> Result<(), String> {
 /// Detection precision / recall and time on camera.
 fn detection(rep: &mut Report, x: &Scored) -> Result<(), String> {
     let Scored { methods, names, .. } = *x;
-    let find = |im: &str, d: f64, m: &str| x.find(im, d, m);
     rep.heading("Detection precision / recall and time (camera)");
     rep.text(
         "Against the true noise mask. The standard median filters every pixel (precision = \
@@ -382,7 +376,7 @@ fn detection(rep: &mut Report, x: &Scored) -> Result<(), String> {
     for &d in &DENSITIES {
         let mut row = vec![pct(d)];
         for m in methods {
-            let r = find("camera", d, &m.name()).ok_or("a missing score")?;
+            let r = x.find("camera", d, &m.name()).ok_or("a missing score")?;
             row.push(noted(
                 group([num(r.s.precision, 3), num(r.s.recall, 3)]),
                 format!("{:.0} ms", r.s.millis),
@@ -403,7 +397,6 @@ fn saturated(rep: &mut Report, x: &Scored) -> Result<(), String> {
         names,
         ..
     } = *x;
-    let find = |im: &str, d: f64, m: &str| x.find(im, d, m);
     rep.heading("Real saturated pixels (stripes, fringes)");
     rep.text(
         "Share of the clean image's 255 pixels that are 255 after filtering / share of its 0 \
@@ -425,7 +418,7 @@ fn saturated(rep: &mut Report, x: &Scored) -> Result<(), String> {
         for &d in DENSITIES.iter().filter(|&&d| d >= 0.1) {
             let mut row = vec![pct(d)];
             for m in methods {
-                let r = find(name, d, &m.name()).ok_or("a missing score")?;
+                let r = x.find(name, d, &m.name()).ok_or("a missing score")?;
                 let kept = |v: u8, n: usize| {
                     t.img
                         .as_raw()
@@ -452,8 +445,6 @@ fn stripe_centres(rep: &mut Report, x: &Scored) -> Result<(), String> {
         names,
         ..
     } = *x;
-    let find = |im: &str, d: f64, m: &str| x.find(im, d, m);
-    let input = |im: &str, d: f64| x.input(im, d);
     if let Some((t, s)) = imgs
         .iter()
         .find(|t| t.name == "stripes")
@@ -474,10 +465,10 @@ fn stripe_centres(rep: &mut Report, x: &Scored) -> Result<(), String> {
         let mut tab = Table::new("stripe-centres", cols);
         let cell = |(err, _, missed): (f64, f64, usize)| noted(num(err, 3), missed.to_string());
         for &d in &DENSITIES {
-            let noisy = input("stripes", d).ok_or("a missing input")?;
+            let noisy = x.input("stripes", d).ok_or("a missing input")?;
             let mut row = vec![pct(d), cell(synth::centre_error(&noisy.3, s))];
             for m in methods {
-                let r = find("stripes", d, &m.name()).ok_or("a missing score")?;
+                let r = x.find("stripes", d, &m.name()).ok_or("a missing score")?;
                 row.push(cell(synth::centre_error(&r.out, s)));
             }
             tab.row(row);
@@ -495,8 +486,6 @@ fn figures(rep: &mut Report, x: &Scored, out: &Path) -> Result<(), String> {
         names,
         ..
     } = *x;
-    let find = |im: &str, d: f64, m: &str| x.find(im, d, m);
-    let input = |im: &str, d: f64| x.input(im, d);
     for name in ["camera", "stripes"] {
         let series: Vec<Series> = methods
             .iter()
@@ -504,7 +493,7 @@ fn figures(rep: &mut Report, x: &Scored, out: &Path) -> Result<(), String> {
                 name: m.name(),
                 points: DENSITIES
                     .iter()
-                    .filter_map(|&d| find(name, d, &m.name()).map(|r| (d * 100.0, r.s.psnr)))
+                    .filter_map(|&d| x.find(name, d, &m.name()).map(|r| (d * 100.0, r.s.psnr)))
                     .collect(),
             })
             .collect();
@@ -521,10 +510,10 @@ fn figures(rep: &mut Report, x: &Scored, out: &Path) -> Result<(), String> {
     }
     for (name, d, x0, y0) in [("camera", 0.5, 180u32, 40u32), ("stripes", 0.3, 160, 120)] {
         let t = imgs.iter().find(|t| t.name == name).ok_or("image")?;
-        let noisy = &input(name, d).ok_or("input")?.3;
+        let noisy = &x.input(name, d).ok_or("input")?.3;
         let mut tiles: Vec<(&str, &GrayImage)> = vec![("clean", &t.img), ("noisy", noisy)];
         for m in names {
-            tiles.push((m.as_str(), &find(name, d, m).ok_or("row")?.out));
+            tiles.push((m.as_str(), &x.find(name, d, m).ok_or("row")?.out));
         }
         // clean, noisy and the eight methods: two rows of five
         let (cw, gap, cols) = (128u32, 4u32, 5u32);
@@ -586,7 +575,6 @@ fn csv(rep: &mut Report, x: &Scored, out: &Path) -> Result<(), String> {
 
 /// The r1/r2 sweep that chose `PaperParams::default()` (`--full`).
 fn sweep(rep: &mut Report, imgs: &[TestImage]) -> Result<(), String> {
-    let e = |x: median_denoise::Error| x.to_string();
     rep.text(
         "The paper gives no values. Sweep: mean PSNR of `Method::Paper` over camera, coins and \
          brick at 5, 10, 20, 30, 50, 70 and 90 % (R counted over the 5 × 5 detection window); the \
@@ -603,14 +591,14 @@ fn sweep(rep: &mut Report, imgs: &[TestImage]) -> Result<(), String> {
     {
         for &d in &sweep_d {
             let j = DENSITIES.iter().position(|&x| x == d).unwrap_or(0);
-            let (n, _) = salt_and_pepper(&t.img, d, seed(i, j)).map_err(e)?;
+            let (n, _) = salt_and_pepper(&t.img, d, seed(i, j)).map_err(err)?;
             noisy_set.push((t, n));
         }
     }
     let mean_psnr = |p: PaperParams| -> Result<f64, String> {
         let mut s = 0.0;
         for (t, n) in &noisy_set {
-            let o = median_denoise::denoise(n, &Method::Paper(p)).map_err(e)?;
+            let o = median_denoise::denoise(n, &Method::Paper(p)).map_err(err)?;
             s += core_math::metrics::psnr(&o.image, &t.img, 255.0).map_err(|x| x.to_string())?;
         }
         Ok(s / noisy_set.len() as f64)

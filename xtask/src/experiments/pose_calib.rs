@@ -8,6 +8,7 @@ use pose_calib::solve::Method;
 use crate::plot::{Series, line_chart};
 use crate::report::{Cell, Report, Table, int, num};
 use crate::reproduce::Scope;
+use crate::util::err;
 
 const TRIALS: usize = 1000;
 
@@ -25,10 +26,6 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
     table1(&mut r)?;
     error_vs_angle(&mut r, out)?;
     Ok(r)
-}
-
-fn err(x: pose_calib::Error) -> String {
-    x.to_string()
 }
 
 /// Table I by simulation beside the paper's columns, and what point noise explains.

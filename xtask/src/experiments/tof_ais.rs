@@ -14,6 +14,7 @@ use tof_ais::sim::{
 use crate::plot::{Series, line_chart};
 use crate::report::{Cell, Report, Table, int, num, percent};
 use crate::reproduce::Scope;
+use crate::util::err;
 
 /// (power fraction, value) pairs of one curve.
 type Curve = Vec<(f64, f64)>;
@@ -153,10 +154,6 @@ fn index_of(m: Meter) -> Result<usize, String> {
         .iter()
         .position(|x| *x == m)
         .ok_or_else(|| format!("{} is not in Meter::ALL", m.name()))
-}
-
-fn err(x: Error) -> String {
-    x.to_string()
 }
 
 /// Fig. 2(a): depth STD against distance at a fixed power.

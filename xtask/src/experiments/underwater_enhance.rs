@@ -8,7 +8,7 @@ use underwater_enhance::{color, dcp, formation, hazelines, improved, paper, qual
 
 use crate::report::{Cell, Report, Table, group, noted, num, of, signed, text};
 use crate::reproduce::{Progress, Scope};
-use crate::util::root;
+use crate::util::{err, root};
 
 /// A scene: clean image and depth (m).
 struct Scene {
@@ -221,17 +221,16 @@ fn render_and_score(
     p: &dcp::DcpParams,
     variants: &[(String, paper::PaperParams)],
 ) -> Result<Scored, String> {
-    let e = |x: underwater_enhance::Error| x.to_string();
-    let (hazy, _) = formation::render(&s.clean, &s.depth, w, 2.0).map_err(e)?;
-    let d = dcp::dcp(&hazy, p).map_err(e)?.image;
-    let u = dcp::udcp(&hazy, p).map_err(e)?.image;
-    let hl = hazelines::hazelines(&hazy, &hazelines::HazeLinesParams::default()).map_err(e)?;
+    let (hazy, _) = formation::render(&s.clean, &s.depth, w, 2.0).map_err(err)?;
+    let d = dcp::dcp(&hazy, p).map_err(err)?.image;
+    let u = dcp::udcp(&hazy, p).map_err(err)?.image;
+    let hl = hazelines::hazelines(&hazy, &hazelines::HazeLinesParams::default()).map_err(err)?;
     let runs = variants
         .iter()
         .map(|(_, v)| paper::enhance(&hazy, v).map(|o| o.image))
         .collect::<Result<Vec<_>, _>>()
-        .map_err(e)?;
-    let imp = improved::enhance(&hazy, &improved::ImprovedParams::default()).map_err(e)?;
+        .map_err(err)?;
+    let imp = improved::enhance(&hazy, &improved::ImprovedParams::default()).map_err(err)?;
     let score = |x: &Rgb| -> Result<(f64, f64, f64), String> {
         Ok((
             psnr(x, &s.clean)?,
