@@ -353,20 +353,13 @@ pub fn run(args: &[String]) -> Result<(), String> {
 /// Runs a peer script; returns its description and result rows.
 fn run_peer_script(py: &Path, script: &Path, root: &Path) -> Result<(String, Vec<Value>), String> {
     println!("==> {} {}", py.display(), script.display());
-    let out = Command::new(py)
-        .arg(script)
-        .current_dir(root)
-        .output()
-        .map_err(|e| format!("cannot run {}: {e}", script.display()))?;
-    if !out.status.success() {
-        return Err(format!(
-            "{} failed: {}",
-            script.display(),
-            String::from_utf8_lossy(&out.stderr)
-        ));
-    }
-    let v: Value = serde_json::from_slice(&out.stdout)
-        .map_err(|e| format!("{}: bad JSON: {e}", script.display()))?;
+    let mut cmd = Command::new(py);
+    cmd.arg(script).current_dir(root);
+    let v = crate::util::json_output(
+        &cmd,
+        &script.display().to_string(),
+        crate::util::step_timeout(),
+    )?;
     Ok((
         v["peers"].as_str().unwrap_or("").to_string(),
         v["results"].as_array().cloned().unwrap_or_default(),

@@ -116,6 +116,31 @@ pub fn err(e: impl std::fmt::Display) -> String {
     e.to_string()
 }
 
+/// Runs `cmd` under [`within`] (`limit`, its own process group) and parses its standard
+/// output as JSON; a failure, a timeout or bad JSON is an error naming `what`, with the
+/// command's standard error.
+pub fn json_output(
+    cmd: &Command,
+    what: &str,
+    limit: std::time::Duration,
+) -> Result<serde_json::Value, String> {
+    let o = within(cmd, limit, false)
+        .output()
+        .map_err(|e| format!("cannot run {what}: {e}"))?;
+    if !o.status.success() {
+        return Err(format!(
+            "{what} {}: {}",
+            if timed_out(o.status) {
+                "timed out"
+            } else {
+                "failed"
+            },
+            String::from_utf8_lossy(&o.stderr).trim()
+        ));
+    }
+    serde_json::from_slice(&o.stdout).map_err(|e| format!("{what}: bad JSON: {e}"))
+}
+
 /// Cargo's target folder (`CARGO_TARGET_DIR` or `target/` in the root).
 pub fn target_dir() -> PathBuf {
     std::env::var_os("CARGO_TARGET_DIR")
@@ -160,6 +185,28 @@ pub fn files_below(dir: &Path) -> Vec<PathBuf> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn json_output_parses_stdout_and_names_a_failure() {
+        let sh = |script: &str| {
+            let mut c = Command::new("sh");
+            c.args(["-c", script]);
+            c
+        };
+        let limit = std::time::Duration::from_secs(20);
+        let v = json_output(&sh(r#"echo '{"a": 1}'"#), "ok", limit).unwrap();
+        assert_eq!(v["a"], 1);
+        let e = json_output(&sh("echo oops >&2; exit 3"), "tool", limit).unwrap_err();
+        assert_eq!(e, "tool failed: oops");
+        let e = json_output(&sh("echo not-json"), "tool", limit).unwrap_err();
+        assert!(e.starts_with("tool: bad JSON"), "{e}");
+        let e = json_output(
+            &sh("sleep 5"),
+            "slow",
+            std::time::Duration::from_millis(200),
+        );
+        assert!(e.unwrap_err().starts_with("slow timed out"));
+    }
 
     #[test]
     fn a_step_past_its_deadline_is_stopped() {

@@ -220,7 +220,7 @@ fn supervision(r: &mut Report, ours: Method) -> Result<(), String> {
 /// The demo of every scenario through the `fire-wsn` tool (`--full`): the server, gateway and
 /// SQLite stay out of xtask's own build.
 fn loopback(r: &mut Report) -> Result<(), String> {
-    use crate::util::{cargo, run_cmd, target_dir, timed_out, within};
+    use crate::util::{cargo, json_output, run_cmd, target_dir};
     r.text(
         "`fire-wsn demo --scenario NAME --duration 600 --speed 100 --garbage 8 --json`: the \
          coordinator behind an in-process serial link (8 bytes of line noise before every answer), \
@@ -243,23 +243,11 @@ fn loopback(r: &mut Report) -> Result<(), String> {
         let mut demo = std::process::Command::new(&exe);
         demo.args(["demo", "--scenario", kind.name(), "--duration", "600"])
             .args(["--speed", "100", "--garbage", "8", "--json"]);
-        let o = within(&demo, std::time::Duration::from_secs(300), false)
-            .output()
-            .map_err(|e| format!("{}: {e}", exe.display()))?;
-        if !o.status.success() {
-            return Err(format!(
-                "fire-wsn demo --scenario {} {}: {}",
-                kind.name(),
-                if timed_out(o.status) {
-                    "timed out"
-                } else {
-                    "failed"
-                },
-                String::from_utf8_lossy(&o.stderr).trim()
-            ));
-        }
-        let d: serde_json::Value =
-            serde_json::from_slice(&o.stdout).map_err(|e| format!("fire-wsn demo --json: {e}"))?;
+        let d = json_output(
+            &demo,
+            &format!("fire-wsn demo --scenario {}", kind.name()),
+            std::time::Duration::from_secs(300),
+        )?;
         let origin = d["origin"].as_u64();
         let first = d["alarms"]
             .as_array()
