@@ -3,7 +3,7 @@
 //! into 32-bit sums (`vpmaddwd`) with the results packed back into pixel order, and the
 //! compaction of a row's flagged pixels (`vpcompressb`, `vpexpandb`) so that 32-bit work runs
 //! on them alone. Each computes exactly what the safe code beside its caller computes (the
-//! tests run both, [`crate::simd::for_each_level`]).
+//! tests run both, `crate::simd::for_each_level`).
 //!
 //! They need AVX-512 F, BW, VL, DQ and VBMI2; an [`Avx512`] token, which only
 //! [`crate::simd::avx512`] makes after detecting all five, is the proof a caller passes. This

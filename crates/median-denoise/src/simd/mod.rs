@@ -23,7 +23,7 @@
 //! their wrappers assert. All instances compute the same function of the same safe code, only the column
 //! block width differs, and the intrinsic kernels the same values as the safe code beside
 //! their callers; the tests compare each against the naive references and each other
-//! ([`for_each_level`]).
+//! (`for_each_level`).
 #![allow(unsafe_code)]
 
 use crate::sort::BLOCK;
@@ -72,7 +72,7 @@ pub(crate) enum Level {
 #[cfg(test)]
 const LEVELS: [Level; 3] = [Level::Baseline, Level::Avx2, Level::Avx512];
 
-/// [`for_each_level`] lowers this to run a narrower instance than the CPU allows. Tests that
+/// `for_each_level` lowers this to run a narrower instance than the CPU allows. Tests that
 /// do not call it may then run a narrower one too, which never changes a result.
 #[cfg(test)]
 static CAP: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(Level::Avx512 as u8);
@@ -156,7 +156,7 @@ pub(crate) fn run<K: Kernel>(k: K) -> K::Out {
 }
 
 /// The token of the intrinsic kernels (`paper/avx512.rs`) when the AVX-512 instance runs ([`level`];
-/// in tests, when [`for_each_level`] has not capped it) and the CPU also has VBMI2; `None`
+/// in tests, when `for_each_level` has not capped it) and the CPU also has VBMI2; `None`
 /// otherwise (an AVX-512 CPU without VBMI2, such as Skylake-SP, runs the safe code in the
 /// AVX-512 instance).
 #[cfg(target_arch = "x86_64")]
