@@ -19,6 +19,8 @@
 //! one is given: the paper finds it from the largest smooth region; both pick the brightest
 //! haze-only area.
 
+use core_math::validate::ParamGuard;
+
 use crate::dcp::{DcpParams, dark_channel, estimate_background, recover_with, refine};
 use crate::error::Error;
 use crate::formation::{JERLOV, Water};
@@ -79,6 +81,7 @@ pub fn sphere_points(n: usize) -> Vec<[f32; 3]> {
 }
 
 /// Nearest sphere point by direction, through a table over (polar angle, azimuth).
+#[derive(Clone)]
 struct Directions {
     table: Vec<u16>,
     rows: usize,
@@ -201,92 +204,130 @@ fn gray_world_spread(img: &Rgb) -> f64 {
     m.iter().map(|x| (x - mean).powi(2)).sum::<f64>().sqrt()
 }
 
-/// The sphere's points and their lookup table, built once per point count.
-pub struct HazeLines {
-    dirs: Directions,
-    n: usize,
-}
-
-impl HazeLines {
-    /// Builds the table for `p.points` points (validated: 10-65535).
-    pub fn new(p: &HazeLinesParams) -> Result<Self, Error> {
-        if p.points < 10 || p.points > u16::MAX as usize {
+impl ParamGuard for HazeLinesParams {
+    type Checked = HazeLines;
+    type Error = Error;
+    /// The ranges (`points` 10-65535, at least one water type, `choose_scale` ≥ 1, the DCP
+    /// parameters'; the image's size is checked against the patch per image), then the
+    /// sphere's lookup table is built.
+    fn check(self) -> Result<HazeLines, Error> {
+        if self.points < 10 || self.points > u16::MAX as usize {
             return Err(Error::InvalidParameter {
                 name: "points",
-                value: p.points as f64,
+                value: self.points as f64,
                 reason: "must be 10-65535",
             });
         }
-        Ok(Self {
-            dirs: Directions::new(&sphere_points(p.points)),
-            n: p.points,
+        if self.waters.is_empty() {
+            return Err(Error::InvalidParameter {
+                name: "waters",
+                value: 0.0,
+                reason: "need at least one water type",
+            });
+        }
+        if self.choose_scale == 0 {
+            return Err(Error::InvalidParameter {
+                name: "choose_scale",
+                value: 0.0,
+                reason: "must be at least 1",
+            });
+        }
+        self.dcp.check()?;
+        Ok(HazeLines {
+            dirs: Directions::new(&sphere_points(self.points)),
+            params: self,
         })
+    }
+}
+
+/// Validated [`HazeLinesParams`] with the sphere's points and their lookup table: only
+/// [`ParamGuard::check`] makes one. Build it once and run it on many images.
+#[derive(Clone)]
+pub struct HazeLines {
+    dirs: Directions,
+    params: HazeLinesParams,
+}
+
+impl std::fmt::Debug for HazeLines {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HazeLines")
+            .field("params", &self.params)
+            .finish_non_exhaustive()
+    }
+}
+
+impl HazeLines {
+    /// The parameters.
+    pub fn params(&self) -> &HazeLinesParams {
+        &self.params
     }
 
     /// The raw blue transmission for water type `w` (haze-lines, bounded below by `J ≥ 0`).
     pub fn transmission(&self, img: &Rgb, background: [f32; 3], w: &Water) -> Vec<f32> {
-        raw_transmission(img, background, w, &self.dirs, self.n)
+        raw_transmission(img, background, w, &self.dirs, self.params.points)
     }
 
-    /// The water type among `p.waters` whose restoration best satisfies gray world, judged
-    /// on the image subsampled by `p.choose_scale`.
-    pub fn choose_water(
-        &self,
-        img: &Rgb,
-        background: [f32; 3],
-        p: &HazeLinesParams,
-    ) -> Result<&'static Water, Error> {
-        if p.waters.is_empty() || p.choose_scale == 0 {
-            return Err(Error::InvalidParameter {
-                name: "choose_scale",
-                value: p.choose_scale as f64,
-                reason: "need at least one water type and a scale ≥ 1",
-            });
-        }
+    /// The water type among the parameters' `waters` whose restoration best satisfies gray
+    /// world, judged on the image subsampled by `choose_scale`.
+    pub fn choose_water(&self, img: &Rgb, background: [f32; 3]) -> Result<&'static Water, Error> {
+        let p = &self.params;
         let small = img.downsample(p.choose_scale);
         let sp = DcpParams {
             guided_radius: (p.dcp.guided_radius / p.choose_scale).max(1),
             guided_scale: 1,
             ..p.dcp
         };
-        let mut best: Option<(f64, &'static Water)> = None;
+        let mut best = (f64::INFINITY, &p.waters[0]);
         for w in p.waters {
             let raw = self.transmission(&small, background, w);
             let (out, _) = restore(&small, &raw, background, w, &sp)?;
             let s = gray_world_spread(&out);
-            if best.is_none_or(|(b, _)| s < b) {
-                best = Some((s, w));
+            if s < best.0 {
+                best = (s, w);
             }
         }
-        Ok(best.expect("at least one water type").1)
+        Ok(best.1)
+    }
+
+    /// Haze-lines with a given background light.
+    pub fn enhance_with(&self, img: &Rgb, background: [f32; 3]) -> Result<HazeLinesResult, Error> {
+        let dcp = &self.params.dcp;
+        dcp.fits(img)?;
+        let w = self.choose_water(img, background)?;
+        let raw = self.transmission(img, background, w);
+        let (image, t) = restore(img, &raw, background, w, dcp)?;
+        Ok(HazeLinesResult {
+            image,
+            background,
+            water: w.name,
+            raw_transmission: raw,
+            transmission: t,
+        })
+    }
+
+    /// Haze-lines with He's background light.
+    pub fn enhance(&self, img: &Rgb) -> Result<HazeLinesResult, Error> {
+        let dcp = &self.params.dcp;
+        dcp.fits(img)?;
+        let dark = dark_channel(img, &[0, 1, 2], dcp.patch_radius);
+        self.enhance_with(img, estimate_background(img, &dark))
     }
 }
 
-/// Haze-lines with a given background light.
+/// Haze-lines with a given background light (checks `p` and builds the table: for many
+/// images, check once and call [`HazeLines::enhance_with`]).
 pub fn hazelines_with(
     img: &Rgb,
     background: [f32; 3],
     p: &HazeLinesParams,
 ) -> Result<HazeLinesResult, Error> {
-    p.dcp.validate(img)?;
-    let lines = HazeLines::new(p)?;
-    let w = lines.choose_water(img, background, p)?;
-    let raw = lines.transmission(img, background, w);
-    let (image, t) = restore(img, &raw, background, w, &p.dcp)?;
-    Ok(HazeLinesResult {
-        image,
-        background,
-        water: w.name,
-        raw_transmission: raw,
-        transmission: t,
-    })
+    p.check()?.enhance_with(img, background)
 }
 
-/// Haze-lines with He's background light.
+/// Haze-lines with He's background light (checks `p` and builds the table: for many images,
+/// check once and call [`HazeLines::enhance`]).
 pub fn hazelines(img: &Rgb, p: &HazeLinesParams) -> Result<HazeLinesResult, Error> {
-    p.dcp.validate(img)?;
-    let dark = dark_channel(img, &[0, 1, 2], p.dcp.patch_radius);
-    hazelines_with(img, estimate_background(img, &dark), p)
+    p.check()?.enhance(img)
 }
 
 #[cfg(test)]
@@ -419,5 +460,51 @@ mod tests {
             err(&r.image),
             err(&hazy)
         );
+    }
+
+    /// Every out-of-range parameter is refused by name, before any table is built or image
+    /// read; a checked `HazeLines` run twice equals the free function.
+    #[test]
+    fn bad_parameters_are_refused_by_name_and_a_checked_one_is_reusable() {
+        let named = |p: HazeLinesParams| match p.check() {
+            Err(Error::InvalidParameter { name, .. }) => name,
+            other => panic!("{p:?}: {other:?}"),
+        };
+        let d = HazeLinesParams::default();
+        assert_eq!(named(HazeLinesParams { points: 9, ..d }), "points");
+        assert_eq!(
+            named(HazeLinesParams {
+                points: 65_536,
+                ..d
+            }),
+            "points"
+        );
+        assert_eq!(named(HazeLinesParams { waters: &[], ..d }), "waters");
+        assert_eq!(
+            named(HazeLinesParams {
+                choose_scale: 0,
+                ..d
+            }),
+            "choose_scale"
+        );
+        let dcp = DcpParams {
+            t0: 0.0,
+            ..DcpParams::default()
+        };
+        assert_eq!(named(HazeLinesParams { dcp, ..d }), "t0");
+        let (w, h) = (40, 30);
+        let mut clean = Rgb::filled(w, h, [0.0; 3]);
+        for (i, v) in clean.c[1].iter_mut().enumerate() {
+            *v = 0.2 + 0.6 * ((i * 7) % 11) as f32 / 11.0;
+        }
+        let (hazy, _) = render(&clean, &vec![3.0; w * h], &water("II").unwrap(), 2.0).unwrap();
+        let lines = d.check().unwrap();
+        let (a, b) = (lines.enhance(&hazy).unwrap(), lines.enhance(&hazy).unwrap());
+        let c = hazelines(&hazy, &d).unwrap();
+        assert_eq!((a.image.c, a.water), (c.image.c.clone(), c.water));
+        assert_eq!(b.image.c, c.image.c);
+        // the image's size against the patch, per image
+        let tiny = Rgb::filled(3, 3, [0.5; 3]);
+        assert!(matches!(lines.enhance(&tiny), Err(Error::TooSmall { .. })));
     }
 }

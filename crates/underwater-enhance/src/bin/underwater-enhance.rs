@@ -21,6 +21,7 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::{CommandFactory, Parser, Subcommand};
+use core_math::validate::ParamGuard;
 use image::{DynamicImage, GenericImageView};
 use serde_json::json;
 use underwater_enhance::planes::Rgb;
@@ -151,7 +152,17 @@ struct Session {
     method: String,
     /// `None`: the method's own default (shades of gray for paper and per-channel, else none).
     balance: Option<Option<WhiteBalance>>,
-    stream: Option<paper::Enhancer>,
+    pipeline: Pipeline,
+}
+
+/// A method with its parameters checked (and its tables built) once for every frame.
+enum Pipeline {
+    /// `tuned` or `paper`.
+    Paper(paper::Enhancer),
+    Dcp,
+    Udcp,
+    HazeLines(hazelines::HazeLines),
+    PerChannel(improved::Improved),
 }
 
 impl Session {
@@ -160,7 +171,8 @@ impl Session {
         balance: Option<Option<WhiteBalance>>,
         background: Option<paper::Background>,
     ) -> Result<Self, String> {
-        let stream = match method.as_str() {
+        let e = |e: underwater_enhance::Error| e.to_string();
+        let pipeline = match method.as_str() {
             "tuned" | "paper" => {
                 let mut q = if method == "tuned" {
                     paper::PaperParams::tuned()
@@ -173,14 +185,25 @@ impl Session {
                 if let Some(b) = background {
                     q.background = b;
                 }
-                Some(paper::Enhancer::new(q).map_err(|e| e.to_string())?)
+                Pipeline::Paper(paper::Enhancer::new(q).map_err(e)?)
             }
             "dcp" | "udcp" | "hazelines" | "per-channel" if background.is_some() => {
                 return Err(format!(
                     "--background is for --method tuned or paper, not {method}"
                 ));
             }
-            "dcp" | "udcp" | "hazelines" | "per-channel" => None,
+            "dcp" => Pipeline::Dcp,
+            "udcp" => Pipeline::Udcp,
+            "hazelines" => {
+                Pipeline::HazeLines(hazelines::HazeLinesParams::default().check().map_err(e)?)
+            }
+            "per-channel" => {
+                let mut q = improved::ImprovedParams::default();
+                if let Some(b) = balance {
+                    q.paper.white_balance = b;
+                }
+                Pipeline::PerChannel(q.check().map_err(e)?)
+            }
             o => {
                 return Err(format!(
                     "--method {o}: expected tuned, paper, dcp, udcp, hazelines or per-channel"
@@ -190,7 +213,7 @@ impl Session {
         Ok(Self {
             method,
             balance,
-            stream,
+            pipeline,
         })
     }
 
@@ -206,8 +229,8 @@ impl Session {
         // tuned and paper: the stepwise floor (None inside: not applied)
         let mut floor: Option<Option<f32>> = None;
         let method = self.method.as_str();
-        let (mut image, background) = match (method, &mut self.stream) {
-            (_, Some(stream)) => {
+        let (mut image, background) = match &mut self.pipeline {
+            Pipeline::Paper(stream) => {
                 let from_segment =
                     stream.params().background == paper::Background::BrightestSegment;
                 let r = stream.enhance(&img).map_err(e)?;
@@ -244,8 +267,8 @@ impl Session {
                 }
                 (Cow::Borrowed(&r.image), r.background)
             }
-            ("dcp" | "udcp", None) => {
-                let r = if method == "dcp" {
+            d @ (Pipeline::Dcp | Pipeline::Udcp) => {
+                let r = if matches!(d, Pipeline::Dcp) {
                     dcp::dcp(&img, &p)
                 } else {
                     dcp::udcp(&img, &p)
@@ -255,21 +278,15 @@ impl Session {
                 out_maps.push(("transmission.png", r.transmission.into()));
                 (Cow::Owned(r.image), r.background)
             }
-            ("hazelines", None) => {
-                let r = hazelines::hazelines(&img, &hazelines::HazeLinesParams::default())
-                    .map_err(e)?;
+            Pipeline::HazeLines(lines) => {
+                let r = lines.enhance(&img).map_err(e)?;
                 out_maps.push(("transmission_raw.png", r.raw_transmission.into()));
                 out_maps.push(("transmission.png", r.transmission.into()));
                 water = Some(r.water);
                 (Cow::Owned(r.image), r.background)
             }
-            (_, None) => {
-                // per-channel (Session::new admits no other)
-                let mut q = improved::ImprovedParams::default();
-                if let Some(b) = self.balance {
-                    q.paper.white_balance = b;
-                }
-                let r = improved::enhance(&img, &q).map_err(e)?;
+            Pipeline::PerChannel(m) => {
+                let r = m.enhance(&img).map_err(e)?;
                 out_maps.push(("bright_area.png", mask_map(&r.bright)));
                 out_maps.push(("transmission_raw.png", r.raw_transmission.into()));
                 out_maps.push(("transmission.png", r.transmission.into()));
