@@ -10,13 +10,13 @@ use tokio::sync::{mpsc, oneshot, watch};
 
 use super::config::valid_site;
 use super::hub::Shared;
-use super::jobs::{Committed, Job, OUTBOX, Published, ack_lines, gateway_job};
+use super::jobs::{Acked, Job, OUTBOX, Published, ack_lines, gateway_job};
 use crate::Error;
 use crate::mqtt::{MqttConfig, events_topic, gateway_topic, node_topic, parse_topic};
 use crate::proto::{self, Down};
 
 /// One broker message waiting for its commit before the server acknowledges it.
-type Waiting = (Option<oneshot::Receiver<Committed>>, Publish, String);
+type Waiting = (Option<oneshot::Receiver<Acked>>, Publish, String);
 
 /// The server's side: subscribes to every site's gateways, feeds each site's database
 /// thread, acknowledges after commits, relays readings and events.
@@ -36,15 +36,15 @@ pub(crate) fn serve(
         while let Some((commit, p, down)) = wait_rx.recv().await {
             if let Some(rx) = commit {
                 match rx.await {
-                    Ok(Ok(mark)) => {
+                    Ok(mark) => {
                         for l in ack_lines(mark) {
                             let r = acker.publish(&down, QoS::AtLeastOnce, false, l).await;
                             logged("publish an ack", r);
                         }
                     }
-                    // not committed: no acknowledgement; the broker redelivers on reconnect
-                    // and the gateway replays
-                    _ => continue,
+                    // not committed (the writer drops the reply): no acknowledgement; the
+                    // broker redelivers on reconnect and the gateway replays
+                    Err(_) => continue,
                 }
             }
             logged("acknowledge to the broker", acker.ack(&p).await);

@@ -346,20 +346,17 @@ impl Credentials {
     }
 
     /// The site a gateway called `name` presenting `secret` reports to: its identity's, or
-    /// (for a name with no identity and the shared token) `own_site`.
-    pub(crate) fn gateway(
-        &self,
-        name: &str,
-        secret: &str,
-        own_site: &str,
-    ) -> Result<String, String> {
+    /// (for a name with no identity and the shared token) `own_site`; `None` for an unknown
+    /// name or a wrong secret alike (answered as [`UNKNOWN_GATEWAY`]: the two are not told
+    /// apart).
+    pub(crate) fn gateway(&self, name: &str, secret: &str, own_site: &str) -> Option<String> {
         match self.gateways.get(name) {
-            Some(g) if same_secret(&g.secret, secret) => Ok(g.site.clone()),
-            Some(_) => Err(UNKNOWN_GATEWAY.into()),
+            Some(g) if same_secret(&g.secret, secret) => Some(g.site.clone()),
+            Some(_) => None,
             None if self.tokens.role(secret) == Some(Role::Gateway) && valid_site(name) => {
-                Ok(own_site.to_string())
+                Some(own_site.to_string())
             }
-            None => Err(UNKNOWN_GATEWAY.into()),
+            None => None,
         }
     }
 

@@ -22,9 +22,6 @@ pub(crate) struct Acked {
     pub(crate) gap: bool,
 }
 
-/// A batch's outcome: committed, or why nothing was.
-pub(crate) type Committed = Result<Acked, String>;
-
 /// The lines that answer a committed batch: the ack of the contiguous mark, and a resend
 /// request if readings are missing above it (lost on the way, e.g. by a broker).
 pub(crate) fn ack_lines(a: Acked) -> impl Iterator<Item = String> {
@@ -40,7 +37,7 @@ pub(crate) fn ack_lines(a: Acked) -> impl Iterator<Item = String> {
 pub(crate) fn gateway_job(
     gateway: &str,
     up: Up,
-) -> Result<(Job, Option<oneshot::Receiver<Committed>>), Up> {
+) -> Result<(Job, Option<oneshot::Receiver<Acked>>), Up> {
     match up {
         Up::Readings { readings, epoch } => {
             let (reply, commit) = oneshot::channel();
@@ -76,7 +73,9 @@ pub(crate) enum Job {
         gateway: String,
         epoch: u64,
         readings: Vec<Reading>,
-        reply: oneshot::Sender<Committed>,
+        /// Answered once the batch is committed; dropped unanswered if it is not (nothing is
+        /// acknowledged then, and the gateway sends the readings again).
+        reply: oneshot::Sender<Acked>,
     },
     Ping(String),
     Attach {

@@ -20,8 +20,9 @@ use tokio::sync::{broadcast, mpsc, oneshot, watch};
 use tokio_stream::StreamExt;
 use tokio_util::codec::{FramedRead, LinesCodec};
 
+use super::config::UNKNOWN_GATEWAY;
 use super::hub::{Shared, Site};
-use super::jobs::{Committed, Job, OUTBOX, Outbox, Published, ack_lines, gateway_job};
+use super::jobs::{Acked, Job, OUTBOX, Outbox, Published, ack_lines, gateway_job};
 use super::users::Who;
 use crate::proto::{self, Down, Hello, MAX_LINE, Role, Up};
 use crate::tls::BoxIo;
@@ -112,18 +113,38 @@ enum Peer {
     Client(Who, Role),
 }
 
-/// Reads and checks the hello; `Err` with the line to answer when refused.
+/// Why a connection got no further than its hello.
+#[derive(Debug)]
+enum HelloFailed {
+    /// No hello, or not one (not logged as a refusal, no back-off).
+    Malformed(String),
+    /// A hello the server refuses (logged; the address backs off).
+    Refused(String),
+}
+
+impl std::fmt::Display for HelloFailed {
+    /// The error line answered to the peer.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            HelloFailed::Malformed(why) => f.write_str(why),
+            HelloFailed::Refused(why) => write!(f, "refused: {why}"),
+        }
+    }
+}
+
+/// Reads and checks the hello.
 async fn hello(
     lines: &mut Lines,
     sh: &Arc<Shared>,
     own: &Arc<Site>,
     peer: &SocketAddr,
-) -> Result<Peer, String> {
+) -> Result<Peer, HelloFailed> {
+    let bad = |why: String| Err(HelloFailed::Malformed(why));
     let line = match tokio::time::timeout(HELLO_TIMEOUT, lines.next()).await {
         Ok(Some(Ok(l))) => l,
-        Ok(Some(Err(e))) => return Err(format!("bad hello: {e}")),
-        Ok(None) => return Err("no hello".into()),
-        Err(_) => return Err(format!("no hello within {} s", HELLO_TIMEOUT.as_secs())),
+        Ok(Some(Err(e))) => return bad(format!("bad hello: {e}")),
+        Ok(None) => return bad("no hello".into()),
+        Err(_) => return bad(format!("no hello within {} s", HELLO_TIMEOUT.as_secs())),
     };
     let (hello, token, gateway, user) = match serde_json::from_str::<Up>(&line) {
         Ok(Up::Hello {
@@ -132,12 +153,12 @@ async fn hello(
             gateway,
             user,
         }) => (hello, token, gateway, user),
-        Ok(_) => return Err("the first line must be a hello".into()),
-        Err(e) => return Err(format!("bad hello: {e}")),
+        Ok(_) => return bad("the first line must be a hello".into()),
+        Err(e) => return bad(format!("bad hello: {e}")),
     };
     let refuse = |why: String| {
         sh.refusal(&own.name, &peer.ip().to_string(), "hello", &why);
-        Err(format!("refused: {why}"))
+        Err(HelloFailed::Refused(why))
     };
     match hello {
         Hello::Gateway => {
@@ -145,11 +166,11 @@ async fn hello(
                 return refuse("a gateway hello needs a `gateway` name".into());
             };
             match sh.creds.gateway(&name, &token, &own.name) {
-                Ok(site) => match sh.site(&site) {
+                Some(site) => match sh.site(&site) {
                     Ok(site) => Ok(Peer::Gateway { name, site }),
                     Err(e) => refuse(format!("gateway {name}: {e}")),
                 },
-                Err(why) => refuse(format!("gateway {name}: {why}")),
+                None => refuse(format!("gateway {name}: {UNKNOWN_GATEWAY}")),
             }
         }
         Hello::Client => match sh.authenticate(user.as_deref(), &token).await {
@@ -182,10 +203,10 @@ async fn connection(stream: BoxIo, peer: SocketAddr, sh: Arc<Shared>, own: Arc<S
     let who = match hello(&mut lines, &sh, &own, &peer).await {
         Ok(p) => p,
         Err(why) => {
-            if why.starts_with("refused") {
+            if let HelloFailed::Refused(_) = why {
                 tokio::time::sleep(sh.hello_failed(peer.ip())).await;
             }
-            fail(&tx, why).await;
+            fail(&tx, why.to_string()).await;
             return close(tx, write_task).await;
         }
     };
@@ -238,11 +259,11 @@ async fn gateway(mut lines: Lines, tx: Outbox, site: &Site, name: String, conn: 
     }
     // acknowledgements in order, without blocking the reader; past IN_FLIGHT batches waiting
     // for their commit the reader waits, so a gateway queues at most that many jobs
-    let (ack_tx, mut ack_rx) = mpsc::channel::<oneshot::Receiver<Committed>>(IN_FLIGHT);
+    let (ack_tx, mut ack_rx) = mpsc::channel::<oneshot::Receiver<Acked>>(IN_FLIGHT);
     let acker_out = tx.clone();
     let acker = tokio::spawn(async move {
         while let Some(r) = ack_rx.recv().await {
-            let Ok(Ok(mark)) = r.await else { break };
+            let Ok(mark) = r.await else { break };
             for l in ack_lines(mark) {
                 if acker_out.send(l).await.is_err() {
                     return;

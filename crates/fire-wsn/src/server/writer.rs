@@ -16,7 +16,7 @@ use std::time::Duration;
 use tokio::sync::{broadcast, oneshot};
 
 use super::config::{Credentials, PlanNode};
-use super::jobs::{Acked, Committed, Job, Outbox, Published};
+use super::jobs::{Acked, Job, Outbox, Published};
 use crate::Error;
 use crate::clock::Clock;
 use crate::detect::{Engine, EngineConfig, Event, EventState};
@@ -129,7 +129,7 @@ enum Outcome {
 
 /// After the commit: replies and broadcasts.
 enum After {
-    Ack(oneshot::Sender<Committed>, Acked),
+    Ack(oneshot::Sender<Acked>, Acked),
     Reply(oneshot::Sender<Down>, Down),
     Status(oneshot::Sender<Vec<Event>>),
     Snapshot(oneshot::Sender<Snapshot>, Snapshot),
@@ -415,7 +415,7 @@ impl Writer {
         gateway: String,
         epoch: u64,
         readings: Vec<Reading>,
-        reply: oneshot::Sender<Committed>,
+        reply: oneshot::Sender<Acked>,
     ) {
         let now = self.clock.now();
         self.engine.gateway_seen(&gateway, now);
@@ -690,7 +690,7 @@ impl Writer {
         for a in after {
             match a {
                 After::Ack(tx, seq) => {
-                    let _ = tx.send(Ok(seq));
+                    let _ = tx.send(seq);
                 }
                 After::Reply(tx, d) => {
                     let _ = tx.send(d);
