@@ -263,13 +263,30 @@ impl Table {
     }
 
     fn render(&self, md: &mut String) {
-        let line = |cells: Vec<String>| format!("| {} |\n", cells.join(" | "));
+        let line = |cells: Vec<String>| {
+            let cells: Vec<String> = cells.iter().map(|c| escape_pipes(c)).collect();
+            format!("| {} |\n", cells.join(" | "))
+        };
         md.push_str(&line(self.columns.clone()));
         md.push_str(&format!("|{}\n", "---|".repeat(self.columns.len())));
         for r in &self.rows {
             md.push_str(&line(r.iter().map(Cell::render).collect()));
         }
     }
+}
+
+/// `s` with every `|` not already escaped written `\|` (a bare one would end the cell).
+fn escape_pipes(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    let mut prev = ' ';
+    for c in s.chars() {
+        if c == '|' && prev != '\\' {
+            out.push('\\');
+        }
+        out.push(c);
+        prev = c;
+    }
+    out
 }
 
 impl Report {
@@ -405,6 +422,17 @@ mod tests {
              | 1.00 | +0.5 | 12.5 % | 3 of 9 |\n| a | - | 1 / 2 | 2.5 (3C) |\n\
              | 1.0 / 2.0 \\| 3.0 | - | **2.350e-5** | 0 |\n\n![Fig. 1](demo.png)\n"
         );
+    }
+
+    #[test]
+    fn a_bare_pipe_in_a_cell_is_escaped_once() {
+        assert_eq!(escape_pipes("max |error|"), "max \\|error\\|");
+        assert_eq!(escape_pipes("a \\| b"), "a \\| b");
+        let mut t = Table::new("p", ["max |e|"]);
+        t.row([Cell::Text("|x|".into())]);
+        let mut md = String::new();
+        t.render(&mut md);
+        assert_eq!(md, "| max \\|e\\| |\n|---|\n| \\|x\\| |\n");
     }
 
     #[test]

@@ -35,13 +35,30 @@ fn loops(c: &mut Criterion) {
         .unwrap()
         .firmware()
         .unwrap();
-    let mut code = 2040.0f32;
+    // the protection channels as a healthy board at 30 °C reads them (no fault trips)
+    let ch = *fw.protection.channels();
+    let r = 10e3 * (3950.0f32 * (1.0 / 303.15 - 1.0 / 298.15)).exp();
+    let monitor = ld_thermal::protect::Inputs {
+        thermistor_code: 5.0 * r / (r + 4900.0) / ch.node_v_per_code,
+        current_code: ch.current_mid_code - 0.5 / ch.amps_per_code,
+        supply_code: 5.0 / ch.supply_v_per_code,
+    };
+    // codes around mid-scale with a zero mean over each 50 steps: a held setpoint, the drive
+    // unsaturated (under saturated drive the runaway watch also computes the thermistor's
+    // temperature)
+    let (mut k, mid) = (0u32, fw.calibration.mid_code);
     g.bench_function("control_step", |b| {
         b.iter(|| {
-            code = if code > 2060.0 { 2035.0 } else { code + 0.37 };
-            black_box(fw.step(black_box(code)))
+            k = (k + 1) % 50;
+            let code = mid + (k as f32 - 24.5) * 0.5;
+            black_box(fw.step(black_box(code), black_box(&monitor)))
         })
     });
+    assert_eq!(
+        fw.protection.fault(),
+        None,
+        "the benchmark ran without a fault"
+    );
     g.finish();
 }
 

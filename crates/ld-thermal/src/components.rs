@@ -173,9 +173,67 @@ impl Adc {
         }
         acc / f64::from(self.oversample)
     }
+    /// One conversion of a voltage `v` at the ADC pin (no offset), with noise and clipping:
+    /// the protection channels.
+    pub fn read_once(&self, v: f64, rng: &mut FastNormal) -> f64 {
+        (v / self.lsb() + self.noise_lsb * f64::from(rng.sample()))
+            .round()
+            .clamp(0.0, self.full_scale())
+    }
     /// The mid-scale code (zero error).
     pub fn mid_code(&self) -> f64 {
         self.v_mid / self.lsb()
+    }
+}
+
+/// The protection channels' front ends on the board: the thermistor's divider node through a
+/// resistive divider, the TEC current through a shunt amplifier around the ADC's mid-scale,
+/// the supply through a divider; all read by the same ADC as the error channel.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Monitor {
+    /// Thermistor node divider ratio (the node can reach `U_r` = 5 V; the ADC 3.3 V).
+    pub node_divider: f64,
+    /// Current amplifier, V per A (shunt × gain).
+    pub current_v_per_a: f64,
+    /// Supply divider ratio.
+    pub supply_divider: f64,
+}
+
+impl Default for Monitor {
+    /// Node and supply through 1/2 dividers; a 20 mΩ shunt with a gain of 20 (0.4 V/A,
+    /// ±4.1 A around 1.65 V).
+    fn default() -> Self {
+        Self {
+            node_divider: 0.5,
+            current_v_per_a: 0.4,
+            supply_divider: 0.5,
+        }
+    }
+}
+
+impl Monitor {
+    /// The firmware's conversion of these channels, from the nominal parts: the thermistor
+    /// as a β model through its resistance at 25 °C, β from its resistances at 0 and 50 °C
+    /// (exact for a β thermistor, a fit for a Steinhart-Hart one).
+    pub fn channels(
+        &self,
+        bridge: &Bridge,
+        th: &Thermistor,
+        adc: &Adc,
+    ) -> crate::protect::Channels {
+        let (r0, r50, r25) = (th.resistance(0.0), th.resistance(50.0), th.resistance(25.0));
+        let beta = (r0 / r50).ln() / (1.0 / KELVIN - 1.0 / (50.0 + KELVIN));
+        crate::protect::Channels {
+            u_ref_v: bridge.u_ref as f32,
+            r3_ohm: bridge.r3 as f32,
+            beta_k: beta as f32,
+            r0_ohm: r25 as f32,
+            t0_c: 25.0,
+            node_v_per_code: (adc.lsb() / self.node_divider) as f32,
+            current_mid_code: adc.mid_code() as f32,
+            amps_per_code: (adc.lsb() / self.current_v_per_a) as f32,
+            supply_v_per_code: (adc.lsb() / self.supply_divider) as f32,
+        }
     }
 }
 

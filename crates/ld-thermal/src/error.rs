@@ -29,7 +29,16 @@ pub enum Error {
     /// A tuning experiment failed.
     #[error("tuning failed: {0}")]
     Tuning(&'static str),
+    /// A protection parameter is out of range.
+    #[error("{0}")]
+    Protection(crate::protect::Invalid),
     /// An error from core-math.
     #[error(transparent)]
     Math(#[from] core_math::Error),
+}
+
+impl From<crate::protect::Invalid> for Error {
+    fn from(e: crate::protect::Invalid) -> Self {
+        Error::Protection(e)
+    }
 }

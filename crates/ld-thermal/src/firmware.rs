@@ -1,12 +1,16 @@
 //! What runs on the microcontroller: `no_std`, allocation-free, `f32`.
 //!
 //! One control step reads the ADC code of the error signal (the AD8276 difference
-//! `U_s − U_DAC` around mid-scale), converts it to a temperature estimate with the bridge
-//! sensitivity at the setpoint, runs a controller, and returns the PWM compare value and the
-//! H-bridge direction. Everything the step needs (`mid_code`, `volts_per_code`,
+//! `U_s − U_DAC` around mid-scale) and the protection channels' codes, runs the protections
+//! ([`crate::protect`]: under a latched fault the drive is off), converts the error code to a
+//! temperature estimate with the bridge sensitivity at the setpoint, runs a controller,
+//! bounds its drive, and returns the PWM compare value, the H-bridge direction, the fault
+//! and the laser interlock. Everything the step needs (`mid_code`, `volts_per_code`,
 //! `volts_per_kelvin`) is computed once per setpoint (on the host, or at start-up with a
 //! floating-point library): the step itself uses only `+ − × ÷` and comparisons.
 use core_math::pid::{IncrementalPid, Pid, ValidPidParams};
+
+use crate::protect::{Fault, Inputs, Protection, Readings};
 
 /// Which way the TEC current flows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -189,13 +193,31 @@ impl DitheredPwm {
         let levels = u32::from(self.timer.period) * n;
         let total = (duty.clamp(0.0, 1.0) * levels as f32 + 0.5) as u32;
         let total = total.min(levels);
-        ((total / n) as u16, (total % n) as u16)
+        let (q, r) = if levels < 1 << 24 {
+            div_exact_f32(total, n)
+        } else {
+            (total / n, total % n)
+        };
+        (q as u16, r as u16)
     }
     /// The mean duty of `(compare, extra)` over the step.
     pub fn mean_duty(&self, compare: u16, extra: u16) -> f32 {
         let n = f32::from(self.periods_per_step.max(1));
         (f32::from(compare) * n + f32::from(extra)) / (f32::from(self.timer.period) * n)
     }
+}
+
+/// `(t / n, t % n)` for `t < 2²⁴` through an `f32` division (a fraction of the integer
+/// division's latency on most cores), corrected to the exact quotient.
+#[inline]
+fn div_exact_f32(t: u32, n: u32) -> (u32, u32) {
+    let mut q = (t as f32 / n as f32) as u32;
+    if q * n > t {
+        q -= 1;
+    } else if (q + 1) * n <= t {
+        q += 1;
+    }
+    (q, t - q * n)
 }
 
 /// The PWM command of one control step.
@@ -209,7 +231,7 @@ pub struct Command {
     pub direction: Direction,
 }
 
-/// The firmware's control loop: calibration, controller, PWM timer.
+/// The firmware's control loop: calibration, controller, PWM timer, protections.
 #[derive(Debug, Clone)]
 pub struct Firmware {
     /// Conversion constants of the current setpoint.
@@ -220,29 +242,59 @@ pub struct Firmware {
     pub pwm: DitheredPwm,
     /// Whether the first step has run (it starts the PID bumplessly from zero drive).
     pub started: bool,
+    /// The protections (the channels' conversion, their state and latched fault).
+    pub protection: Protection,
+    /// The drive commanded at the last step (what the protections judge), in [−1, 1].
+    pub last_drive: f32,
+}
+
+/// One control step's outcome.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step {
+    /// The PWM command.
+    pub command: Command,
+    /// The drive in [−1, 1] after the protections' limits (positive heats; 0 under a fault).
+    pub drive: f32,
+    /// The latched fault, if any (the drive is off and the bridge open while there is one).
+    pub fault: Option<Fault>,
+    /// Whether the laser may run: no fault (the interlock output).
+    pub laser_enable: bool,
+    /// Within the stable band for the stable time ([`crate::protect::Limits`]).
+    pub stable: bool,
+    /// The protections' readings (the thermistor's node, the TEC current, the supply).
+    pub readings: Readings,
 }
 
 impl Firmware {
-    /// One control step from an averaged ADC code. Also returns the drive in [−1, 1].
-    pub fn step(&mut self, adc_code: f32) -> (Command, f32) {
-        let t = self.calibration.temperature(adc_code);
+    /// One control step from the averaged ADC code of the error channel and the
+    /// protection channels' codes.
+    pub fn step(&mut self, error_code: f32, monitor: &Inputs) -> Step {
+        let readings = self.protection.channels().convert(monitor);
         let sp = self.calibration.setpoint_c;
-        if !self.started {
-            // bumpless start: a PID with setpoint weight b < 1 would otherwise jump by
-            // K·(b − 1)·T on its first step
-            self.started = true;
-            match &mut self.controller {
-                Controller::Pid(p) => {
-                    p.track(0.0, sp, t);
+        let t = self.calibration.temperature(error_code);
+        let fault = self.protection.check(&readings, sp, t, self.last_drive);
+        let u = if fault.is_some() {
+            // drive off, bridge open; after a clear the PID starts again from zero drive
+            self.started = false;
+            0.0
+        } else {
+            if !self.started {
+                // bumpless start: a PID with setpoint weight b < 1 would otherwise jump by
+                // K·(b − 1)·T on its first step
+                self.started = true;
+                match &mut self.controller {
+                    Controller::Pid(p) => {
+                        p.track(0.0, sp, t);
+                    }
+                    Controller::Incremental(p) => {
+                        p.track(0.0, sp, t);
+                    }
+                    _ => {}
                 }
-                Controller::Incremental(p) => {
-                    p.track(0.0, sp, t);
-                }
-                _ => {}
             }
-        }
-        let u = self.controller.update(sp, t);
-        let u = u.clamp(-1.0, 1.0);
+            let u = self.controller.update(sp, t).clamp(-1.0, 1.0);
+            self.protection.limit(u, &readings)
+        };
         let (compare, extra) = self.pwm.quantize(if u < 0.0 { -u } else { u });
         let direction = if compare == 0 && extra == 0 {
             Direction::Off
@@ -251,14 +303,19 @@ impl Firmware {
         } else {
             Direction::Cool
         };
-        (
-            Command {
+        self.last_drive = u;
+        Step {
+            command: Command {
                 compare,
                 extra,
                 direction,
             },
-            u,
-        )
+            drive: u,
+            fault,
+            laser_enable: fault.is_none(),
+            stable: self.protection.stable(),
+            readings,
+        }
     }
 }
 
@@ -322,6 +379,15 @@ mod tests {
     }
 
     #[test]
+    fn the_f32_division_is_exact() {
+        for n in [1u32, 2, 3, 7, 199, 200, 255, 4096, 65535] {
+            for t in (0..200_000).chain((1 << 24) - 200_000..1 << 24) {
+                assert_eq!(div_exact_f32(t, n), (t / n, t % n), "{t} / {n}");
+            }
+        }
+    }
+
+    #[test]
     fn firmware_step_signs() {
         let cal = Calibration {
             setpoint_c: 25.0,
@@ -335,6 +401,21 @@ mod tests {
             .output_limits(-1.0, 1.0)
             .check()
             .unwrap();
+        let channels = crate::protect::Channels {
+            u_ref_v: 5.0,
+            r3_ohm: 4900.0,
+            beta_k: 3950.0,
+            r0_ohm: 10e3,
+            t0_c: 25.0,
+            node_v_per_code: 2.0 * 3.3 / 4096.0,
+            current_mid_code: 2048.0,
+            amps_per_code: 3.3 / 4096.0 / 0.4,
+            supply_v_per_code: 2.0 * 3.3 / 4096.0,
+        };
+        let limits = crate::protect::Limits {
+            soft_start_s: 0.01,
+            ..Default::default()
+        };
         let mut fw = Firmware {
             calibration: cal,
             controller: Controller::pid(prm),
@@ -343,14 +424,48 @@ mod tests {
                 periods_per_step: 1,
             },
             started: true,
+            protection: Protection::new(limits, channels, 0.01).unwrap(),
+            last_drive: 0.0,
         };
-        let (cmd, u) = fw.step(2100.0);
-        assert!(u > 0.0);
-        assert_eq!(cmd.direction, Direction::Heat);
-        let (cmd, _) = fw.step(2000.0);
-        assert_eq!(cmd.direction, Direction::Cool);
-        let (cmd, _) = fw.step(2048.0);
-        assert_eq!((cmd.direction, cmd.compare), (Direction::Off, 0));
+        // the thermistor at 25 °C, 1 A of cooling current, a 5 V supply
+        let node = 5.0 * 10e3 / (10e3 + 4900.0);
+        let good = Inputs {
+            thermistor_code: node / channels.node_v_per_code,
+            current_code: 2048.0 + 1.0 / channels.amps_per_code,
+            supply_code: 5.0 / channels.supply_v_per_code,
+        };
+        let s = fw.step(2100.0, &good);
+        assert!(s.drive > 0.0 && s.laser_enable && s.fault.is_none());
+        assert_eq!(s.command.direction, Direction::Heat);
+        let s = fw.step(2000.0, &good);
+        assert_eq!(s.command.direction, Direction::Cool);
+        let s = fw.step(2048.0, &good);
+        assert_eq!(
+            (s.command.direction, s.command.compare),
+            (Direction::Off, 0)
+        );
+        // an open thermistor reads "very cold" on the error channel: without the
+        // protections full heating; with them, after `samples` steps, the drive off
+        let open = Inputs {
+            thermistor_code: 5.0 / channels.node_v_per_code,
+            ..good
+        };
+        let mut last = fw.step(4095.0, &open);
+        assert_eq!(
+            last.command.direction,
+            Direction::Heat,
+            "not yet: one sample"
+        );
+        for _ in 1..limits.samples {
+            last = fw.step(4095.0, &open);
+        }
+        assert_eq!(last.fault, Some(Fault::ThermistorOpen));
+        assert_eq!((last.command.direction, last.drive), (Direction::Off, 0.0));
+        assert!(!last.laser_enable);
+        // latched until cleared, and after the clear it trips again while still open
+        assert_eq!(fw.step(2048.0, &good).fault, Some(Fault::ThermistorOpen));
+        fw.protection.clear();
+        assert_eq!(fw.step(2048.0, &good).fault, None);
     }
 
     #[test]

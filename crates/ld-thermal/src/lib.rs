@@ -26,6 +26,7 @@ mod error;
 pub mod firmware;
 #[cfg(feature = "std")]
 pub mod plant;
+pub mod protect;
 #[cfg(feature = "std")]
 pub mod sim;
 #[cfg(feature = "std")]

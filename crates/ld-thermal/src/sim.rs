@@ -6,9 +6,10 @@ use core_math::rng::FastNormal;
 use core_math::validate::ParamGuard;
 
 use crate::Error;
-use crate::components::{Adc, Bridge, Dac, Thermistor};
+use crate::components::{Adc, Bridge, Dac, Monitor, Thermistor};
 use crate::firmware::{Calibration, Controller, Direction, DitheredPwm, Firmware, PwmTimer};
 use crate::plant::{PlantParams, PlantState};
+use crate::protect::{Fault, Inputs, Limits, Protection};
 
 /// The settling band of the targets, °C.
 pub const BAND_C: f64 = 0.03;
@@ -43,6 +44,91 @@ impl std::str::FromStr for ControllerKind {
                 "unknown controller `{o}` (pid, incremental, onoff, p, paper)"
             )),
         }
+    }
+}
+
+/// A fault the simulation injects (`--fault KIND@SECONDS`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FaultKind {
+    /// The thermistor's lead breaks: its resistance infinite.
+    ThermistorOpen,
+    /// The thermistor is shorted: its resistance 0.
+    ThermistorShort,
+    /// The TEC's leads are swapped: heating cools and cooling heats.
+    TecReversed,
+    /// The TEC is disconnected: no current.
+    TecOpen,
+    /// The heat sink's fan stops: the air around the sink and mount warms by 1 °C/s to the
+    /// end of the run.
+    FanFailure,
+    /// The supply sags to half its voltage.
+    SupplySag,
+}
+
+impl FaultKind {
+    /// Every kind, in the order of [`std::str::FromStr`]'s list.
+    pub const ALL: [FaultKind; 6] = [
+        Self::ThermistorOpen,
+        Self::ThermistorShort,
+        Self::TecReversed,
+        Self::TecOpen,
+        Self::FanFailure,
+        Self::SupplySag,
+    ];
+
+    /// The kind's name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::ThermistorOpen => "thermistor-open",
+            Self::ThermistorShort => "thermistor-short",
+            Self::TecReversed => "tec-reversed",
+            Self::TecOpen => "tec-open",
+            Self::FanFailure => "fan-failure",
+            Self::SupplySag => "supply-sag",
+        }
+    }
+}
+
+impl std::str::FromStr for FaultKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Self::ALL.iter().map(|k| k.name()).collect();
+                format!("unknown fault `{s}` ({})", names.join(", "))
+            })
+    }
+}
+
+/// A fault and when it happens.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Injection {
+    /// What.
+    pub kind: FaultKind,
+    /// When, s from the start.
+    pub at_s: f64,
+}
+
+impl std::str::FromStr for Injection {
+    type Err = String;
+    /// `KIND@SECONDS`, e.g. `thermistor-open@60`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (kind, at) = s
+            .split_once('@')
+            .ok_or_else(|| format!("`{s}`: expected KIND@SECONDS"))?;
+        let at_s: f64 = at
+            .parse()
+            .map_err(|_| format!("`{s}`: `{at}` is not a number of seconds"))?;
+        if !(at_s.is_finite() && at_s >= 0.0) {
+            return Err(format!("`{s}`: the time must be ≥ 0 s"));
+        }
+        Ok(Self {
+            kind: kind.parse()?,
+            at_s,
+        })
     }
 }
 
@@ -100,6 +186,12 @@ pub struct SimConfig {
     pub trace_interval_s: f64,
     /// Setpoint weight b of the proportional term (PID and incremental).
     pub setpoint_weight: f64,
+    /// The protection channels' front ends.
+    pub monitor: Monitor,
+    /// The firmware's protections.
+    pub limits: Limits,
+    /// Faults injected during the run.
+    pub faults: Vec<Injection>,
 }
 
 impl SimConfig {
@@ -127,6 +219,9 @@ impl SimConfig {
             pwm_hz: 20_000.0,
             trace_interval_s: 1.0,
             setpoint_weight: 1.0,
+            monitor: Monitor::default(),
+            limits: Limits::default(),
+            faults: Vec::new(),
         }
     }
 
@@ -134,6 +229,24 @@ impl SimConfig {
     /// steady state with at most 90 % drive at this ambient.
     fn validate(&self) -> Result<(), Error> {
         self.plant.validate()?;
+        self.limits.validate()?;
+        let l = &self.limits;
+        if !(f64::from(l.min_c)..=f64::from(l.max_c)).contains(&self.setpoint_c) {
+            return Err(Error::InvalidParameter {
+                name: "setpoint",
+                value: self.setpoint_c,
+                reason: "outside the diode's limits (limits.min_c..limits.max_c)",
+            });
+        }
+        for f in &self.faults {
+            if !(f.at_s.is_finite() && f.at_s >= 0.0) {
+                return Err(Error::InvalidParameter {
+                    name: "faults.at_s",
+                    value: f.at_s,
+                    reason: "must be finite and ≥ 0",
+                });
+            }
+        }
         let finite = |name: &'static str, v: f64| {
             if v.is_finite() {
                 Ok(())
@@ -262,12 +375,18 @@ impl SimConfig {
             },
             periods_per_step: periods,
         };
+        let channels = self
+            .monitor
+            .channels(&self.bridge, &self.thermistor, &self.adc);
+        let protection = Protection::new(self.limits, channels, h)?;
         Ok((
             Firmware {
                 calibration,
                 controller,
                 pwm,
                 started: false,
+                protection,
+                last_drive: 0.0,
             },
             u_dac,
         ))
@@ -306,6 +425,35 @@ pub struct Metrics {
     pub final_c: f64,
 }
 
+/// A fault the firmware latched.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Latched {
+    /// Which.
+    pub fault: Fault,
+    /// Its code in the status record.
+    pub code: u8,
+    /// When, s.
+    pub at_s: f64,
+    /// The diode's (true) temperature then, °C.
+    pub diode_c: f64,
+}
+
+/// An injected fault and what the firmware made of it.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct FaultReport {
+    /// The injected fault.
+    pub kind: FaultKind,
+    /// The fault the firmware latched at or after the injection (`None`: none, or one
+    /// latched before it).
+    pub detected: Option<Fault>,
+    /// Its code in the status record.
+    pub code: Option<u8>,
+    /// When the fault was injected, s.
+    pub injected_at_s: f64,
+    /// When the firmware latched it, s.
+    pub detected_at_s: Option<f64>,
+}
+
 /// A run's result.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct SimResult {
@@ -313,6 +461,15 @@ pub struct SimResult {
     pub metrics: Metrics,
     /// Samples every `trace_interval_s`.
     pub trace: Vec<TracePoint>,
+    /// The fault the firmware latched, if any (with or without an injection: a run without
+    /// one that reports a fault is a false trip).
+    pub latched: Option<Latched>,
+    /// Per injected fault, its detection.
+    pub faults: Vec<FaultReport>,
+    /// The hottest the diode got, °C.
+    pub max_diode_temperature_c: f64,
+    /// The largest |duty| applied after the fault was latched (0 when the drive went off).
+    pub drive_after_fault: f64,
 }
 
 impl ParamGuard for SimConfig {
@@ -347,6 +504,9 @@ pub fn simulate(sim: &Simulation) -> Result<SimResult, Error> {
     let cfg = sim.config();
     let (mut fw, u_dac) = cfg.firmware()?;
     let mut rng = FastNormal::new(cfg.seed);
+    // the protection channels' noise from a stream of its own: the control channel's noise
+    // is the same with and without them
+    let mut monitor_rng = FastNormal::new(cfg.seed ^ 0x9e37_79b9_7f4a_7c15);
     let mut s = PlantState::uniform(cfg.initial_c);
     let h = cfg.control_period_s;
     let dt = h / cfg.substeps as f64;
@@ -358,35 +518,105 @@ pub fn simulate(sim: &Simulation) -> Result<SimResult, Error> {
     let (mut last_violation, mut max_since) = (None::<usize>, 0.0f64);
     let (mut tail_sum, mut tail_n, mut overshoot) = (0.0, 0usize, 0.0f64);
     let mut trace = Vec::with_capacity(steps / trace_every + 1);
+    let (mut latched, mut max_diode, mut drive_after) = (None::<Latched>, s.mount, 0.0f64);
+    // the duty the bridge applied over the last step (positive heats)
+    let mut applied = 0.0f64;
+    let th = &cfg.thermistor;
+    let b = &cfg.bridge;
     for k in 0..steps {
         let t = k as f64 * h;
-        let ambient = cfg.ambient_c
+        let on = |kind: FaultKind| cfg.faults.iter().any(|f| f.kind == kind && f.at_s <= t);
+        let mut ambient = cfg.ambient_c
             + cfg
                 .ambient_wave
                 .map_or(0.0, |(a, p)| a * (std::f64::consts::TAU * t / p).sin());
-        // sensor chain → firmware
-        let u_s = cfg.bridge.output_at(&cfg.thermistor, s.sensor);
+        if let Some(f) = cfg
+            .faults
+            .iter()
+            .find(|f| f.kind == FaultKind::FanFailure && f.at_s <= t)
+        {
+            ambient += t - f.at_s;
+        }
+        let mut plant = cfg.plant;
+        if on(FaultKind::SupplySag) {
+            plant.supply_v *= 0.5;
+        }
+        // the thermistor's divider node as a fraction of U_r
+        let node = if on(FaultKind::ThermistorOpen) {
+            1.0
+        } else if on(FaultKind::ThermistorShort) {
+            0.0
+        } else {
+            let r = th.resistance(s.sensor);
+            r / (r + b.r3)
+        };
+        let u_s = b.gain() * b.u_ref * (node - b.r2 / (b.r1 + b.r2));
         let code = cfg.adc.read(u_s - u_dac, &mut rng);
-        let (cmd, u) = fw.step(code as f32);
-        let duty = f64::from(fw.pwm.mean_duty(cmd.compare, cmd.extra));
-        let drive = match cmd.direction {
+        // the bridge's output current from the last step's drive (positive cools): the
+        // module's, reversed when its leads are, none when it is disconnected
+        let wiring = |d: f64| {
+            if on(FaultKind::TecOpen) {
+                (0.0, 0.0)
+            } else if on(FaultKind::TecReversed) {
+                (-d, -1.0)
+            } else {
+                (d, 1.0)
+            }
+        };
+        let (module_drive, sign) = wiring(applied);
+        let current = sign * plant.current(module_drive, &s);
+        // the protection channels: one conversion each per step (the faults' persistence
+        // over `limits.samples` steps is their filter)
+        let m = &cfg.monitor;
+        let monitor = Inputs {
+            thermistor_code: cfg
+                .adc
+                .read_once(b.u_ref * node * m.node_divider, &mut monitor_rng)
+                as f32,
+            current_code: cfg.adc.read_once(
+                cfg.adc.v_mid + current * m.current_v_per_a,
+                &mut monitor_rng,
+            ) as f32,
+            supply_code: cfg
+                .adc
+                .read_once(plant.supply_v * m.supply_divider, &mut monitor_rng)
+                as f32,
+        };
+        let step = fw.step(code as f32, &monitor);
+        let c = step.command;
+        let duty = f64::from(fw.pwm.mean_duty(c.compare, c.extra));
+        let drive = match c.direction {
             Direction::Heat => duty,
             Direction::Cool => -duty,
             Direction::Off => 0.0,
         };
+        if let (None, Some(fault)) = (latched, step.fault) {
+            latched = Some(Latched {
+                fault,
+                code: fault.code(),
+                at_s: t,
+                diode_c: s.mount,
+            });
+        }
+        if latched.is_some() {
+            drive_after = drive_after.max(drive.abs());
+        }
+        applied = drive;
+        let (module_drive, sign) = wiring(drive);
         if k % trace_every == 0 {
             trace.push(TracePoint {
                 t_s: t,
                 diode_c: s.mount,
                 measured_c: f64::from(fw.calibration.temperature(code as f32)),
                 sink_c: s.sink,
-                drive: f64::from(u),
-                current_a: cfg.plant.current(drive, &s),
+                drive: f64::from(step.drive),
+                current_a: sign * plant.current(module_drive, &s),
             });
         }
         for _ in 0..cfg.substeps {
-            s = cfg.plant.step(&s, drive, ambient, dt);
+            s = plant.step(&s, module_drive, ambient, dt);
         }
+        max_diode = max_diode.max(s.mount);
         // metrics on the state at the end of the step (time (k + 1)·h)
         let e = s.mount - sp;
         if e.abs() > BAND_C {
@@ -406,6 +636,20 @@ pub fn simulate(sim: &Simulation) -> Result<SimResult, Error> {
         Some(k) if k + 1 < steps => Some((k + 1) as f64 * h),
         Some(_) => None,
     };
+    let faults = cfg
+        .faults
+        .iter()
+        .map(|f| {
+            let seen = latched.filter(|l| l.at_s >= f.at_s);
+            FaultReport {
+                kind: f.kind,
+                detected: seen.map(|l| l.fault),
+                code: seen.map(|l| l.code),
+                injected_at_s: f.at_s,
+                detected_at_s: seen.map(|l| l.at_s),
+            }
+        })
+        .collect();
     Ok(SimResult {
         metrics: Metrics {
             settling_time_s: settled,
@@ -415,5 +659,9 @@ pub fn simulate(sim: &Simulation) -> Result<SimResult, Error> {
             final_c: s.mount,
         },
         trace,
+        latched,
+        faults,
+        max_diode_temperature_c: max_diode,
+        drive_after_fault: drive_after,
     })
 }

@@ -3,7 +3,7 @@
 //! ```text
 //! ld-thermal simulate --setpoint C [--ambient C] [--initial C] [--duration S]
 //!     [--controller pid|incremental|onoff|p|paper] [--gains auto|KP,TI,TD] [--tune simc|relay]
-//!     [--seed N] [--csv TRACE.csv] [--json]
+//!     [--seed N] [--fault KIND@SECONDS]... [--csv TRACE.csv] [--json]
 //! ld-thermal tune [--method simc|relay] [--ambient C] [--setpoint C] [--json]
 //! ld-thermal completions SHELL
 //! ```
@@ -15,7 +15,7 @@ use anyhow::{Context, Result, bail};
 use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
 use core_math::validate::ParamGuard;
 use ld_thermal::plant::PlantParams;
-use ld_thermal::sim::{ControllerKind, Gains, SimConfig, simulate};
+use ld_thermal::sim::{ControllerKind, Gains, Injection, SimConfig, simulate};
 use ld_thermal::tune::{self, Method};
 use patharg::OutputArg;
 use serde_json::json;
@@ -132,6 +132,10 @@ struct SimArgs {
     /// The measurement-noise seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Inject a fault at a time (repeatable): KIND@SECONDS, KIND one of thermistor-open,
+    /// thermistor-short, tec-reversed, tec-open, fan-failure, supply-sag.
+    #[arg(long = "fault", value_name = "KIND@SECONDS")]
+    faults: Vec<Injection>,
     /// Write the trace as CSV (`-`: standard output).
     #[arg(long)]
     csv: Option<OutputArg>,
@@ -161,6 +165,7 @@ fn simulate_cmd(a: SimArgs) -> Result<String> {
     cfg.duration_s = duration;
     cfg.controller = controller;
     cfg.seed = seed;
+    cfg.faults = a.faults.clone();
     let res = simulate(&cfg.check()?)?;
     if let Some(out) = &a.csv {
         let mut s = String::from("t_s,diode_c,measured_c,sink_c,drive,current_a\n");
@@ -187,13 +192,29 @@ fn simulate_cmd(a: SimArgs) -> Result<String> {
             "max_abs_error_after_settling_c": m.max_abs_error_after_settling_c,
             "overshoot_c": m.overshoot_c,
             "final_c": m.final_c,
+            "latched": res.latched,
+            "faults": res.faults,
+            "max_diode_temperature_c": res.max_diode_temperature_c,
+            "drive_after_fault": res.drive_after_fault,
             "trace": res.trace,
         });
         Ok(serde_json::to_string_pretty(&v)?)
     } else {
+        let fault = match res.latched {
+            None => String::new(),
+            Some(l) => format!(
+                "\nfault {:?} (code {}) latched at {:.2} s (diode {:.2} °C); drive after it {:.3}; hottest {:.2} °C",
+                l.fault,
+                l.code,
+                l.at_s,
+                l.diode_c,
+                res.drive_after_fault,
+                res.max_diode_temperature_c
+            ),
+        };
         Ok(format!(
             "setpoint {setpoint} °C from {initial} °C at ambient {ambient} °C, {controller:?}, gains K = {:.4}/K, Ti = {}, Td = {:.3} s\n\
-             settling (±0.03 °C): {}\nmean |error| over the last 60 s: {:.5} °C\nmax |error| after settling: {}\novershoot: {:.4} °C\nfinal: {:.4} °C",
+             settling (±0.03 °C): {}\nmean |error| over the last 60 s: {:.5} °C\nmax |error| after settling: {}\novershoot: {:.4} °C\nfinal: {:.4} °C{fault}",
             gains.kp,
             gains.ti.map_or("inf".to_string(), |t| format!("{t:.3} s")),
             gains.td,

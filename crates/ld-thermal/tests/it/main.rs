@@ -9,6 +9,8 @@ use ld_thermal::tune::{Method, auto_gains, simc_auto};
 const TABLE1_SETPOINTS: [f64; 6] = [22.0, 25.0, 28.0, 30.3, 33.7, 38.5];
 use serde_json::Value;
 
+mod faults;
+
 /// Settles within ±0.03 °C in ≤ 30 s, mean |error| over the last 60 s ≤ 0.005 °C, overshoot
 /// ≤ 0.1 °C, with realistic noise and quantisation and gains from a tuning method.
 fn meets_targets(setpoint: f64, initial: f64, ambient: f64, method: Method) {
@@ -161,7 +163,14 @@ fn tune_prints_model_and_gains() {
 fn bad_input_gives_one_line_and_non_zero_exit() {
     // bad values: exit 1, one line naming the value
     for (args, needle) in [
-        (vec!["simulate", "--setpoint", "90"], "reachable range"),
+        (
+            vec!["simulate", "--setpoint", "90"],
+            "outside the diode's limits",
+        ),
+        (
+            vec!["simulate", "--setpoint", "48", "--ambient", "-5"],
+            "reachable range",
+        ),
         (
             vec!["simulate", "--setpoint", "25", "--duration", "-5"],
             "duration",
