@@ -314,6 +314,28 @@ impl Tec {
 mod tests {
     use super::*;
 
+    /// The firmware's channels from the default board equal the tests' written-out ones
+    /// (β fitted from 0 and 50 °C is the β thermistor's own).
+    #[test]
+    fn the_default_boards_channels() {
+        let c =
+            Monitor::default().channels(&Bridge::default(), &Thermistor::DEFAULT, &Adc::default());
+        let w = crate::protect::board_channels();
+        for (a, b) in [
+            (c.u_ref_v, w.u_ref_v),
+            (c.r3_ohm, w.r3_ohm),
+            (c.beta_k, w.beta_k),
+            (c.r0_ohm, w.r0_ohm),
+            (c.t0_c, w.t0_c),
+            (c.node_v_per_code, w.node_v_per_code),
+            (c.current_mid_code, w.current_mid_code),
+            (c.amps_per_code, w.amps_per_code),
+            (c.supply_v_per_code, w.supply_v_per_code),
+        ] {
+            assert!((a - b).abs() <= 1e-5 * b.abs(), "{a} vs {b}");
+        }
+    }
+
     #[test]
     fn beta_and_steinhart_hart_invert() {
         for th in [Thermistor::DEFAULT, Thermistor::SH_10K] {

@@ -401,17 +401,7 @@ mod tests {
             .output_limits(-1.0, 1.0)
             .check()
             .unwrap();
-        let channels = crate::protect::Channels {
-            u_ref_v: 5.0,
-            r3_ohm: 4900.0,
-            beta_k: 3950.0,
-            r0_ohm: 10e3,
-            t0_c: 25.0,
-            node_v_per_code: 2.0 * 3.3 / 4096.0,
-            current_mid_code: 2048.0,
-            amps_per_code: 3.3 / 4096.0 / 0.4,
-            supply_v_per_code: 2.0 * 3.3 / 4096.0,
-        };
+        let channels = crate::protect::board_channels();
         let limits = crate::protect::Limits {
             soft_start_s: 0.01,
             ..Default::default()

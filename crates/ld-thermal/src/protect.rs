@@ -598,6 +598,23 @@ fn abs(x: f32) -> f32 {
     if x < 0.0 { -x } else { x }
 }
 
+/// The default board's channels (`components::Monitor` on the paper's bridge, a 10 kΩ β =
+/// 3950 K thermistor, a 12-bit 3.3 V ADC), written out for the tests.
+#[cfg(test)]
+pub(crate) fn board_channels() -> Channels {
+    Channels {
+        u_ref_v: 5.0,
+        r3_ohm: 4900.0,
+        beta_k: 3950.0,
+        r0_ohm: 10e3,
+        t0_c: 25.0,
+        node_v_per_code: 2.0 * 3.3 / 4096.0,
+        current_mid_code: 2048.0,
+        amps_per_code: 3.3 / 4096.0 / 0.4,
+        supply_v_per_code: 2.0 * 3.3 / 4096.0,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -618,20 +635,6 @@ mod tests {
         assert!((ln(1e-40) - 1e-40f64.ln() as f32).abs() < 1e-4, "subnormal");
     }
 
-    fn channels() -> Channels {
-        Channels {
-            u_ref_v: 5.0,
-            r3_ohm: 4900.0,
-            beta_k: 3950.0,
-            r0_ohm: 10e3,
-            t0_c: 25.0,
-            node_v_per_code: 2.0 * 3.3 / 4096.0,
-            current_mid_code: 2048.0,
-            amps_per_code: 3.3 / 4096.0 / 0.4,
-            supply_v_per_code: 2.0 * 3.3 / 4096.0,
-        }
-    }
-
     /// The node voltage of the default β thermistor at `t_c` (f64, independently of the code
     /// under test).
     fn node_at(t_c: f64) -> f32 {
@@ -648,12 +651,12 @@ mod tests {
     }
 
     fn protection(l: Limits) -> Protection {
-        Protection::new(l, channels(), 0.01).unwrap()
+        Protection::new(l, board_channels(), 0.01).unwrap()
     }
 
     #[test]
     fn the_channels_give_the_thermistors_temperature() {
-        let c = channels();
+        let c = board_channels();
         let r = c.convert(&Inputs {
             thermistor_code: node_at(25.0) / c.node_v_per_code,
             current_code: 2048.0 + 1.0 / c.amps_per_code,
@@ -817,7 +820,7 @@ mod tests {
     #[test]
     fn bad_limits_and_channels_are_named() {
         let l = Limits::default();
-        let name = |l: Limits| Protection::new(l, channels(), 0.01).unwrap_err().name;
+        let name = |l: Limits| Protection::new(l, board_channels(), 0.01).unwrap_err().name;
         assert_eq!(name(Limits { max_c: -20.0, ..l }), "max_c");
         assert_eq!(name(Limits { samples: 0, ..l }), "samples");
         assert_eq!(
@@ -840,12 +843,12 @@ mod tests {
         };
         assert_eq!(name(nan), "soft_start_s");
         assert_eq!(
-            Protection::new(l, channels(), 0.0).unwrap_err().name,
+            Protection::new(l, board_channels(), 0.0).unwrap_err().name,
             "period_s"
         );
         let c = Channels {
             beta_k: -1.0,
-            ..channels()
+            ..board_channels()
         };
         assert_eq!(Protection::new(l, c, 0.01).unwrap_err().name, "beta_k");
     }
