@@ -99,6 +99,15 @@ pub fn run(args: &[String]) -> Result<(), String> {
     for krate in ["core-math", "ld-thermal"] {
         run_cmd(cargo().args(["check", "-p", krate, "--no-default-features"]))?;
     }
+    // and ld-thermal's bridge outputs on embedded-hal
+    run_cmd(cargo().args([
+        "check",
+        "-p",
+        "ld-thermal",
+        "--no-default-features",
+        "--features",
+        "hal",
+    ]))?;
     println!("==> cli");
     crate::clicheck::run(&[])?;
     println!("==> regress");

@@ -34,7 +34,9 @@ pub fn shoot_through(s: &Switches) -> bool {
 }
 
 /// H-bridge direction logic with dead time: a change of direction first opens every switch
-/// for `dead_ticks` timer ticks, so no shoot-through state is reachable.
+/// for `dead_ticks` timer ticks, so no leg is shorted as long as the dead time covers the
+/// switches' turn-off time ([`SwitchModel`]; tested exhaustively, and shown to short a leg
+/// when the dead time is one tick shorter).
 #[derive(Debug, Clone, Copy)]
 pub struct HBridge {
     dead_ticks: u16,
@@ -55,6 +57,10 @@ impl HBridge {
     pub fn direction(&self) -> Direction {
         self.current
     }
+    /// The dead time, timer ticks.
+    pub fn dead_ticks(&self) -> u16 {
+        self.dead_ticks
+    }
     /// Advances one timer tick toward `wanted`; `pwm_on` is the PWM output for this tick.
     /// Returns the switch states.
     pub fn tick(&mut self, wanted: Direction, pwm_on: bool) -> Switches {
@@ -73,6 +79,46 @@ impl HBridge {
             (Direction::Heat, true) => [false, false, true, true],
             _ => [false; 4],
         }
+    }
+}
+
+/// The bridge's power switches as they conduct: a switch commanded closed conducts from that
+/// tick; one commanded open keeps conducting for `off_delay` more ticks (its turn-off time:
+/// storage and fall). A change of direction is safe only if the bridge's dead time covers
+/// that delay; with commands that are never shorted by themselves ([`HBridge::tick`]'s), a
+/// shoot-through can come only from a switch still turning off.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SwitchModel {
+    off_delay: u16,
+    /// Ticks each switch still conducts after being commanded open.
+    turning_off: [u16; 4],
+    commanded: Switches,
+}
+
+impl SwitchModel {
+    /// Switches at rest, each taking `off_delay` timer ticks to stop conducting.
+    pub const fn new(off_delay: u16) -> Self {
+        Self {
+            off_delay,
+            turning_off: [0; 4],
+            commanded: [false; 4],
+        }
+    }
+
+    /// Applies this tick's commands; returns which switches conduct during it.
+    pub fn tick(&mut self, cmd: Switches) -> Switches {
+        let mut conducting = [false; 4];
+        for i in 0..4 {
+            if self.commanded[i] && !cmd[i] {
+                self.turning_off[i] = self.off_delay;
+            } else if cmd[i] {
+                self.turning_off[i] = 0;
+            }
+            conducting[i] = cmd[i] || self.turning_off[i] > 0;
+            self.turning_off[i] = self.turning_off[i].saturating_sub(u16::from(!cmd[i]));
+        }
+        self.commanded = cmd;
+        conducting
     }
 }
 
@@ -324,28 +370,86 @@ mod tests {
     use super::*;
     use core_math::pid::PidParams;
 
-    #[test]
-    fn no_shoot_through_is_reachable() {
-        // every sequence of wanted directions and PWM levels, exhaustively to depth 8
+    /// The shortest sequence of (wanted direction, PWM level) ticks, up to `depth`, after
+    /// which the switches of a bridge with `dead` ticks of dead time, turning off in
+    /// `off_delay` ticks, short a leg; `None` when no sequence does (exhaustive search).
+    fn shoot_through_sequence(
+        dead: u16,
+        off_delay: u16,
+        depth: usize,
+    ) -> Option<Vec<(Direction, bool)>> {
         let dirs = [Direction::Off, Direction::Cool, Direction::Heat];
-        for dead in [1u16, 2, 3] {
-            let mut stack = vec![(HBridge::new(dead), 0usize)];
-            while let Some((b, depth)) = stack.pop() {
-                if depth == 8 {
-                    continue;
-                }
+        let mut level = vec![(HBridge::new(dead), SwitchModel::new(off_delay), Vec::new())];
+        for _ in 0..depth {
+            let mut next = Vec::new();
+            for (b, m, seq) in &level {
                 for d in dirs {
                     for on in [false, true] {
-                        let mut nb = b;
-                        let s = nb.tick(d, on);
-                        assert!(!shoot_through(&s), "{s:?}");
-                        // both pairs never closed together
-                        assert!(!(s[0] && s[2] || s[1] && s[3]));
-                        stack.push((nb, depth + 1));
+                        let (mut nb, mut nm) = (*b, *m);
+                        let cmd = nb.tick(d, on);
+                        let mut s: Vec<(Direction, bool)> = seq.clone();
+                        s.push((d, on));
+                        if shoot_through(&nm.tick(cmd)) {
+                            return Some(s);
+                        }
+                        next.push((nb, nm, s));
                     }
                 }
             }
+            // states reached twice are explored once
+            next.sort_by_key(|(b, m, _)| format!("{b:?}{m:?}"));
+            next.dedup_by_key(|(b, m, _)| format!("{b:?}{m:?}"));
+            level = next;
         }
+        None
+    }
+
+    #[test]
+    fn no_shoot_through_when_the_dead_time_covers_the_turn_off() {
+        // every sequence of wanted directions and PWM levels to depth 10, the switches'
+        // conduction including their turn-off time
+        for dead in [1u16, 2, 3] {
+            for off in 0..=dead {
+                assert_eq!(
+                    shoot_through_sequence(dead, off, 10),
+                    None,
+                    "dead {dead}, off {off}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_dead_time_shorter_than_the_turn_off_shorts_a_leg() {
+        // the check has teeth: one tick less dead time than turn-off time is found at once
+        for dead in [1u16, 2, 3] {
+            let seq = shoot_through_sequence(dead, dead + 1, 10).expect("a shoot-through");
+            assert!(seq.len() <= dead as usize + 3, "{seq:?}");
+        }
+        // and a bridge without dead time (commands switched at once) shorts on the first
+        // reversal
+        let mut m = SwitchModel::new(1);
+        m.tick([true, true, false, false]);
+        assert!(shoot_through(&m.tick([false, false, true, true])));
+    }
+
+    #[test]
+    fn a_switch_conducts_for_its_turn_off_time() {
+        let mut m = SwitchModel::new(2);
+        assert_eq!(
+            m.tick([true, false, false, false]),
+            [true, false, false, false]
+        );
+        assert_eq!(m.tick([false; 4]), [true, false, false, false]);
+        assert_eq!(m.tick([false; 4]), [true, false, false, false]);
+        assert_eq!(m.tick([false; 4]), [false; 4]);
+        // closed again while turning off: conducting throughout
+        m.tick([true, false, false, false]);
+        m.tick([false; 4]);
+        assert_eq!(
+            m.tick([true, false, false, false]),
+            [true, false, false, false]
+        );
     }
 
     #[test]

@@ -15,6 +15,8 @@
 //! - `std` (default): the component physics, the plant, the simulation and tuning; without
 //!   it only the integer component paths and the control step ([`firmware`]) remain, `no_std`.
 //! - `cli` (default): the `ld-thermal` command-line tool (clap); implies `std`.
+//! - `hal` (default): [`hal::Outputs`], the bridge on embedded-hal 1.0 pins and PWM
+//!   (`no_std`).
 #![cfg_attr(not(feature = "std"), no_std)]
 #![deny(missing_docs)]
 #![cfg_attr(docsrs, feature(doc_cfg))]
@@ -24,6 +26,9 @@ pub mod components;
 #[cfg(feature = "std")]
 mod error;
 pub mod firmware;
+#[cfg(feature = "hal")]
+#[cfg_attr(docsrs, doc(cfg(feature = "hal")))]
+pub mod hal;
 #[cfg(feature = "std")]
 pub mod plant;
 pub mod protect;
