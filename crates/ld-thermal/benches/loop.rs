@@ -30,7 +30,7 @@ fn loops(c: &mut Criterion) {
 
     let mut g = c.benchmark_group("firmware");
     g.throughput(Throughput::Elements(1));
-    let (mut fw, _) = SimConfig::new(30.0, gains())
+    let mut fw = SimConfig::new(30.0, gains())
         .check()
         .unwrap()
         .firmware()

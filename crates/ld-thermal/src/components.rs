@@ -118,6 +118,17 @@ impl Bridge {
     pub fn output_at(&self, th: &Thermistor, t_c: f64) -> f64 {
         self.output(th.resistance(t_c))
     }
+    /// The error channel's nominal parts for the firmware's own calibration, in `f32`.
+    pub fn chain(&self, dac: &Dac, adc: &Adc) -> crate::firmware::Chain {
+        crate::firmware::Chain {
+            r1_ohm: self.r1 as f32,
+            r2_ohm: self.r2 as f32,
+            gain: self.gain() as f32,
+            dac_v_ref: dac.v_ref as f32,
+            mid_code: adc.mid_code() as f32,
+            volts_per_code: adc.lsb() as f32,
+        }
+    }
     /// dU_s/dT at `t_c`, V/K (central difference over ±1 mK).
     pub fn sensitivity(&self, th: &Thermistor, t_c: f64) -> f64 {
         (self.output_at(th, t_c + 1e-3) - self.output_at(th, t_c - 1e-3)) / 2e-3
@@ -313,6 +324,35 @@ impl Tec {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The firmware's own `f32` calibration equals the host's `f64` components: the DAC code
+    /// within one count, the slope within 1e-4 (the host's is a central difference).
+    #[test]
+    fn the_firmware_calibrates_itself_like_the_host() {
+        let (b, th, dac, adc) = (
+            Bridge::default(),
+            Thermistor::DEFAULT,
+            Dac::default(),
+            Adc::default(),
+        );
+        let ch = Monitor::default().channels(&b, &th, &adc);
+        let chain = b.chain(&dac, &adc);
+        for sp in [-10.0, 0.0, 20.0, 25.0, 30.3, 38.5, 50.0] {
+            let (cal, code) = chain.calibrate(&ch, sp as f32);
+            let want = dac.code_for(b.output_at(&th, sp));
+            assert!(
+                (i32::from(code) - i32::from(want)).abs() <= 1,
+                "{sp}: {code} vs {want}"
+            );
+            let slope = b.sensitivity(&th, sp);
+            assert!(
+                ((f64::from(cal.volts_per_kelvin) - slope) / slope).abs() < 1e-4,
+                "{sp}: {} vs {slope}",
+                cal.volts_per_kelvin
+            );
+            assert_eq!(cal.setpoint_c, sp as f32);
+        }
+    }
 
     /// The firmware's channels from the default board equal the tests' written-out ones
     /// (β fitted from 0 and 50 °C is the β thermistor's own).

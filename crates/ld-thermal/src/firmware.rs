@@ -10,7 +10,7 @@
 //! floating-point library): the step itself uses only `+ − × ÷` and comparisons.
 use core_math::pid::{IncrementalPid, Pid, ValidPidParams};
 
-use crate::protect::{Fault, Inputs, Protection, Readings};
+use crate::protect::{Channels, Fault, Inputs, Invalid, Protection, Readings, exp};
 
 /// Which way the TEC current flows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -167,6 +167,49 @@ impl Calibration {
     }
 }
 
+/// The error channel's nominal parts as the firmware knows them (`f32`): with the
+/// thermistor model of the protection channels ([`Channels`]) enough to calibrate itself
+/// for any setpoint, on the device.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Chain {
+    /// R1 of the reference half-bridge, Ω.
+    pub r1_ohm: f32,
+    /// R2 of the reference half-bridge, Ω.
+    pub r2_ohm: f32,
+    /// In-amp gain `1 + 49.4 kΩ / R_G`.
+    pub gain: f32,
+    /// The setpoint DAC's reference, V (16 bits).
+    pub dac_v_ref: f32,
+    /// The error ADC's code of zero error.
+    pub mid_code: f32,
+    /// The error ADC's volts per (averaged) code.
+    pub volts_per_code: f32,
+}
+
+impl Chain {
+    /// The calibration for `setpoint_c` and the setpoint DAC's code: the thermistor's
+    /// resistance by the β equation (`R = R0·e^{β(1/T − 1/T0)}`, [`crate::protect::exp`]),
+    /// the bridge output `U_s = G·(U_r·R/(R + R3) − U_r·R2/(R1 + R2))` and its slope
+    /// `dU_s/dT = −G·U_r·R3/(R + R3)²·β/T²·R`, all in `f32`.
+    pub fn calibrate(&self, ch: &Channels, setpoint_c: f32) -> (Calibration, u16) {
+        let k = setpoint_c + 273.15;
+        let r = ch.r0_ohm * exp(ch.beta_k * (1.0 / k - 1.0 / (ch.t0_c + 273.15)));
+        let (u, r3) = (ch.u_ref_v, ch.r3_ohm);
+        let u_s = self.gain * (u * r / (r + r3) - u * self.r2_ohm / (self.r1_ohm + self.r2_ohm));
+        let slope = -self.gain * u * r3 / ((r + r3) * (r + r3)) * ch.beta_k / (k * k) * r;
+        let code = (u_s / self.dac_v_ref * 65536.0 + 0.5).clamp(0.0, 65535.0) as u16;
+        (
+            Calibration {
+                setpoint_c,
+                mid_code: self.mid_code,
+                volts_per_code: self.volts_per_code,
+                volts_per_kelvin: slope,
+            },
+            code,
+        )
+    }
+}
+
 /// A temperature controller: setpoint and measurement in °C → drive in [−1, 1]
 /// (positive heats the mount, negative cools it).
 #[derive(Debug, Clone)]
@@ -292,6 +335,13 @@ pub struct Firmware {
     pub protection: Protection,
     /// The drive commanded at the last step (what the protections judge), in [−1, 1].
     pub last_drive: f32,
+    /// The error channel's parts, for calibrating at run time.
+    pub chain: Chain,
+    /// The setpoint asked for ([`Firmware::set_setpoint`]); the loop's setpoint
+    /// (`calibration.setpoint_c`) moves toward it at most `limits.setpoint_slew_c_per_s`.
+    pub target_c: f32,
+    /// The setpoint DAC's code now.
+    pub dac_code: u16,
 }
 
 /// One control step's outcome.
@@ -309,13 +359,69 @@ pub struct Step {
     pub stable: bool,
     /// The protections' readings (the thermistor's node, the TEC current, the supply).
     pub readings: Readings,
+    /// The setpoint DAC's code for the next step.
+    pub dac_code: u16,
 }
 
 impl Firmware {
+    /// A firmware calibrated for `setpoint_c` (refused outside the protections' limits),
+    /// starting bumplessly from zero drive.
+    pub fn new(
+        chain: Chain,
+        protection: Protection,
+        controller: Controller,
+        pwm: DitheredPwm,
+        setpoint_c: f32,
+    ) -> Result<Self, Invalid> {
+        let mut fw = Self {
+            calibration: chain.calibrate(protection.channels(), 25.0).0,
+            controller,
+            pwm,
+            started: false,
+            protection,
+            last_drive: 0.0,
+            chain,
+            target_c: 25.0,
+            dac_code: 0,
+        };
+        fw.set_setpoint(setpoint_c)?;
+        let (calibration, dac_code) = fw.chain.calibrate(fw.protection.channels(), setpoint_c);
+        (fw.calibration, fw.dac_code) = (calibration, dac_code);
+        Ok(fw)
+    }
+
+    /// Asks for a new setpoint (a command): refused (naming `setpoint`) unless finite and
+    /// within the protections' `min_c..=max_c`. The loop's setpoint then moves toward it at
+    /// most `setpoint_slew_c_per_s`, recalibrating and moving the DAC every step.
+    pub fn set_setpoint(&mut self, setpoint_c: f32) -> Result<(), Invalid> {
+        let l = self.protection.limits();
+        if !(setpoint_c >= l.min_c && setpoint_c <= l.max_c) {
+            return Err(Invalid {
+                name: "setpoint",
+                value: setpoint_c,
+            });
+        }
+        self.target_c = setpoint_c;
+        Ok(())
+    }
+
     /// One control step from the averaged ADC code of the error channel and the
     /// protection channels' codes.
     pub fn step(&mut self, error_code: f32, monitor: &Inputs) -> Step {
         let readings = self.protection.channels().convert(monitor);
+        if self.calibration.setpoint_c != self.target_c {
+            // the setpoint's slew: this step's share of the way, then the DAC follows
+            let l = self.protection.limits();
+            let max = l.setpoint_slew_c_per_s * self.protection.period_s();
+            let d = (self.target_c - self.calibration.setpoint_c).clamp(-max, max);
+            let sp = if d == self.target_c - self.calibration.setpoint_c {
+                self.target_c
+            } else {
+                self.calibration.setpoint_c + d
+            };
+            (self.calibration, self.dac_code) =
+                self.chain.calibrate(self.protection.channels(), sp);
+        }
         let sp = self.calibration.setpoint_c;
         let t = self.calibration.temperature(error_code);
         let fault = self.protection.check(&readings, sp, t, self.last_drive);
@@ -361,6 +467,7 @@ impl Firmware {
             laser_enable: fault.is_none(),
             stable: self.protection.stable(),
             readings,
+            dac_code: self.dac_code,
         }
     }
 }
@@ -491,6 +598,69 @@ mod tests {
         }
     }
 
+    /// The paper's bridge (R1 = R2 = 10 kΩ, G = 1 + 49.4/25), the 16-bit 5 V DAC, the 12-bit
+    /// 3.3 V ADC around 1.65 V.
+    fn board_chain() -> Chain {
+        Chain {
+            r1_ohm: 10e3,
+            r2_ohm: 10e3,
+            gain: 1.0 + 49.4 / 25.0,
+            dac_v_ref: 5.0,
+            mid_code: 2048.0,
+            volts_per_code: 3.3 / 4096.0,
+        }
+    }
+
+    #[test]
+    fn a_new_setpoint_slews_and_moves_the_dac() {
+        let limits = crate::protect::Limits {
+            setpoint_slew_c_per_s: 1.0,
+            ..Default::default()
+        };
+        let ch = crate::protect::board_channels();
+        let prm = PidParams::new(0.5f32)
+            .output_limits(-1.0, 1.0)
+            .check()
+            .unwrap();
+        let pwm = DitheredPwm {
+            timer: PwmTimer { period: 400 },
+            periods_per_step: 1,
+        };
+        let mut fw = Firmware::new(
+            board_chain(),
+            Protection::new(limits, ch, 0.01).unwrap(),
+            Controller::pid(prm),
+            pwm,
+            25.0,
+        )
+        .unwrap();
+        let at25 = fw.dac_code;
+        // outside the limits, or not a number: refused by name, the setpoint kept
+        for bad in [55.0, -20.0, f32::NAN] {
+            assert_eq!(fw.set_setpoint(bad).unwrap_err().name, "setpoint");
+        }
+        assert_eq!(fw.target_c, 25.0);
+        let node = 5.0 * 10e3 / (10e3 + 4900.0);
+        let good = Inputs {
+            thermistor_code: node / ch.node_v_per_code,
+            current_code: 2048.0 - 0.5 / ch.amps_per_code,
+            supply_code: 5.0 / ch.supply_v_per_code,
+        };
+        fw.set_setpoint(20.0).unwrap();
+        // 1 K/s at 10 ms: 0.01 K a step, 20 °C after 500 steps and not before
+        let mut codes = Vec::new();
+        for k in 1..=600 {
+            let s = fw.step(2048.0, &good);
+            codes.push(s.dac_code);
+            let want = (25.0 - 0.01 * k as f32).max(20.0);
+            assert!((fw.calibration.setpoint_c - want).abs() < 1e-3, "{k}");
+        }
+        assert_eq!(fw.calibration.setpoint_c, 20.0);
+        // colder: the NTC's resistance and the bridge output rise, and so does the DAC code,
+        // monotonically
+        assert!(codes.windows(2).all(|w| w[1] >= w[0]) && *codes.last().unwrap() > at25);
+    }
+
     #[test]
     fn firmware_step_signs() {
         let cal = Calibration {
@@ -520,6 +690,9 @@ mod tests {
             started: true,
             protection: Protection::new(limits, channels, 0.01).unwrap(),
             last_drive: 0.0,
+            chain: board_chain(),
+            target_c: 25.0,
+            dac_code: 0,
         };
         // the thermistor at 25 °C, 1 A of cooling current, a 5 V supply
         let node = 5.0 * 10e3 / (10e3 + 4900.0);

@@ -65,6 +65,9 @@ pub struct Limits {
     pub min_supply_v: f32,
     /// Soft start: time from zero to full drive, s.
     pub soft_start_s: f32,
+    /// Fastest change of the loop's setpoint after a new one is asked for, K/s (infinite: a
+    /// step).
+    pub setpoint_slew_c_per_s: f32,
     /// "Temperature stable": within this distance of the setpoint, K …
     pub stable_band_c: f32,
     /// … for this long, s.
@@ -76,7 +79,8 @@ impl Default for Limits {
     /// diode's datasheet); open above 300 kΩ, short below 250 Ω, 5 samples; runaway watch
     /// beyond 1 °C under ≥ 95 % drive, 0.5 °C of progress in 20 s, reversed at 0.5 °C the
     /// wrong way; TEC open at ≥ 20 % drive and < 0.05 A; the TEC1-12706's maxima (6 A both
-    /// ways, 15.4 V); supply ≥ 4 V (of 5); soft start 2 s; stable within 0.03 °C for 5 s.
+    /// ways, 15.4 V); supply ≥ 4 V (of 5); soft start 2 s; no setpoint slew limit (a new
+    /// setpoint is a step); stable within 0.03 °C for 5 s.
     fn default() -> Self {
         Self {
             min_c: -10.0,
@@ -96,6 +100,7 @@ impl Default for Limits {
             max_tec_v: 15.4,
             min_supply_v: 4.0,
             soft_start_s: 2.0,
+            setpoint_slew_c_per_s: f32::INFINITY,
             stable_band_c: 0.03,
             stable_s: 5.0,
         }
@@ -145,6 +150,9 @@ impl Limits {
             if !(v.is_finite() && v > 0.0) {
                 return bad(name, v);
             }
+        }
+        if self.setpoint_slew_c_per_s.is_nan() || self.setpoint_slew_c_per_s <= 0.0 {
+            return bad("setpoint_slew_c_per_s", self.setpoint_slew_c_per_s);
         }
         for (name, v) in [
             ("watch_drive", self.watch_drive),
@@ -341,6 +349,31 @@ pub fn ln(x: f32) -> f32 {
     series + e as f32 * core::f32::consts::LN_2
 }
 
+/// `e^x` in `f32` without `std` (`x = k·ln 2 + r`, |r| ≤ ln 2 / 2, then `e^r` by its series
+/// to r⁷ and `2^k` from the exponent bits): relative error below 1e-6 where the result is a
+/// normal number; 0 below, infinity above, NaN for NaN.
+pub fn exp(x: f32) -> f32 {
+    if x.is_nan() {
+        return x;
+    }
+    if x > 88.7 {
+        return f32::INFINITY;
+    }
+    if x < -87.3 {
+        return 0.0;
+    }
+    let kf = x * core::f32::consts::LOG2_E;
+    let k = (if kf < 0.0 { kf - 0.5 } else { kf + 0.5 }) as i32;
+    // r = x − k·ln 2 in two parts, so that r keeps its low bits
+    let r = (x - k as f32 * 0.693_145_75) - k as f32 * 1.428_606_8e-6;
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (1.0 / 6.0
+                    + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r / 5040.0))))));
+    p * f32::from_bits(((k + 127) as u32) << 23)
+}
+
 /// A runaway watch: saturated drive toward the setpoint, since `since_s`, from error `e0`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Watch {
@@ -422,6 +455,11 @@ impl Protection {
     /// The channels' conversion.
     pub fn channels(&self) -> &Channels {
         &self.channels
+    }
+
+    /// The control period, s.
+    pub fn period_s(&self) -> f32 {
+        self.period_s
     }
 
     /// The latched fault, if any.
@@ -618,6 +656,26 @@ pub(crate) fn board_channels() -> Channels {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn exp_matches_the_library() {
+        let mut worst = 0f64;
+        let mut x = -87.0f32;
+        while x < 88.0 {
+            let want = f64::from(x).exp();
+            worst = worst.max(((f64::from(exp(x)) - want) / want).abs());
+            x += 0.0137;
+        }
+        assert!(worst < 1e-6, "{worst}");
+        assert_eq!(exp(0.0), 1.0);
+        assert_eq!(exp(100.0), f32::INFINITY);
+        assert_eq!(exp(-100.0), 0.0);
+        assert!(exp(f32::NAN).is_nan());
+        // ln and exp invert each other
+        for v in [0.37f32, 1.0, 250.0, 10e3, 300e3] {
+            assert!((exp(ln(v)) / v - 1.0).abs() < 1e-5, "{v}");
+        }
+    }
 
     #[test]
     fn ln_matches_the_library() {
@@ -823,6 +881,11 @@ mod tests {
         let name = |l: Limits| Protection::new(l, board_channels(), 0.01).unwrap_err().name;
         assert_eq!(name(Limits { max_c: -20.0, ..l }), "max_c");
         assert_eq!(name(Limits { samples: 0, ..l }), "samples");
+        let slew = Limits {
+            setpoint_slew_c_per_s: 0.0,
+            ..l
+        };
+        assert_eq!(name(slew), "setpoint_slew_c_per_s");
         assert_eq!(
             name(Limits {
                 watch_drive: 1.5,

@@ -7,7 +7,7 @@ use core_math::validate::ParamGuard;
 
 use crate::Error;
 use crate::components::{Adc, Bridge, Dac, Monitor, Thermistor};
-use crate::firmware::{Calibration, Controller, Direction, DitheredPwm, Firmware, PwmTimer};
+use crate::firmware::{Controller, Direction, DitheredPwm, Firmware, PwmTimer};
 use crate::plant::{PlantParams, PlantState};
 use crate::protect::{Fault, Inputs, Limits, Protection};
 
@@ -322,17 +322,7 @@ impl SimConfig {
     }
 
     /// The firmware for this configuration (calibration at the setpoint, controller, PWM).
-    fn firmware(&self) -> Result<(Firmware, f64), Error> {
-        let dac_code = self
-            .dac
-            .code_for(self.bridge.output_at(&self.thermistor, self.setpoint_c));
-        let u_dac = self.dac.voltage(dac_code);
-        let calibration = Calibration {
-            setpoint_c: self.setpoint_c as f32,
-            mid_code: self.adc.mid_code() as f32,
-            volts_per_code: self.adc.lsb() as f32,
-            volts_per_kelvin: self.bridge.sensitivity(&self.thermistor, self.setpoint_c) as f32,
-        };
+    fn firmware(&self) -> Result<Firmware, Error> {
         let h = self.control_period_s as f32;
         let g = self.gains;
         let ti = g.ti.map_or(f32::INFINITY, |t| t as f32);
@@ -379,17 +369,14 @@ impl SimConfig {
             .monitor
             .channels(&self.bridge, &self.thermistor, &self.adc);
         let protection = Protection::new(self.limits, channels, h)?;
-        Ok((
-            Firmware {
-                calibration,
-                controller,
-                pwm,
-                started: false,
-                protection,
-                last_drive: 0.0,
-            },
-            u_dac,
-        ))
+        let chain = self.bridge.chain(&self.dac, &self.adc);
+        Ok(Firmware::new(
+            chain,
+            protection,
+            controller,
+            pwm,
+            self.setpoint_c as f32,
+        )?)
     }
 }
 
@@ -492,9 +479,9 @@ impl Simulation {
         &self.0
     }
 
-    /// The firmware this run flashes (calibration at the setpoint, controller, PWM) and the
-    /// setpoint DAC's voltage.
-    pub fn firmware(&self) -> Result<(Firmware, f64), Error> {
+    /// The firmware this run flashes (calibrated on the device for the setpoint, controller,
+    /// PWM, protections).
+    pub fn firmware(&self) -> Result<Firmware, Error> {
         self.0.firmware()
     }
 }
@@ -502,7 +489,7 @@ impl Simulation {
 /// Runs the closed loop.
 pub fn simulate(sim: &Simulation) -> Result<SimResult, Error> {
     let cfg = sim.config();
-    let (mut fw, u_dac) = cfg.firmware()?;
+    let mut fw = cfg.firmware()?;
     let mut rng = FastNormal::new(cfg.seed);
     // the protection channels' noise from a stream of its own: the control channel's noise
     // is the same with and without them
@@ -551,6 +538,8 @@ pub fn simulate(sim: &Simulation) -> Result<SimResult, Error> {
             r / (r + b.r3)
         };
         let u_s = b.gain() * b.u_ref * (node - b.r2 / (b.r1 + b.r2));
+        // the setpoint DAC as the firmware set it
+        let u_dac = cfg.dac.voltage(fw.dac_code);
         let code = cfg.adc.read(u_s - u_dac, &mut rng);
         // the bridge's output current from the last step's drive (positive cools): the
         // module's, reversed when its leads are, none when it is disconnected
