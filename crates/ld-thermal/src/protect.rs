@@ -374,10 +374,10 @@ pub fn exp(x: f32) -> f32 {
     p * f32::from_bits(((k + 127) as u32) << 23)
 }
 
-/// A runaway watch: saturated drive toward the setpoint, since `since_s`, from error `e0`.
+/// A runaway watch: saturated drive toward the setpoint, since step `since`, from error `e0`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Watch {
-    since_s: f32,
+    since: u32,
     e0: f32,
 }
 
@@ -394,11 +394,14 @@ pub struct Protection {
     /// Whether any of `counts` is non-zero.
     counting: bool,
     /// Time since start or the last clear, s.
-    running_s: f32,
+    /// Steps since start or the last clear, saturating (the soft start).
+    running: u32,
+    /// Steps, wrapping (the watch's clock: differences stay right across the wrap).
+    clock: u32,
     watch: Option<Watch>,
     /// The current limit's scale of the drive (1 = unlimited).
     current_scale: f32,
-    stable_for_s: f32,
+    stable_for: u32,
 }
 
 impl Protection {
@@ -440,10 +443,11 @@ impl Protection {
             fault: None,
             counts: [0; 7],
             counting: false,
-            running_s: 0.0,
+            running: 0,
+            clock: 0,
             watch: None,
             current_scale: 1.0,
-            stable_for_s: 0.0,
+            stable_for: 0,
         })
     }
 
@@ -462,6 +466,16 @@ impl Protection {
         self.period_s
     }
 
+    /// A duration in whole steps (at least 1).
+    fn steps(&self, s: f32) -> u32 {
+        let n = s / self.period_s + 0.5;
+        if n >= u32::MAX as f32 {
+            u32::MAX
+        } else {
+            (n as u32).max(1)
+        }
+    }
+
     /// The latched fault, if any.
     pub fn fault(&self) -> Option<Fault> {
         self.fault
@@ -469,7 +483,7 @@ impl Protection {
 
     /// Whether the temperature has been within the stable band for the stable time.
     pub fn stable(&self) -> bool {
-        self.fault.is_none() && self.stable_for_s >= self.limits.stable_s
+        self.fault.is_none() && self.stable_for >= self.steps(self.limits.stable_s)
     }
 
     /// Clears a latched fault (a command): the soft start and the watches start over.
@@ -477,10 +491,10 @@ impl Protection {
         self.fault = None;
         self.counts = [0; 7];
         self.counting = false;
-        self.running_s = 0.0;
+        self.running = 0;
         self.watch = None;
         self.current_scale = 1.0;
-        self.stable_for_s = 0.0;
+        self.stable_for = 0;
     }
 
     /// Runs every check on this step's readings, with the setpoint, the loop's own
@@ -543,7 +557,9 @@ impl Protection {
                 }
             }
         }
-        self.running_s += self.period_s;
+        // time in whole steps (an f32 sum of periods stops growing after a few days)
+        self.running = self.running.saturating_add(1);
+        self.clock = self.clock.wrapping_add(1);
         // the watch: saturated drive that should reduce the error (heating when cold)
         let watched = valid && abs(drive) >= l.watch_drive && {
             let e = self.channels.temperature(r.node_v) - setpoint_c;
@@ -552,7 +568,7 @@ impl Protection {
                 match self.watch {
                     None => {
                         self.watch = Some(Watch {
-                            since_s: self.running_s,
+                            since: self.clock,
                             e0: abs(e),
                         })
                     }
@@ -563,10 +579,10 @@ impl Protection {
                         if abs(e) <= w.e0 - l.progress_c {
                             // progress made: watch the next stretch
                             self.watch = Some(Watch {
-                                since_s: self.running_s,
+                                since: self.clock,
                                 e0: abs(e),
                             });
-                        } else if self.running_s - w.since_s >= l.watch_period_s {
+                        } else if self.clock.wrapping_sub(w.since) >= self.steps(l.watch_period_s) {
                             return self.trip(Fault::ThermalRunaway);
                         }
                     }
@@ -580,9 +596,9 @@ impl Protection {
             self.watch = None;
         }
         if valid && abs(estimate_c - setpoint_c) <= l.stable_band_c {
-            self.stable_for_s += self.period_s;
+            self.stable_for = self.stable_for.saturating_add(1);
         } else {
-            self.stable_for_s = 0.0;
+            self.stable_for = 0;
         }
         None
     }
@@ -590,7 +606,7 @@ impl Protection {
     fn trip(&mut self, f: Fault) -> Option<Fault> {
         self.fault = Some(f);
         self.watch = None;
-        self.stable_for_s = 0.0;
+        self.stable_for = 0;
         self.fault
     }
 
@@ -615,8 +631,9 @@ impl Protection {
             self.current_scale = (self.current_scale + 0.01).min(1.0);
         }
         // (divisions only while they bind)
-        let soft = if self.running_s < l.soft_start_s {
-            self.running_s / l.soft_start_s
+        let ramp = self.steps(l.soft_start_s);
+        let soft = if self.running < ramp {
+            self.running as f32 / ramp as f32
         } else {
             1.0
         };
@@ -826,6 +843,31 @@ mod tests {
                 assert_eq!(p.check(&readings(15.0, 2.0), 20.0, 15.0, drive), None);
             }
         }
+    }
+
+    #[test]
+    fn the_watch_keeps_time_after_months_of_running() {
+        // the watch's clock wraps (497 days at 100 Hz): a runaway across the wrap still trips
+        // after its period, and the soft start stays done
+        let l = Limits::default();
+        let steps = (l.watch_period_s / 0.01) as usize;
+        let mut p = protection(l);
+        p.clock = u32::MAX - 100;
+        p.running = u32::MAX;
+        let mut tripped = None;
+        for k in 0..steps + 10 {
+            tripped = p.check(&readings(15.0, -2.0), 20.0, 15.0, 1.0);
+            if tripped.is_some() {
+                assert!(k + 1 >= steps - 1, "tripped early at {k}");
+                break;
+            }
+            assert_eq!(
+                p.limit(1.0, &readings(15.0, -2.0)),
+                1.0,
+                "soft start came back"
+            );
+        }
+        assert_eq!(tripped, Some(Fault::ThermalRunaway));
     }
 
     #[test]
