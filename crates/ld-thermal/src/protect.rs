@@ -800,21 +800,27 @@ mod tests {
         }
     }
 
+    /// Heating at full drive from 5 K below without progress trips a runaway after the
+    /// watch period and not before (`each` runs after every step that did not trip).
+    fn runaway_after_the_period(p: &mut Protection, mut each: impl FnMut(&mut Protection)) {
+        let steps = (p.limits.watch_period_s / 0.01) as usize;
+        for k in 0..steps + 10 {
+            if let Some(f) = p.check(&readings(15.0, -2.0), 20.0, 15.0, 1.0) {
+                assert!(k + 1 >= steps - 1, "tripped early at {k}");
+                assert_eq!(f, Fault::ThermalRunaway);
+                return;
+            }
+            each(p);
+        }
+        panic!("no runaway after {} steps", steps + 10);
+    }
+
     #[test]
     fn the_watch_tells_runaway_from_a_reversed_tec() {
         let l = Limits::default();
         let steps = (l.watch_period_s / 0.01) as usize;
         // heating at full drive from 5 K below: no progress → runaway after the period
-        let mut p = protection(l);
-        let mut tripped = None;
-        for k in 0..steps + 10 {
-            tripped = p.check(&readings(15.0, -2.0), 20.0, 15.0, 1.0);
-            if tripped.is_some() {
-                assert!(k + 1 >= steps - 1, "tripped early at {k}");
-                break;
-            }
-        }
-        assert_eq!(tripped, Some(Fault::ThermalRunaway));
+        runaway_after_the_period(&mut protection(l), |_| {});
         // enough progress every period: never trips
         let mut p = protection(l);
         for k in 0..10 * steps {
@@ -850,24 +856,16 @@ mod tests {
         // the watch's clock wraps (497 days at 100 Hz): a runaway across the wrap still trips
         // after its period, and the soft start stays done
         let l = Limits::default();
-        let steps = (l.watch_period_s / 0.01) as usize;
         let mut p = protection(l);
         p.clock = u32::MAX - 100;
         p.running = u32::MAX;
-        let mut tripped = None;
-        for k in 0..steps + 10 {
-            tripped = p.check(&readings(15.0, -2.0), 20.0, 15.0, 1.0);
-            if tripped.is_some() {
-                assert!(k + 1 >= steps - 1, "tripped early at {k}");
-                break;
-            }
+        runaway_after_the_period(&mut p, |p| {
             assert_eq!(
                 p.limit(1.0, &readings(15.0, -2.0)),
                 1.0,
                 "soft start came back"
             );
-        }
-        assert_eq!(tripped, Some(Fault::ThermalRunaway));
+        });
     }
 
     #[test]
