@@ -361,6 +361,8 @@ pub struct Step {
     pub readings: Readings,
     /// The setpoint DAC's code for the next step.
     pub dac_code: u16,
+    /// The loop's temperature estimate from the error channel, °C.
+    pub temperature_c: f32,
 }
 
 impl Firmware {
@@ -468,6 +470,7 @@ impl Firmware {
             stable: self.protection.stable(),
             readings,
             dac_code: self.dac_code,
+            temperature_c: t,
         }
     }
 }

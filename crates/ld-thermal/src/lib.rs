@@ -32,6 +32,7 @@ pub mod hal;
 #[cfg(feature = "std")]
 pub mod plant;
 pub mod protect;
+pub mod protocol;
 #[cfg(feature = "std")]
 pub mod sim;
 #[cfg(feature = "std")]

@@ -466,6 +466,14 @@ impl Protection {
         self.period_s
     }
 
+    /// Replaces the limits at run time (a command), checked as [`Protection::new`] checks
+    /// them; the state (a latched fault, the watch, the counts) is kept.
+    pub fn set_limits(&mut self, limits: Limits) -> Result<(), Invalid> {
+        let p = Protection::new(limits, self.channels, self.period_s)?;
+        (self.limits, self.bands) = (p.limits, p.bands);
+        Ok(())
+    }
+
     /// A duration in whole steps (at least 1).
     fn steps(&self, s: f32) -> u32 {
         let n = s / self.period_s + 0.5;

@@ -10,6 +10,7 @@ use crate::components::{Adc, Bridge, Dac, Monitor, Thermistor};
 use crate::firmware::{Controller, Direction, DitheredPwm, Firmware, PwmTimer};
 use crate::plant::{PlantParams, PlantState};
 use crate::protect::{Fault, Inputs, Limits, Protection};
+use crate::protocol::{Decoder, Link, MAX_FRAME, Message};
 
 /// The settling band of the targets, °C.
 pub const BAND_C: f64 = 0.03;
@@ -192,6 +193,12 @@ pub struct SimConfig {
     pub limits: Limits,
     /// Faults injected during the run.
     pub faults: Vec<Injection>,
+    /// Commands a host sends over the serial protocol, with their times (s); the device's
+    /// answers and status records come back in [`SimResult::received`].
+    #[serde(skip)]
+    pub commands: Vec<(f64, Message)>,
+    /// Steps between the device's status records (0: none).
+    pub status_period: u32,
 }
 
 impl SimConfig {
@@ -222,6 +229,8 @@ impl SimConfig {
             monitor: Monitor::default(),
             limits: Limits::default(),
             faults: Vec::new(),
+            commands: Vec::new(),
+            status_period: 0,
         }
     }
 
@@ -237,6 +246,15 @@ impl SimConfig {
                 value: self.setpoint_c,
                 reason: "outside the diode's limits (limits.min_c..limits.max_c)",
             });
+        }
+        for &(at, _) in &self.commands {
+            if !(at.is_finite() && at >= 0.0) {
+                return Err(Error::InvalidParameter {
+                    name: "commands.at_s",
+                    value: at,
+                    reason: "must be finite and ≥ 0",
+                });
+            }
         }
         for f in &self.faults {
             if !(f.at_s.is_finite() && f.at_s >= 0.0) {
@@ -457,6 +475,9 @@ pub struct SimResult {
     pub max_diode_temperature_c: f64,
     /// The largest |duty| applied after the fault was latched (0 when the drive went off).
     pub drive_after_fault: f64,
+    /// What the host decoded from the device's serial output, with the times (s).
+    #[serde(skip)]
+    pub received: Vec<(f64, Message)>,
 }
 
 impl ParamGuard for SimConfig {
@@ -510,8 +531,32 @@ pub fn simulate(sim: &Simulation) -> Result<SimResult, Error> {
     let mut applied = 0.0f64;
     let th = &cfg.thermistor;
     let b = &cfg.bridge;
+    // the serial link: the device's end, the host's decoder, the commands in time order
+    let (mut link, mut host) = (Link::new(cfg.status_period), Decoder::default());
+    let mut received = Vec::new();
+    let mut commands = cfg.commands.clone();
+    commands.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut pending = commands.iter().peekable();
+    let mut wire = |m: &Message, t: f64, received: &mut Vec<(f64, Message)>| {
+        let mut buf = [0u8; MAX_FRAME];
+        let n = m.encode(&mut buf);
+        for &byte in &buf[..n] {
+            if let Some(Ok(m)) = host.push(byte) {
+                received.push((t, m));
+            }
+        }
+    };
     for k in 0..steps {
         let t = k as f64 * h;
+        while let Some((_, m)) = pending.next_if(|c| c.0 <= t) {
+            let mut buf = [0u8; MAX_FRAME];
+            let n = m.encode(&mut buf);
+            for &byte in &buf[..n] {
+                if let Some(answer) = link.receive(byte, &mut fw) {
+                    wire(&answer, t, &mut received);
+                }
+            }
+        }
         let on = |kind: FaultKind| cfg.faults.iter().any(|f| f.kind == kind && f.at_s <= t);
         let mut ambient = cfg.ambient_c
             + cfg
@@ -572,6 +617,9 @@ pub fn simulate(sim: &Simulation) -> Result<SimResult, Error> {
                 as f32,
         };
         let step = fw.step(code as f32, &monitor);
+        if let Some(m) = link.after_step(&step, &fw) {
+            wire(&m, t, &mut received);
+        }
         let c = step.command;
         let duty = f64::from(fw.pwm.mean_duty(c.compare, c.extra));
         let drive = match c.direction {
@@ -652,5 +700,6 @@ pub fn simulate(sim: &Simulation) -> Result<SimResult, Error> {
         faults,
         max_diode_temperature_c: max_diode,
         drive_after_fault: drive_after,
+        received,
     })
 }

@@ -5,6 +5,8 @@
 //!     [--controller pid|incremental|onoff|p|paper] [--gains auto|KP,TI,TD] [--tune simc|relay]
 //!     [--seed N] [--fault KIND@SECONDS]... [--csv TRACE.csv] [--json]
 //! ld-thermal tune [--method simc|relay] [--ambient C] [--setpoint C] [--json]
+//! ld-thermal monitor (--sim | --serial DEV) [--setpoint C] [--duration S] [--seconds S]
+//!     [--period STEPS] [--set ID=VALUE[@SECONDS]]... [--fault KIND@SECONDS]... [--csv OUT]
 //! ld-thermal completions SHELL
 //! ```
 //! Exit codes: 0, 1 for bad input (one line on stderr), 2 for a usage error.
@@ -15,6 +17,7 @@ use anyhow::{Context, Result, bail};
 use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
 use core_math::validate::ParamGuard;
 use ld_thermal::plant::PlantParams;
+use ld_thermal::protocol::{Decoder, MAX_FRAME, Message};
 use ld_thermal::sim::{ControllerKind, Gains, Injection, SimConfig, simulate};
 use ld_thermal::tune::{self, Method};
 use patharg::OutputArg;
@@ -65,6 +68,9 @@ enum Verb {
         #[arg(long)]
         json: bool,
     },
+    /// Talk to a controller over its serial protocol and log its status records as CSV:
+    /// a simulated one (`--sim`) or a device (`--serial DEV`, a tty set up with `stty`).
+    Monitor(MonitorArgs),
     /// Print a shell completion script.
     Completions {
         /// bash, zsh, fish, elvish or powershell.
@@ -142,6 +148,178 @@ struct SimArgs {
     /// Print JSON (the metrics and the trace).
     #[arg(long)]
     json: bool,
+}
+
+/// `--set ID=VALUE[@SECONDS]`: a parameter write, at a time (the simulator) or at once.
+#[derive(Clone, Copy)]
+struct SetArg {
+    id: u8,
+    value: f32,
+    at_s: f64,
+}
+
+fn parse_set(s: &str) -> Result<SetArg, String> {
+    let (what, at) = s.split_once('@').unwrap_or((s, "0"));
+    let (id, value) = what
+        .split_once('=')
+        .ok_or_else(|| format!("`{s}`: expected ID=VALUE[@SECONDS]"))?;
+    let id: u8 = id
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}`: the id `{id}` is not a number 0-255"))?;
+    let value: f32 = value
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}`: `{value}` is not a number"))?;
+    let at_s: f64 = at
+        .parse()
+        .ok()
+        .filter(|t: &f64| t.is_finite() && *t >= 0.0)
+        .ok_or_else(|| format!("`{s}`: `{at}` is not a time ≥ 0 s"))?;
+    Ok(SetArg { id, value, at_s })
+}
+
+/// The monitor verb's arguments.
+#[derive(clap::Args)]
+#[command(group(clap::ArgGroup::new("device").required(true).args(["sim", "serial"])))]
+struct MonitorArgs {
+    /// A simulated controller (the firmware on the simulated plant, behind the protocol).
+    #[arg(long)]
+    sim: bool,
+    /// A device's serial port (its speed set beforehand, e.g. `stty -F DEV 115200 raw`).
+    #[arg(long, value_name = "DEV")]
+    serial: Option<std::path::PathBuf>,
+    /// `--sim`: the setpoint, °C.
+    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
+    setpoint: f64,
+    /// `--sim`: simulated time, s.
+    #[arg(long, default_value_t = 60.0)]
+    duration: f64,
+    /// `--serial`: how long to listen, s.
+    #[arg(long, default_value_t = 10.0)]
+    seconds: f64,
+    /// `--sim`: control steps between status records.
+    #[arg(long, default_value_t = 100)]
+    period: u32,
+    /// A parameter write (repeatable): ID=VALUE, at SECONDS into the run with `--sim`
+    /// (ids: 1 setpoint, 2 min_c, 3 max_c, 4 slew, 5 heating A, 6 cooling A, 7 TEC V,
+    /// 8 status period).
+    #[arg(long = "set", value_name = "ID=VALUE[@SECONDS]", value_parser = parse_set)]
+    sets: Vec<SetArg>,
+    /// `--sim`: inject a fault (repeatable), as for `simulate`.
+    #[arg(long = "fault", value_name = "KIND@SECONDS")]
+    faults: Vec<Injection>,
+    /// Write the status records as CSV (`-`: standard output).
+    #[arg(long)]
+    csv: Option<OutputArg>,
+}
+
+/// The CSV of status records, and one line per other answer.
+fn monitor_report(received: &[(f64, Message)], csv: Option<&OutputArg>) -> Result<String> {
+    let mut rows =
+        String::from("t_s,step,temperature_c,setpoint_c,drive,current_a,supply_v,fault,stable\n");
+    let mut lines = Vec::new();
+    let mut n = 0;
+    for (t, m) in received {
+        match m {
+            Message::Status(s) => {
+                n += 1;
+                rows.push_str(&format!(
+                    "{t},{},{},{},{},{},{},{},{}\n",
+                    s.step,
+                    s.temperature_c,
+                    s.setpoint_c,
+                    s.drive,
+                    s.current_a,
+                    s.supply_v,
+                    s.fault,
+                    u8::from(s.stable)
+                ));
+            }
+            other => lines.push(format!("{t:.2} s: {other:?}")),
+        }
+    }
+    if let Some(out) = csv {
+        out.create()
+            .and_then(|mut f| f.write_all(rows.as_bytes()))
+            .with_context(|| format!("cannot write {out}"))?;
+        if out.is_stdout() {
+            return Ok(lines.join("\n"));
+        }
+    }
+    lines.push(format!("{n} status records"));
+    Ok(lines.join("\n"))
+}
+
+fn monitor_cmd(a: MonitorArgs) -> Result<String> {
+    let received = if let Some(dev) = &a.serial {
+        serial_monitor(dev, &a.sets, a.seconds)?
+    } else {
+        let plant = PlantParams::default();
+        let gains = tune::auto_gains(&plant, 25.0, a.setpoint, Method::Simc)?;
+        let mut cfg = SimConfig::new(a.setpoint, gains);
+        cfg.duration_s = a.duration;
+        cfg.status_period = a.period;
+        cfg.faults = a.faults.clone();
+        cfg.commands = a
+            .sets
+            .iter()
+            .map(|s| (s.at_s, Message::Set(s.id, s.value)))
+            .collect();
+        simulate(&cfg.check()?)?.received
+    };
+    monitor_report(&received, a.csv.as_ref())
+}
+
+/// Writes the parameter writes to `dev`, then decodes what it sends for `seconds`.
+fn serial_monitor(
+    dev: &std::path::Path,
+    sets: &[SetArg],
+    seconds: f64,
+) -> Result<Vec<(f64, Message)>> {
+    use std::io::Read;
+    if !(seconds.is_finite() && seconds > 0.0) {
+        bail!("--seconds {seconds}: must be finite and > 0");
+    }
+    let mut port = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(dev)
+        .with_context(|| format!("cannot open {}", dev.display()))?;
+    for s in sets {
+        let mut buf = [0u8; MAX_FRAME];
+        let n = Message::Set(s.id, s.value).encode(&mut buf);
+        port.write_all(&buf[..n])
+            .with_context(|| format!("cannot write to {}", dev.display()))?;
+    }
+    // the reads block: a thread reads, the caller stops listening at the deadline
+    let (tx, rx) = std::sync::mpsc::channel::<Vec<u8>>();
+    std::thread::spawn(move || {
+        let mut buf = [0u8; 256];
+        while let Ok(n) = port.read(&mut buf) {
+            if n == 0 || tx.send(buf[..n].to_vec()).is_err() {
+                break;
+            }
+        }
+    });
+    let start = std::time::Instant::now();
+    let deadline = std::time::Duration::from_secs_f64(seconds);
+    let (mut host, mut received) = (Decoder::default(), Vec::new());
+    while let Some(left) = deadline.checked_sub(start.elapsed()) {
+        match rx.recv_timeout(left) {
+            Ok(bytes) => {
+                let t = start.elapsed().as_secs_f64();
+                received.extend(
+                    bytes
+                        .iter()
+                        .filter_map(|&b| host.push(b)?.ok())
+                        .map(|m| (t, m)),
+                );
+            }
+            Err(_) => break,
+        }
+    }
+    Ok(received)
 }
 
 fn simulate_cmd(a: SimArgs) -> Result<String> {
@@ -257,6 +435,7 @@ fn tune_cmd(m: Tuning, ambient: f64, setpoint: f64, as_json: bool) -> Result<Str
 fn run(cli: Cli) -> Result<String> {
     match cli.verb {
         Verb::Simulate(a) => simulate_cmd(a),
+        Verb::Monitor(a) => monitor_cmd(a),
         Verb::Tune {
             method,
             ambient,

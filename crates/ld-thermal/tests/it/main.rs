@@ -10,6 +10,7 @@ const TABLE1_SETPOINTS: [f64; 6] = [22.0, 25.0, 28.0, 30.3, 33.7, 38.5];
 use serde_json::Value;
 
 mod faults;
+mod protocol;
 
 /// Settles within ±0.03 °C in ≤ 30 s, mean |error| over the last 60 s ≤ 0.005 °C, overshoot
 /// ≤ 0.1 °C, with realistic noise and quantisation and gains from a tuning method.

@@ -1,0 +1,235 @@
+//! The firmware behind its serial protocol, end to end in the simulator: status records,
+//! parameter writes checked as the firmware checks them, a fault visible and cleared by
+//! command, bad frames refused.
+
+use core_math::validate::ParamGuard;
+use ld_thermal::plant::PlantParams;
+use ld_thermal::protocol::{Link, MAX_FRAME, Message, Nak, Status};
+use ld_thermal::sim::{FaultKind, Injection, SimConfig, SimResult, simulate};
+use ld_thermal::tune::{Method, auto_gains};
+
+fn run(duration: f64, commands: Vec<(f64, Message)>, faults: Vec<Injection>) -> SimResult {
+    let g = auto_gains(&PlantParams::default(), 25.0, 20.0, Method::Simc).unwrap();
+    let mut cfg = SimConfig::new(20.0, g);
+    cfg.duration_s = duration;
+    cfg.status_period = 100; // one a second
+    cfg.commands = commands;
+    cfg.faults = faults;
+    simulate(&cfg.check().unwrap()).unwrap()
+}
+
+fn statuses(r: &SimResult) -> Vec<(f64, Status)> {
+    r.received
+        .iter()
+        .filter_map(|&(t, m)| match m {
+            Message::Status(s) => Some((t, s)),
+            _ => None,
+        })
+        .collect()
+}
+
+fn answers(r: &SimResult) -> Vec<Message> {
+    r.received
+        .iter()
+        .map(|&(_, m)| m)
+        .filter(|m| !matches!(m, Message::Status(_)))
+        .collect()
+}
+
+#[test]
+fn status_records_stream_and_a_new_setpoint_is_followed() {
+    let r = run(
+        120.0,
+        vec![
+            (1.0, Message::Get(1)),
+            (60.0, Message::Set(1, 22.0)),
+            (61.0, Message::Set(1, 60.0)),
+            (62.0, Message::Get(99)),
+            (63.0, Message::Set(3, 15.0)),
+        ],
+        vec![],
+    );
+    let st = statuses(&r);
+    assert_eq!(st.len(), 120, "one record a second");
+    // settled on 20 °C before the change: stable, no fault, the estimate within the band
+    let (_, before) = st.iter().rev().find(|(t, _)| *t < 60.0).unwrap();
+    assert!(before.stable && before.fault == 0, "{before:?}");
+    assert!((before.temperature_c - 20.0).abs() < 0.03, "{before:?}");
+    assert_eq!(before.setpoint_c, 20.0);
+    // the new setpoint answered with its value, refused out of the limits, an unknown id
+    // and limits that would exclude the setpoint refused by code
+    assert_eq!(
+        answers(&r),
+        vec![
+            Message::Value(1, 20.0),
+            Message::Value(1, 22.0),
+            Message::Nak(Nak::OutOfRange as u8, 1),
+            Message::Nak(Nak::UnknownId as u8, 99),
+            Message::Nak(Nak::OutOfRange as u8, 3),
+        ]
+    );
+    let last = st.last().unwrap().1;
+    assert_eq!(last.setpoint_c, 22.0);
+    assert!((r.metrics.final_c - 22.0).abs() < 0.03, "{:?}", r.metrics);
+}
+
+#[test]
+fn a_fault_shows_in_the_status_and_a_clear_is_answered() {
+    let r = run(
+        60.0,
+        vec![(40.0, Message::Clear)],
+        vec![Injection {
+            kind: FaultKind::ThermistorOpen,
+            at_s: 30.0,
+        }],
+    );
+    let st = statuses(&r);
+    let code = |from: f64, to: f64| -> Vec<u8> {
+        st.iter()
+            .filter(|(t, _)| *t > from && *t < to)
+            .map(|(_, s)| s.fault)
+            .collect()
+    };
+    assert!(code(0.0, 30.0).iter().all(|&c| c == 0));
+    assert!(
+        code(30.5, 40.0).iter().all(|&c| c == 1),
+        "{:?}",
+        code(30.5, 40.0)
+    );
+    // the clear is done, and the open thermistor trips again at once
+    assert!(answers(&r).contains(&Message::Ack(0x03)));
+    assert!(code(40.5, 60.0).iter().all(|&c| c == 1));
+    assert!(
+        st.iter()
+            .filter(|(t, _)| *t > 30.5)
+            .all(|(_, s)| s.drive == 0.0 && !s.stable)
+    );
+}
+
+#[test]
+fn a_bad_crc_or_a_foreign_version_changes_nothing() {
+    let g = auto_gains(&PlantParams::default(), 25.0, 20.0, Method::Simc).unwrap();
+    let sim = SimConfig::new(20.0, g).check().unwrap();
+    let mut fw = sim.firmware().unwrap();
+    let mut link = Link::new(0);
+    let mut buf = [0u8; MAX_FRAME];
+    let n = Message::Set(1, 25.0).encode(&mut buf);
+    let feed = |bytes: &[u8], link: &mut Link, fw: &mut _| -> Vec<Message> {
+        bytes.iter().filter_map(|&b| link.receive(b, fw)).collect()
+    };
+    let mut bad = buf;
+    bad[n - 1] ^= 0x40;
+    assert_eq!(
+        feed(&bad[..n], &mut link, &mut fw),
+        vec![Message::Nak(Nak::BadCrc as u8, 0x02)]
+    );
+    let mut v2 = buf;
+    v2[1] = 2;
+    assert_eq!(
+        feed(&v2[..n], &mut link, &mut fw),
+        vec![Message::Nak(Nak::BadVersion as u8, 2)]
+    );
+    assert_eq!(fw.target_c, 20.0, "nothing applied");
+    // and the good frame after them is taken
+    assert_eq!(
+        feed(&buf[..n], &mut link, &mut fw),
+        vec![Message::Value(1, 25.0)]
+    );
+    assert_eq!(fw.target_c, 25.0);
+}
+
+#[test]
+fn monitor_logs_a_simulated_controller_as_csv() {
+    let (code, out, err) = super::cli(&[
+        "monitor",
+        "--sim",
+        "--setpoint",
+        "20",
+        "--duration",
+        "30",
+        "--period",
+        "50",
+        "--set",
+        "1=21@10",
+        "--set",
+        "1=90@20",
+        "--csv",
+        "-",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(
+        lines[0],
+        "t_s,step,temperature_c,setpoint_c,drive,current_a,supply_v,fault,stable"
+    );
+    let rows: Vec<Vec<&str>> = lines[1..]
+        .iter()
+        .filter(|l| !l.contains(": "))
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), 60, "every 0.5 s for 30 s");
+    assert_eq!(rows.last().unwrap()[3], "21", "the written setpoint");
+    // the answers follow the CSV on standard output: the accepted write, the refused one
+    assert!(
+        out.contains("Value(1, 21.0)") && out.contains("Nak(4, 1)"),
+        "{out}"
+    );
+    let (code, _, err) = super::cli(&["monitor", "--sim", "--set", "1:21"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("ID=VALUE"), "{err}");
+    let (code, _, err) = super::cli(&["monitor"]);
+    assert_eq!(code, 2, "{err}");
+}
+
+#[test]
+fn monitor_reads_a_serial_stream() {
+    // a FIFO stands in for the tty: the test writes three status frames into it, the
+    // monitor decodes them (its own command frame comes back too and is not a status)
+    let dir = std::env::temp_dir().join(format!("ld-thermal-serial-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let fifo = dir.join("tty");
+    let ok = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "mkfifo");
+    let csv = dir.join("status.csv");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_ld-thermal"))
+        .args(["monitor", "--serial"])
+        .arg(&fifo)
+        .args(["--seconds", "3", "--set", "1=21", "--csv"])
+        .arg(&csv)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut w = std::fs::OpenOptions::new().write(true).open(&fifo).unwrap();
+    for k in 0..3u32 {
+        let s = Status {
+            step: 100 * k,
+            temperature_c: 20.0 + k as f32 * 0.01,
+            setpoint_c: 20.0,
+            drive: -0.1,
+            current_a: 0.2,
+            supply_v: 5.0,
+            fault: 0,
+            stable: k > 1,
+        };
+        let mut buf = [0u8; MAX_FRAME];
+        let n = Message::Status(s).encode(&mut buf);
+        std::io::Write::write_all(&mut w, &buf[..n]).unwrap();
+    }
+    drop(w);
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let rows: Vec<&str> = text.lines().skip(1).collect();
+    assert_eq!(rows.len(), 3, "{text}");
+    assert!(rows[2].ends_with(",20,-0.1,0.2,5,0,1"), "{}", rows[2]);
+    std::fs::remove_dir_all(dir).unwrap();
+}
