@@ -454,6 +454,10 @@ impl<T: Real> IncrementalPid<T> {
             prev_dsig: None,
         }
     }
+    /// The parameters.
+    pub fn params(&self) -> &ValidPidParams<T> {
+        &self.prm
+    }
     /// The current output.
     pub fn output(&self) -> T {
         self.u

@@ -8,7 +8,7 @@
 //! and the laser interlock. Everything the step needs (`mid_code`, `volts_per_code`,
 //! `volts_per_kelvin`) is computed once per setpoint (on the host, or at start-up with a
 //! floating-point library): the step itself uses only `+ − × ÷` and comparisons.
-use core_math::pid::{IncrementalPid, Pid, ValidPidParams};
+use core_math::pid::{IncrementalPid, Pid, PidParams, ValidPidParams};
 
 use crate::protect::{Channels, Fault, Inputs, Invalid, Protection, Readings, exp};
 
@@ -407,6 +407,59 @@ impl Firmware {
         Ok(())
     }
 
+    /// The PID's gains `(kp, ti, td)` (`ti` infinite: no integral); the P controller's `kp`
+    /// with no integral or derivative; `None` for on-off.
+    pub fn gains(&self) -> Option<(f32, f32, f32)> {
+        match &self.controller {
+            Controller::Pid(p) => Some(p.params().params()),
+            Controller::Incremental(p) => Some(p.params().params()),
+            Controller::P { kp } => return Some((*kp, f32::INFINITY, 0.0)),
+            Controller::OnOff { .. } => None,
+        }
+        .map(|q| (q.kp, q.ti, q.td))
+    }
+
+    /// New gains at run time (a command), switched bumplessly: the controller restarts from
+    /// the drive it gave last. Refused (naming the gain) unless `kp` and `td` are finite and
+    /// ≥ 0 and `ti` > 0 (infinite: no integral), or for the on-off controller; the other
+    /// settings (limits, filter, anti-windup, setpoint weights) stay.
+    pub fn set_gains(&mut self, kp: f32, ti: f32, td: f32) -> Result<(), Invalid> {
+        for (name, value, ok) in [
+            ("kp", kp, kp.is_finite() && kp >= 0.0),
+            ("ti", ti, ti > 0.0),
+            ("td", td, td.is_finite() && td >= 0.0),
+        ] {
+            if !ok {
+                return Err(Invalid { name, value });
+            }
+        }
+        let retuned = |q: &PidParams<f32>| {
+            PidParams { kp, ti, td, ..*q }.check().map_err(|_| Invalid {
+                name: "gains",
+                value: kp,
+            })
+        };
+        self.controller = match &self.controller {
+            Controller::Pid(p) => Controller::pid(retuned(p.params().params())?),
+            Controller::Incremental(p) => Controller::incremental(retuned(p.params().params())?),
+            Controller::P { .. } if ti.is_infinite() && td == 0.0 => Controller::P { kp },
+            Controller::P { .. } => {
+                return Err(Invalid {
+                    name: "controller",
+                    value: ti,
+                });
+            }
+            Controller::OnOff { hysteresis, .. } => {
+                return Err(Invalid {
+                    name: "controller",
+                    value: *hysteresis,
+                });
+            }
+        };
+        self.started = false;
+        Ok(())
+    }
+
     /// One control step from the averaged ADC code of the error channel and the
     /// protection channels' codes.
     pub fn step(&mut self, error_code: f32, monitor: &Inputs) -> Step {
@@ -433,15 +486,16 @@ impl Firmware {
             0.0
         } else {
             if !self.started {
-                // bumpless start: a PID with setpoint weight b < 1 would otherwise jump by
-                // K·(b − 1)·T on its first step
+                // bumpless start (from zero drive; after new gains, from the drive then): a
+                // PID with setpoint weight b < 1 would otherwise jump by K·(b − 1)·T on its
+                // first step
                 self.started = true;
                 match &mut self.controller {
                     Controller::Pid(p) => {
-                        p.track(0.0, sp, t);
+                        p.track(self.last_drive, sp, t);
                     }
                     Controller::Incremental(p) => {
-                        p.track(0.0, sp, t);
+                        p.track(self.last_drive, sp, t);
                     }
                     _ => {}
                 }
@@ -662,6 +716,55 @@ mod tests {
         // colder: the NTC's resistance and the bridge output rise, and so does the DAC code,
         // monotonically
         assert!(codes.windows(2).all(|w| w[1] >= w[0]) && *codes.last().unwrap() > at25);
+    }
+
+    #[test]
+    fn new_gains_start_from_the_last_drive() {
+        let ch = crate::protect::board_channels();
+        let limits = crate::protect::Limits {
+            soft_start_s: 0.01,
+            ..Default::default()
+        };
+        let prm = PidParams::new(0.5f32)
+            .integral_time(10.0)
+            .sample_time(0.01)
+            .output_limits(-1.0, 1.0)
+            .check()
+            .unwrap();
+        let pwm = DitheredPwm {
+            timer: PwmTimer { period: 400 },
+            periods_per_step: 200,
+        };
+        let protection = Protection::new(limits, ch, 0.01).unwrap();
+        let mut fw =
+            Firmware::new(board_chain(), protection, Controller::pid(prm), pwm, 25.0).unwrap();
+        let node = 5.0 * 10e3 / (10e3 + 4900.0);
+        let good = Inputs {
+            thermistor_code: node / ch.node_v_per_code,
+            current_code: 2048.0 - 0.5 / ch.amps_per_code,
+            supply_code: 5.0 / ch.supply_v_per_code,
+        };
+        // a steady error builds the integral up
+        let mut last = 0.0;
+        for _ in 0..5000 {
+            last = fw.step(2060.0, &good).drive;
+        }
+        assert!(last > 0.1, "{last}");
+        assert_eq!(fw.gains(), Some((0.5, 10.0, 0.0)));
+        fw.set_gains(1.0, 10.0, 0.0).unwrap();
+        assert_eq!(fw.gains(), Some((1.0, 10.0, 0.0)));
+        let next = fw.step(2060.0, &good).drive;
+        assert!((next - last).abs() < 1e-3, "{last} → {next}");
+        // refused by name
+        assert_eq!(fw.set_gains(f32::NAN, 10.0, 0.0).unwrap_err().name, "kp");
+        assert_eq!(fw.set_gains(1.0, 0.0, 0.0).unwrap_err().name, "ti");
+        assert_eq!(fw.set_gains(1.0, 10.0, -1.0).unwrap_err().name, "td");
+        fw.controller = Controller::OnOff {
+            hysteresis: 0.02,
+            last: 0.0,
+        };
+        assert_eq!(fw.gains(), None);
+        assert_eq!(fw.set_gains(1.0, 10.0, 0.0).unwrap_err().name, "controller");
     }
 
     #[test]

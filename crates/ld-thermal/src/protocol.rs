@@ -21,7 +21,8 @@
 //!
 //! Parameter ids: 1 setpoint (°C), 2 `min_c`, 3 `max_c`, 4 setpoint slew (K/s), 5 heating
 //! current limit (A), 6 cooling current limit (A), 7 TEC voltage limit (V), 8 status period
-//! (steps, 0 = no status). A write is checked as the firmware checks it (a setpoint inside
+//! (steps, 0 = no status), 9 the PID's K (per kelvin), 10 its T_i (s, infinite: no
+//! integral), 11 its T_d (s), switched bumplessly. A write is checked as the firmware checks it (a setpoint inside
 //! the limits, limits that [`crate::protect::Limits::validate`] accepts) and answered with
 //! the value now in force, or refused.
 use crate::firmware::{Firmware, Step};
@@ -71,6 +72,12 @@ pub enum Param {
     MaxTecV = 7,
     /// Status period, steps (0: none).
     StatusPeriod = 8,
+    /// The PID's K, per kelvin.
+    Kp = 9,
+    /// The PID's T_i, s (infinite: no integral).
+    Ti = 10,
+    /// The PID's T_d, s.
+    Td = 11,
 }
 
 impl Param {
@@ -85,6 +92,9 @@ impl Param {
             6 => Self::MaxCoolA,
             7 => Self::MaxTecV,
             8 => Self::StatusPeriod,
+            9 => Self::Kp,
+            10 => Self::Ti,
+            11 => Self::Td,
             _ => return None,
         })
     }
@@ -370,6 +380,14 @@ impl Link {
             Param::MaxCoolA => l.max_cool_a,
             Param::MaxTecV => l.max_tec_v,
             Param::StatusPeriod => self.status_period as f32,
+            Param::Kp | Param::Ti | Param::Td => {
+                let (kp, ti, td) = fw.gains().unwrap_or((f32::NAN, f32::NAN, f32::NAN));
+                match p {
+                    Param::Kp => kp,
+                    Param::Ti => ti,
+                    _ => td,
+                }
+            }
         }
     }
 
@@ -383,6 +401,15 @@ impl Link {
                 }
                 self.status_period = v as u32;
                 return Ok(());
+            }
+            Param::Kp | Param::Ti | Param::Td => {
+                let (mut kp, mut ti, mut td) = fw.gains().ok_or(())?;
+                match p {
+                    Param::Kp => kp = v,
+                    Param::Ti => ti = v,
+                    _ => td = v,
+                }
+                return fw.set_gains(kp, ti, td).map_err(drop);
             }
             Param::MinC => l.min_c = v,
             Param::MaxC => l.max_c = v,

@@ -233,3 +233,41 @@ fn monitor_reads_a_serial_stream() {
     assert!(rows[2].ends_with(",20,-0.1,0.2,5,0,1"), "{}", rows[2]);
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn new_gains_are_switched_bumplessly() {
+    let g = auto_gains(&PlantParams::default(), 25.0, 20.0, Method::Simc).unwrap();
+    let kp = g.kp as f32;
+    let r = run(
+        120.0,
+        vec![
+            (1.0, Message::Get(9)),
+            (60.0, Message::Set(9, 1.5 * kp)),
+            (61.0, Message::Set(10, -1.0)),
+            (62.0, Message::Set(11, f32::NAN)),
+        ],
+        vec![],
+    );
+    assert_eq!(
+        answers(&r),
+        vec![
+            Message::Value(9, kp),
+            Message::Value(9, 1.5 * kp),
+            Message::Nak(Nak::OutOfRange as u8, 10),
+            Message::Nak(Nak::OutOfRange as u8, 11),
+        ]
+    );
+    // the drive one status record before and after the switch: no kick
+    let st = statuses(&r);
+    let at = |t: f64| st.iter().find(|(s, _)| *s >= t).unwrap().1;
+    let (before, after) = (at(59.5), at(60.5));
+    assert!(
+        (after.drive - before.drive).abs() < 0.05,
+        "{before:?} → {after:?}"
+    );
+    assert!(
+        after.fault == 0 && (r.metrics.final_c - 20.0).abs() < 0.03,
+        "{:?}",
+        r.metrics
+    );
+}
