@@ -11,6 +11,7 @@
 use core_math::pid::{IncrementalPid, Pid, PidParams, ValidPidParams};
 
 use crate::protect::{Channels, Fault, Inputs, Invalid, Protection, Readings, exp};
+use crate::relay::{Outcome, RelayTuner, Tuned};
 
 /// Which way the TEC current flows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -342,6 +343,12 @@ pub struct Firmware {
     pub target_c: f32,
     /// The setpoint DAC's code now.
     pub dac_code: u16,
+    /// A relay experiment in progress ([`Firmware::start_tuning`]).
+    pub tuner: Option<RelayTuner>,
+    /// What the last experiment found (its gains are in force since it ended), or `None`.
+    pub tuned: Option<Tuned>,
+    /// Whether the last experiment failed or was aborted by a fault.
+    pub tune_failed: bool,
 }
 
 /// One control step's outcome.
@@ -363,6 +370,8 @@ pub struct Step {
     pub dac_code: u16,
     /// The loop's temperature estimate from the error channel, °C.
     pub temperature_c: f32,
+    /// Whether a relay experiment is running.
+    pub tuning: bool,
 }
 
 impl Firmware {
@@ -385,6 +394,9 @@ impl Firmware {
             chain,
             target_c: 25.0,
             dac_code: 0,
+            tuner: None,
+            tuned: None,
+            tune_failed: false,
         };
         fw.set_setpoint(setpoint_c)?;
         let (calibration, dac_code) = fw.chain.calibrate(fw.protection.channels(), setpoint_c);
@@ -460,6 +472,20 @@ impl Firmware {
         Ok(())
     }
 
+    /// Starts a relay experiment at the current setpoint ([`crate::relay`]): relay amplitude
+    /// `d` (0 < d ≤ 0.5), hysteresis `eps` (K), from the drive the loop gives now. When it
+    /// ends its Tyreus-Luyben gains are switched in bumplessly ([`Firmware::set_gains`]); a
+    /// fault aborts it. Refused (naming `relay`) for values out of range.
+    pub fn start_tuning(&mut self, d: f32, eps: f32) -> Result<(), Invalid> {
+        let t = RelayTuner::new(d, eps, self.last_drive, self.protection.period_s());
+        self.tuner = Some(t.ok_or(Invalid {
+            name: "relay",
+            value: d,
+        })?);
+        (self.tuned, self.tune_failed) = (None, false);
+        Ok(())
+    }
+
     /// One control step from the averaged ADC code of the error channel and the
     /// protection channels' codes.
     pub fn step(&mut self, error_code: f32, monitor: &Inputs) -> Step {
@@ -480,10 +506,29 @@ impl Firmware {
         let sp = self.calibration.setpoint_c;
         let t = self.calibration.temperature(error_code);
         let fault = self.protection.check(&readings, sp, t, self.last_drive);
+        // a relay experiment drives instead of the controller while it runs
+        let mut relay = None;
+        if let Some(tuner) = &mut self.tuner {
+            match (fault, tuner.update(t, sp)) {
+                (None, Outcome::Running(u)) => relay = Some(u),
+                (None, Outcome::Done(r)) => {
+                    self.tuner = None;
+                    self.tuned = Some(r);
+                    self.tune_failed = self.set_gains(r.kp, r.ti, r.td).is_err();
+                }
+                _ => {
+                    self.tuner = None;
+                    self.tune_failed = true;
+                    self.started = false;
+                }
+            }
+        }
         let u = if fault.is_some() {
             // drive off, bridge open; after a clear the PID starts again from zero drive
             self.started = false;
             0.0
+        } else if let Some(u) = relay {
+            self.protection.limit(u, &readings)
         } else {
             if !self.started {
                 // bumpless start (from zero drive; after new gains, from the drive then): a
@@ -525,6 +570,7 @@ impl Firmware {
             readings,
             dac_code: self.dac_code,
             temperature_c: t,
+            tuning: self.tuner.is_some(),
         }
     }
 }
@@ -799,6 +845,9 @@ mod tests {
             chain: board_chain(),
             target_c: 25.0,
             dac_code: 0,
+            tuner: None,
+            tuned: None,
+            tune_failed: false,
         };
         // the thermistor at 25 °C, 1 A of cooling current, a 5 V supply
         let node = 5.0 * 10e3 / (10e3 + 4900.0);

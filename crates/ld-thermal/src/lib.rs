@@ -33,6 +33,7 @@ pub mod hal;
 pub mod plant;
 pub mod protect;
 pub mod protocol;
+pub mod relay;
 #[cfg(feature = "std")]
 pub mod sim;
 #[cfg(feature = "std")]

@@ -14,10 +14,11 @@
 //! | 0x01 get | host → device | `id: u8` | read a parameter |
 //! | 0x02 set | host → device | `id: u8, value: f32` | write a parameter |
 //! | 0x03 clear | host → device | (none) | clear a latched fault |
+//! | 0x04 tune | host → device | `d: f32, eps: f32` | start a relay experiment ([`crate::relay`]; its gains are read as ids 9-11 when the status no longer says tuning) |
 //! | 0x81 value | device → host | `id: u8, value: f32` | a parameter's value (the answer to get and set) |
 //! | 0x82 ack | device → host | `kind: u8` | the command of that kind was done |
 //! | 0x83 nak | device → host | `code: u8, detail: u8` | refused: 1 bad CRC, 2 unknown kind, 3 unknown id (detail: the id), 4 value out of range (detail: the id), 5 bad length, 6 bad version |
-//! | 0x84 status | device → host | `step: u32, temperature: f32, setpoint: f32, drive: f32, current: f32, supply: f32, fault: u8, stable: u8` (26 bytes) | every `status_period` steps |
+//! | 0x84 status | device → host | `step: u32, temperature: f32, setpoint: f32, drive: f32, current: f32, supply: f32, fault: u8, flags: u8` (26 bytes; flags bit 0 stable, bit 1 tuning, bit 2 the last tuning failed) | every `status_period` steps |
 //!
 //! Parameter ids: 1 setpoint (°C), 2 `min_c`, 3 `max_c`, 4 setpoint slew (K/s), 5 heating
 //! current limit (A), 6 cooling current limit (A), 7 TEC voltage limit (V), 8 status period
@@ -137,6 +138,10 @@ pub struct Status {
     pub fault: u8,
     /// Whether the temperature is stable.
     pub stable: bool,
+    /// Whether a relay experiment is running.
+    pub tuning: bool,
+    /// Whether the last relay experiment failed.
+    pub tune_failed: bool,
 }
 
 /// A decoded frame's message.
@@ -148,6 +153,8 @@ pub enum Message {
     Set(u8, f32),
     /// Clear a latched fault.
     Clear,
+    /// Start a relay experiment: amplitude and hysteresis.
+    Tune(f32, f32),
     /// A parameter's value.
     Value(u8, f32),
     /// A command done.
@@ -177,6 +184,11 @@ impl Message {
                 (0x02, 5)
             }
             Message::Clear => (0x03, 0),
+            Message::Tune(d, eps) => {
+                p[0..4].copy_from_slice(&d.to_le_bytes());
+                p[4..8].copy_from_slice(&eps.to_le_bytes());
+                (0x04, 8)
+            }
             Message::Value(id, v) => {
                 p[0] = id;
                 p[1..5].copy_from_slice(&v.to_le_bytes());
@@ -206,7 +218,7 @@ impl Message {
                     p[4 + 4 * i..8 + 4 * i].copy_from_slice(&v.to_le_bytes());
                 }
                 p[24] = s.fault;
-                p[25] = u8::from(s.stable);
+                p[25] = u8::from(s.stable) | u8::from(s.tuning) << 1 | u8::from(s.tune_failed) << 2;
                 (0x84, 26)
             }
         };
@@ -226,6 +238,7 @@ impl Message {
             0x01 | 0x82 => 1,
             0x02 | 0x81 => 5,
             0x03 => 0,
+            0x04 => 8,
             0x83 => 2,
             0x84 => 26,
             _ => return Err((Nak::UnknownKind, kind)),
@@ -237,6 +250,7 @@ impl Message {
             0x01 => Message::Get(p[0]),
             0x02 => Message::Set(p[0], f32_at(p, 1)),
             0x03 => Message::Clear,
+            0x04 => Message::Tune(f32_at(p, 0), f32_at(p, 4)),
             0x81 => Message::Value(p[0], f32_at(p, 1)),
             0x82 => Message::Ack(p[0]),
             0x83 => Message::Nak(p[0], p[1]),
@@ -248,7 +262,9 @@ impl Message {
                 current_a: f32_at(p, 16),
                 supply_v: f32_at(p, 20),
                 fault: p[24],
-                stable: p[25] != 0,
+                stable: p[25] & 1 != 0,
+                tuning: p[25] & 2 != 0,
+                tune_failed: p[25] & 4 != 0,
             }),
         })
     }
@@ -340,6 +356,10 @@ impl Link {
                 fw.protection.clear();
                 Message::Ack(0x03)
             }
+            Ok(Message::Tune(d, eps)) => match fw.start_tuning(d, eps) {
+                Ok(()) => Message::Ack(0x04),
+                Err(_) => Message::Nak(Nak::OutOfRange as u8, 0),
+            },
             // device → host kinds are not commands
             Ok(_) => Message::Nak(Nak::UnknownKind as u8, 0),
         };
@@ -366,6 +386,8 @@ impl Link {
             supply_v: s.readings.supply_v,
             fault: s.fault.map_or(0, |f| f.code()),
             stable: s.stable,
+            tuning: s.tuning,
+            tune_failed: fw.tune_failed,
         }))
     }
 
@@ -447,11 +469,14 @@ mod tests {
             supply_v: 5.0,
             fault: 0,
             stable: true,
+            tuning: false,
+            tune_failed: true,
         };
         for m in [
             Message::Get(1),
             Message::Set(3, 45.5),
             Message::Clear,
+            Message::Tune(0.1, 0.005),
             Message::Value(7, 15.4),
             Message::Ack(3),
             Message::Nak(4, 1),

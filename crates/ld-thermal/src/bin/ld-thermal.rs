@@ -216,8 +216,9 @@ struct MonitorArgs {
 
 /// The CSV of status records, and one line per other answer.
 fn monitor_report(received: &[(f64, Message)], csv: Option<&OutputArg>) -> Result<String> {
-    let mut rows =
-        String::from("t_s,step,temperature_c,setpoint_c,drive,current_a,supply_v,fault,stable\n");
+    let mut rows = String::from(
+        "t_s,step,temperature_c,setpoint_c,drive,current_a,supply_v,fault,stable,tuning\n",
+    );
     let mut lines = Vec::new();
     let mut n = 0;
     for (t, m) in received {
@@ -225,7 +226,7 @@ fn monitor_report(received: &[(f64, Message)], csv: Option<&OutputArg>) -> Resul
             Message::Status(s) => {
                 n += 1;
                 rows.push_str(&format!(
-                    "{t},{},{},{},{},{},{},{},{}\n",
+                    "{t},{},{},{},{},{},{},{},{},{}\n",
                     s.step,
                     s.temperature_c,
                     s.setpoint_c,
@@ -233,7 +234,8 @@ fn monitor_report(received: &[(f64, Message)], csv: Option<&OutputArg>) -> Resul
                     s.current_a,
                     s.supply_v,
                     s.fault,
-                    u8::from(s.stable)
+                    u8::from(s.stable),
+                    u8::from(s.tuning)
                 ));
             }
             other => lines.push(format!("{t:.2} s: {other:?}")),

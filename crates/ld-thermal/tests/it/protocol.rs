@@ -160,7 +160,7 @@ fn monitor_logs_a_simulated_controller_as_csv() {
     let lines: Vec<&str> = out.lines().collect();
     assert_eq!(
         lines[0],
-        "t_s,step,temperature_c,setpoint_c,drive,current_a,supply_v,fault,stable"
+        "t_s,step,temperature_c,setpoint_c,drive,current_a,supply_v,fault,stable,tuning"
     );
     let rows: Vec<Vec<&str>> = lines[1..]
         .iter()
@@ -215,6 +215,8 @@ fn monitor_reads_a_serial_stream() {
             supply_v: 5.0,
             fault: 0,
             stable: k > 1,
+            tuning: false,
+            tune_failed: false,
         };
         let mut buf = [0u8; MAX_FRAME];
         let n = Message::Status(s).encode(&mut buf);
@@ -230,7 +232,7 @@ fn monitor_reads_a_serial_stream() {
     let text = std::fs::read_to_string(&csv).unwrap();
     let rows: Vec<&str> = text.lines().skip(1).collect();
     assert_eq!(rows.len(), 3, "{text}");
-    assert!(rows[2].ends_with(",20,-0.1,0.2,5,0,1"), "{}", rows[2]);
+    assert!(rows[2].ends_with(",20,-0.1,0.2,5,0,1,0"), "{}", rows[2]);
     std::fs::remove_dir_all(dir).unwrap();
 }
 
@@ -270,4 +272,91 @@ fn new_gains_are_switched_bumplessly() {
         "{:?}",
         r.metrics
     );
+}
+
+/// The relay experiment on the device, started through the protocol while the loop holds
+/// 20 °C: no model, no bias from a model. Its gains against the host's relay experiment
+/// (which finds its bias by bisection on the plant model) and SIMC, and the loop each gives
+/// from 25 to 20 °C.
+#[test]
+fn the_device_tunes_itself_by_relay() {
+    let plant = PlantParams::default();
+    let simc = auto_gains(&plant, 25.0, 20.0, Method::Simc).unwrap();
+    let host = auto_gains(&plant, 25.0, 20.0, Method::Relay).unwrap();
+    let mut cfg = SimConfig::new(20.0, simc);
+    cfg.duration_s = 900.0;
+    cfg.status_period = 100;
+    cfg.commands = vec![
+        (60.0, Message::Tune(0.1, 0.005)),
+        (895.0, Message::Get(9)),
+        (895.0, Message::Get(10)),
+        (895.0, Message::Get(11)),
+    ];
+    let r = simulate(&cfg.check().unwrap()).unwrap();
+    let st = statuses(&r);
+    let tuning: Vec<f64> = st
+        .iter()
+        .filter(|(_, s)| s.tuning)
+        .map(|(t, _)| *t)
+        .collect();
+    assert!(!tuning.is_empty(), "never tuned");
+    let done = tuning.last().unwrap();
+    let last = st.last().unwrap().1;
+    assert!(
+        !last.tuning && !last.tune_failed && last.fault == 0,
+        "{last:?}"
+    );
+    let value = |id: u8| {
+        answers(&r)
+            .iter()
+            .find_map(|m| match m {
+                Message::Value(i, v) if *i == id => Some(f64::from(*v)),
+                _ => None,
+            })
+            .unwrap()
+    };
+    let device = ld_thermal::sim::Gains {
+        kp: value(9),
+        ti: Some(value(10)),
+        td: value(11),
+    };
+    // the loop each set of gains gives, 25 → 20 °C
+    let figures = |g| {
+        let mut c = SimConfig::new(20.0, g);
+        c.duration_s = 180.0;
+        simulate(&c.check().unwrap()).unwrap().metrics
+    };
+    for (name, g) in [
+        ("device relay", device),
+        ("host relay", host),
+        ("simc", simc),
+    ] {
+        let m = figures(g);
+        eprintln!(
+            "{name:<13} K {:.3} Ti {:.2} Td {:.3}: settle {:?} s, overshoot {:.4} °C, mean |e| {:.5} °C",
+            g.kp,
+            g.ti.unwrap(),
+            g.td,
+            m.settling_time_s,
+            m.overshoot_c,
+            m.steady_state_error_c
+        );
+        assert!(
+            m.settling_time_s.unwrap() <= 30.0 && m.steady_state_error_c <= 0.005,
+            "{name}"
+        );
+    }
+    eprintln!("tuning ran from 60 s to {done:.0} s");
+    // the device's experiment finds the host's gains within 25 %
+    for (a, b) in [
+        (device.kp, host.kp),
+        (device.ti.unwrap(), host.ti.unwrap()),
+        (device.td, host.td),
+    ] {
+        assert!(
+            (a / b - 1.0).abs() < 0.25,
+            "device {device:?} host {host:?}"
+        );
+    }
+    assert!((r.metrics.final_c - 20.0).abs() < 0.03, "{:?}", r.metrics);
 }
