@@ -99,6 +99,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
     for krate in ["core-math", "ld-thermal"] {
         run_cmd(cargo().args(["check", "-p", krate, "--no-default-features"]))?;
     }
+    // (that each crate those builds compile declares itself no_std is a test: `nostd`)
     // and ld-thermal's bridge outputs on embedded-hal
     run_cmd(cargo().args([
         "check",

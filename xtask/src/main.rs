@@ -9,6 +9,8 @@ mod cases;
 mod ci;
 mod clicheck;
 mod experiments;
+#[cfg(test)]
+mod nostd;
 mod plot;
 mod regress;
 mod report;
