@@ -73,7 +73,13 @@ pub fn run(args: &[String]) -> Result<(), String> {
     // Every crate packages as crates.io would take it (nothing read from outside its folder,
     // the metadata complete) and builds from its package alone; no publishing. The packaged
     // crates build without the workspace's profiles: unoptimised and without debug info is the
-    // quickest build that proves they compile.
+    // quickest build that proves they compile. The previous run's packages go first: the
+    // verification reuses what it built for a member whose version has not changed, so a
+    // member that gained an item its dependants now use would fail against its stale build.
+    let packaged = crate::util::target_dir().join("package");
+    if packaged.exists() {
+        std::fs::remove_dir_all(&packaged).map_err(|e| format!("{}: {e}", packaged.display()))?;
+    }
     run_cmd(
         cargo()
             .args([

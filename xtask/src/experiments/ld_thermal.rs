@@ -13,6 +13,7 @@ use ld_thermal::plant::PlantParams;
 use ld_thermal::sim::{ControllerKind, Gains, Metrics, SimConfig, TracePoint, simulate};
 use ld_thermal::tune::simc_auto;
 use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 
 use crate::plot::{Series, line_chart};
 use crate::report::{Cell, Report, Table, num, signed};
@@ -137,6 +138,219 @@ fn wavelength_fit() -> Result<(f64, f64, f64, f64), String> {
     Ok((s.x[0], s.x[1], s.x[2], s.residual_norm / 6f64.sqrt()))
 }
 
+/// Table 2's other two methods (temperature-drift compensation, water cooling), readings
+/// every 10 s, 10-180 s, °C: shown beside ours, not fitted.
+const PAPER_TABLE2_OTHERS: [[f64; 18]; 2] = [
+    [
+        25.33, 23.60, 22.06, 20.75, 20.16, 20.02, 19.97, 19.93, 19.99, 20.05, 20.03, 20.06, 20.07,
+        20.12, 19.78, 19.85, 20.12, 20.08,
+    ],
+    [
+        24.96, 24.50, 23.92, 22.34, 21.55, 20.43, 20.04, 20.02, 19.95, 19.82, 20.09, 20.16, 20.21,
+        20.04, 20.07, 19.76, 19.89, 20.11,
+    ],
+];
+
+/// The measured (thermistor) readings of Table 2's run on `plant` with `controller`, gains by
+/// SIMC on that plant: every 10 s, the first `readings` of them.
+fn table2_on(
+    plant: PlantParams,
+    controller: ControllerKind,
+    readings: usize,
+) -> Result<Vec<f64>, ld_thermal::Error> {
+    let g = simc_auto(&plant, 25.0)?.1;
+    let mut cfg = SimConfig::new(20.0, g);
+    cfg.plant = plant;
+    cfg.controller = controller;
+    cfg.duration_s = 10.0 * readings as f64 + 0.001;
+    let r = simulate(&cfg.check()?)?;
+    Ok((1..=readings)
+        .map(|k| r.trace[(k * 10).min(r.trace.len() - 1)].measured_c)
+        .collect())
+}
+
+/// The fit of Table 2: the mount's heat capacity and the thermistor's time constant (the two
+/// the paper's trajectory constrains: the rate of the descent and its S shape) by a grid
+/// search then a finer one, so that the paper's eq. (6) controller (gains by our SIMC on the
+/// candidate plant: the paper's are not given) reproduces the paper's readings at 10, 20 and
+/// 30 s. Returns the plant, its 18 readings and the RMS residual at the three points.
+fn table2_fit() -> Result<(PlantParams, Vec<f64>, f64), ld_thermal::Error> {
+    let plant = |c_mount: f64, sensor_tau: f64| PlantParams {
+        c_mount,
+        sensor_tau,
+        ..PlantParams::default()
+    };
+    let score = |c: f64, tau: f64| -> Result<f64, ld_thermal::Error> {
+        let v = table2_on(plant(c, tau), ControllerKind::Paper, 3)?;
+        let ss = (0..3)
+            .map(|k| (v[k] - PAPER_TABLE2[k]).powi(2))
+            .sum::<f64>();
+        Ok((ss / 3.0).sqrt())
+    };
+    // every candidate of a grid scored in parallel; the best (RMS, c, τ)
+    let best_of = |cands: Vec<(f64, f64)>| -> Result<(f64, f64, f64), ld_thermal::Error> {
+        let scored: Result<Vec<(f64, f64, f64)>, _> = cands
+            .into_par_iter()
+            .map(|(c, tau)| score(c, tau).map(|s| (s, c, tau)))
+            .collect();
+        Ok(scored?.into_iter().fold(
+            (f64::INFINITY, 0.0, 0.0),
+            |b, x| if x.0 < b.0 { x } else { b },
+        ))
+    };
+    let coarse = (0..8)
+        .flat_map(|i| (0..7).map(move |j| (10.0 * 1.5f64.powi(i), 0.5 * 1.8f64.powi(j))))
+        .collect();
+    let best = best_of(coarse)?;
+    // a finer grid around the best cell
+    let (c0, t0) = (best.1, best.2);
+    let fine = (-2..=2)
+        .flat_map(|i| {
+            (-2..=2).map(move |j| {
+                let (fi, fj) = (f64::from(i) / 3.0, f64::from(j) / 3.0);
+                (c0 * 1.5f64.powf(fi), t0 * 1.8f64.powf(fj))
+            })
+        })
+        .collect();
+    let fine_best = best_of(fine)?;
+    let best = if fine_best.0 < best.0 {
+        fine_best
+    } else {
+        best
+    };
+    let fitted = plant(best.1, best.2);
+    Ok((
+        fitted,
+        table2_on(fitted, ControllerKind::Paper, 18)?,
+        best.0,
+    ))
+}
+
+/// Table 2 on the fitted plant: the fit, then our PID and the paper's eq. (6) side by side
+/// with the paper's three columns.
+fn table2_fit_section(r: &mut Report) -> Result<(), String> {
+    let (plant, paper_fit, rms) = table2_fit().map_err(err)?;
+    let ours = table2_on(plant, ControllerKind::Pid, 18).map_err(err)?;
+    r.heading(
+        "Table 2 fitted: the plant that makes the paper's controller give the paper's readings",
+    );
+    r.text(format!(
+        "Grid search (8 × 7, then 5 × 5 around the best) over the mount's heat capacity and the thermistor's time constant, every other part as in `PlantParams::default()`; the paper's eq. (6) controller with gains by our SIMC on each candidate (the paper gives none); the thermistor's readings (what the paper measured) at 10, 20 and 30 s against 24.45, 22.93, 20.03 °C. Fitted: C_mount = {:.1} J/K (default 10), thermistor τ = {:.2} s (default 1); RMS residual at the three points {:.3} °C. Fitted to Table 2, not a reproduction: two parameters chosen by looking at three of its numbers.",
+        plant.c_mount, plant.sensor_tau, rms
+    ));
+    let mut t = Table::new(
+        "table2_fit",
+        [
+            "t (s)",
+            "paper (°C)",
+            "paper eq. 6, fitted plant (°C)",
+            "pid, fitted plant (°C)",
+            "drift compensation (paper, °C)",
+            "water cooling (paper, °C)",
+        ],
+    );
+    for k in 0..18 {
+        t.row([
+            crate::report::int(10 * (k + 1)),
+            num(PAPER_TABLE2[k], 2),
+            num(paper_fit[k], 2),
+            num(ours[k], 2),
+            num(PAPER_TABLE2_OTHERS[0][k], 2),
+            num(PAPER_TABLE2_OTHERS[1][k], 2),
+        ]);
+    }
+    r.table(t);
+    let after = |v: &[f64]| v[3..].iter().fold(0.0f64, |m, x| m.max((x - 20.0).abs()));
+    r.text(format!(
+        "From 40 s on, max |reading − 20 °C|: paper {:.2} °C, paper eq. 6 on the fitted plant {:.3} °C, our PID on it {:.3} °C.",
+        after(&PAPER_TABLE2),
+        after(&paper_fit),
+        after(&ours)
+    ));
+    Ok(())
+}
+
+/// The error budget: the firmware calibrated from nominal parts, the board built from
+/// toleranced ones (thermistor R25 ±1 %, bridge resistors ±0.1 %, AD620 gain ±0.3 %, each
+/// uniform, 2000 seeded draws). With the integral the loop holds the error channel at zero,
+/// so the diode sits where the toleranced bridge's output equals the nominal DAC voltage:
+/// solved by bisection per draw. Returns per setpoint (setpoint, mean, σ, max |error|), K.
+fn error_budget() -> Vec<(f64, f64, f64, f64)> {
+    use ld_thermal::components::{Bridge, Dac, Thermistor};
+    let (b, th, dac) = (Bridge::default(), Thermistor::DEFAULT, Dac::default());
+    let Thermistor::Beta { r0, t0_c, beta } = th else {
+        return Vec::new();
+    };
+    let mut rng = core_math::rng::SplitMix64::new(20261221);
+    let mut u = |tol: f64| 1.0 + tol * (2.0 * rng.uniform() - 1.0);
+    let draws: Vec<(Bridge, Thermistor)> = (0..2000)
+        .map(|_| {
+            let bridge = Bridge {
+                r1: b.r1 * u(1e-3),
+                r2: b.r2 * u(1e-3),
+                r3: b.r3 * u(1e-3),
+                // the gain error through R_G: G − 1 = 49.4 kΩ / R_G
+                r_gain: b.r_gain / u(3e-3),
+                ..b
+            };
+            let t = Thermistor::Beta {
+                r0: r0 * u(1e-2),
+                t0_c,
+                beta,
+            };
+            (bridge, t)
+        })
+        .collect();
+    [20.0, 25.0, 30.3, 38.5]
+        .into_iter()
+        .map(|sp| {
+            let u_dac = dac.voltage(dac.code_for(b.output_at(&th, sp)));
+            let errs: Vec<f64> = draws
+                .iter()
+                .map(|(bb, tt)| {
+                    // the bridge output falls as the temperature rises
+                    let (mut lo, mut hi) = (sp - 5.0, sp + 5.0);
+                    for _ in 0..60 {
+                        let mid = 0.5 * (lo + hi);
+                        if bb.output_at(tt, mid) > u_dac {
+                            lo = mid;
+                        } else {
+                            hi = mid;
+                        }
+                    }
+                    0.5 * (lo + hi) - sp
+                })
+                .collect();
+            let n = errs.len() as f64;
+            let mean = errs.iter().sum::<f64>() / n;
+            let sd = (errs.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n).sqrt();
+            let max = errs.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+            (sp, mean, sd, max)
+        })
+        .collect()
+}
+
+fn error_budget_section(r: &mut Report) -> Result<(), String> {
+    r.heading("Error budget: absolute accuracy with toleranced parts");
+    r.text(
+        "The firmware is calibrated from nominal parts; each simulated board is built from toleranced ones: thermistor R25 ±1 %, bridge resistors ±0.1 %, AD620 gain ±0.3 % (uniform, 2000 seeded draws; the AD620's own offset and the ADC's are left out). The loop holds the error channel at zero, so the diode settles where the board's bridge output equals the nominal DAC voltage. The paper's 0-0.03 °C is the loop's deviation from its own setpoint (precision), which Table 1 reproduces; the absolute error below is what a thermistor of this class allows without a calibration against a reference.",
+    );
+    let mut t = Table::new(
+        "error_budget",
+        [
+            "setpoint (°C)",
+            "mean error (°C)",
+            "σ (°C)",
+            "max |error| (°C)",
+        ],
+    );
+    for (sp, mean, sd, max) in error_budget() {
+        t.row([num(sp, 1), signed(mean, 3), num(sd, 3), num(max, 3)]);
+    }
+    r.table(t);
+    Ok(())
+}
+
 /// Runs the experiments.
 pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
     let (model, g) = simc_auto(&PlantParams::default(), 25.0).map_err(err)?;
@@ -162,6 +376,8 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
     table1_section(&mut r, &t1)?;
     table2_section(&mut r, out, g)?;
     fig4_section(&mut r, out)?;
+    table2_fit_section(&mut r)?;
+    error_budget_section(&mut r)?;
     wavelength_section(&mut r, &t1)?;
     Ok(r)
 }
