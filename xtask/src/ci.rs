@@ -73,13 +73,11 @@ pub fn run(args: &[String]) -> Result<(), String> {
     // Every crate packages as crates.io would take it (nothing read from outside its folder,
     // the metadata complete) and builds from its package alone; no publishing. The packaged
     // crates build without the workspace's profiles: unoptimised and without debug info is the
-    // quickest build that proves they compile. The previous run's packages go first: the
-    // verification reuses what it built for a member whose version has not changed, so a
-    // member that gained an item its dependants now use would fail against its stale build.
-    let packaged = crate::util::target_dir().join("package");
-    if packaged.exists() {
-        std::fs::remove_dir_all(&packaged).map_err(|e| format!("{}: {e}", packaged.display()))?;
-    }
+    // quickest build that proves they compile. The verification unpacks the packaged members
+    // into `$CARGO_HOME/registry/src/-<hash>/` (a local registry) and never unpacks a version
+    // again once it is there: a member that gained an item its dependants now use would be
+    // verified against the previous run's copy. Those copies go first.
+    forget_packaged_members()?;
     run_cmd(
         cargo()
             .args([
@@ -123,5 +121,41 @@ pub fn run(args: &[String]) -> Result<(), String> {
         "ci: all checks passed in {:.0} s",
         t.elapsed().as_secs_f64()
     );
+    Ok(())
+}
+
+/// Removes the unpacked copies of the workspace's crates from the local registries `cargo
+/// package` made (`$CARGO_HOME/registry/src/-<hash>/<crate>-<version>`; crates.io's
+/// `index.crates.io-*` is left alone).
+fn forget_packaged_members() -> Result<(), String> {
+    let home = std::env::var_os("CARGO_HOME")
+        .map(std::path::PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| std::path::Path::new(&h).join(".cargo")))
+        .ok_or("neither CARGO_HOME nor HOME is set")?;
+    let names = crate::util::crate_names(&crate::util::root());
+    let Ok(registries) = std::fs::read_dir(home.join("registry/src")) else {
+        return Ok(());
+    };
+    for reg in registries.flatten() {
+        if !reg.file_name().to_string_lossy().starts_with('-') {
+            continue;
+        }
+        for unpacked in std::fs::read_dir(reg.path())
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
+            let n = unpacked.file_name().to_string_lossy().into_owned();
+            let ours = names.iter().any(|c| {
+                n.strip_prefix(c.as_str())
+                    .and_then(|v| v.strip_prefix('-'))
+                    .is_some_and(|v| v.starts_with(|ch: char| ch.is_ascii_digit()))
+            });
+            if ours {
+                std::fs::remove_dir_all(unpacked.path())
+                    .map_err(|e| format!("{}: {e}", unpacked.path().display()))?;
+            }
+        }
+    }
     Ok(())
 }
