@@ -74,9 +74,10 @@ pub fn run(args: &[String]) -> Result<(), String> {
     // the metadata complete) and builds from its package alone; no publishing. The packaged
     // crates build without the workspace's profiles: unoptimised and without debug info is the
     // quickest build that proves they compile. The verification unpacks the packaged members
-    // into `$CARGO_HOME/registry/src/-<hash>/` (a local registry) and never unpacks a version
-    // again once it is there: a member that gained an item its dependants now use would be
-    // verified against the previous run's copy. Those copies go first.
+    // into `$CARGO_HOME/registry/src/-<hash>/` (a local registry), never unpacks a version
+    // again once it is there, and does not see that a copy unpacked anew changed: a member
+    // that gained an item its dependants now use would be verified against the previous
+    // run's copy, or its build. Both go first.
     forget_packaged_members()?;
     run_cmd(
         cargo()
@@ -126,13 +127,38 @@ pub fn run(args: &[String]) -> Result<(), String> {
 
 /// Removes the unpacked copies of the workspace's crates from the local registries `cargo
 /// package` made (`$CARGO_HOME/registry/src/-<hash>/<crate>-<version>`; crates.io's
-/// `index.crates.io-*` is left alone).
+/// `index.crates.io-*` is left alone) and the fingerprints of their builds, so both are made
+/// anew.
 fn forget_packaged_members() -> Result<(), String> {
     let home = std::env::var_os("CARGO_HOME")
         .map(std::path::PathBuf::from)
         .or_else(|| std::env::var_os("HOME").map(|h| std::path::Path::new(&h).join(".cargo")))
         .ok_or("neither CARGO_HOME nor HOME is set")?;
     let names = crate::util::crate_names(&crate::util::root());
+    // the builds of those copies: dep-info naming a local registry's source
+    let debug = crate::util::target_dir().join("debug");
+    for name in &names {
+        let stem = name.replace('-', "_");
+        for d in std::fs::read_dir(debug.join("deps"))
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
+            let f = d.file_name().to_string_lossy().into_owned();
+            let Some(hash) = f
+                .strip_prefix(&format!("{stem}-"))
+                .and_then(|r| r.strip_suffix(".d"))
+            else {
+                continue;
+            };
+            let from_registry =
+                std::fs::read_to_string(d.path()).is_ok_and(|s| s.contains("/registry/src/-"));
+            let fp = debug.join(".fingerprint").join(format!("{name}-{hash}"));
+            if from_registry && fp.exists() {
+                std::fs::remove_dir_all(&fp).map_err(|e| format!("{}: {e}", fp.display()))?;
+            }
+        }
+    }
     let Ok(registries) = std::fs::read_dir(home.join("registry/src")) else {
         return Ok(());
     };
