@@ -351,6 +351,19 @@ pub struct Firmware {
     pub tune_failed: bool,
 }
 
+/// `setpoint_c` if finite and within the limits' `min_c..=max_c`; else refused, naming
+/// `setpoint`.
+fn allowed_setpoint(l: &crate::protect::Limits, setpoint_c: f32) -> Result<(), Invalid> {
+    if setpoint_c >= l.min_c && setpoint_c <= l.max_c {
+        Ok(())
+    } else {
+        Err(Invalid {
+            name: "setpoint",
+            value: setpoint_c,
+        })
+    }
+}
+
 /// One control step's outcome.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Step {
@@ -384,23 +397,22 @@ impl Firmware {
         pwm: DitheredPwm,
         setpoint_c: f32,
     ) -> Result<Self, Invalid> {
-        let mut fw = Self {
-            calibration: chain.calibrate(protection.channels(), 25.0).0,
+        allowed_setpoint(protection.limits(), setpoint_c)?;
+        let (calibration, dac_code) = chain.calibrate(protection.channels(), setpoint_c);
+        let fw = Self {
+            calibration,
             controller,
             pwm,
             started: false,
             protection,
             last_drive: 0.0,
             chain,
-            target_c: 25.0,
-            dac_code: 0,
+            target_c: setpoint_c,
+            dac_code,
             tuner: None,
             tuned: None,
             tune_failed: false,
         };
-        fw.set_setpoint(setpoint_c)?;
-        let (calibration, dac_code) = fw.chain.calibrate(fw.protection.channels(), setpoint_c);
-        (fw.calibration, fw.dac_code) = (calibration, dac_code);
         Ok(fw)
     }
 
@@ -408,13 +420,7 @@ impl Firmware {
     /// within the protections' `min_c..=max_c`. The loop's setpoint then moves toward it at
     /// most `setpoint_slew_c_per_s`, recalibrating and moving the DAC every step.
     pub fn set_setpoint(&mut self, setpoint_c: f32) -> Result<(), Invalid> {
-        let l = self.protection.limits();
-        if !(setpoint_c >= l.min_c && setpoint_c <= l.max_c) {
-            return Err(Invalid {
-                name: "setpoint",
-                value: setpoint_c,
-            });
-        }
+        allowed_setpoint(self.protection.limits(), setpoint_c)?;
         self.target_c = setpoint_c;
         Ok(())
     }

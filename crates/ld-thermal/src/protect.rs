@@ -308,8 +308,19 @@ impl Channels {
     }
 }
 
-/// The node-voltage bands of the checks, from the limits and the channels (an NTC: the node
-/// falls as the temperature rises).
+/// A duration in whole steps of `period_s` (at least 1).
+fn steps(s: f32, period_s: f32) -> u32 {
+    let n = s / period_s + 0.5;
+    if n >= u32::MAX as f32 {
+        u32::MAX
+    } else {
+        (n as u32).max(1)
+    }
+}
+
+/// What the checks compare with, derived once from the limits and the channels: the
+/// node-voltage bands (an NTC: the node falls as the temperature rises) and the durations in
+/// steps.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Bands {
     /// Above: open.
@@ -320,6 +331,10 @@ struct Bands {
     hot_v: f32,
     /// Above: colder than `min_c`.
     cold_v: f32,
+    /// `watch_period_s`, `soft_start_s` and `stable_s` in steps.
+    watch_steps: u32,
+    soft_steps: u32,
+    stable_steps: u32,
 }
 
 /// Natural logarithm in `f32` without `std` (`x = m·2^e`, `m` in [√½, √2), then
@@ -434,6 +449,9 @@ impl Protection {
             short_v: c.node_of(limits.short_ohm),
             hot_v: c.node_at(limits.max_c),
             cold_v: c.node_at(limits.min_c),
+            watch_steps: steps(limits.watch_period_s, period_s),
+            soft_steps: steps(limits.soft_start_s, period_s),
+            stable_steps: steps(limits.stable_s, period_s),
         };
         Ok(Self {
             limits,
@@ -474,16 +492,6 @@ impl Protection {
         Ok(())
     }
 
-    /// A duration in whole steps (at least 1).
-    fn steps(&self, s: f32) -> u32 {
-        let n = s / self.period_s + 0.5;
-        if n >= u32::MAX as f32 {
-            u32::MAX
-        } else {
-            (n as u32).max(1)
-        }
-    }
-
     /// The latched fault, if any.
     pub fn fault(&self) -> Option<Fault> {
         self.fault
@@ -491,7 +499,7 @@ impl Protection {
 
     /// Whether the temperature has been within the stable band for the stable time.
     pub fn stable(&self) -> bool {
-        self.fault.is_none() && self.stable_for >= self.steps(self.limits.stable_s)
+        self.fault.is_none() && self.stable_for >= self.bands.stable_steps
     }
 
     /// Clears a latched fault (a command): the soft start and the watches start over.
@@ -590,7 +598,7 @@ impl Protection {
                                 since: self.clock,
                                 e0: abs(e),
                             });
-                        } else if self.clock.wrapping_sub(w.since) >= self.steps(l.watch_period_s) {
+                        } else if self.clock.wrapping_sub(w.since) >= b.watch_steps {
                             return self.trip(Fault::ThermalRunaway);
                         }
                     }
@@ -639,7 +647,7 @@ impl Protection {
             self.current_scale = (self.current_scale + 0.01).min(1.0);
         }
         // (divisions only while they bind)
-        let ramp = self.steps(l.soft_start_s);
+        let ramp = self.bands.soft_steps;
         let soft = if self.running < ramp {
             self.running as f32 / ramp as f32
         } else {

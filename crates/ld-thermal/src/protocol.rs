@@ -82,22 +82,24 @@ pub enum Param {
 }
 
 impl Param {
+    /// Every parameter, in id order.
+    pub const ALL: [Param; 11] = [
+        Self::Setpoint,
+        Self::MinC,
+        Self::MaxC,
+        Self::SlewCPerS,
+        Self::MaxHeatA,
+        Self::MaxCoolA,
+        Self::MaxTecV,
+        Self::StatusPeriod,
+        Self::Kp,
+        Self::Ti,
+        Self::Td,
+    ];
+
     /// The parameter of an id.
     pub fn from_id(id: u8) -> Option<Self> {
-        Some(match id {
-            1 => Self::Setpoint,
-            2 => Self::MinC,
-            3 => Self::MaxC,
-            4 => Self::SlewCPerS,
-            5 => Self::MaxHeatA,
-            6 => Self::MaxCoolA,
-            7 => Self::MaxTecV,
-            8 => Self::StatusPeriod,
-            9 => Self::Kp,
-            10 => Self::Ti,
-            11 => Self::Td,
-            _ => return None,
-        })
+        Self::ALL.into_iter().find(|&p| p as u8 == id)
     }
 }
 
