@@ -291,6 +291,23 @@ pub const HELD_OUT_B: [(&str, f64); 4] = [
 /// The seed of [`HELD_OUT_B`].
 pub const HELD_OUT_B_SEED: u64 = 21;
 
+/// The flying-pixel filter's third held-out set, committed (2026-12-21, scene files
+/// `scenes/corridor.json`, `scenes/workshop.json`) before any change to the filter that
+/// followed set B's scores, and before these cases were first run: a slanted brick wall, a
+/// metal box, a dark sphere and a thin post before a gypsum wall (`corridor`); spheres at 0.9,
+/// 1.5 and 2.1 m, a board and a metal box before a dark brick wall (`workshop`); each at
+/// powers 0.5 and 0.8, 320 × 240 with 4 × 4 rays per pixel, seed [`HELD_OUT_C_SEED`]. Sets A
+/// and B are tuning sets from then on; these are scored once, after the filter is fixed.
+pub const HELD_OUT_C: [(&str, f64); 4] = [
+    ("corridor", 0.5),
+    ("corridor", 0.8),
+    ("workshop", 0.5),
+    ("workshop", 0.8),
+];
+
+/// The seed of [`HELD_OUT_C`].
+pub const HELD_OUT_C_SEED: u64 = 47;
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -189,9 +189,11 @@ impl Scene {
             "desk" => include_str!("../scenes/desk.json"),
             "shelf" => include_str!("../scenes/shelf.json"),
             "pillars" => include_str!("../scenes/pillars.json"),
+            "corridor" => include_str!("../scenes/corridor.json"),
+            "workshop" => include_str!("../scenes/workshop.json"),
             _ => {
                 return Err(Error::InvalidScene(format!(
-                    "no shipped scene `{name}` (mirror, bright-near, desk, shelf, pillars)"
+                    "no shipped scene `{name}` (mirror, bright-near, desk, shelf, pillars, corridor, workshop)"
                 )));
             }
         };
@@ -508,7 +510,15 @@ mod tests {
 
     #[test]
     fn the_shipped_scenes_parse_and_check() {
-        for name in ["mirror", "bright-near", "desk", "shelf", "pillars"] {
+        for name in [
+            "mirror",
+            "bright-near",
+            "desk",
+            "shelf",
+            "pillars",
+            "corridor",
+            "workshop",
+        ] {
             Scene::shipped(name).unwrap().check().unwrap();
         }
         assert!(Scene::shipped("attic").is_err());
