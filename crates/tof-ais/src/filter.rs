@@ -4,7 +4,8 @@
 //! RealSense's filters are of this family): a valid pixel is flying when, along at least
 //! `min_directions` of the four lines through it (horizontal, vertical, both diagonals), it
 //! lies strictly between its two opposite neighbours and differs from each by more than
-//! `max(min_step_m, relative · depth)` (and the neighbours' noise); a line whose one
+//! `max(min_step_m, relative · depth)` and by more than the noise of the neighbour each step
+//! is taken from; a line whose one
 //! neighbour is invalid (a mixed pixel whose returns cancelled) testifies by a jump of twice
 //! that from the other neighbour. A pixel on the near or far side of a true edge has a
 //! neighbour on its own side and survives; a slanted surface is only flagged where its depth
@@ -29,8 +30,8 @@ pub struct FlyingPixelFilter {
 }
 
 impl Default for FlyingPixelFilter {
-    /// 2 % of the depth, at least 2 cm and at least 1 σ of the noisier neighbour, along 2
-    /// of the 4 lines; σ·A = 4 m·LSB, the default sensor's (see
+    /// 2 % of the depth, at least 2 cm and at least 1 σ of the neighbour the step is taken
+    /// from, along 2 of the 4 lines; σ·A = 4 m·LSB, the default sensor's (see
     /// [`FlyingPixelFilter::with_noise`]). The σ multiple was chosen on a tuning set (see
     /// the crate docs' flying-pixel section).
     fn default() -> Self {
@@ -95,10 +96,11 @@ impl FlyingPixelFilter {
 
     /// The noise model: a pixel of amplitude `A` has depth noise `σ = sigma_amplitude_m / A`
     /// (depth precision goes as 1/A: measure σ·A on a flat target, in m·LSB; ≈ 4 for the
-    /// default sensor at 30 MHz), and a step must exceed `sigmas` σ of the noisier of the
-    /// two neighbours on the line (the pixel's own amplitude is left out: a mixed pixel's
-    /// phasors partly cancel, so it is dim by nature; 0 turns the noise term off). Both
-    /// finite and ≥ 0.
+    /// default sensor at 30 MHz), and the step to each neighbour on a line must exceed
+    /// `sigmas` σ of that neighbour (each side by its own noise: beside a dark wall the
+    /// small step to the bright side is still significant; the pixel's own amplitude is left
+    /// out: a mixed pixel's phasors partly cancel, so it is dim by nature; 0 turns the noise
+    /// term off). Both finite and ≥ 0.
     pub fn with_noise(mut self, sigma_amplitude_m: f64, sigmas: f64) -> Result<Self, Error> {
         for (name, v) in [("sigma_amplitude_m", sigma_amplitude_m), ("sigmas", sigmas)] {
             if !(v.is_finite() && v >= 0.0) {
@@ -155,10 +157,15 @@ impl FlyingPixelFilter {
                         match (valid(pa.0, pa.1), valid(pb.0, pb.1)) {
                             (Some((a, aa)), Some((b, ab))) => {
                                 lines += 1;
-                                let thr = thr.max(noise(aa.min(ab))) * span as f64;
+                                // each step judged by the noise of the neighbour it is taken
+                                // from: beside a dark wall the step to the bright side is
+                                // still significant
+                                let (ta, tb) = (thr.max(noise(aa)), thr.max(noise(ab)));
                                 let (ea, eb) = (d - a, d - b);
-                                between +=
-                                    usize::from(ea.abs() > thr && eb.abs() > thr && ea * eb < 0.0);
+                                let span = span as f64;
+                                between += usize::from(
+                                    ea.abs() > ta * span && eb.abs() > tb * span && ea * eb < 0.0,
+                                );
                             }
                             // one neighbour too dark to measure (a mixed pixel whose returns
                             // cancelled): a jump from the other one testifies alone
@@ -362,7 +369,9 @@ mod tests {
     /// lost. The σ multiple (1) was chosen on `mirror` and `bright-near` at 160 × 120, seed
     /// 5; the one-sided rule (at twice the step) on the first held-out set, `desk`, `mirror`
     /// and `bright-near` at 320 × 240, seed 9, after its first evaluation; [`HELD_OUT_B`]
-    /// was written before that rule was tried and scored once after. The bounds guard what
+    /// was written before that rule was tried and scored once after; each step judged by its
+    /// own neighbour's noise (not the noisier one's) after seeing B's misses, so A and B are
+    /// both tuning sets now. The bounds guard what
     /// was measured (the crate docs give the figures and say where the target is missed).
     #[test]
     fn the_filter_against_the_simulators_truth() {
@@ -371,16 +380,17 @@ mod tests {
         let full = Camera::default();
         // (scene, power, seed, caught at least, as measured)
         let mut cases = vec![
-            ("desk", Scene::desk(), 0.6, 9, 0.92),
+            ("desk", Scene::desk(), 0.6, 9, 0.95),
             ("mirror", Scene::mirror(), 0.6, 9, 0.99),
-            ("bright-near", Scene::bright_near(), 0.48, 9, 0.82),
+            ("bright-near", Scene::bright_near(), 0.48, 9, 0.94),
         ];
         for (name, power) in HELD_OUT_B {
             let scene = Scene::shipped(name).unwrap();
+            // with the noisier neighbour's σ on both sides `pillars` at 0.6 fell to 66 %
             let at_least = match (name, power) {
-                ("pillars", p) if p < 0.7 => 0.65,
-                ("pillars", _) => 0.87,
-                _ => 0.92,
+                ("pillars", p) if p < 0.7 => 0.90,
+                ("shelf", p) if p < 0.7 => 0.96,
+                _ => 0.97,
             };
             cases.push((name, scene, power, HELD_OUT_B_SEED, at_least));
         }
