@@ -371,7 +371,8 @@ mod tests {
     /// and `bright-near` at 320 × 240, seed 9, after its first evaluation; [`HELD_OUT_B`]
     /// was written before that rule was tried and scored once after; each step judged by its
     /// own neighbour's noise (not the noisier one's) after seeing B's misses, so A and B are
-    /// both tuning sets now. The bounds guard what
+    /// both tuning sets now; [`HELD_OUT_C`] was committed before that change and scored
+    /// once after it. The bounds guard what
     /// was measured (the crate docs give the figures and say where the target is missed).
     #[test]
     fn the_filter_against_the_simulators_truth() {
@@ -393,6 +394,18 @@ mod tests {
                 _ => 0.97,
             };
             cases.push((name, scene, power, HELD_OUT_B_SEED, at_least));
+        }
+        // scored once, after the rule above was fixed; `workshop` at 0.5 misses the target:
+        // the dim metal box's mixed pixels lie within one σ of it
+        for (name, power) in HELD_OUT_C {
+            let scene = Scene::shipped(name).unwrap();
+            let at_least = match (name, power) {
+                ("corridor", p) if p < 0.7 => 0.94,
+                ("corridor", _) => 0.97,
+                ("workshop", p) if p < 0.7 => 0.76,
+                _ => 0.92,
+            };
+            cases.push((name, scene, power, HELD_OUT_C_SEED, at_least));
         }
         for (name, scene, power, seed, at_least) in cases {
             let r = evaluate(&f, &s, &scene, full, 4, power, seed).unwrap();

@@ -181,7 +181,8 @@ impl Scene {
     }
 
     /// A scene shipped in `scenes/` by its file name without `.json`: `mirror`,
-    /// `bright-near`, `desk`, `shelf`, `pillars` (compiled in; an unknown name is an error).
+    /// `bright-near`, `desk`, `shelf`, `pillars`, `corridor`, `workshop` (compiled in; an
+    /// unknown name is an error).
     pub fn shipped(name: &str) -> Result<Self, Error> {
         let text = match name {
             "mirror" => include_str!("../scenes/mirror.json"),

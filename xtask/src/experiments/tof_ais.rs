@@ -495,7 +495,9 @@ fn dual_frequency(r: &mut Report) -> Result<(), String> {
 
 /// The flying-pixel filter against the simulator's truth (4 × 4 rays per pixel).
 fn flying_pixels(r: &mut Report) -> Result<(), String> {
-    use tof_ais::filter::{FlyingPixelFilter, HELD_OUT_B, HELD_OUT_B_SEED, evaluate};
+    use tof_ais::filter::{
+        FlyingPixelFilter, HELD_OUT_B, HELD_OUT_B_SEED, HELD_OUT_C, HELD_OUT_C_SEED, evaluate,
+    };
     r.heading("Flying pixels: supersampled edges and the neighbourhood filter");
     r.text(
         "Each pixel's footprint cast with 4 × 4 rays and its returns mixed as phasors; a pixel \
@@ -504,7 +506,9 @@ fn flying_pixels(r: &mut Report) -> Result<(), String> {
          flying pixels removed, ≤ 1 % of clean pixels lost. Set A (320 × 240, seed 9) was the \
          first held-out set; the one-sided rule was added after seeing it, so it is a tuning \
          set now. Set B (`shelf`, `pillars`, seed 21) was written before that rule was tried \
-         and scored once after.",
+         and scored once after; each step is judged by its own neighbour's noise since seeing \
+         B's misses, so B is a tuning set too. Set C (`corridor`, `workshop`, seed 47) was \
+         committed before that change and scored once after it: the held-out result.",
     );
     let mut t = Table::new(
         "flying-pixels",
@@ -530,14 +534,19 @@ fn flying_pixels(r: &mut Report) -> Result<(), String> {
             9,
         ),
     ];
-    for (name, power) in HELD_OUT_B {
-        cases.push((
-            "B",
-            name.to_string(),
-            Scene::shipped(name).map_err(err)?,
-            power,
-            HELD_OUT_B_SEED,
-        ));
+    for (set, list, seed) in [
+        ("B", HELD_OUT_B, HELD_OUT_B_SEED),
+        ("C", HELD_OUT_C, HELD_OUT_C_SEED),
+    ] {
+        for (name, power) in list {
+            cases.push((
+                set,
+                name.to_string(),
+                Scene::shipped(name).map_err(err)?,
+                power,
+                seed,
+            ));
+        }
     }
     for (set, name, scene, power, seed) in cases {
         let f = evaluate(
