@@ -37,5 +37,6 @@ pub mod market;
 pub mod model;
 pub mod report;
 pub mod scenario;
+pub mod sweep;
 
 pub use error::Error;

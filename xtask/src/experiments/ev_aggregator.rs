@@ -5,7 +5,8 @@ use std::time::Instant;
 use ev_aggregator::bilevel::{HourProblem, HourResult, Method};
 use ev_aggregator::day::{DayProblem, Slr};
 use ev_aggregator::report::step_at;
-use ev_aggregator::scenario::Scenario;
+use ev_aggregator::scenario::{HOURS, Hourly, Scenario};
+use ev_aggregator::sweep::{Range, Row, sweep};
 
 use crate::plot::{Series, line_chart};
 use crate::report::{Cell, Report, Table, group, int, noted, num, percent, text, versus};
@@ -57,6 +58,7 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
     table3(&mut r, out)?;
     table4(&mut r)?;
     table5(&mut r)?;
+    demand_sweep(&mut r, out)?;
     Ok(r)
 }
 
@@ -345,6 +347,176 @@ fn table5(r: &mut Report) -> Result<(), String> {
             pair(h.profit_no_dr, h.profit_dr, 2),
         ]);
     }
+    r.table(t);
+    Ok(())
+}
+
+/// The sweep values whose rows satisfy `keep`, as runs of consecutive values (`step` apart):
+/// "84-134", "60, 70-80", or "none".
+fn intervals(rows: &[Row], step: f64, keep: impl Fn(&Row) -> bool) -> String {
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    for r in rows.iter().filter(|r| keep(r)) {
+        match out.last_mut() {
+            Some(last) if (r.value - last.1 - step).abs() < 1e-9 => last.1 = r.value,
+            _ => out.push((r.value, r.value)),
+        }
+    }
+    if out.is_empty() {
+        return "none".into();
+    }
+    out.iter()
+        .map(|&(a, b)| {
+            if a == b {
+                format!("{a}")
+            } else {
+                format!("{a}-{b}")
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The system demand D, the assumption every Table 4 verdict rests on, swept for the four
+/// cases at 18:00 and for the day; where each of the paper's claims holds.
+fn demand_sweep(r: &mut Report, out: &Path) -> Result<(), String> {
+    r.heading("Assumptions as sweeps: the system demand D");
+    let (from, to, step) = (60.0, 133.0, 1.0);
+    r.text(format!(
+        "D at 18:00 (the scenario's `other_load_mw[18]`, 85 MW in every case file) stepped from {from} to {to} MW \
+         in {step} MW steps (`ev-aggregator sweep crates/ev-aggregator/scenarios/caseN.toml --param \
+         demand_mw={from}:{to}:{step} --hour 18`; above {to} MW the fleet's load no longer fits the 140 MW of \
+         generators), each value solved exactly by enumeration. The claims: case 1, no incentive when the wholesale \
+         price is low; cases 2-4, an incentive raises the profit. \"Wind marginal\" is where the no-DR price is the \
+         wind bid, i.e. where our no-DR price equals Table 4's (the wind bids were fitted to it at 85 MW)."
+    ));
+    let mut t = Table::new(
+        "sweep-demand",
+        [
+            "case",
+            "wind marginal (D, MW)",
+            "the claim holds (D, MW)",
+            "DR profit gain at 85 MW (USD)",
+            "largest gain (USD) at D (MW)",
+        ],
+    );
+    let mut series = Vec::new();
+    let mut counts = Vec::new();
+    for k in 1..=4 {
+        let s = scenario(&format!("case{k}"))?;
+        let rows = sweep(
+            &s,
+            "demand_mw",
+            Range::new(from, to, step).map_err(err)?,
+            18,
+        )
+        .map_err(err)?;
+        let wind = s
+            .generators
+            .iter()
+            .find(|g| g.name == "wind")
+            .map(|g| g.bid.at(18))
+            .ok_or("no wind generator")?;
+        let claim: Box<dyn Fn(&Row) -> bool> = if k == 1 {
+            Box::new(|x: &Row| x.incentive_usd_per_mwh == 0.0)
+        } else {
+            Box::new(|x: &Row| x.incentive_usd_per_mwh > 0.0 && x.profit_dr > x.profit_no_dr)
+        };
+        let at85 = rows
+            .iter()
+            .find(|x| x.value == 85.0)
+            .ok_or("85 MW not in the sweep")?;
+        let top = rows
+            .iter()
+            .max_by(|a, b| {
+                (a.profit_dr - a.profit_no_dr).total_cmp(&(b.profit_dr - b.profit_no_dr))
+            })
+            .ok_or("empty sweep")?;
+        counts.push((rows.iter().filter(|x| claim(x)).count(), rows.len()));
+        t.row([
+            int(k),
+            text(intervals(&rows, step, |x| {
+                (x.price_no_dr - wind).abs() < 1e-9
+            })),
+            text(intervals(&rows, step, claim)),
+            num(at85.profit_dr - at85.profit_no_dr, 2),
+            group([num(top.profit_dr - top.profit_no_dr, 2), num(top.value, 0)]),
+        ]);
+        series.push(Series {
+            name: format!("case {k}"),
+            points: rows
+                .iter()
+                .map(|x| (x.value, x.profit_dr - x.profit_no_dr))
+                .collect(),
+        });
+    }
+    r.table(t);
+    r.text(format!(
+        "Of the {} values of D, the claim holds for case 1 at {}, case 2 at {}, case 3 at {} and case 4 at {}. \
+         The verdicts of Table 4 at 85 MW (case 2 fails, cases 1, 3 and 4 hold) are therefore verdicts at one \
+         chosen D: case 3's incentive pays only while its load can be taken below G1's 90 MW step by shedding \
+         a few taxis, and case 2's never pays, at any D, since below the step the price falls by only \
+         0.14 USD/MWh.",
+        counts[0].1, counts[0].0, counts[1].0, counts[2].0, counts[3].0
+    ));
+    line_chart(
+        &out.join("ev-aggregator-sweep-demand.png"),
+        "Demand response's profit gain at 18:00 against the system demand D",
+        "D at 18:00 (MW)",
+        "profit with DR - without (USD)",
+        &series,
+        false,
+    )?;
+    r.figure("ev-aggregator-sweep-demand.png", "DR profit gain against D");
+
+    // the day: D scales the whole RTS-79 profile (the day file's 92 MW peak)
+    let d = scenario("day")?;
+    let base: Vec<f64> = (0..HOURS).map(|h| d.other_load_mw.at(h)).collect();
+    let peak = base.iter().copied().fold(0.0, f64::max);
+    let mut t = Table::new(
+        "sweep-demand-day",
+        [
+            "D, the day's peak (MW)",
+            "profit no DR / DR (USD)",
+            "gain (%)",
+            "gap (%)",
+        ],
+    );
+    let (mut holds, mut fails) = (Vec::new(), Vec::new());
+    for dp in (80..=130).step_by(5) {
+        let mut s = d.clone();
+        s.other_load_mw = Hourly::PerHour(base.iter().map(|v| v * f64::from(dp) / peak).collect());
+        let slr = DayProblem::new(&s).map_err(err)?.solve_slr(&Slr::default());
+        let gain = slr.profit_dr - slr.profit_no_dr;
+        if gain > 1e-9 {
+            holds.push(dp);
+        } else {
+            fails.push(dp);
+        }
+        t.row([
+            int(dp as usize),
+            pair(slr.profit_no_dr, slr.profit_dr, 2),
+            percent(slr.profit_dr / slr.profit_no_dr - 1.0, 1),
+            num(100.0 * slr.gap, 2),
+        ]);
+    }
+    let list = |v: &[u32]| {
+        if v.is_empty() {
+            "none".to_string()
+        } else {
+            v.iter()
+                .map(|x| x.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        }
+    };
+    r.text(format!(
+        "The day (Table 5's scenario) with the whole RTS-79 profile scaled to a peak D from 80 to 130 MW in 5 MW \
+         steps, each solved by surrogate Lagrangian relaxation (stop below a 1 % gap or after 2000 iterations). \
+         The paper's claim, that demand response raises the day's profit (351.5 → 426.8 USD), holds at D = {} MW; \
+         at D = {} MW SLR finds no gain, and its dual bound leaves at most the gap shown to be found.",
+        list(&holds),
+        list(&fails)
+    ));
     r.table(t);
     Ok(())
 }

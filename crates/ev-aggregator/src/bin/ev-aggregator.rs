@@ -19,6 +19,7 @@ use ev_aggregator::bilevel::{HourProblem, Method};
 use ev_aggregator::day::{DayProblem, Formulation, Slr};
 use ev_aggregator::model::Backend;
 use ev_aggregator::scenario::{HOURS, Scenario};
+use ev_aggregator::sweep;
 use patharg::{InputArg, OutputArg};
 use serde_json::json;
 
@@ -75,6 +76,24 @@ enum Verb {
         /// The hour (0-23; default: the scenario's `hour`).
         #[arg(long, value_parser = clap::value_parser!(u8).range(0..HOURS as i64))]
         hour: Option<u8>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Step one scenario field over a range and solve the hour at every value.
+    Sweep {
+        /// The scenario (TOML, or JSON by extension); `-` reads standard input.
+        scenario: InputArg,
+        /// `FIELD=FROM:TO:STEP`: a path in the scenario (`demand_mw`, `retail_price`,
+        /// `generators[3].bid`, `other_load_mw[18]`, …) and its range.
+        #[arg(long)]
+        param: String,
+        /// The hour (0-23; default: the scenario's `hour`).
+        #[arg(long, value_parser = clap::value_parser!(u8).range(0..HOURS as i64))]
+        hour: Option<u8>,
+        /// Also draw the sweep as an SVG chart into this file.
+        #[arg(long)]
+        svg: Option<std::path::PathBuf>,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -225,6 +244,43 @@ fn curve_cmd(input: &InputArg, h: Option<u8>, as_json: bool) -> Result<String> {
     Ok(out)
 }
 
+fn sweep_cmd(
+    input: &InputArg,
+    param: &str,
+    h: Option<u8>,
+    svg: Option<&std::path::Path>,
+    as_json: bool,
+) -> Result<String> {
+    let s = scenario(input)?;
+    let h = hour(h, &s);
+    let Some((field, range)) = param.split_once('=') else {
+        bail!("--param `{param}`: need FIELD=FROM:TO:STEP");
+    };
+    let range: sweep::Range = range.parse()?;
+    let rows = sweep::sweep(&s, field, range, h)?;
+    if let Some(path) = svg {
+        std::fs::write(path, sweep::svg(field, &rows))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if as_json {
+        return pretty(&json!({ "param": field, "hour": h, "rows": rows }));
+    }
+    let mut out =
+        format!("{field} price_no_dr price_dr incentive_usd_per_mwh profit_no_dr profit_dr\n");
+    for r in &rows {
+        out += &format!(
+            "{} {:.2} {:.2} {:.2} {:.2} {:.2}\n",
+            r.value,
+            r.price_no_dr,
+            r.price_dr,
+            r.incentive_usd_per_mwh,
+            r.profit_no_dr,
+            r.profit_dr
+        );
+    }
+    Ok(out)
+}
+
 fn export_cmd(input: &InputArg, when: &When, lp: bool, out: &OutputArg) -> Result<String> {
     let s = scenario(input)?;
     let h = hour(when.hour, &s);
@@ -270,6 +326,13 @@ fn run(cli: Cli) -> Result<String> {
             hour,
             json,
         } => curve_cmd(&scenario, hour, json),
+        Verb::Sweep {
+            scenario,
+            param,
+            hour,
+            svg,
+            json,
+        } => sweep_cmd(&scenario, &param, hour, svg.as_deref(), json),
         Verb::Export {
             scenario,
             when,

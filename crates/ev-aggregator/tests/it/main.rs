@@ -57,20 +57,49 @@ fn enumeration_is_the_best_step_by_brute_force() {
     }
 }
 
+/// Every case's claim (case 1: no incentive at a low wholesale price; cases 2-4: an incentive
+/// that lowers the price and raises the profit), each with its verdict. Case 2 is a known
+/// failure: at 85 MW the load sits 0.585 MW above G1's 90 MW step, and taking it below
+/// lowers the price by only 0.14 USD/MWh (wind 35.14, G1 35) on the fleet's 5 MWh, less
+/// than the incentive and the lost retail margin on the 0.585 MWh shed, so no incentive pays;
+/// the paper's 31.75 USD/MWh is no generator's bid.
 #[test]
-fn the_papers_qualitative_claims_hold() {
-    // case 1 (low wholesale price): no incentive; cases 3-4 (high): an incentive that lowers
-    // the price and raises the profit
-    let r1 = problem(&case("case1"), 18)
-        .solve(Method::Enumerate)
-        .unwrap();
-    assert_eq!(r1.incentive_usd_per_mwh, 0.0);
-    assert_eq!(r1.profit_dr, r1.profit_no_dr);
-    for name in ["case3", "case4"] {
+fn the_papers_qualitative_claims_each_with_its_verdict() {
+    // (case, the paper's claim holds here)
+    for (name, holds) in [
+        ("case1", true),
+        ("case2", false),
+        ("case3", true),
+        ("case4", true),
+    ] {
         let r = problem(&case(name), 18).solve(Method::Enumerate).unwrap();
-        assert!(r.incentive_usd_per_mwh > 0.0, "{name}");
-        assert!(r.price_dr < r.price_no_dr, "{name}");
-        assert!(r.profit_dr > r.profit_no_dr + 1.0, "{name}");
+        let claim = if name == "case1" {
+            r.incentive_usd_per_mwh == 0.0 && r.profit_dr == r.profit_no_dr
+        } else {
+            r.incentive_usd_per_mwh > 0.0
+                && r.price_dr < r.price_no_dr
+                && r.profit_dr > r.profit_no_dr + 1.0
+        };
+        assert_eq!(claim, holds, "{name}: {r:?}");
+        if !holds {
+            // the known failure, as it fails: no incentive, nothing changes
+            assert_eq!(r.incentive_usd_per_mwh, 0.0, "{name}");
+            assert_eq!(r.profit_dr, r.profit_no_dr, "{name}");
+        }
+    }
+}
+
+/// The sweep's rows are the hour solved at each D: at 85 MW the case files' own results.
+#[test]
+fn the_demand_sweep_passes_through_the_case_files() {
+    use ev_aggregator::sweep::{Range, sweep};
+    for name in ["case1", "case2", "case3", "case4"] {
+        let s = case(name);
+        let rows = sweep(&s, "demand_mw", Range::new(80.0, 90.0, 5.0).unwrap(), 18).unwrap();
+        let r = problem(&s, 18).solve(Method::Enumerate).unwrap();
+        assert_eq!(rows[1].value, 85.0);
+        assert_eq!(rows[1].profit_dr, r.profit_dr, "{name}");
+        assert_eq!(rows[1].price_no_dr, r.price_no_dr, "{name}");
     }
 }
 
@@ -288,6 +317,66 @@ mod tool {
 
     fn path(name: &str) -> String {
         format!("{}/scenarios/{name}", env!("CARGO_MANIFEST_DIR"))
+    }
+
+    /// The interface: `sweep ... --json` rows with the six fields; bad ranges and
+    /// unknown fields are one line naming them, exit 1.
+    #[test]
+    fn sweep_prints_its_rows_and_refuses_bad_ranges() {
+        let dir = std::env::temp_dir().join(format!("ev-agg-sweep-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let svg = dir.join("d.svg");
+        let (code, out, err) = run_captured(
+            EXE,
+            &[
+                "sweep",
+                &path("case3.toml"),
+                "--param",
+                "demand_mw=80:90:5",
+                "--hour",
+                "18",
+                "--json",
+                "--svg",
+                svg.to_str().unwrap(),
+            ],
+        )
+        .unwrap();
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(v["param"], "demand_mw");
+        let rows = v["rows"].as_array().unwrap();
+        assert_eq!(rows.len(), 3);
+        for r in rows {
+            for k in [
+                "value",
+                "price_no_dr",
+                "price_dr",
+                "incentive_usd_per_mwh",
+                "profit_no_dr",
+                "profit_dr",
+            ] {
+                assert!(r[k].is_number(), "{k} in {out}");
+            }
+        }
+        // at 85 MW, case 3's own answer
+        assert!(rows[1]["incentive_usd_per_mwh"].as_f64().unwrap() > 0.0);
+        assert!(std::fs::read_to_string(&svg).unwrap().starts_with("<svg"));
+        std::fs::remove_dir_all(&dir).ok();
+        for (param, needle) in [
+            ("demand_mw=90:80:1", "empty"),
+            ("demand_mw=80:90:0", "sweep step: 0"),
+            ("demand_mw=80:90", "FROM:TO:STEP"),
+            ("nothing=1:2:1", "no field `nothing`"),
+            ("taxis.soc_floor=0.5:1.5:0.5", "taxis.soc_floor"),
+        ] {
+            let (code, _, err) =
+                run_captured(EXE, &["sweep", &path("case3.toml"), "--param", param]).unwrap();
+            assert_eq!(code, 1, "{param}");
+            assert!(
+                err.contains(needle) && err.lines().count() == 1,
+                "{param}: {err}"
+            );
+        }
     }
 
     #[test]
