@@ -56,6 +56,8 @@ pub mod rotation;
 #[cfg(feature = "std")]
 pub mod stats;
 #[cfg(feature = "std")]
+pub mod text;
+#[cfg(feature = "std")]
 pub mod window;
 
 pub use error::Error;

@@ -40,6 +40,19 @@ pub enum Error {
     /// The optimisation backend failed (infeasible model, time limit, numerical trouble).
     #[error("solver: {0}")]
     Solver(String),
+    /// A market or charging-session file that does not read: the row (1-based line of a CSV
+    /// file with its header as row 1, or the index in a JSON list) and the field.
+    #[error("{source_name} row {row}, {field}: {reason}")]
+    Data {
+        /// Which reader (e.g. `PJM LMP`).
+        source_name: &'static str,
+        /// The row.
+        row: usize,
+        /// The field or column.
+        field: String,
+        /// What is wrong, with the value found.
+        reason: String,
+    },
     /// Reading or writing a file.
     #[error("{path}: {source}")]
     Io {

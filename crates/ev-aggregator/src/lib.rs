@@ -31,6 +31,7 @@
 #![cfg_attr(docsrs, feature(doc_cfg))]
 
 pub mod bilevel;
+pub mod data;
 pub mod day;
 pub mod error;
 pub mod market;

@@ -376,12 +376,12 @@ fn truncated_normal(g: &mut Normal, mean: f64, sd: f64, lo: f64, hi: f64) -> f64
     }
 }
 
-fn sample_private(s: &PrivateSample) -> Vec<PrivateEv> {
-    let mut g = Normal::new(s.seed);
-    // classes in exact proportions, then shuffled (Fisher-Yates)
-    let n1 = (s.class1_share * s.count as f64).round() as usize;
-    let mut labels: Vec<(u8, f64)> = vec![(1, 0.0); n1.min(s.count)];
-    let n2 = s.count - labels.len();
+/// `count` (class, bill reduction) labels in the sampler's exact proportions, shuffled by `g`
+/// (Fisher-Yates).
+pub(crate) fn class_labels(s: &PrivateSample, count: usize, g: &mut Normal) -> Vec<(u8, f64)> {
+    let n1 = (s.class1_share * count as f64).round() as usize;
+    let mut labels: Vec<(u8, f64)> = vec![(1, 0.0); n1.min(count)];
+    let n2 = count - labels.len();
     let mut given = 0;
     for (k, c) in s.class2.iter().enumerate() {
         let m = if k + 1 == s.class2.len() {
@@ -392,12 +392,17 @@ fn sample_private(s: &PrivateSample) -> Vec<PrivateEv> {
         labels.extend(std::iter::repeat_n((2, c.bill_reduction), m));
         given += m;
     }
-    labels.resize(s.count, (2, 0.0));
+    labels.resize(count, (2, 0.0));
     for i in (1..labels.len()).rev() {
         let j = g.uniform_source().below(i as u64 + 1) as usize;
         labels.swap(i, j);
     }
     labels
+}
+
+fn sample_private(s: &PrivateSample) -> Vec<PrivateEv> {
+    let mut g = Normal::new(s.seed);
+    class_labels(s, s.count, &mut g)
         .into_iter()
         .map(|(class, b)| {
             let battery_kwh = 6.0 + 24.0 * g.uniform_source().uniform();

@@ -46,6 +46,7 @@ use crate::solve::P3;
 use core_math::rotation::{
     euler_zyx_from_matrix, matrix_from_euler_zyx, matrix_from_rotation_vector, rotation_vector,
 };
+use core_math::text::split_csv;
 
 /// How far from 1 an ABB quaternion's norm may be (RAPID's own data carry 6 decimals).
 pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-4;
@@ -102,27 +103,6 @@ fn format_error(line: usize, value: &str, reason: &'static str) -> Error {
         value: value.chars().take(80).collect(),
         reason,
     }
-}
-
-/// Splits a CSV line on commas outside double quotes, each field trimmed and unquoted.
-fn split_csv(line: &str) -> Vec<String> {
-    let mut out = Vec::new();
-    let mut cur = String::new();
-    let mut quoted = false;
-    let mut chars = line.chars().peekable();
-    while let Some(c) = chars.next() {
-        match c {
-            '"' if quoted && chars.peek() == Some(&'"') => {
-                cur.push('"');
-                chars.next();
-            }
-            '"' => quoted = !quoted,
-            ',' if !quoted => out.push(std::mem::take(&mut cur).trim().to_string()),
-            _ => cur.push(c),
-        }
-    }
-    out.push(cur.trim().to_string());
-    out
 }
 
 /// Commas when the line has one, else runs of white space.

@@ -98,6 +98,10 @@ enum Verb {
         #[arg(long)]
         json: bool,
     },
+    /// Build a scenario from market and charging data: a template's generators and fleet,
+    /// the prices as its marginal generator's bids, the load's shape, the sessions charging at
+    /// the hour as its private EVs; prints (or writes) the scenario as JSON.
+    Import(ImportArgs),
     /// Write the hour's KKT MILP or the day's MILP for another solver.
     Export {
         /// The scenario (TOML, or JSON by extension); `-` reads standard input.
@@ -281,6 +285,95 @@ fn sweep_cmd(
     Ok(out)
 }
 
+/// `import`'s arguments.
+#[derive(clap::Args)]
+struct ImportArgs {
+    /// The template scenario (TOML, or JSON by extension).
+    template: InputArg,
+    /// The local day to read (YYYY-MM-DD).
+    #[arg(long)]
+    date: jiff::civil::Date,
+    /// The hour the scenario's one-hour solve uses (default: the template's).
+    #[arg(long, value_parser = clap::value_parser!(u8).range(0..HOURS as i64))]
+    hour: Option<u8>,
+    /// PJM hourly LMPs (Data Miner 2 `da_hrl_lmps` / `rt_hrl_lmps` CSV).
+    #[arg(long, conflicts_with = "entsoe_prices")]
+    pjm_lmp: Option<std::path::PathBuf>,
+    /// The pricing node (`pnode_name`) in the PJM file.
+    #[arg(long, requires = "pjm_lmp")]
+    pnode: Option<String>,
+    /// ENTSO-E day-ahead prices (Transparency Platform CSV export).
+    #[arg(long)]
+    entsoe_prices: Option<std::path::PathBuf>,
+    /// The bidding zone's time zone for the ENTSO-E file.
+    #[arg(long, default_value = "Europe/Brussels", requires = "entsoe_prices")]
+    zone: String,
+    /// Which generator takes the prices as its bid (default: the template's last).
+    #[arg(long)]
+    marginal: Option<String>,
+    /// PJM metered hourly load (Data Miner 2 `hrl_load_metered` CSV).
+    #[arg(long)]
+    pjm_load: Option<std::path::PathBuf>,
+    /// The load area (`load_area`) in the PJM load file.
+    #[arg(long, requires = "pjm_load")]
+    load_area: Option<String>,
+    /// The peak the load's shape is scaled to, MW (default: the template's peak).
+    #[arg(long, requires = "pjm_load")]
+    peak_mw: Option<f64>,
+    /// EV charging sessions (ACN-Data JSON).
+    #[arg(long)]
+    acn_sessions: Option<std::path::PathBuf>,
+    /// The scenario file to write (JSON); `-` or none prints it.
+    #[arg(default_value = "-")]
+    out: OutputArg,
+}
+
+fn import_cmd(a: &ImportArgs) -> Result<String> {
+    use ev_aggregator::data;
+    let t = scenario(&a.template)?;
+    let read = |p: &std::path::Path| {
+        std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))
+    };
+    let prices = match (&a.pjm_lmp, &a.entsoe_prices) {
+        (Some(p), _) => Some(data::read_pjm_lmp(&read(p)?, a.pnode.as_deref())?),
+        (None, Some(p)) => Some(data::read_entsoe_prices(&read(p)?, &a.zone)?),
+        (None, None) => None,
+    };
+    let load = match &a.pjm_load {
+        Some(p) => Some(data::read_pjm_load(&read(p)?, a.load_area.as_deref())?),
+        None => None,
+    };
+    let sessions = match &a.acn_sessions {
+        Some(p) => Some(data::read_acn_sessions(&read(p)?)?),
+        None => None,
+    };
+    let s = data::build(&data::Import {
+        template: &t,
+        date: a.date,
+        hour: hour(a.hour, &t),
+        prices: prices.as_ref(),
+        marginal: a.marginal.as_deref(),
+        load: load.as_ref(),
+        peak_mw: a.peak_mw,
+        sessions: sessions.as_deref(),
+    })?;
+    let text = pretty(&s)?;
+    if a.out.is_stdout() {
+        return Ok(text);
+    }
+    a.out
+        .create()
+        .and_then(|mut f| f.write_all(text.as_bytes()))
+        .with_context(|| format!("cannot write {}", a.out))?;
+    Ok(format!(
+        "wrote {}: {} for hour {} ({} private EVs)",
+        a.out,
+        s.name,
+        s.hour,
+        s.private_evs.list.len()
+    ))
+}
+
 fn export_cmd(input: &InputArg, when: &When, lp: bool, out: &OutputArg) -> Result<String> {
     let s = scenario(input)?;
     let h = hour(when.hour, &s);
@@ -333,6 +426,7 @@ fn run(cli: Cli) -> Result<String> {
             svg,
             json,
         } => sweep_cmd(&scenario, &param, hour, svg.as_deref(), json),
+        Verb::Import(a) => import_cmd(&a),
         Verb::Export {
             scenario,
             when,

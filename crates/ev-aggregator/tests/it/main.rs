@@ -1,5 +1,7 @@
 //! Integration tests: the solvers agree (enumeration certifies the MILP), SLR's bounds
 //! bracket the day's optimum, the paper's qualitative claims, the tool.
+mod data;
+
 use core_math::validate::ParamGuard;
 use ev_aggregator::bilevel::{HourProblem, Method};
 use ev_aggregator::day::{DayProblem, Formulation, Slr, SlrParams};
@@ -376,6 +378,73 @@ mod tool {
                 err.contains(needle) && err.lines().count() == 1,
                 "{param}: {err}"
             );
+        }
+    }
+
+    /// `import` from the shipped samples writes a scenario `solve` reads; a daylight-saving
+    /// day and an ambiguous node are one line naming the row and field, exit 1.
+    #[test]
+    fn import_builds_a_scenario_from_the_samples() {
+        let data = |f: &str| {
+            format!(
+                "{}/../../testdata/ev-aggregator/formats/{f}",
+                env!("CARGO_MANIFEST_DIR")
+            )
+        };
+        let dir = std::env::temp_dir().join(format!("ev-agg-import-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("s.json");
+        let (lmp, load, acn) = (
+            data("pjm_da_hrl_lmps.csv"),
+            data("pjm_hrl_load_metered.csv"),
+            data("acn_sessions.json"),
+        );
+        let (code, msg, err) = run_captured(
+            EXE,
+            &[
+                "import",
+                &path("case3.toml"),
+                "--date",
+                "2019-06-03",
+                "--hour",
+                "18",
+                "--pjm-lmp",
+                &lmp,
+                "--pnode",
+                "PSEG",
+                "--pjm-load",
+                &load,
+                "--acn-sessions",
+                &acn,
+                out.to_str().unwrap(),
+            ],
+        )
+        .unwrap();
+        assert_eq!(code, 0, "{err}");
+        assert!(msg.contains("5 private EVs"), "{msg}");
+        let (code, v, err) =
+            run_captured(EXE, &["solve", out.to_str().unwrap(), "--json"]).unwrap();
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&v).unwrap();
+        assert_eq!(v["hour"], 18);
+        std::fs::remove_dir_all(&dir).ok();
+        let entsoe = data("entsoe_day_ahead_prices.csv");
+        for (args, needle) in [
+            (
+                vec!["--date", "2019-10-27", "--entsoe-prices", entsoe.as_str()],
+                "row 1, Day-ahead Price (EUR/MWh): 2019-10-27 has 25 hours",
+            ),
+            (
+                vec!["--date", "2019-06-03", "--pjm-lmp", lmp.as_str()],
+                "row 1, pnode_name: several in the file",
+            ),
+        ] {
+            let case = path("case3.toml");
+            let mut all = vec!["import", case.as_str()];
+            all.extend(args);
+            let (code, _, err) = run_captured(EXE, &all).unwrap();
+            assert_eq!(code, 1);
+            assert!(err.contains(needle) && err.lines().count() == 1, "{err}");
         }
     }
 
