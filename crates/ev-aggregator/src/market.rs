@@ -1,4 +1,5 @@
-//! Real-time market clearing (eqs. 1-3): one bus, uniform price, constant bids.
+//! Real-time market clearing (eqs. 1-3): one bus, uniform price, step offers (each generator's
+//! blocks are units here).
 //!
 //! **Merit order** ([`PriceCurve`]): every unit runs at `q_min`; the rest of the load fills the
 //! units' headroom `q_max − q_min` in order of bid (ties by index). The price is the bid of the
@@ -31,13 +32,22 @@ pub struct Offer {
     pub q_max: f64,
 }
 
-/// The offers of a scenario's generators at `hour`.
+/// The offers of a scenario's generators at `hour`: one block per generator and segment, in
+/// order (a step supply curve is its blocks, so everything below, merit order, LP and the
+/// bilevel models, is exact for it).
 pub fn offers(gens: &[Generator], hour: usize) -> Vec<Offer> {
     gens.iter()
-        .map(|g| Offer {
-            bid: g.bid.at(hour),
-            q_min: g.q_min_mw,
-            q_max: g.q_max_mw,
+        .flat_map(|g| {
+            std::iter::once(Offer {
+                bid: g.bid.at(hour),
+                q_min: g.q_min_mw,
+                q_max: g.q_max_mw,
+            })
+            .chain(g.segments.iter().map(move |s| Offer {
+                bid: s.price.at(hour),
+                q_min: 0.0,
+                q_max: s.mw,
+            }))
         })
         .collect()
 }
@@ -225,6 +235,36 @@ mod tests {
                 q_max,
             })
             .to_vec()
+    }
+
+    /// A generator's segments clear as separate units with the same blocks would.
+    #[test]
+    fn a_step_offer_is_its_blocks() {
+        let text = |gens: &str| {
+            format!(
+                "name = \"m\"\nretail_price = 50.0\ngenerators = [{gens}]\nother_load_mw = 1.0\n\
+                 [taxis]\nbattery_kwh = 60.0\ncharge_kw = 30.0\ndrive_kwh = 10.0\n\
+                 soc_floor = 0.2\nrevenue_usd = 1.0\n"
+            )
+        };
+        let one = Scenario::from_toml(&text(
+            r#"{ name = "A", bid = 20.0, q_min_mw = 5.0, q_max_mw = 10.0, segments = [{ price = 32.0, mw = 15.0 }, { price = 41.0, mw = 20.0 }] }, { name = "B", bid = 30.0, q_max_mw = 25.0 }"#,
+        ))
+        .unwrap();
+        let many = Scenario::from_toml(&text(
+            r#"{ name = "A", bid = 20.0, q_min_mw = 5.0, q_max_mw = 10.0 }, { name = "A2", bid = 32.0, q_max_mw = 15.0 }, { name = "A3", bid = 41.0, q_max_mw = 20.0 }, { name = "B", bid = 30.0, q_max_mw = 25.0 }"#,
+        ))
+        .unwrap();
+        let (a, b) = (PriceCurve::of(&one, 0), PriceCurve::of(&many, 0));
+        assert_eq!(a.range_mw(), (5.0, 70.0));
+        for load in [5.0, 9.0, 10.0, 22.0, 35.0, 36.0, 50.0, 50.5, 70.0] {
+            let (x, y) = (a.clear(load).unwrap(), b.clear(load).unwrap());
+            assert_eq!(x.price, y.price, "{load} MW");
+            assert!((x.cost - y.cost).abs() < 1e-9, "{load} MW");
+        }
+        // and the LP's dual agrees off the steps
+        assert_eq!(a.price(40.0).unwrap(), 32.0);
+        assert!((clear_lp(a.offers(), 40.0).unwrap().price - 32.0).abs() < 1e-6);
     }
 
     #[test]

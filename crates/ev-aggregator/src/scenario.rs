@@ -56,19 +56,41 @@ impl Hourly {
     }
 }
 
-/// A generator's offer in the real-time market.
+/// A generator's offer in the real-time market: a first block of `q_max_mw` at `bid`, then
+/// optional further `segments` at rising prices (a step supply curve, as ISO offers are).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Generator {
     /// Name for reports.
     pub name: String,
-    /// Bid `c_i`, USD/MWh.
+    /// Bid `c_i` of the first block, USD/MWh.
     pub bid: Hourly,
-    /// Minimum output, MW (default 0).
+    /// Minimum output, MW (default 0), within the first block.
     #[serde(default)]
     pub q_min_mw: f64,
-    /// Capacity, MW.
+    /// The first block's capacity, MW (the generator's, when it has no segments).
     pub q_max_mw: f64,
+    /// Further blocks above the first, each at a price no lower than the one before (at
+    /// every hour).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub segments: Vec<Segment>,
+}
+
+/// One further block of a generator's step offer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Segment {
+    /// Its price, USD/MWh.
+    pub price: Hourly,
+    /// Its size, MW (> 0).
+    pub mw: f64,
+}
+
+impl Generator {
+    /// The generator's capacity: the first block and every segment, MW.
+    pub fn capacity_mw(&self) -> f64 {
+        self.q_max_mw + self.segments.iter().map(|s| s.mw).sum::<f64>()
+    }
 }
 
 /// One electric taxi.
@@ -275,6 +297,24 @@ impl Scenario {
                     reason: "exceeds q_max_mw",
                 });
             }
+            for (k, seg) in g.segments.iter().enumerate() {
+                let sf = |x: &str| f(&format!("segments[{k}].{x}"));
+                seg.price.check(&sf("price"), false)?;
+                positive(sf("mw"), seg.mw)?;
+                for h in 0..HOURS {
+                    let before = match k {
+                        0 => g.bid.at(h),
+                        _ => g.segments[k - 1].price.at(h),
+                    };
+                    if seg.price.at(h) < before {
+                        return Err(Error::InvalidValue {
+                            field: format!("{}[{h}]", sf("price")),
+                            value: seg.price.at(h),
+                            reason: "is below the block before it: a generator's offer prices must not fall",
+                        });
+                    }
+                }
+            }
         }
         self.other_load_mw.check("other_load_mw", true)?;
         let t = &self.taxis;
@@ -452,6 +492,39 @@ soc_floor = 0.2
 revenue_usd = 1.0
 list = [{ soc = 0.5 }]
 "#;
+
+    /// A step offer: blocks at rising prices, each checked by name.
+    #[test]
+    fn step_offers_parse_and_falling_prices_are_refused() {
+        let step = MINI.replace(
+            r#"{ name = "W", bid = 50.57, q_max_mw = 50.0 },"#,
+            r#"{ name = "W", bid = 40.0, q_max_mw = 10.0, segments = [{ price = 45.0, mw = 5.0 }, { price = [50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 60.0], mw = 35.0 }] },"#,
+        );
+        let s = Scenario::from_toml(&step).unwrap();
+        assert_eq!(s.generators[1].capacity_mw(), 50.0);
+        let o = crate::market::offers(&s.generators, 23);
+        assert_eq!(o.len(), 4);
+        assert_eq!((o[3].bid, o[3].q_max), (60.0, 35.0));
+        for (from, to, field) in [
+            (
+                "price = 45.0",
+                "price = 39.0",
+                "generators[1].segments[0].price[0]",
+            ),
+            (
+                "60.0], mw",
+                "44.0], mw",
+                "generators[1].segments[1].price[23]",
+            ),
+            ("mw = 5.0", "mw = 0.0", "generators[1].segments[0].mw"),
+            ("mw = 5.0", "mw = -5.0", "generators[1].segments[0].mw"),
+        ] {
+            let e = Scenario::from_toml(&step.replacen(from, to, 1))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(field), "{to}: {e}");
+        }
+    }
 
     #[test]
     fn parses_and_rejects_bad_values_by_name() {

@@ -5,7 +5,7 @@ use std::time::Instant;
 use ev_aggregator::bilevel::{HourProblem, HourResult, Method};
 use ev_aggregator::day::{DayProblem, Slr};
 use ev_aggregator::report::step_at;
-use ev_aggregator::scenario::{HOURS, Hourly, Scenario};
+use ev_aggregator::scenario::{Generator, HOURS, Hourly, Scenario, Segment};
 use ev_aggregator::sweep::{Range, Row, sweep};
 
 use crate::plot::{Series, line_chart};
@@ -59,6 +59,7 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
     table4(&mut r)?;
     table5(&mut r)?;
     demand_sweep(&mut r, out)?;
+    supply_slope(&mut r)?;
     Ok(r)
 }
 
@@ -518,5 +519,120 @@ fn demand_sweep(r: &mut Report, out: &Path) -> Result<(), String> {
         list(&fails)
     ));
     r.table(t);
+    Ok(())
+}
+
+/// The supply-slope reading of Table 4: the paper's price falls in proportion to the load shed
+/// (5.65, 4.39, 4.78 USD/MWh per MW in cases 2-4), which constant bids cannot do. Replace the
+/// market by one linear supply curve through each case's no-DR point (steps of `STEP_MW`),
+/// its slope fitted to Table 4, and see whether the bilevel optimum then reproduces the
+/// paper's incentive, shed, price and profit.
+fn supply_slope(r: &mut Report) -> Result<(), String> {
+    const STEP_MW: f64 = 0.05;
+    const WINDOW_MW: f64 = 10.0;
+    r.heading("The supply-slope reading of Table 4 (cases 2-4)");
+    // the paper's shed (MW) and price fall per case
+    let paper: Vec<(f64, f64)> = TABLE4[1..]
+        .iter()
+        .map(|p| {
+            let shed = (p[3] + p[5] - p[4] - p[6]) / 1000.0;
+            (shed, (p[0] - p[1]) / shed)
+        })
+        .collect();
+    // one slope for all three: least squares through the origin, Δp = s · shed
+    let common = TABLE4[1..]
+        .iter()
+        .zip(&paper)
+        .map(|(p, (x, _))| (p[0] - p[1]) * x)
+        .sum::<f64>()
+        / paper.iter().map(|(x, _)| x * x).sum::<f64>();
+    r.text(format!(
+        "Each case's market replaced by one supply curve: {WINDOW_MW} MW below the case's no-DR load L0 at the \
+         curve's lowest price (or 0), then steps of {STEP_MW} MW rising by `s × {STEP_MW}` USD/MWh through Table 4's no-DR price at L0 \
+         (so the no-DR rows stay the paper's), up to L0 + {WINDOW_MW} MW. The slope `s` is fitted to Table 4: per \
+         case, the paper's price fall over its load shed ({}); or one for all, least squares through the origin \
+         ({common:.2} USD/MWh per MW). Our fleet, reports and D as in the case files; the hour solved exactly by \
+         enumeration (the curve is a step offer).",
+        paper
+            .iter()
+            .map(|(_, s)| format!("{s:.2}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
+    let mut t = Table::new(
+        "supply-slope",
+        [
+            "case",
+            "slope (USD/MWh per MW)",
+            "incentive (USD/MWh)",
+            "load shed (MW)",
+            "price with DR (USD/MWh)",
+            "profit no DR / DR (USD)",
+        ],
+    );
+    // largest |ours − paper| with the sloped supply: price with DR, profit with DR; and the
+    // profit's with Table 2's constant bids
+    let mut worst: (f64, f64) = (0.0, 0.0);
+    let mut worst_constant: f64 = 0.0;
+    let mut case2_incentive = 0.0;
+    for (k, (shed_paper, s_case)) in paper.iter().enumerate() {
+        let row = &TABLE4[k + 1];
+        let base = scenario(&format!("case{}", k + 2))?;
+        let no_dr = hour_problem(&base)?.solve(Method::Enumerate).map_err(err)?;
+        worst_constant = worst_constant.max((no_dr.profit_dr - row[8]).abs());
+        let l0 = base.other_load_mw.at(base.hour)
+            + (no_dr.taxi_load_kw_no_dr + no_dr.private_load_kw_no_dr) / 1000.0;
+        for (label, slope) in [("fitted per case", *s_case), ("one for all", common)] {
+            let mut s = base.clone();
+            let n = (2.0 * WINDOW_MW / STEP_MW).round() as usize;
+            s.generators = vec![Generator {
+                name: "supply".into(),
+                // below the sloped part, whatever its price there
+                bid: Hourly::Constant((row[0] - slope * WINDOW_MW).min(0.0)),
+                q_min_mw: 0.0,
+                q_max_mw: l0 - WINDOW_MW,
+                segments: (1..=n)
+                    .map(|j| Segment {
+                        price: Hourly::Constant(row[0] + slope * (j as f64 * STEP_MW - WINDOW_MW)),
+                        mw: STEP_MW,
+                    })
+                    .collect(),
+            }];
+            s.validate().map_err(err)?;
+            let a = hour_problem(&s)?.solve(Method::Enumerate).map_err(err)?;
+            let shed = (a.taxi_load_kw_no_dr + a.private_load_kw_no_dr
+                - a.taxi_load_kw_dr
+                - a.private_load_kw_dr)
+                / 1000.0;
+            if k == 0 && label == "fitted per case" {
+                case2_incentive = a.incentive_usd_per_mwh;
+            }
+            worst.0 = worst.0.max((a.price_dr - row[1]).abs());
+            worst.1 = worst.1.max((a.profit_dr - row[8]).abs());
+            t.row([
+                group([int(k + 2), text(label)]),
+                num(slope, 2),
+                versus(num(a.incentive_usd_per_mwh, 2), num(row[2], 2)),
+                versus(num(shed, 3), num(*shed_paper, 3)),
+                versus(num(a.price_dr, 2), num(row[1], 2)),
+                versus(
+                    pair(a.profit_no_dr, a.profit_dr, 2),
+                    pair(row[7], row[8], 1),
+                ),
+            ]);
+        }
+    }
+    r.table(t);
+    r.text(format!(
+        "Ours | the paper's. The slopes are fitted to Table 4 (its price fall per MW shed), so a price between \
+         bids is built in; what is not is where the bilevel optimum stops, which our fleet's reports decide: \
+         the load shed differs from the paper's (the table), so do the prices with DR, by at most {:.2} USD/MWh. \
+         The profits with DR come within {:.2} USD of the paper's on all six rows, where Table 2's constant bids \
+         (the Table 4 section) miss by up to {:.2} USD; and case 2 offers an incentive ({:.2} USD/MWh, the \
+         paper 5.81), which case 2's constant bids do at no D from 60 to 133 MW (the sweep above). The supply-slope reading is \
+         therefore consistent with Table 4's DR rows, with a slope fitted to them: evidence for it, not a \
+         reproduction.",
+        worst.0, worst.1, worst_constant, case2_incentive
+    ));
     Ok(())
 }

@@ -142,6 +142,73 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 200, .. ProptestConfig::default() })]
+    /// The target: on 200 random step-offer markets (2-4 generators, each a first
+    /// block and 0-3 segments at rising prices), enumeration = KKT MILP (microlp), and = HiGHS
+    /// with the `highs` feature, objectives equal to 1e-6 relative.
+    #[test]
+    fn step_offer_markets_enumeration_equals_the_milp(
+        seed in 0u64..1_000_000,
+        gens in proptest::collection::vec(
+            (10.0f64..60.0, 5.0f64..40.0, proptest::collection::vec((0.5f64..15.0, 2.0f64..30.0), 0..4)),
+            2..5,
+        ),
+        load in 0.2f64..0.9,
+        taxis in 1usize..40,
+        evs in 0usize..60,
+    ) {
+        let mut s = case("case3");
+        s.generators = gens
+            .iter()
+            .enumerate()
+            .map(|(i, (bid, mw, segs))| {
+                let mut price = bid.round();
+                ev_aggregator::scenario::Generator {
+                    name: format!("G{i}"),
+                    bid: ev_aggregator::scenario::Hourly::Constant(price),
+                    q_min_mw: 0.0,
+                    q_max_mw: mw.round(),
+                    segments: segs
+                        .iter()
+                        .map(|(up, m)| {
+                            price += up.round();
+                            ev_aggregator::scenario::Segment {
+                                price: ev_aggregator::scenario::Hourly::Constant(price),
+                                mw: m.round(),
+                            }
+                        })
+                        .collect(),
+                }
+            })
+            .collect();
+        let cap: f64 = s.generators.iter().map(|g| g.capacity_mw()).sum();
+        // room for the fleet's load (at most 40 taxis × 30 kW + 60 EVs × 10 kW = 1.8 MW)
+        s.other_load_mw = ev_aggregator::scenario::Hourly::Constant(((cap - 2.0) * load).max(0.0));
+        if let Some(t) = s.taxis.sample.as_mut() {
+            t.count = taxis;
+            t.seed = seed;
+        }
+        if let Some(p) = s.private_evs.sample.as_mut() {
+            p.count = evs;
+            p.seed = seed + 1;
+        }
+        s.validate().unwrap();
+        let p = problem(&s, s.hour);
+        let a = p.solve(Method::Enumerate).unwrap();
+        let b = p.solve(Method::KktMilp).unwrap();
+        let tol = 1e-6 * a.profit_dr.abs().max(1.0);
+        prop_assert!((a.profit_dr - b.profit_dr).abs() < tol,
+            "enumerate {} vs milp {}", a.profit_dr, b.profit_dr);
+        #[cfg(feature = "highs")]
+        {
+            let c = p.solve_with(Method::KktMilp, Backend::Highs).unwrap();
+            prop_assert!((a.profit_dr - c.profit_dr).abs() < tol,
+                "enumerate {} vs highs {}", a.profit_dr, c.profit_dr);
+        }
+    }
+}
+
 /// A day small enough for microlp to prove: `taxis` taxis, `evs` private EVs.
 fn small_day(taxis: usize, evs: usize) -> Scenario {
     let mut s = case("day");
