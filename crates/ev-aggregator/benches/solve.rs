@@ -1,5 +1,5 @@
-//! One hour by enumeration and by the KKT MILP (microlp), the day by SLR, and enumeration at
-//! scale (`cargo xtask bench ev-aggregator`). Setup writes the case-3 hour's and the day's
+//! One hour by enumeration and by the KKT MILP (microlp), the day by SLR, enumeration at
+//! scale, the stochastic incentive over 100 fleets (`cargo xtask bench ev-aggregator`). Setup writes the case-3 hour's and the day's
 //! MILPs as MPS, with our objectives, to `target/ev-aggregator-peer/` for the HiGHS peer
 //! (`xtask/peers/ev-aggregator.py`).
 use std::hint::black_box;
@@ -82,6 +82,14 @@ fn benches(c: &mut Criterion) {
     let bp = HourProblem::new(&big, &bd).expect("clears");
     g.bench_function("enumerate/10k_taxis_100k_evs", |b| {
         b.iter(|| black_box(bp.solve(Method::Enumerate)))
+    });
+    // the stochastic incentive: 100 fleets sampled and the SAA solved (the target:
+    // ≤ 1 s per hour)
+    g.bench_function("stochastic_100_fleets/case3", |b| {
+        b.iter(|| {
+            let st = ev_aggregator::stochastic::Stochastic::sample(&s3, s3.hour, 100, 1);
+            black_box(st.and_then(|st| st.solve(&s3.mean_fleet())))
+        })
     });
     g.finish();
     let mut g = c.benchmark_group("day");

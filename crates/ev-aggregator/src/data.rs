@@ -116,6 +116,38 @@ impl Series {
     }
 }
 
+/// A CSV row: its row number (the 1-based line; the header is row 1) and its fields.
+type Row = (usize, Vec<String>);
+
+/// A CSV export: its header (a byte-order mark dropped) and its non-empty rows, each split and
+/// of the header's width.
+fn csv_table(text: &str, source_name: &'static str) -> Result<(Vec<String>, Vec<Row>), Error> {
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let (_, header) = lines
+        .next()
+        .ok_or_else(|| data_err(source_name, 1, "header", "the file is empty".into()))?;
+    let header = split_csv(header.trim_start_matches('\u{feff}'));
+    let rows = lines
+        .map(|(i, line)| {
+            let f = split_csv(line);
+            if f.len() == header.len() {
+                Ok((i + 1, f))
+            } else {
+                Err(data_err(
+                    source_name,
+                    i + 1,
+                    "row",
+                    format!("{} fields, the header has {}", f.len(), header.len()),
+                ))
+            }
+        })
+        .collect::<Result<_, _>>()?;
+    Ok((header, rows))
+}
+
 /// PJM's time stamps: `6/3/2019 4:00:00 AM` (Data Miner 2's CSV export) or
 /// `2019-06-03T04:00:00` (its API).
 fn pjm_datetime(s: &str) -> Option<DateTime> {
@@ -171,14 +203,7 @@ fn read_pjm(
     key: Option<&str>,
 ) -> Result<Series, Error> {
     let err = |row, field: &str, reason| data_err(source_name, row, field, reason);
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let (_, header) = lines
-        .next()
-        .ok_or_else(|| err(1, "header", "the file is empty".into()))?;
-    let header = split_csv(header.trim_start_matches('\u{feff}'));
+    let (header, rows) = csv_table(text, source_name)?;
     for h in &header {
         if !known.contains(&h.as_str()) {
             return Err(err(
@@ -208,16 +233,7 @@ fn read_pjm(
         .map_err(|e| err(1, "datetime_beginning_ept", e.to_string()))?;
     let mut values = Vec::new();
     let mut keys: Vec<String> = Vec::new();
-    for (i, line) in lines {
-        let row = i + 1;
-        let f = split_csv(line);
-        if f.len() != header.len() {
-            return Err(err(
-                row,
-                "row",
-                format!("{} fields, the header has {}", f.len(), header.len()),
-            ));
-        }
+    for (row, f) in rows {
         if let Some(c) = current
             && matches!(f[c].to_ascii_lowercase().as_str(), "false" | "0")
         {
@@ -329,14 +345,7 @@ pub fn read_entsoe_prices(text: &str, zone: &str) -> Result<Series, Error> {
     const NAME: &str = "ENTSO-E prices";
     let err = |row, field: &str, reason| data_err(NAME, row, field, reason);
     let tz = TimeZone::get(zone).map_err(|e| err(1, "zone", format!("`{zone}`: {e}")))?;
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let (_, header) = lines
-        .next()
-        .ok_or_else(|| err(1, "header", "the file is empty".into()))?;
-    let header = split_csv(header.trim_start_matches('\u{feff}'));
+    let (header, rows) = csv_table(text, NAME)?;
     let (mut mtu, mut price) = (None, None);
     for (i, h) in header.iter().enumerate() {
         if h.starts_with("MTU") || h.starts_with("Time") {
@@ -357,19 +366,10 @@ pub fn read_entsoe_prices(text: &str, zone: &str) -> Result<Series, Error> {
     let price =
         price.ok_or_else(|| err(1, "Day-ahead Price (EUR/MWh)", "column missing".into()))?;
     let field = header[price].clone();
-    // per hour start: (sum, quarters, first row)
+    // per hour start: (start, sum, intervals, first row, interval minutes)
     let mut hours: Vec<(Timestamp, f64, u32, usize, i64)> = Vec::new();
     let mut seen: Vec<DateTime> = Vec::new();
-    for (i, line) in lines {
-        let row = i + 1;
-        let f = split_csv(line);
-        if f.len() != header.len() {
-            return Err(err(
-                row,
-                "row",
-                format!("{} fields, the header has {}", f.len(), header.len()),
-            ));
-        }
+    for (row, f) in rows {
         let interval = f[mtu].split('(').next().unwrap_or("").trim();
         let bad = || {
             err(

@@ -38,6 +38,7 @@ pub mod market;
 pub mod model;
 pub mod report;
 pub mod scenario;
+pub mod stochastic;
 pub mod sweep;
 
 pub use error::Error;

@@ -406,6 +406,57 @@ impl Scenario {
     }
 }
 
+/// The mean of N(`mean`, `sd`) truncated to [`lo`, `hi`]: `μ + σ(φ(α) − φ(β))/(Φ(β) − Φ(α))`.
+pub(crate) fn truncated_normal_mean(mean: f64, sd: f64, lo: f64, hi: f64) -> f64 {
+    let phi = |x: f64| (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt();
+    // Φ(x) = erfc(−x/√2)/2, erfc(z) = Q(1/2, z²) for z ≥ 0
+    let cdf = |x: f64| {
+        let q = core_math::distributions::gamma_q(0.5, 0.5 * x * x).unwrap_or(0.0);
+        if x < 0.0 { 0.5 * q } else { 1.0 - 0.5 * q }
+    };
+    let (a, b) = ((lo - mean) / sd, (hi - mean) / sd);
+    mean + sd * (phi(a) - phi(b)) / (cdf(b) - cdf(a))
+}
+
+impl Scenario {
+    /// The expected-value problem's scenario: every sampled vehicle at its distribution's mean
+    /// (taxis: the SOC and productivity ranges' midpoints; private EVs: battery 18 kWh, SOC and
+    /// power the truncated normals' means, classes in the sampler's exact proportions), listed
+    /// vehicles as they are. Its solve is the deterministic answer that the value of the
+    /// stochastic solution is measured against.
+    pub fn mean_fleet(&self) -> Scenario {
+        let mut s = self.clone();
+        if let Some(t) = s.taxis.sample.take() {
+            let taxi = Taxi {
+                soc: 0.5 * (t.soc_min + t.soc_max),
+                productivity: 0.5 * (t.productivity_min + t.productivity_max),
+            };
+            s.taxis.list.extend(std::iter::repeat_n(taxi, t.count));
+        }
+        if let Some(p) = s.private_evs.sample.take() {
+            let mut g = Normal::new(p.seed);
+            let (soc, kw) = (
+                truncated_normal_mean(0.75, 0.25, 0.25, 0.95),
+                truncated_normal_mean(3.54, 1.48, 2.0, 10.0),
+            );
+            s.private_evs
+                .list
+                .extend(
+                    class_labels(&p, p.count, &mut g)
+                        .into_iter()
+                        .map(|(class, b)| PrivateEv {
+                            battery_kwh: 18.0,
+                            soc,
+                            charge_kw: kw,
+                            class,
+                            bill_reduction: b,
+                        }),
+                );
+        }
+        s
+    }
+}
+
 /// Truncated normal by rejection (acceptance ≥ 75 % for Table 1's parameters).
 fn truncated_normal(g: &mut Normal, mean: f64, sd: f64, lo: f64, hi: f64) -> f64 {
     loop {
@@ -585,6 +636,13 @@ list = [{ soc = 0.5 }]
         // α = −2, β = 0.8: 75 + 25·(0.053991 − 0.289692)/(0.788145 − 0.022750) = 67.30 %
         let soc = mean(&|e| e.soc);
         assert!((soc - 0.6730).abs() < 0.004, "{soc}");
+        // the closed form the mean-value fleet uses, against the hand computation above
+        assert!((truncated_normal_mean(0.75, 0.25, 0.25, 0.95) - 0.67300).abs() < 2e-5);
+        let kw = mean(&|e| e.charge_kw);
+        assert!(
+            (truncated_normal_mean(3.54, 1.48, 2.0, 10.0) - kw).abs() < 0.02,
+            "{kw}"
+        );
         let class1 = evs.iter().filter(|e| e.class == 1).count();
         assert_eq!(class1, 4000);
         let b10 = evs

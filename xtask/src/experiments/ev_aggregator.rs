@@ -60,6 +60,7 @@ pub fn run(out: &Path, _scope: Scope) -> Result<Report, String> {
     table5(&mut r)?;
     demand_sweep(&mut r, out)?;
     supply_slope(&mut r)?;
+    uncertain_arrivals(&mut r)?;
     Ok(r)
 }
 
@@ -634,5 +635,73 @@ fn supply_slope(r: &mut Report) -> Result<(), String> {
          reproduction.",
         worst.0, worst.1, worst_constant, case2_incentive
     ));
+    Ok(())
+}
+
+/// The incentive announced before the fleet is known (sample average over sampled fleets),
+/// its value against the deterministic answer, and its score on fresh fleets.
+fn uncertain_arrivals(r: &mut Report) -> Result<(), String> {
+    use ev_aggregator::stochastic::Stochastic;
+    const N: usize = 100;
+    const FRESH: usize = 1000;
+    const SEED: u64 = 1;
+    r.heading("Uncertain arrivals: one incentive for fleets not yet known (18:00)");
+    r.text(format!(
+        "Each case's samplers draw {N} fleets (taxi SOC and productivity, private EVs: seeds {SEED}-{}), the \
+         sample-average incentive maximises the mean profit over them (`ev-aggregator stochastic`); beside it \
+         the wait-and-see value WS (each fleet's own optimum), EVPI = WS − SAA, and VSS = SAA − EEV, EEV being \
+         the mean profit of the incentive the expected-value problem picks (every sampled vehicle at its \
+         distribution's mean). In-sample figures are optimistic for the SAA incentive, which was chosen on \
+         them: the last columns score both incentives on {FRESH} fresh fleets (seeds from {}).",
+        SEED + N as u64 - 1,
+        SEED + 1_000_000
+    ));
+    let mut t = Table::new(
+        "stochastic",
+        [
+            "case",
+            "SAA incentive (USD/MWh)",
+            "mean profit: none / SAA / WS (USD)",
+            "EVPI (USD)",
+            "mean-value incentive (USD/MWh)",
+            "EEV / VSS (USD)",
+            "fresh fleets: SAA / mean-value / none (USD)",
+            "time (ms)",
+        ],
+    );
+    let inc = |a: Option<f64>| a.map_or_else(|| text("none"), |a| num(a, 2));
+    for k in 1..=4 {
+        let s = scenario(&format!("case{k}"))?;
+        let t0 = Instant::now();
+        let st = Stochastic::sample(&s, s.hour, N, SEED).map_err(err)?;
+        let x = st.solve(&s.mean_fleet()).map_err(err)?;
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        let fresh = Stochastic::sample(&s, s.hour, FRESH, SEED + 1_000_000).map_err(err)?;
+        t.row([
+            int(k),
+            inc(x.incentive_usd_per_mwh),
+            group([
+                num(x.expected_profit_no_dr, 2),
+                num(x.expected_profit, 2),
+                num(x.wait_and_see, 2),
+            ]),
+            num(x.evpi, 2),
+            inc(x.ev_incentive_usd_per_mwh),
+            pair(x.eev, x.vss, 2),
+            group([
+                num(fresh.expected_profit(x.incentive_usd_per_mwh), 2),
+                num(fresh.expected_profit(x.ev_incentive_usd_per_mwh), 2),
+                num(fresh.expected_profit(None), 2),
+            ]),
+            num(ms, 1),
+        ]);
+    }
+    r.table(t);
+    r.text(
+        "Time: sampling the 100 fleets and solving (reproduction build; `cargo xtask bench ev-aggregator` measures \
+         it optimised, `hour/stochastic_100_fleets/case3`). The mean-value fleet is a fleet of identical vehicles, \
+         which respond all at once or not at all: its incentive is a poor guide to a real, spread-out fleet, \
+         which is what VSS measures.",
+    );
     Ok(())
 }

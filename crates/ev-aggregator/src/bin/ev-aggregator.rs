@@ -98,6 +98,27 @@ enum Verb {
         #[arg(long)]
         json: bool,
     },
+    /// The incentive announced before the fleet is known: sample-average over sampled fleets,
+    /// with the wait-and-see value, EVPI and VSS, and its score on fresh fleets.
+    Stochastic {
+        /// The scenario (TOML, or JSON by extension); its samplers give the fleets.
+        scenario: InputArg,
+        /// The hour (0-23; default: the scenario's `hour`).
+        #[arg(long, value_parser = clap::value_parser!(u8).range(0..HOURS as i64))]
+        hour: Option<u8>,
+        /// Fleets sampled (seeds SEED, SEED+1, …).
+        #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+        scenarios: u64,
+        /// The first fleet's seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Fresh fleets (seeds from SEED + 1000000) to score the incentives on; 0: none.
+        #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(0..=100_000))]
+        out_of_sample: u64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Build a scenario from market and charging data: a template's generators and fleet,
     /// the prices as its marginal generator's bids, the load's shape, the sessions charging at
     /// the hour as its private EVs; prints (or writes) the scenario as JSON.
@@ -285,6 +306,65 @@ fn sweep_cmd(
     Ok(out)
 }
 
+fn stochastic_cmd(
+    input: &InputArg,
+    h: Option<u8>,
+    n: u64,
+    seed: u64,
+    fresh: u64,
+    as_json: bool,
+) -> Result<String> {
+    use ev_aggregator::stochastic::Stochastic;
+    let s = scenario(input)?;
+    let h = hour(h, &s);
+    let st = Stochastic::sample(&s, h, n as usize, seed)?;
+    let r = st.solve(&s.mean_fleet())?;
+    let held_out = if fresh > 0 {
+        let t = Stochastic::sample(&s, h, fresh as usize, seed.wrapping_add(1_000_000))?;
+        Some((
+            t.expected_profit(r.incentive_usd_per_mwh),
+            t.expected_profit(r.ev_incentive_usd_per_mwh),
+            t.expected_profit(None),
+        ))
+    } else {
+        None
+    };
+    if as_json {
+        return pretty(&json!({
+            "result": r,
+            "out_of_sample": held_out.map(|(saa, ev, none)| json!({
+                "scenarios": fresh,
+                "first_seed": seed.wrapping_add(1_000_000),
+                "saa_profit": saa,
+                "ev_profit": ev,
+                "no_dr_profit": none,
+            })),
+        }));
+    }
+    let inc = |a: Option<f64>| a.map_or("none".to_string(), |a| format!("{a:.2} USD/MWh"));
+    let mut out = format!(
+        "{} hour {}, {} fleets: incentive {} (expected profit {:.2} USD, {:.2} without); \
+         wait-and-see {:.2}, EVPI {:.2}; the mean-value fleet's incentive {} earns {:.2}, VSS {:.2}",
+        s.name,
+        h,
+        r.scenarios,
+        inc(r.incentive_usd_per_mwh),
+        r.expected_profit,
+        r.expected_profit_no_dr,
+        r.wait_and_see,
+        r.evpi,
+        inc(r.ev_incentive_usd_per_mwh),
+        r.eev,
+        r.vss
+    );
+    if let Some((saa, ev, none)) = held_out {
+        out += &format!(
+            "\non {fresh} fresh fleets: SAA {saa:.2} USD, mean-value {ev:.2}, none {none:.2}"
+        );
+    }
+    Ok(out)
+}
+
 /// `import`'s arguments.
 #[derive(clap::Args)]
 struct ImportArgs {
@@ -427,6 +507,14 @@ fn run(cli: Cli) -> Result<String> {
             json,
         } => sweep_cmd(&scenario, &param, hour, svg.as_deref(), json),
         Verb::Import(a) => import_cmd(&a),
+        Verb::Stochastic {
+            scenario,
+            hour,
+            scenarios,
+            seed,
+            out_of_sample,
+            json,
+        } => stochastic_cmd(&scenario, hour, scenarios, seed, out_of_sample, json),
         Verb::Export {
             scenario,
             when,

@@ -384,6 +384,13 @@ mod tool {
 
     const EXE: &str = env!("CARGO_BIN_EXE_ev-aggregator");
 
+    /// A fresh temporary folder for one test.
+    fn temp(tag: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("ev-agg-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
     fn path(name: &str) -> String {
         format!("{}/scenarios/{name}", env!("CARGO_MANIFEST_DIR"))
     }
@@ -392,8 +399,7 @@ mod tool {
     /// unknown fields are one line naming them, exit 1.
     #[test]
     fn sweep_prints_its_rows_and_refuses_bad_ranges() {
-        let dir = std::env::temp_dir().join(format!("ev-agg-sweep-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = temp("sweep");
         let svg = dir.join("d.svg");
         let (code, out, err) = run_captured(
             EXE,
@@ -458,8 +464,7 @@ mod tool {
                 env!("CARGO_MANIFEST_DIR")
             )
         };
-        let dir = std::env::temp_dir().join(format!("ev-agg-import-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = temp("import");
         let out = dir.join("s.json");
         let (lmp, load, acn) = (
             data("pjm_da_hrl_lmps.csv"),
@@ -515,6 +520,48 @@ mod tool {
         }
     }
 
+    /// `stochastic --json`: the result and the out-of-sample score, as the docs list them.
+    #[test]
+    fn stochastic_prints_the_saa_incentive_and_its_measures() {
+        let (code, out, err) = run_captured(
+            EXE,
+            &[
+                "stochastic",
+                &path("case4.toml"),
+                "--scenarios",
+                "20",
+                "--out-of-sample",
+                "50",
+                "--json",
+            ],
+        )
+        .unwrap();
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let r = &v["result"];
+        for k in [
+            "expected_profit",
+            "expected_profit_no_dr",
+            "wait_and_see",
+            "eev",
+            "vss",
+            "evpi",
+        ] {
+            assert!(r[k].is_number(), "{k} in {out}");
+        }
+        assert_eq!(r["scenarios"], 20);
+        assert!(r["incentive_usd_per_mwh"].as_f64().unwrap() > 0.0, "{out}");
+        let o = &v["out_of_sample"];
+        assert_eq!(o["scenarios"], 50);
+        assert!(o["saa_profit"].as_f64().unwrap() > o["no_dr_profit"].as_f64().unwrap());
+        let (code, _, err) = run_captured(
+            EXE,
+            &["stochastic", &path("case4.toml"), "--scenarios", "0"],
+        )
+        .unwrap();
+        assert_eq!(code, 2, "{err}");
+    }
+
     #[test]
     fn solve_curve_export() {
         let (code, out, err) = run_captured(
@@ -561,8 +608,7 @@ mod tool {
         assert_eq!(code, 0);
         let v: serde_json::Value = serde_json::from_str(&out).unwrap();
         assert!(v["steps"].as_array().unwrap().len() > 5);
-        let dir = std::env::temp_dir().join(format!("ev-agg-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = temp("export");
         let mps = dir.join("h.mps");
         let (code, out, _) = run_captured(
             EXE,
