@@ -69,7 +69,7 @@ fn benches(c: &mut Criterion) {
         p.count = 100_000;
     }
     for unit in &mut big.generators {
-        unit.q_max_mw *= 10.0;
+        unit.q_max_mw = unit.q_max_mw.scaled(10.0);
     }
     let (bt, be) = (big.taxis(), big.private_evs());
     let bd = hour_demand(&big, &bt, &be, big.hour);

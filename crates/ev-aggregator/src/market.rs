@@ -40,8 +40,8 @@ pub fn offers(gens: &[Generator], hour: usize) -> Vec<Offer> {
         .flat_map(|g| {
             std::iter::once(Offer {
                 bid: g.bid.at(hour),
-                q_min: g.q_min_mw,
-                q_max: g.q_max_mw,
+                q_min: g.q_min_mw.at(hour),
+                q_max: g.q_max_mw.at(hour),
             })
             .chain(g.segments.iter().map(move |s| Offer {
                 bid: s.price.at(hour),

@@ -24,6 +24,14 @@ pub enum Hourly {
 }
 
 impl Hourly {
+    /// Every hour's value times `k`.
+    pub fn scaled(&self, k: f64) -> Hourly {
+        match self {
+            Hourly::Constant(v) => Hourly::Constant(v * k),
+            Hourly::PerHour(v) => Hourly::PerHour(v.iter().map(|x| x * k).collect()),
+        }
+    }
+
     /// The value at `hour` (validated to exist by [`Scenario::validate`]).
     pub fn at(&self, hour: usize) -> f64 {
         match self {
@@ -65,11 +73,12 @@ pub struct Generator {
     pub name: String,
     /// Bid `c_i` of the first block, USD/MWh.
     pub bid: Hourly,
-    /// Minimum output, MW (default 0), within the first block.
-    #[serde(default)]
-    pub q_min_mw: f64,
-    /// The first block's capacity, MW (the generator's, when it has no segments).
-    pub q_max_mw: f64,
+    /// Minimum output, MW (default 0; per hour allowed), within the first block.
+    #[serde(default = "zero_hourly")]
+    pub q_min_mw: Hourly,
+    /// The first block's capacity, MW (per hour allowed: wind, outages); the generator's,
+    /// when it has no segments.
+    pub q_max_mw: Hourly,
     /// Further blocks above the first, each at a price no lower than the one before (at
     /// every hour).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -86,10 +95,14 @@ pub struct Segment {
     pub mw: f64,
 }
 
+fn zero_hourly() -> Hourly {
+    Hourly::Constant(0.0)
+}
+
 impl Generator {
-    /// The generator's capacity: the first block and every segment, MW.
-    pub fn capacity_mw(&self) -> f64 {
-        self.q_max_mw + self.segments.iter().map(|s| s.mw).sum::<f64>()
+    /// The generator's capacity at `hour`: the first block and every segment, MW.
+    pub fn capacity_mw(&self, hour: usize) -> f64 {
+        self.q_max_mw.at(hour) + self.segments.iter().map(|s| s.mw).sum::<f64>()
     }
 }
 
@@ -288,14 +301,16 @@ impl Scenario {
         for (i, g) in self.generators.iter().enumerate() {
             let f = |x: &str| format!("generators[{i}].{x}");
             g.bid.check(&f("bid"), false)?;
-            non_negative(f("q_min_mw"), g.q_min_mw)?;
-            non_negative(f("q_max_mw"), g.q_max_mw)?;
-            if g.q_min_mw > g.q_max_mw {
-                return Err(Error::InvalidValue {
-                    field: f("q_min_mw"),
-                    value: g.q_min_mw,
-                    reason: "exceeds q_max_mw",
-                });
+            g.q_min_mw.check(&f("q_min_mw"), true)?;
+            g.q_max_mw.check(&f("q_max_mw"), true)?;
+            for h in 0..HOURS {
+                if g.q_min_mw.at(h) > g.q_max_mw.at(h) {
+                    return Err(Error::InvalidValue {
+                        field: format!("{}[{h}]", f("q_min_mw")),
+                        value: g.q_min_mw.at(h),
+                        reason: "exceeds q_max_mw",
+                    });
+                }
             }
             for (k, seg) in g.segments.iter().enumerate() {
                 let sf = |x: &str| f(&format!("segments[{k}].{x}"));
@@ -552,7 +567,7 @@ list = [{ soc = 0.5 }]
             r#"{ name = "W", bid = 40.0, q_max_mw = 10.0, segments = [{ price = 45.0, mw = 5.0 }, { price = [50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 60.0], mw = 35.0 }] },"#,
         );
         let s = Scenario::from_toml(&step).unwrap();
-        assert_eq!(s.generators[1].capacity_mw(), 50.0);
+        assert_eq!(s.generators[1].capacity_mw(0), 50.0);
         let o = crate::market::offers(&s.generators, 23);
         assert_eq!(o.len(), 4);
         assert_eq!((o[3].bid, o[3].q_max), (60.0, 35.0));
@@ -575,6 +590,29 @@ list = [{ soc = 0.5 }]
                 .to_string();
             assert!(e.contains(field), "{to}: {e}");
         }
+    }
+
+    /// Capacity and minimum output by hour (a wind farm's forecast, an outage).
+    #[test]
+    fn limits_per_hour() {
+        let mut hours = vec!["50.0"; HOURS];
+        hours[7] = "12.5";
+        let per_hour = MINI.replace(
+            r#"{ name = "W", bid = 50.57, q_max_mw = 50.0 },"#,
+            &format!(
+                r#"{{ name = "W", bid = 50.57, q_min_mw = 2.0, q_max_mw = [{}] }},"#,
+                hours.join(", ")
+            ),
+        );
+        let s = Scenario::from_toml(&per_hour).unwrap();
+        let at = |h| crate::market::offers(&s.generators, h)[1];
+        assert_eq!((at(7).q_min, at(7).q_max), (2.0, 12.5));
+        assert_eq!(at(8).q_max, 50.0);
+        assert_eq!(s.generators[1].capacity_mw(7), 12.5);
+        let e = Scenario::from_toml(&per_hour.replace("q_min_mw = 2.0", "q_min_mw = 20.0"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("generators[1].q_min_mw[7]"), "{e}");
     }
 
     #[test]

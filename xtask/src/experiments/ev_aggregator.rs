@@ -590,8 +590,8 @@ fn supply_slope(r: &mut Report) -> Result<(), String> {
                 name: "supply".into(),
                 // below the sloped part, whatever its price there
                 bid: Hourly::Constant((row[0] - slope * WINDOW_MW).min(0.0)),
-                q_min_mw: 0.0,
-                q_max_mw: l0 - WINDOW_MW,
+                q_min_mw: Hourly::Constant(0.0),
+                q_max_mw: Hourly::Constant(l0 - WINDOW_MW),
                 segments: (1..=n)
                     .map(|j| Segment {
                         price: Hourly::Constant(row[0] + slope * (j as f64 * STEP_MW - WINDOW_MW)),

@@ -123,8 +123,8 @@ proptest! {
         for (g, b) in s.generators.iter_mut().zip(&bids) {
             g.bid = ev_aggregator::scenario::Hourly::Constant(b.round());
         }
-        s.generators[0].q_min_mw = q_min;
-        let cap: f64 = s.generators.iter().map(|g| g.q_max_mw).sum();
+        s.generators[0].q_min_mw = ev_aggregator::scenario::Hourly::Constant(q_min);
+        let cap: f64 = s.generators.iter().map(|g| g.capacity_mw(s.hour)).sum();
         s.other_load_mw = ev_aggregator::scenario::Hourly::Constant(load.min(cap - 10.0).max(q_min));
         if let Some(t) = s.taxis.sample.as_mut() {
             t.count = taxis;
@@ -167,8 +167,8 @@ proptest! {
                 ev_aggregator::scenario::Generator {
                     name: format!("G{i}"),
                     bid: ev_aggregator::scenario::Hourly::Constant(price),
-                    q_min_mw: 0.0,
-                    q_max_mw: mw.round(),
+                    q_min_mw: ev_aggregator::scenario::Hourly::Constant(0.0),
+                    q_max_mw: ev_aggregator::scenario::Hourly::Constant(mw.round()),
                     segments: segs
                         .iter()
                         .map(|(up, m)| {
@@ -182,7 +182,7 @@ proptest! {
                 }
             })
             .collect();
-        let cap: f64 = s.generators.iter().map(|g| g.capacity_mw()).sum();
+        let cap: f64 = s.generators.iter().map(|g| g.capacity_mw(s.hour)).sum();
         // room for the fleet's load (at most 40 taxis × 30 kW + 60 EVs × 10 kW = 1.8 MW)
         s.other_load_mw = ev_aggregator::scenario::Hourly::Constant(((cap - 2.0) * load).max(0.0));
         if let Some(t) = s.taxis.sample.as_mut() {
