@@ -366,8 +366,11 @@ pub fn read_entsoe_prices(text: &str, zone: &str) -> Result<Series, Error> {
     let price =
         price.ok_or_else(|| err(1, "Day-ahead Price (EUR/MWh)", "column missing".into()))?;
     let field = header[price].clone();
-    // per hour start: (start, sum, intervals, first row, interval minutes)
+    // per hour start: (start, sum, intervals, first row, interval minutes), in file order,
+    // and where each hour start sits in it
     let mut hours: Vec<(Timestamp, f64, u32, usize, i64)> = Vec::new();
+    let mut index: std::collections::HashMap<i64, usize> = std::collections::HashMap::new();
+    // the ambiguous civil times seen so far (autumn only)
     let mut seen: Vec<DateTime> = Vec::new();
     for (row, f) in rows {
         let interval = f[mtu].split('(').next().unwrap_or("").trim();
@@ -387,7 +390,8 @@ pub fn read_entsoe_prices(text: &str, zone: &str) -> Result<Series, Error> {
             .rsplit_once('(')
             .map(|(_, l)| l.trim_end_matches(')'));
         let amb = tz.to_ambiguous_timestamp(a);
-        let start = if amb.is_ambiguous() {
+        let ambiguous = amb.is_ambiguous();
+        let start = if ambiguous {
             // summer time the first time (or labelled CEST), winter time the second
             let later = label == Some("CET") || (label != Some("CEST") && seen.contains(&a));
             if later { amb.later() } else { amb.earlier() }
@@ -395,7 +399,9 @@ pub fn read_entsoe_prices(text: &str, zone: &str) -> Result<Series, Error> {
             amb.unambiguous()
         }
         .map_err(|e| err(row, &header[mtu], format!("`{}`: {e}", f[mtu])))?;
-        seen.push(a);
+        if ambiguous {
+            seen.push(a);
+        }
         let value: f64 = match f[price].as_str() {
             "" | "-" | "n/e" | "N/A" => {
                 return Err(err(row, &field, format!("no value (`{}`)", f[price])));
@@ -417,7 +423,7 @@ pub fn read_entsoe_prices(text: &str, zone: &str) -> Result<Series, Error> {
                 format!("an interval of {length} minutes (60 or 15 accepted)"),
             ));
         }
-        match hours.iter_mut().find(|h| h.0 == hour_start) {
+        match index.get(&hour_start.as_second()).map(|&k| &mut hours[k]) {
             Some(h) if length == 15 && h.4 == 15 => {
                 h.1 += value;
                 h.2 += 1;
@@ -429,7 +435,10 @@ pub fn read_entsoe_prices(text: &str, zone: &str) -> Result<Series, Error> {
                     format!("`{}` again (first at row {})", f[mtu], h.3),
                 ));
             }
-            None => hours.push((hour_start, value, 1, row, length)),
+            None => {
+                index.insert(hour_start.as_second(), hours.len());
+                hours.push((hour_start, value, 1, row, length));
+            }
         }
     }
     let mut values = Vec::new();
