@@ -141,16 +141,23 @@ impl HourProblem {
         self.other_load_mw + self.steps[s].load_kw() / 1000.0
     }
 
+    /// Price and retail margin `(p − λ)·x` of step `s`, before any incentive (error if its
+    /// load cannot clear).
+    pub fn margin(&self, s: usize) -> Result<(f64, f64), Error> {
+        let price = self.market.price(self.load_mw(s))?;
+        Ok((
+            price,
+            (self.retail_price - price) * self.steps[s].load_kw() / 1000.0,
+        ))
+    }
+
     /// Price and profit of step `s` (error if its load cannot clear).
     pub fn outcome(&self, s: usize) -> Result<Outcome, Error> {
-        let price = self.market.price(self.load_mw(s))?;
-        let st = &self.steps[s];
-        let x_mwh = st.load_kw() / 1000.0;
-        let profit = (self.retail_price - price) * x_mwh - st.incentive_cost(&self.steps[0]);
+        let (price, margin) = self.margin(s)?;
         Ok(Outcome {
             step: s,
             price,
-            profit,
+            profit: margin - self.steps[s].incentive_cost(&self.steps[0]),
         })
     }
 

@@ -731,9 +731,7 @@ pub fn build(i: &Import) -> Result<Scenario, Error> {
                 crate::error::positive("peak_mw", p)?;
                 p
             }
-            None => (0..HOURS)
-                .map(|h| s.other_load_mw.at(h))
-                .fold(0.0, f64::max),
+            None => s.other_load_mw.peak(),
         };
         s.other_load_mw = Hourly::PerHour(day.iter().map(|v| v / top * peak).collect());
     }

@@ -24,6 +24,13 @@ pub enum Hourly {
 }
 
 impl Hourly {
+    /// The largest hour's value.
+    pub fn peak(&self) -> f64 {
+        (0..HOURS)
+            .map(|h| self.at(h))
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
     /// Every hour's value times `k`.
     pub fn scaled(&self, k: f64) -> Hourly {
         match self {
@@ -421,6 +428,12 @@ impl Scenario {
     }
 }
 
+/// Table 1's private-EV distributions, shared by the sampler and the mean-value fleet: the
+/// battery uniform on [lo, hi] kWh; SOC and charging power truncated normals (mean, sd, lo, hi).
+const TABLE1_BATTERY_KWH: (f64, f64) = (6.0, 30.0);
+const TABLE1_SOC: (f64, f64, f64, f64) = (0.75, 0.25, 0.25, 0.95);
+const TABLE1_POWER_KW: (f64, f64, f64, f64) = (3.54, 1.48, 2.0, 10.0);
+
 /// The mean of N(`mean`, `sd`) truncated to [`lo`, `hi`]: `μ + σ(φ(α) − φ(β))/(Φ(β) − Φ(α))`.
 pub(crate) fn truncated_normal_mean(mean: f64, sd: f64, lo: f64, hi: f64) -> f64 {
     let phi = |x: f64| (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt();
@@ -450,17 +463,16 @@ impl Scenario {
         }
         if let Some(p) = s.private_evs.sample.take() {
             let mut g = Normal::new(p.seed);
-            let (soc, kw) = (
-                truncated_normal_mean(0.75, 0.25, 0.25, 0.95),
-                truncated_normal_mean(3.54, 1.48, 2.0, 10.0),
-            );
+            let tn = |(m, sd, lo, hi)| truncated_normal_mean(m, sd, lo, hi);
+            let (soc, kw) = (tn(TABLE1_SOC), tn(TABLE1_POWER_KW));
+            let (b_lo, b_hi) = TABLE1_BATTERY_KWH;
             s.private_evs
                 .list
                 .extend(
                     class_labels(&p, p.count, &mut g)
                         .into_iter()
                         .map(|(class, b)| PrivateEv {
-                            battery_kwh: 18.0,
+                            battery_kwh: 0.5 * (b_lo + b_hi),
                             soc,
                             charge_kw: kw,
                             class,
@@ -511,9 +523,12 @@ fn sample_private(s: &PrivateSample) -> Vec<PrivateEv> {
     class_labels(s, s.count, &mut g)
         .into_iter()
         .map(|(class, b)| {
-            let battery_kwh = 6.0 + 24.0 * g.uniform_source().uniform();
-            let soc = truncated_normal(&mut g, 0.75, 0.25, 0.25, 0.95);
-            let charge_kw = truncated_normal(&mut g, 3.54, 1.48, 2.0, 10.0);
+            let (b_lo, b_hi) = TABLE1_BATTERY_KWH;
+            let battery_kwh = b_lo + (b_hi - b_lo) * g.uniform_source().uniform();
+            let (m, sd, lo, hi) = TABLE1_SOC;
+            let soc = truncated_normal(&mut g, m, sd, lo, hi);
+            let (m, sd, lo, hi) = TABLE1_POWER_KW;
+            let charge_kw = truncated_normal(&mut g, m, sd, lo, hi);
             PrivateEv {
                 battery_kwh,
                 soc,

@@ -38,12 +38,11 @@ impl Fleet {
         };
         for (k, st) in p.steps.iter().enumerate() {
             // a step whose load cannot clear ends the curve: no larger incentive is feasible
-            let Ok(price) = p.market.price(p.load_mw(k)) else {
+            let Ok((_, margin)) = p.margin(k) else {
                 break;
             };
-            let x = st.load_kw() / 1000.0;
             f.threshold.push(st.incentive.unwrap_or(f64::NEG_INFINITY));
-            f.margin.push((p.retail_price - price) * x);
+            f.margin.push(margin);
             f.forgone_mwh.push(st.forgone_kwh(&p.steps[0]) / 1000.0);
         }
         Ok(f)
@@ -54,6 +53,10 @@ impl Fleet {
         self.margin[k] - if k == 0 { 0.0 } else { a * self.forgone_mwh[k] }
     }
 }
+
+/// Where the seeds of fresh fleets start, past any in-sample seed: `seed + FRESH_SEEDS` scores
+/// an incentive chosen on fleets `seed, seed + 1, …` out of sample.
+pub const FRESH_SEEDS: u64 = 1_000_000;
 
 /// `N` sampled fleets for one hour.
 #[derive(Debug, Clone)]

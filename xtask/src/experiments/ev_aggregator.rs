@@ -5,7 +5,7 @@ use std::time::Instant;
 use ev_aggregator::bilevel::{HourProblem, HourResult, Method};
 use ev_aggregator::day::{DayProblem, Slr};
 use ev_aggregator::report::step_at;
-use ev_aggregator::scenario::{Generator, HOURS, Hourly, Scenario, Segment};
+use ev_aggregator::scenario::{Generator, Hourly, Scenario, Segment};
 use ev_aggregator::sweep::{Range, Row, sweep};
 
 use crate::plot::{Series, line_chart};
@@ -472,8 +472,7 @@ fn demand_sweep(r: &mut Report, out: &Path) -> Result<(), String> {
 
     // the day: D scales the whole RTS-79 profile (the day file's 92 MW peak)
     let d = scenario("day")?;
-    let base: Vec<f64> = (0..HOURS).map(|h| d.other_load_mw.at(h)).collect();
-    let peak = base.iter().copied().fold(0.0, f64::max);
+    let peak = d.other_load_mw.peak();
     let mut t = Table::new(
         "sweep-demand-day",
         [
@@ -486,7 +485,7 @@ fn demand_sweep(r: &mut Report, out: &Path) -> Result<(), String> {
     let (mut holds, mut fails) = (Vec::new(), Vec::new());
     for dp in (80..=130).step_by(5) {
         let mut s = d.clone();
-        s.other_load_mw = Hourly::PerHour(base.iter().map(|v| v * f64::from(dp) / peak).collect());
+        s.other_load_mw = d.other_load_mw.scaled(f64::from(dp) / peak);
         let slr = DayProblem::new(&s).map_err(err)?.solve_slr(&Slr::default());
         let gain = slr.profit_dr - slr.profit_no_dr;
         if gain > 1e-9 {
@@ -641,7 +640,7 @@ fn supply_slope(r: &mut Report) -> Result<(), String> {
 /// The incentive announced before the fleet is known (sample average over sampled fleets),
 /// its value against the deterministic answer, and its score on fresh fleets.
 fn uncertain_arrivals(r: &mut Report) -> Result<(), String> {
-    use ev_aggregator::stochastic::Stochastic;
+    use ev_aggregator::stochastic::{FRESH_SEEDS, Stochastic};
     const N: usize = 100;
     const FRESH: usize = 1000;
     const SEED: u64 = 1;
@@ -654,7 +653,7 @@ fn uncertain_arrivals(r: &mut Report) -> Result<(), String> {
          distribution's mean). In-sample figures are optimistic for the SAA incentive, which was chosen on \
          them: the last columns score both incentives on {FRESH} fresh fleets (seeds from {}).",
         SEED + N as u64 - 1,
-        SEED + 1_000_000
+        SEED + FRESH_SEEDS
     ));
     let mut t = Table::new(
         "stochastic",
@@ -676,7 +675,7 @@ fn uncertain_arrivals(r: &mut Report) -> Result<(), String> {
         let st = Stochastic::sample(&s, s.hour, N, SEED).map_err(err)?;
         let x = st.solve(&s.mean_fleet()).map_err(err)?;
         let ms = t0.elapsed().as_secs_f64() * 1e3;
-        let fresh = Stochastic::sample(&s, s.hour, FRESH, SEED + 1_000_000).map_err(err)?;
+        let fresh = Stochastic::sample(&s, s.hour, FRESH, SEED + FRESH_SEEDS).map_err(err)?;
         t.row([
             int(k),
             inc(x.incentive_usd_per_mwh),

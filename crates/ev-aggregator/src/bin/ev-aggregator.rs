@@ -314,13 +314,13 @@ fn stochastic_cmd(
     fresh: u64,
     as_json: bool,
 ) -> Result<String> {
-    use ev_aggregator::stochastic::Stochastic;
+    use ev_aggregator::stochastic::{FRESH_SEEDS, Stochastic};
     let s = scenario(input)?;
     let h = hour(h, &s);
     let st = Stochastic::sample(&s, h, n as usize, seed)?;
     let r = st.solve(&s.mean_fleet())?;
     let held_out = if fresh > 0 {
-        let t = Stochastic::sample(&s, h, fresh as usize, seed.wrapping_add(1_000_000))?;
+        let t = Stochastic::sample(&s, h, fresh as usize, seed.wrapping_add(FRESH_SEEDS))?;
         Some((
             t.expected_profit(r.incentive_usd_per_mwh),
             t.expected_profit(r.ev_incentive_usd_per_mwh),
@@ -334,7 +334,7 @@ fn stochastic_cmd(
             "result": r,
             "out_of_sample": held_out.map(|(saa, ev, none)| json!({
                 "scenarios": fresh,
-                "first_seed": seed.wrapping_add(1_000_000),
+                "first_seed": seed.wrapping_add(FRESH_SEEDS),
                 "saa_profit": saa,
                 "ev_profit": ev,
                 "no_dr_profit": none,
