@@ -315,6 +315,25 @@ pub const HELD_OUT_C: [(&str, f64); 4] = [
 /// The seed of [`HELD_OUT_C`].
 pub const HELD_OUT_C_SEED: u64 = 47;
 
+/// The flying-pixel filter's fourth held-out set, committed (2026-12-21, scene files
+/// `scenes/storeroom.json`, `scenes/hall.json`) after set C's scores and before any change
+/// that follows them, and before these cases were first run: thin metal uprights, a plastic
+/// shelf board and sphere, a rough-brick box and a gypsum sphere before a gypsum wall at
+/// 3 m (`storeroom`); a brick floor at a grazing angle, a rough-brick post, a metal cabinet,
+/// a small brick sphere at 0.85 m and a plastic rail before a rough-brick wall at 3.4 m
+/// (`hall`); each at powers 0.55 and 0.85, 320 × 240 with 4 × 4 rays per pixel, seed
+/// [`HELD_OUT_D_SEED`]. Sets A, B and C are tuning sets from then on; these are scored
+/// once, after the filter is fixed.
+pub const HELD_OUT_D: [(&str, f64); 4] = [
+    ("storeroom", 0.55),
+    ("storeroom", 0.85),
+    ("hall", 0.55),
+    ("hall", 0.85),
+];
+
+/// The seed of [`HELD_OUT_D`].
+pub const HELD_OUT_D_SEED: u64 = 83;
+
 #[cfg(test)]
 mod tests {
     use super::*;

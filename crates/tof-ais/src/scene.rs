@@ -181,7 +181,7 @@ impl Scene {
     }
 
     /// A scene shipped in `scenes/` by its file name without `.json`: `mirror`,
-    /// `bright-near`, `desk`, `shelf`, `pillars`, `corridor`, `workshop` (compiled in; an
+    /// `bright-near`, `desk`, `shelf`, `pillars`, `corridor`, `workshop`, `storeroom`, `hall` (compiled in; an
     /// unknown name is an error).
     pub fn shipped(name: &str) -> Result<Self, Error> {
         let text = match name {
@@ -192,9 +192,11 @@ impl Scene {
             "pillars" => include_str!("../scenes/pillars.json"),
             "corridor" => include_str!("../scenes/corridor.json"),
             "workshop" => include_str!("../scenes/workshop.json"),
+            "storeroom" => include_str!("../scenes/storeroom.json"),
+            "hall" => include_str!("../scenes/hall.json"),
             _ => {
                 return Err(Error::InvalidScene(format!(
-                    "no shipped scene `{name}` (mirror, bright-near, desk, shelf, pillars, corridor, workshop)"
+                    "no shipped scene `{name}` (mirror, bright-near, desk, shelf, pillars, corridor, workshop, storeroom, hall)"
                 )));
             }
         };
@@ -519,6 +521,8 @@ mod tests {
             "pillars",
             "corridor",
             "workshop",
+            "storeroom",
+            "hall",
         ] {
             Scene::shipped(name).unwrap().check().unwrap();
         }
