@@ -391,7 +391,7 @@ mod tests {
     /// was written before that rule was tried and scored once after; each step judged by its
     /// own neighbour's noise (not the noisier one's) after seeing B's misses, so A and B are
     /// both tuning sets now; [`HELD_OUT_C`] was committed before that change and scored
-    /// once after it. The bounds guard what
+    /// once after it, [`HELD_OUT_D`] after C's scores and scored once. The bounds guard what
     /// was measured (the crate docs give the figures and say where the target is missed).
     #[test]
     fn the_filter_against_the_simulators_truth() {
@@ -426,11 +426,24 @@ mod tests {
             };
             cases.push((name, scene, power, HELD_OUT_C_SEED, at_least));
         }
-        for (name, scene, power, seed, at_least) in cases {
+        // scored once, the filter unchanged since C; `hall` misses both targets at 0.55 and
+        // the removal target at 0.85: its far wall reads just above the validity floor
+        let mut lost_at_most = vec![0.01; cases.len()];
+        for (name, power) in HELD_OUT_D {
+            let scene = Scene::shipped(name).unwrap();
+            let (at_least, lost) = match (name, power) {
+                ("storeroom", _) => (0.99, 0.01),
+                (_, p) if p < 0.7 => (0.85, 0.018),
+                _ => (0.84, 0.01),
+            };
+            cases.push((name, scene, power, HELD_OUT_D_SEED, at_least));
+            lost_at_most.push(lost);
+        }
+        for ((name, scene, power, seed, at_least), lost) in cases.into_iter().zip(lost_at_most) {
             let r = evaluate(&f, &s, &scene, full, 4, power, seed).unwrap();
             assert!(r.flying > 100, "{name}: {r:?}");
             assert!(
-                r.caught >= at_least && r.lost <= 0.01,
+                r.caught >= at_least && r.lost <= lost,
                 "{name} at {power}: {r:?}"
             );
         }
@@ -446,5 +459,18 @@ mod tests {
         )
         .unwrap();
         assert!(r.caught < 0.86, "{r:?}");
+        // and `hall` at 0.55 loses 0.54 % (not 1.77 %) but removes only 60.5 %: beside the
+        // dark pixels of its far wall the rule costs clean pixels and catches flying ones
+        let r = evaluate(
+            &f.with_one_sided(false),
+            &s,
+            &Scene::shipped("hall").unwrap(),
+            full,
+            4,
+            0.55,
+            HELD_OUT_D_SEED,
+        )
+        .unwrap();
+        assert!(r.caught < 0.62 && r.lost < 0.006, "{r:?}");
     }
 }

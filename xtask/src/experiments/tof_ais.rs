@@ -496,7 +496,8 @@ fn dual_frequency(r: &mut Report) -> Result<(), String> {
 /// The flying-pixel filter against the simulator's truth (4 × 4 rays per pixel).
 fn flying_pixels(r: &mut Report) -> Result<(), String> {
     use tof_ais::filter::{
-        FlyingPixelFilter, HELD_OUT_B, HELD_OUT_B_SEED, HELD_OUT_C, HELD_OUT_C_SEED, evaluate,
+        FlyingPixelFilter, HELD_OUT_B, HELD_OUT_B_SEED, HELD_OUT_C, HELD_OUT_C_SEED, HELD_OUT_D,
+        HELD_OUT_D_SEED, evaluate,
     };
     r.heading("Flying pixels: supersampled edges and the neighbourhood filter");
     r.text(
@@ -508,7 +509,9 @@ fn flying_pixels(r: &mut Report) -> Result<(), String> {
          set now. Set B (`shelf`, `pillars`, seed 21) was written before that rule was tried \
          and scored once after; each step is judged by its own neighbour's noise since seeing \
          B's misses, so B is a tuning set too. Set C (`corridor`, `workshop`, seed 47) was \
-         committed before that change and scored once after it: the held-out result.",
+         committed before that change and scored once after it; set D (`storeroom`, `hall`, \
+         seed 83) was committed after C's scores and scored once, the filter unchanged: C and \
+         D are the held-out result.",
     );
     let mut t = Table::new(
         "flying-pixels",
@@ -537,6 +540,7 @@ fn flying_pixels(r: &mut Report) -> Result<(), String> {
     for (set, list, seed) in [
         ("B", HELD_OUT_B, HELD_OUT_B_SEED),
         ("C", HELD_OUT_C, HELD_OUT_C_SEED),
+        ("D", HELD_OUT_D, HELD_OUT_D_SEED),
     ] {
         for (name, power) in list {
             cases.push((
