@@ -367,15 +367,23 @@ fn run_peer_script(py: &Path, script: &Path, root: &Path) -> Result<(String, Vec
 }
 
 /// The rows of `first` with each `mean_ns` the smaller of its own and that of the row of
-/// `second` with the same `id` and `ours` (a row missing from `second` keeps its own).
+/// `second` with the same `ours` and the same id up to its first `;` (a peer may append a
+/// verdict on our results there, which the second run, made after ours, has fresh: that
+/// row's id is kept); a row missing from `second` keeps its own.
 fn faster_of(mut first: Vec<Value>, second: &[Value]) -> Vec<Value> {
+    let key = |v: &Value| {
+        let id = v["id"].as_str().unwrap_or_default();
+        id.split(';').next().unwrap_or(id).to_string()
+    };
     for r in &mut first {
         let twin = second
             .iter()
-            .find(|q| q["id"] == r["id"] && q["ours"] == r["ours"])
-            .and_then(|q| q["mean_ns"].as_f64());
-        if let (Some(a), Some(b)) = (r["mean_ns"].as_f64(), twin) {
-            r["mean_ns"] = json!(a.min(b));
+            .find(|q| key(q) == key(r) && q["ours"] == r["ours"]);
+        if let (Some(a), Some(q)) = (r["mean_ns"].as_f64(), twin) {
+            if let Some(b) = q["mean_ns"].as_f64() {
+                r["mean_ns"] = json!(a.min(b));
+            }
+            r["id"] = q["id"].clone();
         }
     }
     first
@@ -402,6 +410,13 @@ mod tests {
                 row("cv", "b", 4.0),
                 row("x", "a", 7.0)
             ]
+        );
+        // a verdict after `;` may differ between the runs: the second run's is kept
+        let first = vec![row("milp (day; ours 1.0)", "a", 9.0)];
+        let second = [row("milp (day; ours 2.0)", "a", 11.0)];
+        assert_eq!(
+            super::faster_of(first, &second),
+            vec![row("milp (day; ours 2.0)", "a", 9.0)]
         );
     }
 
