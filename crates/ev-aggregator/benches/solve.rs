@@ -1,12 +1,17 @@
-//! One hour by enumeration and by the KKT MILP (microlp), the day by SLR, enumeration at
-//! scale, the stochastic incentive over 100 fleets (`cargo xtask bench ev-aggregator`). Setup writes the case-3 hour's and the day's
-//! MILPs as MPS, with our objectives, to `target/ev-aggregator-peer/` for the HiGHS peer
-//! (`xtask/peers/ev-aggregator.py`).
+//! One hour by enumeration and by the KKT MILP (microlp), enumeration at scale, the
+//! stochastic incentive over 100 fleets, the day and the day with a ten times larger fleet
+//! (`scenarios/day-10x.toml`) and a held-out day by SLR (as published, and its previous
+//! variant: the dual function every iteration, no coordinate ascent) and,
+//! with `highs` (on under `cargo xtask bench ev-aggregator`), by HiGHS as SLR's peers; the
+//! gaps go to `target/criterion/ev-aggregator-extra.json`. Setup writes the case-3 hour's and
+//! the day's MILPs as MPS, with our objectives, to `target/ev-aggregator-peer/` for the SciPy
+//! peer (`xtask/peers/ev-aggregator.py`).
 use std::hint::black_box;
 
+use core_math::validate::ParamGuard;
 use criterion::{Criterion, criterion_group, criterion_main};
 use ev_aggregator::bilevel::{HourProblem, Method};
-use ev_aggregator::day::{DayProblem, Formulation, Slr};
+use ev_aggregator::day::{DayProblem, Formulation, Slr, SlrParams};
 use ev_aggregator::report::hour_demand;
 use ev_aggregator::scenario::Scenario;
 
@@ -94,27 +99,96 @@ fn benches(c: &mut Criterion) {
     g.finish();
     let mut g = c.benchmark_group("day");
     g.sample_size(10);
-    g.bench_function("slr/day", |b| {
-        b.iter(|| black_box(day.solve_slr(&Slr::default())))
-    });
-    #[cfg(feature = "highs")]
-    for (name, form) in [
-        ("kkt", Formulation::Kkt),
-        ("segments", Formulation::Segments),
-    ] {
-        use ev_aggregator::model::Backend;
-        let r = day
-            .solve_milp(form, Backend::Highs, Some(600.0))
-            .expect("HiGHS solves the day");
-        println!("day {name} MILP (HiGHS): proven optimum {:.4} USD", r.bound);
-        g.bench_function(format!("milp_{name}_highs/day"), |b| {
-            b.iter(|| black_box(day.solve_milp(form, Backend::Highs, Some(600.0))))
+    let ten = DayProblem::new(&load("day-10x")).expect("day-10x");
+    let held = DayProblem::new(&load("day-5x-heldout")).expect("day-5x-heldout");
+    // the variant before issue 34: the dual function every iteration, no coordinate ascent
+    let every = SlrParams {
+        bound_every: 1,
+        polish_passes: 0,
+        ..SlrParams::default()
+    }
+    .check()
+    .expect("valid");
+    let mut notes = Vec::new();
+    let days = [("day", &day), ("day-10x", &ten), ("day-5x-heldout", &held)];
+    for (name, p) in days {
+        let slr = p.solve_slr(&Slr::default());
+        let old = p.solve_slr(&every);
+        println!(
+            "{name} SLR: {:.4} USD feasible, bound {:.4}, {} iterations, {} dual evaluations; \
+             previous variant: {:.4} USD, {} iterations",
+            slr.profit_dr,
+            slr.bound,
+            slr.iterations,
+            slr.dual_evaluations,
+            old.profit_dr,
+            old.iterations
+        );
+        notes.push(serde_json::json!({
+            "what": format!("{name}: SLR feasible / bound (iterations, dual evaluations)"),
+            "value": format!("{:.4} / {:.4} USD ({}, {})", slr.profit_dr, slr.bound, slr.iterations, slr.dual_evaluations),
+        }));
+        notes.push(serde_json::json!({
+            "what": format!("{name}: SLR's previous variant (dual every iteration, no ascent), feasible / bound (iterations)"),
+            "value": format!("{:.4} / {:.4} USD ({})", old.profit_dr, old.bound, old.iterations),
+        }));
+        g.bench_function(format!("slr/{name}"), |b| {
+            b.iter(|| black_box(p.solve_slr(&Slr::default())))
         });
+        g.bench_function(format!("slr_previous/{name}"), |b| {
+            b.iter(|| black_box(p.solve_slr(&every)))
+        });
+        #[cfg(feature = "highs")]
+        {
+            use ev_aggregator::model::Backend;
+            let r = p
+                .solve_milp(Formulation::Segments, Backend::Highs, Some(600.0))
+                .expect("HiGHS solves the day");
+            println!(
+                "{name} MILP (HiGHS, segment blocks): proven optimum {:.4} USD",
+                r.bound
+            );
+            notes.push(serde_json::json!({
+                "what": format!("{name}: HiGHS proven optimum; SLR's feasible profit below it"),
+                "value": format!("{:.4} USD; {:.3} %", r.bound, 100.0 * (r.bound - slr.profit_dr) / r.bound.abs()),
+            }));
+        }
     }
     g.bench_function("prepare/day", |b| {
         b.iter(|| black_box(DayProblem::new(&load("day"))))
     });
     g.finish();
+    // with `highs`, the in-crate HiGHS solves of the same days, as peers of SLR
+    #[cfg(feature = "highs")]
+    {
+        use ev_aggregator::model::Backend;
+        let mut peer = c.benchmark_group("peer");
+        peer.sample_size(10);
+        for (name, p) in days {
+            // the KKT blocks, slower for HiGHS than the segment blocks, on the shipped day only
+            let forms: &[_] = if name == "day" {
+                &[
+                    ("kkt", Formulation::Kkt),
+                    ("segments", Formulation::Segments),
+                ]
+            } else {
+                &[("segments", Formulation::Segments)]
+            };
+            for &(form, f) in forms {
+                peer.bench_function(format!("HiGHS MILP ({form} blocks)@day/slr/{name}"), |b| {
+                    b.iter(|| black_box(p.solve_milp(f, Backend::Highs, Some(600.0))))
+                });
+            }
+        }
+        peer.finish();
+    }
+    let target = std::env::var("CARGO_TARGET_DIR").unwrap_or_else(|_| "../../target".into());
+    let out = std::path::Path::new(&target).join("criterion");
+    let _ = std::fs::create_dir_all(&out);
+    let _ = std::fs::write(
+        out.join("ev-aggregator-extra.json"),
+        serde_json::to_string_pretty(&serde_json::json!({ "notes": notes })).unwrap(),
+    );
 }
 
 criterion_group!(solve, benches);

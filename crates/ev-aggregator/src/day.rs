@@ -21,15 +21,28 @@
 //! `y_t = Σ_j P u_jt` (the taxi load the hour's market sees vs the taxis' schedules), with
 //! multipliers `μ_t` (USD/MWh). Subproblems, each solved exactly: per hour, the best taxi count
 //! and private step by enumeration; per taxi, the best schedule by dynamic programming.
-//! Step: `c_k = α_k c_{k−1} ‖g̃_{k−1}‖/‖g̃_k‖`, `α_k = 1 − 1/(M k^{1 − 1/k^r})`, `M = 20`,
-//! `r = 0.1`, `c_0 = (L(x_0, μ_0) − q̂)/‖g_0‖²` with `q̂` the best feasible profit at the
-//! start (the day without demand response or the first relaxed schedules);
-//! each iteration re-solves all hours and one block of [`SLR_BLOCKS`] of the taxis (the
-//! surrogate condition holds: an exact block solve cannot lower the surrogate Lagrangian).
-//! The dual bound is `min_k L(μ_k)`, each `L(μ_k)` with every subproblem solved exactly (all
-//! are cheap here); the feasible profit comes from the taxis' current schedules with each
-//! hour's best private step. Stops at a relative gap below `tolerance` (1 % by default: the
-//! paper's "greater than 1 %" is a typo) or after `max_iterations`.
+//! Each iteration moves `μ` along the surrogate subgradient `g̃_{k−1}` (the coupling's
+//! violation at the current solutions), then re-solves the 24 hour subproblems and one of
+//! [`SlrParams::blocks`] blocks of taxis at the new `μ_k`: the surrogate optimality condition
+//! `L̃(x_k, μ_k) > L̃(x_{k−1}, μ_k)` holds unless those solutions were already optimal, and
+//! then the next block is tried; when none improves, every solution is optimal at `μ_k` and
+//! the surrogate Lagrangian is the dual function there. Step:
+//! `c_k = α_k c_{k−1} ‖g̃_{k−1}‖/‖g̃_k‖`, `α_k = 1 − 1/(M k^{1 − 1/k^r})`, `M = 20`, `r = 0.1`
+//! (`M > 1`, `0 < r < 1`: the conditions of the convergence proof, checked by
+//! [`ParamGuard::check`]), `c_0 = (L(μ_0) − q̂)/‖g_0‖²` with `q̂` the best feasible profit at
+//! the start (the day without demand response or the first relaxed schedules).
+//!
+//! The surrogate Lagrangian is not a bound. Bounds come only from the dual function
+//! `L(μ) ≥` optimum, all subproblems solved exactly: at the start, every
+//! [`SlrParams::bound_every`] iterations, where no block can improve, and at the last
+//! multipliers; the bound reported is their minimum. The feasible profit comes from the
+//! taxis' current schedules with each hour's best private step (every iteration, and the
+//! dual evaluations' schedules), and at each dual evaluation from those schedules improved
+//! by coordinate ascent ([`SlrParams::polish_passes`]: each taxi in turn takes its best
+//! schedule given the others', by the same dynamic programme with each hour's marginal
+//! market value of one more taxi). Stops at a relative gap below `tolerance` (1 % by default:
+//! the paper's "greater than 1 %" is a typo), tested when a bound is new, or after
+//! `max_iterations`.
 use std::time::Instant;
 
 use core_math::validate::ParamGuard;
@@ -43,7 +56,7 @@ use crate::model::{Backend, Model, Sense};
 use crate::report::{Step, hour_demand};
 use crate::scenario::{HOURS, Scenario, TaxiFleet};
 
-/// Taxi blocks of the surrogate step: each iteration re-solves one.
+/// Taxi blocks of the surrogate step by default: each iteration re-solves one.
 pub const SLR_BLOCKS: usize = 4;
 
 /// A day solver.
@@ -68,6 +81,18 @@ pub struct SlrParams {
     pub m: f64,
     /// `0 < r < 1` of the step rule (default 0.1).
     pub r: f64,
+    /// Taxi blocks (≥ 1, default 4): each iteration re-solves the hours and one block
+    /// (more blocks than taxis: one taxi a block).
+    pub blocks: usize,
+    /// Iterations between two evaluations of the dual function, all subproblems solved
+    /// exactly (≥ 1, default 16; 1: every iteration, the variant before issue 34), the
+    /// only bounds the method has besides the iterations where no block can improve; the
+    /// stopping test uses the latest, and the last multipliers get one at the end.
+    pub bound_every: usize,
+    /// Passes of coordinate ascent on the taxi schedules at each dual evaluation (each taxi
+    /// in turn takes its best schedule given the others'; default 3, 0: none): the
+    /// feasible-solution heuristic.
+    pub polish_passes: usize,
 }
 
 impl Default for SlrParams {
@@ -77,6 +102,9 @@ impl Default for SlrParams {
             max_iterations: 2000,
             m: 20.0,
             r: 0.1,
+            blocks: SLR_BLOCKS,
+            bound_every: 16,
+            polish_passes: 3,
         }
     }
 }
@@ -84,7 +112,8 @@ impl Default for SlrParams {
 impl ParamGuard for SlrParams {
     type Checked = Slr;
     type Error = Error;
-    /// `tolerance` finite and > 0, `max_iterations` ≥ 1, `m` > 1, `0 < r < 1`.
+    /// `tolerance` finite and > 0, `max_iterations` ≥ 1, `m` > 1, `0 < r < 1` (the step
+    /// rule's convergence conditions, Bragin et al. 2015), `blocks` and `bound_every` ≥ 1.
     fn check(self) -> Result<Slr, Error> {
         let bad = |field: &str, value: f64, reason: &'static str| Error::InvalidValue {
             field: format!("slr.{field}"),
@@ -102,6 +131,12 @@ impl ParamGuard for SlrParams {
         }
         if !(self.r > 0.0 && self.r < 1.0) {
             return Err(bad("r", self.r, "must lie in (0, 1)"));
+        }
+        if self.blocks == 0 {
+            return Err(bad("blocks", 0.0, "must be at least 1"));
+        }
+        if self.bound_every == 0 {
+            return Err(bad("bound_every", 0.0, "must be at least 1"));
         }
         Ok(Slr(self))
     }
@@ -160,6 +195,9 @@ pub struct DayResult {
     pub gap: f64,
     /// SLR iterations (0 for the MILP).
     pub iterations: usize,
+    /// SLR: how often the dual function was evaluated (every subproblem exact), the
+    /// start and the end included (0 for the MILP).
+    pub dual_evaluations: usize,
     /// Wall time, s.
     pub seconds: f64,
     /// Paid to taxis for shifting their charging, USD.
@@ -186,6 +224,8 @@ pub struct DayProblem {
     taxis: Vec<(f64, [f64; HOURS])>,
     /// Each taxi's own best schedule and what it forgoes.
     selfish: Vec<(Schedule, f64)>,
+    /// Each taxi's feasible charge counts hour by hour.
+    ranges: Vec<Ranges>,
     /// Per hour, the best profit and private step for n = 0..=N taxis charging.
     table: Vec<Vec<(f64, usize)>>,
 }
@@ -204,9 +244,13 @@ impl DayProblem {
             })
             .collect();
         let mut selfish = Vec::with_capacity(taxis.len());
+        let ranges: Vec<Ranges> = taxis
+            .iter()
+            .map(|(e0, _)| charge_ranges(&fleet, *e0))
+            .collect();
         for (j, (e0, r)) in taxis.iter().enumerate() {
             let gains = r.map(|x| -x);
-            let (v, u) = best_schedule(&fleet, *e0, &gains).ok_or_else(|| Error::InvalidValue {
+            let (v, u) = best_in(&ranges[j], &gains).ok_or_else(|| Error::InvalidValue {
                 field: format!("taxi {j} soc"),
                 value: e0 / fleet.battery_kwh,
                 reason: "cannot keep the taxi within [soc_floor, 1] over the day",
@@ -223,6 +267,7 @@ impl DayProblem {
             fleet,
             taxis,
             selfish,
+            ranges,
             table: Vec::new(),
         };
         p.table = (0..HOURS)
@@ -350,6 +395,7 @@ impl DayProblem {
             bound,
             gap: (bound - profit_dr) / profit_dr.abs().max(1e-9),
             iterations,
+            dual_evaluations: 0,
             seconds: t0.elapsed().as_secs_f64(),
             taxi_compensation_usd: comp,
             private_incentive_usd: private,
@@ -357,14 +403,54 @@ impl DayProblem {
         }
     }
 
-    /// Solves by surrogate Lagrangian relaxation.
+    /// Coordinate ascent on taxi schedules: each taxi in turn takes its best schedule given
+    /// the others' (the dynamic programme with each hour's marginal market value of one more
+    /// taxi, less its takings), until a pass changes none or after `passes`. Never lowers
+    /// the profit of [`DayProblem::evaluate`].
+    fn improve(&self, u: &mut [Schedule], passes: usize) {
+        let mut n = Self::counts(u);
+        for _ in 0..passes {
+            let mut changed = false;
+            for (j, uj) in u.iter_mut().enumerate() {
+                let r = &self.taxis[j].1;
+                let gains: [f64; HOURS] = std::array::from_fn(|h| {
+                    let rest = n[h] - usize::from(uj[h]);
+                    let d = self.table[h]
+                        .get(rest + 1)
+                        .map_or(f64::NEG_INFINITY, |x| x.0)
+                        - self.table[h][rest].0;
+                    if d.is_nan() {
+                        f64::NEG_INFINITY
+                    } else {
+                        d - r[h]
+                    }
+                });
+                let Some((v, s)) = best_in(&self.ranges[j], &gains) else {
+                    continue;
+                };
+                let now: f64 = (0..HOURS).filter(|&h| uj[h]).map(|h| gains[h]).sum();
+                if v > now + 1e-9 {
+                    for h in 0..HOURS {
+                        n[h] = n[h] - usize::from(uj[h]) + usize::from(s[h]);
+                    }
+                    *uj = s;
+                    changed = true;
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+    }
+
+    /// Solves by surrogate Lagrangian relaxation (see the module docs and [`SlrParams`]).
     pub fn solve_slr(&self, slr: &Slr) -> DayResult {
         let params = slr.params();
         let t0 = Instant::now();
         let n_taxis = self.taxis.len();
+        let blocks = params.blocks.min(n_taxis.max(1));
         let p_mwh = self.fleet.charge_kw / 1000.0;
-        let mut mu = [0.0f64; HOURS];
-        // hour subproblem: best count n at multiplier μ
+        // hour subproblem at multiplier μ: the best count n and its surrogate value
         let hour_sub = |h: usize, mu: f64| -> (f64, usize) {
             let mut best = (f64::NEG_INFINITY, 0);
             for (n, &(v, _)) in self.table[h].iter().enumerate() {
@@ -375,14 +461,23 @@ impl DayProblem {
             }
             best
         };
+        let hour_value = |h: usize, n: usize, mu: f64| self.table[h][n].0 - mu * n as f64 * p_mwh;
+        let taxi_gains = |j: usize, mu: &[f64; HOURS]| -> [f64; HOURS] {
+            let r = &self.taxis[j].1;
+            std::array::from_fn(|h| mu[h] * p_mwh - r[h])
+        };
         let taxi_sub = |j: usize, mu: &[f64; HOURS]| -> (f64, Schedule) {
-            let (e0, r) = &self.taxis[j];
-            let gains: [f64; HOURS] = std::array::from_fn(|h| mu[h] * p_mwh - r[h]);
             // feasibility does not depend on the gains: `new` found a schedule for this taxi
-            best_schedule(&self.fleet, *e0, &gains)
+            best_in(&self.ranges[j], &taxi_gains(j, mu))
                 .unwrap_or((f64::NEG_INFINITY, self.selfish[j].0))
         };
+        let taxi_value = |j: usize, u: &Schedule, mu: &[f64; HOURS]| -> f64 {
+            let g = taxi_gains(j, mu);
+            (0..HOURS).filter(|&h| u[h]).map(|h| g[h]).sum()
+        };
         let own: f64 = self.selfish.iter().map(|(_, v)| v).sum();
+        // the dual function L(μ): every subproblem solved exactly (an upper bound on the
+        // optimum), with its solutions
         let full = |mu: &[f64; HOURS]| -> (f64, [usize; HOURS], Vec<Schedule>) {
             let mut l = own;
             let mut n = [0usize; HOURS];
@@ -404,12 +499,9 @@ impl DayProblem {
             std::array::from_fn(|h| (c[h] as f64 - n[h] as f64) * p_mwh)
         };
         let norm = |g: &[f64; HOURS]| g.iter().map(|x| x * x).sum::<f64>().sqrt();
-        let selfish: Vec<Schedule> = self.selfish.iter().map(|(u, _)| *u).collect();
-        let mut best_u = selfish.clone();
+        let gap = |bound: f64, best: f64| (bound - best) / best.abs().max(1e-9);
+        let mut best_u: Vec<Schedule> = self.selfish.iter().map(|(u, _)| *u).collect();
         let mut best = self.evaluate(&best_u).0;
-        let (l0, mut n, mut u) = full(&mu);
-        let mut bound = l0;
-        let mut g = grad(&n, &u);
         let consider = |cand: &[Schedule], best: &mut f64, best_u: &mut Vec<Schedule>| {
             let v = self.evaluate(cand).0;
             if v > *best {
@@ -417,45 +509,92 @@ impl DayProblem {
                 *best_u = cand.to_vec();
             }
         };
+        let mut mu = [0.0f64; HOURS];
+        let (l0, mut n, mut u) = full(&mu);
+        let mut bound = l0;
+        let mut bounds = 1;
         consider(&u, &mut best, &mut best_u);
+        let mut g = grad(&n, &u);
         let mut c = if norm(&g) > 0.0 {
             (l0 - best).max(1e-6) / norm(&g).powi(2)
         } else {
             0.0
         };
         let mut k = 0;
-        while k < params.max_iterations && (bound - best) / best.abs().max(1e-9) > params.tolerance
-        {
-            if norm(&g) == 0.0 {
-                break;
-            }
+        // iterations since the last dual evaluation
+        let mut stale = 0;
+        while k < params.max_iterations && gap(bound, best) > params.tolerance && norm(&g) > 0.0 {
             k += 1;
             for h in 0..HOURS {
                 mu[h] -= c * g[h];
             }
-            // surrogate: all hours, one block of taxis
+            // Surrogate optimality: re-solve the hours and the next block of taxis exactly at
+            // μ_k; an exact solve cannot lower the surrogate Lagrangian, and it rises unless
+            // the block's solutions were already optimal: then the next block is tried.
+            let mut rose = false;
             for h in 0..HOURS {
-                n[h] = hour_sub(h, mu[h]).1;
+                let (v, m) = hour_sub(h, mu[h]);
+                rose |= v > hour_value(h, n[h], mu[h]) + 1e-12;
+                n[h] = m;
             }
-            for j in (k % SLR_BLOCKS..n_taxis).step_by(SLR_BLOCKS) {
-                u[j] = taxi_sub(j, &mu).1;
+            let mut tried = 0;
+            while (!rose && tried < blocks) || tried == 0 {
+                let b = (k + tried) % blocks;
+                for j in (b..n_taxis).step_by(blocks) {
+                    let (v, s) = taxi_sub(j, &mu);
+                    rose |= v > taxi_value(j, &u[j], &mu) + 1e-12;
+                    u[j] = s;
+                }
+                tried += 1;
+            }
+            consider(&u, &mut best, &mut best_u);
+            stale += 1;
+            if !rose {
+                // every subproblem's solution is optimal at μ_k: the surrogate Lagrangian is
+                // the dual function there, a bound at no cost
+                let l = own
+                    + (0..HOURS).map(|h| hour_value(h, n[h], mu[h])).sum::<f64>()
+                    + (0..n_taxis).map(|j| taxi_value(j, &u[j], &mu)).sum::<f64>();
+                bound = bound.min(l);
+                bounds += 1;
+                stale = 0;
+            } else if stale >= params.bound_every {
+                let (l, _, u_full) = full(&mu);
+                bound = bound.min(l);
+                bounds += 1;
+                stale = 0;
+                consider(&u_full, &mut best, &mut best_u);
+            }
+            if stale == 0 && params.polish_passes > 0 {
+                let mut cand = u.clone();
+                self.improve(&mut cand, params.polish_passes);
+                consider(&cand, &mut best, &mut best_u);
             }
             let g_new = grad(&n, &u);
-            consider(&u, &mut best, &mut best_u);
-            // the dual bound at μ_k, every subproblem exact
-            let (l, _, u_full) = full(&mu);
-            bound = bound.min(l);
-            consider(&u_full, &mut best, &mut best_u);
-            let kf = k as f64;
-            let alpha = 1.0 - 1.0 / (params.m * kf.powf(1.0 - 1.0 / kf.powf(params.r)));
             let (ng_old, ng_new) = (norm(&g), norm(&g_new));
+            g = g_new;
             if ng_new == 0.0 {
                 break;
             }
+            let kf = k as f64;
+            let alpha = 1.0 - 1.0 / (params.m * kf.powf(1.0 - 1.0 / kf.powf(params.r)));
             c = alpha * c * ng_old / ng_new;
-            g = g_new;
         }
-        self.report(DayMethod::Slr, &best_u, bound, k, t0)
+        // the bound at the last multipliers, unless it is current
+        if stale > 0 {
+            let (l, _, u_full) = full(&mu);
+            bound = bound.min(l);
+            bounds += 1;
+            consider(&u_full, &mut best, &mut best_u);
+        }
+        if params.polish_passes > 0 {
+            let mut cand = best_u.clone();
+            self.improve(&mut cand, params.polish_passes);
+            consider(&cand, &mut best, &mut best_u);
+        }
+        let mut r = self.report(DayMethod::Slr, &best_u, bound, k, t0);
+        r.dual_evaluations = bounds;
+        r
     }
 
     /// The day as one MILP in `form` (for solving or export): the model, the taxis' `u`
@@ -570,22 +709,57 @@ impl DayProblem {
 /// within `[soc_floor·battery, battery]` after every hour (ties: drive). `None` if no schedule
 /// is feasible.
 pub fn best_schedule(f: &TaxiFleet, e0: f64, gains: &[f64; HOURS]) -> Option<(f64, Schedule)> {
+    best_in(&charge_ranges(f, e0), gains)
+}
+
+/// For each hour `h` (0 to 24), the range of charges so far that keeps a taxi starting with
+/// `e0` kWh within `[soc_floor·battery, battery]` after `h` hours (only 0 before the first
+/// hour): its energy `e0 + c(E_h + E_f) − h E_f` rises with `c`, so the feasible counts form
+/// a range. Depends on the fleet and `e0` only: [`DayProblem`] keeps each taxi's.
+fn charge_ranges(f: &TaxiFleet, e0: f64) -> Ranges {
     let (lo, hi) = (f.soc_floor * f.battery_kwh - 1e-9, f.battery_kwh + 1e-9);
-    // state: charges so far c; energy after h hours e0 + c(E_h + E_f) − h E_f
-    let energy =
-        |h: usize, c: usize| e0 + c as f64 * (f.charge_kw + f.drive_kwh) - h as f64 * f.drive_kwh;
-    let ok = |h: usize, c: usize| (lo..=hi).contains(&energy(h, c));
-    let mut v = vec![[f64::NEG_INFINITY; HOURS + 1]; HOURS + 1];
-    for (c, last) in v[HOURS].iter_mut().enumerate() {
-        if ok(HOURS, c) {
-            *last = 0.0;
+    let step = f.charge_kw + f.drive_kwh;
+    let ok =
+        |h: usize, c: usize| (lo..=hi).contains(&(e0 + c as f64 * step - h as f64 * f.drive_kwh));
+    let mut range = [(0u8, 1u8); HOURS + 1];
+    for (h, r) in range.iter_mut().enumerate().skip(1) {
+        // the closed form, then its rounding corrected by the predicate itself
+        let guess = ((lo - e0 + h as f64 * f.drive_kwh) / step).ceil();
+        let mut a = if guess.is_finite() {
+            guess.clamp(0.0, h as f64) as usize
+        } else {
+            0
+        };
+        while a > 0 && ok(h, a - 1) {
+            a -= 1;
         }
+        while a <= h && !ok(h, a) {
+            a += 1;
+        }
+        let mut b = a;
+        while b <= h && ok(h, b) {
+            b += 1;
+        }
+        // a, b ≤ HOURS + 1 < 256
+        *r = (a as u8, b.max(a) as u8);
     }
+    range
+}
+
+/// Per hour 0-24, the feasible charges so far `a..b`.
+type Ranges = [(u8, u8); HOURS + 1];
+
+/// The dynamic programme of [`best_schedule`] over the feasible states only.
+fn best_in(range: &Ranges, gains: &[f64; HOURS]) -> Option<(f64, Schedule)> {
+    let span = |h: usize| (usize::from(range[h].0), usize::from(range[h].1));
+    // v[h][c]: the best from hour h on with c charges so far; −∞ off the feasible range
+    // (only the cells the next row reads are set)
+    let mut v = [[f64::NEG_INFINITY; HOURS + 2]; HOURS + 1];
+    let (a, b) = span(HOURS);
+    v[HOURS][a..b].fill(0.0);
     for h in (0..HOURS).rev() {
-        for c in 0..=h {
-            if h > 0 && !ok(h, c) {
-                continue;
-            }
+        let (a, b) = span(h);
+        for c in a..b {
             let drive = v[h + 1][c];
             let charge = gains[h] + v[h + 1][c + 1];
             v[h][c] = drive.max(charge);
@@ -643,12 +817,57 @@ mod tests {
                 },
                 "slr.r",
             ),
+            (
+                SlrParams {
+                    blocks: 0,
+                    ..SlrParams::default()
+                },
+                "slr.blocks",
+            ),
+            (
+                SlrParams {
+                    bound_every: 0,
+                    ..SlrParams::default()
+                },
+                "slr.bound_every",
+            ),
         ] {
             let e = p.check().unwrap_err().to_string();
             assert!(e.starts_with(field), "{e}");
         }
     }
     use crate::scenario::Hourly;
+
+    /// Coordinate ascent never lowers the day's profit, and where it stops no taxi gains by
+    /// another schedule (checked through the profit itself, not the marginal values the
+    /// ascent uses): from random feasible schedules of the shipped day.
+    #[test]
+    fn coordinate_ascent_climbs_to_a_point_no_taxi_can_improve() {
+        let path = format!("{}/scenarios/day.toml", env!("CARGO_MANIFEST_DIR"));
+        let s = crate::scenario::Scenario::from_path(std::path::Path::new(&path)).unwrap();
+        let p = DayProblem::new(&s).unwrap();
+        let mut rng = core_math::rng::SplitMix64::new(5);
+        let feasible = |j: usize, rng: &mut core_math::rng::SplitMix64| {
+            let g: [f64; HOURS] = std::array::from_fn(|_| rng.uniform() * 2.0 - 1.0);
+            best_in(&p.ranges[j], &g).unwrap().1
+        };
+        for _ in 0..3 {
+            let mut u: Vec<Schedule> = (0..p.taxis()).map(|j| feasible(j, &mut rng)).collect();
+            let before = p.evaluate(&u).0;
+            p.improve(&mut u, 50);
+            let after = p.evaluate(&u).0;
+            assert!(after >= before - 1e-9, "{before} → {after}");
+            for j in (0..p.taxis()).step_by(7) {
+                let keep = u[j];
+                for _ in 0..20 {
+                    u[j] = feasible(j, &mut rng);
+                    let v = p.evaluate(&u).0;
+                    assert!(v <= after + 1e-6, "taxi {j}: {v} > {after}");
+                }
+                u[j] = keep;
+            }
+        }
+    }
 
     fn fleet() -> TaxiFleet {
         crate::scenario::tests::paper_fleet(Hourly::Constant(1.0))

@@ -59,5 +59,6 @@ pub fn day_slr(input: &Value) -> Result<Value, String> {
         "profit_dr": r.profit_dr,
         "bound": r.bound,
         "iterations": r.iterations,
+        "dual_evaluations": r.dual_evaluations,
     }))
 }

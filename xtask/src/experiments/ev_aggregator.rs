@@ -328,6 +328,7 @@ fn table5(r: &mut Report) -> Result<(), String> {
         slr.private_incentive_usd,
         day.milp_model(ev_aggregator::day::Formulation::Kkt).0.integers()
     ));
+    slr_variants(r)?;
     let mut t = Table::new(
         "table5-hours",
         [
@@ -348,6 +349,65 @@ fn table5(r: &mut Report) -> Result<(), String> {
             num(h.incentive_usd_per_mwh, 2),
             pair(h.profit_no_dr, h.profit_dr, 2),
         ]);
+    }
+    r.table(t);
+    Ok(())
+}
+
+/// SLR as published (one block of taxis an iteration under the surrogate optimality
+/// condition, the dual function every 16 iterations, coordinate ascent for feasible
+/// schedules) against its previous variant (the dual function every iteration, no ascent),
+/// on the shipped day, the day with a ten times larger fleet and the held-out day.
+fn slr_variants(r: &mut Report) -> Result<(), String> {
+    use core_math::validate::ParamGuard;
+    use ev_aggregator::day::SlrParams;
+    r.heading("SLR as published and its previous variant");
+    r.text(
+        "Each day solved by SLR with its defaults (one of 4 taxi blocks an iteration under the \
+         surrogate optimality condition, the dual function evaluated every 16 iterations, 3 \
+         passes of coordinate ascent on the schedules at each evaluation) and by the variant \
+         before issue 34 (the dual function every iteration, no ascent); both stop below a 1 % \
+         gap to their own bound. `day-10x` has 1600 taxis and 2500 private EVs (the market ten \
+         times larger); `day-5x-heldout` (800 taxis, 1250 EVs, other seeds) was committed \
+         before it was first solved, after the defaults were set on the other two. HiGHS's \
+         proven optima and its times, in the same run as SLR's, are in `cargo xtask bench \
+         ev-aggregator` (docs/ev-aggregator.md); times here are one run of this build.",
+    );
+    let previous = SlrParams {
+        bound_every: 1,
+        polish_passes: 0,
+        ..SlrParams::default()
+    }
+    .check()
+    .map_err(err)?;
+    let mut t = Table::new(
+        "slr-variants",
+        [
+            "day",
+            "variant",
+            "iterations",
+            "dual evaluations",
+            "feasible profit (USD)",
+            "bound (USD)",
+            "gap (%)",
+            "time (ms)",
+        ],
+    );
+    for name in ["day", "day-10x", "day-5x-heldout"] {
+        let p = DayProblem::new(&scenario(name)?).map_err(err)?;
+        for (variant, params) in [("as published", Slr::default()), ("previous", previous)] {
+            let x = p.solve_slr(&params);
+            t.row([
+                text(name),
+                text(variant),
+                int(x.iterations),
+                int(x.dual_evaluations),
+                num(x.profit_dr, 2),
+                num(x.bound, 2),
+                num(100.0 * x.gap, 3),
+                num(x.seconds * 1e3, 0),
+            ]);
+        }
     }
     r.table(t);
     Ok(())

@@ -270,24 +270,59 @@ fn slr_profit_le_exact_optimum_le_slr_bound() {
     let s = small_day(3, 12);
     let p = DayProblem::new(&s).unwrap();
     let opt = joint_dp(&p, &s.taxis);
-    let slr = p.solve_slr(
-        &SlrParams {
-            tolerance: 1e-4,
+    // the defaults, the bound every iteration (the variant before issue 34), one block (every
+    // taxi each iteration: no free bounds skipped), no heuristic
+    let variants = [
+        SlrParams::default(),
+        SlrParams {
+            bound_every: 1,
             ..SlrParams::default()
+        },
+        SlrParams {
+            blocks: 1,
+            ..SlrParams::default()
+        },
+        SlrParams {
+            polish_passes: 0,
+            blocks: 3,
+            bound_every: 5,
+            ..SlrParams::default()
+        },
+        // M near 1 collapses the step at once: the multipliers stop, no block can improve,
+        // and every iteration's bound is the surrogate Lagrangian itself
+        SlrParams {
+            m: 1.01,
+            max_iterations: 40,
+            ..SlrParams::default()
+        },
+    ];
+    let mut slr = None;
+    for v in variants {
+        let r = p.solve_slr(
+            &SlrParams {
+                tolerance: 1e-4,
+                ..v
+            }
+            .check()
+            .unwrap(),
+        );
+        assert!(
+            r.profit_dr <= opt + 1e-6,
+            "{v:?}: SLR feasible {} > optimum {opt}",
+            r.profit_dr
+        );
+        assert!(
+            opt <= r.bound + 1e-6,
+            "{v:?}: optimum {opt} > SLR bound {}",
+            r.bound
+        );
+        assert!(r.dual_evaluations >= 1 && r.dual_evaluations <= r.iterations + 2);
+        if v.m < 2.0 {
+            assert!(r.dual_evaluations > 30, "{r:?}");
         }
-        .check()
-        .unwrap(),
-    );
-    assert!(
-        slr.profit_dr <= opt + 1e-6,
-        "SLR feasible {} > optimum {opt}",
-        slr.profit_dr
-    );
-    assert!(
-        opt <= slr.bound + 1e-6,
-        "optimum {opt} > SLR bound {}",
-        slr.bound
-    );
+        slr.get_or_insert(r);
+    }
+    let slr = slr.unwrap();
     assert!(opt >= slr.profit_no_dr - 1e-9);
     // both day MILPs: the incumbent (the day without demand response) is feasible and earns
     // its stated profit
@@ -313,6 +348,42 @@ fn slr_profit_le_exact_optimum_le_slr_bound() {
             milp.bound
         );
         assert!((milp.profit_dr - opt).abs() < 1e-6 * opt.abs().max(1.0));
+    }
+}
+
+/// The issue's day-horizon target, its accuracy half (the time half is `cargo xtask bench
+/// ev-aggregator`): on the shipped day, the day with a ten times larger fleet and a held-out
+/// day (committed before it was first solved), SLR's feasible profit within 1 % of HiGHS's
+/// proven optimum, its bound above it.
+#[cfg(feature = "highs")]
+#[test]
+fn slr_within_one_percent_of_the_highs_optimum() {
+    for name in ["day", "day-10x", "day-5x-heldout"] {
+        let p = DayProblem::new(&case(name)).unwrap();
+        let slr = p.solve_slr(&Slr::default());
+        let milp = p
+            .solve_milp(Formulation::Segments, Backend::Highs, Some(600.0))
+            .unwrap();
+        let opt = milp.bound;
+        assert!(opt.is_finite(), "{name}: HiGHS proved nothing");
+        assert!(
+            slr.profit_dr <= opt + 1e-6 && opt <= slr.bound + 1e-6,
+            "{name}: {} / {opt} / {}",
+            slr.profit_dr,
+            slr.bound
+        );
+        assert!(
+            opt - slr.profit_dr <= 0.01 * opt.abs(),
+            "{name}: SLR {} vs optimum {opt}",
+            slr.profit_dr
+        );
+        eprintln!(
+            "{name}: SLR {:.4} ({:.3} % below), bound {:.4}, optimum {opt:.4}, {} iterations",
+            slr.profit_dr,
+            100.0 * (opt - slr.profit_dr) / opt.abs(),
+            slr.bound,
+            slr.iterations
+        );
     }
 }
 
