@@ -39,7 +39,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
     // `-p CRATE --features F` run would rebuild every dependency under other features):
     // ev-aggregator's day MILP through HiGHS (`highs` builds HiGHS from source with cmake and
     // libclang, which `.ci/run` installs; checked against an exact dynamic programme and
-    // SLR's bracket), fire-wsn's MQTT over TLS (`mqtt-tls`, against a Mosquitto TLS listener
+    // SLR's bracket, and SLR within 1 % of its optimum on three days), fire-wsn's MQTT over TLS (`mqtt-tls`, against a Mosquitto TLS listener
     // with certificates made by openssl) and its plain MQTT test again with it
     test(&[
         "test",
@@ -51,6 +51,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         "--",
         "milp",
         "slr_profit",
+        "slr_within",
         "mqtt::",
     ])?;
     // fire-wsn's flood test loads both cores: alone, after the others, so that neither its
