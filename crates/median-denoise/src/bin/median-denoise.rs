@@ -2,8 +2,9 @@
 //!
 //! ```text
 //! median-denoise denoise IN OUT [--method M] [--mask MASK.png]
-//! median-denoise noise IN OUT --density D [--seed S] [--salt-ratio R] [--mask MASK.png]
-//! median-denoise eval --clean CLEAN (--noisy NOISY | --density D [--seed S]) [--method M] [--json]
+//! median-denoise noise IN OUT --density D [--seed S] [--kind spn|rvin] [--salt-ratio R]
+//!     [--bit-depth N] [--sigma S] [--jpeg-quality Q] [--mask MASK.png]
+//! median-denoise eval --clean CLEAN (--noisy NOISY | --density D [noise options]) [--method M] [--json]
 //! median-denoise completions SHELL
 //! ```
 //! Methods: improved (default), paper, median3, median5, median7, amf, dba, mdbutmf. Images:
@@ -17,7 +18,7 @@ use anyhow::Result;
 use clap::{CommandFactory, Parser, Subcommand};
 use image::{DynamicImage, GrayImage, ImageBuffer, Pixel};
 use median_denoise::eval::{Scores, score, score_input, timed};
-use median_denoise::noise::{SaltPepper, apply_dynamic};
+use median_denoise::noise::{Impulses, Kind, Levels, jpeg_roundtrip};
 use median_denoise::{Method, Sample, denoise_dynamic};
 use serde_json::json;
 
@@ -30,7 +31,8 @@ struct Cli {
     verb: Verb,
 }
 
-/// `--density`, `--seed`, `--salt-ratio`: the impulse noise to add.
+/// `--density`, `--seed`, `--kind`, `--salt-ratio`, `--bit-depth`, `--sigma`,
+/// `--jpeg-quality`: the impulse noise to add.
 #[derive(clap::Args)]
 struct NoiseArgs {
     /// The fraction of pixels hit, in [0, 1].
@@ -39,9 +41,22 @@ struct NoiseArgs {
     /// The noise seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// The fraction of the hits that are salt (MAX) rather than pepper (0), in [0, 1].
+    /// spn (salt and pepper, default) or rvin (random-valued impulses, uniform on the range).
+    #[arg(long, default_value = "spn")]
+    kind: String,
+    /// The fraction of the hits that are salt (high) rather than pepper (low), in [0, 1].
     #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     salt_ratio: f64,
+    /// The data's bit depth (1-16): impulses at 0 and 2^N - 1 (default: the sample type's
+    /// range, 255 or 65535).
+    #[arg(long)]
+    bit_depth: Option<u32>,
+    /// Gaussian noise under the impulses, standard deviation in sample units (default 0).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    sigma: f64,
+    /// Then a JPEG round trip at this quality (1-100; 8-bit gray images; `noise` only).
+    #[arg(long)]
+    jpeg_quality: Option<u8>,
 }
 
 #[derive(Subcommand)]
@@ -157,7 +172,7 @@ fn denoise_cmd(i: &str, o: &str, m: Method, mask: Option<String>) -> Result<Stri
     ))
 }
 
-fn noise_params(a: &NoiseArgs) -> Result<Option<SaltPepper>, String> {
+fn noise_params(a: &NoiseArgs) -> Result<Option<Impulses>, String> {
     let Some(d) = a.density else {
         return Ok(None);
     };
@@ -166,9 +181,26 @@ fn noise_params(a: &NoiseArgs) -> Result<Option<SaltPepper>, String> {
             return Err(format!("{name} {v} must lie in [0, 1]"));
         }
     }
-    Ok(Some(SaltPepper {
+    if !(a.sigma.is_finite() && a.sigma >= 0.0) {
+        return Err(format!("--sigma {} must be finite and >= 0", a.sigma));
+    }
+    let kind = match a.kind.as_str() {
+        "spn" => Kind::SaltPepper {
+            salt_ratio: a.salt_ratio,
+        },
+        "rvin" => Kind::RandomValued,
+        k => return Err(format!("--kind {k}: spn or rvin")),
+    };
+    let levels = a
+        .bit_depth
+        .map(Levels::bit_depth)
+        .transpose()
+        .map_err(|e| format!("--bit-depth: {e}"))?;
+    Ok(Some(Impulses {
         density: d,
-        salt_ratio: a.salt_ratio,
+        kind,
+        levels,
+        sigma: a.sigma,
         seed: a.seed,
     }))
 }
@@ -179,7 +211,15 @@ fn noise_cmd(i: &str, o: &str, n: &NoiseArgs, mask: Option<String>) -> Result<St
         return Err("only one of OUT and --mask can be standard output".into());
     }
     let img = open(i)?;
-    let (noisy, m) = apply_dynamic(&img, &p).map_err(|e| e.to_string())?;
+    let (mut noisy, m) = p.apply_dynamic(&img).map_err(|e| e.to_string())?;
+    if let Some(q) = n.jpeg_quality {
+        let DynamicImage::ImageLuma8(g) = &noisy else {
+            return Err(format!(
+                "--jpeg-quality {q}: the JPEG round trip takes 8-bit gray images"
+            ));
+        };
+        noisy = DynamicImage::ImageLuma8(jpeg_roundtrip(g, q).map_err(|e| e.to_string())?);
+    }
     let quiet = o == "-" || mask.as_deref() == Some("-");
     save(&noisy, o)?;
     save_mask(&m, mask)?;
@@ -195,7 +235,7 @@ fn noise_cmd(i: &str, o: &str, n: &NoiseArgs, mask: Option<String>) -> Result<St
         "{o}: density {}, seed {}, {hit} pixels hit{}",
         p.density,
         p.seed,
-        if lossy {
+        if lossy && n.jpeg_quality.is_none() {
             " (warning: JPEG is lossy, the impulses will not stay exactly 0 and MAX; use PNG or TIFF)"
         } else {
             ""
@@ -210,7 +250,7 @@ type Img<P> = ImageBuffer<P, Vec<<P as Pixel>::Subpixel>>;
 fn eval_typed<P>(
     clean: &Img<P>,
     noisy: Option<Img<P>>,
-    noise: Option<SaltPepper>,
+    noise: Option<Impulses>,
     methods: &[Method],
 ) -> Result<Vec<(String, Scores)>, String>
 where
@@ -259,6 +299,11 @@ fn eval_cmd(
     as_json: bool,
 ) -> Result<String, String> {
     let noise = noise_params(n)?;
+    if let Some(q) = n.jpeg_quality {
+        return Err(format!(
+            "--jpeg-quality {q}: make the image with `noise`, then score it with --noisy"
+        ));
+    }
     let methods = match method {
         Some(m) => vec![m],
         None => Method::all(),

@@ -555,14 +555,94 @@ fn command_line_tool() {
     assert!(r.status.success());
     let v: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
     assert_eq!(v.as_array().unwrap().len(), 1 + Method::all().len());
-    for bad in [
-        vec!["denoise", "/nonexistent.png", "/tmp/x.png"],
-        vec!["noise", &s(&clean), "/tmp/x.png", "--density", "2"],
-        vec!["noise", &s(&clean), "/tmp/x.png", "--density", "-0.1"],
+    // random-valued impulses over Gaussian noise, then JPEG: the mask counts the impulses
+    let mask = dir.join("mask.png");
+    let r = run(&[
+        "noise",
+        &s(&clean),
+        &s(&noisy),
+        "--density",
+        "0.25",
+        "--kind",
+        "rvin",
+        "--sigma",
+        "4",
+        "--jpeg-quality",
+        "80",
+        "--mask",
+        &s(&mask),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let hit = image::open(&mask).unwrap().to_luma8();
+    let share = hit.iter().filter(|&&m| m == 255).count() as f64 / 1200.0;
+    assert!((share - 0.25).abs() < 0.06, "{share}");
+    for (bad, needle) in [
+        (
+            vec!["denoise", "/nonexistent.png", "/tmp/x.png"],
+            "nonexistent",
+        ),
+        (
+            vec!["noise", &s(&clean), "/tmp/x.png", "--density", "2"],
+            "--density 2",
+        ),
+        (
+            vec!["noise", &s(&clean), "/tmp/x.png", "--density", "-0.1"],
+            "--density -0.1",
+        ),
+        (
+            vec![
+                "noise",
+                &s(&clean),
+                "/tmp/x.png",
+                "--density",
+                "0.1",
+                "--kind",
+                "gauss",
+            ],
+            "--kind gauss",
+        ),
+        (
+            vec![
+                "noise",
+                &s(&clean),
+                "/tmp/x.png",
+                "--density",
+                "0.1",
+                "--bit-depth",
+                "12",
+            ],
+            "4095",
+        ),
+        (
+            vec![
+                "noise",
+                &s(&clean),
+                "/tmp/x.png",
+                "--density",
+                "0.1",
+                "--sigma",
+                "-2",
+            ],
+            "--sigma -2",
+        ),
+        (
+            vec![
+                "noise",
+                &s(&clean),
+                "/tmp/x.png",
+                "--density",
+                "0.1",
+                "--jpeg-quality",
+                "0",
+            ],
+            "jpeg_quality",
+        ),
     ] {
         let r = run(&bad);
         assert_eq!(r.status.code(), Some(1), "{bad:?}");
-        assert_eq!(String::from_utf8_lossy(&r.stderr).lines().count(), 1);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(err.lines().count(), 1);
+        assert!(err.contains(needle), "{bad:?}: {err}");
     }
     // usage errors: exit 2, clap naming the argument
     for (bad, needle) in [
