@@ -9,7 +9,9 @@
 //! with ids `peer/<name>@<our id>`. The peer script runs twice, before and after ours, and
 //! each peer timing is the faster of its two (this VM's slow phases last minutes: one run of
 //! `cv2.medianBlur` measured 14.8 ms where the runs around it took 9.8-11.9 ms; the faster
-//! peer time keeps the ratios from crediting us with the peer's bad phase). Results go to
+//! peer time keeps the ratios from crediting us with the peer's bad phase; a peer whose
+//! inputs our benchmarks write fails before ours on a fresh machine, and then its run after
+//! ours alone counts). Results go to
 //! `docs/results/bench/<crate>.json`; `docs/results/bench.md` is rebuilt from all of them,
 //! with the machine's description. `cargo xtask bench --native CRATE` builds our side with
 //! `-C target-cpu=native` into `target/native` and writes `<crate>-native.json`, a section of
@@ -245,10 +247,15 @@ pub fn run(args: &[String]) -> Result<(), String> {
         } else {
             None
         };
-        let before = py
-            .as_ref()
-            .map(|py| run_peer_script(py, &script, &root))
-            .transpose()?;
+        // The peer reads inputs our benchmarks write: on a fresh machine they do not exist
+        // yet, and only the run after ours counts.
+        let before = py.as_ref().and_then(|py| {
+            run_peer_script(py, &script, &root)
+                .map_err(|e| {
+                    println!("==> the peer before ours failed ({e}); its run after ours is used")
+                })
+                .ok()
+        });
         let since = SystemTime::now();
         // A crate's Rust peers (e.g. imageproc) sit behind its `peers` feature, out of the
         // default build; their criterion ids are `peer/<name>@<our id>`.
@@ -280,10 +287,13 @@ pub fn run(args: &[String]) -> Result<(), String> {
             .collect();
         let mut peer_rows: Vec<Value> = Vec::new();
         let mut peers_desc = "none".to_string();
-        if let (Some(py), Some((desc, first))) = (&py, before) {
-            let (_, second) = run_peer_script(py, &script, &root)?;
+        if let Some(py) = &py {
+            let (desc, second) = run_peer_script(py, &script, &root)?;
             peers_desc = desc;
-            peer_rows = faster_of(first, &second);
+            peer_rows = match before {
+                Some((_, first)) => faster_of(first, &second),
+                None => second,
+            };
         }
         if !rust_peer_rows.is_empty() {
             peers_desc.push_str("; Rust peers in the same criterion run (feature `peers`)");
