@@ -576,67 +576,24 @@ fn command_line_tool() {
     let hit = image::open(&mask).unwrap().to_luma8();
     let share = hit.iter().filter(|&&m| m == 255).count() as f64 / 1200.0;
     assert!((share - 0.25).abs() < 0.06, "{share}");
+    let cs = s(&clean);
+    // `noise CLEAN /tmp/x.png --density D` and further flags
+    let noise = |density: &'static str, flags: &[&'static str]| {
+        let mut v = vec!["noise", cs.as_str(), "/tmp/x.png", "--density", density];
+        v.extend_from_slice(flags);
+        v
+    };
     for (bad, needle) in [
         (
             vec!["denoise", "/nonexistent.png", "/tmp/x.png"],
             "nonexistent",
         ),
-        (
-            vec!["noise", &s(&clean), "/tmp/x.png", "--density", "2"],
-            "--density 2",
-        ),
-        (
-            vec!["noise", &s(&clean), "/tmp/x.png", "--density", "-0.1"],
-            "--density -0.1",
-        ),
-        (
-            vec![
-                "noise",
-                &s(&clean),
-                "/tmp/x.png",
-                "--density",
-                "0.1",
-                "--kind",
-                "gauss",
-            ],
-            "--kind gauss",
-        ),
-        (
-            vec![
-                "noise",
-                &s(&clean),
-                "/tmp/x.png",
-                "--density",
-                "0.1",
-                "--bit-depth",
-                "12",
-            ],
-            "4095",
-        ),
-        (
-            vec![
-                "noise",
-                &s(&clean),
-                "/tmp/x.png",
-                "--density",
-                "0.1",
-                "--sigma",
-                "-2",
-            ],
-            "--sigma -2",
-        ),
-        (
-            vec![
-                "noise",
-                &s(&clean),
-                "/tmp/x.png",
-                "--density",
-                "0.1",
-                "--jpeg-quality",
-                "0",
-            ],
-            "jpeg_quality",
-        ),
+        (noise("2", &[]), "--density 2"),
+        (noise("-0.1", &[]), "--density -0.1"),
+        (noise("0.1", &["--kind", "gauss"]), "--kind gauss"),
+        (noise("0.1", &["--bit-depth", "12"]), "4095"),
+        (noise("0.1", &["--sigma", "-2"]), "--sigma -2"),
+        (noise("0.1", &["--jpeg-quality", "0"]), "jpeg_quality"),
     ] {
         let r = run(&bad);
         assert_eq!(r.status.code(), Some(1), "{bad:?}");
