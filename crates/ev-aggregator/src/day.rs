@@ -335,7 +335,11 @@ impl DayProblem {
     /// Profit, compensation and private incentive of taxi schedules with each hour's best
     /// private step.
     fn evaluate(&self, schedules: &[Schedule]) -> (f64, f64, f64) {
-        let n = Self::counts(schedules);
+        self.evaluate_counted(&Self::counts(schedules), schedules)
+    }
+
+    /// [`DayProblem::evaluate`] given the schedules' counts `n` of taxis charging per hour.
+    fn evaluate_counted(&self, n: &[usize; HOURS], schedules: &[Schedule]) -> (f64, f64, f64) {
         let mut market = 0.0;
         let mut private = 0.0;
         for (h, &nh) in n.iter().enumerate() {
@@ -450,30 +454,29 @@ impl DayProblem {
         let n_taxis = self.taxis.len();
         let blocks = params.blocks.min(n_taxis.max(1));
         let p_mwh = self.fleet.charge_kw / 1000.0;
-        // hour subproblem at multiplier μ: the best count n and its surrogate value
+        // hour h's surrogate value with n taxis charging at multiplier μ, and its best n
+        let hour_value = |h: usize, n: usize, mu: f64| self.table[h][n].0 - mu * n as f64 * p_mwh;
         let hour_sub = |h: usize, mu: f64| -> (f64, usize) {
             let mut best = (f64::NEG_INFINITY, 0);
-            for (n, &(v, _)) in self.table[h].iter().enumerate() {
-                let l = v - mu * n as f64 * p_mwh;
+            for n in 0..self.table[h].len() {
+                let l = hour_value(h, n, mu);
                 if l > best.0 + 1e-12 {
                     best = (l, n);
                 }
             }
             best
         };
-        let hour_value = |h: usize, n: usize, mu: f64| self.table[h][n].0 - mu * n as f64 * p_mwh;
         let taxi_gains = |j: usize, mu: &[f64; HOURS]| -> [f64; HOURS] {
             let r = &self.taxis[j].1;
             std::array::from_fn(|h| mu[h] * p_mwh - r[h])
         };
-        let taxi_sub = |j: usize, mu: &[f64; HOURS]| -> (f64, Schedule) {
+        // taxi j's best schedule and its value under `gains`
+        let taxi_sub = |j: usize, gains: &[f64; HOURS]| -> (f64, Schedule) {
             // feasibility does not depend on the gains: `new` found a schedule for this taxi
-            best_in(&self.ranges[j], &taxi_gains(j, mu))
-                .unwrap_or((f64::NEG_INFINITY, self.selfish[j].0))
+            best_in(&self.ranges[j], gains).unwrap_or((f64::NEG_INFINITY, self.selfish[j].0))
         };
-        let taxi_value = |j: usize, u: &Schedule, mu: &[f64; HOURS]| -> f64 {
-            let g = taxi_gains(j, mu);
-            (0..HOURS).filter(|&h| u[h]).map(|h| g[h]).sum()
+        let value = |u: &Schedule, gains: &[f64; HOURS]| -> f64 {
+            (0..HOURS).filter(|&h| u[h]).map(|h| gains[h]).sum()
         };
         let own: f64 = self.selfish.iter().map(|(_, v)| v).sum();
         // the dual function L(μ): every subproblem solved exactly (an upper bound on the
@@ -488,33 +491,45 @@ impl DayProblem {
             }
             let mut u = Vec::with_capacity(n_taxis);
             for j in 0..n_taxis {
-                let (v, s) = taxi_sub(j, mu);
+                let (v, s) = taxi_sub(j, &taxi_gains(j, mu));
                 l += v;
                 u.push(s);
             }
             (l, n, u)
         };
-        let grad = |n: &[usize; HOURS], u: &[Schedule]| -> [f64; HOURS] {
-            let c = Self::counts(u);
+        // the coupling's violation: the schedules' counts `c` against the hours' `n`
+        let grad = |n: &[usize; HOURS], c: &[usize; HOURS]| -> [f64; HOURS] {
             std::array::from_fn(|h| (c[h] as f64 - n[h] as f64) * p_mwh)
         };
         let norm = |g: &[f64; HOURS]| g.iter().map(|x| x * x).sum::<f64>().sqrt();
         let gap = |bound: f64, best: f64| (bound - best) / best.abs().max(1e-9);
         let mut best_u: Vec<Schedule> = self.selfish.iter().map(|(u, _)| *u).collect();
         let mut best = self.evaluate(&best_u).0;
-        let consider = |cand: &[Schedule], best: &mut f64, best_u: &mut Vec<Schedule>| {
-            let v = self.evaluate(cand).0;
-            if v > *best {
-                *best = v;
-                *best_u = cand.to_vec();
-            }
+        // keeps `cand` (with its counts) if it earns more than the best so far
+        let consider =
+            |cand: &[Schedule], c: &[usize; HOURS], best: &mut f64, best_u: &mut Vec<Schedule>| {
+                let v = self.evaluate_counted(c, cand).0;
+                if v > *best {
+                    *best = v;
+                    *best_u = cand.to_vec();
+                }
+            };
+        let consider_new = |cand: &[Schedule], best: &mut f64, best_u: &mut Vec<Schedule>| {
+            consider(cand, &Self::counts(cand), best, best_u)
         };
+        // a dual evaluation at μ: the bound, and its schedules as candidates
+        let dual =
+            |mu: &[f64; HOURS], bound: &mut f64, best: &mut f64, best_u: &mut Vec<Schedule>| {
+                let (l, n, u) = full(mu);
+                *bound = bound.min(l);
+                consider_new(&u, best, best_u);
+                (l, n, u)
+            };
         let mut mu = [0.0f64; HOURS];
-        let (l0, mut n, mut u) = full(&mu);
-        let mut bound = l0;
+        let mut bound = f64::INFINITY;
+        let (l0, mut n, mut u) = dual(&mu, &mut bound, &mut best, &mut best_u);
         let mut bounds = 1;
-        consider(&u, &mut best, &mut best_u);
-        let mut g = grad(&n, &u);
+        let mut g = grad(&n, &Self::counts(&u));
         let mut c = if norm(&g) > 0.0 {
             (l0 - best).max(1e-6) / norm(&g).powi(2)
         } else {
@@ -541,36 +556,38 @@ impl DayProblem {
             while (!rose && tried < blocks) || tried == 0 {
                 let b = (k + tried) % blocks;
                 for j in (b..n_taxis).step_by(blocks) {
-                    let (v, s) = taxi_sub(j, &mu);
-                    rose |= v > taxi_value(j, &u[j], &mu) + 1e-12;
+                    let gains = taxi_gains(j, &mu);
+                    let (v, s) = taxi_sub(j, &gains);
+                    rose |= v > value(&u[j], &gains) + 1e-12;
                     u[j] = s;
                 }
                 tried += 1;
             }
-            consider(&u, &mut best, &mut best_u);
+            let counts = Self::counts(&u);
+            consider(&u, &counts, &mut best, &mut best_u);
             stale += 1;
             if !rose {
                 // every subproblem's solution is optimal at μ_k: the surrogate Lagrangian is
                 // the dual function there, a bound at no cost
                 let l = own
                     + (0..HOURS).map(|h| hour_value(h, n[h], mu[h])).sum::<f64>()
-                    + (0..n_taxis).map(|j| taxi_value(j, &u[j], &mu)).sum::<f64>();
+                    + (0..n_taxis)
+                        .map(|j| value(&u[j], &taxi_gains(j, &mu)))
+                        .sum::<f64>();
                 bound = bound.min(l);
                 bounds += 1;
                 stale = 0;
             } else if stale >= params.bound_every {
-                let (l, _, u_full) = full(&mu);
-                bound = bound.min(l);
+                dual(&mu, &mut bound, &mut best, &mut best_u);
                 bounds += 1;
                 stale = 0;
-                consider(&u_full, &mut best, &mut best_u);
             }
             if stale == 0 && params.polish_passes > 0 {
                 let mut cand = u.clone();
                 self.improve(&mut cand, params.polish_passes);
-                consider(&cand, &mut best, &mut best_u);
+                consider_new(&cand, &mut best, &mut best_u);
             }
-            let g_new = grad(&n, &u);
+            let g_new = grad(&n, &counts);
             let (ng_old, ng_new) = (norm(&g), norm(&g_new));
             g = g_new;
             if ng_new == 0.0 {
@@ -582,15 +599,13 @@ impl DayProblem {
         }
         // the bound at the last multipliers, unless it is current
         if stale > 0 {
-            let (l, _, u_full) = full(&mu);
-            bound = bound.min(l);
+            dual(&mu, &mut bound, &mut best, &mut best_u);
             bounds += 1;
-            consider(&u_full, &mut best, &mut best_u);
         }
         if params.polish_passes > 0 {
             let mut cand = best_u.clone();
             self.improve(&mut cand, params.polish_passes);
-            consider(&cand, &mut best, &mut best_u);
+            consider_new(&cand, &mut best, &mut best_u);
         }
         let mut r = self.report(DayMethod::Slr, &best_u, bound, k, t0);
         r.dual_evaluations = bounds;
