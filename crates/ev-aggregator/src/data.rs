@@ -502,14 +502,16 @@ pub const ACN_FIELDS: [&str; 13] = [
     "userInputs",
 ];
 
+/// The ACN-Data reader's name in its errors.
+const ACN: &str = "ACN-Data sessions";
+
 /// ACN-Data sessions (the `sessions` API's JSON: `{"_items": [...], "_meta": …, "_links": …}`,
 /// or the bare list): times in RFC 2822 (`Wed, 02 Jan 2019 14:57:25 GMT`). The row of an error
 /// is the session's index in `_items` (from 0). Checked: known fields only, the times in
 /// order (connection < disconnect, the end of charging between them), `kWhDelivered` finite
 /// and ≥ 0, `timezone` a known IANA zone.
 pub fn read_acn_sessions(text: &str) -> Result<Vec<Session>, Error> {
-    const NAME: &str = "ACN-Data sessions";
-    let err = |row, field: &str, reason| data_err(NAME, row, field, reason);
+    let err = |row, field: &str, reason| data_err(ACN, row, field, reason);
     let v: Value = serde_json::from_str(text).map_err(|e| err(0, "JSON", e.to_string()))?;
     let items = match &v {
         Value::Array(a) => a,
@@ -624,7 +626,6 @@ pub fn private_evs_at(
     hour: usize,
     mix: &crate::scenario::PrivateSample,
 ) -> Result<Vec<PrivateEv>, Error> {
-    const NAME: &str = "ACN-Data sessions";
     if hour >= HOURS {
         return Err(Error::Hour { hour, hours: HOURS });
     }
@@ -636,7 +637,7 @@ pub fn private_evs_at(
         let h0 = date
             .at(hour as i8, 0, 0, 0)
             .to_zoned_datetime(s.time_zone.clone())
-            .map_err(|e| data_err(NAME, row, "timezone", e.to_string()))?
+            .map_err(|e| data_err(ACN, row, "timezone", e.to_string()))?
             .timestamp();
         let h1 = h0 + SignedDuration::from_hours(1);
         let end = s.done_charging.unwrap_or(s.disconnect);

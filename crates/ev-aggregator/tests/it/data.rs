@@ -262,7 +262,7 @@ fn a_scenario_from_the_samples_end_to_end() {
     let lmp = prices.day(date(2019, 6, 3)).unwrap();
     let wind = s.generators.iter().find(|g| g.name == "wind").unwrap();
     assert_eq!(wind.bid.at(18), lmp[18]);
-    let peak = (0..24).map(|h| s.other_load_mw.at(h)).fold(0.0, f64::max);
+    let peak = s.other_load_mw.peak();
     assert!((peak - 88.0).abs() < 1e-9);
     assert_eq!(s.private_evs.list.len(), 5);
     assert!(s.private_evs.sample.is_none());

@@ -15,6 +15,19 @@ fn case(name: &str) -> Scenario {
     Scenario::from_path(std::path::Path::new(&p)).unwrap()
 }
 
+/// The scenario's samplers set to `taxis` taxis and `evs` private EVs, and with `seed` the
+/// taxis' seed (the EVs' `seed + 1`; `None`: the seeds kept).
+fn resample(s: &mut Scenario, taxis: usize, evs: usize, seed: Option<u64>) {
+    if let Some(t) = s.taxis.sample.as_mut() {
+        t.count = taxis;
+        t.seed = seed.unwrap_or(t.seed);
+    }
+    if let Some(p) = s.private_evs.sample.as_mut() {
+        p.count = evs;
+        p.seed = seed.map_or(p.seed, |x| x + 1);
+    }
+}
+
 fn problem(s: &Scenario, hour: usize) -> HourProblem {
     HourProblem::of(s, hour).unwrap()
 }
@@ -126,14 +139,7 @@ proptest! {
         s.generators[0].q_min_mw = ev_aggregator::scenario::Hourly::Constant(q_min);
         let cap: f64 = s.generators.iter().map(|g| g.capacity_mw(s.hour)).sum();
         s.other_load_mw = ev_aggregator::scenario::Hourly::Constant(load.min(cap - 10.0).max(q_min));
-        if let Some(t) = s.taxis.sample.as_mut() {
-            t.count = taxis;
-            t.seed = seed;
-        }
-        if let Some(p) = s.private_evs.sample.as_mut() {
-            p.count = evs;
-            p.seed = seed + 1;
-        }
+        resample(&mut s, taxis, evs, Some(seed));
         let p = problem(&s, s.hour);
         let a = p.solve(Method::Enumerate).unwrap();
         let b = p.solve(Method::KktMilp).unwrap();
@@ -185,14 +191,7 @@ proptest! {
         let cap: f64 = s.generators.iter().map(|g| g.capacity_mw(s.hour)).sum();
         // room for the fleet's load (at most 40 taxis × 30 kW + 60 EVs × 10 kW = 1.8 MW)
         s.other_load_mw = ev_aggregator::scenario::Hourly::Constant(((cap - 2.0) * load).max(0.0));
-        if let Some(t) = s.taxis.sample.as_mut() {
-            t.count = taxis;
-            t.seed = seed;
-        }
-        if let Some(p) = s.private_evs.sample.as_mut() {
-            p.count = evs;
-            p.seed = seed + 1;
-        }
+        resample(&mut s, taxis, evs, Some(seed));
         s.validate().unwrap();
         let p = problem(&s, s.hour);
         let a = p.solve(Method::Enumerate).unwrap();
@@ -212,12 +211,7 @@ proptest! {
 /// A day small enough for microlp to prove: `taxis` taxis, `evs` private EVs.
 fn small_day(taxis: usize, evs: usize) -> Scenario {
     let mut s = case("day");
-    if let Some(t) = s.taxis.sample.as_mut() {
-        t.count = taxis;
-    }
-    if let Some(p) = s.private_evs.sample.as_mut() {
-        p.count = evs;
-    }
+    resample(&mut s, taxis, evs, None);
     // scale the other load so that these few vehicles still meet the 90 MW step at the peak
     let scale = (taxis as f64 * 30.0 + evs as f64 * 3.0) / 5585.0;
     if let ev_aggregator::scenario::Hourly::PerHour(v) = &mut s.other_load_mw {
