@@ -33,30 +33,9 @@ impl SaltPepper {
         }
     }
 
-    fn validate(&self) -> Result<()> {
-        for (name, v) in [("density", self.density), ("salt_ratio", self.salt_ratio)] {
-            if !(0.0..=1.0).contains(&v) {
-                return Err(Error::InvalidParameter {
-                    name,
-                    value: v,
-                    reason: "must lie in [0, 1]",
-                });
-            }
-        }
-        Ok(())
-    }
-
-    /// Corrupts a plane in place; returns the true mask (1 = hit, even where the impulse
-    /// equals the original value).
-    pub(crate) fn apply_plane<T: Sample>(&self, data: &mut [T], rng: &mut SplitMix64) -> Vec<u8> {
-        let kind = Kind::SaltPepper {
-            salt_ratio: self.salt_ratio,
-        };
-        hit_plane(data, self.density, kind, (0, T::MAX.raw()), rng)
-    }
-
     /// Corrupts an image, every channel independently. Returns the noisy image and the true
-    /// mask (255 where any channel of the pixel was hit).
+    /// mask (255 where any channel of the pixel was hit, even where the impulse equals the
+    /// original value).
     ///
     /// Errors: density or salt ratio outside `[0, 1]`, empty image.
     pub fn apply<P>(&self, img: &Img<P>) -> Result<(Img<P>, GrayImage)>
@@ -64,15 +43,35 @@ impl SaltPepper {
         P: Pixel,
         P::Subpixel: Sample,
     {
-        self.validate()?;
-        non_empty(img.width(), img.height())?;
-        let mut out = img.clone();
-        let mut rng = SplitMix64::new(self.seed);
-        let hit = self.apply_plane(&mut out, &mut rng);
-        Ok((
-            out,
-            pixel_mask(img.dimensions(), P::CHANNEL_COUNT as usize, &hit)?,
-        ))
+        Impulses::from(*self).apply(img)
+    }
+}
+
+impl From<SaltPepper> for Impulses {
+    /// The same noise: salt and pepper at 0 and the sample type's maximum, no Gaussian.
+    fn from(sp: SaltPepper) -> Self {
+        Impulses {
+            density: sp.density,
+            kind: Kind::SaltPepper {
+                salt_ratio: sp.salt_ratio,
+            },
+            levels: None,
+            sigma: 0.0,
+            seed: sp.seed,
+        }
+    }
+}
+
+/// `v` in `[0, 1]`, else an error naming it.
+fn unit(name: &'static str, v: f64) -> Result<()> {
+    if (0.0..=1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(Error::InvalidParameter {
+            name,
+            value: v,
+            reason: "must lie in [0, 1]",
+        })
     }
 }
 
@@ -202,15 +201,9 @@ impl Impulses {
     }
 
     /// Salt and pepper at `density` with equal shares, at the sample type's 0 and maximum, no
-    /// Gaussian ([`SaltPepper::new`], with the same draws).
+    /// Gaussian ([`SaltPepper::new`]).
     pub fn salt_pepper(density: f64, seed: u64) -> Self {
-        Impulses {
-            density,
-            kind: Kind::SaltPepper { salt_ratio: 0.5 },
-            levels: None,
-            sigma: 0.0,
-            seed,
-        }
+        SaltPepper::new(density, seed).into()
     }
 
     /// Corrupts an image, every channel independently. Returns the noisy image and the
@@ -224,16 +217,10 @@ impl Impulses {
         P: Pixel,
         P::Subpixel: Sample,
     {
-        let salt_ratio = match self.kind {
-            Kind::SaltPepper { salt_ratio } => salt_ratio,
-            Kind::RandomValued => 0.5,
-        };
-        SaltPepper {
-            density: self.density,
-            salt_ratio,
-            seed: self.seed,
+        unit("density", self.density)?;
+        if let Kind::SaltPepper { salt_ratio } = self.kind {
+            unit("salt_ratio", salt_ratio)?;
         }
-        .validate()?;
         if !(self.sigma.is_finite() && self.sigma >= 0.0) {
             return Err(Error::InvalidParameter {
                 name: "sigma",
@@ -270,9 +257,7 @@ impl Impulses {
             pixel_mask(img.dimensions(), P::CHANNEL_COUNT as usize, &hit)?,
         ))
     }
-}
 
-impl Impulses {
     /// [`Impulses::apply`] on a [`DynamicImage`](image::DynamicImage) of 8- or 16-bit samples,
     /// keeping its layout.
     ///
@@ -346,13 +331,29 @@ mod tests {
         ImageBuffer::from_pixel(200, 150, Luma([v]))
     }
 
-    /// At 0 and MAX with no Gaussian, [`Impulses`] draws exactly what [`SaltPepper`] does.
+    /// At 0 and MAX with no Gaussian, [`Impulses`] (and so [`SaltPepper`]) draws exactly the
+    /// stream salt and pepper always had, written out here as it was: one uniform a sample
+    /// for the hit, a second for salt or pepper.
     #[test]
     fn salt_and_pepper_is_the_old_stream() {
         let img = ImageBuffer::from_fn(64, 48, |x, y| Luma([((x * 7 + y * 3) % 256) as u8]));
-        let a = SaltPepper::new(0.3, 9).apply(&img).unwrap();
+        let mut rng = SplitMix64::new(9);
+        let mut old = img.clone();
+        let hits: Vec<u8> = old
+            .iter_mut()
+            .map(|v| {
+                if rng.uniform() < 0.3 {
+                    *v = if rng.uniform() < 0.5 { 255 } else { 0 };
+                    255
+                } else {
+                    0
+                }
+            })
+            .collect();
+        let a = (old, GrayImage::from_raw(64, 48, hits).unwrap());
         let b = Impulses::salt_pepper(0.3, 9).apply(&img).unwrap();
         assert_eq!(a, b);
+        assert_eq!(SaltPepper::new(0.3, 9).apply(&img).unwrap(), b);
     }
 
     /// 12-bit data in 16 bits: salt at 4095, pepper at 0, the hit share within 4 σ of the
