@@ -398,48 +398,55 @@ mod tests {
         let s = Sensor::default();
         let f = FlyingPixelFilter::default();
         let full = Camera::default();
-        // (scene, power, seed, caught at least, as measured)
+        // (scene, power, seed, caught at least, lost at most), as measured
         let mut cases = vec![
-            ("desk", Scene::desk(), 0.6, 9, 0.95),
-            ("mirror", Scene::mirror(), 0.6, 9, 0.99),
-            ("bright-near", Scene::bright_near(), 0.48, 9, 0.94),
+            ("desk", Scene::desk(), 0.6, 9, 0.95, 0.01),
+            ("mirror", Scene::mirror(), 0.6, 9, 0.99, 0.01),
+            ("bright-near", Scene::bright_near(), 0.48, 9, 0.94, 0.01),
         ];
-        for (name, power) in HELD_OUT_B {
-            let scene = Scene::shipped(name).unwrap();
+        // a held-out set, its seed, and the bounds of each of its cases
+        type Held = (
+            &'static [(&'static str, f64); 4],
+            u64,
+            fn(&str, f64) -> (f64, f64),
+        );
+        let held: [Held; 3] = [
             // with the noisier neighbour's σ on both sides `pillars` at 0.6 fell to 66 %
-            let at_least = match (name, power) {
-                ("pillars", p) if p < 0.7 => 0.90,
-                ("shelf", p) if p < 0.7 => 0.96,
-                _ => 0.97,
-            };
-            cases.push((name, scene, power, HELD_OUT_B_SEED, at_least));
+            (&HELD_OUT_B, HELD_OUT_B_SEED, |name, power| {
+                match (name, power) {
+                    ("pillars", p) if p < 0.7 => (0.90, 0.01),
+                    ("shelf", p) if p < 0.7 => (0.96, 0.01),
+                    _ => (0.97, 0.01),
+                }
+            }),
+            // scored once, after the rule above was fixed; `workshop` at 0.5 misses the
+            // target: the dim metal box's mixed pixels lie within one σ of it
+            (&HELD_OUT_C, HELD_OUT_C_SEED, |name, power| {
+                match (name, power) {
+                    ("corridor", p) if p < 0.7 => (0.94, 0.01),
+                    ("corridor", _) => (0.97, 0.01),
+                    ("workshop", p) if p < 0.7 => (0.76, 0.01),
+                    _ => (0.92, 0.01),
+                }
+            }),
+            // scored once, the filter unchanged since C; `hall` misses both targets at 0.55
+            // and the removal target at 0.85: its far wall reads just above the validity floor
+            (&HELD_OUT_D, HELD_OUT_D_SEED, |name, power| {
+                match (name, power) {
+                    ("storeroom", _) => (0.99, 0.01),
+                    (_, p) if p < 0.7 => (0.85, 0.018),
+                    _ => (0.84, 0.01),
+                }
+            }),
+        ];
+        for (set, seed, bounds) in held {
+            for &(name, power) in set {
+                let (at_least, lost) = bounds(name, power);
+                let scene = Scene::shipped(name).unwrap();
+                cases.push((name, scene, power, seed, at_least, lost));
+            }
         }
-        // scored once, after the rule above was fixed; `workshop` at 0.5 misses the target:
-        // the dim metal box's mixed pixels lie within one σ of it
-        for (name, power) in HELD_OUT_C {
-            let scene = Scene::shipped(name).unwrap();
-            let at_least = match (name, power) {
-                ("corridor", p) if p < 0.7 => 0.94,
-                ("corridor", _) => 0.97,
-                ("workshop", p) if p < 0.7 => 0.76,
-                _ => 0.92,
-            };
-            cases.push((name, scene, power, HELD_OUT_C_SEED, at_least));
-        }
-        // scored once, the filter unchanged since C; `hall` misses both targets at 0.55 and
-        // the removal target at 0.85: its far wall reads just above the validity floor
-        let mut lost_at_most = vec![0.01; cases.len()];
-        for (name, power) in HELD_OUT_D {
-            let scene = Scene::shipped(name).unwrap();
-            let (at_least, lost) = match (name, power) {
-                ("storeroom", _) => (0.99, 0.01),
-                (_, p) if p < 0.7 => (0.85, 0.018),
-                _ => (0.84, 0.01),
-            };
-            cases.push((name, scene, power, HELD_OUT_D_SEED, at_least));
-            lost_at_most.push(lost);
-        }
-        for ((name, scene, power, seed, at_least), lost) in cases.into_iter().zip(lost_at_most) {
+        for (name, scene, power, seed, at_least, lost) in cases {
             let r = evaluate(&f, &s, &scene, full, 4, power, seed).unwrap();
             assert!(r.flying > 100, "{name}: {r:?}");
             assert!(
