@@ -10,6 +10,7 @@ use crate::Error;
 use crate::clock::Clock;
 use crate::detect::{Class, EngineConfig, Method, Rules};
 use crate::gateway::{Gateway, GatewayConfig, GatewayStats};
+use crate::radio::{CoordinatorKind, SimOptions};
 use crate::server::{PlanNode, Server, ServerConfig, Tokens};
 use crate::sim::{Building, Coordinator, Environment, Radio, RadioStats, Scenario, ScenarioKind};
 use crate::store::Store;
@@ -27,6 +28,9 @@ pub struct DemoOptions {
     pub poll_s: f64,
     /// Random bytes of line noise before every coordinator answer (default 0).
     pub garbage: usize,
+    /// The coordinator's serial protocol (default: the paper's; over XBee and ZNP the nodes
+    /// report every `poll_s` on their own).
+    pub coordinator: CoordinatorKind,
     /// Where the database and spool go (default: a fresh temporary directory, removed after).
     pub dir: Option<PathBuf>,
     /// Detection and supervision (default: improved rules; the building's mural nodes are
@@ -48,6 +52,7 @@ impl DemoOptions {
             speed: 50.0,
             poll_s: 2.0,
             garbage: 0,
+            coordinator: CoordinatorKind::Paper,
             dir: None,
             engine: EngineConfig::default(),
             http: None,
@@ -179,11 +184,22 @@ impl World {
         .await?;
         let (ours, theirs) = tokio::io::duplex(1 << 16);
         let coord = Coordinator::new(env, Radio::default());
-        let sim = tokio::spawn(crate::sim::serve(coord, clock, theirs, opts.garbage));
+        let sim = tokio::spawn(crate::radio::serve(
+            opts.coordinator,
+            coord,
+            clock,
+            theirs,
+            SimOptions {
+                garbage: opts.garbage,
+                report_s: opts.poll_s,
+                ..SimOptions::default()
+            },
+        ));
         let gateway = Gateway::start(
             GatewayConfig {
                 name: "demo".into(),
                 poll_s: opts.poll_s,
+                coordinator: opts.coordinator,
                 clock,
                 plaintext: true,
                 ..GatewayConfig::new(

@@ -456,15 +456,8 @@ impl Frame {
     /// than [`RECORDS_PER_FRAME`] records is cut there: split long answers with
     /// [`Frame::responses`].
     pub fn encode_into(&self, out: &mut impl BufMut) {
-        let data = self.data();
-        let mut body = Vec::with_capacity(5 + data.len());
-        body.extend_from_slice(&self.addr().to_be_bytes());
-        body.push(self.func());
-        body.push(data.len() as u8);
-        body.extend_from_slice(&data);
-        body.push(checksum(&body));
         out.put_u8(START);
-        for b in body {
+        for b in self.body() {
             if needs_escape(b) {
                 out.put_u8(ESCAPE);
                 out.put_u8(b ^ ESCAPE_XOR);
@@ -473,6 +466,20 @@ impl Frame {
             }
         }
         out.put_u8(END);
+    }
+
+    /// The unstuffed body: address, function, length, data, checksum. Over an off-the-shelf
+    /// coordinator ([`crate::radio`]) this is the radio payload; [`Frame::parse_body`]
+    /// reads it back.
+    pub fn body(&self) -> Vec<u8> {
+        let data = self.data();
+        let mut body = Vec::with_capacity(5 + data.len());
+        body.extend_from_slice(&self.addr().to_be_bytes());
+        body.push(self.func());
+        body.push(data.len() as u8);
+        body.extend_from_slice(&data);
+        body.push(checksum(&body));
+        body
     }
 
     /// A response's records (none for other frames).

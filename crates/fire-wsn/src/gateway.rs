@@ -27,9 +27,11 @@ use tokio_util::codec::{FramedRead, LinesCodec};
 
 use crate::Error;
 use crate::clock::Clock;
-use crate::frame::{BROADCAST, Control, Frame, FrameCodec, Record, Status};
+use crate::frame::{BROADCAST, Control, Record, Status};
 use crate::journal::Journal;
 use crate::proto::{self, Down, Hello, MAX_LINE, Up};
+use crate::radio::CoordinatorKind;
+use crate::radio::host::{Event, Host};
 use crate::sync::lock;
 
 /// What a gateway needs.
@@ -47,7 +49,8 @@ pub struct GatewayConfig {
     pub poll_s: f64,
     /// The clock.
     pub clock: Clock,
-    /// How long to wait for the coordinator's answer, real seconds (default 2).
+    /// How long to wait for a control frame's acknowledgement, per attempt, real seconds
+    /// (default 2). A poll's answer is awaited until the next poll.
     pub answer_timeout_s: f64,
     /// Readings per line to the server (default 1000).
     pub batch: usize,
@@ -56,6 +59,8 @@ pub struct GatewayConfig {
     pub mqtt: Option<crate::mqtt::MqttConfig>,
     /// The site, in MQTT topics (default `site`).
     pub site: String,
+    /// The coordinator's serial protocol (default: the paper's).
+    pub coordinator: CoordinatorKind,
     /// Nodes in mural zones: water is refused there (default: none).
     pub mural_nodes: std::collections::BTreeSet<u16>,
     /// Connect to the server over TLS, verifying its certificate against this CA (PEM)
@@ -82,6 +87,7 @@ impl GatewayConfig {
             #[cfg(feature = "mqtt")]
             mqtt: None,
             site: "site".into(),
+            coordinator: CoordinatorKind::Paper,
             mural_nodes: Default::default(),
             ca: None,
             plaintext: false,
@@ -159,6 +165,12 @@ pub struct GatewayStats {
     pub reconnects: u64,
     /// Frames that did not decode.
     pub frame_errors: u64,
+    /// Control frames sent again after a failed delivery or no answer (XBee, ZNP).
+    pub retries: u64,
+    /// Times the coordinator reset and was brought up again (XBee, ZNP).
+    pub coordinator_resets: u64,
+    /// Frames dropped because they named another node than the radio sender (XBee, ZNP).
+    pub spoofed: u64,
     /// Commands executed.
     pub commands: u64,
     /// Commands refused by the safety policy (never sent to the coordinator).
@@ -281,27 +293,70 @@ impl Gateway {
 
 type Cmd = (i64, u16, Control);
 
-/// Reads frames until `want` accepts one or the timeout; decode errors counted.
-async fn answer<R: AsyncRead + Unpin>(
-    frames: &mut FramedRead<R, FrameCodec>,
-    stats: &Mutex<GatewayStats>,
-    timeout: Duration,
-    mut want: impl FnMut(Frame) -> bool,
-) -> bool {
-    let until = tokio::time::Instant::now() + timeout;
-    loop {
-        match tokio::time::timeout_at(until, frames.next()).await {
-            Ok(Some(Ok(Ok(f)))) => {
-                if want(f) {
-                    return true;
-                }
-            }
-            Ok(Some(Ok(Err(_)))) => lock(stats).frame_errors += 1,
-            _ => return false,
+/// Attempts of a control frame over a coordinator that reports delivery (XBee, ZNP).
+pub const CONTROL_ATTEMPTS: u32 = 3;
+
+/// A control frame on its way: sent, perhaps delivered, awaiting its acknowledgements.
+struct InFlight {
+    id: i64,
+    addr: u16,
+    control: Control,
+    token: u8,
+    attempts: u32,
+    deadline: tokio::time::Instant,
+    /// Nodes whose own acknowledgement is awaited (XBee, ZNP); empty for the paper
+    /// coordinator, which answers for every node.
+    expect: std::collections::BTreeSet<u16>,
+    /// The worst status acknowledged so far.
+    status: Option<Status>,
+    /// Why the last attempt failed.
+    failure: Option<String>,
+}
+
+impl InFlight {
+    /// The result once every expected acknowledgement is in, or `None`.
+    fn ack(&mut self, from: u16, func: u8, status: Status) -> Option<(bool, String)> {
+        if func != self.control.func() {
+            return None;
         }
+        if self.expect.is_empty() {
+            return (from == self.addr).then(|| outcome(Some(status)));
+        }
+        if !self.expect.remove(&from) {
+            return None;
+        }
+        if status != Status::Ok || self.status.is_none() {
+            self.status = Some(status);
+        }
+        self.expect.is_empty().then(|| outcome(self.status))
     }
 }
 
+fn outcome(status: Option<Status>) -> (bool, String) {
+    match status {
+        Some(Status::Ok) => (true, "executed".to_string()),
+        Some(s) => (false, format!("coordinator status {s:?}")),
+        None => (false, "no answer from the coordinator".to_string()),
+    }
+}
+
+/// Spools `batch` (read at clock time `t`) and wakes the upstream task.
+fn spool(
+    journal: &Mutex<Journal>,
+    stats: &Mutex<GatewayStats>,
+    fresh: &Notify,
+    t: f64,
+    batch: &mut Vec<Record>,
+) {
+    if !batch.is_empty() && lock(journal).append(t, batch).is_ok() {
+        lock(stats).readings_produced += batch.len() as u64;
+        fresh.notify_one();
+    }
+    batch.clear();
+}
+
+/// The serial line: startup frames, polls (the paper) or the nodes' own reports (XBee, ZNP),
+/// and one control frame at a time, retried while undelivered.
 #[allow(clippy::too_many_arguments)]
 async fn link_loop<S>(
     cfg: GatewayConfig,
@@ -315,63 +370,157 @@ async fn link_loop<S>(
 ) where
     S: AsyncRead + AsyncWrite,
 {
-    let (rd, mut wr) = tokio::io::split(link);
-    let mut frames = FramedRead::new(rd, FrameCodec::new());
+    use tokio::io::AsyncReadExt;
+    let (mut rd, mut wr) = tokio::io::split(link);
+    let mut host = Host::new(cfg.coordinator);
     let timeout = Duration::from_secs_f64(cfg.answer_timeout_s);
     let clock = cfg.clock;
+    let mut out = Vec::new();
+    host.startup(&mut out);
     let mut next_poll = clock.now();
+    // readings not yet spooled, the clock time of the first, whether the answer is complete
+    let mut batch: Vec<Record> = Vec::new();
+    let mut batch_t = clock.now();
+    let mut answered = true;
+    let mut inflight: Option<InFlight> = None;
+    let mut buf = vec![0u8; 4096];
+    let far = || tokio::time::Instant::now() + Duration::from_secs(3600);
     loop {
-        let wait = clock.real(next_poll - clock.now());
+        if !out.is_empty() {
+            if wr.write_all(&out).await.is_err() {
+                return;
+            }
+            out.clear();
+        }
+        // the paper's answer is complete, or the nodes' reports have had a tenth of a poll
+        let flush_due = !batch.is_empty()
+            && (if host.polled() {
+                answered
+            } else {
+                clock.now() >= batch_t + cfg.poll_s / 10.0
+            });
+        if flush_due {
+            spool(&journal, &stats, &fresh, batch_t, &mut batch);
+        }
+        let poll_wait = clock.real(next_poll - clock.now());
+        let flush_wait = if batch.is_empty() || host.polled() {
+            Duration::from_secs(3600)
+        } else {
+            clock.real(batch_t + cfg.poll_s / 10.0 - clock.now())
+        };
+        let deadline = inflight.as_ref().map_or_else(far, |f| f.deadline);
+        let mut events = Vec::new();
+        // a partial ZNP frame held through 50 ms of quiet is a false start: give it up
+        let quiet = if host.holds_partial() {
+            Duration::from_millis(50)
+        } else {
+            Duration::from_secs(3600)
+        };
         tokio::select! {
             _ = stopped.changed() => return,
-            Some((id, addr, control)) = cmds.recv() => {
-                if wr.write_all(&Frame::Control { addr, control }.encode()).await.is_err() {
-                    return;
+            n = rd.read(&mut buf) => {
+                match n {
+                    Ok(0) | Err(_) => return,
+                    Ok(n) => events = host.feed(&buf[..n], &mut out),
                 }
-                let mut status = None;
-                let f = control.func();
-                answer(&mut frames, &stats, timeout, |fr| match fr {
-                    Frame::ControlAck { status: s, func, .. } if func == f => {
-                        status = Some(s);
-                        true
-                    }
-                    _ => false,
-                })
-                .await;
-                lock(&stats).commands += 1;
-                let (ok, detail) = match status {
-                    Some(Status::Ok) => (true, "executed".to_string()),
-                    Some(s) => (false, format!("coordinator status {s:?}")),
-                    None => (false, "no answer from the coordinator".to_string()),
-                };
-                let _ = results.send(Up::CommandResult { id, ok, detail });
             }
-            _ = tokio::time::sleep(wait) => {
+            _ = tokio::time::sleep(quiet) => events = host.expire(&mut out),
+            Some((id, addr, control)) = cmds.recv(), if inflight.is_none() => {
+                let expect = if host.polled() {
+                    Default::default()
+                } else if addr == BROADCAST {
+                    host.known()
+                } else {
+                    [addr].into()
+                };
+                let token = host.control(addr, control, &mut out);
+                inflight = Some(InFlight {
+                    id, addr, control, token, attempts: 1,
+                    deadline: tokio::time::Instant::now() + timeout,
+                    expect, status: None, failure: None,
+                });
+            }
+            _ = tokio::time::sleep_until(deadline), if inflight.is_some() => {
+                let f = inflight.as_mut().expect("in flight");
+                let undelivered = f.status.is_none();
+                if host.retries() && undelivered && f.attempts < CONTROL_ATTEMPTS {
+                    f.attempts += 1;
+                    f.token = host.control(f.addr, f.control, &mut out);
+                    f.deadline = tokio::time::Instant::now() + timeout;
+                    lock(&stats).retries += 1;
+                } else {
+                    let f = inflight.take().expect("in flight");
+                    lock(&stats).commands += 1;
+                    let (ok, detail) = match (f.status, f.failure) {
+                        (Some(s), _) if !f.expect.is_empty() => (
+                            false,
+                            format!(
+                                "{} of the nodes acknowledged ({s:?}); no answer from {:04x?}",
+                                if s == Status::Ok { "some" } else { "not all" },
+                                f.expect
+                            ),
+                        ),
+                        (s @ Some(_), _) => outcome(s),
+                        (None, Some(why)) => (false, format!("{why} after {} attempts", f.attempts)),
+                        (None, None) if f.expect.is_empty() && !host.polled() => (
+                            false,
+                            "no node known to acknowledge a broadcast".to_string(),
+                        ),
+                        (None, None) => outcome(None),
+                    };
+                    let _ = results.send(Up::CommandResult { id: f.id, ok, detail });
+                }
+            }
+            _ = tokio::time::sleep(flush_wait) => {}
+            _ = tokio::time::sleep(poll_wait) => {
                 next_poll += cfg.poll_s;
-                let t = clock.now();
-                if wr.write_all(&Frame::Query { addr: BROADCAST }.encode()).await.is_err() {
-                    return;
-                }
-                lock(&stats).polls += 1;
-                let mut records: Vec<Record> = Vec::new();
-                let done = answer(&mut frames, &stats, timeout, |fr| match fr {
-                    Frame::Response { records: r, more, .. } => {
-                        records.extend(r);
-                        !more
+                if host.polled() {
+                    if !answered {
+                        lock(&stats).poll_timeouts += 1;
+                        spool(&journal, &stats, &fresh, batch_t, &mut batch);
                     }
-                    _ => false,
-                })
-                .await;
-                if !done {
-                    lock(&stats).poll_timeouts += 1;
+                    host.query(&mut out);
+                    lock(&stats).polls += 1;
+                    batch_t = clock.now();
+                    answered = false;
                 }
-                if !records.is_empty() {
-                    let res = lock(&journal).append(t, &records);
-                    if res.is_ok() {
-                        lock(&stats).readings_produced += records.len() as u64;
-                        fresh.notify_one();
+            }
+        }
+        for ev in events {
+            match ev {
+                Err(_) => lock(&stats).frame_errors += 1,
+                Ok(Event::Records { records, last }) => {
+                    if batch.is_empty() && !host.polled() {
+                        batch_t = clock.now();
+                    }
+                    batch.extend(records);
+                    answered |= last;
+                }
+                Ok(Event::Ack { addr, func, status }) => {
+                    if let Some((ok, detail)) =
+                        inflight.as_mut().and_then(|f| f.ack(addr, func, status))
+                    {
+                        let f = inflight.take().expect("in flight");
+                        lock(&stats).commands += 1;
+                        let _ = results.send(Up::CommandResult {
+                            id: f.id,
+                            ok,
+                            detail,
+                        });
                     }
                 }
+                Ok(Event::Delivery { token, code }) => {
+                    if let Some(f) = inflight.as_mut().filter(|f| f.token == token && code != 0) {
+                        f.failure = Some(format!(
+                            "delivery failed: {}",
+                            crate::radio::host::delivery_name(cfg.coordinator, code)
+                        ));
+                        f.deadline = tokio::time::Instant::now(); // retry now
+                    }
+                }
+                Ok(Event::Reset) => lock(&stats).coordinator_resets += 1,
+                Ok(Event::Spoofed) => lock(&stats).spoofed += 1,
+                Ok(Event::Nothing) => {}
             }
         }
     }
@@ -663,20 +812,35 @@ fn serial_error(path: &str, e: serialport::Error) -> Error {
 /// A real serial port as an async byte stream (two threads bridge the blocking port).
 #[cfg(feature = "serial")]
 pub fn open_serial(path: &str, baud: u32) -> Result<tokio::io::DuplexStream, Error> {
-    use std::io::{Read, Write};
     let port = serialport::new(path, baud)
         .timeout(Duration::from_millis(50))
         .open()
         .map_err(|e| serial_error(path, e))?;
-    let mut reader = port.try_clone().map_err(|e| serial_error(path, e))?;
+    serial_stream(port, path)
+}
+
+/// An open serial port (a device, or one end of a pseudo-terminal pair from
+/// `serialport::TTYPort::pair`) as an async byte stream; `what` names it in errors. Must be
+/// called inside a tokio runtime.
+#[cfg(feature = "serial")]
+pub fn serial_stream(
+    port: Box<dyn serialport::SerialPort>,
+    what: &str,
+) -> Result<tokio::io::DuplexStream, Error> {
+    use std::io::{Read, Write};
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let mut reader = port.try_clone().map_err(|e| serial_error(what, e))?;
     let mut writer = port;
     let (ours, theirs) = tokio::io::duplex(1 << 16);
     let (mut trd, mut twr) = tokio::io::split(theirs);
     let rt = tokio::runtime::Handle::current();
     let rt2 = rt.clone();
+    // set when the async side is gone: the reader stops at its next timeout, closing the port
+    let closed = Arc::new(AtomicBool::new(false));
+    let closed2 = closed.clone();
     std::thread::spawn(move || {
         let mut buf = [0u8; 512];
-        loop {
+        while !closed.load(Ordering::Relaxed) {
             match reader.read(&mut buf) {
                 Ok(0) => break,
                 Ok(n) => {
@@ -688,6 +852,8 @@ pub fn open_serial(path: &str, baud: u32) -> Result<tokio::io::DuplexStream, Err
                 Err(_) => break,
             }
         }
+        // the line is gone: an end of stream for the async side
+        let _ = rt.block_on(twr.shutdown());
     });
     std::thread::spawn(move || {
         use tokio::io::AsyncReadExt;
@@ -697,6 +863,7 @@ pub fn open_serial(path: &str, baud: u32) -> Result<tokio::io::DuplexStream, Err
                 break;
             }
         }
+        closed2.store(true, Ordering::Relaxed);
     });
     Ok(ours)
 }

@@ -11,6 +11,8 @@
 //! seconds and the same code runs behind the TCP listener.
 //!
 //! - [`frame`]: the serial frames (paper Tables 1-4) and the resynchronising decoder;
+//! - [`radio`]: the same frames over stock coordinators, Digi XBee (API mode 2) and TI
+//!   Z-Stack ZNP, with their decoders and a simulated module of each;
 //! - [`tree`]: ZigBee Cskip addressing and tree routing;
 //! - [`sim`]: the simulated building, sensors, scenarios, radio, coordinator;
 //! - [`detect`]: paper thresholds, multi-criteria rules, events and supervision;
@@ -49,7 +51,7 @@
 //! frames and the detection without tokio, SQLite, axum or MQTT.
 //!
 //! - `net`: what the gateway, the server and the client share: tokio, [`proto`], [`tls`],
-//!   [`clock`], [`journal`], the frame codec and [`sim::serve`].
+//!   [`clock`], [`journal`], the frame codec, [`sim::serve`] and [`radio::serve`].
 //! - `gateway`: [`gateway`] (implies `net`).
 //! - `server`: [`server`], [`store`] (SQLite) and [`client`] (implies `net`); with `gateway`
 //!   also [`demo`].
@@ -81,6 +83,7 @@ pub mod journal;
 pub mod mqtt;
 #[cfg(feature = "net")]
 pub mod proto;
+pub mod radio;
 #[cfg(feature = "server")]
 pub mod server;
 pub mod sim;

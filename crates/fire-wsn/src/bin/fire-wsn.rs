@@ -2,14 +2,14 @@
 //!
 //! ```text
 //! fire-wsn server --listen ADDR --db FILE (--tls-cert F --tls-key F | --plaintext) [--config FILE] [--http ADDR] [--site NAME] [--sites A,B,..] [--mqtt HOST:PORT [--mqtt-id ID] [--mqtt-user U] [--mqtt-ca FILE]]
-//! fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) [--name N]
+//! fire-wsn gateway (--serial DEV [--baud B] | --sim SCENARIO) [--coordinator xbee|znp|paper] (--server ADDR | --mqtt HOST:PORT [--site S] [--mqtt-user U] [--mqtt-ca FILE]) [--name N]
 //!                  [--mural-nodes A,B,..] [--ca FILE | --plaintext] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
-//! fire-wsn sim SCENARIO [--speed X] [--serial DEV [--baud B]]
+//! fire-wsn sim SCENARIO [--coordinator xbee|znp|paper] [--speed X] [--duration S] [--serial DEV [--baud B]]
 //! fire-wsn client watch --server ADDR [--user U] (--ca FILE | --plaintext) [--json]
 //! fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR [--user U] (--ca FILE | --plaintext)
 //! fire-wsn db stats --db FILE [--json]
 //! fire-wsn hash-password   (a password on stdin → its Argon2id PHC string)
-//! fire-wsn demo [--scenario NAME] [--duration S] [--speed X] [--http ADDR] [--json]
+//! fire-wsn demo [--scenario NAME] [--coordinator xbee|znp|paper] [--duration S] [--speed X] [--http ADDR] [--json]
 //! fire-wsn completions SHELL
 //! ```
 //! Secrets never go on the command line (other users see it in `ps`): the server's role tokens
@@ -32,6 +32,7 @@ use fire_wsn::frame::Agent;
 use fire_wsn::gateway::{Gateway, GatewayConfig};
 use fire_wsn::mqtt::MqttConfig;
 use fire_wsn::proto::{Command, Down, Up};
+use fire_wsn::radio::{CoordinatorKind, SimOptions};
 use fire_wsn::server::{FileConfig, Server, ServerConfig};
 use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
 use fire_wsn::store::Store;
@@ -145,7 +146,9 @@ enum Verb {
     Server(ServerArgs),
     /// Run a gateway: a serial coordinator (or the simulator) to the server or the broker.
     Gateway(GatewayArgs),
-    /// Simulate the building's coordinator on stdin/stdout or a serial port.
+    /// Simulate the building's coordinator on stdin/stdout or a serial port (over XBee and
+    /// ZNP the nodes report every 2 s on their own; on stdout the module is taken as already
+    /// up, its ZNP endpoint registered).
     Sim {
         /// normal, butter-lamps, smouldering, flaming, sensor-fault, node-death or link-loss.
         scenario: ScenarioKind,
@@ -155,6 +158,12 @@ enum Verb {
         /// Serve on this serial device instead of stdin/stdout.
         #[arg(long)]
         serial: Option<String>,
+        /// The coordinator's serial protocol: xbee (API mode 2), znp (Z-Stack MT) or paper.
+        #[arg(long, default_value = "paper")]
+        coordinator: CoordinatorKind,
+        /// Stop after this many simulated seconds.
+        #[arg(long, value_parser = positive, allow_negative_numbers = true)]
+        duration: Option<f64>,
         /// The serial rate.
         #[arg(long, default_value_t = 115_200, value_parser = clap::value_parser!(u32).range(1..=4_000_000))]
         baud: u32,
@@ -188,6 +197,9 @@ enum Verb {
         /// Bytes of line noise before every coordinator answer (the gateway must resync).
         #[arg(long, default_value_t = 0)]
         garbage: usize,
+        /// The coordinator's serial protocol: xbee (API mode 2), znp (Z-Stack MT) or paper.
+        #[arg(long, default_value = "paper")]
+        coordinator: CoordinatorKind,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -350,7 +362,7 @@ fn mqtt_of(a: MqttArgs, default_id: &str) -> Result<Option<MqttConfig>, String> 
     Ok(Some(m))
 }
 
-fn coordinator(kind: ScenarioKind) -> Coordinator {
+fn building(kind: ScenarioKind) -> Coordinator {
     let b = Building::monastery();
     let s = Scenario::new(kind, &b);
     Coordinator::new(Environment::new(b, s), Radio::default())
@@ -362,6 +374,9 @@ struct GatewayArgs {
     /// The coordinator's serial device.
     #[arg(long, conflicts_with = "sim", required_unless_present = "sim")]
     serial: Option<String>,
+    /// The coordinator's serial protocol: xbee (API mode 2), znp (Z-Stack MT) or paper.
+    #[arg(long, default_value = "paper")]
+    coordinator: CoordinatorKind,
     /// The serial rate.
     #[arg(long, default_value_t = 115_200, value_parser = clap::value_parser!(u32).range(1..=4_000_000))]
     baud: u32,
@@ -409,6 +424,7 @@ struct GatewayArgs {
 fn gateway_cmd(a: GatewayArgs) -> Result<String, String> {
     let GatewayArgs {
         serial,
+        coordinator,
         baud,
         sim,
         name,
@@ -436,6 +452,7 @@ fn gateway_cmd(a: GatewayArgs) -> Result<String, String> {
         name,
         poll_s: poll,
         clock,
+        coordinator,
         mqtt,
         site,
         mural_nodes,
@@ -447,7 +464,17 @@ fn gateway_cmd(a: GatewayArgs) -> Result<String, String> {
         let gw = match (serial, sim) {
             (_, Some(kind)) => {
                 let (ours, theirs) = tokio::io::duplex(1 << 16);
-                tokio::spawn(fire_wsn::sim::serve(coordinator(kind), clock, theirs, 0));
+                let opts = SimOptions {
+                    report_s: poll,
+                    ..SimOptions::default()
+                };
+                tokio::spawn(fire_wsn::radio::serve(
+                    coordinator,
+                    building(kind),
+                    clock,
+                    theirs,
+                    opts,
+                ));
                 Gateway::start(cfg, ours).map_err(|e| e.to_string())?
             }
             (Some(dev), None) => serial_gateway(cfg, &dev, baud)?,
@@ -492,29 +519,50 @@ fn sim_cmd(
     speed: f64,
     serial: Option<String>,
     baud: u32,
+    coordinator: CoordinatorKind,
+    duration: Option<f64>,
 ) -> Result<String, String> {
     let clock = Clock::simulated(speed);
     runtime()?.block_on(async move {
-        let coord = coordinator(kind);
-        match serial {
-            #[cfg(feature = "serial")]
-            Some(dev) => {
-                let port = fire_wsn::gateway::open_serial(&dev, baud).map_err(|e| e.to_string())?;
-                fire_wsn::sim::serve(coord, clock, port, 0)
-                    .await
-                    .map_err(|e| e.to_string())?;
+        let coord = building(kind);
+        let serve = async {
+            match serial {
+                #[cfg(feature = "serial")]
+                Some(dev) => {
+                    let port =
+                        fire_wsn::gateway::open_serial(&dev, baud).map_err(|e| e.to_string())?;
+                    fire_wsn::radio::serve(coordinator, coord, clock, port, SimOptions::default())
+                        .await
+                        .map_err(|e| e.to_string())?;
+                }
+                #[cfg(not(feature = "serial"))]
+                Some(dev) => {
+                    let _ = baud;
+                    return Err(format!("--serial {dev}: this build has no serial support"));
+                }
+                None => {
+                    let io = tokio::io::join(tokio::io::stdin(), tokio::io::stdout());
+                    // on stdout the module is taken as already up (ZNP: endpoint registered)
+                    let opts = SimOptions {
+                        running: true,
+                        outlive_input: true,
+                        ..SimOptions::default()
+                    };
+                    fire_wsn::radio::serve(coordinator, coord, clock, io, opts)
+                        .await
+                        .map_err(|e| e.to_string())?;
+                }
             }
-            #[cfg(not(feature = "serial"))]
-            Some(dev) => {
-                let _ = baud;
-                return Err(format!("--serial {dev}: this build has no serial support"));
+            Ok::<(), String>(())
+        };
+        match duration {
+            Some(d) => {
+                tokio::select! {
+                    r = serve => r?,
+                    _ = clock.sleep(d) => {}
+                }
             }
-            None => {
-                let io = tokio::io::join(tokio::io::stdin(), tokio::io::stdout());
-                fire_wsn::sim::serve(coord, clock, io, 0)
-                    .await
-                    .map_err(|e| e.to_string())?;
-            }
+            None => serve.await?,
         }
         Ok(String::new())
     })
@@ -694,10 +742,12 @@ fn demo_cmd(
     speed: Option<f64>,
     http: Option<String>,
     garbage: usize,
+    coordinator: CoordinatorKind,
     json: bool,
 ) -> Result<String, String> {
     let mut o = DemoOptions::new(kind);
     o.garbage = garbage;
+    o.coordinator = coordinator;
     if let Some(d) = given {
         o.duration_s = d;
     }
@@ -781,7 +831,9 @@ fn main() -> ExitCode {
             speed,
             serial,
             baud,
-        } => sim_cmd(scenario, speed, serial, baud),
+            coordinator,
+            duration,
+        } => sim_cmd(scenario, speed, serial, baud, coordinator, duration),
         Verb::Client { verb } => client_cmd(verb),
         Verb::Db { verb } => db_cmd(verb),
         Verb::HashPassword => hash_password_cmd(),
@@ -791,8 +843,9 @@ fn main() -> ExitCode {
             speed,
             http,
             garbage,
+            coordinator,
             json,
-        } => demo_cmd(scenario, duration, speed, http, garbage, json),
+        } => demo_cmd(scenario, duration, speed, http, garbage, coordinator, json),
         Verb::Completions { shell } => {
             let mut out = Vec::new();
             clap_complete::generate(shell, &mut Cli::command(), "fire-wsn", &mut out);

@@ -89,14 +89,15 @@ fn noisy_bytes(max: usize) -> impl Strategy<Value = Vec<u8>> {
 }
 
 #[derive(Debug, Clone)]
-enum Mutation {
+pub enum Mutation {
     Flip(usize, u8),
     Drop(usize),
     Insert(usize, u8),
     Truncate(usize),
 }
 
-fn mutations() -> impl Strategy<Value = Vec<Mutation>> {
+/// Up to three flips, drops, insertions or truncations.
+pub fn mutations() -> impl Strategy<Value = Vec<Mutation>> {
     proptest::collection::vec(
         prop_oneof![
             (any::<usize>(), 1u8..=255).prop_map(|(i, b)| Mutation::Flip(i, b)),
@@ -108,7 +109,8 @@ fn mutations() -> impl Strategy<Value = Vec<Mutation>> {
     )
 }
 
-fn mutate(mut v: Vec<u8>, ms: &[Mutation]) -> Vec<u8> {
+/// `v` with the mutations applied.
+pub fn mutate(mut v: Vec<u8>, ms: &[Mutation]) -> Vec<u8> {
     for m in ms {
         if v.is_empty() {
             break;

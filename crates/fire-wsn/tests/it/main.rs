@@ -4,10 +4,13 @@
 //! the command-line tool; the dashboard in a browser; many sites through a real broker.
 mod attacks;
 mod browser;
+#[cfg(feature = "serial")]
+mod coordinators;
 mod frames;
 #[path = "../common/mosquitto.rs"]
 mod mosquitto;
 mod mqtt;
+mod radio;
 mod reliability;
 mod site;
 mod tool;

@@ -360,3 +360,128 @@ fn server_check_validates_without_opening_the_database_or_a_socket() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `sim --coordinator xbee|znp` with no host writes what the module would put on the line:
+/// every frame well formed (the XBee and ZNP decoders find no error), each a node's report
+/// (XBee Receive Packet, ZNP `AF_INCOMING_MSG`) whose record names its radio sender, every
+/// node heard.
+#[test]
+fn sim_writes_each_coordinators_frames_to_stdout() {
+    use fire_wsn::frame::Frame;
+    use fire_wsn::radio::WireDecoder;
+    use fire_wsn::radio::{xbee, znp};
+    let nodes = fire_wsn::sim::Building::monastery().nodes.len();
+    for kind in ["xbee", "znp"] {
+        let out = std::process::Command::new(EXE)
+            .args([
+                "sim",
+                "normal",
+                "--coordinator",
+                kind,
+                "--speed",
+                "20",
+                "--duration",
+                "6",
+            ])
+            .stdin(std::process::Stdio::null())
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{kind}");
+        let reports: Vec<(u16, Vec<u8>)> = match kind {
+            "xbee" => xbee::Decoder::default()
+                .feed(&out.stdout)
+                .into_iter()
+                .map(|r| match r.unwrap() {
+                    xbee::Api::ReceivePacket { src16, data, .. } => (src16, data),
+                    other => panic!("{other:?}"),
+                })
+                .collect(),
+            _ => znp::Decoder::default()
+                .feed(&out.stdout)
+                .into_iter()
+                .map(|r| match r.unwrap() {
+                    znp::Mt::AfIncomingMsg { src, data, .. } => (src, data),
+                    other => panic!("{other:?}"),
+                })
+                .collect(),
+        };
+        let mut heard = std::collections::BTreeSet::new();
+        for (src, payload) in &reports {
+            let f = Frame::parse_body(payload).unwrap();
+            assert_eq!(f.records().len(), 1, "{kind}: {f:?}");
+            assert_eq!(f.records()[0].node, *src, "{kind}");
+            heard.insert(*src);
+        }
+        println!(
+            "{kind}: {} reports, {} bytes",
+            reports.len(),
+            out.stdout.len()
+        );
+        assert_eq!(heard.len(), nodes, "{kind}");
+    }
+}
+
+/// `gateway --serial DEV --coordinator K` as a process on a pseudo-terminal, the simulated
+/// coordinator on its other end: the readings reach the server.
+#[cfg(feature = "serial")]
+#[test]
+fn the_gateway_process_reads_a_coordinator_on_a_pseudo_terminal() {
+    use fire_wsn::clock::Clock;
+    use fire_wsn::radio::{CoordinatorKind, SimOptions};
+    use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
+    use serialport::{SerialPort, TTYPort};
+    for kind in CoordinatorKind::ALL {
+        let dir = site::scratch(&format!("tool-pty-{kind}"));
+        let db = dir.join("fire.db");
+        let (mut server, addr) = site::spawn_server_with("127.0.0.1:0", &db, "g", &[]);
+        let (master, slave) = TTYPort::pair().unwrap();
+        let path = slave.name().unwrap();
+        let rt = site::rt();
+        let clock = Clock::simulated(50.0);
+        let _in_runtime = rt.enter();
+        let line = fire_wsn::gateway::serial_stream(Box::new(master), "pty master").unwrap();
+        let b = Building::monastery();
+        let s = Scenario::new(ScenarioKind::Normal, &b);
+        let coord = Coordinator::new(Environment::new(b, s), Radio::default());
+        let opts = SimOptions {
+            report_s: 2.0,
+            ..SimOptions::default()
+        };
+        let sim = rt.spawn(fire_wsn::radio::serve(kind, coord, clock, line, opts));
+        let spool = dir.join("spool");
+        // the gateway's clock is real time here (polls every 2 s: at 0, 2 and 4 s)
+        let (code, out, err) = run_env(
+            EXE,
+            &[
+                "gateway",
+                "--serial",
+                &path,
+                "--coordinator",
+                kind.name(),
+                "--server",
+                &addr,
+                "--plaintext",
+                "--duration",
+                "5",
+                "--json",
+                "--spool",
+                spool.to_str().unwrap(),
+            ],
+            &[("FIRE_WSN_GATEWAY_SECRET", "g")],
+        )
+        .unwrap();
+        assert_eq!(code, 0, "{kind}: {err}");
+        let g: Value = serde_json::from_str(&out).unwrap();
+        println!("{kind}: {g}");
+        let nodes = Building::monastery().nodes.len() as u64;
+        assert!(
+            g["readings_acknowledged"].as_u64().unwrap() >= 2 * nodes,
+            "{kind}: {g}"
+        );
+        assert_eq!(g["frame_errors"].as_u64(), Some(0), "{kind}: {g}");
+        drop(slave);
+        sim.abort();
+        server.kill().unwrap();
+        server.wait().unwrap();
+    }
+}
