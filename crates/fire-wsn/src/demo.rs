@@ -10,7 +10,8 @@ use crate::Error;
 use crate::clock::Clock;
 use crate::detect::{Class, EngineConfig, Method, Rules};
 use crate::gateway::{Gateway, GatewayConfig, GatewayStats};
-use crate::radio::{CoordinatorKind, SimOptions};
+use crate::radio::CoordinatorKind;
+use crate::radio::emulate::SimOptions;
 use crate::server::{PlanNode, Server, ServerConfig, Tokens};
 use crate::sim::{Building, Coordinator, Environment, Radio, RadioStats, Scenario, ScenarioKind};
 use crate::store::Store;
@@ -136,7 +137,7 @@ impl World {
         let env = Environment::new(building.clone(), scenario);
         let rules = match opts.engine.detection {
             Method::Improved(r) => r,
-            Method::Paper(_) => Rules::default(),
+            Method::Fixed(_) => Rules::default(),
         };
         let detectable_at = env.detectable_at(&rules);
         let (dir, temporary) = match &opts.dir {
@@ -184,7 +185,7 @@ impl World {
         .await?;
         let (ours, theirs) = tokio::io::duplex(1 << 16);
         let coord = Coordinator::new(env, Radio::default());
-        let sim = tokio::spawn(crate::radio::serve(
+        let sim = tokio::spawn(crate::radio::emulate::serve(
             opts.coordinator,
             coord,
             clock,

@@ -15,7 +15,7 @@
 //!   Z-Stack ZNP, with their decoders and a simulated module of each;
 //! - [`tree`]: ZigBee Cskip addressing and tree routing;
 //! - [`sim`]: the simulated building, sensors, scenarios, radio, coordinator;
-//! - [`detect`]: paper thresholds, multi-criteria rules, events and supervision;
+//! - [`detect`]: fixed thresholds, multi-criteria rules, events and supervision;
 //! - [`proto`]: the server's JSON-lines protocol; [`client`]: a client of it;
 //! - [`server::web`]: the operators' dashboard; [`mqtt`]: many sites through a broker; [`tls`]: TLS
 //!   on the server's listener and in its peers;
@@ -51,7 +51,7 @@
 //! frames and the detection without tokio, SQLite, axum or MQTT.
 //!
 //! - `net`: what the gateway, the server and the client share: tokio, [`proto`], [`tls`],
-//!   [`clock`], [`journal`], the frame codec, [`sim::serve`] and [`radio::serve`].
+//!   [`clock`], [`journal`], the frame codec, [`sim::serve`] and [`radio::emulate::serve`].
 //! - `gateway`: [`gateway`] (implies `net`).
 //! - `server`: [`server`], [`store`] (SQLite) and [`client`] (implies `net`); with `gateway`
 //!   also [`demo`].

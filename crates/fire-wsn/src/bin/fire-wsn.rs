@@ -32,7 +32,8 @@ use fire_wsn::frame::Agent;
 use fire_wsn::gateway::{Gateway, GatewayConfig};
 use fire_wsn::mqtt::MqttConfig;
 use fire_wsn::proto::{Command, Down, Up};
-use fire_wsn::radio::{CoordinatorKind, SimOptions};
+use fire_wsn::radio::CoordinatorKind;
+use fire_wsn::radio::emulate::SimOptions;
 use fire_wsn::server::{FileConfig, Server, ServerConfig};
 use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
 use fire_wsn::store::Store;
@@ -468,7 +469,7 @@ fn gateway_cmd(a: GatewayArgs) -> Result<String, String> {
                     report_s: poll,
                     ..SimOptions::default()
                 };
-                tokio::spawn(fire_wsn::radio::serve(
+                tokio::spawn(fire_wsn::radio::emulate::serve(
                     coordinator,
                     building(kind),
                     clock,
@@ -531,9 +532,15 @@ fn sim_cmd(
                 Some(dev) => {
                     let port =
                         fire_wsn::gateway::open_serial(&dev, baud).map_err(|e| e.to_string())?;
-                    fire_wsn::radio::serve(coordinator, coord, clock, port, SimOptions::default())
-                        .await
-                        .map_err(|e| e.to_string())?;
+                    fire_wsn::radio::emulate::serve(
+                        coordinator,
+                        coord,
+                        clock,
+                        port,
+                        SimOptions::default(),
+                    )
+                    .await
+                    .map_err(|e| e.to_string())?;
                 }
                 #[cfg(not(feature = "serial"))]
                 Some(dev) => {
@@ -548,7 +555,7 @@ fn sim_cmd(
                         outlive_input: true,
                         ..SimOptions::default()
                     };
-                    fire_wsn::radio::serve(coordinator, coord, clock, io, opts)
+                    fire_wsn::radio::emulate::serve(coordinator, coord, clock, io, opts)
                         .await
                         .map_err(|e| e.to_string())?;
                 }

@@ -3,9 +3,9 @@
 //! commands and data requests, and its own resets.
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 
+use super::wire::{CoordinatorKind, WireDecoder};
 use super::xbee::{self, Api, NodeInfo};
 use super::znp::{self, Mt, ZNP_CLUSTER, ZNP_ENDPOINT};
-use super::{CoordinatorKind, WireDecoder};
 use crate::clock::Clock;
 use crate::frame::{BROADCAST, Frame, Status};
 use crate::sim::Coordinator;

@@ -2,9 +2,9 @@
 //! readings and to command a node, and what the coordinator's frames mean to the gateway.
 use std::collections::{BTreeMap, BTreeSet};
 
+use super::wire::{CoordinatorKind, WireDecoder};
 use super::xbee::{self, Api};
 use super::znp::{self, Mt, ZNP_CLUSTER, ZNP_DEVICE, ZNP_ENDPOINT, ZNP_PROFILE, ZNP_RADIUS};
-use super::{CoordinatorKind, WireDecoder};
 use crate::frame::{self, BROADCAST, Control, Frame, Record, Status};
 
 /// What a coordinator's frame means to the gateway.
@@ -206,7 +206,7 @@ impl Host {
     /// Decoded frames (or their errors) as events.
     fn interpret<F>(
         &mut self,
-        frames: Vec<Result<F, super::WireError>>,
+        frames: Vec<Result<F, super::wire::WireError>>,
         out: &mut Vec<u8>,
         event: fn(&mut Host, F, &mut Vec<u8>) -> Result<Event, String>,
     ) -> Vec<Result<Event, String>> {

@@ -16,7 +16,7 @@
 //! Request, `0x8B` Transmit Status, `0x90` Receive Packet, `0x8A` Modem Status; any other
 //! frame type decodes as [`Api::Other`] (the gateway ignores it). Multi-byte fields are big
 //! endian.
-use super::{Fields, WireDecoder, WireError};
+use super::wire::{Fields, WireDecoder, WireError};
 
 /// Start delimiter.
 pub const START: u8 = 0x7E;

@@ -14,7 +14,7 @@
 //! bytes of a frame whose length is impossible or whose FCS fails and looks for the next start
 //! of frame *inside* them, so a frame that began in the middle of garbage is still found.
 //! Multi-byte fields are little endian.
-use super::{Fields, WireDecoder, WireError};
+use super::wire::{Fields, WireDecoder, WireError};
 
 /// Start of frame.
 pub const SOF: u8 = 0xFE;

@@ -8,7 +8,8 @@ use fire_wsn::detect::Class;
 use fire_wsn::frame::Agent;
 use fire_wsn::gateway::{Gateway, GatewayConfig, GatewayStats, serial_stream};
 use fire_wsn::proto::Command;
-use fire_wsn::radio::{CoordinatorKind, SimOptions};
+use fire_wsn::radio::CoordinatorKind;
+use fire_wsn::radio::emulate::SimOptions;
 use fire_wsn::server::{Server, ServerConfig};
 use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
 use fire_wsn::store::Store;
@@ -51,7 +52,7 @@ async fn start(
     let coordinator_side = serial_stream(Box::new(master), "pty master").unwrap();
     let gateway_side = serial_stream(Box::new(slave), &slave_name).unwrap();
     let coord = Coordinator::new(Environment::new(b, s), radio);
-    let sim = tokio::spawn(fire_wsn::radio::serve(
+    let sim = tokio::spawn(fire_wsn::radio::emulate::serve(
         kind,
         coord,
         clock,

@@ -427,7 +427,8 @@ fn sim_writes_each_coordinators_frames_to_stdout() {
 #[test]
 fn the_gateway_process_reads_a_coordinator_on_a_pseudo_terminal() {
     use fire_wsn::clock::Clock;
-    use fire_wsn::radio::{CoordinatorKind, SimOptions};
+    use fire_wsn::radio::CoordinatorKind;
+    use fire_wsn::radio::emulate::SimOptions;
     use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
     use serialport::{SerialPort, TTYPort};
     for kind in CoordinatorKind::ALL {
@@ -447,7 +448,9 @@ fn the_gateway_process_reads_a_coordinator_on_a_pseudo_terminal() {
             report_s: 2.0,
             ..SimOptions::default()
         };
-        let sim = rt.spawn(fire_wsn::radio::serve(kind, coord, clock, line, opts));
+        let sim = rt.spawn(fire_wsn::radio::emulate::serve(
+            kind, coord, clock, line, opts,
+        ));
         let spool = dir.join("spool");
         // the gateway's clock is real time here (polls every 2 s: at 0, 2 and 4 s)
         let (code, out, err) = run_env(
