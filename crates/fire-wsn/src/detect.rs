@@ -1,4 +1,4 @@
-//! Detection and alarm handling: the paper's per-parameter thresholds, our multi-criteria
+//! Detection and alarm handling: fixed per-parameter thresholds (the paper's app), our multi-criteria
 //! rules, and the events (alarm, pre-alarm, supervisory, trouble) with acknowledge, silence
 //! and reset.
 //!
@@ -69,13 +69,13 @@ pub enum Kind {
     Smoke,
     /// High CO alone.
     Co,
-    /// Paper: temperature over its threshold.
+    /// Fixed thresholds: temperature over its threshold.
     ThresholdTemperature,
-    /// Paper: CO over its threshold.
+    /// Fixed thresholds: CO over its threshold.
     ThresholdCo,
-    /// Paper: smoke over its threshold.
+    /// Fixed thresholds: smoke over its threshold.
     ThresholdSmoke,
-    /// Paper: flame over its threshold.
+    /// Fixed thresholds: flame over its threshold.
     ThresholdFlame,
     /// An operator's manual alarm.
     Manual,
@@ -170,7 +170,20 @@ pub struct Event {
     pub recommendation: Option<Agent>,
 }
 
-/// The paper's method: one user threshold per parameter, alarm when any is exceeded.
+/// Fixed thresholds: one threshold per parameter, an alarm when any is exceeded, on the
+/// reading as it is (the method of the paper's app, sec. 5, which prints no values).
+///
+/// Where each default comes from:
+/// - temperature 57 °C: inside EN 54-5 class A1's static response range (54-65 °C);
+/// - smoke 5 %/m (≈ 0.22 dB/m): the upper end of point smoke detectors' response
+///   thresholds (EN 54-7 detectors respond at about 0.05-0.2 dB/m);
+/// - CO 50 ppm: the lowest alarm level of domestic CO alarms (EN 50291); no fire standard
+///   sets one;
+/// - flame 100 of 254: none (the sensor's scale has no standard level).
+///
+/// Near butter lamps the defaults alarm on the lamps: commission them instead
+/// ([`Thresholds::commissioned`]), as an installer sets fixed thresholds from a logged day of
+/// the building's own readings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Thresholds {
@@ -398,6 +411,38 @@ impl Thresholds {
         Ok(self)
     }
 
+    /// These thresholds, each raised to `margin` times the highest value of its parameter in
+    /// `log` (a commissioning record of normal operation: lamps, offerings, the day's
+    /// warmth) where that is higher: fixed thresholds as a careful installer sets them,
+    /// knowing what the building reads without a fire. A `margin` that is not finite and
+    /// at least 1 is an error.
+    pub fn commissioned<'a>(
+        self,
+        log: impl IntoIterator<Item = &'a Record>,
+        margin: f64,
+    ) -> Result<Self, Error> {
+        if !(margin.is_finite() && margin >= 1.0) {
+            return Err(Error::InvalidParameter {
+                name: "margin".into(),
+                value: margin,
+                reason: "must be finite and at least 1",
+            });
+        }
+        let mut t = self;
+        for r in log {
+            let up = |th: &mut f64, v: Option<f64>| {
+                if let Some(v) = v.filter(|v| v.is_finite()) {
+                    *th = th.max(margin * v);
+                }
+            };
+            up(&mut t.temperature_c, r.temperature_c);
+            up(&mut t.co_ppm, r.co_ppm);
+            up(&mut t.smoke_pct_m, r.smoke_pct_m);
+            up(&mut t.flame, r.flame.map(f64::from));
+        }
+        t.validated()
+    }
+
     /// Every parameter's value over its threshold.
     pub fn scores(&self, v: &Levels) -> [(Kind, f64); 4] {
         [
@@ -417,8 +462,11 @@ impl Thresholds {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", tag = "method")]
 pub enum Method {
-    /// The paper's thresholds (alarms on every value over its threshold; no pre-alarm).
-    Paper(Thresholds),
+    /// Fixed thresholds (alarms on every value over its threshold; no pre-alarm): the
+    /// paper's app's method, which it gives no values for. `method = "paper"` is accepted
+    /// for it too.
+    #[serde(alias = "paper")]
+    Fixed(Thresholds),
     /// Our multi-criteria rules (the default).
     Improved(Rules),
 }
@@ -470,7 +518,7 @@ impl EngineConfig {
     /// Checks every value.
     pub fn validated(self) -> Result<Self, Error> {
         match self.detection {
-            Method::Paper(t) => {
+            Method::Fixed(t) => {
                 t.validated()?;
             }
             Method::Improved(r) => {
@@ -583,7 +631,7 @@ impl Detector {
         tr.last_t = t;
         let base = *tr.baseline.get_or_insert(v);
         let (scores, pre, confirm): (Vec<(Kind, f64)>, Option<f64>, u32) = match &self.method {
-            Method::Paper(th) => (th.scores(&v).to_vec(), None, 1),
+            Method::Fixed(th) => (th.scores(&v).to_vec(), None, 1),
             Method::Improved(rules) => {
                 if v.temperature_c.is_finite() {
                     tr.temps.push_back((t, v.temperature_c));
@@ -1030,10 +1078,46 @@ mod tests {
             kinds.extend(d.observe(&r, t).into_iter().map(|(k, _)| k));
         }
         assert!(kinds.is_empty(), "{kinds:?}");
-        // the paper's thresholds alarm on the steady flame
-        let mut p = Detector::new(Method::Paper(Thresholds::default()));
+        // the default fixed thresholds alarm on the steady flame
+        let mut p = Detector::new(Method::Fixed(Thresholds::default()));
         let hits = p.observe(&rec(9, 15.0, 3.8, 0.43, 140), 0.0);
         assert_eq!(hits[0].0, Kind::ThresholdFlame);
+    }
+
+    #[test]
+    fn commissioning_raises_each_threshold_above_the_logged_day() {
+        let log = [rec(1, 21.0, 8.0, 0.5, 150), rec(2, 30.0, 2.0, 6.0, 20)];
+        let t = Thresholds::default().commissioned(&log, 1.2).unwrap();
+        // flame 1.2 × 150, smoke 1.2 × 6; temperature and CO keep their defaults (57 > 36,
+        // 50 > 9.6)
+        assert_eq!(
+            t,
+            Thresholds {
+                temperature_c: 57.0,
+                co_ppm: 50.0,
+                smoke_pct_m: 1.2 * 6.0,
+                flame: 1.2 * 150.0,
+            }
+        );
+        // a fault (None) is not a reading
+        let mut faulty = rec(3, 21.0, 1.0, 0.1, 10);
+        faulty.flame = None;
+        assert_eq!(
+            Thresholds::default()
+                .commissioned(&[faulty], 1.2)
+                .unwrap()
+                .flame,
+            100.0
+        );
+        for bad in [0.9, f64::NAN, f64::INFINITY] {
+            assert!(
+                Thresholds::default().commissioned(&log, bad).is_err(),
+                "{bad}"
+            );
+        }
+        // commissioned on the lamp, the threshold no longer alarms on it
+        let mut p = Detector::new(Method::Fixed(t));
+        assert!(p.observe(&rec(9, 15.0, 3.8, 0.43, 140), 0.0).is_empty());
     }
 
     #[test]

@@ -1,9 +1,11 @@
 //! fire-wsn: the paper reports no numbers (a laboratory demonstration), so the reproduction
 //! measures what its users need: time to alarm, nuisance alarms from butter lamps, supervision,
-//! and the whole chain on loopback, for the paper's thresholds beside our rules.
+//! and the whole chain on loopback, for fixed thresholds (the paper's app's method) beside our
+//! rules.
 use std::path::Path;
 
 use fire_wsn::detect::{Class, Engine, Event, Kind, Method, Rules, Thresholds};
+use fire_wsn::frame::Record;
 use fire_wsn::sim::{Coordinator, ScenarioKind, virtual_run, virtual_world};
 
 use crate::report::{Cell, Report, Table, group, int, noted, num, of, text};
@@ -40,9 +42,41 @@ fn alarms(ev: &[Event]) -> usize {
     ev.iter().filter(|e| e.class == Class::Alarm).count()
 }
 
+/// The commissioning day: its seed (no fire run and no scored day uses it), the margin over
+/// its highest readings, and the sampling period. Fixed before any fire was scored with the
+/// commissioned thresholds.
+const COMMISSIONING_SEED: u64 = 11;
+const COMMISSIONING_MARGIN: f64 = 1.2;
+const COMMISSIONING_EVERY_S: f64 = 10.0;
+
+/// Every node's readings through a simulated day of butter lamps and offerings (what an
+/// installer logs before setting fixed thresholds).
+fn commissioning_log() -> Result<Vec<Record>, String> {
+    let (mut c, _) = world(
+        ScenarioKind::ButterLamps,
+        None,
+        COMMISSIONING_SEED,
+        Method::default(),
+    )?;
+    let n = c.environment().building.nodes.len();
+    let mut log = Vec::new();
+    let mut t = 0.0;
+    while t < 86_400.0 {
+        for i in 0..n {
+            log.push(c.sample(i, t));
+        }
+        t += COMMISSIONING_EVERY_S;
+    }
+    Ok(log)
+}
+
 /// Runs the experiments.
 pub fn run(_out: &Path, scope: Scope) -> Result<Report, String> {
-    let paper = Method::Paper(Thresholds::default());
+    let defaults = Thresholds::default();
+    let th = defaults
+        .commissioned(&commissioning_log()?, COMMISSIONING_MARGIN)
+        .map_err(|e| e.to_string())?;
+    let fixed = Method::Fixed(th);
     let ours = Method::Improved(Rules::default());
     let mut r = Report::new("fire-wsn", "fire-wsn: reproduction");
     r.text(
@@ -51,11 +85,34 @@ pub fn run(_out: &Path, scope: Scope) -> Result<Report, String> {
          parameter passes its threshold, and the speaker follows the button), so there is no \
          table to match; these are the measurements its users need, on the simulated default \
          building (`Building::monastery()`: 19 nodes, depth 3, butter lamps at 5 nodes, murals \
-         at 8) polled every 2 s. The paper's method is `Method::Paper` (thresholds T 57 °C, \
-         CO 50 ppm, smoke 5 %/m, flame 100); ours is `Method::Improved` (docs/fire-wsn.md).",
+         at 8) polled every 2 s. Ours is `Method::Improved` (docs/fire-wsn.md).",
     );
-    time_to_alarm(&mut r, paper, ours)?;
-    nuisance(&mut r, paper, ours)?;
+    r.text(format!(
+        "The paper prints no thresholds, so its method is scored as **fixed thresholds** \
+         (`Method::Fixed`) set as a careful installer would: the defaults from the standards \
+         (T 57 °C, EN 54-5 class A1; smoke 5 %/m, point smoke detectors' response range; CO \
+         50 ppm, EN 50291's lowest level; flame 100, no source), each raised to {m} × the \
+         highest reading of a commissioning day where that is higher (`Thresholds::commissioned`: \
+         24 simulated hours of butter lamps and offerings, seed {seed}, every node every {every} \
+         s; rule and seed fixed before any fire was scored with them): T {t:.1} °C, CO {co:.1} \
+         ppm, smoke {sm:.2} %/m, flame {fl:.0}{beyond}. The defaults alone alarm on the lamps \
+         (the nuisance table).",
+        m = COMMISSIONING_MARGIN,
+        seed = COMMISSIONING_SEED,
+        every = COMMISSIONING_EVERY_S,
+        t = th.temperature_c,
+        co = th.co_ppm,
+        sm = th.smoke_pct_m,
+        fl = th.flame,
+        beyond = if th.flame > 254.0 {
+            " (above the sensor's 254: one site-wide flame threshold that ignores the lamps \
+             can never fire, so these fixed thresholds find a fire by heat, smoke or CO only)"
+        } else {
+            ""
+        },
+    ));
+    time_to_alarm(&mut r, fixed, ours)?;
+    nuisance(&mut r, Method::Fixed(defaults), fixed, ours)?;
     supervision(&mut r, ours)?;
     // D: end to end
     r.heading("The whole chain on loopback");
@@ -71,8 +128,8 @@ pub fn run(_out: &Path, scope: Scope) -> Result<Report, String> {
     Ok(r)
 }
 
-/// Time to the first alarm at the fire's node, paper against ours.
-fn time_to_alarm(r: &mut Report, paper: Method, ours: Method) -> Result<(), String> {
+/// Time to the first alarm at the fire's node, fixed thresholds against ours.
+fn time_to_alarm(r: &mut Report, fixed: Method, ours: Method) -> Result<(), String> {
     // A: time to alarm
     r.heading("Time to the first alarm at the fire's node");
     r.text(
@@ -80,16 +137,16 @@ fn time_to_alarm(r: &mut Report, paper: Method, ours: Method) -> Result<(), Stri
          network), 4 origins (a shelf, the lamp altar, a mural, the deepest node) × 5 noise \
          seeds. Seconds after ignition, min / median / max; for ours also after the moment the \
          fire became detectable (the noise-free values meet a rule). A nuisance alarm that latched \
-         before ignition (the paper's flame threshold at the lamp altar) is not counted as the \
-         fire's alarm: the time is to the first alarm raised after ignition.",
+         before ignition is not counted as the fire's alarm: the time is to the first alarm \
+         raised after ignition.",
     );
     let mut t = Table::new(
         "time-to-alarm",
         [
             "fire",
-            "paper: after ignition (s)",
-            "paper: alarmed",
-            "paper: nuisance alarm before ignition",
+            "fixed: after ignition (s)",
+            "fixed: alarmed",
+            "fixed: nuisance alarm before ignition",
             "ours: after ignition (s)",
             "ours: alarmed",
             "ours: nuisance alarm before ignition",
@@ -104,7 +161,7 @@ fn time_to_alarm(r: &mut Report, paper: Method, ours: Method) -> Result<(), Stri
         let mut before = [0usize; 2];
         for origin in ORIGINS {
             for seed in SEEDS {
-                for (m, (method, sink)) in [(paper, &mut p), (ours, &mut o)].into_iter().enumerate()
+                for (m, (method, sink)) in [(fixed, &mut p), (ours, &mut o)].into_iter().enumerate()
                 {
                     let (mut c, mut e) = world(kind, Some(origin), seed, method)?;
                     let s = c.environment().scenario;
@@ -147,7 +204,7 @@ fn time_to_alarm(r: &mut Report, paper: Method, ours: Method) -> Result<(), Stri
 }
 
 /// Nuisance alarms in a simulated day, with and without butter lamps.
-fn nuisance(r: &mut Report, paper: Method, ours: Method) -> Result<(), String> {
+fn nuisance(r: &mut Report, defaults: Method, fixed: Method, ours: Method) -> Result<(), String> {
     // B: nuisance
     r.heading("Nuisance alarms in 24 simulated hours");
     r.text("Every node, 2 s polls (43,200 polls × 19 nodes), seed 3.");
@@ -155,35 +212,41 @@ fn nuisance(r: &mut Report, paper: Method, ours: Method) -> Result<(), String> {
         "nuisance",
         [
             "scenario",
-            "paper: alarms",
-            "paper: nodes alarmed",
+            "fixed, defaults: alarms",
+            "fixed, defaults: nodes alarmed",
+            "fixed, commissioned: alarms",
+            "fixed, commissioned: nodes alarmed",
             "ours: alarms",
             "ours: pre-alarms",
         ],
     );
     for kind in [ScenarioKind::Normal, ScenarioKind::ButterLamps] {
-        let (mut c, mut e) = world(kind, None, 3, paper)?;
-        let pe = virtual_run(&mut c, &mut e, 0.0, 86_400.0, 2.0);
-        let nodes: std::collections::HashSet<Option<u16>> = pe
-            .iter()
-            .filter(|x| x.class == Class::Alarm)
-            .map(|x| x.node)
-            .collect();
+        let mut row = vec![text(kind.name())];
+        for method in [defaults, fixed] {
+            let (mut c, mut e) = world(kind, None, 3, method)?;
+            let ev = virtual_run(&mut c, &mut e, 0.0, 86_400.0, 2.0);
+            let nodes: std::collections::HashSet<Option<u16>> = ev
+                .iter()
+                .filter(|x| x.class == Class::Alarm)
+                .map(|x| x.node)
+                .collect();
+            row.push(int(alarms(&ev)));
+            row.push(int(nodes.len()));
+        }
         let (mut c, mut e) = world(kind, None, 3, ours)?;
         let oe = virtual_run(&mut c, &mut e, 0.0, 86_400.0, 2.0);
-        t.row([
-            text(kind.name()),
-            int(alarms(&pe)),
-            int(nodes.len()),
-            int(alarms(&oe)),
-            int(oe.iter().filter(|x| x.class == Class::PreAlarm).count()),
-        ]);
+        row.push(int(alarms(&oe)));
+        row.push(int(oe
+            .iter()
+            .filter(|x| x.class == Class::PreAlarm)
+            .count()));
+        t.row(row);
     }
     r.table(t);
     r.text(
-        "The paper's alarms are one per (node, parameter) and latch until reset, so the count \
-         is the number of distinct alarms an operator would have to clear, not the number of \
-         threshold crossings.",
+        "Fixed thresholds' alarms are one per (node, parameter) and latch until reset, so the \
+         count is the number of distinct alarms an operator would have to clear, not the number \
+         of threshold crossings.",
     );
     Ok(())
 }

@@ -489,7 +489,7 @@ operator = "o"
         assert_eq!(c.tokens.role("o"), Some(Role::Operator));
         let paper: FileConfig =
             toml::from_str("[engine.detection]\nmethod = \"paper\"\nflame = 200.0\n").unwrap();
-        assert!(matches!(paper.engine.detection, Method::Paper(t) if t.flame == 200.0));
+        assert!(matches!(paper.engine.detection, Method::Fixed(t) if t.flame == 200.0));
         for bad in [
             "[engine]\nsupervison_s = 1.0\n",
             "[engine.detection]\nmethod = \"improved\"\nconfrim = 2\n",

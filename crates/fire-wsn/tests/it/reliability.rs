@@ -63,7 +63,7 @@ fn every_fire_alarms_within_10_s_of_becoming_detectable() {
 }
 
 /// 24 simulated hours of butter lamps and offerings at every lamp node: no alarm and no
-/// pre-alarm by the default rules; the paper's thresholds alarm at every lamp node.
+/// pre-alarm by the default rules; the default fixed thresholds alarm at every lamp node.
 #[test]
 fn a_day_of_butter_lamps_raises_no_alarm() {
     let (mut c, mut e) = world(ScenarioKind::ButterLamps, None, 3);
@@ -77,7 +77,7 @@ fn a_day_of_butter_lamps_raises_no_alarm() {
     let lamps = b.nodes.iter().filter(|n| n.near_lamp).count();
     let (mut c, _) = world(ScenarioKind::ButterLamps, None, 3);
     let mut paper = Engine::new(EngineConfig {
-        detection: Method::Paper(Thresholds::default()),
+        detection: Method::Fixed(Thresholds::default()),
         ..EngineConfig::default()
     })
     .unwrap();
@@ -90,7 +90,7 @@ fn a_day_of_butter_lamps_raises_no_alarm() {
     assert_eq!(
         flame_nodes.len(),
         lamps,
-        "the paper's flame threshold at every lamp"
+        "the default fixed flame threshold at every lamp"
     );
 }
 
