@@ -32,7 +32,7 @@ use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
-use crate::frame::{Agent, Record};
+use crate::frame::{Agent, Control, Record};
 
 /// Measured levels at a sensor (a reading's values, a baseline, or the simulator's truth).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -91,6 +91,10 @@ pub enum Kind {
     NodeLost,
     /// A gateway silent for longer than its timeout.
     GatewayLost,
+    /// A control frame to an output (speakers, an extinguishing release) was not executed.
+    OutputFault,
+    /// The daily link test through a gateway to its nodes was not acknowledged.
+    LinkFault,
 }
 
 impl Kind {
@@ -104,7 +108,9 @@ impl Kind {
             }
             PreAlarm => Class::PreAlarm,
             Extinguishing => Class::Supervisory,
-            SensorFault | LowBattery | NodeLost | GatewayLost => Class::Trouble,
+            SensorFault | LowBattery | NodeLost | GatewayLost | OutputFault | LinkFault => {
+                Class::Trouble
+            }
         }
     }
 
@@ -489,6 +495,12 @@ pub struct EngineConfig {
     pub gateway_timeout_s: f64,
     /// Battery trouble at or below, percent (default 15).
     pub low_battery_pct: u8,
+    /// A silenced trouble or supervisory event that is not cleared sounds again after this
+    /// long, seconds (default 86,400: NFPA 72's trouble re-sound, "every 24 hours or less").
+    pub resound_s: f64,
+    /// The server tests each gateway's path to its nodes this often, seconds (default 86,400:
+    /// a daily self-test; a link test control frame that every node must acknowledge).
+    pub link_test_s: f64,
     /// Nodes protecting murals or relics: dry powder is recommended and water refused.
     pub mural_nodes: HashSet<u16>,
 }
@@ -500,6 +512,8 @@ impl Default for EngineConfig {
             supervision_s: 180.0,
             gateway_timeout_s: 60.0,
             low_battery_pct: 15,
+            resound_s: 86_400.0,
+            link_test_s: 86_400.0,
             mural_nodes: HashSet::new(),
         }
     }
@@ -530,6 +544,8 @@ impl EngineConfig {
             &[
                 ("supervision_s", self.supervision_s),
                 ("gateway_timeout_s", self.gateway_timeout_s),
+                ("resound_s", self.resound_s),
+                ("link_test_s", self.link_test_s),
             ],
         )?;
         if self.low_battery_pct > 100 {
@@ -793,6 +809,32 @@ impl Book {
             .values()
             .any(|e| e.class == Class::Alarm && e.state != EventState::Silenced)
     }
+
+    /// Whether a trouble or supervisory event is open and not silenced (the control unit's
+    /// trouble signal should sound).
+    pub fn trouble_sounding(&self) -> bool {
+        self.open.values().any(|e| {
+            matches!(e.class, Class::Trouble | Class::Supervisory)
+                && e.state != EventState::Silenced
+        })
+    }
+
+    /// Troubles and supervisory events silenced at least `after` seconds before `t` and not
+    /// cleared: active again (their signal re-sounds); the changed events.
+    fn resound(&mut self, t: f64, after: f64) -> Vec<Event> {
+        let mut out = Vec::new();
+        for e in self.open.values_mut() {
+            if matches!(e.class, Class::Trouble | Class::Supervisory)
+                && e.state == EventState::Silenced
+                && t - e.updated_at >= after
+            {
+                e.state = EventState::Active;
+                e.updated_at = t;
+                out.push(e.clone());
+            }
+        }
+        out
+    }
 }
 
 /// Detection, supervision and the event book together: the control unit's logic, pure and
@@ -899,9 +941,10 @@ impl Engine {
         self.gateways.insert(gateway.to_string(), now);
     }
 
-    /// Supervision at `now`: troubles for nodes and gateways silent too long.
+    /// Supervision at `now`: troubles for nodes and gateways silent too long, and silenced
+    /// troubles that re-sound ([`EngineConfig::resound_s`]).
     pub fn supervise(&mut self, now: f64) -> Vec<Event> {
-        let mut out = Vec::new();
+        let mut out = self.book.resound(now, self.cfg.resound_s);
         let lost: Vec<(u16, f64)> = self
             .last_seen
             .iter()
@@ -959,6 +1002,25 @@ impl Engine {
         ids.into_iter()
             .filter_map(|id| self.book.transition(id, EventState::Silenced, now).ok())
             .collect()
+    }
+
+    /// A control frame that was not executed (`node`: its node, `None` for a broadcast
+    /// through `gateway`): the latching trouble, one per output until reset
+    /// ([`Kind::LinkFault`] for a link test, [`Kind::OutputFault`] otherwise).
+    pub fn output_failed(
+        &mut self,
+        node: Option<u16>,
+        gateway: &str,
+        control: &Control,
+        what: String,
+        now: f64,
+    ) -> Option<Event> {
+        let gw = node.is_none().then(|| gateway.to_string());
+        let kind = match control {
+            Control::Test => Kind::LinkFault,
+            _ => Kind::OutputFault,
+        };
+        self.book.raise((node, gw, kind), now, what, None)
     }
 
     /// An agent released at `node`: the latching supervisory event.
@@ -1200,6 +1262,90 @@ mod tests {
         let kinds: Vec<Kind> = ev.iter().map(|x| x.kind).collect();
         assert_eq!(kinds, vec![Kind::SensorFault, Kind::LowBattery]);
         assert!(ev.iter().all(|x| x.class == Class::Trouble));
+    }
+
+    /// NFPA 72: a silenced trouble re-sounds every 24 h until the fault is cleared; a low
+    /// battery keeps coming back; an alarm does not re-sound by itself.
+    #[test]
+    fn silenced_troubles_resound_after_a_day_until_cleared() {
+        let mut e = Engine::new(EngineConfig::default()).unwrap();
+        let mut r = rec(3, 20.0, 1.0, 0.0, 0);
+        r.battery_pct = Some(10);
+        let low = e.observe(&r, 0.0, 0.0)[0].clone();
+        assert_eq!(low.kind, Kind::LowBattery);
+        assert!(e.book().trouble_sounding());
+        e.transition(low.id, EventState::Silenced, 100.0).unwrap();
+        assert!(!e.book().trouble_sounding());
+        // nothing before 24 h after the silence
+        e.observe(&r, 86_000.0, 86_000.0);
+        assert!(e.supervise(86_499.0).iter().all(|x| x.id != low.id));
+        let back = e.supervise(86_500.0);
+        let again = back.iter().find(|x| x.id == low.id).expect("re-sounded");
+        assert_eq!(
+            (again.state, again.updated_at),
+            (EventState::Active, 86_500.0)
+        );
+        assert!(e.book().trouble_sounding());
+        // silenced again: the next re-sound is a day after that
+        e.transition(low.id, EventState::Silenced, 86_600.0)
+            .unwrap();
+        assert!(
+            e.supervise(86_600.0 + 86_399.0)
+                .iter()
+                .all(|x| x.id != low.id)
+        );
+        // reset while the battery is still low: a new trouble at the next reading
+        e.transition(low.id, EventState::Cleared, 90_000.0).unwrap();
+        let new = e.observe(&r, 90_002.0, 90_002.0);
+        assert!(
+            new.iter()
+                .any(|x| x.kind == Kind::LowBattery && x.id > low.id)
+        );
+        // a silenced alarm stays silenced
+        let mut e = Engine::new(EngineConfig::default()).unwrap();
+        for i in 0..3 {
+            let t = 2.0 * f64::from(i);
+            e.observe(&rec(1, 70.0, 1.0, 0.0, 0), t, t);
+        }
+        let heat = e.book().open().find(|x| x.kind == Kind::Heat).unwrap().id;
+        e.transition(heat, EventState::Silenced, 10.0).unwrap();
+        e.observe(&rec(1, 70.0, 1.0, 0.0, 0), 200_000.0, 200_000.0);
+        e.supervise(200_000.0);
+        assert_eq!(
+            e.book().open().find(|x| x.id == heat).unwrap().state,
+            EventState::Silenced
+        );
+    }
+
+    #[test]
+    fn a_failed_output_is_one_latching_trouble() {
+        let mut e = Engine::new(EngineConfig::default()).unwrap();
+        let powder = Control::Extinguish {
+            agent: Agent::Powder,
+        };
+        let f = e
+            .output_failed(Some(7), "gw", &powder, "no answer".into(), 5.0)
+            .unwrap();
+        assert_eq!(
+            (f.class, f.kind, f.node, f.gateway.as_deref()),
+            (Class::Trouble, Kind::OutputFault, Some(7), None)
+        );
+        assert!(
+            e.output_failed(Some(7), "gw", &powder, "again".into(), 6.0)
+                .is_none()
+        );
+        let speaker = Control::Speaker { on: true };
+        let b = e
+            .output_failed(None, "gw", &speaker, "partial".into(), 7.0)
+            .unwrap();
+        assert_eq!((b.node, b.gateway.as_deref()), (None, Some("gw")));
+        let l = e
+            .output_failed(None, "gw", &Control::Test, "partial".into(), 8.0)
+            .unwrap();
+        assert_eq!(
+            (l.kind, l.gateway.as_deref()),
+            (Kind::LinkFault, Some("gw"))
+        );
     }
 
     #[test]

@@ -30,6 +30,7 @@
 //! | `0x11` | extinguish | gateway → node | `1` water / `2` dry powder |
 //! | `0x12` | thresholds | gateway → node(s) | temperature (u16, °C code), CO (u16), smoke (u16), flame (u8) |
 //! | `0x13` | sampling interval | gateway → node(s) | seconds (u16, 1-3600) |
+//! | `0x14` | link test | gateway → node(s) | none (the node acknowledges and does nothing) |
 //! | `0x90` | [`Frame::ControlAck`] | coordinator → gateway | status, the acknowledged FUNC |
 //!
 //! A response carries the execution status (paper text: the response has an execution status;
@@ -72,6 +73,8 @@ pub mod func {
     pub const THRESHOLDS: u8 = 0x12;
     /// Sampling interval.
     pub const INTERVAL: u8 = 0x13;
+    /// Link test (ours: the daily self-test of the path to the nodes).
+    pub const TEST: u8 = 0x14;
     /// Acknowledgement of a control frame.
     pub const CONTROL_ACK: u8 = 0x90;
 }
@@ -158,6 +161,9 @@ pub enum Control {
         /// Seconds.
         seconds: u16,
     },
+    /// A link test: acknowledged, no effect (the server's daily self-test of each gateway's
+    /// path to its nodes).
+    Test,
 }
 
 impl Control {
@@ -168,6 +174,7 @@ impl Control {
             Control::Extinguish { .. } => func::EXTINGUISH,
             Control::Thresholds(_) => func::THRESHOLDS,
             Control::Interval { .. } => func::INTERVAL,
+            Control::Test => func::TEST,
         }
     }
 }
@@ -443,6 +450,7 @@ impl Frame {
                     d.push(t.flame.min(254));
                 }
                 Control::Interval { seconds } => d.extend_from_slice(&seconds.to_be_bytes()),
+                Control::Test => {}
             },
             Frame::ControlAck { status, func, .. } => {
                 d.push(status.code());
@@ -637,6 +645,13 @@ impl Frame {
                 Frame::Control {
                     addr,
                     control: Control::Interval { seconds },
+                }
+            }
+            func::TEST => {
+                want(0)?;
+                Frame::Control {
+                    addr,
+                    control: Control::Test,
                 }
             }
             func::CONTROL_ACK => {
@@ -1023,6 +1038,7 @@ mod tests {
                 flame: 100,
             }),
             Control::Interval { seconds: 2 },
+            Control::Test,
         ];
         for c in controls {
             let f = Frame::Control {

@@ -307,6 +307,8 @@ struct InFlight {
     /// Nodes whose own acknowledgement is awaited (XBee, ZNP); empty for the paper
     /// coordinator, which answers for every node.
     expect: std::collections::BTreeSet<u16>,
+    /// How many nodes were asked to acknowledge.
+    asked: usize,
     /// The worst status acknowledged so far.
     status: Option<Status>,
     /// Why the last attempt failed.
@@ -437,7 +439,7 @@ async fn link_loop<S>(
                 inflight = Some(InFlight {
                     id, addr, control, token, attempts: 1,
                     deadline: tokio::time::Instant::now() + timeout,
-                    expect, status: None, failure: None,
+                    asked: expect.len(), expect, status: None, failure: None,
                 });
             }
             _ = tokio::time::sleep_until(deadline), if inflight.is_some() => {
@@ -455,8 +457,10 @@ async fn link_loop<S>(
                         (Some(s), _) if !f.expect.is_empty() => (
                             false,
                             format!(
-                                "{} of the nodes acknowledged ({s:?}); no answer from {:04x?}",
-                                if s == Status::Ok { "some" } else { "not all" },
+                                "{} of {} nodes acknowledged (worst status {s:?}); no answer \
+                                 from {:04x?}",
+                                f.asked - f.expect.len(),
+                                f.asked,
                                 f.expect
                             ),
                         ),

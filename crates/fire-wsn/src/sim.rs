@@ -729,6 +729,7 @@ impl Coordinator {
                         Control::Extinguish { agent } => st.released = Some(*agent),
                         Control::Thresholds(th) => st.thresholds = Some(*th),
                         Control::Interval { seconds } => st.interval_s = Some(*seconds),
+                        Control::Test => {}
                     }
                 }
                 let status = match reached {

@@ -12,7 +12,7 @@ const KINDS = {
   threshold_smoke: 'Smoke over threshold', threshold_flame: 'Flame over threshold',
   manual: 'Manual alarm', pre_alarm: 'Pre-alarm', extinguishing: 'Agent released',
   sensor_fault: 'Sensor fault', low_battery: 'Low battery', node_lost: 'Node not heard',
-  gateway_lost: 'Gateway not heard',
+  gateway_lost: 'Gateway not heard', output_fault: 'Output failed', link_fault: 'Link test failed',
 };
 const CLASSES = { alarm: 'ALARM', pre_alarm: 'Pre-alarm', supervisory: 'Supervisory', trouble: 'Trouble' };
 const STATES = { normal: 'normal', pre_alarm: 'pre-alarm', alarm: 'alarm', supervisory: 'supervisory', trouble: 'trouble', offline: 'offline' };

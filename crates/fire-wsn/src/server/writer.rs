@@ -96,8 +96,9 @@ pub(crate) struct Writer {
     gateways: HashMap<String, (u64, Outbox)>,
     /// Clients' commands waiting for their gateway.
     pending: HashMap<i64, Pending>,
-    /// Each command id sent to gateways, and which gateways may answer it.
-    awaited: BTreeMap<i64, HashSet<String>>,
+    /// Each command id sent to gateways: which gateways may answer it, and what it was (a
+    /// failed one is an output fault).
+    awaited: BTreeMap<i64, (HashSet<String>, u16, Control)>,
     sounding: bool,
     site: String,
     live: BTreeMap<u16, Live>,
@@ -116,6 +117,8 @@ pub(crate) struct Writer {
     creds: Credentials,
     /// Set when the server stops (a failing commit then gives up after [`STOP_TRIES`]).
     stop: Arc<std::sync::atomic::AtomicBool>,
+    /// When each attached gateway's next link test is due.
+    link_tests: HashMap<String, f64>,
 }
 
 /// A command waiting for its gateway: who to answer, and the release it would confirm.
@@ -200,6 +203,7 @@ impl Writer {
             bound: store.bindings()?.into_iter().collect(),
             creds,
             stop: Arc::default(),
+            link_tests: HashMap::new(),
         };
         Ok((writer, store, out))
     }
@@ -278,7 +282,7 @@ impl Writer {
             answering.insert(g.clone());
             b.after.push(After::Send(g, tx, line));
         }
-        self.awaited.insert(id, answering);
+        self.awaited.insert(id, (answering, addr, control));
         while self.awaited.len() > AWAITED {
             self.awaited.pop_first();
         }
@@ -499,16 +503,34 @@ impl Writer {
     /// A gateway's answer to command `id`: taken only from a gateway the command was sent to.
     fn result(&mut self, b: &mut Batch, gateway: &str, id: i64, ok: bool, detail: String) {
         let now = self.clock.now();
-        let sent_here = self.awaited.get_mut(&id).is_some_and(|g| g.remove(gateway));
-        if !sent_here {
+        let Some((addr, control)) = self
+            .awaited
+            .get_mut(&id)
+            .filter(|(g, ..)| g.contains(gateway))
+            .map(|(g, addr, control)| {
+                g.remove(gateway);
+                (*addr, *control)
+            })
+        else {
             let why = format!("gateway {gateway} was not sent command {id}");
             tracing::warn!(site = %self.site, %gateway, id, "command result refused: {why}");
             let what = format!("command result {id} ({detail})");
             self.log(b, "gateway", gateway, &what, "refused", &why);
             return;
-        }
-        if self.awaited.get(&id).is_some_and(HashSet::is_empty) {
+        };
+        if self.awaited.get(&id).is_some_and(|(g, ..)| g.is_empty()) {
             self.awaited.remove(&id);
+        }
+        if !ok {
+            // EN 54-2 fault in an output: the speakers or a release did not happen
+            let node = (addr != BROADCAST).then_some(addr);
+            let what = format!("{} not executed: {detail}", control_name(&control));
+            if let Some(e) = self
+                .engine
+                .output_failed(node, gateway, &control, what, now)
+            {
+                b.event(e);
+            }
         }
         b.writes.push(Write::CommandStatus {
             id,
@@ -544,6 +566,10 @@ impl Writer {
             Job::Ping(g) => self.engine.gateway_seen(&g, now),
             Job::Attach { gateway, conn, tx } => {
                 self.engine.gateway_seen(&gateway, now);
+                let every = self.engine.config().link_test_s;
+                self.link_tests
+                    .entry(gateway.clone())
+                    .or_insert(now + every);
                 self.gateways.insert(gateway, (conn, tx));
             }
             Job::Detach { gateway, conn } => {
@@ -591,6 +617,7 @@ impl Writer {
                 for e in self.engine.supervise(now) {
                     b.event(e);
                 }
+                self.link_test(b, now);
             }
             Job::Stop => return false,
         }
@@ -639,6 +666,22 @@ impl Writer {
             events,
             refused,
             gateways,
+        }
+    }
+
+    /// The daily self-test: a link test frame through every attached gateway whose test is
+    /// due, which every node must acknowledge (a failure is a [`crate::detect::Kind::LinkFault`] trouble).
+    fn link_test(&mut self, b: &mut Batch, now: f64) {
+        let every = self.engine.config().link_test_s;
+        let due: Vec<String> = self
+            .link_tests
+            .iter()
+            .filter(|(g, t)| **t <= now && self.gateways.contains_key(*g))
+            .map(|(g, _)| g.clone())
+            .collect();
+        for g in due {
+            self.link_tests.insert(g.clone(), now + every);
+            self.send_control(b, Some(&g), BROADCAST, Control::Test, "server", "link test");
         }
     }
 
@@ -714,6 +757,17 @@ impl Writer {
                 }
             }
         }
+    }
+}
+
+/// A control in words (`speaker on`, `extinguish powder`).
+fn control_name(c: &Control) -> String {
+    match c {
+        Control::Speaker { on } => format!("speaker {}", if *on { "on" } else { "off" }),
+        Control::Extinguish { agent } => format!("extinguish {agent:?}").to_lowercase(),
+        Control::Thresholds(_) => "thresholds".into(),
+        Control::Interval { seconds } => format!("interval {seconds} s"),
+        Control::Test => "link test".into(),
     }
 }
 

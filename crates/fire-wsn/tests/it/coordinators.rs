@@ -33,19 +33,20 @@ async fn start(
     radio: Radio,
     opts: SimOptions,
     speed: f64,
+    engine: impl FnOnce(&mut fire_wsn::detect::EngineConfig),
 ) -> Run {
     let dir = scratch(name);
     let b = Building::monastery();
     let s = Scenario::new(scenario, &b);
     let clock = Clock::simulated(speed);
-    let server = Server::start(ServerConfig {
+    let mut cfg = ServerConfig {
         engine: engine_for(&b),
         clock,
         plaintext: true,
         ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens())
-    })
-    .await
-    .unwrap();
+    };
+    engine(&mut cfg.engine);
+    let server = Server::start(cfg).await.unwrap();
     let (master, slave) = TTYPort::pair().expect("a pseudo-terminal pair");
     let slave_name = slave.name().unwrap_or_default();
     println!("{kind}: coordinator on the pty master, gateway on {slave_name}");
@@ -112,6 +113,7 @@ fn the_gateway_runs_over_each_coordinator_on_a_pseudo_terminal() {
                 Radio::default(),
                 SimOptions::default(),
                 20.0,
+                |_| {},
             )
             .await;
             let addr = run.server.local_addr().to_string();
@@ -182,6 +184,7 @@ fn a_coordinator_reset_mid_run_loses_no_reading() {
                 Radio::default(),
                 opts,
                 20.0,
+                |_| {},
             )
             .await;
             // 60 simulated seconds: reports at 0, 2, …, 58
@@ -203,7 +206,7 @@ fn a_coordinator_reset_mid_run_loses_no_reading() {
 /// A radio that loses 30 % of every hop's transmissions, with no MAC retry: control frames
 /// fail to be delivered (XBee Transmit Status 0x21, ZNP `AF_DATA_CONFIRM` 0xE9) and are sent
 /// again; a command reported done was executed at its node, one reported failed names the
-/// delivery failure and its attempts.
+/// delivery failure and its attempts and is an output fault.
 #[test]
 fn undelivered_commands_are_retried() {
     rt().block_on(async {
@@ -220,6 +223,7 @@ fn undelivered_commands_are_retried() {
                 radio,
                 SimOptions::default(),
                 20.0,
+                |_| {},
             )
             .await;
             let addr = run.server.local_addr().to_string();
@@ -257,9 +261,24 @@ fn undelivered_commands_are_retried() {
                     }
                 }
             }
-            let (st, coord, _) = run.stop().await;
+            let (st, coord, dir) = run.stop().await;
             println!("{kind}: {st:?}");
             assert!(st.retries > 0, "{kind}: no retry");
+            // each command not executed is an output fault (a latching trouble) at its node
+            let events = Store::open_read_only(&dir.join("fire.db"))
+                .unwrap()
+                .events()
+                .unwrap();
+            for &node in targets.iter().filter(|n| !executed.contains(n)) {
+                assert!(
+                    events
+                        .iter()
+                        .any(|e| e.kind == fire_wsn::detect::Kind::OutputFault
+                            && e.node == Some(node)
+                            && e.detail.contains("extinguish powder not executed")),
+                    "{kind}: no output fault for {node}"
+                );
+            }
             // done means released there; failed means it never arrived
             for &node in &targets {
                 let released = coord.released(node) == Some(Agent::Powder);
@@ -268,6 +287,68 @@ fn undelivered_commands_are_retried() {
             let done = executed.len();
             println!("{kind}: {done} of {} commands executed", targets.len());
             assert!(done > targets.len() / 2, "{kind}: {done} executed");
+        }
+    });
+}
+
+/// The daily link test, every 20 simulated seconds here: through each coordinator every node
+/// acknowledges it in a normal building (the command is done, no trouble); with a node dead it
+/// fails and is a `link_fault` trouble of the gateway.
+#[test]
+fn the_link_test_finds_a_dead_node() {
+    use fire_wsn::detect::Kind;
+    rt().block_on(async {
+        for kind in CoordinatorKind::ALL {
+            for scenario in [ScenarioKind::Normal, ScenarioKind::NodeDeath] {
+                let run = start(
+                    &format!("link-test-{kind}-{}", scenario.name()),
+                    kind,
+                    scenario,
+                    Radio::default(),
+                    SimOptions::default(),
+                    40.0,
+                    |e| e.link_test_s = 20.0,
+                )
+                .await;
+                let db = run.dir.join("fire.db");
+                // the node dies at 60 s: wait for two tests after it
+                let tested = || {
+                    Store::open_read_only(&db)
+                        .and_then(|s| s.commands())
+                        .is_ok_and(|c| {
+                            c.iter()
+                                .filter(|c| c.1.contains("\"test\"") && c.2 != "sent")
+                                .count()
+                                >= 5
+                        })
+                };
+                assert!(
+                    wait_for(tested, 30.0).await,
+                    "{kind} {scenario:?}: no link tests"
+                );
+                let (_, _, dir) = run.stop().await;
+                let store = Store::open_read_only(&dir.join("fire.db")).unwrap();
+                let cmds = store.commands().unwrap();
+                let tests: Vec<_> = cmds.iter().filter(|c| c.1.contains("\"test\"")).collect();
+                let faults: Vec<_> = store
+                    .events()
+                    .unwrap()
+                    .into_iter()
+                    .filter(|e| e.kind == Kind::LinkFault)
+                    .collect();
+                println!("{kind} {scenario:?}: {tests:?}; {faults:?}");
+                match scenario {
+                    ScenarioKind::Normal => {
+                        assert!(tests.iter().all(|c| c.2 == "done"), "{kind}: {tests:#?}");
+                        assert!(faults.is_empty(), "{kind}: {faults:#?}");
+                    }
+                    _ => {
+                        assert!(tests.iter().any(|c| c.2 == "failed"), "{kind}: {tests:#?}");
+                        assert_eq!(faults.len(), 1, "{kind}: {faults:#?}");
+                        assert_eq!(faults[0].gateway.as_deref(), Some("site"));
+                    }
+                }
+            }
         }
     });
 }

@@ -58,6 +58,10 @@ fn frame() -> impl Strategy<Value = Frame> {
             addr,
             control: Control::Interval { seconds }
         }),
+        any::<u16>().prop_map(|addr| Frame::Control {
+            addr,
+            control: Control::Test
+        }),
         (any::<u16>(), 0u8..=254).prop_map(|(addr, flame)| Frame::Control {
             addr,
             control: Control::Thresholds(NodeThresholds {
