@@ -95,6 +95,10 @@ pub enum Kind {
     OutputFault,
     /// The daily link test through a gateway to its nodes was not acknowledged.
     LinkFault,
+    /// A node's detection is disabled by an operator ([`Point::Node`]).
+    Disabled,
+    /// An output is disabled by an operator ([`Point::Speakers`], [`Point::Release`]).
+    OutputDisabled,
 }
 
 impl Kind {
@@ -111,6 +115,7 @@ impl Kind {
             SensorFault | LowBattery | NodeLost | GatewayLost | OutputFault | LinkFault => {
                 Class::Trouble
             }
+            Disabled | OutputDisabled => Class::Disablement,
         }
     }
 
@@ -135,6 +140,58 @@ pub enum Class {
     Supervisory,
     /// A fault of the monitoring system itself.
     Trouble,
+    /// A point or output an operator disabled (EN 54-2's disablement condition).
+    Disablement,
+}
+
+/// What an operator can disable: a node's detection, the speakers, a node's extinguishing
+/// release.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum Point {
+    /// A node: it raises no alarm, pre-alarm or trouble while disabled (its readings are
+    /// still stored and its baseline kept).
+    Node {
+        /// Address.
+        node: u16,
+    },
+    /// Every speaker: no speaker control frame is sent while disabled.
+    Speakers,
+    /// The extinguishing release at a node: refused while disabled.
+    Release {
+        /// Address.
+        node: u16,
+    },
+}
+
+impl Point {
+    fn key(self) -> Key {
+        match self {
+            Point::Node { node } => (Some(node), None, Kind::Disabled),
+            Point::Speakers => (None, None, Kind::OutputDisabled),
+            Point::Release { node } => (Some(node), None, Kind::OutputDisabled),
+        }
+    }
+
+    /// The point a disablement event stands for.
+    pub fn of(e: &Event) -> Option<Point> {
+        match (e.kind, e.node) {
+            (Kind::Disabled, Some(node)) => Some(Point::Node { node }),
+            (Kind::OutputDisabled, None) => Some(Point::Speakers),
+            (Kind::OutputDisabled, Some(node)) => Some(Point::Release { node }),
+            _ => None,
+        }
+    }
+}
+
+impl std::fmt::Display for Point {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Point::Node { node } => write!(f, "node {node}"),
+            Point::Speakers => f.write_str("the speakers"),
+            Point::Release { node } => write!(f, "the release at node {node}"),
+        }
+    }
 }
 
 /// Where an event is in its life.
@@ -634,6 +691,13 @@ impl Detector {
         }
     }
 
+    /// Re-arms every rule of `node`.
+    pub fn rearm_all(&mut self, node: u16) {
+        if let Some(t) = self.tracks.get_mut(&node) {
+            t.streak.clear();
+        }
+    }
+
     /// One reading at `t`: the (kind, detail) of every rule confirmed at alarm level, and a
     /// pre-alarm if the highest score is at pre-alarm level (improved rules only).
     pub fn observe(&mut self, r: &Record, t: f64) -> Vec<(Kind, String)> {
@@ -778,15 +842,17 @@ impl Book {
     /// Moves event `id` to `to` (acknowledge, silence or reset); the changed event.
     pub fn transition(&mut self, id: i64, to: EventState, t: f64) -> Result<Event, Error> {
         let e = self.open.get_mut(&id).ok_or(Error::NoOpenEvent { id })?;
-        let allowed = matches!(
-            (e.state, to),
-            (EventState::Active, EventState::Acknowledged)
-                | (
-                    EventState::Active | EventState::Acknowledged,
-                    EventState::Silenced
-                )
-                | (_, EventState::Cleared)
-        );
+        // a disablement ends only by enabling its point
+        let allowed = !(e.class == Class::Disablement && to == EventState::Cleared)
+            && matches!(
+                (e.state, to),
+                (EventState::Active, EventState::Acknowledged)
+                    | (
+                        EventState::Active | EventState::Acknowledged,
+                        EventState::Silenced
+                    )
+                    | (_, EventState::Cleared)
+            );
         if !allowed {
             return Err(Error::Transition {
                 id,
@@ -810,6 +876,14 @@ impl Book {
             .any(|e| e.class == Class::Alarm && e.state != EventState::Silenced)
     }
 
+    /// Ends a disablement: the event cleared.
+    fn clear(&mut self, id: i64, t: f64) -> Option<Event> {
+        let mut e = self.open.remove(&id)?;
+        e.state = EventState::Cleared;
+        e.updated_at = t;
+        Some(e)
+    }
+
     /// Whether a trouble or supervisory event is open and not silenced (the control unit's
     /// trouble signal should sound).
     pub fn trouble_sounding(&self) -> bool {
@@ -819,15 +893,18 @@ impl Book {
         })
     }
 
-    /// Troubles and supervisory events silenced at least `after` seconds before `t` and not
-    /// cleared: active again (their signal re-sounds); the changed events.
+    /// Troubles and supervisory events silenced, and disablements acknowledged or silenced,
+    /// at least `after` seconds before `t` and not cleared: active again (their signal
+    /// re-sounds, the disablement is a daily reminder); the changed events.
     fn resound(&mut self, t: f64, after: f64) -> Vec<Event> {
         let mut out = Vec::new();
         for e in self.open.values_mut() {
-            if matches!(e.class, Class::Trouble | Class::Supervisory)
-                && e.state == EventState::Silenced
-                && t - e.updated_at >= after
-            {
+            let quiet = match e.class {
+                Class::Trouble | Class::Supervisory => e.state == EventState::Silenced,
+                Class::Disablement => e.state != EventState::Active,
+                _ => false,
+            };
+            if quiet && t - e.updated_at >= after {
                 e.state = EventState::Active;
                 e.updated_at = t;
                 out.push(e.clone());
@@ -847,6 +924,8 @@ pub struct Engine {
     // ordered maps: supervision raises its troubles in address order, run after run
     last_seen: BTreeMap<u16, f64>,
     gateways: BTreeMap<String, f64>,
+    /// Disabled points and their events.
+    disabled: BTreeMap<Point, i64>,
 }
 
 impl Engine {
@@ -859,6 +938,7 @@ impl Engine {
             book: Book::default(),
             last_seen: BTreeMap::new(),
             gateways: BTreeMap::new(),
+            disabled: BTreeMap::new(),
         })
     }
 
@@ -875,6 +955,11 @@ impl Engine {
     /// Restores open events and the nodes' last readings after a restart (at `now`: a node
     /// last heard before the restart is supervised from then).
     pub fn restore(&mut self, events: Vec<Event>, max_id: i64, last_seen: Vec<(u16, f64)>) {
+        for e in &events {
+            if let Some(p) = Point::of(e).filter(|_| e.state != EventState::Cleared) {
+                self.disabled.insert(p, e.id);
+            }
+        }
         self.book.restore(events, max_id);
         for (n, t) in last_seen {
             self.last_seen.insert(n, t);
@@ -899,7 +984,11 @@ impl Engine {
         let seen = self.last_seen.entry(r.node).or_insert(t);
         *seen = seen.max(t);
         let mut raised = Vec::new();
-        for (kind, detail) in self.detector.observe(r, t) {
+        let hits = self.detector.observe(r, t);
+        if self.is_disabled(Point::Node { node: r.node }) {
+            return raised; // the baseline follows; nothing is raised
+        }
+        for (kind, detail) in hits {
             let rec = Some(self.recommend(r.node));
             raised.extend(
                 self.book
@@ -948,7 +1037,10 @@ impl Engine {
         let lost: Vec<(u16, f64)> = self
             .last_seen
             .iter()
-            .filter(|(_, t)| now - **t > self.cfg.supervision_s)
+            .filter(|(n, t)| {
+                now - **t > self.cfg.supervision_s
+                    && !self.disabled.contains_key(&Point::Node { node: **n })
+            })
             .map(|(n, t)| (*n, *t))
             .collect();
         for (n, t) in lost {
@@ -1021,6 +1113,46 @@ impl Engine {
             _ => Kind::OutputFault,
         };
         self.book.raise((node, gw, kind), now, what, None)
+    }
+
+    /// Whether `point` is disabled.
+    pub fn is_disabled(&self, point: Point) -> bool {
+        self.disabled.contains_key(&point)
+    }
+
+    /// Disables `point` for `reason` (who and why, for the audit): the disablement event,
+    /// shown as its own condition and active again daily until the point is enabled.
+    pub fn disable(&mut self, point: Point, reason: String, now: f64) -> Result<Event, Error> {
+        if reason.trim().is_empty() {
+            return Err(Error::Inconsistent("a disablement needs a reason"));
+        }
+        if self.disabled.contains_key(&point) {
+            return Err(Error::Duplicate {
+                what: "disablement of",
+                name: point.to_string(),
+                detail: String::new(),
+            });
+        }
+        let e = self
+            .book
+            .raise(point.key(), now, reason, None)
+            .ok_or(Error::Inconsistent("a disablement event is already open"))?;
+        self.disabled.insert(point, e.id);
+        Ok(e)
+    }
+
+    /// Enables `point` again: its disablement event, cleared. A node's rules are re-armed, so
+    /// a condition present now raises its event.
+    pub fn enable(&mut self, point: Point, now: f64) -> Result<Event, Error> {
+        let id = self.disabled.remove(&point).ok_or_else(|| Error::Unknown {
+            what: "disablement of",
+            name: point.to_string(),
+            by: "enable".into(),
+        })?;
+        if let Point::Node { node } = point {
+            self.detector.rearm_all(node);
+        }
+        self.book.clear(id, now).ok_or(Error::NoOpenEvent { id })
     }
 
     /// An agent released at `node`: the latching supervisory event.
@@ -1315,6 +1447,70 @@ mod tests {
             e.book().open().find(|x| x.id == heat).unwrap().state,
             EventState::Silenced
         );
+    }
+
+    /// EN 54-2 disablement: a disabled node raises nothing (no alarm, no trouble, no
+    /// supervision), its condition is its own event, a daily reminder until enabled, a reset
+    /// cannot end it; enabled, the node's rules are re-armed.
+    #[test]
+    fn a_disabled_node_raises_nothing_until_enabled() {
+        let mut e = Engine::new(EngineConfig::default()).unwrap();
+        let p = Point::Node { node: 1 };
+        assert!(
+            e.disable(p, " ".into(), 0.0).is_err(),
+            "a reason is required"
+        );
+        let d = e
+            .disable(p, "detector cleaning (by ana)".into(), 0.0)
+            .unwrap();
+        assert_eq!(
+            (d.class, d.kind, d.node),
+            (Class::Disablement, Kind::Disabled, Some(1))
+        );
+        assert!(e.disable(p, "again".into(), 1.0).is_err());
+        assert!(matches!(
+            e.transition(d.id, EventState::Cleared, 1.0),
+            Err(Error::Transition { .. })
+        ));
+        let mut raised = Vec::new();
+        let mut hot = rec(1, 70.0, 1.0, 0.0, 0);
+        hot.battery_pct = Some(5);
+        for i in 0..10 {
+            let t = 2.0 * f64::from(i);
+            raised.extend(e.observe(&hot, t, t));
+        }
+        raised.extend(e.supervise(1_000.0)); // silent for 980 s: no node_lost either
+        assert!(raised.is_empty(), "{raised:?}");
+        // the daily reminder
+        e.transition(d.id, EventState::Acknowledged, 5.0).unwrap();
+        let r = e.supervise(86_405.0);
+        assert!(
+            r.iter()
+                .any(|x| x.id == d.id && x.state == EventState::Active),
+            "{r:?}"
+        );
+        // enabled: the heat still present alarms again after confirmation
+        let cleared = e.enable(p, 86_406.0).unwrap();
+        assert_eq!((cleared.id, cleared.state), (d.id, EventState::Cleared));
+        assert!(e.enable(p, 86_407.0).is_err());
+        let after: Vec<Kind> = (0..3)
+            .flat_map(|i| {
+                let t = 86_408.0 + 2.0 * f64::from(i);
+                e.observe(&hot, t, t)
+            })
+            .map(|x| x.kind)
+            .collect();
+        assert!(after.contains(&Kind::Heat), "{after:?}");
+        assert!(after.contains(&Kind::LowBattery), "{after:?}");
+        // restored after a restart from its open event
+        let mut e2 = Engine::new(EngineConfig::default()).unwrap();
+        let s = e2
+            .disable(Point::Speakers, "works (by bo)".into(), 0.0)
+            .unwrap();
+        let mut e3 = Engine::new(EngineConfig::default()).unwrap();
+        e3.restore(vec![s.clone()], s.id, vec![]);
+        assert!(e3.is_disabled(Point::Speakers));
+        assert_eq!(Point::of(&s), Some(Point::Speakers));
     }
 
     #[test]

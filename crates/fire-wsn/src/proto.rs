@@ -46,7 +46,7 @@ pub struct Reading {
 }
 
 /// An operator's command.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", tag = "cmd")]
 pub enum Command {
     /// Manual alarm: speaker on everywhere (`on`), or silence every alarm and stop the speaker.
@@ -75,6 +75,18 @@ pub enum Command {
         agent: Agent,
         /// Node address.
         node: u16,
+    },
+    /// Disable a point (a node's detection, the speakers, a node's release) until enabled.
+    Disable {
+        /// What.
+        point: crate::detect::Point,
+        /// Why (required; logged with who asked).
+        reason: String,
+    },
+    /// Enable a disabled point again.
+    Enable {
+        /// What.
+        point: crate::detect::Point,
     },
 }
 
@@ -225,6 +237,8 @@ pub enum NodeState {
     Offline,
     /// Another trouble (sensor fault, low battery).
     Trouble,
+    /// Its detection disabled by an operator.
+    Disabled,
     /// Nothing open.
     Normal,
 }
@@ -360,6 +374,8 @@ pub fn node_state<'a>(
             (Class::Supervisory, _) => NodeState::Supervisory,
             (Class::Trouble, Kind::NodeLost) => NodeState::Offline,
             (Class::Trouble, _) => NodeState::Trouble,
+            (Class::Disablement, Kind::Disabled) => NodeState::Disabled,
+            (Class::Disablement, _) => continue,
         };
         best = best.min(s);
     }

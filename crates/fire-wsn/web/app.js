@@ -13,9 +13,10 @@ const KINDS = {
   manual: 'Manual alarm', pre_alarm: 'Pre-alarm', extinguishing: 'Agent released',
   sensor_fault: 'Sensor fault', low_battery: 'Low battery', node_lost: 'Node not heard',
   gateway_lost: 'Gateway not heard', output_fault: 'Output failed', link_fault: 'Link test failed',
+  disabled: 'Detection disabled', output_disabled: 'Output disabled',
 };
-const CLASSES = { alarm: 'ALARM', pre_alarm: 'Pre-alarm', supervisory: 'Supervisory', trouble: 'Trouble' };
-const STATES = { normal: 'normal', pre_alarm: 'pre-alarm', alarm: 'alarm', supervisory: 'supervisory', trouble: 'trouble', offline: 'offline' };
+const CLASSES = { alarm: 'ALARM', pre_alarm: 'Pre-alarm', supervisory: 'Supervisory', trouble: 'Trouble', disablement: 'Disabled' };
+const STATES = { normal: 'normal', pre_alarm: 'pre-alarm', alarm: 'alarm', supervisory: 'supervisory', trouble: 'trouble', offline: 'offline', disabled: 'disabled' };
 
 function el(tag, attrs = {}, ...kids) {
   const e = document.createElement(tag);
@@ -121,6 +122,14 @@ const operator = () => S.role === 'operator';
 function eventButtons(e, ackLabel) {
   if (!operator()) return [];
   const out = [];
+  if (e.class === 'disablement') {
+    // a disablement ends only by enabling its point
+    const point = e.kind === 'disabled' ? { kind: 'node', node: e.node }
+      : e.node == null ? { kind: 'speakers' } : { kind: 'release', node: e.node };
+    if (e.state === 'active') out.push(cmdButton(ackLabel, { cmd: 'ack', id: e.id }, 'ack'));
+    out.push(cmdButton('Enable', { cmd: 'enable', point }, 'enable'));
+    return out;
+  }
   if (e.state === 'active') out.push(cmdButton(ackLabel, { cmd: 'ack', id: e.id }, 'ack'));
   if (e.state !== 'silenced') out.push(cmdButton('Silence', { cmd: 'silence', id: e.id }, 'silence'));
   out.push(cmdButton('Reset', { cmd: 'reset', id: e.id }, 'reset'));
@@ -245,6 +254,15 @@ function renderDetail() {
   if (operator()) {
     c.append(cmdButton('Release powder', { cmd: 'extinguish', agent: 'powder', node: n.node }, 'powder'),
       cmdButton('Release water', { cmd: 'extinguish', agent: 'water', node: n.node }, 'water'));
+    if (n.state === 'disabled') {
+      c.append(cmdButton('Enable node', { cmd: 'enable', point: { kind: 'node', node: n.node } }, 'enable'));
+    } else {
+      const b = el('button', { class: 'cmd disable', on: { click: () => {
+        const reason = prompt(`Disable node ${n.node}: why?`);
+        if (reason) command({ cmd: 'disable', point: { kind: 'node', node: n.node }, reason });
+      } } }, 'Disable node');
+      c.append(b);
+    }
   }
 }
 

@@ -6,7 +6,8 @@
 //!                  [--mural-nodes A,B,..] [--ca FILE | --plaintext] [--spool DIR] [--speed X] [--duration S] [--poll S] [--json]
 //! fire-wsn sim SCENARIO [--coordinator xbee|znp|paper] [--speed X] [--duration S] [--serial DEV [--baud B]]
 //! fire-wsn client watch --server ADDR [--user U] (--ca FILE | --plaintext) [--json]
-//! fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE) --server ADDR [--user U] (--ca FILE | --plaintext)
+//! fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE
+//!                         | disable (node N | speakers | release N) REASON… | enable (node N | speakers | release N)) --server ADDR [--user U] (--ca FILE | --plaintext)
 //! fire-wsn db stats --db FILE [--json]
 //! fire-wsn hash-password   (a password on stdin → its Argon2id PHC string)
 //! fire-wsn demo [--scenario NAME] [--coordinator xbee|znp|paper] [--duration S] [--speed X] [--http ADDR] [--json]
@@ -28,6 +29,7 @@ use core_math::validate::ParamGuard;
 use fire_wsn::client::Client;
 use fire_wsn::clock::Clock;
 use fire_wsn::demo::{self, DemoOptions};
+use fire_wsn::detect::Point;
 use fire_wsn::frame::Agent;
 use fire_wsn::gateway::{Gateway, GatewayConfig};
 use fire_wsn::mqtt::MqttConfig;
@@ -118,6 +120,7 @@ enum ClientVerb {
         json: bool,
     },
     /// Send one command: alarm on|off, ack ID, silence ID, reset ID, extinguish water|powder
+    /// NODE, disable node NODE|speakers|release NODE REASON…, enable node NODE|speakers|release
     /// NODE.
     Command {
         #[command(flatten)]
@@ -575,6 +578,25 @@ fn sim_cmd(
     })
 }
 
+/// `node N`, `speakers` or `release N` at the start of `w`: the point and the words after it.
+fn point_of<'a, 'b>(w: &'a [&'b str]) -> Result<(Point, &'a [&'b str]), String> {
+    let node = |s: &str| {
+        s.parse::<u16>()
+            .map_err(|_| format!("node `{s}`: expected an address 0-65535"))
+    };
+    Ok(match w {
+        ["node", n, rest @ ..] => (Point::Node { node: node(n)? }, rest),
+        ["speakers", rest @ ..] => (Point::Speakers, rest),
+        ["release", n, rest @ ..] => (Point::Release { node: node(n)? }, rest),
+        _ => {
+            return Err(format!(
+                "point `{}`: expected node NODE, speakers or release NODE",
+                w.join(" ")
+            ));
+        }
+    })
+}
+
 fn parse_command(words: &[String]) -> Result<Command, String> {
     let w: Vec<&str> = words.iter().map(String::as_str).collect();
     let id = |s: &str| {
@@ -587,6 +609,22 @@ fn parse_command(words: &[String]) -> Result<Command, String> {
         ["ack", i] => Command::Ack { id: id(i)? },
         ["silence", i] => Command::Silence { id: id(i)? },
         ["reset", i] => Command::Reset { id: id(i)? },
+        ["disable", rest @ ..] => {
+            let (point, why) = point_of(rest)?;
+            if why.is_empty() {
+                return Err(format!("disable {point}: give a reason after it"));
+            }
+            Command::Disable {
+                point,
+                reason: why.join(" "),
+            }
+        }
+        ["enable", rest @ ..] => match point_of(rest)? {
+            (point, []) => Command::Enable { point },
+            (point, more) => {
+                return Err(format!("enable {point}: unexpected `{}`", more.join(" ")));
+            }
+        },
         ["extinguish", agent, node] => Command::Extinguish {
             agent: match *agent {
                 "water" => Agent::Water,
@@ -599,7 +637,7 @@ fn parse_command(words: &[String]) -> Result<Command, String> {
         },
         _ => {
             return Err(format!(
-                "command `{}`: expected alarm on|off, ack ID, silence ID, reset ID or extinguish water|powder NODE",
+                "command `{}`: expected alarm on|off, ack ID, silence ID, reset ID, extinguish water|powder NODE, disable node NODE|speakers|release NODE REASON… or enable node NODE|speakers|release NODE",
                 w.join(" ")
             ));
         }

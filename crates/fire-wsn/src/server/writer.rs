@@ -19,7 +19,7 @@ use super::config::{Credentials, PlanNode};
 use super::jobs::{Acked, Job, Outbox, Published};
 use crate::Error;
 use crate::clock::Clock;
-use crate::detect::{Engine, EngineConfig, Event, EventState};
+use crate::detect::{Engine, EngineConfig, Event, EventState, Point};
 use crate::frame::{Agent, BROADCAST, Control, Record};
 use crate::proto::{
     self, Command, Down, LoggedCommand, NodeView, Reading, Role, Snapshot, node_state,
@@ -369,7 +369,44 @@ impl Writer {
                     detail: format!("alarm {}", if on { "on" } else { "off" }),
                 })
             }
+            Command::Disable { point, reason } => {
+                if reason.trim().is_empty() {
+                    return Outcome::Refuse(format!("disable {point}: give a reason"));
+                }
+                let why = format!("{} (by {peer})", reason.trim());
+                match self.engine.disable(point, why, now) {
+                    Ok(e) => {
+                        b.event(e);
+                        let cid = self.log(b, role_name, peer, text, "done", "");
+                        Outcome::Reply(Down::Result {
+                            ok: true,
+                            id: Some(cid),
+                            detail: format!("{point} disabled"),
+                        })
+                    }
+                    Err(e) => Outcome::Refuse(e.to_string()),
+                }
+            }
+            Command::Enable { point } => match self.engine.enable(point, now) {
+                Ok(e) => {
+                    b.event(e);
+                    if point == Point::Speakers {
+                        // the next batch drives them as the book says
+                        self.sounding = false;
+                    }
+                    let cid = self.log(b, role_name, peer, text, "done", "");
+                    Outcome::Reply(Down::Result {
+                        ok: true,
+                        id: Some(cid),
+                        detail: format!("{point} enabled"),
+                    })
+                }
+                Err(e) => Outcome::Refuse(e.to_string()),
+            },
             Command::Extinguish { agent, node } => {
+                if self.engine.is_disabled(Point::Release { node }) {
+                    return Outcome::Refuse(format!("the release at node {node} is disabled"));
+                }
                 if agent == Agent::Water && !self.engine.water_allowed(node) {
                     return Outcome::Refuse(format!(
                         "water refused at node {node}: a mural zone (use powder)"
@@ -687,6 +724,9 @@ impl Writer {
 
     /// Speaker follows the book: on when an alarm sounds, off when the last one is silenced.
     fn speaker(&mut self, b: &mut Batch) {
+        if self.engine.is_disabled(Point::Speakers) {
+            return;
+        }
         let sounding = self.engine.book().sounding();
         if sounding != self.sounding {
             self.sounding = sounding;

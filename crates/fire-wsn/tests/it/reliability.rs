@@ -394,3 +394,102 @@ fn a_killed_server_loses_no_acknowledged_reading() {
         );
     });
 }
+
+/// EN 54-2 disablements through the operators' protocol: a disabled node raises no alarm in a
+/// fire at it, the speakers stay quiet through a manual alarm while disabled, a release at a disabled output is
+/// refused; each is its own event naming who and why, a reset cannot end it, a viewer cannot
+/// disable; enabled again, the fire at the node alarms and the speakers sound.
+#[test]
+fn disablements_are_obeyed_audited_and_ended_only_by_enabling() {
+    use fire_wsn::detect::Point;
+    rt().block_on(async {
+        let site = Site::start("disable", ScenarioKind::Flaming, 20.0).await;
+        let addr = site.addr();
+        let origin = Scenario::new(ScenarioKind::Flaming, &Building::monastery()).origin;
+        let mut op = Client::connect(&addr, OPERATOR).await.unwrap();
+        let node = Point::Node { node: origin };
+        let mut viewer = Client::connect(&addr, VIEWER).await.unwrap();
+        let disable = |point, reason: &str| Command::Disable {
+            point,
+            reason: reason.into(),
+        };
+        assert!(viewer.command(disable(node, "no")).await.is_err());
+        assert!(
+            op.command(disable(node, "  ")).await.is_err(),
+            "a reason is required"
+        );
+        op.command(disable(node, "detector covered for works"))
+            .await
+            .unwrap();
+        op.command(disable(Point::Speakers, "night service"))
+            .await
+            .unwrap();
+        op.command(disable(Point::Release { node: origin }, "agent refill"))
+            .await
+            .unwrap();
+        let refused = op
+            .command(Command::Extinguish {
+                agent: Agent::Powder,
+                node: origin,
+            })
+            .await;
+        assert!(refused.unwrap_err().to_string().contains("disabled"));
+        // an alarm while the speakers are disabled: they are not driven
+        op.command(Command::Alarm { on: true }).await.unwrap();
+        let db = site.dir.join("fire.db");
+        let events = || Store::open_read_only(&db).unwrap().events().unwrap();
+        // the fire starts at 60 s: 60 simulated seconds of it at the disabled node
+        tokio::time::sleep(Duration::from_secs(6)).await;
+        let ev = events();
+        assert!(
+            !ev.iter()
+                .any(|e| e.class == Class::Alarm && e.node == Some(origin)),
+            "{ev:#?}"
+        );
+        let dis: Vec<_> = ev
+            .iter()
+            .filter(|e| e.class == Class::Disablement)
+            .collect();
+        assert_eq!(dis.len(), 3, "{dis:#?}");
+        assert!(
+            dis.iter().all(|e| e.detail.contains("(by operator")),
+            "{dis:#?}"
+        );
+        // a reset cannot end a disablement
+        let id = dis.iter().find(|e| e.kind == Kind::Disabled).unwrap().id;
+        assert!(op.command(Command::Reset { id }).await.is_err());
+        let cmds = Store::open_read_only(&db).unwrap().commands().unwrap();
+        assert!(
+            !cmds
+                .iter()
+                .any(|c| c.0 == "server" && c.1.contains("\"on\":true")),
+            "speakers driven while disabled: {cmds:#?}"
+        );
+        // enabled: the node alarms, the speakers sound
+        op.command(Command::Enable { point: node }).await.unwrap();
+        op.command(Command::Enable {
+            point: Point::Speakers,
+        })
+        .await
+        .unwrap();
+        let alarmed = || {
+            events()
+                .iter()
+                .any(|e| e.class == Class::Alarm && e.node == Some(origin))
+        };
+        assert!(wait_for(alarmed, 10.0).await, "no alarm after enabling");
+        let sounded = || {
+            Store::open_read_only(&db)
+                .unwrap()
+                .commands()
+                .unwrap()
+                .iter()
+                .any(|c| c.0 == "server" && c.1.contains("\"on\":true"))
+        };
+        assert!(
+            wait_for(sounded, 10.0).await,
+            "speakers not sounded after enabling"
+        );
+        site.stop().await;
+    });
+}
