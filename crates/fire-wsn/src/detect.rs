@@ -540,6 +540,20 @@ impl Default for Method {
     }
 }
 
+/// A zone: nodes an installer groups (a hall, a storeroom), shown together and disabled
+/// together; a mural zone's nodes never get water (`[[engine.zone]]` in the configuration).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Zone {
+    /// Its name (1-64 of `A-Z a-z 0-9 _ -`).
+    pub name: String,
+    /// Its nodes (at least one; a node is in at most one zone).
+    pub nodes: Vec<u16>,
+    /// It protects murals or relics: water is refused at its nodes (default false).
+    #[serde(default)]
+    pub mural: bool,
+}
+
 /// The engine's configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -558,8 +572,12 @@ pub struct EngineConfig {
     /// The server tests each gateway's path to its nodes this often, seconds (default 86,400:
     /// a daily self-test; a link test control frame that every node must acknowledge).
     pub link_test_s: f64,
-    /// Nodes protecting murals or relics: dry powder is recommended and water refused.
+    /// Nodes protecting murals or relics: dry powder is recommended and water refused (the
+    /// nodes of mural zones are added).
     pub mural_nodes: HashSet<u16>,
+    /// Zones (`[[engine.zone]]`; default none).
+    #[serde(rename = "zone")]
+    pub zones: Vec<Zone>,
 }
 
 impl Default for EngineConfig {
@@ -572,6 +590,7 @@ impl Default for EngineConfig {
             resound_s: 86_400.0,
             link_test_s: 86_400.0,
             mural_nodes: HashSet::new(),
+            zones: Vec::new(),
         }
     }
 }
@@ -612,7 +631,48 @@ impl EngineConfig {
                 reason: "must be 0-100",
             });
         }
-        Ok(self)
+        let mut of_node: BTreeMap<u16, &str> = BTreeMap::new();
+        for (k, z) in self.zones.iter().enumerate() {
+            if !crate::valid_name(&z.name) {
+                return Err(Error::InvalidName {
+                    what: "zone",
+                    name: z.name.clone(),
+                    rule: crate::NAME_RULE,
+                });
+            }
+            if self.zones[..k].iter().any(|o| o.name == z.name) {
+                return Err(Error::Duplicate {
+                    what: "zone",
+                    name: z.name.clone(),
+                    detail: String::new(),
+                });
+            }
+            if z.nodes.is_empty() {
+                return Err(Error::Unknown {
+                    what: "node",
+                    name: "(none listed)".into(),
+                    by: format!("zone `{}`", z.name),
+                });
+            }
+            for &n in &z.nodes {
+                if let Some(other) = of_node.insert(n, &z.name) {
+                    return Err(Error::Duplicate {
+                        what: "node",
+                        name: n.to_string(),
+                        detail: format!(": in zone `{other}` and zone `{}`", z.name),
+                    });
+                }
+            }
+        }
+        let mural: Vec<u16> = self
+            .zones
+            .iter()
+            .filter(|z| z.mural)
+            .flat_map(|z| z.nodes.iter().copied())
+            .collect();
+        let mut cfg = self;
+        cfg.mural_nodes.extend(mural);
+        Ok(cfg)
     }
 }
 
@@ -1115,6 +1175,16 @@ impl Engine {
         self.book.raise((node, gw, kind), now, what, None)
     }
 
+    /// The zone of `node`, if any.
+    pub fn zone_of(&self, node: u16) -> Option<&Zone> {
+        self.cfg.zones.iter().find(|z| z.nodes.contains(&node))
+    }
+
+    /// The zone named `name`.
+    pub fn zone(&self, name: &str) -> Option<&Zone> {
+        self.cfg.zones.iter().find(|z| z.name == name)
+    }
+
     /// Whether `point` is disabled.
     pub fn is_disabled(&self, point: Point) -> bool {
         self.disabled.contains_key(&point)
@@ -1511,6 +1581,44 @@ mod tests {
         e3.restore(vec![s.clone()], s.id, vec![]);
         assert!(e3.is_disabled(Point::Speakers));
         assert_eq!(Point::of(&s), Some(Point::Speakers));
+    }
+
+    #[test]
+    fn zones_are_validated_and_mural_zones_refuse_water() {
+        let zone = |name: &str, nodes: &[u16], mural| Zone {
+            name: name.into(),
+            nodes: nodes.to_vec(),
+            mural,
+        };
+        let with = |zones| {
+            Engine::new(EngineConfig {
+                zones,
+                ..EngineConfig::default()
+            })
+        };
+        let e = with(vec![
+            zone("hall", &[1, 2], true),
+            zone("store", &[3], false),
+        ])
+        .unwrap();
+        assert!(!e.water_allowed(2) && e.water_allowed(3));
+        assert_eq!(e.zone_of(2).map(|z| z.name.as_str()), Some("hall"));
+        assert!(e.zone_of(9).is_none());
+        for (zones, what) in [
+            (vec![zone("a b", &[1], false)], "zone name `a b`"),
+            (
+                vec![zone("a", &[1], false), zone("a", &[2], false)],
+                "zone `a` is configured twice",
+            ),
+            (vec![zone("a", &[], false)], "zone `a`: no node"),
+            (
+                vec![zone("a", &[1], false), zone("b", &[1], false)],
+                "node `1` is configured twice: in zone `a` and zone `b`",
+            ),
+        ] {
+            let err = with(zones).unwrap_err().to_string();
+            assert!(err.contains(what), "{err}");
+        }
     }
 
     #[test]

@@ -96,3 +96,11 @@ pub mod tls;
 pub mod tree;
 
 pub use error::{Error, NAME_RULE};
+
+/// Whether `name` follows [`NAME_RULE`] (sites, gateways, users, zones).
+pub(crate) fn valid_name(name: &str) -> bool {
+    (1..=64).contains(&name.len())
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+}

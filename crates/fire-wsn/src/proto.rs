@@ -88,6 +88,18 @@ pub enum Command {
         /// What.
         point: crate::detect::Point,
     },
+    /// Disable every node of a zone (each its own disablement, naming the zone).
+    DisableZone {
+        /// The zone's name.
+        zone: String,
+        /// Why (required).
+        reason: String,
+    },
+    /// Enable every disabled node of a zone.
+    EnableZone {
+        /// The zone's name.
+        zone: String,
+    },
 }
 
 /// What hello says.
@@ -340,15 +352,28 @@ pub struct Snapshot {
     pub refused: Vec<LoggedCommand>,
     /// Gateways connected now.
     pub gateways: Vec<String>,
+    /// Zones with the state of their worst node.
+    #[serde(default)]
+    pub zones: Vec<ZoneView>,
+}
+
+/// One zone in a [`Snapshot`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ZoneView {
+    /// Name.
+    pub name: String,
+    /// A mural zone (no water).
+    pub mural: bool,
+    /// Its nodes.
+    pub nodes: Vec<u16>,
+    /// The worst state among its nodes (`disabled` when every node is).
+    pub state: NodeState,
 }
 
 /// Whether `name` can name a site: 1-64 of `A-Z a-z 0-9 _ -` (it becomes part of MQTT topics
 /// and of a file name).
 pub fn valid_site(name: &str) -> bool {
-    (1..=64).contains(&name.len())
-        && name
-            .bytes()
-            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+    crate::valid_name(name)
 }
 
 /// The state of `node` (reporting through `gateway`) given the open events.

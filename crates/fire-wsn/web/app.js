@@ -194,6 +194,33 @@ function renderNodes() {
   }
 }
 
+function renderZones() {
+  const zones = S.snap.zones || [];
+  $('#zonebox').hidden = !zones.length;
+  const box = $('#zones');
+  // redraw only on a change: a button must not be replaced under the operator's finger
+  const sig = `${S.role}|${S.snap.site}|` + zones.map((z) => `${z.name}:${z.state}`).join(',');
+  if (box.dataset.sig === sig) return;
+  box.dataset.sig = sig;
+  box.replaceChildren();
+  for (const z of zones) {
+    const acts = [];
+    if (operator()) {
+      if (z.state === 'disabled') {
+        acts.push(cmdButton('Enable', { cmd: 'enable_zone', zone: z.name }, 'enable'));
+      } else {
+        acts.push(el('button', { class: 'cmd disable', on: { click: () => {
+          const reason = prompt(`Disable zone ${z.name}: why?`);
+          if (reason) command({ cmd: 'disable_zone', zone: z.name, reason });
+        } } }, 'Disable'));
+      }
+    }
+    box.append(el('div', { class: `node zone s-${z.state}`, 'data-zone': z.name, 'data-state': z.state },
+      el('b', {}, z.name + (z.mural ? ' (mural: no water)' : '')),
+      el('span', { class: 'state' }, STATES[z.state] || z.state), ` · nodes ${z.nodes.join(', ')}`, ...acts));
+  }
+}
+
 function renderPlan() {
   const placed = S.snap.nodes.filter((n) => n.pos);
   $('#planbox').hidden = !placed.length;
@@ -287,6 +314,7 @@ function render() {
   if (!S.snap) return;
   renderBanner();
   renderEvents();
+  renderZones();
   renderNodes();
   renderPlan();
   renderDetail();

@@ -7,7 +7,7 @@
 //! fire-wsn sim SCENARIO [--coordinator xbee|znp|paper] [--speed X] [--duration S] [--serial DEV [--baud B]]
 //! fire-wsn client watch --server ADDR [--user U] (--ca FILE | --plaintext) [--json]
 //! fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE
-//!                         | disable (node N | speakers | release N) REASON… | enable (node N | speakers | release N)) --server ADDR [--user U] (--ca FILE | --plaintext)
+//!                         | disable (node N | zone Z | speakers | release N) REASON… | enable (node N | zone Z | speakers | release N)) --server ADDR [--user U] (--ca FILE | --plaintext)
 //! fire-wsn db stats --db FILE [--json]
 //! fire-wsn hash-password   (a password on stdin → its Argon2id PHC string)
 //! fire-wsn demo [--scenario NAME] [--coordinator xbee|znp|paper] [--duration S] [--speed X] [--http ADDR] [--json]
@@ -120,8 +120,8 @@ enum ClientVerb {
         json: bool,
     },
     /// Send one command: alarm on|off, ack ID, silence ID, reset ID, extinguish water|powder
-    /// NODE, disable node NODE|speakers|release NODE REASON…, enable node NODE|speakers|release
-    /// NODE.
+    /// NODE, disable node NODE|zone NAME|speakers|release NODE REASON…, enable node
+    /// NODE|zone NAME|speakers|release NODE.
     Command {
         #[command(flatten)]
         link: ClientLink,
@@ -609,6 +609,18 @@ fn parse_command(words: &[String]) -> Result<Command, String> {
         ["ack", i] => Command::Ack { id: id(i)? },
         ["silence", i] => Command::Silence { id: id(i)? },
         ["reset", i] => Command::Reset { id: id(i)? },
+        ["disable", "zone", zone, why @ ..] => {
+            if why.is_empty() {
+                return Err(format!("disable zone {zone}: give a reason after it"));
+            }
+            Command::DisableZone {
+                zone: zone.to_string(),
+                reason: why.join(" "),
+            }
+        }
+        ["enable", "zone", zone] => Command::EnableZone {
+            zone: zone.to_string(),
+        },
         ["disable", rest @ ..] => {
             let (point, why) = point_of(rest)?;
             if why.is_empty() {
@@ -637,7 +649,7 @@ fn parse_command(words: &[String]) -> Result<Command, String> {
         },
         _ => {
             return Err(format!(
-                "command `{}`: expected alarm on|off, ack ID, silence ID, reset ID, extinguish water|powder NODE, disable node NODE|speakers|release NODE REASON… or enable node NODE|speakers|release NODE",
+                "command `{}`: expected alarm on|off, ack ID, silence ID, reset ID, extinguish water|powder NODE, disable node NODE|zone NAME|speakers|release NODE REASON… or enable node NODE|zone NAME|speakers|release NODE",
                 w.join(" ")
             ));
         }

@@ -490,6 +490,13 @@ operator = "o"
         let paper: FileConfig =
             toml::from_str("[engine.detection]\nmethod = \"paper\"\nflame = 200.0\n").unwrap();
         assert!(matches!(paper.engine.detection, Method::Fixed(t) if t.flame == 200.0));
+        let zoned: FileConfig = toml::from_str(
+            "[[engine.zone]]\nname = \"hall\"\nnodes = [1, 2]\nmural = true\n\
+             [[engine.zone]]\nname = \"store\"\nnodes = [3]\n",
+        )
+        .unwrap();
+        assert_eq!(zoned.engine.zones.len(), 2);
+        assert!(zoned.engine.zones[0].mural && !zoned.engine.zones[1].mural);
         for bad in [
             "[engine]\nsupervison_s = 1.0\n",
             "[engine.detection]\nmethod = \"improved\"\nconfrim = 2\n",

@@ -403,6 +403,49 @@ impl Writer {
                 }
                 Err(e) => Outcome::Refuse(e.to_string()),
             },
+            Command::DisableZone { zone, reason } => {
+                let Some(z) = self.engine.zone(&zone).cloned() else {
+                    return Outcome::Refuse(format!("no zone `{zone}`"));
+                };
+                if reason.trim().is_empty() {
+                    return Outcome::Refuse(format!("disable zone {zone}: give a reason"));
+                }
+                let why = format!("zone {zone}: {} (by {peer})", reason.trim());
+                let mut n = 0;
+                for node in z.nodes {
+                    let p = Point::Node { node };
+                    if !self.engine.is_disabled(p)
+                        && let Ok(e) = self.engine.disable(p, why.clone(), now)
+                    {
+                        b.event(e);
+                        n += 1;
+                    }
+                }
+                let cid = self.log(b, role_name, peer, text, "done", "");
+                Outcome::Reply(Down::Result {
+                    ok: true,
+                    id: Some(cid),
+                    detail: format!("zone {zone}: {n} nodes disabled"),
+                })
+            }
+            Command::EnableZone { zone } => {
+                let Some(z) = self.engine.zone(&zone).cloned() else {
+                    return Outcome::Refuse(format!("no zone `{zone}`"));
+                };
+                let mut n = 0;
+                for node in z.nodes {
+                    if let Ok(e) = self.engine.enable(Point::Node { node }, now) {
+                        b.event(e);
+                        n += 1;
+                    }
+                }
+                let cid = self.log(b, role_name, peer, text, "done", "");
+                Outcome::Reply(Down::Result {
+                    ok: true,
+                    id: Some(cid),
+                    detail: format!("zone {zone}: {n} nodes enabled"),
+                })
+            }
             Command::Extinguish { agent, node } => {
                 if self.engine.is_disabled(Point::Release { node }) {
                     return Outcome::Refuse(format!("the release at node {node} is disabled"));
@@ -696,7 +739,38 @@ impl Writer {
         }
         let mut gateways: Vec<String> = self.gateways.keys().cloned().collect();
         gateways.sort();
+        let zones = self
+            .engine
+            .config()
+            .zones
+            .iter()
+            .map(|z| {
+                let states: Vec<proto::NodeState> = z
+                    .nodes
+                    .iter()
+                    .map(|n| {
+                        nodes
+                            .get(n)
+                            .map_or_else(|| node_state(*n, "", &events), |v| v.state)
+                    })
+                    .collect();
+                let all_off = states.iter().all(|s| *s == proto::NodeState::Disabled);
+                let worst = states
+                    .iter()
+                    .copied()
+                    .filter(|s| all_off || *s != proto::NodeState::Disabled)
+                    .min()
+                    .unwrap_or(proto::NodeState::Normal);
+                proto::ZoneView {
+                    name: z.name.clone(),
+                    mural: z.mural,
+                    nodes: z.nodes.clone(),
+                    state: worst,
+                }
+            })
+            .collect();
         Snapshot {
+            zones,
             site: self.site.clone(),
             now,
             nodes: nodes.into_values().collect(),

@@ -493,3 +493,103 @@ fn disablements_are_obeyed_audited_and_ended_only_by_enabling() {
         site.stop().await;
     });
 }
+
+/// Zones: the snapshot shows each zone with its worst node (a fire's alarm), a mural zone
+/// refuses water at its nodes, and a zone is disabled and enabled at once (each node its own
+/// disablement naming the zone); an unknown zone is refused.
+#[test]
+fn zones_show_their_worst_node_and_disable_together() {
+    use fire_wsn::detect::Zone;
+    rt().block_on(async {
+        let b = Building::monastery();
+        let origin = Scenario::new(ScenarioKind::Flaming, &b).origin;
+        let others: Vec<u16> = b
+            .nodes
+            .iter()
+            .map(|n| n.addr)
+            .filter(|a| *a != origin)
+            .collect();
+        let site = Site::start_with("zones", ScenarioKind::Flaming, 20.0, |cfg| {
+            cfg.http = Some("127.0.0.1:0".into());
+            cfg.engine.zones = vec![
+                Zone {
+                    name: "fire-hall".into(),
+                    nodes: vec![origin],
+                    mural: true,
+                },
+                Zone {
+                    name: "store".into(),
+                    nodes: others[..3].to_vec(),
+                    mural: false,
+                },
+            ];
+        })
+        .await;
+        let addr = site.addr();
+        let http_addr = site.server.http_addr().unwrap().to_string();
+        let mut op = Client::connect(&addr, OPERATOR).await.unwrap();
+        // the mural zone refuses water whatever mural_nodes says
+        let water = op
+            .command(Command::Extinguish {
+                agent: Agent::Water,
+                node: origin,
+            })
+            .await;
+        let why = water.unwrap_err().to_string();
+        assert!(why.contains("mural zone"), "{why}");
+        let zone_state = |name: &str| {
+            let (st, snap) =
+                crate::browser::http(&http_addr, "GET", "/api/snapshot", None, Some(OPERATOR));
+            assert_eq!(st, 200);
+            snap["zones"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|z| z["name"] == name)
+                .map(|z| z["state"].as_str().unwrap().to_string())
+                .unwrap()
+        };
+        let hall_alarm = || zone_state("fire-hall") == "alarm";
+        assert!(
+            wait_for(hall_alarm, 15.0).await,
+            "{}",
+            zone_state("fire-hall")
+        );
+        assert_eq!(zone_state("store"), "normal");
+        // a zone disabled and enabled at once
+        let refused = op
+            .command(Command::DisableZone {
+                zone: "nowhere".into(),
+                reason: "x".into(),
+            })
+            .await;
+        assert!(refused.unwrap_err().to_string().contains("no zone"));
+        op.command(Command::DisableZone {
+            zone: "store".into(),
+            reason: "roof works".into(),
+        })
+        .await
+        .unwrap();
+        assert_eq!(zone_state("store"), "disabled");
+        let db = site.dir.join("fire.db");
+        let dis: Vec<_> = Store::open_read_only(&db)
+            .unwrap()
+            .events()
+            .unwrap()
+            .into_iter()
+            .filter(|e| e.kind == Kind::Disabled)
+            .collect();
+        assert_eq!(dis.len(), 3, "{dis:#?}");
+        assert!(
+            dis.iter()
+                .all(|e| e.detail.starts_with("zone store: roof works (by "))
+        );
+        op.command(Command::EnableZone {
+            zone: "store".into(),
+        })
+        .await
+        .unwrap();
+        assert_ne!(zone_state("store"), "disabled");
+        site.stop().await;
+    });
+}
