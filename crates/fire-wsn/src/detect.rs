@@ -99,6 +99,9 @@ pub enum Kind {
     Disabled,
     /// An output is disabled by an operator ([`Point::Speakers`], [`Point::Release`]).
     OutputDisabled,
+    /// A zone in test mode (walk test): its alarms and troubles are logged and reset at once
+    /// (the event's `gateway` field names the zone).
+    WalkTest,
 }
 
 impl Kind {
@@ -116,6 +119,7 @@ impl Kind {
                 Class::Trouble
             }
             Disabled | OutputDisabled => Class::Disablement,
+            WalkTest => Class::Test,
         }
     }
 
@@ -142,6 +146,8 @@ pub enum Class {
     Trouble,
     /// A point or output an operator disabled (EN 54-2's disablement condition).
     Disablement,
+    /// A zone under test (EN 54-2's test condition).
+    Test,
 }
 
 /// What an operator can disable: a node's detection, the speakers, a node's extinguishing
@@ -903,7 +909,8 @@ impl Book {
     pub fn transition(&mut self, id: i64, to: EventState, t: f64) -> Result<Event, Error> {
         let e = self.open.get_mut(&id).ok_or(Error::NoOpenEvent { id })?;
         // a disablement ends only by enabling its point
-        let allowed = !(e.class == Class::Disablement && to == EventState::Cleared)
+        let allowed = !(matches!(e.class, Class::Disablement | Class::Test)
+            && to == EventState::Cleared)
             && matches!(
                 (e.state, to),
                 (EventState::Active, EventState::Acknowledged)
@@ -936,7 +943,7 @@ impl Book {
             .any(|e| e.class == Class::Alarm && e.state != EventState::Silenced)
     }
 
-    /// Ends a disablement: the event cleared.
+    /// Ends a disablement or a test, or resets a walk test's event: the event cleared.
     fn clear(&mut self, id: i64, t: f64) -> Option<Event> {
         let mut e = self.open.remove(&id)?;
         e.state = EventState::Cleared;
@@ -986,6 +993,8 @@ pub struct Engine {
     gateways: BTreeMap<String, f64>,
     /// Disabled points and their events.
     disabled: BTreeMap<Point, i64>,
+    /// Zones in test mode and their events.
+    testing: BTreeMap<String, i64>,
 }
 
 impl Engine {
@@ -999,6 +1008,7 @@ impl Engine {
             last_seen: BTreeMap::new(),
             gateways: BTreeMap::new(),
             disabled: BTreeMap::new(),
+            testing: BTreeMap::new(),
         })
     }
 
@@ -1015,9 +1025,12 @@ impl Engine {
     /// Restores open events and the nodes' last readings after a restart (at `now`: a node
     /// last heard before the restart is supervised from then).
     pub fn restore(&mut self, events: Vec<Event>, max_id: i64, last_seen: Vec<(u16, f64)>) {
-        for e in &events {
-            if let Some(p) = Point::of(e).filter(|_| e.state != EventState::Cleared) {
+        for e in events.iter().filter(|e| e.state != EventState::Cleared) {
+            if let Some(p) = Point::of(e) {
                 self.disabled.insert(p, e.id);
+            }
+            if let (Kind::WalkTest, Some(z)) = (e.kind, &e.gateway) {
+                self.testing.insert(z.clone(), e.id);
             }
         }
         self.book.restore(events, max_id);
@@ -1082,7 +1095,61 @@ impl Engine {
                 None,
             ));
         }
+        if let Some(zone) = self.zone_of(r.node).map(|z| z.name.clone())
+            && self.testing.contains_key(&zone)
+        {
+            // walk test: logged, reset at once (nothing stays open, so nothing sounds), and
+            // re-armed for the next device tested
+            for e in &mut raised {
+                if let Some(done) = self.book.clear(e.id, now) {
+                    *e = done;
+                    e.detail = format!("walk test of zone {zone}: {}", e.detail);
+                }
+                self.detector.rearm(r.node, e.kind);
+            }
+        }
         raised
+    }
+
+    /// Puts `zone` in test mode (walk test) for `reason`: the test condition's event. While
+    /// it lasts every alarm and trouble of the zone's nodes is logged and reset at once, so
+    /// it drives no output.
+    pub fn start_test(&mut self, zone: &str, reason: String, now: f64) -> Result<Event, Error> {
+        if self.zone(zone).is_none() {
+            return Err(Error::Unknown {
+                what: "zone",
+                name: zone.to_string(),
+                by: "test".into(),
+            });
+        }
+        if self.testing.contains_key(zone) {
+            return Err(Error::Duplicate {
+                what: "walk test of zone",
+                name: zone.to_string(),
+                detail: String::new(),
+            });
+        }
+        let e = self
+            .book
+            .raise(
+                (None, Some(zone.to_string()), Kind::WalkTest),
+                now,
+                reason,
+                None,
+            )
+            .ok_or(Error::Inconsistent("a walk test event is already open"))?;
+        self.testing.insert(zone.to_string(), e.id);
+        Ok(e)
+    }
+
+    /// Ends `zone`'s test mode: its event, cleared.
+    pub fn end_test(&mut self, zone: &str, now: f64) -> Result<Event, Error> {
+        let id = self.testing.remove(zone).ok_or_else(|| Error::Unknown {
+            what: "walk test of zone",
+            name: zone.to_string(),
+            by: "end of test".into(),
+        })?;
+        self.book.clear(id, now).ok_or(Error::NoOpenEvent { id })
     }
 
     /// A sign of life from a gateway.
@@ -1619,6 +1686,87 @@ mod tests {
             let err = with(zones).unwrap_err().to_string();
             assert!(err.contains(what), "{err}");
         }
+    }
+
+    /// EN 54-2 test condition: a zone's walk test logs each alarm and trouble and resets it
+    /// at once (nothing stays open, nothing sounds), each device fires again when tested
+    /// again, other zones are untouched; a reset cannot end the test, ending it restores
+    /// normal alarms.
+    #[test]
+    fn a_walk_test_logs_and_resets_and_sounds_nothing() {
+        let mut e = Engine::new(EngineConfig {
+            zones: vec![Zone {
+                name: "hall".into(),
+                nodes: vec![1],
+                mural: false,
+            }],
+            ..EngineConfig::default()
+        })
+        .unwrap();
+        assert!(e.start_test("nowhere", "x".into(), 0.0).is_err());
+        let t = e
+            .start_test("hall", "annual test (by ana)".into(), 0.0)
+            .unwrap();
+        assert_eq!((t.class, t.gateway.as_deref()), (Class::Test, Some("hall")));
+        assert!(e.start_test("hall", "again".into(), 0.0).is_err());
+        assert!(e.transition(t.id, EventState::Cleared, 1.0).is_err());
+        let hot = rec(1, 70.0, 1.0, 0.0, 0);
+        let mut logged = Vec::new();
+        for i in 0..3 {
+            let t = 2.0 * f64::from(i);
+            logged.extend(e.observe(&hot, t, t));
+        }
+        let heat: Vec<&Event> = logged.iter().filter(|x| x.kind == Kind::Heat).collect();
+        assert_eq!(heat.len(), 1, "{logged:?}");
+        assert_eq!(heat[0].state, EventState::Cleared);
+        assert!(heat[0].detail.starts_with("walk test of zone hall: "));
+        assert!(!e.book().sounding());
+        assert!(e.book().open().all(|x| x.kind == Kind::WalkTest));
+        // tested again (cool, then hot): logged again
+        for i in 3..6 {
+            let t = 2.0 * f64::from(i);
+            e.observe(&rec(1, 20.0, 1.0, 0.0, 0), t, t);
+        }
+        let again: Vec<Event> = (6..9)
+            .flat_map(|i| {
+                let t = 2.0 * f64::from(i);
+                e.observe(&hot, t, t)
+            })
+            .collect();
+        assert!(
+            again
+                .iter()
+                .any(|x| x.kind == Kind::Heat && x.state == EventState::Cleared)
+        );
+        // a node outside the zone alarms as usual
+        let out: Vec<Event> = (0..3)
+            .flat_map(|i| {
+                let t = 20.0 + 2.0 * f64::from(i);
+                e.observe(&rec(2, 70.0, 1.0, 0.0, 0), t, t)
+            })
+            .collect();
+        assert!(
+            out.iter()
+                .any(|x| x.kind == Kind::Heat && x.state == EventState::Active)
+        );
+        // ended: the zone alarms for real
+        assert_eq!(e.end_test("hall", 30.0).unwrap().state, EventState::Cleared);
+        assert!(e.end_test("hall", 30.0).is_err());
+        let real: Vec<Event> = (0..3)
+            .flat_map(|i| {
+                let t = 40.0 + 2.0 * f64::from(i);
+                e.observe(
+                    &rec(1, 20.0 + 50.0 * f64::from(i.min(1)), 1.0, 0.0, 0),
+                    t,
+                    t,
+                )
+            })
+            .collect();
+        assert!(
+            real.iter()
+                .any(|x| x.kind == Kind::Heat && x.state == EventState::Active),
+            "{real:?}"
+        );
     }
 
     #[test]

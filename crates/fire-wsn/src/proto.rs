@@ -100,6 +100,17 @@ pub enum Command {
         /// The zone's name.
         zone: String,
     },
+    /// Put a zone in test mode (walk test) or end it: while on, every alarm and trouble of its
+    /// nodes is logged and reset at once, and drives no output.
+    Test {
+        /// The zone's name.
+        zone: String,
+        /// Start (true) or end.
+        on: bool,
+        /// Why (required to start).
+        #[serde(default)]
+        reason: String,
+    },
 }
 
 /// What hello says.
@@ -400,7 +411,7 @@ pub fn node_state<'a>(
             (Class::Trouble, Kind::NodeLost) => NodeState::Offline,
             (Class::Trouble, _) => NodeState::Trouble,
             (Class::Disablement, Kind::Disabled) => NodeState::Disabled,
-            (Class::Disablement, _) => continue,
+            (Class::Disablement | Class::Test, _) => continue,
         };
         best = best.min(s);
     }

@@ -13,9 +13,9 @@ const KINDS = {
   manual: 'Manual alarm', pre_alarm: 'Pre-alarm', extinguishing: 'Agent released',
   sensor_fault: 'Sensor fault', low_battery: 'Low battery', node_lost: 'Node not heard',
   gateway_lost: 'Gateway not heard', output_fault: 'Output failed', link_fault: 'Link test failed',
-  disabled: 'Detection disabled', output_disabled: 'Output disabled',
+  disabled: 'Detection disabled', output_disabled: 'Output disabled', walk_test: 'Walk test',
 };
-const CLASSES = { alarm: 'ALARM', pre_alarm: 'Pre-alarm', supervisory: 'Supervisory', trouble: 'Trouble', disablement: 'Disabled' };
+const CLASSES = { alarm: 'ALARM', pre_alarm: 'Pre-alarm', supervisory: 'Supervisory', trouble: 'Trouble', disablement: 'Disabled', test: 'Test' };
 const STATES = { normal: 'normal', pre_alarm: 'pre-alarm', alarm: 'alarm', supervisory: 'supervisory', trouble: 'trouble', offline: 'offline', disabled: 'disabled' };
 
 function el(tag, attrs = {}, ...kids) {
@@ -70,6 +70,7 @@ function nodeLabel(n) {
 
 function where(e) {
   if (e.node != null) return nodeLabel(e.node);
+  if (e.kind === 'walk_test') return `zone ${e.gateway}`;
   if (e.gateway) return `gateway ${e.gateway}`;
   return 'whole site';
 }
@@ -122,6 +123,10 @@ const operator = () => S.role === 'operator';
 function eventButtons(e, ackLabel) {
   if (!operator()) return [];
   const out = [];
+  if (e.class === 'test') {
+    out.push(cmdButton('End test', { cmd: 'test', zone: e.gateway, on: false }, 'endtest'));
+    return out;
+  }
   if (e.class === 'disablement') {
     // a disablement ends only by enabling its point
     const point = e.kind === 'disabled' ? { kind: 'node', node: e.node }
@@ -206,6 +211,13 @@ function renderZones() {
   for (const z of zones) {
     const acts = [];
     if (operator()) {
+      const testing = S.snap.events.some((e) => e.kind === 'walk_test' && e.gateway === z.name);
+      if (!testing) {
+        acts.push(el('button', { class: 'cmd test', on: { click: () => {
+          const reason = prompt(`Walk test of zone ${z.name}: why?`);
+          if (reason) command({ cmd: 'test', zone: z.name, on: true, reason });
+        } } }, 'Walk test'));
+      }
       if (z.state === 'disabled') {
         acts.push(cmdButton('Enable', { cmd: 'enable_zone', zone: z.name }, 'enable'));
       } else {

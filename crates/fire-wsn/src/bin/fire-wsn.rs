@@ -7,7 +7,8 @@
 //! fire-wsn sim SCENARIO [--coordinator xbee|znp|paper] [--speed X] [--duration S] [--serial DEV [--baud B]]
 //! fire-wsn client watch --server ADDR [--user U] (--ca FILE | --plaintext) [--json]
 //! fire-wsn client command (alarm on|off | ack ID | silence ID | reset ID | extinguish water|powder NODE
-//!                         | disable (node N | zone Z | speakers | release N) REASON… | enable (node N | zone Z | speakers | release N)) --server ADDR [--user U] (--ca FILE | --plaintext)
+//!                         | disable (node N | zone Z | speakers | release N) REASON… | enable (node N | zone Z | speakers | release N)
+//!                         | test zone Z (on REASON… | off)) --server ADDR [--user U] (--ca FILE | --plaintext)
 //! fire-wsn db stats --db FILE [--json]
 //! fire-wsn hash-password   (a password on stdin → its Argon2id PHC string)
 //! fire-wsn demo [--scenario NAME] [--coordinator xbee|znp|paper] [--duration S] [--speed X] [--http ADDR] [--json]
@@ -121,7 +122,7 @@ enum ClientVerb {
     },
     /// Send one command: alarm on|off, ack ID, silence ID, reset ID, extinguish water|powder
     /// NODE, disable node NODE|zone NAME|speakers|release NODE REASON…, enable node
-    /// NODE|zone NAME|speakers|release NODE.
+    /// NODE|zone NAME|speakers|release NODE, test zone NAME on REASON…|off.
     Command {
         #[command(flatten)]
         link: ClientLink,
@@ -621,6 +622,21 @@ fn parse_command(words: &[String]) -> Result<Command, String> {
         ["enable", "zone", zone] => Command::EnableZone {
             zone: zone.to_string(),
         },
+        ["test", "zone", zone, "on", why @ ..] => {
+            if why.is_empty() {
+                return Err(format!("test zone {zone} on: give a reason after it"));
+            }
+            Command::Test {
+                zone: zone.to_string(),
+                on: true,
+                reason: why.join(" "),
+            }
+        }
+        ["test", "zone", zone, "off"] => Command::Test {
+            zone: zone.to_string(),
+            on: false,
+            reason: String::new(),
+        },
         ["disable", rest @ ..] => {
             let (point, why) = point_of(rest)?;
             if why.is_empty() {
@@ -649,7 +665,7 @@ fn parse_command(words: &[String]) -> Result<Command, String> {
         },
         _ => {
             return Err(format!(
-                "command `{}`: expected alarm on|off, ack ID, silence ID, reset ID, extinguish water|powder NODE, disable node NODE|zone NAME|speakers|release NODE REASON… or enable node NODE|zone NAME|speakers|release NODE",
+                "command `{}`: expected alarm on|off, ack ID, silence ID, reset ID, extinguish water|powder NODE, disable node NODE|zone NAME|speakers|release NODE REASON…, enable node NODE|zone NAME|speakers|release NODE or test zone NAME on REASON…|off",
                 w.join(" ")
             ));
         }

@@ -446,6 +446,32 @@ impl Writer {
                     detail: format!("zone {zone}: {n} nodes enabled"),
                 })
             }
+            Command::Test { zone, on, reason } => {
+                let r = if on {
+                    if reason.trim().is_empty() {
+                        return Outcome::Refuse(format!("test zone {zone}: give a reason"));
+                    }
+                    let why = format!("{} (by {peer})", reason.trim());
+                    self.engine.start_test(&zone, why, now)
+                } else {
+                    self.engine.end_test(&zone, now)
+                };
+                match r {
+                    Ok(e) => {
+                        b.event(e);
+                        let cid = self.log(b, role_name, peer, text, "done", "");
+                        Outcome::Reply(Down::Result {
+                            ok: true,
+                            id: Some(cid),
+                            detail: format!(
+                                "walk test of zone {zone} {}",
+                                if on { "started" } else { "ended" }
+                            ),
+                        })
+                    }
+                    Err(e) => Outcome::Refuse(e.to_string()),
+                }
+            }
             Command::Extinguish { agent, node } => {
                 if self.engine.is_disabled(Point::Release { node }) {
                     return Outcome::Refuse(format!("the release at node {node} is disabled"));

@@ -495,8 +495,9 @@ fn disablements_are_obeyed_audited_and_ended_only_by_enabling() {
 }
 
 /// Zones: the snapshot shows each zone with its worst node (a fire's alarm), a mural zone
-/// refuses water at its nodes, and a zone is disabled and enabled at once (each node its own
-/// disablement naming the zone); an unknown zone is refused.
+/// refuses water at its nodes, a zone is disabled and enabled at once (each node its own
+/// disablement naming the zone), an unknown zone is refused, and a walk test is started and
+/// ended by the operator (a reset cannot end it).
 #[test]
 fn zones_show_their_worst_node_and_disable_together() {
     use fire_wsn::detect::Zone;
@@ -590,6 +591,32 @@ fn zones_show_their_worst_node_and_disable_together() {
         .await
         .unwrap();
         assert_ne!(zone_state("store"), "disabled");
+        // a walk test: its own event, which a reset cannot end, ended by the operator
+        let test = |on, reason: &str| Command::Test {
+            zone: "store".into(),
+            on,
+            reason: reason.into(),
+        };
+        assert!(
+            op.command(test(true, "")).await.is_err(),
+            "a reason is required"
+        );
+        op.command(test(true, "annual walk test")).await.unwrap();
+        let walk = Store::open_read_only(&db)
+            .unwrap()
+            .events()
+            .unwrap()
+            .into_iter()
+            .find(|e| e.kind == Kind::WalkTest)
+            .unwrap();
+        assert_eq!(walk.class, Class::Test);
+        assert!(walk.detail.starts_with("annual walk test (by "), "{walk:?}");
+        assert!(op.command(Command::Reset { id: walk.id }).await.is_err());
+        op.command(test(false, "")).await.unwrap();
+        assert!(
+            op.command(test(false, "")).await.is_err(),
+            "not in test any more"
+        );
         site.stop().await;
     });
 }
