@@ -342,12 +342,13 @@ impl Writer {
                 match self.engine.transition(id, to, now) {
                     Ok(e) => {
                         b.event(e);
-                        let cid = self.log(b, role_name, peer, text, "done", "");
-                        Outcome::Reply(Down::Result {
-                            ok: true,
-                            id: Some(cid),
-                            detail: format!("event {id} {to:?}").to_lowercase(),
-                        })
+                        self.done(
+                            b,
+                            role_name,
+                            peer,
+                            text,
+                            format!("event {id} {to:?}").to_lowercase(),
+                        )
                     }
                     Err(e) => Outcome::Refuse(e.to_string()),
                 }
@@ -370,19 +371,14 @@ impl Writer {
                 })
             }
             Command::Disable { point, reason } => {
-                if reason.trim().is_empty() {
-                    return Outcome::Refuse(format!("disable {point}: give a reason"));
-                }
-                let why = format!("{} (by {peer})", reason.trim());
+                let why = match audited(&reason, &format!("disable {point}"), peer) {
+                    Ok(w) => w,
+                    Err(o) => return o,
+                };
                 match self.engine.disable(point, why, now) {
                     Ok(e) => {
                         b.event(e);
-                        let cid = self.log(b, role_name, peer, text, "done", "");
-                        Outcome::Reply(Down::Result {
-                            ok: true,
-                            id: Some(cid),
-                            detail: format!("{point} disabled"),
-                        })
+                        self.done(b, role_name, peer, text, format!("{point} disabled"))
                     }
                     Err(e) => Outcome::Refuse(e.to_string()),
                 }
@@ -394,12 +390,7 @@ impl Writer {
                         // the next batch drives them as the book says
                         self.sounding = false;
                     }
-                    let cid = self.log(b, role_name, peer, text, "done", "");
-                    Outcome::Reply(Down::Result {
-                        ok: true,
-                        id: Some(cid),
-                        detail: format!("{point} enabled"),
-                    })
+                    self.done(b, role_name, peer, text, format!("{point} enabled"))
                 }
                 Err(e) => Outcome::Refuse(e.to_string()),
             },
@@ -407,10 +398,10 @@ impl Writer {
                 let Some(z) = self.engine.zone(&zone).cloned() else {
                     return Outcome::Refuse(format!("no zone `{zone}`"));
                 };
-                if reason.trim().is_empty() {
-                    return Outcome::Refuse(format!("disable zone {zone}: give a reason"));
-                }
-                let why = format!("zone {zone}: {} (by {peer})", reason.trim());
+                let why = match audited(&reason, &format!("disable zone {zone}"), peer) {
+                    Ok(w) => format!("zone {zone}: {w}"),
+                    Err(o) => return o,
+                };
                 let mut n = 0;
                 for node in z.nodes {
                     let p = Point::Node { node };
@@ -421,12 +412,13 @@ impl Writer {
                         n += 1;
                     }
                 }
-                let cid = self.log(b, role_name, peer, text, "done", "");
-                Outcome::Reply(Down::Result {
-                    ok: true,
-                    id: Some(cid),
-                    detail: format!("zone {zone}: {n} nodes disabled"),
-                })
+                self.done(
+                    b,
+                    role_name,
+                    peer,
+                    text,
+                    format!("zone {zone}: {n} nodes disabled"),
+                )
             }
             Command::EnableZone { zone } => {
                 let Some(z) = self.engine.zone(&zone).cloned() else {
@@ -439,19 +431,20 @@ impl Writer {
                         n += 1;
                     }
                 }
-                let cid = self.log(b, role_name, peer, text, "done", "");
-                Outcome::Reply(Down::Result {
-                    ok: true,
-                    id: Some(cid),
-                    detail: format!("zone {zone}: {n} nodes enabled"),
-                })
+                self.done(
+                    b,
+                    role_name,
+                    peer,
+                    text,
+                    format!("zone {zone}: {n} nodes enabled"),
+                )
             }
             Command::Test { zone, on, reason } => {
                 let r = if on {
-                    if reason.trim().is_empty() {
-                        return Outcome::Refuse(format!("test zone {zone}: give a reason"));
-                    }
-                    let why = format!("{} (by {peer})", reason.trim());
+                    let why = match audited(&reason, &format!("test zone {zone}"), peer) {
+                        Ok(w) => w,
+                        Err(o) => return o,
+                    };
                     self.engine.start_test(&zone, why, now)
                 } else {
                     self.engine.end_test(&zone, now)
@@ -459,15 +452,16 @@ impl Writer {
                 match r {
                     Ok(e) => {
                         b.event(e);
-                        let cid = self.log(b, role_name, peer, text, "done", "");
-                        Outcome::Reply(Down::Result {
-                            ok: true,
-                            id: Some(cid),
-                            detail: format!(
+                        self.done(
+                            b,
+                            role_name,
+                            peer,
+                            text,
+                            format!(
                                 "walk test of zone {zone} {}",
                                 if on { "started" } else { "ended" }
                             ),
-                        })
+                        )
                     }
                     Err(e) => Outcome::Refuse(e.to_string()),
                 }
@@ -495,6 +489,23 @@ impl Writer {
                 }
             }
         }
+    }
+
+    /// A command carried out: logged as done, and its reply.
+    fn done(
+        &mut self,
+        b: &mut Batch,
+        role_name: &str,
+        peer: &str,
+        text: &str,
+        detail: String,
+    ) -> Outcome {
+        let cid = self.log(b, role_name, peer, text, "done", "");
+        Outcome::Reply(Down::Result {
+            ok: true,
+            id: Some(cid),
+            detail,
+        })
     }
 
     /// The mark of `gateway` in `epoch`: kept in memory, read from the database the first
@@ -897,6 +908,14 @@ impl Writer {
                 }
             }
         }
+    }
+}
+
+/// `reason (by peer)` for the audit, or the refusal of `what` without a reason.
+fn audited(reason: &str, what: &str, peer: &str) -> Result<String, Outcome> {
+    match reason.trim() {
+        "" => Err(Outcome::Refuse(format!("{what}: give a reason"))),
+        r => Ok(format!("{r} (by {peer})")),
     }
 }
 
