@@ -204,15 +204,15 @@ function renderZones() {
   $('#zonebox').hidden = !zones.length;
   const box = $('#zones');
   // redraw only on a change: a button must not be replaced under the operator's finger
-  const sig = `${S.role}|${S.snap.site}|` + zones.map((z) => `${z.name}:${z.state}`).join(',');
+  const testing = (z) => S.snap.events.some((e) => e.kind === 'walk_test' && e.gateway === z.name);
+  const sig = `${S.role}|${S.snap.site}|` + zones.map((z) => `${z.name}:${z.state}:${testing(z)}`).join(',');
   if (box.dataset.sig === sig) return;
   box.dataset.sig = sig;
   box.replaceChildren();
   for (const z of zones) {
     const acts = [];
     if (operator()) {
-      const testing = S.snap.events.some((e) => e.kind === 'walk_test' && e.gateway === z.name);
-      if (!testing) {
+      if (!testing(z)) {
         acts.push(el('button', { class: 'cmd test', on: { click: () => {
           const reason = prompt(`Walk test of zone ${z.name}: why?`);
           if (reason) command({ cmd: 'test', zone: z.name, on: true, reason });
@@ -227,9 +227,10 @@ function renderZones() {
         } } }, 'Disable'));
       }
     }
-    box.append(el('div', { class: `node zone s-${z.state}`, 'data-zone': z.name, 'data-state': z.state },
+    box.append(el('div', { class: `zone s-${z.state}`, 'data-zone': z.name, 'data-state': z.state },
       el('b', {}, z.name + (z.mural ? ' (mural: no water)' : '')),
-      el('span', { class: 'state' }, STATES[z.state] || z.state), ` · nodes ${z.nodes.join(', ')}`, ...acts));
+      el('span', { class: 'state' }, STATES[z.state] || z.state), testing(z) ? ' · walk test' : '',
+      ` · nodes ${z.nodes.join(', ')}`, ...acts));
   }
 }
 

@@ -531,3 +531,125 @@ fn an_operator_sees_the_alarm_within_2_s_and_acknowledges_it_and_a_viewer_cannot
     let report = rt.block_on(world.finish()).unwrap();
     assert!(!report.alarms.is_empty());
 }
+
+/// Zones, a zone's disablement and a walk test on the dashboard: the demo building in three
+/// zones; an operator disables one zone and starts a walk test in another through the API;
+/// the page shows the zone as disabled, the disablement and test events with their own
+/// buttons (screenshot `fire-wsn-dashboard-zones-disabled-test.png`); the End test and Enable
+/// buttons end both.
+#[test]
+fn the_dashboard_shows_zones_disablements_and_a_walk_test() {
+    use fire_wsn::detect::Zone;
+    let (Some(driver), Some(chrome)) = (
+        which("CHROMEDRIVER", "/usr/bin/chromedriver"),
+        which("CHROME", "/usr/bin/chromium"),
+    ) else {
+        assert!(
+            std::env::var_os("FIRE_WSN_REQUIRE_BROWSER").is_none(),
+            "FIRE_WSN_REQUIRE_BROWSER is set but chromedriver or chromium is missing"
+        );
+        eprintln!("skipped: no /usr/bin/chromedriver and /usr/bin/chromium");
+        return;
+    };
+    let shots = std::env::var_os("FIRE_WSN_SCREENSHOTS")
+        .map_or_else(|| crate::site::scratch("screens-zones"), PathBuf::from);
+    std::fs::create_dir_all(&shots).unwrap();
+    let b = fire_wsn::sim::Building::monastery();
+    let of = |prefix: &str| -> Vec<u16> {
+        b.nodes
+            .iter()
+            .filter(|n| n.name.starts_with(prefix))
+            .map(|n| n.addr)
+            .collect()
+    };
+    let assembly = of("assembly hall");
+    let scripture = of("scripture hall");
+    let rest: Vec<u16> = b
+        .nodes
+        .iter()
+        .map(|n| n.addr)
+        .filter(|a| !assembly.contains(a) && !scripture.contains(a))
+        .collect();
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let mut o = DemoOptions::new(ScenarioKind::Normal);
+    o.speed = 10.0;
+    o.http = Some("127.0.0.1:0".into());
+    o.engine.zones = vec![
+        Zone {
+            name: "assembly-hall".into(),
+            nodes: assembly,
+            mural: true,
+        },
+        Zone {
+            name: "scripture-hall".into(),
+            nodes: scripture,
+            mural: false,
+        },
+        Zone {
+            name: "outbuildings".into(),
+            nodes: rest,
+            mural: false,
+        },
+    ];
+    let world = rt.block_on(World::start(o)).unwrap();
+    let http_addr = world.server().http_addr().unwrap().to_string();
+    let url = format!("http://{http_addr}/");
+    let d = Driver::start(
+        &driver,
+        chrome,
+        crate::site::scratch("chrome-profiles-zones"),
+    );
+    let op = d.session("operator", 1280, 1100);
+    op.login(&url, TOKENS[1]);
+    op.wait(
+        "return document.querySelectorAll('#zones .zone').length === 3",
+        Duration::from_secs(10),
+    )
+    .expect("three zones on the page");
+    let post = |c: Value| {
+        let (st, v) = http(
+            &http_addr,
+            "POST",
+            "/api/command",
+            Some(&c),
+            Some(TOKENS[1]),
+        );
+        assert_eq!(st, 200, "{v}");
+        assert_eq!(v["ok"], true, "{v}");
+    };
+    post(json!({"cmd": "disable_zone", "zone": "scripture-hall", "reason": "roof works"}));
+    post(json!({"cmd": "test", "zone": "assembly-hall", "on": true, "reason": "annual walk test"}));
+    op.wait(
+        "return document.querySelector('#zones [data-zone=\"scripture-hall\"]').dataset.state === 'disabled' \
+         && document.querySelectorAll('#events tr.c-disablement').length > 0 \
+         && document.querySelectorAll('#events tr.c-test button.endtest').length === 1",
+        Duration::from_secs(10),
+    )
+    .expect("the disabled zone, its disablements and the walk test on the page");
+    assert_eq!(
+        op.js("return document.querySelectorAll('.node.s-disabled').length"),
+        json!(
+            b.nodes
+                .iter()
+                .filter(|n| n.name.starts_with("scripture hall"))
+                .count()
+        )
+    );
+    op.screenshot(&shots, "fire-wsn-dashboard-zones-disabled-test.png");
+    op.click("#events tr.c-test button.endtest");
+    op.wait(
+        "return document.querySelectorAll('#events tr.c-test').length === 0",
+        Duration::from_secs(10),
+    )
+    .expect("the walk test ended from its button");
+    op.click("#zones [data-zone=\"scripture-hall\"] button.enable");
+    op.wait(
+        "return document.querySelector('#zones [data-zone=\"scripture-hall\"]').dataset.state !== 'disabled' \
+         && document.querySelectorAll('#events tr.c-disablement').length === 0",
+        Duration::from_secs(10),
+    )
+    .expect("the zone enabled from its button");
+    drop(op);
+    drop(d);
+    rt.block_on(world.finish()).unwrap();
+}
