@@ -1095,7 +1095,9 @@ impl Engine {
                 None,
             ));
         }
-        if let Some(zone) = self.zone_of(r.node).map(|z| z.name.clone())
+        // every reading passes here: the zone is looked up only while a test runs
+        if !self.testing.is_empty()
+            && let Some(zone) = self.zone_of(r.node).map(|z| z.name.clone())
             && self.testing.contains_key(&zone)
         {
             // walk test: logged, reset at once (nothing stays open, so nothing sounds), and

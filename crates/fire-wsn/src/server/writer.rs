@@ -395,15 +395,16 @@ impl Writer {
                 Err(e) => Outcome::Refuse(e.to_string()),
             },
             Command::DisableZone { zone, reason } => {
-                let Some(z) = self.engine.zone(&zone).cloned() else {
-                    return Outcome::Refuse(format!("no zone `{zone}`"));
+                let nodes = match self.zone_nodes(&zone) {
+                    Ok(n) => n,
+                    Err(o) => return o,
                 };
                 let why = match audited(&reason, &format!("disable zone {zone}"), peer) {
                     Ok(w) => format!("zone {zone}: {w}"),
                     Err(o) => return o,
                 };
                 let mut n = 0;
-                for node in z.nodes {
+                for node in nodes {
                     let p = Point::Node { node };
                     if !self.engine.is_disabled(p)
                         && let Ok(e) = self.engine.disable(p, why.clone(), now)
@@ -421,11 +422,12 @@ impl Writer {
                 )
             }
             Command::EnableZone { zone } => {
-                let Some(z) = self.engine.zone(&zone).cloned() else {
-                    return Outcome::Refuse(format!("no zone `{zone}`"));
+                let nodes = match self.zone_nodes(&zone) {
+                    Ok(n) => n,
+                    Err(o) => return o,
                 };
                 let mut n = 0;
-                for node in z.nodes {
+                for node in nodes {
                     if let Ok(e) = self.engine.enable(Point::Node { node }, now) {
                         b.event(e);
                         n += 1;
@@ -489,6 +491,14 @@ impl Writer {
                 }
             }
         }
+    }
+
+    /// The nodes of zone `zone`, or the refusal of an unknown zone.
+    fn zone_nodes(&self, zone: &str) -> Result<Vec<u16>, Outcome> {
+        self.engine
+            .zone(zone)
+            .map(|z| z.nodes.clone())
+            .ok_or_else(|| Outcome::Refuse(format!("no zone `{zone}`")))
     }
 
     /// A command carried out: logged as done, and its reply.
