@@ -89,6 +89,23 @@ pub fn http(
     )
 }
 
+/// chromedriver and Chromium, or `None` (skipped with a message) where they are missing and
+/// `FIRE_WSN_REQUIRE_BROWSER` is not set.
+fn browser() -> Option<(PathBuf, PathBuf)> {
+    let found =
+        which("CHROMEDRIVER", "/usr/bin/chromedriver").zip(which("CHROME", "/usr/bin/chromium"));
+    if found.is_none() {
+        assert!(
+            std::env::var_os("FIRE_WSN_REQUIRE_BROWSER").is_none(),
+            "FIRE_WSN_REQUIRE_BROWSER is set but chromedriver or chromium is missing"
+        );
+        eprintln!(
+            "skipped: no /usr/bin/chromedriver and /usr/bin/chromium (apt-get install chromium chromium-driver)"
+        );
+    }
+    found
+}
+
 fn which(env: &str, default: &str) -> Option<PathBuf> {
     let p = std::env::var_os(env).map_or_else(|| PathBuf::from(default), PathBuf::from);
     p.exists().then_some(p)
@@ -333,17 +350,7 @@ struct Seen {
 
 #[test]
 fn an_operator_sees_the_alarm_within_2_s_and_acknowledges_it_and_a_viewer_cannot() {
-    let (Some(driver), Some(chrome)) = (
-        which("CHROMEDRIVER", "/usr/bin/chromedriver"),
-        which("CHROME", "/usr/bin/chromium"),
-    ) else {
-        assert!(
-            std::env::var_os("FIRE_WSN_REQUIRE_BROWSER").is_none(),
-            "FIRE_WSN_REQUIRE_BROWSER is set but chromedriver or chromium is missing"
-        );
-        eprintln!(
-            "skipped: no /usr/bin/chromedriver and /usr/bin/chromium (apt-get install chromium chromium-driver)"
-        );
+    let Some((driver, chrome)) = browser() else {
         return;
     };
     let shots = std::env::var_os("FIRE_WSN_SCREENSHOTS")
@@ -540,15 +547,7 @@ fn an_operator_sees_the_alarm_within_2_s_and_acknowledges_it_and_a_viewer_cannot
 #[test]
 fn the_dashboard_shows_zones_disablements_and_a_walk_test() {
     use fire_wsn::detect::Zone;
-    let (Some(driver), Some(chrome)) = (
-        which("CHROMEDRIVER", "/usr/bin/chromedriver"),
-        which("CHROME", "/usr/bin/chromium"),
-    ) else {
-        assert!(
-            std::env::var_os("FIRE_WSN_REQUIRE_BROWSER").is_none(),
-            "FIRE_WSN_REQUIRE_BROWSER is set but chromedriver or chromium is missing"
-        );
-        eprintln!("skipped: no /usr/bin/chromedriver and /usr/bin/chromium");
+    let Some((driver, chrome)) = browser() else {
         return;
     };
     let shots = std::env::var_os("FIRE_WSN_SCREENSHOTS")

@@ -10,12 +10,12 @@ use fire_wsn::gateway::{Gateway, GatewayConfig, GatewayStats, serial_stream};
 use fire_wsn::proto::Command;
 use fire_wsn::radio::CoordinatorKind;
 use fire_wsn::radio::emulate::SimOptions;
-use fire_wsn::server::{Server, ServerConfig};
+use fire_wsn::server::Server;
 use fire_wsn::sim::{Building, Coordinator, Environment, Radio, Scenario, ScenarioKind};
 use fire_wsn::store::Store;
 use serialport::{SerialPort, TTYPort};
 
-use crate::site::{GATEWAY, OPERATOR, engine_for, rt, scratch, tokens, wait_for};
+use crate::site::{GATEWAY, OPERATOR, rt, scratch, server_config, wait_for};
 
 struct Run {
     server: Server,
@@ -39,12 +39,7 @@ async fn start(
     let b = Building::monastery();
     let s = Scenario::new(scenario, &b);
     let clock = Clock::simulated(speed);
-    let mut cfg = ServerConfig {
-        engine: engine_for(&b),
-        clock,
-        plaintext: true,
-        ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens())
-    };
+    let mut cfg = server_config(&dir, clock);
     engine(&mut cfg.engine);
     let server = Server::start(cfg).await.unwrap();
     let (master, slave) = TTYPort::pair().expect("a pseudo-terminal pair");

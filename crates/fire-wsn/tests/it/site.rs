@@ -43,6 +43,17 @@ pub fn engine_for(b: &Building) -> EngineConfig {
     e
 }
 
+/// The tests' server for the default building: plain TCP on a free port, the database in
+/// `dir`, the tests' tokens, the building's mural nodes.
+pub fn server_config(dir: &std::path::Path, clock: Clock) -> ServerConfig {
+    ServerConfig {
+        engine: engine_for(&Building::monastery()),
+        clock,
+        plaintext: true,
+        ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens())
+    }
+}
+
 pub struct Site {
     pub server: Server,
     pub gateway: Gateway,
@@ -66,12 +77,7 @@ impl Site {
         let b = Building::monastery();
         let scenario = Scenario::new(kind, &b);
         let clock = Clock::simulated(speed);
-        let mut cfg = ServerConfig {
-            engine: engine_for(&b),
-            clock,
-            plaintext: true,
-            ..ServerConfig::new("127.0.0.1:0", dir.join("fire.db"), tokens())
-        };
+        let mut cfg = server_config(&dir, clock);
         server(&mut cfg);
         let server = Server::start(cfg).await.unwrap();
         let (ours, theirs) = tokio::io::duplex(1 << 16);
